@@ -1,0 +1,624 @@
+//! Scenario configuration: every parameter of `SPEC.md` as a typed value with its default.
+//!
+//! A config is built from TOML (a file, the built-in defaults, or both) plus `--set key=value`
+//! overrides, then validated. Validation names the key's dotted path and the allowed range, so a
+//! researcher sees exactly which line to fix. Units are SI and carried in the key names; knots
+//! appear only at this edge (`*_kn`) and are converted by [`KNOT_MPS`].
+//!
+//! This module is pure: it parses strings and returns values; reading files is the caller's job.
+
+mod validate;
+
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+pub use validate::validate;
+
+/// One knot in metres per second (1852 m per hour, SPEC 1).
+pub const KNOT_MPS: f64 = 1852.0 / 3600.0;
+
+/// The commented, complete default configuration printed by `uwhunt config --print-default`.
+/// A unit test proves that it parses to exactly [`Config::default`] and names every key.
+pub const DEFAULT_TOML: &str = include_str!("default.toml");
+
+/// What went wrong with a configuration.
+#[derive(Debug, Error, Clone, PartialEq)]
+pub enum ConfigError {
+    /// The TOML text does not parse.
+    #[error("config is not valid TOML: {0}")]
+    Syntax(String),
+    /// A key is unknown or a value has the wrong type.
+    #[error("config key `{path}`: {message}")]
+    Key { path: String, message: String },
+    /// A value is out of its allowed range.
+    #[error("config key `{path}`: {value} is out of range (allowed: {allowed})")]
+    Range {
+        path: String,
+        value: String,
+        allowed: String,
+    },
+    /// A `--set` argument is not of the form `key.path=value`.
+    #[error("--set `{0}`: expected key.path=value")]
+    SetSyntax(String),
+}
+
+impl ConfigError {
+    /// The dotted key path the error is about, when there is one.
+    pub fn path(&self) -> Option<&str> {
+        match self {
+            ConfigError::Key { path, .. } | ConfigError::Range { path, .. } => Some(path),
+            _ => None,
+        }
+    }
+}
+
+/// The whole run configuration.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Config {
+    pub run: RunCfg,
+    pub scenario: ScenarioCfg,
+    pub time: TimeCfg,
+    pub uuv: VehicleCfg,
+    pub target: VehicleCfg,
+    pub disturbance: DisturbanceCfg,
+    pub acoustics: AcousticsCfg,
+    pub delay: DelayCfg,
+    pub payoff: PayoffCfg,
+    pub policy: PolicyCfg,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Config {
+            run: RunCfg::default(),
+            scenario: ScenarioCfg::default(),
+            time: TimeCfg::default(),
+            uuv: VehicleCfg::uuv_default(),
+            target: VehicleCfg::target_default(),
+            disturbance: DisturbanceCfg::default(),
+            acoustics: AcousticsCfg::default(),
+            delay: DelayCfg::default(),
+            payoff: PayoffCfg::default(),
+            policy: PolicyCfg::default(),
+        }
+    }
+}
+
+/// Seed and length of a run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunCfg {
+    /// Master seed; every random stream derives from it (SPEC 1).
+    pub seed: u64,
+    /// Number of episodes in the run.
+    pub episodes: u32,
+}
+
+impl Default for RunCfg {
+    fn default() -> Self {
+        RunCfg {
+            seed: 1,
+            episodes: 10,
+        }
+    }
+}
+
+/// Paper Table I geometry and episode rules (SPEC 2).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScenarioCfg {
+    pub num_uuvs: u32,
+    pub center_x_m: f64,
+    pub center_y_m: f64,
+    pub depth_m: f64,
+    pub uuv_ring_radius_m: f64,
+    pub target_distance_m: f64,
+    pub safe_radius_m: f64,
+    pub sensing_radius_m: f64,
+    pub attack_radius_m: f64,
+    pub max_slots: u32,
+    pub end_on_collision: bool,
+}
+
+impl Default for ScenarioCfg {
+    fn default() -> Self {
+        ScenarioCfg {
+            num_uuvs: 3,
+            center_x_m: 400.0,
+            center_y_m: 400.0,
+            depth_m: 200.0,
+            uuv_ring_radius_m: 10.0,
+            target_distance_m: 40.0,
+            safe_radius_m: 5.0,
+            sensing_radius_m: 80.0,
+            attack_radius_m: 15.0,
+            max_slots: 1000,
+            end_on_collision: true,
+        }
+    }
+}
+
+/// Decision slot and physics sub-step lengths (SPEC 1).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TimeCfg {
+    pub slot_s: f64,
+    pub substep_s: f64,
+}
+
+impl Default for TimeCfg {
+    fn default() -> Self {
+        TimeCfg {
+            slot_s: 1.0,
+            substep_s: 0.05,
+        }
+    }
+}
+
+/// Vehicle dynamics model (SPEC 3).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum VehicleModel {
+    /// 3-DOF Fossen model with the autopilot.
+    Fossen3dof,
+    /// Unicycle with the same limits, no M/C/D.
+    Kinematic,
+}
+
+/// One vehicle class: the UUVs share one, the target has its own (SPEC 2, 3).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VehicleCfg {
+    pub model: VehicleModel,
+    pub initial_speed_kn: f64,
+    pub max_speed_kn: f64,
+    pub max_accel_kn_per_s: f64,
+    /// Half-width of the per-slot heading-change command range.
+    pub turn_range_rad: f64,
+    pub mass_surge_kg: f64,
+    pub mass_sway_kg: f64,
+    pub inertia_yaw_kgm2: f64,
+    pub damping_surge_lin_ns_per_m: f64,
+    pub damping_surge_quad_ns2_per_m2: f64,
+    pub damping_sway_lin_ns_per_m: f64,
+    pub damping_sway_quad_ns2_per_m2: f64,
+    pub damping_yaw_lin_nms: f64,
+    pub damping_yaw_quad_nms2: f64,
+    pub max_surge_force_n: f64,
+    pub max_yaw_torque_nm: f64,
+    /// Surge autopilot: commanded u_dot = gain * (u_ref - u).
+    pub speed_gain_per_s: f64,
+    /// Heading autopilot proportional gain.
+    pub heading_kp_nm_per_rad: f64,
+    /// Heading autopilot derivative gain.
+    pub heading_kd_nms_per_rad: f64,
+}
+
+impl VehicleCfg {
+    /// The default UUV of SPEC 2-3.
+    pub fn uuv_default() -> Self {
+        VehicleCfg {
+            model: VehicleModel::Fossen3dof,
+            initial_speed_kn: 1.0,
+            max_speed_kn: 5.0,
+            max_accel_kn_per_s: 0.008,
+            turn_range_rad: std::f64::consts::FRAC_PI_2,
+            mass_surge_kg: 215.0,
+            mass_sway_kg: 265.0,
+            inertia_yaw_kgm2: 80.0,
+            damping_surge_lin_ns_per_m: 70.0,
+            damping_surge_quad_ns2_per_m2: 100.0,
+            damping_sway_lin_ns_per_m: 100.0,
+            damping_sway_quad_ns2_per_m2: 200.0,
+            damping_yaw_lin_nms: 50.0,
+            damping_yaw_quad_nms2: 100.0,
+            max_surge_force_n: 1000.0,
+            max_yaw_torque_nm: 200.0,
+            speed_gain_per_s: 1.0,
+            heading_kp_nm_per_rad: 80.0,
+            heading_kd_nms_per_rad: 110.0,
+        }
+    }
+
+    /// The default target: the same hull, Table I's speed and acceleration, the wider turn range.
+    pub fn target_default() -> Self {
+        VehicleCfg {
+            max_speed_kn: 2.0,
+            max_accel_kn_per_s: 0.0016,
+            turn_range_rad: std::f64::consts::PI,
+            ..Self::uuv_default()
+        }
+    }
+
+    pub fn max_speed_mps(&self) -> f64 {
+        self.max_speed_kn * KNOT_MPS
+    }
+
+    pub fn max_accel_mps2(&self) -> f64 {
+        self.max_accel_kn_per_s * KNOT_MPS
+    }
+
+    pub fn initial_speed_mps(&self) -> f64 {
+        self.initial_speed_kn * KNOT_MPS
+    }
+}
+
+/// Disturbances (SPEC 4).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DisturbanceCfg {
+    /// The paper's "range of disturbances" tau_max: each body force component is uniform in
+    /// [-tau_max, tau_max], held for one slot.
+    pub tau_max_n: f64,
+    /// The yaw-torque component is tau_max * torque_ratio_m.
+    pub torque_ratio_m: f64,
+    /// Enable the earth-frame Gauss-Markov current (beyond the paper).
+    pub current: bool,
+    pub current_initial_mps: f64,
+    pub current_max_mps: f64,
+    pub current_mu_per_s: f64,
+    pub current_sigma_mps2: f64,
+    pub current_dir_mu_per_s: f64,
+    pub current_dir_sigma_rad_per_s: f64,
+}
+
+impl Default for DisturbanceCfg {
+    fn default() -> Self {
+        DisturbanceCfg {
+            tau_max_n: 0.0,
+            torque_ratio_m: 0.1,
+            current: false,
+            current_initial_mps: 0.1,
+            current_max_mps: 0.5,
+            current_mu_per_s: 0.01,
+            current_sigma_mps2: 0.005,
+            current_dir_mu_per_s: 0.01,
+            current_dir_sigma_rad_per_s: 0.01,
+        }
+    }
+}
+
+/// Sound speed formula (SPEC 5).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SoundSpeedModel {
+    /// The paper's Eq. 6.
+    Paper,
+    /// Mackenzie (1981), nine terms, depth in metres.
+    Mackenzie1981,
+}
+
+/// Medium access control of the acoustic modems (SPEC 5).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Mac {
+    Tdma,
+    Aloha,
+}
+
+/// The acoustic channel (SPEC 5).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AcousticsCfg {
+    pub sound_speed_model: SoundSpeedModel,
+    pub temperature_c: f64,
+    pub salinity_ppt: f64,
+    pub water_density_kg_m3: f64,
+    pub gravity_mps2: f64,
+    pub packet_bits: u32,
+    pub bitrate_bps: f64,
+    pub mac: Mac,
+    /// TDMA guard time; absent means R1 / c rounded up to 10 ms (SPEC 5).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub tdma_guard_s: Option<f64>,
+    /// ALOHA: each node sends once per period at a seeded random offset.
+    pub aloha_period_s: f64,
+    pub source_level_db: f64,
+    pub frequency_khz: f64,
+    pub bandwidth_khz: f64,
+    pub spreading_k: f64,
+    pub shipping_activity: f64,
+    pub wind_speed_mps: f64,
+    pub drop_probability: f64,
+}
+
+impl Default for AcousticsCfg {
+    fn default() -> Self {
+        AcousticsCfg {
+            sound_speed_model: SoundSpeedModel::Paper,
+            temperature_c: 10.0,
+            salinity_ppt: 35.0,
+            water_density_kg_m3: 1025.0,
+            gravity_mps2: 9.80665,
+            packet_bits: 320,
+            bitrate_bps: 500.0,
+            mac: Mac::Tdma,
+            tdma_guard_s: None,
+            aloha_period_s: 2.8,
+            source_level_db: 170.0,
+            frequency_khz: 25.0,
+            bandwidth_khz: 5.0,
+            spreading_k: 1.5,
+            shipping_activity: 0.5,
+            wind_speed_mps: 5.0,
+            drop_probability: 0.0,
+        }
+    }
+}
+
+/// What the decisions see (SPEC 5).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum DelayModel {
+    /// Every decision sees the true current state; no packets are simulated.
+    None,
+    /// Decisions see the true state of `fixed_slots` slots ago; no packets are simulated.
+    Fixed,
+    /// Decisions see beliefs built from decoded acoustic packets.
+    Acoustic,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DelayCfg {
+    pub model: DelayModel,
+    pub fixed_slots: u32,
+}
+
+impl Default for DelayCfg {
+    fn default() -> Self {
+        DelayCfg {
+            model: DelayModel::Acoustic,
+            fixed_slots: 1,
+        }
+    }
+}
+
+/// Payoff constants (SPEC 2, 7).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PayoffCfg {
+    /// Terminal constant a (escape).
+    pub a: f64,
+    /// Terminal constant b (capture).
+    pub b: f64,
+    /// Collision exponent c of g_i^d.
+    pub c: f64,
+    /// Weight alpha_i^d of g_i^d.
+    pub alpha_d: f64,
+    /// Weight beta_i^c of g_i^c.
+    pub beta_c: f64,
+}
+
+impl Default for PayoffCfg {
+    fn default() -> Self {
+        PayoffCfg {
+            a: -1.0,
+            b: 10.0,
+            c: 0.5,
+            alpha_d: 1.0,
+            beta_c: 1e-3,
+        }
+    }
+}
+
+/// Hunter policies (SPEC 9). Later issues add `game` and `dqn`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum HunterPolicyKind {
+    Pursuit,
+}
+
+/// Target policies (SPEC 9).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum TargetPolicyKind {
+    Flee,
+    Random,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PolicyCfg {
+    pub hunters: HunterPolicyKind,
+    pub target: TargetPolicyKind,
+}
+
+impl Default for PolicyCfg {
+    fn default() -> Self {
+        PolicyCfg {
+            hunters: HunterPolicyKind::Pursuit,
+            target: TargetPolicyKind::Flee,
+        }
+    }
+}
+
+impl Config {
+    /// Parses TOML text (keys absent from it keep their defaults), applies `--set` overrides in
+    /// order, and validates the result.
+    pub fn from_toml_with_overrides(text: &str, overrides: &[String]) -> Result<Config, ConfigError> {
+        let user: toml::Table =
+            toml::from_str(text).map_err(|e| ConfigError::Syntax(e.to_string()))?;
+        // Keys the text leaves out keep their defaults: the user's table is laid over the
+        // default one, so each vehicle class keeps its own defaults key by key.
+        let mut table: toml::Table = toml::from_str(&Config::default().to_canonical_toml())
+            .expect("the canonical default config is valid TOML");
+        merge_tables(&mut table, user);
+        for spec in overrides {
+            apply_override(&mut table, spec)?;
+        }
+        let config: Config = serde_path_to_error::deserialize(toml::Value::Table(table)).map_err(
+            |e| ConfigError::Key {
+                path: e.path().to_string(),
+                message: e.inner().message().to_string(),
+            },
+        )?;
+        validate(&config)?;
+        Ok(config)
+    }
+
+    /// Parses and validates TOML text with no overrides.
+    pub fn from_toml(text: &str) -> Result<Config, ConfigError> {
+        Self::from_toml_with_overrides(text, &[])
+    }
+
+    /// The canonical TOML form of this config: every key, in declaration order. It is what a
+    /// recording stores and what replay parses back; floats round-trip exactly.
+    pub fn to_canonical_toml(&self) -> String {
+        toml::to_string(self).expect("a Config always serialises: it holds only TOML-able values")
+    }
+
+    /// A stable 64-bit FNV-1a digest of the canonical TOML, as 16 hex digits. Not cryptographic:
+    /// it labels a config so two recordings can be told apart at a glance.
+    pub fn digest(&self) -> String {
+        format!("{:016x}", fnv1a64(self.to_canonical_toml().as_bytes()))
+    }
+
+    /// Number of nodes on the acoustic network: the UUVs plus the target.
+    pub fn num_nodes(&self) -> usize {
+        self.scenario.num_uuvs as usize + 1
+    }
+}
+
+/// FNV-1a, 64 bit: a tiny, fully specified hash used for config digests and stream ids.
+pub fn fnv1a64(bytes: &[u8]) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for &b in bytes {
+        h ^= u64::from(b);
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    h
+}
+
+/// Lays `over` onto `base`: tables merge key by key, any other value replaces.
+fn merge_tables(base: &mut toml::Table, over: toml::Table) {
+    for (key, value) in over {
+        match (base.get_mut(&key), value) {
+            (Some(toml::Value::Table(b)), toml::Value::Table(o)) => merge_tables(b, o),
+            (_, value) => {
+                base.insert(key, value);
+            }
+        }
+    }
+}
+
+/// Applies one `key.path=value` override. The value is read as a TOML value (`3`, `0.5`,
+/// `true`, `"text"`); anything that is not valid TOML is taken as a bare string, so
+/// `--set delay.model=none` works without quotes.
+fn apply_override(table: &mut toml::Table, spec: &str) -> Result<(), ConfigError> {
+    let (path, raw) = spec
+        .split_once('=')
+        .ok_or_else(|| ConfigError::SetSyntax(spec.to_string()))?;
+    let path = path.trim();
+    if path.is_empty() || path.split('.').any(|p| p.is_empty()) {
+        return Err(ConfigError::SetSyntax(spec.to_string()));
+    }
+    let raw = raw.trim();
+    let value = match toml::from_str::<toml::Table>(&format!("v = {raw}")) {
+        Ok(mut t) => t.remove("v").expect("the parsed table holds key v"),
+        Err(_) => toml::Value::String(raw.to_string()),
+    };
+    let parts: Vec<&str> = path.split('.').collect();
+    let (leaf, parents) = parts.split_last().expect("a path has at least one part");
+    let mut cursor = table;
+    for (depth, part) in parents.iter().enumerate() {
+        let entry = cursor
+            .entry((*part).to_string())
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        cursor = match entry {
+            toml::Value::Table(t) => t,
+            _ => {
+                return Err(ConfigError::Key {
+                    path: parts[..=depth].join("."),
+                    message: "is a value, not a table".into(),
+                });
+            }
+        };
+    }
+    cursor.insert((*leaf).to_string(), value);
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn default_toml_parses_to_the_defaults() {
+        let parsed = Config::from_toml(DEFAULT_TOML).expect("the default template is valid");
+        assert_eq!(parsed, Config::default());
+    }
+
+    #[test]
+    fn default_toml_names_every_key() {
+        // Every key of the canonical form appears in the template (as a key or a commented key).
+        let canonical: toml::Table = toml::from_str(&Config::default().to_canonical_toml()).unwrap();
+        for (section, v) in &canonical {
+            let t = v.as_table().expect("top level holds tables");
+            assert!(DEFAULT_TOML.contains(&format!("[{section}]")), "section {section}");
+            for key in t.keys() {
+                assert!(
+                    DEFAULT_TOML.contains(&format!("\n{key} =")),
+                    "key {section}.{key} missing from default.toml"
+                );
+            }
+        }
+        assert!(DEFAULT_TOML.contains("# tdma_guard_s ="));
+    }
+
+    #[test]
+    fn canonical_toml_round_trips_exactly() {
+        let mut c = Config::default();
+        c.disturbance.tau_max_n = 0.1 + 0.2;
+        c.acoustics.tdma_guard_s = Some(1.0 / 3.0);
+        c.time.substep_s = 0.025;
+        let back = Config::from_toml(&c.to_canonical_toml()).unwrap();
+        assert_eq!(back, c);
+        assert_eq!(back.digest(), c.digest());
+    }
+
+    #[test]
+    fn overrides_apply_and_are_typed() {
+        let c = Config::from_toml_with_overrides(
+            "",
+            &[
+                "delay.model=none".into(),
+                "scenario.num_uuvs=4".into(),
+                "disturbance.tau_max_n=10".into(),
+            ],
+        )
+        .unwrap();
+        assert_eq!(c.delay.model, DelayModel::None);
+        assert_eq!(c.scenario.num_uuvs, 4);
+        assert_eq!(c.disturbance.tau_max_n, 10.0);
+    }
+
+    #[test]
+    fn unknown_key_names_its_path() {
+        let e = Config::from_toml("[acoustics]\nbitrate = 3\n").unwrap_err();
+        assert_eq!(e.path(), Some("acoustics.bitrate"), "{e}");
+        let e = Config::from_toml_with_overrides("", &["uuv.max_spead_kn=3".into()]).unwrap_err();
+        assert_eq!(e.path(), Some("uuv.max_spead_kn"), "{e}");
+    }
+
+    #[test]
+    fn wrong_type_names_its_path() {
+        let e = Config::from_toml("[scenario]\nnum_uuvs = \"three\"\n").unwrap_err();
+        assert_eq!(e.path(), Some("scenario.num_uuvs"), "{e}");
+    }
+
+    #[test]
+    fn bad_set_syntax_is_refused() {
+        assert!(matches!(
+            Config::from_toml_with_overrides("", &["novalue".into()]),
+            Err(ConfigError::SetSyntax(_))
+        ));
+    }
+
+    #[test]
+    fn fnv_matches_reference_vectors() {
+        assert_eq!(fnv1a64(b""), 0xcbf29ce484222325);
+        assert_eq!(fnv1a64(b"a"), 0xaf63dc4c8601ec8c);
+    }
+}

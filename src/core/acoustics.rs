@@ -1,0 +1,348 @@
+//! The acoustic channel (SPEC 5): sound speed, propagation delay, link budget and packet error,
+//! the TDMA and ALOHA schedules, and the per-receiver bookkeeping that decides collisions and
+//! half-duplex losses. Pure values; every transcendental from `libm`.
+
+use crate::config::{AcousticsCfg, Mac, SoundSpeedModel};
+
+/// Standard atmosphere in pascals.
+const ATM_PA: f64 = 101_325.0;
+
+/// Absolute pressure in atm at `depth_m` (SPEC 5): P = 1 + rho g d / 101325.
+pub fn pressure_atm(depth_m: f64, rho_kg_m3: f64, g_mps2: f64) -> f64 {
+    1.0 + rho_kg_m3 * g_mps2 * depth_m / ATM_PA
+}
+
+/// The paper's Eq. 6: c = 1450 + 4.21 T - 0.037 T^2 + 1.14 (S - 35) + 0.175 P (P in atm).
+pub fn sound_speed_paper(t_c: f64, s_ppt: f64, p_atm: f64) -> f64 {
+    1450.0 + 4.21 * t_c - 0.037 * t_c * t_c + 1.14 * (s_ppt - 35.0) + 0.175 * p_atm
+}
+
+/// Mackenzie (1981), J. Acoust. Soc. Am. 70(3): the nine-term formula, depth in metres.
+pub fn sound_speed_mackenzie1981(t_c: f64, s_ppt: f64, depth_m: f64) -> f64 {
+    let (t, s, d) = (t_c, s_ppt - 35.0, depth_m);
+    1448.96 + 4.591 * t - 5.304e-2 * t * t + 2.374e-4 * t * t * t + 1.340 * s + 1.630e-2 * d
+        + 1.675e-7 * d * d
+        - 1.025e-2 * t * s
+        - 7.139e-13 * t * d * d * d
+}
+
+/// Sound speed of the configured model at `depth_m`.
+pub fn sound_speed(cfg: &AcousticsCfg, depth_m: f64) -> f64 {
+    match cfg.sound_speed_model {
+        SoundSpeedModel::Paper => sound_speed_paper(
+            cfg.temperature_c,
+            cfg.salinity_ppt,
+            pressure_atm(depth_m, cfg.water_density_kg_m3, cfg.gravity_mps2),
+        ),
+        SoundSpeedModel::Mackenzie1981 => {
+            sound_speed_mackenzie1981(cfg.temperature_c, cfg.salinity_ppt, depth_m)
+        }
+    }
+}
+
+/// Propagation delay (s) from a sender at `p_s` to a receiver at `p_n` moving with `v_n`,
+/// first order in the receiver's motion along the line of sight (SPEC 5):
+/// tau = ||p_n - p_s|| / (c - v_n . u_sn).
+pub fn propagation_delay_s(p_s: [f64; 2], p_n: [f64; 2], v_n: [f64; 2], c_mps: f64) -> f64 {
+    let dx = p_n[0] - p_s[0];
+    let dy = p_n[1] - p_s[1];
+    let d = libm::sqrt(dx * dx + dy * dy);
+    if d == 0.0 {
+        return 0.0;
+    }
+    let closing = (v_n[0] * dx + v_n[1] * dy) / d;
+    d / (c_mps - closing)
+}
+
+/// Thorp absorption in dB/km, f in kHz.
+pub fn thorp_db_per_km(f_khz: f64) -> f64 {
+    let f2 = f_khz * f_khz;
+    0.11 * f2 / (1.0 + f2) + 44.0 * f2 / (4100.0 + f2) + 2.75e-4 * f2 + 0.003
+}
+
+/// Transmission loss in dB over `d_m` metres: k 10 log10(d) + (d / 1000) alpha(f).
+/// Distances under 1 m count as 1 m (the source level's reference distance).
+pub fn transmission_loss_db(d_m: f64, f_khz: f64, k: f64) -> f64 {
+    let d = d_m.max(1.0);
+    k * 10.0 * libm::log10(d) + d / 1000.0 * thorp_db_per_km(f_khz)
+}
+
+/// Ambient noise power spectral density in dB re uPa^2/Hz at f kHz (Coates; Stojanovic 2007):
+/// turbulence, shipping (activity s in [0, 1]), wind (w m/s) and thermal noise, added as powers.
+pub fn noise_psd_db(f_khz: f64, shipping: f64, wind_mps: f64) -> f64 {
+    let lf = libm::log10(f_khz);
+    let turb = 17.0 - 30.0 * lf;
+    let ship = 40.0 + 20.0 * (shipping - 0.5) + 26.0 * lf - 60.0 * libm::log10(f_khz + 0.03);
+    let wind = 50.0 + 7.5 * libm::sqrt(wind_mps) + 20.0 * lf - 40.0 * libm::log10(f_khz + 0.4);
+    let thermal = -15.0 + 20.0 * lf;
+    let p = |db: f64| libm::pow(10.0, db / 10.0);
+    10.0 * libm::log10(p(turb) + p(ship) + p(wind) + p(thermal))
+}
+
+/// Noise level over the band: PSD at the centre frequency plus 10 log10(B in Hz).
+pub fn noise_level_db(cfg: &AcousticsCfg) -> f64 {
+    noise_psd_db(cfg.frequency_khz, cfg.shipping_activity, cfg.wind_speed_mps)
+        + 10.0 * libm::log10(cfg.bandwidth_khz * 1000.0)
+}
+
+/// BPSK bit error rate at a linear SNR: 0.5 erfc(sqrt(snr)).
+pub fn bpsk_ber(snr_linear: f64) -> f64 {
+    0.5 * libm::erfc(libm::sqrt(snr_linear.max(0.0)))
+}
+
+/// Packet error rate for `bits` bits: 1 - (1 - BER)^bits, computed as -expm1(bits log1p(-BER))
+/// so that tiny BERs do not round away.
+pub fn packet_error_rate(ber: f64, bits: u32) -> f64 {
+    if ber >= 1.0 {
+        return 1.0;
+    }
+    -libm::expm1(f64::from(bits) * libm::log1p(-ber))
+}
+
+/// The link budget of one configuration, precomputed.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LinkBudget {
+    pub source_level_db: f64,
+    pub noise_level_db: f64,
+    pub frequency_khz: f64,
+    pub spreading_k: f64,
+    pub bits: u32,
+}
+
+impl LinkBudget {
+    pub fn new(cfg: &AcousticsCfg) -> LinkBudget {
+        LinkBudget {
+            source_level_db: cfg.source_level_db,
+            noise_level_db: noise_level_db(cfg),
+            frequency_khz: cfg.frequency_khz,
+            spreading_k: cfg.spreading_k,
+            bits: cfg.packet_bits,
+        }
+    }
+
+    /// SNR in dB at distance `d_m`: SL - TL - NL.
+    pub fn snr_db(&self, d_m: f64) -> f64 {
+        self.source_level_db
+            - transmission_loss_db(d_m, self.frequency_khz, self.spreading_k)
+            - self.noise_level_db
+    }
+
+    /// Packet error rate at an SNR in dB.
+    pub fn per(&self, snr_db: f64) -> f64 {
+        packet_error_rate(bpsk_ber(libm::pow(10.0, snr_db / 10.0)), self.bits)
+    }
+}
+
+/// Seconds to nanoseconds, rounded to the nearest ns.
+pub fn s_to_ns(s: f64) -> u64 {
+    libm::round(s * 1e9) as u64
+}
+
+/// The MAC's timing, in integer nanoseconds.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MacTiming {
+    pub mac: Mac,
+    pub tx_ns: u64,
+    /// TDMA: length of one node's slot (tx + guard); ALOHA: the period.
+    pub slot_ns: u64,
+    /// TDMA frame: num_nodes * slot_ns.
+    pub frame_ns: u64,
+    pub guard_ns: u64,
+}
+
+impl MacTiming {
+    /// Timing for `num_nodes` nodes. The TDMA guard defaults to R1 / c rounded up to 10 ms
+    /// (SPEC 5): the longest propagation inside the sensing radius.
+    pub fn new(cfg: &AcousticsCfg, num_nodes: usize, sensing_radius_m: f64, c_mps: f64) -> MacTiming {
+        let tx_ns = s_to_ns(f64::from(cfg.packet_bits) / cfg.bitrate_bps);
+        let guard_ns = match cfg.tdma_guard_s {
+            Some(g) => s_to_ns(g),
+            None => {
+                let ten_ms = 10_000_000u64;
+                let raw = s_to_ns(sensing_radius_m / c_mps);
+                raw.div_ceil(ten_ms) * ten_ms
+            }
+        };
+        match cfg.mac {
+            Mac::Tdma => {
+                let slot_ns = tx_ns + guard_ns;
+                MacTiming { mac: cfg.mac, tx_ns, slot_ns, frame_ns: slot_ns * num_nodes as u64, guard_ns }
+            }
+            Mac::Aloha => {
+                let period = s_to_ns(cfg.aloha_period_s);
+                MacTiming { mac: cfg.mac, tx_ns, slot_ns: period, frame_ns: period, guard_ns }
+            }
+        }
+    }
+}
+
+/// One reception at one receiver: the interval its bits occupy there.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Interval {
+    pub start_ns: u64,
+    pub end_ns: u64,
+    pub id: u64,
+}
+
+/// Open-interval overlap: touching intervals do not collide.
+fn overlaps(a: &Interval, b: &Interval) -> bool {
+    a.start_ns < b.end_ns && b.start_ns < a.end_ns
+}
+
+/// Per-node record of receptions and own transmissions, for collision and half-duplex checks.
+#[derive(Debug, Clone, Default)]
+pub struct NodeAir {
+    receptions: Vec<Interval>,
+    transmissions: Vec<Interval>,
+}
+
+/// Why a reception failed, checked in this order.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LossReason {
+    Collision,
+    HalfDuplex,
+    Snr,
+    Drop,
+}
+
+impl LossReason {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            LossReason::Collision => "collision",
+            LossReason::HalfDuplex => "half_duplex",
+            LossReason::Snr => "snr",
+            LossReason::Drop => "drop",
+        }
+    }
+}
+
+impl NodeAir {
+    pub fn add_reception(&mut self, iv: Interval) {
+        self.receptions.push(iv);
+    }
+
+    pub fn add_transmission(&mut self, iv: Interval) {
+        self.transmissions.push(iv);
+    }
+
+    /// Whether reception `iv` (already registered) overlaps another reception, or one of this
+    /// node's own transmissions. Everything that can overlap `iv` has been registered by the
+    /// time `iv` ends: an overlapping interval starts before `iv` ends, and its emission comes
+    /// before its start.
+    pub fn interference(&self, iv: &Interval) -> Option<LossReason> {
+        if self.receptions.iter().any(|o| o.id != iv.id && overlaps(o, iv)) {
+            return Some(LossReason::Collision);
+        }
+        if self.transmissions.iter().any(|o| overlaps(o, iv)) {
+            return Some(LossReason::HalfDuplex);
+        }
+        None
+    }
+
+    /// Forgets intervals that end at or before `horizon_ns`: none can overlap a reception that
+    /// is still to end (such a reception starts at or after now - tx).
+    pub fn prune(&mut self, horizon_ns: u64) {
+        self.receptions.retain(|o| o.end_ns > horizon_ns);
+        self.transmissions.retain(|o| o.end_ns > horizon_ns);
+    }
+}
+
+/// The paper's average delay delta (Eq. 7), read along the line of sight as in SPEC 5:
+/// delta = 1/(2M) sum_i ( ||e_i|| / (c - v_T . u_{i->T}) + ||e_i|| / (c - v_i . u_{T->i}) ).
+pub fn delta_paper_s(uuv_pos: &[[f64; 2]], uuv_vel: &[[f64; 2]], t_pos: [f64; 2], t_vel: [f64; 2], c: f64) -> f64 {
+    let m = uuv_pos.len();
+    let mut sum = 0.0;
+    for i in 0..m {
+        sum += propagation_delay_s(uuv_pos[i], t_pos, t_vel, c);
+        sum += propagation_delay_s(t_pos, uuv_pos[i], uuv_vel[i], c);
+    }
+    sum / (2.0 * m as f64)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn paper_sound_speed_at_the_defaults() {
+        let cfg = AcousticsCfg::default();
+        let c = sound_speed(&cfg, 200.0);
+        assert!((c - 1492.05).abs() < 0.005, "{c}");
+        // By hand: P = 1 + 1025 * 9.80665 * 200 / 101325 = 20.84074...
+        let p = pressure_atm(200.0, 1025.0, 9.80665);
+        assert!((p - 20.840_743).abs() < 1e-5, "{p}");
+    }
+
+    #[test]
+    fn mackenzie_check_value() {
+        // Mackenzie (1981) gives 1550.744 m/s at T = 25 C, S = 35 ppt, D = 1000 m.
+        let c = sound_speed_mackenzie1981(25.0, 35.0, 1000.0);
+        assert!((c - 1550.744).abs() < 0.001, "{c}");
+    }
+
+    #[test]
+    fn propagation_delay_by_hand() {
+        // 100 m apart, receiver still: 100 / 1500 s.
+        let d = propagation_delay_s([0.0, 0.0], [100.0, 0.0], [0.0, 0.0], 1500.0);
+        assert!((d - 100.0 / 1500.0).abs() < 1e-15);
+        // Receiver moving toward the sender at 2 m/s: the wave closes at c + 2.
+        let d = propagation_delay_s([0.0, 0.0], [60.0, 80.0], [-1.2, -1.6], 1500.0);
+        assert!((d - 100.0 / 1502.0).abs() < 1e-15, "{d}");
+        // Moving away at 2 m/s: c - 2.
+        let d = propagation_delay_s([0.0, 0.0], [60.0, 80.0], [1.2, 1.6], 1500.0);
+        assert!((d - 100.0 / 1498.0).abs() < 1e-15, "{d}");
+    }
+
+    #[test]
+    fn thorp_and_noise_values() {
+        // Thorp at 25 kHz: 0.1098 + 5.8201 + 0.1719 + 0.003 = 6.1048 dB/km.
+        assert!((thorp_db_per_km(25.0) - 6.1048).abs() < 1e-3);
+        // Noise at 25 kHz, s = 0.5, w = 5: wind dominates, about 38.6 dB re uPa^2/Hz.
+        let n = noise_psd_db(25.0, 0.5, 5.0);
+        assert!((n - 38.56).abs() < 0.05, "{n}");
+    }
+
+    #[test]
+    fn per_is_monotone_and_bounded() {
+        let lb = LinkBudget::new(&AcousticsCfg::default());
+        let mut last = 0.0;
+        for d in [10.0, 100.0, 1000.0, 3000.0, 5000.0, 8000.0, 20000.0] {
+            let per = lb.per(lb.snr_db(d));
+            assert!((0.0..=1.0).contains(&per));
+            assert!(per >= last, "{d}: {per} < {last}");
+            last = per;
+        }
+        assert!(lb.per(lb.snr_db(80.0)) < 1e-12);
+        assert!(lb.per(lb.snr_db(50_000.0)) > 0.99);
+    }
+
+    #[test]
+    fn default_tdma_timing() {
+        let cfg = AcousticsCfg::default();
+        let t = MacTiming::new(&cfg, 4, 80.0, 1492.05);
+        assert_eq!(t.tx_ns, 640_000_000);
+        assert_eq!(t.guard_ns, 60_000_000);
+        assert_eq!(t.slot_ns, 700_000_000);
+        assert_eq!(t.frame_ns, 2_800_000_000);
+    }
+
+    #[test]
+    fn interference_rules() {
+        let mut air = NodeAir::default();
+        let a = Interval { start_ns: 0, end_ns: 10, id: 1 };
+        let b = Interval { start_ns: 10, end_ns: 20, id: 2 };
+        let c = Interval { start_ns: 15, end_ns: 25, id: 3 };
+        air.add_reception(a);
+        air.add_reception(b);
+        assert_eq!(air.interference(&a), None, "touching is not a collision");
+        air.add_reception(c);
+        assert_eq!(air.interference(&b), Some(LossReason::Collision));
+        assert_eq!(air.interference(&c), Some(LossReason::Collision));
+        let mut tx = NodeAir::default();
+        tx.add_reception(a);
+        tx.add_transmission(Interval { start_ns: 5, end_ns: 30, id: 9 });
+        assert_eq!(tx.interference(&a), Some(LossReason::HalfDuplex));
+        air.prune(20);
+        assert_eq!(air.receptions.len(), 1);
+    }
+}

@@ -1,0 +1,155 @@
+//! Payoffs (SPEC 7, the paper's Eq. 9-14), per slot and per episode.
+
+use serde::{Deserialize, Serialize};
+
+use crate::config::PayoffCfg;
+
+/// The running payoff terms of one slot.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct SlotPayoff {
+    /// g_i^d per UUV (collision avoidance); +inf inside the safe radius.
+    pub g_d: Vec<f64>,
+    /// g_i^c per UUV (consistency).
+    pub g_c: Vec<f64>,
+    /// L_i per UUV: 1/2 p_i^T (alpha g_i^d + beta g_i^c) p_i.
+    pub running_uuv: Vec<f64>,
+    /// L_T^i per UUV: 1/2 q^T q / ||U_i - T||^2.
+    pub running_target: Vec<f64>,
+    /// P_E,k = slot_s * sum_i (L_i - L_T^i): the slot's running system payoff.
+    pub running_system: f64,
+}
+
+fn dist2(a: [f64; 2], b: [f64; 2]) -> f64 {
+    let dx = a[0] - b[0];
+    let dy = a[1] - b[1];
+    dx * dx + dy * dy
+}
+
+fn dot4(p: &[f64; 4]) -> f64 {
+    p[0] * p[0] + p[1] * p[1] + p[2] * p[2] + p[3] * p[3]
+}
+
+/// The slot's running terms. `uuv_pos` are the UUV positions the integrand is evaluated at (the
+/// slot's start, a left Riemann sum), `p` the UUVs' control vectors [u_dot, v_dot, r_dot,
+/// dpsi_cmd] over the slot, `q` the target's, `target_pos` the target's position.
+pub fn slot_payoff(
+    cfg: &PayoffCfg,
+    safe_radius_m: f64,
+    slot_s: f64,
+    uuv_pos: &[[f64; 2]],
+    target_pos: [f64; 2],
+    p: &[[f64; 4]],
+    q: &[f64; 4],
+) -> SlotPayoff {
+    let m = uuv_pos.len();
+    let r2 = safe_radius_m * safe_radius_m;
+    let mut out = SlotPayoff {
+        g_d: Vec::with_capacity(m),
+        g_c: Vec::with_capacity(m),
+        running_uuv: Vec::with_capacity(m),
+        running_target: Vec::with_capacity(m),
+        running_system: 0.0,
+    };
+    let qq = dot4(q);
+    let mut system = 0.0;
+    for i in 0..m {
+        let mut gd = 0.0;
+        let mut gc = 0.0;
+        for j in 0..m {
+            if j == i {
+                continue;
+            }
+            let d2 = dist2(uuv_pos[i], uuv_pos[j]);
+            let excess = d2 - r2;
+            gd += if excess > 0.0 { libm::pow(excess, -cfg.c) } else { f64::INFINITY };
+            gc += d2;
+        }
+        let li = 0.5 * dot4(&p[i]) * (cfg.alpha_d * gd + cfg.beta_c * gc);
+        let e2 = dist2(uuv_pos[i], target_pos);
+        let lt = if e2 > 0.0 { 0.5 * qq / e2 } else { f64::INFINITY };
+        system += li - lt;
+        out.g_d.push(gd);
+        out.g_c.push(gc);
+        out.running_uuv.push(li);
+        out.running_target.push(lt);
+    }
+    out.running_system = slot_s * system;
+    out
+}
+
+/// The terminal factor phi_i (Eq. 12): 1/a on escape, 1/b on capture, 0 otherwise. Applied
+/// to every UUV by the episode's outcome.
+pub fn phi(cfg: &PayoffCfg, escaped: bool, captured: bool) -> f64 {
+    if captured {
+        1.0 / cfg.b
+    } else if escaped {
+        1.0 / cfg.a
+    } else {
+        0.0
+    }
+}
+
+/// Running totals of one episode.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct PayoffTotals {
+    /// sum over slots of slot_s * L_i.
+    pub running_uuv: Vec<f64>,
+    /// sum over slots of slot_s * L_T^i.
+    pub running_target: Vec<f64>,
+}
+
+impl PayoffTotals {
+    pub fn new(m: usize) -> PayoffTotals {
+        PayoffTotals {
+            running_uuv: vec![0.0; m],
+            running_target: vec![0.0; m],
+        }
+    }
+
+    pub fn add(&mut self, slot: &SlotPayoff, slot_s: f64) {
+        for i in 0..self.running_uuv.len() {
+            self.running_uuv[i] += slot_s * slot.running_uuv[i];
+            self.running_target[i] += slot_s * slot.running_target[i];
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn spec_value_of_r_i_at_the_default_spawn() {
+        // Three UUVs on a 10 m ring: chord 10 sqrt(3). alpha g^d + beta g^c = 0.7206 (SPEC 8).
+        let pos: Vec<[f64; 2]> = (0..3)
+            .map(|i| {
+                let a = 2.0 * std::f64::consts::PI * i as f64 / 3.0;
+                [10.0 * libm::cos(a), 10.0 * libm::sin(a)]
+            })
+            .collect();
+        let p = [[1.0, 0.0, 0.0, 0.0]; 3];
+        let sp = slot_payoff(&PayoffCfg::default(), 5.0, 1.0, &pos, [40.0, 0.0], &p, &[0.0; 4]);
+        let weight = 2.0 * sp.running_uuv[0];
+        assert!((weight - 0.7206).abs() < 5e-5, "{weight}");
+        assert!((sp.g_c[0] - 600.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn inside_the_safe_radius_is_infinite() {
+        let pos = [[0.0, 0.0], [3.0, 0.0]];
+        let sp = slot_payoff(&PayoffCfg::default(), 5.0, 1.0, &pos, [40.0, 0.0], &[[0.0; 4]; 2], &[0.0; 4]);
+        assert!(sp.g_d[0].is_infinite());
+    }
+
+    #[test]
+    fn target_term_and_system_sum() {
+        let pos = [[0.0, 0.0], [100.0, 0.0]];
+        let q = [1.0, 0.0, 0.0, 1.0];
+        let sp = slot_payoff(&PayoffCfg::default(), 5.0, 2.0, &pos, [0.0, 10.0], &[[0.0; 4]; 2], &q);
+        assert!((sp.running_target[0] - 0.5 * 2.0 / 100.0).abs() < 1e-15);
+        let expect = 2.0 * -(sp.running_target[0] + sp.running_target[1]);
+        assert!((sp.running_system - expect).abs() < 1e-15);
+        assert_eq!(phi(&PayoffCfg::default(), false, true), 0.1);
+        assert_eq!(phi(&PayoffCfg::default(), true, false), -1.0);
+    }
+}

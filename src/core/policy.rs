@@ -1,0 +1,137 @@
+//! Policies (SPEC 9) behind one interface: a policy sees one node's [`Observation`] (its own
+//! true state and its beliefs of the others) and returns that node's [`Command`] for the slot.
+//! Policies never see the true state of other nodes, except under `delay = none` where the
+//! beliefs are the truth. Later issues add `game` and `dqn` implementations.
+
+use super::rng::Stream;
+use super::vehicle::{wrap_angle, Command, VehicleParams, VehicleState};
+use crate::config::{HunterPolicyKind, TargetPolicyKind};
+
+/// What a node knows of another node (or of itself: then the truth with age 0).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct NodeView {
+    pub x_m: f64,
+    pub y_m: f64,
+    pub psi_rad: f64,
+    /// Earth-frame ground velocity.
+    pub vx_mps: f64,
+    pub vy_mps: f64,
+    /// How old the information is.
+    pub age_ns: u64,
+}
+
+/// One node's view at a decision.
+#[derive(Debug, Clone, Copy)]
+pub struct Observation<'a> {
+    /// The deciding node's index (UUVs 0..M, the target is M).
+    pub node: usize,
+    pub num_uuvs: usize,
+    /// The node's own true state.
+    pub own: &'a VehicleState,
+    /// Views of every node, indexed by node; `views[node]` is the node's own truth.
+    pub views: &'a [NodeView],
+}
+
+impl Observation<'_> {
+    pub fn target(&self) -> &NodeView {
+        &self.views[self.num_uuvs]
+    }
+
+    pub fn uuvs(&self) -> &[NodeView] {
+        &self.views[..self.num_uuvs]
+    }
+}
+
+/// The policy interface.
+pub trait Policy: Send {
+    /// The command of `obs.node` for this slot; `rng` is the episode's `policy` stream.
+    fn decide(&mut self, obs: &Observation, params: &VehicleParams, rng: &mut Stream) -> Command;
+}
+
+/// Turn toward a bearing: the heading change, wrapped, to reach `bearing` (clamping to the
+/// command range happens in the vehicle).
+fn turn_to(own: &VehicleState, bearing: f64) -> f64 {
+    wrap_angle(bearing - own.psi_rad)
+}
+
+/// Hunters' baseline: head at the believed target, full acceleration.
+#[derive(Debug, Clone, Default)]
+pub struct Pursuit;
+
+impl Policy for Pursuit {
+    fn decide(&mut self, obs: &Observation, p: &VehicleParams, _rng: &mut Stream) -> Command {
+        let t = obs.target();
+        let bearing = libm::atan2(t.y_m - obs.own.y_m, t.x_m - obs.own.x_m);
+        Command { accel_mps2: p.max_accel_mps2, dpsi_rad: turn_to(obs.own, bearing) }
+    }
+}
+
+/// Target's baseline: head away from the believed UUV centroid, full acceleration.
+#[derive(Debug, Clone, Default)]
+pub struct Flee;
+
+impl Policy for Flee {
+    fn decide(&mut self, obs: &Observation, p: &VehicleParams, _rng: &mut Stream) -> Command {
+        let uuvs = obs.uuvs();
+        let n = uuvs.len() as f64;
+        let cx = uuvs.iter().map(|u| u.x_m).sum::<f64>() / n;
+        let cy = uuvs.iter().map(|u| u.y_m).sum::<f64>() / n;
+        let bearing = libm::atan2(obs.own.y_m - cy, obs.own.x_m - cx);
+        Command { accel_mps2: p.max_accel_mps2, dpsi_rad: turn_to(obs.own, bearing) }
+    }
+}
+
+/// A target that wanders: acceleration uniform in [-a_max, a_max], heading change uniform in
+/// the command range, two draws per decision from the `policy` stream.
+#[derive(Debug, Clone, Default)]
+pub struct RandomWalk;
+
+impl Policy for RandomWalk {
+    fn decide(&mut self, _obs: &Observation, p: &VehicleParams, rng: &mut Stream) -> Command {
+        let a = rng.uniform(-p.max_accel_mps2, p.max_accel_mps2);
+        let d = rng.uniform(-p.turn_range_rad, p.turn_range_rad);
+        Command { accel_mps2: a, dpsi_rad: d }
+    }
+}
+
+/// The configured hunters' policy.
+pub fn hunter_policy(kind: HunterPolicyKind) -> Box<dyn Policy> {
+    match kind {
+        HunterPolicyKind::Pursuit => Box::new(Pursuit),
+    }
+}
+
+/// The configured target's policy.
+pub fn target_policy(kind: TargetPolicyKind) -> Box<dyn Policy> {
+    match kind {
+        TargetPolicyKind::Flee => Box::new(Flee),
+        TargetPolicyKind::Random => Box::new(RandomWalk),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::VehicleCfg;
+
+    #[test]
+    fn pursuit_turns_toward_and_flee_away() {
+        let p = VehicleParams::from(&VehicleCfg::uuv_default());
+        let own = VehicleState { x_m: 0.0, y_m: 0.0, psi_rad: 0.0, ..Default::default() };
+        let views = [
+            NodeView { x_m: 0.0, y_m: 0.0, ..Default::default() },
+            NodeView { x_m: 0.0, y_m: -10.0, ..Default::default() },
+            NodeView { x_m: 0.0, y_m: 10.0, ..Default::default() },
+        ];
+        let mut rng = Stream::new(0, 0, "policy");
+        let obs = Observation { node: 0, num_uuvs: 2, own: &own, views: &views };
+        let c = Pursuit.decide(&obs, &p, &mut rng);
+        assert!((c.dpsi_rad - std::f64::consts::FRAC_PI_2).abs() < 1e-15);
+        assert_eq!(c.accel_mps2, p.max_accel_mps2);
+        let t_own = VehicleState { x_m: 0.0, y_m: 10.0, psi_rad: 0.0, ..Default::default() };
+        let obs = Observation { node: 2, num_uuvs: 2, own: &t_own, views: &views };
+        let c = Flee.decide(&obs, &p, &mut rng);
+        // Centroid (0, -5): away is +y.
+        assert!((c.dpsi_rad - std::f64::consts::FRAC_PI_2).abs() < 1e-15);
+    }
+}

@@ -1,0 +1,14 @@
+//! uwhunt: a deterministic log-and-replay platform for underwater multi-vehicle pursuit
+//! experiments (the paper "Underwater Differential Game: Finite-Time Target Hunting Task with
+//! Communication Delay", modelled in `SPEC.md`).
+//!
+//! - [`config`]: the scenario configuration, its defaults and validation (pure).
+//! - [`core`]: the simulation (pure): scheduler, vehicles, disturbances, acoustics, payoffs,
+//!   policies and the episode loop.
+//! - [`msg`]: the recorded message types (one per MCAP channel).
+//! - [`record`]: the IO shell around the core: MCAP writing and reading, `info`.
+
+pub mod config;
+pub mod core;
+pub mod msg;
+pub mod record;

@@ -1,0 +1,270 @@
+//! The recorded messages: one struct per MCAP channel, serialised as msgpack maps with field
+//! names (rmp-serde `to_vec_named`). Each has a JSON Schema in `schemas/` (embedded in every
+//! file); a test validates every written message against it. Changing a field here means
+//! changing the schema and [`FORMAT_VERSION`].
+
+use serde::{Deserialize, Serialize};
+
+use crate::core::disturbance::Current;
+use crate::core::vehicle::Command;
+
+/// Version of the message layout; recorded in `/run/start`.
+pub const FORMAT_VERSION: u32 = 1;
+
+/// The program that writes recordings.
+pub const PROGRAM: &str = "uwhunt";
+
+/// The program version recorded in every file.
+pub const PROGRAM_VERSION: &str = env!("CARGO_PKG_VERSION");
+
+/// The channels, in the order they are registered in a file.
+pub const CHANNELS: &[ChannelSpec] = &[
+    ChannelSpec { topic: "/run/start", schema: "uwhunt.RunStart", file: "run_start.json" },
+    ChannelSpec { topic: "/episode/start", schema: "uwhunt.EpisodeStart", file: "episode_start.json" },
+    ChannelSpec { topic: "/sim/step", schema: "uwhunt.SimStep", file: "sim_step.json" },
+    ChannelSpec { topic: "/sim/substep", schema: "uwhunt.SubStep", file: "sim_substep.json" },
+    ChannelSpec { topic: "/acoustic/packet", schema: "uwhunt.Packet", file: "acoustic_packet.json" },
+    ChannelSpec { topic: "/episode/end", schema: "uwhunt.EpisodeEnd", file: "episode_end.json" },
+    ChannelSpec { topic: "/run/end", schema: "uwhunt.RunEnd", file: "run_end.json" },
+];
+
+/// One channel: topic, schema name and the schema's file in `schemas/`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ChannelSpec {
+    pub topic: &'static str,
+    pub schema: &'static str,
+    pub file: &'static str,
+}
+
+/// The JSON Schema text of each channel, in [`CHANNELS`] order, embedded at build time.
+pub const SCHEMAS: &[&str] = &[
+    include_str!("../schemas/run_start.json"),
+    include_str!("../schemas/episode_start.json"),
+    include_str!("../schemas/sim_step.json"),
+    include_str!("../schemas/sim_substep.json"),
+    include_str!("../schemas/acoustic_packet.json"),
+    include_str!("../schemas/episode_end.json"),
+    include_str!("../schemas/run_end.json"),
+];
+
+/// Index of each channel in [`CHANNELS`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Channel {
+    RunStart = 0,
+    EpisodeStart = 1,
+    SimStep = 2,
+    SubStep = 3,
+    Packet = 4,
+    EpisodeEnd = 5,
+    RunEnd = 6,
+}
+
+impl Channel {
+    pub fn spec(self) -> &'static ChannelSpec {
+        &CHANNELS[self as usize]
+    }
+
+    pub fn from_topic(topic: &str) -> Option<Channel> {
+        use Channel::*;
+        [RunStart, EpisodeStart, SimStep, SubStep, Packet, EpisodeEnd, RunEnd]
+            .into_iter()
+            .find(|c| c.spec().topic == topic)
+    }
+}
+
+/// `/run/start`: everything needed to re-simulate the run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunStart {
+    pub program: String,
+    pub program_version: String,
+    pub format_version: u32,
+    pub stream_derivation_version: u32,
+    pub seed: u64,
+    pub episodes: u32,
+    pub num_uuvs: u32,
+    /// FNV-1a-64 of `config_toml`.
+    pub config_digest: String,
+    /// The full config in canonical TOML (every key).
+    pub config_toml: String,
+    /// Whether `/sim/substep` messages were recorded.
+    pub substeps: bool,
+}
+
+/// A vehicle's true state in a record.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+pub struct VehicleMsg {
+    pub x_m: f64,
+    pub y_m: f64,
+    pub psi_rad: f64,
+    /// Body velocity through the water.
+    pub u_mps: f64,
+    pub v_mps: f64,
+    pub r_radps: f64,
+    /// Earth-frame ground velocity.
+    pub vx_mps: f64,
+    pub vy_mps: f64,
+}
+
+/// `/episode/start`: the spawn and the episode's fixed quantities.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeStart {
+    pub episode: u32,
+    /// Global time of the episode's start; the episode's own clock starts at 0 here.
+    pub t0_ns: u64,
+    /// Nodes 0..M are the UUVs, node M is the target.
+    pub vehicles: Vec<VehicleMsg>,
+    pub current: Current,
+    pub sound_speed_mps: f64,
+    pub tx_time_ns: u64,
+    pub mac_slot_ns: u64,
+    pub mac_frame_ns: u64,
+}
+
+/// What one node believed of another at a decision.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct BeliefMsg {
+    pub observer: u32,
+    pub subject: u32,
+    pub x_m: f64,
+    pub y_m: f64,
+    pub psi_rad: f64,
+    pub vx_mps: f64,
+    pub vy_mps: f64,
+    pub age_ns: u64,
+}
+
+/// `/sim/step`: one decision slot, recorded at its end.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SimStep {
+    pub episode: u32,
+    pub slot: u32,
+    /// Episode time of the slot's end.
+    pub t_ns: u64,
+    /// True state of every node at the slot's end.
+    pub vehicles: Vec<VehicleMsg>,
+    /// Each node's command for the slot, after clamping.
+    pub commands: Vec<Command>,
+    /// Body-frame disturbance [N, N, N m] of each node during the slot.
+    pub disturbance: Vec<[f64; 3]>,
+    pub current: Current,
+    /// Every node's beliefs of every other node at the slot's decision.
+    pub beliefs: Vec<BeliefMsg>,
+    pub g_d: Vec<f64>,
+    pub g_c: Vec<f64>,
+    pub running_uuv: Vec<f64>,
+    pub running_target: Vec<f64>,
+    pub running_system: f64,
+    /// The paper's average delay (Eq. 7) at the slot's decision.
+    pub delta_paper_s: f64,
+    /// ||e_i|| of every UUV at the slot's end.
+    pub target_distance_m: Vec<f64>,
+    /// Two UUVs closer than the safe radius at the slot's end.
+    pub collided: bool,
+}
+
+/// `/sim/substep`: the true state after one physics sub-step (with `--substeps`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SubStep {
+    pub episode: u32,
+    pub slot: u32,
+    pub substep: u32,
+    pub t_ns: u64,
+    pub vehicles: Vec<VehicleMsg>,
+}
+
+/// The three packet events.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum PacketEvent {
+    Emit,
+    Decode,
+    Loss,
+}
+
+/// `/acoustic/packet`: one emission (receiver absent), or one reception's decode or loss.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Packet {
+    pub episode: u32,
+    pub packet_id: u64,
+    pub event: PacketEvent,
+    pub sender: u32,
+    pub receiver: Option<u32>,
+    pub t_emit_ns: u64,
+    /// Episode time of this event.
+    pub t_ns: u64,
+    /// Reception only: the time the last bit arrives.
+    pub t_decode_ns: Option<u64>,
+    pub distance_m: Option<f64>,
+    /// Propagation delay.
+    pub delay_s: Option<f64>,
+    pub snr_db: Option<f64>,
+    pub per: Option<f64>,
+    /// Loss only: collision, half_duplex, snr or drop.
+    pub reason: Option<String>,
+}
+
+/// How an episode ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, PartialOrd, Ord)]
+#[serde(rename_all = "lowercase")]
+pub enum Outcome {
+    Capture,
+    Escape,
+    Collision,
+    Timeout,
+}
+
+impl Outcome {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Outcome::Capture => "capture",
+            Outcome::Escape => "escape",
+            Outcome::Collision => "collision",
+            Outcome::Timeout => "timeout",
+        }
+    }
+}
+
+/// `/episode/end`: outcome and payoff totals.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeEnd {
+    pub episode: u32,
+    pub outcome: Outcome,
+    pub slots: u32,
+    pub t_ns: u64,
+    /// P_i (Eq. 9): running total plus terminal term.
+    pub payoff_uuv: Vec<f64>,
+    /// P_T^i (Eq. 13).
+    pub payoff_target: Vec<f64>,
+    /// The terminal terms -phi_i ||e_i,f||^2.
+    pub terminal_uuv: Vec<f64>,
+    /// P_E (Eq. 14).
+    pub payoff_system: f64,
+    pub packets_emitted: u64,
+    pub packets_decoded: u64,
+    pub packets_lost: u64,
+    pub packets_collided: u64,
+    /// Mean age of the beliefs used at the episode's decisions.
+    pub mean_belief_age_s: f64,
+    /// Slots that ended with two UUVs inside the safe radius.
+    pub collision_slots: u32,
+}
+
+/// `/run/end`: the run's summary.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunEnd {
+    pub episodes: u32,
+    pub captures: u32,
+    pub escapes: u32,
+    pub collisions: u32,
+    pub timeouts: u32,
+    pub total_slots: u64,
+    pub sim_duration_ns: u64,
+    pub capture_rate: f64,
+    /// Mean slots to capture over the captured episodes (absent when none was captured).
+    pub mean_capture_slots: Option<f64>,
+    pub mean_payoff_system: f64,
+    pub packets_emitted: u64,
+    pub packets_decoded: u64,
+    pub packets_lost: u64,
+    pub packets_collided: u64,
+}

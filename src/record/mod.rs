@@ -1,0 +1,1 @@
+//! IO shell: MCAP writer and reader.
