@@ -7,7 +7,9 @@
 //!   policies and the episode loop.
 //! - [`msg`]: the recorded message types (one per MCAP channel).
 //! - [`record`]: the IO shell around the core: MCAP writing and reading, `info`.
+//! - [`cli`]: the command-line adapter (clap, anyhow, progress bars).
 
+pub mod cli;
 pub mod config;
 pub mod core;
 pub mod msg;

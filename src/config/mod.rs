@@ -423,6 +423,8 @@ pub enum TargetPolicyKind {
 pub struct PolicyCfg {
     pub hunters: HunterPolicyKind,
     pub target: TargetPolicyKind,
+    /// `pursuit` steers away from other UUVs believed closer than this (0: pure pursuit).
+    pub pursuit_separation_m: f64,
 }
 
 impl Default for PolicyCfg {
@@ -430,6 +432,7 @@ impl Default for PolicyCfg {
         PolicyCfg {
             hunters: HunterPolicyKind::Pursuit,
             target: TargetPolicyKind::Flee,
+            pursuit_separation_m: 12.0,
         }
     }
 }

@@ -188,6 +188,8 @@ pub fn validate(c: &Config) -> Result<(), ConfigError> {
         ));
     }
 
+    non_negative("policy.pursuit_separation_m", c.policy.pursuit_separation_m)?;
+
     // payoff
     let p = &c.payoff;
     check("payoff.a", p.a, |x| x != 0.0, "finite and != 0 (phi uses 1/a)")?;

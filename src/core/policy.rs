@@ -5,7 +5,7 @@
 
 use super::rng::Stream;
 use super::vehicle::{wrap_angle, Command, VehicleParams, VehicleState};
-use crate::config::{HunterPolicyKind, TargetPolicyKind};
+use crate::config::{Config, HunterPolicyKind, TargetPolicyKind};
 
 /// What a node knows of another node (or of itself: then the truth with age 0).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -54,14 +54,43 @@ fn turn_to(own: &VehicleState, bearing: f64) -> f64 {
     wrap_angle(bearing - own.psi_rad)
 }
 
-/// Hunters' baseline: head at the believed target, full acceleration.
+/// Hunters' baseline: head at the believed target, full acceleration (SPEC 9).
+///
+/// Departure from SPEC 9, documented: pure pursuit makes the hunters converge on one another
+/// (they all steer at one point), and with the default 5 m safe radius most episodes end in a
+/// UUV collision before the capture. So the heading aims along the unit vector to the target
+/// plus, for every other UUV believed closer than `separation_m`, a unit vector away from it
+/// weighted 2 (separation_m - d) / (separation_m - r). `separation_m = 0` is pure pursuit.
 #[derive(Debug, Clone, Default)]
-pub struct Pursuit;
+pub struct Pursuit {
+    pub separation_m: f64,
+    pub safe_radius_m: f64,
+}
 
 impl Policy for Pursuit {
     fn decide(&mut self, obs: &Observation, p: &VehicleParams, _rng: &mut Stream) -> Command {
         let t = obs.target();
-        let bearing = libm::atan2(t.y_m - obs.own.y_m, t.x_m - obs.own.x_m);
+        let (x, y) = (obs.own.x_m, obs.own.y_m);
+        let unit = |dx: f64, dy: f64| {
+            let d = libm::sqrt(dx * dx + dy * dy);
+            if d > 0.0 { (dx / d, dy / d, d) } else { (0.0, 0.0, 0.0) }
+        };
+        let (mut ax, mut ay, _) = unit(t.x_m - x, t.y_m - y);
+        if self.separation_m > 0.0 {
+            let span = (self.separation_m - self.safe_radius_m).max(1e-9);
+            for (j, u) in obs.uuvs().iter().enumerate() {
+                if j == obs.node {
+                    continue;
+                }
+                let (ux, uy, d) = unit(x - u.x_m, y - u.y_m);
+                if d > 0.0 && d < self.separation_m {
+                    let w = 2.0 * (self.separation_m - d) / span;
+                    ax += w * ux;
+                    ay += w * uy;
+                }
+            }
+        }
+        let bearing = libm::atan2(ay, ax);
         Command { accel_mps2: p.max_accel_mps2, dpsi_rad: turn_to(obs.own, bearing) }
     }
 }
@@ -95,15 +124,18 @@ impl Policy for RandomWalk {
 }
 
 /// The configured hunters' policy.
-pub fn hunter_policy(kind: HunterPolicyKind) -> Box<dyn Policy> {
-    match kind {
-        HunterPolicyKind::Pursuit => Box::new(Pursuit),
+pub fn hunter_policy(cfg: &Config) -> Box<dyn Policy> {
+    match cfg.policy.hunters {
+        HunterPolicyKind::Pursuit => Box::new(Pursuit {
+            separation_m: cfg.policy.pursuit_separation_m,
+            safe_radius_m: cfg.scenario.safe_radius_m,
+        }),
     }
 }
 
 /// The configured target's policy.
-pub fn target_policy(kind: TargetPolicyKind) -> Box<dyn Policy> {
-    match kind {
+pub fn target_policy(cfg: &Config) -> Box<dyn Policy> {
+    match cfg.policy.target {
         TargetPolicyKind::Flee => Box::new(Flee),
         TargetPolicyKind::Random => Box::new(RandomWalk),
     }
@@ -125,7 +157,7 @@ mod tests {
         ];
         let mut rng = Stream::new(0, 0, "policy");
         let obs = Observation { node: 0, num_uuvs: 2, own: &own, views: &views };
-        let c = Pursuit.decide(&obs, &p, &mut rng);
+        let c = Pursuit::default().decide(&obs, &p, &mut rng);
         assert!((c.dpsi_rad - std::f64::consts::FRAC_PI_2).abs() < 1e-15);
         assert_eq!(c.accel_mps2, p.max_accel_mps2);
         let t_own = VehicleState { x_m: 0.0, y_m: 10.0, psi_rad: 0.0, ..Default::default() };

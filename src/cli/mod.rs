@@ -1,0 +1,224 @@
+//! The command-line adapter: argument parsing, files, progress bars and output formats around
+//! the library. Errors carry context for every file operation; [`Failure`] maps them to exit
+//! codes (1: a check failed, 2: bad input or usage).
+
+mod bench;
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+use clap::{Args, Parser, Subcommand};
+use indicatif::{ProgressBar, ProgressStyle};
+
+use crate::config::{Config, DEFAULT_TOML};
+use crate::msg::RunEnd;
+use crate::record;
+
+/// The default recording path of `uwhunt record` when no `-o` is given.
+pub const DEFAULT_RECORDING: &str = "out/run.mcap";
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "uwhunt",
+    version,
+    about = "Deterministic log-and-replay platform for underwater multi-UUV target hunting",
+    after_help = "Examples:\n  uwhunt record --episodes 5 -o run.mcap\n  uwhunt info run.mcap --json\n  uwhunt config --print-default > scenario.toml\n  uwhunt bench"
+)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Simulate a run and record every decision slot to an MCAP file.
+    #[command(after_help = "Examples:\n  uwhunt record                      # the built-in paper scenario, to out/run.mcap\n  uwhunt record --config s.toml --seed 7 --episodes 100 -o run.mcap\n  uwhunt record --set delay.model=none --set disturbance.tau_max_n=10 --json\n  uwhunt record --substeps -o fine.mcap   # also every physics sub-step")]
+    Record(RecordArgs),
+    /// Describe an MCAP file: run, episodes, outcomes, channels and counts.
+    #[command(after_help = "Examples:\n  uwhunt info run.mcap\n  uwhunt info run.mcap --json")]
+    Info {
+        file: PathBuf,
+        /// Print the report as JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Print or check scenario configurations.
+    #[command(after_help = "Examples:\n  uwhunt config --print-default > scenario.toml\n  uwhunt config --check scenario.toml --set scenario.num_uuvs=4")]
+    Config {
+        /// Print the complete, commented default configuration.
+        #[arg(long)]
+        print_default: bool,
+        /// Validate a config file (with any --set overrides) and print it in canonical form.
+        #[arg(long, value_name = "FILE")]
+        check: Option<PathBuf>,
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+    },
+    /// Measure decision slots per second on the paper scenario, with and without recording.
+    #[command(after_help = "Examples:\n  uwhunt bench\n  uwhunt bench --episodes 50 --json")]
+    Bench(bench::BenchArgs),
+}
+
+/// Scenario selection shared by the commands that simulate.
+#[derive(Debug, Args)]
+pub struct ScenarioArgs {
+    /// A TOML scenario (keys left out keep their defaults; see `uwhunt config --print-default`).
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Override one key, e.g. --set delay.model=none (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+    /// Master seed (same as --set run.seed=N).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Number of episodes (same as --set run.episodes=N).
+    #[arg(long)]
+    pub episodes: Option<u32>,
+}
+
+impl ScenarioArgs {
+    /// Loads, overrides and validates the config.
+    pub fn load(&self) -> Result<Config> {
+        let text = match &self.config {
+            Some(p) => std::fs::read_to_string(p)
+                .with_context(|| format!("cannot read config file {}", p.display()))?,
+            None => String::new(),
+        };
+        let mut sets = self.set.clone();
+        if let Some(s) = self.seed {
+            sets.push(format!("run.seed={s}"));
+        }
+        if let Some(e) = self.episodes {
+            sets.push(format!("run.episodes={e}"));
+        }
+        let cfg = Config::from_toml_with_overrides(&text, &sets).map_err(|e| match &self.config {
+            Some(p) => anyhow::Error::new(e).context(format!("in config {}", p.display())),
+            None => anyhow::Error::new(e),
+        })?;
+        Ok(cfg)
+    }
+}
+
+#[derive(Debug, Args)]
+pub struct RecordArgs {
+    #[command(flatten)]
+    pub scenario: ScenarioArgs,
+    /// Output file (default: out/run.mcap).
+    #[arg(short = 'o', long = "output", value_name = "FILE")]
+    pub output: Option<PathBuf>,
+    /// Also record every physics sub-step on /sim/substep.
+    #[arg(long)]
+    pub substeps: bool,
+    /// Print the run summary as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// A failed check (exit code 1), as opposed to bad input (exit code 2).
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct CheckFailed(pub String);
+
+/// Runs a parsed command line. The returned error's exit code is [`exit_code`].
+pub fn run(cli: Cli) -> Result<()> {
+    match cli.command {
+        Command::Record(args) => cmd_record(args),
+        Command::Info { file, json } => cmd_info(&file, json),
+        Command::Config { print_default, check, set } => cmd_config(print_default, check, set),
+        Command::Bench(args) => bench::run(args),
+    }
+}
+
+/// The exit code for an error: 1 for a failed check, 2 for anything else (bad input).
+pub fn exit_code(e: &anyhow::Error) -> u8 {
+    if e.downcast_ref::<CheckFailed>().is_some() { 1 } else { 2 }
+}
+
+/// A progress bar over `len` episodes on stderr; hidden when stderr is not a terminal.
+pub fn episode_bar(len: u64) -> ProgressBar {
+    let bar = ProgressBar::new(len);
+    bar.set_style(
+        ProgressStyle::with_template("{bar:40} {pos}/{len} episodes {msg} [{elapsed}<{eta}]")
+            .expect("the template is valid"),
+    );
+    bar
+}
+
+fn cmd_record(args: RecordArgs) -> Result<()> {
+    let cfg = args.scenario.load()?;
+    let path = args.output.clone().unwrap_or_else(|| PathBuf::from(DEFAULT_RECORDING));
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("cannot create output directory {}", dir.display()))?;
+    }
+    let bar = episode_bar(u64::from(cfg.run.episodes));
+    let mut captures = 0u32;
+    let end = record::record_run_to_path(&cfg, &path, args.substeps, |e| {
+        captures += u32::from(e.outcome == crate::msg::Outcome::Capture);
+        bar.inc(1);
+        bar.set_message(format!("capture rate {:.2}", f64::from(captures) / bar.position() as f64));
+    })
+    .with_context(|| format!("cannot record to {}", path.display()))?;
+    bar.finish_and_clear();
+    if args.json {
+        let mut v = serde_json::to_value(&end).context("cannot encode the summary")?;
+        v["file"] = serde_json::Value::String(path.display().to_string());
+        v["config_digest"] = serde_json::Value::String(cfg.digest());
+        println!("{}", serde_json::to_string_pretty(&v).context("cannot encode the summary")?);
+    } else {
+        print_run_summary(&end, &cfg);
+        println!("wrote {}", path.display());
+    }
+    Ok(())
+}
+
+fn print_run_summary(e: &RunEnd, cfg: &Config) {
+    println!(
+        "{} episodes, seed {}, config {}: capture {}, escape {}, collision {}, timeout {}",
+        e.episodes,
+        cfg.run.seed,
+        cfg.digest(),
+        e.captures,
+        e.escapes,
+        e.collisions,
+        e.timeouts
+    );
+    let mean = e.mean_capture_slots.map_or("-".to_string(), |m| format!("{m:.1}"));
+    println!(
+        "capture rate {:.3}, mean capture time {} slots, {} slots, {:.1} s simulated, mean P_E {:.6}",
+        e.capture_rate,
+        mean,
+        e.total_slots,
+        e.sim_duration_ns as f64 / 1e9,
+        e.mean_payoff_system
+    );
+    println!(
+        "packets: {} emitted, {} decoded, {} lost ({} in collisions)",
+        e.packets_emitted, e.packets_decoded, e.packets_lost, e.packets_collided
+    );
+}
+
+fn cmd_info(file: &Path, json: bool) -> Result<()> {
+    let bytes = std::fs::read(file).with_context(|| format!("cannot read {}", file.display()))?;
+    let report = record::info::describe(&bytes).with_context(|| format!("{}", file.display()))?;
+    if json {
+        println!("{}", serde_json::to_string_pretty(&report).context("cannot encode the report")?);
+    } else {
+        print!("{}", report.to_text());
+    }
+    Ok(())
+}
+
+fn cmd_config(print_default: bool, check: Option<PathBuf>, set: Vec<String>) -> Result<()> {
+    if print_default {
+        print!("{DEFAULT_TOML}");
+        return Ok(());
+    }
+    let args = ScenarioArgs { config: check, set, seed: None, episodes: None };
+    if args.config.is_none() && args.set.is_empty() {
+        anyhow::bail!("nothing to do: give --print-default or --check FILE (see --help)");
+    }
+    let cfg = args.load()?;
+    print!("{}", cfg.to_canonical_toml());
+    Ok(())
+}

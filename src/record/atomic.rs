@@ -1,0 +1,62 @@
+//! A file that appears under its final name only when complete.
+
+use std::fs::File;
+use std::io;
+use std::path::{Path, PathBuf};
+
+/// Writes to a temporary file beside the target (`.<name>.<pid>.tmp`) and renames it over the
+/// target on [`AtomicFile::commit`]. Dropped without a commit (an error, a panic), it removes
+/// the temporary file; killed outright, it leaves only the temporary name behind. Either way
+/// the final name never holds a half-written file.
+#[derive(Debug)]
+pub struct AtomicFile {
+    tmp: PathBuf,
+    target: PathBuf,
+    file: Option<File>,
+}
+
+impl AtomicFile {
+    pub fn create(target: &Path) -> io::Result<AtomicFile> {
+        let name = target
+            .file_name()
+            .ok_or_else(|| io::Error::new(io::ErrorKind::InvalidInput, "the path names no file"))?
+            .to_string_lossy()
+            .into_owned();
+        let tmp = target.with_file_name(format!(".{name}.{}.tmp", std::process::id()));
+        let file = File::create(&tmp)?;
+        Ok(AtomicFile { tmp, target: target.to_path_buf(), file: Some(file) })
+    }
+
+    /// The temporary path being written.
+    pub fn temp_path(&self) -> &Path {
+        &self.tmp
+    }
+
+    /// The open file, to write into.
+    pub fn file(&mut self) -> &mut File {
+        self.file.as_mut().expect("the file is open until commit")
+    }
+
+    /// Takes the file out (to hand to a writer); give it back with [`AtomicFile::commit_file`].
+    pub fn take(&mut self) -> File {
+        self.file.take().expect("the file is taken once")
+    }
+
+    /// Syncs `file` (the one taken) and renames the temporary file to the target.
+    pub fn commit_file(mut self, file: File) -> io::Result<()> {
+        file.sync_all()?;
+        drop(file);
+        std::fs::rename(&self.tmp, &self.target)?;
+        self.tmp = PathBuf::new();
+        Ok(())
+    }
+}
+
+impl Drop for AtomicFile {
+    fn drop(&mut self) {
+        if !self.tmp.as_os_str().is_empty() {
+            self.file.take();
+            let _ = std::fs::remove_file(&self.tmp);
+        }
+    }
+}

@@ -1,0 +1,255 @@
+//! `uwhunt info`: what an MCAP file holds, for any MCAP file. A uwhunt recording is summarised
+//! (seed, config digest, outcomes, duration); a truncated one is described up to its last
+//! intact message; a foreign one is described and named as not a uwhunt recording.
+
+use std::collections::BTreeMap;
+
+use serde::{Deserialize, Serialize};
+
+use super::{check_magic, ReadError};
+use crate::msg::{Channel, EpisodeEnd, RunStart};
+
+/// One channel as seen in the file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ChannelInfo {
+    pub topic: String,
+    pub schema: String,
+    pub schema_encoding: String,
+    pub message_encoding: String,
+    pub messages: u64,
+}
+
+/// The uwhunt part of a report.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunInfo {
+    pub program_version: String,
+    pub format_version: u32,
+    pub stream_derivation_version: u32,
+    pub seed: u64,
+    pub config_digest: String,
+    pub num_uuvs: u32,
+    /// Episodes the run was configured for.
+    pub episodes_planned: u32,
+    /// Episodes whose `/episode/end` is in the file.
+    pub episodes_complete: u32,
+    pub outcomes: BTreeMap<String, u32>,
+    /// From the first to the last message's log time.
+    pub sim_duration_s: f64,
+    /// Whether the `/run/end` message is present.
+    pub complete: bool,
+}
+
+/// Everything `info` reports.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Report {
+    pub bytes: u64,
+    pub profile: Option<String>,
+    pub library: Option<String>,
+    /// Messages read before the end of the file or the first damage.
+    pub messages_intact: u64,
+    /// Whether the file reads to its end magic without error.
+    pub intact: bool,
+    /// What was wrong, when something was.
+    pub damage: Option<String>,
+    /// Whether the summary section (footer, indexes, statistics) reads.
+    pub summary: bool,
+    pub channels: Vec<ChannelInfo>,
+    pub metadata: Vec<String>,
+    pub attachments: u64,
+    /// Whether this is a uwhunt recording, and if not, why not.
+    pub uwhunt: bool,
+    pub not_uwhunt_because: Option<String>,
+    pub run: Option<RunInfo>,
+}
+
+/// Describes the MCAP file held in `bytes`. Fails only when it is not an MCAP file at all.
+pub fn describe(bytes: &[u8]) -> Result<Report, ReadError> {
+    check_magic(bytes)?;
+    let mut report = Report {
+        bytes: bytes.len() as u64,
+        profile: None,
+        library: None,
+        messages_intact: 0,
+        intact: true,
+        damage: None,
+        summary: matches!(mcap::Summary::read(bytes), Ok(Some(_))),
+        channels: Vec::new(),
+        metadata: Vec::new(),
+        attachments: 0,
+        uwhunt: false,
+        not_uwhunt_because: None,
+        run: None,
+    };
+
+    // Records pass: header, metadata and attachments (best effort: stops at damage).
+    if let Ok(reader) = mcap::read::LinearReader::new_with_options(
+        bytes,
+        mcap::read::Options::IgnoreEndMagic.into(),
+    ) {
+        for rec in reader {
+            match rec {
+                Ok(mcap::records::Record::Header(h)) => {
+                    report.profile = Some(h.profile);
+                    report.library = Some(h.library);
+                }
+                Ok(mcap::records::Record::Metadata(m)) => report.metadata.push(m.name),
+                Ok(mcap::records::Record::Attachment { .. }) => report.attachments += 1,
+                Ok(mcap::records::Record::DataEnd(_)) => break,
+                Ok(_) => {}
+                Err(_) => break,
+            }
+        }
+    }
+
+    // Messages pass: per-channel counts, and the uwhunt messages decoded.
+    let mut channels: BTreeMap<u16, ChannelInfo> = BTreeMap::new();
+    let mut run_start: Option<RunStart> = None;
+    let mut foreign: Option<String> = None;
+    let mut outcomes: BTreeMap<String, u32> = BTreeMap::new();
+    let mut episodes_complete = 0u32;
+    let mut run_end = false;
+    let (mut first_t, mut last_t) = (None::<u64>, 0u64);
+    match mcap::MessageStream::new(bytes) {
+        Err(e) => {
+            report.intact = false;
+            report.damage = Some(e.to_string());
+        }
+        Ok(stream) => {
+            for m in stream {
+                let m = match m {
+                    Ok(m) => m,
+                    Err(e) => {
+                        report.intact = false;
+                        report.damage = Some(format!(
+                            "{e} (after {} intact messages)",
+                            report.messages_intact
+                        ));
+                        break;
+                    }
+                };
+                let index = report.messages_intact;
+                report.messages_intact += 1;
+                first_t.get_or_insert(m.log_time);
+                last_t = last_t.max(m.log_time);
+                let ch = &m.channel;
+                let (schema, schema_encoding) = ch
+                    .schema
+                    .as_ref()
+                    .map(|s| (s.name.clone(), s.encoding.clone()))
+                    .unwrap_or_default();
+                channels
+                    .entry(ch.id)
+                    .or_insert_with(|| ChannelInfo {
+                        topic: ch.topic.clone(),
+                        schema: schema.clone(),
+                        schema_encoding,
+                        message_encoding: ch.message_encoding.clone(),
+                        messages: 0,
+                    })
+                    .messages += 1;
+                if foreign.is_some() {
+                    continue;
+                }
+                let known = Channel::from_topic(&ch.topic)
+                    .filter(|c| c.spec().schema == schema && ch.message_encoding == "msgpack");
+                let Some(channel) = known else {
+                    foreign = Some(format!(
+                        "channel {} (schema `{schema}`, encoding `{}`) is not a uwhunt channel",
+                        ch.topic, ch.message_encoding
+                    ));
+                    continue;
+                };
+                match channel {
+                    Channel::RunStart if index == 0 => match rmp_serde::from_slice::<RunStart>(&m.data) {
+                        Ok(rs) if rs.program == crate::msg::PROGRAM => run_start = Some(rs),
+                        Ok(rs) => foreign = Some(format!("written by `{}`", rs.program)),
+                        Err(e) => foreign = Some(format!("/run/start does not decode: {e}")),
+                    },
+                    _ if index == 0 => foreign = Some(format!("the first message is on {}, not /run/start", ch.topic)),
+                    Channel::EpisodeEnd => match rmp_serde::from_slice::<EpisodeEnd>(&m.data) {
+                        Ok(e) => {
+                            episodes_complete += 1;
+                            *outcomes.entry(e.outcome.as_str().to_string()).or_default() += 1;
+                        }
+                        Err(e) => foreign = Some(format!("message {index} on /episode/end does not decode: {e}")),
+                    },
+                    Channel::RunEnd => run_end = true,
+                    _ => {}
+                }
+            }
+        }
+    }
+    report.channels = channels.into_values().collect();
+    match (run_start, foreign) {
+        (Some(rs), None) => {
+            report.uwhunt = true;
+            report.run = Some(RunInfo {
+                program_version: rs.program_version,
+                format_version: rs.format_version,
+                stream_derivation_version: rs.stream_derivation_version,
+                seed: rs.seed,
+                config_digest: rs.config_digest,
+                num_uuvs: rs.num_uuvs,
+                episodes_planned: rs.episodes,
+                episodes_complete,
+                outcomes,
+                sim_duration_s: (last_t - first_t.unwrap_or(0)) as f64 / 1e9,
+                complete: run_end,
+            });
+        }
+        (_, Some(why)) => report.not_uwhunt_because = Some(why),
+        (None, None) => {
+            report.not_uwhunt_because = Some(if report.messages_intact == 0 {
+                "the file holds no messages".into()
+            } else {
+                "no /run/start message".into()
+            })
+        }
+    }
+    Ok(report)
+}
+
+impl Report {
+    /// A human-readable description.
+    pub fn to_text(&self) -> String {
+        use std::fmt::Write;
+        let mut s = String::new();
+        let _ = writeln!(s, "MCAP file, {} bytes, profile {:?}, library {:?}", self.bytes,
+            self.profile.as_deref().unwrap_or(""), self.library.as_deref().unwrap_or(""));
+        if self.intact {
+            let _ = writeln!(s, "intact: {} messages", self.messages_intact);
+        } else {
+            let _ = writeln!(s, "DAMAGED: {} messages intact; {}", self.messages_intact,
+                self.damage.as_deref().unwrap_or("unknown damage"));
+        }
+        if !self.summary {
+            let _ = writeln!(s, "no readable summary section (footer, indexes, statistics)");
+        }
+        match (&self.run, &self.not_uwhunt_because) {
+            (Some(r), _) => {
+                let _ = writeln!(s, "uwhunt recording: program {}, format {}, streams v{}",
+                    r.program_version, r.format_version, r.stream_derivation_version);
+                let _ = writeln!(s, "seed {}, config digest {}, {} UUVs", r.seed, r.config_digest, r.num_uuvs);
+                let outcomes: Vec<String> = r.outcomes.iter().map(|(k, v)| format!("{k} {v}")).collect();
+                let _ = writeln!(s, "episodes: {} of {} complete ({}){}", r.episodes_complete,
+                    r.episodes_planned, outcomes.join(", "), if r.complete { "" } else { "; no /run/end" });
+                let _ = writeln!(s, "simulated duration: {:.3} s", r.sim_duration_s);
+            }
+            (None, why) => {
+                let _ = writeln!(s, "not a uwhunt recording: {}", why.as_deref().unwrap_or("unknown"));
+            }
+        }
+        let _ = writeln!(s, "channels:");
+        for c in &self.channels {
+            let _ = writeln!(s, "  {:<20} {:>8} messages  schema {:?} ({}), encoding {}", c.topic,
+                c.messages, c.schema, c.schema_encoding, c.message_encoding);
+        }
+        if !self.metadata.is_empty() {
+            let _ = writeln!(s, "metadata records: {}", self.metadata.join(", "));
+        }
+        if self.attachments > 0 {
+            let _ = writeln!(s, "attachments: {}", self.attachments);
+        }
+        s
+    }
+}
