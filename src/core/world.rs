@@ -29,16 +29,17 @@ use crate::msg::{
     SubStep, VehicleMsg, FORMAT_VERSION, PROGRAM, PROGRAM_VERSION,
 };
 
-/// One record handed to a [`Sink`].
-#[derive(Debug, Clone, Copy)]
-pub enum Record<'a> {
-    RunStart(&'a RunStart),
-    EpisodeStart(&'a EpisodeStart),
-    SimStep(&'a SimStep),
-    SubStep(&'a SubStep),
-    Packet(&'a Packet),
-    EpisodeEnd(&'a EpisodeEnd),
-    RunEnd(&'a RunEnd),
+/// One record handed to a [`Sink`], by value (a sink may keep it, e.g. to encode it on
+/// another thread).
+#[derive(Debug, Clone, PartialEq)]
+pub enum Record {
+    RunStart(RunStart),
+    EpisodeStart(EpisodeStart),
+    SimStep(SimStep),
+    SubStep(SubStep),
+    Packet(Packet),
+    EpisodeEnd(EpisodeEnd),
+    RunEnd(RunEnd),
 }
 
 /// Where records go. `log_time_ns` is the run's global simulated clock.
@@ -52,7 +53,7 @@ pub trait Sink {
     fn substeps(&self) -> bool {
         false
     }
-    fn record(&mut self, log_time_ns: u64, rec: Record<'_>) -> Result<(), Self::Error>;
+    fn record(&mut self, log_time_ns: u64, rec: Record) -> Result<(), Self::Error>;
 }
 
 /// A sink that wants nothing (benchmarks, evaluation).
@@ -64,7 +65,7 @@ impl Sink for NullSink {
     fn enabled(&self) -> bool {
         false
     }
-    fn record(&mut self, _: u64, _: Record<'_>) -> Result<(), Self::Error> {
+    fn record(&mut self, _: u64, _: Record) -> Result<(), Self::Error> {
         Ok(())
     }
 }
@@ -154,7 +155,7 @@ impl Sim {
         mut on_episode: impl FnMut(&EpisodeEnd),
     ) -> Result<RunEnd, S::Error> {
         if sink.enabled() {
-            sink.record(0, Record::RunStart(&self.run_start(sink.substeps())))?;
+            sink.record(0, Record::RunStart(self.run_start(sink.substeps())))?;
         }
         let mut acc = RunAccumulator::default();
         let mut t0_ns = 0u64;
@@ -166,7 +167,7 @@ impl Sim {
         }
         let end = acc.finish(t0_ns);
         if sink.enabled() {
-            sink.record(t0_ns, Record::RunEnd(&end))?;
+            sink.record(t0_ns, Record::RunEnd(end.clone()))?;
         }
         Ok(end)
     }
@@ -431,7 +432,7 @@ impl<'a> Episode<'a> {
                 mac_slot_ns: sim.mac.slot_ns,
                 mac_frame_ns: sim.mac.frame_ns,
             };
-            sink.record(self.t0_ns, Record::EpisodeStart(&start))?;
+            sink.record(self.t0_ns, Record::EpisodeStart(start))?;
         }
         self.sched.push(0, Kind::Decision, 0);
         self.sched.push(0, Kind::Substep, 0);
@@ -498,7 +499,7 @@ impl<'a> Episode<'a> {
                 per: None,
                 reason: None,
             };
-            sink.record(self.t0_ns + t, Record::Packet(&msg))?;
+            sink.record(self.t0_ns + t, Record::Packet(msg))?;
         }
         for receiver in 0..sim.num_nodes {
             if receiver == sender {
@@ -583,7 +584,7 @@ impl<'a> Episode<'a> {
                 per: Some(r.per),
                 reason: reason.map(|w| w.as_str().to_string()),
             };
-            sink.record(self.t0_ns + t, Record::Packet(&msg))?;
+            sink.record(self.t0_ns + t, Record::Packet(msg))?;
         }
         Ok(())
     }
@@ -605,7 +606,7 @@ impl<'a> Episode<'a> {
                 t_ns: t_end,
                 vehicles: self.vehicle_msgs(),
             };
-            sink.record(self.t0_ns + t_end, Record::SubStep(&msg))?;
+            sink.record(self.t0_ns + t_end, Record::SubStep(msg))?;
         }
         self.sched.push(t_end, Kind::Substep, 0);
         Ok(())
@@ -677,7 +678,7 @@ impl<'a> Episode<'a> {
         if let Some(outcome) = outcome {
             let end = self.finish(t, slot, outcome, &e);
             if self.recording {
-                sink.record(self.t0_ns + t, Record::EpisodeEnd(&end))?;
+                sink.record(self.t0_ns + t, Record::EpisodeEnd(end.clone()))?;
             }
             return Ok(Some(end));
         }
@@ -803,7 +804,7 @@ impl<'a> Episode<'a> {
                 target_distance_m: e.to_vec(),
                 collided,
             };
-            sink.record(self.t0_ns + t, Record::SimStep(&msg))?;
+            sink.record(self.t0_ns + t, Record::SimStep(msg))?;
         }
         Ok(())
     }

@@ -4,6 +4,11 @@ use std::collections::BTreeMap;
 use std::io::{BufWriter, Cursor, Seek, Write};
 use std::path::Path;
 
+/// zstd level of the chunks (part of the format: it changes the bytes).
+pub const ZSTD_LEVEL: u32 = 1;
+use std::sync::mpsc::{sync_channel, Receiver, SyncSender};
+use std::thread::JoinHandle;
+
 use mcap::records::{MessageHeader, Metadata};
 use mcap::{Compression, WriteOptions};
 use serde::Serialize;
@@ -29,23 +34,68 @@ pub enum RecordError {
     },
 }
 
+/// Bytes of encoded messages the simulation hands to the writer thread at a time.
+const BATCH_BYTES: usize = 256 * 1024;
+
+/// A batch frames each message as: channel index (u8), log time (u64 LE), length (u32 LE),
+/// then the msgpack bytes.
+const FRAME_HEADER: usize = 1 + 8 + 4;
+
 /// Writes records to an MCAP stream.
-pub struct McapSink<W: Write + Seek> {
+///
+/// The simulation thread encodes each record to msgpack into a batch; full batches go over a
+/// bounded channel to one writer thread that owns the `mcap::Writer` and does the chunking,
+/// zstd compression and CRCs. The writer sees exactly the same sequence of messages whatever
+/// the timing, so the bytes do not depend on threads; the pipeline only lets compression run
+/// beside the simulation on a second core.
+pub struct McapSink<W: Write + Seek + Send + 'static> {
+    batch: Vec<u8>,
+    tx: Option<SyncSender<Vec<u8>>>,
+    worker: Option<JoinHandle<Result<W, RecordError>>>,
+    substeps: bool,
+}
+
+/// The writer thread's state.
+struct Encoder<W: Write + Seek> {
     writer: mcap::Writer<W>,
     channel_ids: Vec<u16>,
     sequences: Vec<u32>,
-    substeps: bool,
-    buf: Vec<u8>,
 }
 
-impl<W: Write + Seek> McapSink<W> {
+impl<W: Write + Seek> Encoder<W> {
+    fn run(mut self, rx: Receiver<Vec<u8>>) -> Result<W, RecordError> {
+        for batch in rx {
+            let mut at = 0;
+            while at < batch.len() {
+                let h = &batch[at..at + FRAME_HEADER];
+                let ch = usize::from(h[0]);
+                let log_time = u64::from_le_bytes(h[1..9].try_into().expect("8 bytes"));
+                let len = u32::from_le_bytes(h[9..13].try_into().expect("4 bytes")) as usize;
+                let data = &batch[at + FRAME_HEADER..at + FRAME_HEADER + len];
+                let header = MessageHeader {
+                    channel_id: self.channel_ids[ch],
+                    sequence: self.sequences[ch],
+                    log_time,
+                    publish_time: log_time,
+                };
+                self.sequences[ch] = self.sequences[ch].wrapping_add(1);
+                self.writer.write_to_known_channel(&header, data)?;
+                at += FRAME_HEADER + len;
+            }
+        }
+        self.writer.finish()?;
+        Ok(self.writer.into_inner())
+    }
+}
+
+impl<W: Write + Seek + Send + 'static> McapSink<W> {
     /// Starts a recording of `cfg` on `out`: header, schemas, channels and the metadata record.
     pub fn new(out: W, cfg: &Config, substeps: bool) -> Result<Self, RecordError> {
         let opts = WriteOptions::new()
             .profile(PROFILE)
             .library(format!("uwhunt {PROGRAM_VERSION}"))
             .compression(Some(Compression::Zstd))
-            .compression_level(3)
+            .compression_level(ZSTD_LEVEL)
             // Multi-threaded zstd would make the bytes depend on the thread count (SPEC 13).
             .compression_threads(0)
             .chunk_size(Some(1024 * 1024));
@@ -66,53 +116,100 @@ impl<W: Write + Seek> McapSink<W> {
         metadata.insert("config_digest".into(), cfg.digest());
         metadata.insert("config_toml".into(), cfg.to_canonical_toml());
         writer.write_metadata(&Metadata { name: "uwhunt".into(), metadata })?;
+        let encoder = Encoder { writer, channel_ids, sequences: vec![0; CHANNELS.len()] };
+        let (tx, rx) = sync_channel::<Vec<u8>>(8);
+        let worker = std::thread::Builder::new()
+            .name("uwhunt-mcap-writer".into())
+            .spawn(move || encoder.run(rx))
+            .map_err(|source| RecordError::Io {
+                what: "cannot start the writer thread",
+                path: String::new(),
+                source,
+            })?;
         Ok(McapSink {
-            writer,
-            channel_ids,
-            sequences: vec![0; CHANNELS.len()],
+            batch: Vec::with_capacity(BATCH_BYTES + 64 * 1024),
+            tx: Some(tx),
+            worker: Some(worker),
             substeps,
-            buf: Vec::with_capacity(4096),
         })
     }
 
-    fn write<T: Serialize>(&mut self, ch: Channel, log_time_ns: u64, msg: &T) -> Result<(), RecordError> {
-        self.buf.clear();
-        rmp_serde::encode::write_named(&mut self.buf, msg)?;
-        let i = ch as usize;
-        let header = MessageHeader {
-            channel_id: self.channel_ids[i],
-            sequence: self.sequences[i],
-            log_time: log_time_ns,
-            publish_time: log_time_ns,
-        };
-        self.sequences[i] = self.sequences[i].wrapping_add(1);
-        self.writer.write_to_known_channel(&header, &self.buf)?;
+    fn encode<T: Serialize>(&mut self, ch: Channel, log_time_ns: u64, msg: &T) -> Result<(), RecordError> {
+        let at = self.batch.len();
+        self.batch.push(ch as u8);
+        self.batch.extend_from_slice(&log_time_ns.to_le_bytes());
+        self.batch.extend_from_slice(&[0; 4]);
+        rmp_serde::encode::write_named(&mut self.batch, msg)?;
+        let len = u32::try_from(self.batch.len() - at - FRAME_HEADER).expect("a message is under 4 GiB");
+        self.batch[at + 9..at + FRAME_HEADER].copy_from_slice(&len.to_le_bytes());
+        if self.batch.len() >= BATCH_BYTES {
+            self.flush_batch()?;
+        }
         Ok(())
     }
 
-    /// Writes the summary section and returns the stream.
+    fn flush_batch(&mut self) -> Result<(), RecordError> {
+        if self.batch.is_empty() {
+            return Ok(());
+        }
+        let full = std::mem::replace(&mut self.batch, Vec::with_capacity(BATCH_BYTES + 64 * 1024));
+        let tx = self.tx.as_ref().expect("the channel is open until finish");
+        if tx.send(full).is_err() {
+            // The writer stopped early: its error says why.
+            return Err(match self.join() {
+                Err(e) => e,
+                Ok(_) => RecordError::Io {
+                    what: "the writer thread stopped early",
+                    path: String::new(),
+                    source: std::io::Error::other("writer thread ended"),
+                },
+            });
+        }
+        Ok(())
+    }
+
+    fn join(&mut self) -> Result<W, RecordError> {
+        self.tx.take();
+        let worker = self.worker.take().expect("the writer thread is joined once");
+        match worker.join() {
+            Ok(r) => r,
+            Err(panic) => std::panic::resume_unwind(panic),
+        }
+    }
+
+    /// Writes the remaining messages and the summary section and returns the stream.
     pub fn finish(mut self) -> Result<W, RecordError> {
-        self.writer.finish()?;
-        Ok(self.writer.into_inner())
+        self.flush_batch()?;
+        self.join()
     }
 }
 
-impl<W: Write + Seek> Sink for McapSink<W> {
+impl<W: Write + Seek + Send + 'static> Drop for McapSink<W> {
+    fn drop(&mut self) {
+        // Dropped without finish (an error upstream): stop the writer and discard its result.
+        self.tx.take();
+        if let Some(w) = self.worker.take() {
+            let _ = w.join();
+        }
+    }
+}
+
+impl<W: Write + Seek + Send + 'static> Sink for McapSink<W> {
     type Error = RecordError;
 
     fn substeps(&self) -> bool {
         self.substeps
     }
 
-    fn record(&mut self, t: u64, rec: Record<'_>) -> Result<(), RecordError> {
-        match rec {
-            Record::RunStart(m) => self.write(Channel::RunStart, t, m),
-            Record::EpisodeStart(m) => self.write(Channel::EpisodeStart, t, m),
-            Record::SimStep(m) => self.write(Channel::SimStep, t, m),
-            Record::SubStep(m) => self.write(Channel::SubStep, t, m),
-            Record::Packet(m) => self.write(Channel::Packet, t, m),
-            Record::EpisodeEnd(m) => self.write(Channel::EpisodeEnd, t, m),
-            Record::RunEnd(m) => self.write(Channel::RunEnd, t, m),
+    fn record(&mut self, t: u64, rec: Record) -> Result<(), RecordError> {
+        match &rec {
+            Record::RunStart(m) => self.encode(Channel::RunStart, t, m),
+            Record::EpisodeStart(m) => self.encode(Channel::EpisodeStart, t, m),
+            Record::SimStep(m) => self.encode(Channel::SimStep, t, m),
+            Record::SubStep(m) => self.encode(Channel::SubStep, t, m),
+            Record::Packet(m) => self.encode(Channel::Packet, t, m),
+            Record::EpisodeEnd(m) => self.encode(Channel::EpisodeEnd, t, m),
+            Record::RunEnd(m) => self.encode(Channel::RunEnd, t, m),
         }
     }
 }
