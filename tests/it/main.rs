@@ -1,0 +1,43 @@
+//! The integration test binary: one module per feature.
+
+mod cli;
+mod determinism;
+mod golden;
+mod model;
+mod schema;
+
+use std::path::PathBuf;
+
+use uwhunt::config::Config;
+
+/// The repository root.
+pub fn repo() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// The shared data folder beside the checkout (`../shared/data`). It must exist: CI lays it
+/// there, and a missing folder is a failure, not a skip.
+pub fn shared_data() -> PathBuf {
+    let p = repo().join("../shared/data");
+    assert!(p.is_dir(), "{} is missing: the foreign-MCAP tests need it", p.display());
+    p
+}
+
+/// A validated config from `--set`-style overrides on the defaults.
+pub fn config(sets: &[&str]) -> Config {
+    let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+    Config::from_toml_with_overrides("", &sets).expect("test config is valid")
+}
+
+/// Records a run into memory.
+pub fn record(cfg: &Config, substeps: bool) -> Vec<u8> {
+    uwhunt::record::record_run_to_vec(cfg, substeps, |_| {}).expect("recording succeeds").0
+}
+
+/// A fresh scratch directory under the target dir.
+pub fn scratch(name: &str) -> PathBuf {
+    let p = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(name);
+    let _ = std::fs::remove_dir_all(&p);
+    std::fs::create_dir_all(&p).expect("scratch dir");
+    p
+}

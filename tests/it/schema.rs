@@ -1,0 +1,156 @@
+//! Every message written validates against its channel's JSON Schema (the file in `schemas/`,
+//! which is also the one embedded in the recording). A small validator covers the keywords the
+//! schemas use: type, const, enum, properties, required, additionalProperties, items,
+//! minItems, maxItems, minimum, maximum.
+
+use rmpv::Value;
+use serde_json::Value as J;
+
+use uwhunt::msg::{CHANNELS, SCHEMAS};
+
+fn type_ok(t: &str, v: &Value) -> bool {
+    match t {
+        "object" => v.is_map(),
+        "array" => v.is_array(),
+        "string" => v.is_str(),
+        "boolean" => v.is_bool(),
+        "null" => v.is_nil(),
+        "integer" => v.is_u64() || v.is_i64(),
+        "number" => v.is_u64() || v.is_i64() || v.is_f64() || v.is_f32(),
+        _ => false,
+    }
+}
+
+fn as_f64(v: &Value) -> Option<f64> {
+    v.as_f64().or_else(|| v.as_u64().map(|x| x as f64)).or_else(|| v.as_i64().map(|x| x as f64))
+}
+
+fn to_json(v: &Value) -> J {
+    match v {
+        Value::Nil => J::Null,
+        Value::Boolean(b) => J::Bool(*b),
+        Value::String(s) => J::String(s.as_str().unwrap_or("").to_string()),
+        _ => as_f64(v).map(J::from).unwrap_or(J::Null),
+    }
+}
+
+fn validate(schema: &J, v: &Value, path: &str) -> Result<(), String> {
+    let err = |m: String| Err(format!("{path}: {m}"));
+    if let Some(t) = schema.get("type") {
+        let ok = match t {
+            J::String(s) => type_ok(s, v),
+            J::Array(a) => a.iter().any(|s| type_ok(s.as_str().unwrap(), v)),
+            _ => false,
+        };
+        if !ok {
+            return err(format!("{v} is not of type {t}"));
+        }
+    }
+    if let Some(c) = schema.get("const") {
+        if &to_json(v) != c {
+            return err(format!("{v} != const {c}"));
+        }
+    }
+    if let Some(J::Array(options)) = schema.get("enum") {
+        if !options.contains(&to_json(v)) {
+            return err(format!("{v} not in enum"));
+        }
+    }
+    if let Some(min) = schema.get("minimum").and_then(J::as_f64) {
+        if as_f64(v).is_some_and(|x| x < min) {
+            return err(format!("{v} < minimum {min}"));
+        }
+    }
+    if let Some(max) = schema.get("maximum").and_then(J::as_f64) {
+        if as_f64(v).is_some_and(|x| x > max) {
+            return err(format!("{v} > maximum {max}"));
+        }
+    }
+    if let Value::Map(entries) = v {
+        let props = schema.get("properties").and_then(J::as_object);
+        for (k, val) in entries {
+            let key = k.as_str().ok_or_else(|| format!("{path}: non-string key"))?;
+            match props.and_then(|p| p.get(key)) {
+                Some(s) => validate(s, val, &format!("{path}.{key}"))?,
+                None if schema.get("additionalProperties") == Some(&J::Bool(false)) => {
+                    return err(format!("unexpected property {key}"));
+                }
+                None => {}
+            }
+        }
+        if let Some(J::Array(req)) = schema.get("required") {
+            for r in req {
+                let r = r.as_str().unwrap();
+                if !entries.iter().any(|(k, _)| k.as_str() == Some(r)) {
+                    return err(format!("missing required property {r}"));
+                }
+            }
+        }
+    }
+    if let Value::Array(items) = v {
+        if let Some(min) = schema.get("minItems").and_then(J::as_u64) {
+            if (items.len() as u64) < min {
+                return err(format!("fewer than {min} items"));
+            }
+        }
+        if let Some(max) = schema.get("maxItems").and_then(J::as_u64) {
+            if (items.len() as u64) > max {
+                return err(format!("more than {max} items"));
+            }
+        }
+        if let Some(s) = schema.get("items") {
+            for (i, it) in items.iter().enumerate() {
+                validate(s, it, &format!("{path}[{i}]"))?;
+            }
+        }
+    }
+    Ok(())
+}
+
+#[test]
+fn schemas_on_disk_are_the_embedded_ones() {
+    for (spec, embedded) in CHANNELS.iter().zip(SCHEMAS) {
+        let on_disk = std::fs::read_to_string(crate::repo().join("schemas").join(spec.file)).unwrap();
+        assert_eq!(&on_disk, embedded, "{}", spec.file);
+        let j: J = serde_json::from_str(embedded).unwrap();
+        assert_eq!(j["title"], spec.schema);
+    }
+}
+
+#[test]
+fn every_message_validates_against_its_schema() {
+    let schemas: Vec<J> = SCHEMAS.iter().map(|s| serde_json::from_str(s).unwrap()).collect();
+    let runs = [
+        crate::config(&["run.episodes=2", "disturbance.tau_max_n=10", "disturbance.current=true"]),
+        // Losses of every kind, collisions between UUVs (pure pursuit), a random target.
+        crate::config(&[
+            "run.episodes=2",
+            "acoustics.mac=aloha",
+            "scenario.num_uuvs=6",
+            "acoustics.drop_probability=0.2",
+            "policy.pursuit_separation_m=0",
+            "policy.target=random",
+        ]),
+        crate::config(&["run.episodes=1", "delay.model=none", "scenario.max_slots=10"]),
+    ];
+    let mut counts = vec![0usize; CHANNELS.len()];
+    for (r, cfg) in runs.iter().enumerate() {
+        let bytes = crate::record(cfg, r == 2);
+        let (_, msgs) = uwhunt::record::read_messages(&bytes).unwrap();
+        for (i, m) in msgs.iter().enumerate() {
+            let v = rmpv::decode::read_value(&mut &m.data[..]).unwrap();
+            let ch = m.channel as usize;
+            counts[ch] += 1;
+            validate(&schemas[ch], &v, m.channel.spec().topic)
+                .unwrap_or_else(|e| panic!("run {r} message {i}: {e}"));
+        }
+    }
+    assert!(counts.iter().all(|&c| c > 0), "every channel was exercised: {counts:?}");
+}
+
+#[test]
+fn the_validator_rejects_what_it_should() {
+    let schema: J = serde_json::from_str(SCHEMAS[6]).unwrap();
+    let bad = Value::Map(vec![(Value::from("episodes"), Value::from("three"))]);
+    assert!(validate(&schema, &bad, "/run/end").is_err());
+}
