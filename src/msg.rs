@@ -19,13 +19,41 @@ pub const PROGRAM_VERSION: &str = env!("CARGO_PKG_VERSION");
 
 /// The channels, in the order they are registered in a file.
 pub const CHANNELS: &[ChannelSpec] = &[
-    ChannelSpec { topic: "/run/start", schema: "uwhunt.RunStart", file: "run_start.json" },
-    ChannelSpec { topic: "/episode/start", schema: "uwhunt.EpisodeStart", file: "episode_start.json" },
-    ChannelSpec { topic: "/sim/step", schema: "uwhunt.SimStep", file: "sim_step.json" },
-    ChannelSpec { topic: "/sim/substep", schema: "uwhunt.SubStep", file: "sim_substep.json" },
-    ChannelSpec { topic: "/acoustic/packet", schema: "uwhunt.Packet", file: "acoustic_packet.json" },
-    ChannelSpec { topic: "/episode/end", schema: "uwhunt.EpisodeEnd", file: "episode_end.json" },
-    ChannelSpec { topic: "/run/end", schema: "uwhunt.RunEnd", file: "run_end.json" },
+    ChannelSpec {
+        topic: "/run/start",
+        schema: "uwhunt.RunStart",
+        file: "run_start.json",
+    },
+    ChannelSpec {
+        topic: "/episode/start",
+        schema: "uwhunt.EpisodeStart",
+        file: "episode_start.json",
+    },
+    ChannelSpec {
+        topic: "/sim/step",
+        schema: "uwhunt.SimStep",
+        file: "sim_step.json",
+    },
+    ChannelSpec {
+        topic: "/sim/substep",
+        schema: "uwhunt.SubStep",
+        file: "sim_substep.json",
+    },
+    ChannelSpec {
+        topic: "/acoustic/packet",
+        schema: "uwhunt.Packet",
+        file: "acoustic_packet.json",
+    },
+    ChannelSpec {
+        topic: "/episode/end",
+        schema: "uwhunt.EpisodeEnd",
+        file: "episode_end.json",
+    },
+    ChannelSpec {
+        topic: "/run/end",
+        schema: "uwhunt.RunEnd",
+        file: "run_end.json",
+    },
 ];
 
 /// One channel: topic, schema name and the schema's file in `schemas/`.
@@ -66,9 +94,17 @@ impl Channel {
 
     pub fn from_topic(topic: &str) -> Option<Channel> {
         use Channel::*;
-        [RunStart, EpisodeStart, SimStep, SubStep, Packet, EpisodeEnd, RunEnd]
-            .into_iter()
-            .find(|c| c.spec().topic == topic)
+        [
+            RunStart,
+            EpisodeStart,
+            SimStep,
+            SubStep,
+            Packet,
+            EpisodeEnd,
+            RunEnd,
+        ]
+        .into_iter()
+        .find(|c| c.spec().topic == topic)
     }
 }
 

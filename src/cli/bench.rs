@@ -42,9 +42,13 @@ pub fn run(args: BenchArgs) -> Result<()> {
     }
     let cfg = scenario.load()?;
     let sim = Sim::new(&cfg);
-    let slots = sim.run(&mut NullSink, |_| {}).expect("NullSink never fails").total_slots;
+    let slots = sim
+        .run(&mut NullSink, |_| {})
+        .expect("NullSink never fails")
+        .total_slots;
     let bare = best_of(args.repeat, || {
-        sim.run(&mut NullSink, |_| {}).expect("NullSink never fails");
+        sim.run(&mut NullSink, |_| {})
+            .expect("NullSink never fails");
         Ok(())
     })?;
     let mut bytes = 0usize;
@@ -68,9 +72,15 @@ pub fn run(args: BenchArgs) -> Result<()> {
             "recording_bytes": bytes,
             "delay_model": format!("{:?}", cfg.delay.model).to_lowercase(),
         });
-        println!("{}", serde_json::to_string_pretty(&v).context("cannot encode")?);
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&v).context("cannot encode")?
+        );
     } else {
-        println!("{} episodes, {slots} decision slots (best of {})", cfg.run.episodes, args.repeat);
+        println!(
+            "{} episodes, {slots} decision slots (best of {})",
+            cfg.run.episodes, args.repeat
+        );
         println!("without recording: {bare_rate:>12.0} slots/s");
         println!("with recording:    {rec_rate:>12.0} slots/s ({bytes} bytes)");
         println!("recording costs {:.1} %", overhead * 100.0);

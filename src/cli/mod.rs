@@ -32,7 +32,9 @@ pub struct Cli {
 #[derive(Debug, Subcommand)]
 pub enum Command {
     /// Simulate a run and record every decision slot to an MCAP file.
-    #[command(after_help = "Examples:\n  uwhunt record                      # the built-in paper scenario, to out/run.mcap\n  uwhunt record --config s.toml --seed 7 --episodes 100 -o run.mcap\n  uwhunt record --set delay.model=none --set disturbance.tau_max_n=10 --json\n  uwhunt record --substeps -o fine.mcap   # also every physics sub-step")]
+    #[command(
+        after_help = "Examples:\n  uwhunt record                      # the built-in paper scenario, to out/run.mcap\n  uwhunt record --config s.toml --seed 7 --episodes 100 -o run.mcap\n  uwhunt record --set delay.model=none --set disturbance.tau_max_n=10 --json\n  uwhunt record --substeps -o fine.mcap   # also every physics sub-step"
+    )]
     Record(RecordArgs),
     /// Describe an MCAP file: run, episodes, outcomes, channels and counts.
     #[command(after_help = "Examples:\n  uwhunt info run.mcap\n  uwhunt info run.mcap --json")]
@@ -43,7 +45,9 @@ pub enum Command {
         json: bool,
     },
     /// Print or check scenario configurations.
-    #[command(after_help = "Examples:\n  uwhunt config --print-default > scenario.toml\n  uwhunt config --check scenario.toml --set scenario.num_uuvs=4")]
+    #[command(
+        after_help = "Examples:\n  uwhunt config --print-default > scenario.toml\n  uwhunt config --check scenario.toml --set scenario.num_uuvs=4"
+    )]
     Config {
         /// Print the complete, commented default configuration.
         #[arg(long)]
@@ -91,10 +95,11 @@ impl ScenarioArgs {
         if let Some(e) = self.episodes {
             sets.push(format!("run.episodes={e}"));
         }
-        let cfg = Config::from_toml_with_overrides(&text, &sets).map_err(|e| match &self.config {
-            Some(p) => anyhow::Error::new(e).context(format!("in config {}", p.display())),
-            None => anyhow::Error::new(e),
-        })?;
+        let cfg =
+            Config::from_toml_with_overrides(&text, &sets).map_err(|e| match &self.config {
+                Some(p) => anyhow::Error::new(e).context(format!("in config {}", p.display())),
+                None => anyhow::Error::new(e),
+            })?;
         Ok(cfg)
     }
 }
@@ -124,14 +129,22 @@ pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Record(args) => cmd_record(args),
         Command::Info { file, json } => cmd_info(&file, json),
-        Command::Config { print_default, check, set } => cmd_config(print_default, check, set),
+        Command::Config {
+            print_default,
+            check,
+            set,
+        } => cmd_config(print_default, check, set),
         Command::Bench(args) => bench::run(args),
     }
 }
 
 /// The exit code for an error: 1 for a failed check, 2 for anything else (bad input).
 pub fn exit_code(e: &anyhow::Error) -> u8 {
-    if e.downcast_ref::<CheckFailed>().is_some() { 1 } else { 2 }
+    if e.downcast_ref::<CheckFailed>().is_some() {
+        1
+    } else {
+        2
+    }
 }
 
 /// A progress bar over `len` episodes on stderr; hidden when stderr is not a terminal.
@@ -146,7 +159,10 @@ pub fn episode_bar(len: u64) -> ProgressBar {
 
 fn cmd_record(args: RecordArgs) -> Result<()> {
     let cfg = args.scenario.load()?;
-    let path = args.output.clone().unwrap_or_else(|| PathBuf::from(DEFAULT_RECORDING));
+    let path = args
+        .output
+        .clone()
+        .unwrap_or_else(|| PathBuf::from(DEFAULT_RECORDING));
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir)
             .with_context(|| format!("cannot create output directory {}", dir.display()))?;
@@ -156,7 +172,10 @@ fn cmd_record(args: RecordArgs) -> Result<()> {
     let end = record::record_run_to_path(&cfg, &path, args.substeps, |e| {
         captures += u32::from(e.outcome == crate::msg::Outcome::Capture);
         bar.inc(1);
-        bar.set_message(format!("capture rate {:.2}", f64::from(captures) / bar.position() as f64));
+        bar.set_message(format!(
+            "capture rate {:.2}",
+            f64::from(captures) / bar.position() as f64
+        ));
     })
     .with_context(|| format!("cannot record to {}", path.display()))?;
     bar.finish_and_clear();
@@ -164,7 +183,10 @@ fn cmd_record(args: RecordArgs) -> Result<()> {
         let mut v = serde_json::to_value(&end).context("cannot encode the summary")?;
         v["file"] = serde_json::Value::String(path.display().to_string());
         v["config_digest"] = serde_json::Value::String(cfg.digest());
-        println!("{}", serde_json::to_string_pretty(&v).context("cannot encode the summary")?);
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&v).context("cannot encode the summary")?
+        );
     } else {
         print_run_summary(&end, &cfg);
         println!("wrote {}", path.display());
@@ -183,7 +205,9 @@ fn print_run_summary(e: &RunEnd, cfg: &Config) {
         e.collisions,
         e.timeouts
     );
-    let mean = e.mean_capture_slots.map_or("-".to_string(), |m| format!("{m:.1}"));
+    let mean = e
+        .mean_capture_slots
+        .map_or("-".to_string(), |m| format!("{m:.1}"));
     println!(
         "capture rate {:.3}, mean capture time {} slots, {} slots, {:.1} s simulated, mean P_E {:.6}",
         e.capture_rate,
@@ -202,7 +226,10 @@ fn cmd_info(file: &Path, json: bool) -> Result<()> {
     let bytes = std::fs::read(file).with_context(|| format!("cannot read {}", file.display()))?;
     let report = record::info::describe(&bytes).with_context(|| format!("{}", file.display()))?;
     if json {
-        println!("{}", serde_json::to_string_pretty(&report).context("cannot encode the report")?);
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&report).context("cannot encode the report")?
+        );
     } else {
         print!("{}", report.to_text());
     }
@@ -214,7 +241,12 @@ fn cmd_config(print_default: bool, check: Option<PathBuf>, set: Vec<String>) -> 
         print!("{DEFAULT_TOML}");
         return Ok(());
     }
-    let args = ScenarioArgs { config: check, set, seed: None, episodes: None };
+    let args = ScenarioArgs {
+        config: check,
+        set,
+        seed: None,
+        episodes: None,
+    };
     if args.config.is_none() && args.set.is_empty() {
         anyhow::bail!("nothing to do: give --print-default or --check FILE (see --help)");
     }

@@ -440,7 +440,10 @@ impl Default for PolicyCfg {
 impl Config {
     /// Parses TOML text (keys absent from it keep their defaults), applies `--set` overrides in
     /// order, and validates the result.
-    pub fn from_toml_with_overrides(text: &str, overrides: &[String]) -> Result<Config, ConfigError> {
+    pub fn from_toml_with_overrides(
+        text: &str,
+        overrides: &[String],
+    ) -> Result<Config, ConfigError> {
         let user: toml::Table =
             toml::from_str(text).map_err(|e| ConfigError::Syntax(e.to_string()))?;
         // Keys the text leaves out keep their defaults: the user's table is laid over the
@@ -451,12 +454,13 @@ impl Config {
         for spec in overrides {
             apply_override(&mut table, spec)?;
         }
-        let config: Config = serde_path_to_error::deserialize(toml::Value::Table(table)).map_err(
-            |e| ConfigError::Key {
-                path: e.path().to_string(),
-                message: e.inner().message().to_string(),
-            },
-        )?;
+        let config: Config =
+            serde_path_to_error::deserialize(toml::Value::Table(table)).map_err(|e| {
+                ConfigError::Key {
+                    path: e.path().to_string(),
+                    message: e.inner().message().to_string(),
+                }
+            })?;
         validate(&config)?;
         Ok(config)
     }
@@ -556,10 +560,14 @@ mod tests {
     #[test]
     fn default_toml_names_every_key() {
         // Every key of the canonical form appears in the template (as a key or a commented key).
-        let canonical: toml::Table = toml::from_str(&Config::default().to_canonical_toml()).unwrap();
+        let canonical: toml::Table =
+            toml::from_str(&Config::default().to_canonical_toml()).unwrap();
         for (section, v) in &canonical {
             let t = v.as_table().expect("top level holds tables");
-            assert!(DEFAULT_TOML.contains(&format!("[{section}]")), "section {section}");
+            assert!(
+                DEFAULT_TOML.contains(&format!("[{section}]")),
+                "section {section}"
+            );
             for key in t.keys() {
                 assert!(
                     DEFAULT_TOML.contains(&format!("\n{key} =")),

@@ -1,7 +1,7 @@
 //! Range checks for every config value. Each check names the dotted key path and the allowed
 //! range; the first violation is returned.
 
-use super::{Config, ConfigError, VehicleCfg, DelayModel};
+use super::{Config, ConfigError, DelayModel, VehicleCfg};
 
 /// Nanoseconds per second.
 const NS_PER_S: f64 = 1e9;
@@ -36,7 +36,12 @@ fn finite(path: &str, v: f64) -> Result<(), ConfigError> {
 }
 
 fn within(path: &str, v: f64, lo: f64, hi: f64) -> Result<(), ConfigError> {
-    check(path, v, |x| (lo..=hi).contains(&x), &format!("{lo} to {hi}"))
+    check(
+        path,
+        v,
+        |x| (lo..=hi).contains(&x),
+        &format!("{lo} to {hi}"),
+    )
 }
 
 /// Seconds to whole nanoseconds, if the value is a positive whole number of nanoseconds.
@@ -45,7 +50,11 @@ pub(crate) fn seconds_to_ns(path: &str, s: f64) -> Result<u64, ConfigError> {
     let ns = s * NS_PER_S;
     let rounded = libm::round(ns);
     if !(1.0..=1e15).contains(&rounded) || libm::fabs(ns - rounded) > 1e-3 {
-        return Err(range_err(path, s, "a whole number of nanoseconds, 1 ns to 1e6 s"));
+        return Err(range_err(
+            path,
+            s,
+            "a whole number of nanoseconds, 1 ns to 1e6 s",
+        ));
     }
     Ok(rounded as u64)
 }
@@ -70,10 +79,19 @@ fn vehicle(prefix: &str, v: &VehicleCfg) -> Result<(), ConfigError> {
     positive(&p("mass_surge_kg"), v.mass_surge_kg)?;
     positive(&p("mass_sway_kg"), v.mass_sway_kg)?;
     positive(&p("inertia_yaw_kgm2"), v.inertia_yaw_kgm2)?;
-    non_negative(&p("damping_surge_lin_ns_per_m"), v.damping_surge_lin_ns_per_m)?;
-    non_negative(&p("damping_surge_quad_ns2_per_m2"), v.damping_surge_quad_ns2_per_m2)?;
+    non_negative(
+        &p("damping_surge_lin_ns_per_m"),
+        v.damping_surge_lin_ns_per_m,
+    )?;
+    non_negative(
+        &p("damping_surge_quad_ns2_per_m2"),
+        v.damping_surge_quad_ns2_per_m2,
+    )?;
     non_negative(&p("damping_sway_lin_ns_per_m"), v.damping_sway_lin_ns_per_m)?;
-    non_negative(&p("damping_sway_quad_ns2_per_m2"), v.damping_sway_quad_ns2_per_m2)?;
+    non_negative(
+        &p("damping_sway_quad_ns2_per_m2"),
+        v.damping_sway_quad_ns2_per_m2,
+    )?;
     non_negative(&p("damping_yaw_lin_nms"), v.damping_yaw_lin_nms)?;
     non_negative(&p("damping_yaw_quad_nms2"), v.damping_yaw_quad_nms2)?;
     positive(&p("max_surge_force_n"), v.max_surge_force_n)?;
@@ -108,10 +126,17 @@ pub fn validate(c: &Config) -> Result<(), ConfigError> {
         "scenario.attack_radius_m",
         s.attack_radius_m,
         |x| x < s.sensing_radius_m,
-        &format!("> 0 and < scenario.sensing_radius_m = {}", s.sensing_radius_m),
+        &format!(
+            "> 0 and < scenario.sensing_radius_m = {}",
+            s.sensing_radius_m
+        ),
     )?;
     if s.max_slots == 0 || s.max_slots > 100_000_000 {
-        return Err(range_err("scenario.max_slots", s.max_slots, "1 to 100000000"));
+        return Err(range_err(
+            "scenario.max_slots",
+            s.max_slots,
+            "1 to 100000000",
+        ));
     }
 
     // time
@@ -142,13 +167,21 @@ pub fn validate(c: &Config) -> Result<(), ConfigError> {
     non_negative("disturbance.current_mu_per_s", d.current_mu_per_s)?;
     non_negative("disturbance.current_sigma_mps2", d.current_sigma_mps2)?;
     non_negative("disturbance.current_dir_mu_per_s", d.current_dir_mu_per_s)?;
-    non_negative("disturbance.current_dir_sigma_rad_per_s", d.current_dir_sigma_rad_per_s)?;
+    non_negative(
+        "disturbance.current_dir_sigma_rad_per_s",
+        d.current_dir_sigma_rad_per_s,
+    )?;
 
     // acoustics
     let a = &c.acoustics;
     within("acoustics.temperature_c", a.temperature_c, -2.0, 40.0)?;
     within("acoustics.salinity_ppt", a.salinity_ppt, 0.0, 45.0)?;
-    within("acoustics.water_density_kg_m3", a.water_density_kg_m3, 900.0, 1100.0)?;
+    within(
+        "acoustics.water_density_kg_m3",
+        a.water_density_kg_m3,
+        900.0,
+        1100.0,
+    )?;
     positive("acoustics.gravity_mps2", a.gravity_mps2)?;
     if a.packet_bits == 0 {
         return Err(range_err("acoustics.packet_bits", a.packet_bits, ">= 1"));
@@ -192,8 +225,18 @@ pub fn validate(c: &Config) -> Result<(), ConfigError> {
 
     // payoff
     let p = &c.payoff;
-    check("payoff.a", p.a, |x| x != 0.0, "finite and != 0 (phi uses 1/a)")?;
-    check("payoff.b", p.b, |x| x != 0.0, "finite and != 0 (phi uses 1/b)")?;
+    check(
+        "payoff.a",
+        p.a,
+        |x| x != 0.0,
+        "finite and != 0 (phi uses 1/a)",
+    )?;
+    check(
+        "payoff.b",
+        p.b,
+        |x| x != 0.0,
+        "finite and != 0 (phi uses 1/b)",
+    )?;
     positive("payoff.c", p.c)?;
     non_negative("payoff.alpha_d", p.alpha_d)?;
     non_negative("payoff.beta_c", p.beta_c)?;
@@ -221,7 +264,10 @@ mod tests {
             ("acoustics.bitrate_bps=0", "acoustics.bitrate_bps"),
             ("time.substep_s=0.03", "time.substep_s"),
             ("time.substep_s=2", "time.substep_s"),
-            ("acoustics.drop_probability=1.5", "acoustics.drop_probability"),
+            (
+                "acoustics.drop_probability=1.5",
+                "acoustics.drop_probability",
+            ),
             ("payoff.a=0", "payoff.a"),
             ("run.episodes=0", "run.episodes"),
             ("target.turn_range_rad=4", "target.turn_range_rad"),

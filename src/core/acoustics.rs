@@ -20,7 +20,10 @@ pub fn sound_speed_paper(t_c: f64, s_ppt: f64, p_atm: f64) -> f64 {
 /// Mackenzie (1981), J. Acoust. Soc. Am. 70(3): the nine-term formula, depth in metres.
 pub fn sound_speed_mackenzie1981(t_c: f64, s_ppt: f64, depth_m: f64) -> f64 {
     let (t, s, d) = (t_c, s_ppt - 35.0, depth_m);
-    1448.96 + 4.591 * t - 5.304e-2 * t * t + 2.374e-4 * t * t * t + 1.340 * s + 1.630e-2 * d
+    1448.96 + 4.591 * t - 5.304e-2 * t * t
+        + 2.374e-4 * t * t * t
+        + 1.340 * s
+        + 1.630e-2 * d
         + 1.675e-7 * d * d
         - 1.025e-2 * t * s
         - 7.139e-13 * t * d * d * d
@@ -153,7 +156,12 @@ pub struct MacTiming {
 impl MacTiming {
     /// Timing for `num_nodes` nodes. The TDMA guard defaults to R1 / c rounded up to 10 ms
     /// (SPEC 5): the longest propagation inside the sensing radius.
-    pub fn new(cfg: &AcousticsCfg, num_nodes: usize, sensing_radius_m: f64, c_mps: f64) -> MacTiming {
+    pub fn new(
+        cfg: &AcousticsCfg,
+        num_nodes: usize,
+        sensing_radius_m: f64,
+        c_mps: f64,
+    ) -> MacTiming {
         let tx_ns = s_to_ns(f64::from(cfg.packet_bits) / cfg.bitrate_bps);
         let guard_ns = match cfg.tdma_guard_s {
             Some(g) => s_to_ns(g),
@@ -166,11 +174,23 @@ impl MacTiming {
         match cfg.mac {
             Mac::Tdma => {
                 let slot_ns = tx_ns + guard_ns;
-                MacTiming { mac: cfg.mac, tx_ns, slot_ns, frame_ns: slot_ns * num_nodes as u64, guard_ns }
+                MacTiming {
+                    mac: cfg.mac,
+                    tx_ns,
+                    slot_ns,
+                    frame_ns: slot_ns * num_nodes as u64,
+                    guard_ns,
+                }
             }
             Mac::Aloha => {
                 let period = s_to_ns(cfg.aloha_period_s);
-                MacTiming { mac: cfg.mac, tx_ns, slot_ns: period, frame_ns: period, guard_ns }
+                MacTiming {
+                    mac: cfg.mac,
+                    tx_ns,
+                    slot_ns: period,
+                    frame_ns: period,
+                    guard_ns,
+                }
             }
         }
     }
@@ -230,7 +250,11 @@ impl NodeAir {
     /// time `iv` ends: an overlapping interval starts before `iv` ends, and its emission comes
     /// before its start.
     pub fn interference(&self, iv: &Interval) -> Option<LossReason> {
-        if self.receptions.iter().any(|o| o.id != iv.id && overlaps(o, iv)) {
+        if self
+            .receptions
+            .iter()
+            .any(|o| o.id != iv.id && overlaps(o, iv))
+        {
             return Some(LossReason::Collision);
         }
         if self.transmissions.iter().any(|o| overlaps(o, iv)) {
@@ -249,7 +273,13 @@ impl NodeAir {
 
 /// The paper's average delay delta (Eq. 7), read along the line of sight as in SPEC 5:
 /// delta = 1/(2M) sum_i ( ||e_i|| / (c - v_T . u_{i->T}) + ||e_i|| / (c - v_i . u_{T->i}) ).
-pub fn delta_paper_s(uuv_pos: &[[f64; 2]], uuv_vel: &[[f64; 2]], t_pos: [f64; 2], t_vel: [f64; 2], c: f64) -> f64 {
+pub fn delta_paper_s(
+    uuv_pos: &[[f64; 2]],
+    uuv_vel: &[[f64; 2]],
+    t_pos: [f64; 2],
+    t_vel: [f64; 2],
+    c: f64,
+) -> f64 {
     let m = uuv_pos.len();
     let mut sum = 0.0;
     for i in 0..m {
@@ -329,9 +359,21 @@ mod tests {
     #[test]
     fn interference_rules() {
         let mut air = NodeAir::default();
-        let a = Interval { start_ns: 0, end_ns: 10, id: 1 };
-        let b = Interval { start_ns: 10, end_ns: 20, id: 2 };
-        let c = Interval { start_ns: 15, end_ns: 25, id: 3 };
+        let a = Interval {
+            start_ns: 0,
+            end_ns: 10,
+            id: 1,
+        };
+        let b = Interval {
+            start_ns: 10,
+            end_ns: 20,
+            id: 2,
+        };
+        let c = Interval {
+            start_ns: 15,
+            end_ns: 25,
+            id: 3,
+        };
         air.add_reception(a);
         air.add_reception(b);
         assert_eq!(air.interference(&a), None, "touching is not a collision");
@@ -340,7 +382,11 @@ mod tests {
         assert_eq!(air.interference(&c), Some(LossReason::Collision));
         let mut tx = NodeAir::default();
         tx.add_reception(a);
-        tx.add_transmission(Interval { start_ns: 5, end_ns: 30, id: 9 });
+        tx.add_transmission(Interval {
+            start_ns: 5,
+            end_ns: 30,
+            id: 9,
+        });
         assert_eq!(tx.interference(&a), Some(LossReason::HalfDuplex));
         air.prune(20);
         assert_eq!(air.receptions.len(), 1);

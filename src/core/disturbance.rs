@@ -62,7 +62,8 @@ impl Disturbances {
             let w_speed = c.current_sigma_mps2 * rng.normal();
             let w_dir = c.current_dir_sigma_rad_per_s * rng.normal();
             let cur = &mut self.current;
-            cur.speed_mps = (cur.speed_mps + slot_s * (-c.current_mu_per_s * cur.speed_mps + w_speed))
+            cur.speed_mps = (cur.speed_mps
+                + slot_s * (-c.current_mu_per_s * cur.speed_mps + w_speed))
                 .clamp(0.0, c.current_max_mps);
             cur.direction_rad += slot_s * (-c.current_dir_mu_per_s * cur.direction_rad + w_dir);
         }

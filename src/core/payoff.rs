@@ -61,12 +61,20 @@ pub fn slot_payoff(
             }
             let d2 = dist2(uuv_pos[i], uuv_pos[j]);
             let excess = d2 - r2;
-            gd += if excess > 0.0 { libm::pow(excess, -cfg.c) } else { f64::INFINITY };
+            gd += if excess > 0.0 {
+                libm::pow(excess, -cfg.c)
+            } else {
+                f64::INFINITY
+            };
             gc += d2;
         }
         let li = 0.5 * dot4(&p[i]) * (cfg.alpha_d * gd + cfg.beta_c * gc);
         let e2 = dist2(uuv_pos[i], target_pos);
-        let lt = if e2 > 0.0 { 0.5 * qq / e2 } else { f64::INFINITY };
+        let lt = if e2 > 0.0 {
+            0.5 * qq / e2
+        } else {
+            f64::INFINITY
+        };
         system += li - lt;
         out.g_d.push(gd);
         out.g_c.push(gc);
@@ -128,7 +136,15 @@ mod tests {
             })
             .collect();
         let p = [[1.0, 0.0, 0.0, 0.0]; 3];
-        let sp = slot_payoff(&PayoffCfg::default(), 5.0, 1.0, &pos, [40.0, 0.0], &p, &[0.0; 4]);
+        let sp = slot_payoff(
+            &PayoffCfg::default(),
+            5.0,
+            1.0,
+            &pos,
+            [40.0, 0.0],
+            &p,
+            &[0.0; 4],
+        );
         let weight = 2.0 * sp.running_uuv[0];
         assert!((weight - 0.7206).abs() < 5e-5, "{weight}");
         assert!((sp.g_c[0] - 600.0).abs() < 1e-9);
@@ -137,7 +153,15 @@ mod tests {
     #[test]
     fn inside_the_safe_radius_is_infinite() {
         let pos = [[0.0, 0.0], [3.0, 0.0]];
-        let sp = slot_payoff(&PayoffCfg::default(), 5.0, 1.0, &pos, [40.0, 0.0], &[[0.0; 4]; 2], &[0.0; 4]);
+        let sp = slot_payoff(
+            &PayoffCfg::default(),
+            5.0,
+            1.0,
+            &pos,
+            [40.0, 0.0],
+            &[[0.0; 4]; 2],
+            &[0.0; 4],
+        );
         assert!(sp.g_d[0].is_infinite());
     }
 
@@ -145,7 +169,15 @@ mod tests {
     fn target_term_and_system_sum() {
         let pos = [[0.0, 0.0], [100.0, 0.0]];
         let q = [1.0, 0.0, 0.0, 1.0];
-        let sp = slot_payoff(&PayoffCfg::default(), 5.0, 2.0, &pos, [0.0, 10.0], &[[0.0; 4]; 2], &q);
+        let sp = slot_payoff(
+            &PayoffCfg::default(),
+            5.0,
+            2.0,
+            &pos,
+            [0.0, 10.0],
+            &[[0.0; 4]; 2],
+            &q,
+        );
         assert!((sp.running_target[0] - 0.5 * 2.0 / 100.0).abs() < 1e-15);
         let expect = 2.0 * -(sp.running_target[0] + sp.running_target[1]);
         assert!((sp.running_system - expect).abs() < 1e-15);

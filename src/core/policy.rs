@@ -4,7 +4,7 @@
 //! beliefs are the truth. Later issues add `game` and `dqn` implementations.
 
 use super::rng::Stream;
-use super::vehicle::{wrap_angle, Command, VehicleParams, VehicleState};
+use super::vehicle::{Command, VehicleParams, VehicleState, wrap_angle};
 use crate::config::{Config, HunterPolicyKind, TargetPolicyKind};
 
 /// What a node knows of another node (or of itself: then the truth with age 0).
@@ -73,7 +73,11 @@ impl Policy for Pursuit {
         let (x, y) = (obs.own.x_m, obs.own.y_m);
         let unit = |dx: f64, dy: f64| {
             let d = libm::sqrt(dx * dx + dy * dy);
-            if d > 0.0 { (dx / d, dy / d, d) } else { (0.0, 0.0, 0.0) }
+            if d > 0.0 {
+                (dx / d, dy / d, d)
+            } else {
+                (0.0, 0.0, 0.0)
+            }
         };
         let (mut ax, mut ay, _) = unit(t.x_m - x, t.y_m - y);
         if self.separation_m > 0.0 {
@@ -91,7 +95,10 @@ impl Policy for Pursuit {
             }
         }
         let bearing = libm::atan2(ay, ax);
-        Command { accel_mps2: p.max_accel_mps2, dpsi_rad: turn_to(obs.own, bearing) }
+        Command {
+            accel_mps2: p.max_accel_mps2,
+            dpsi_rad: turn_to(obs.own, bearing),
+        }
     }
 }
 
@@ -106,7 +113,10 @@ impl Policy for Flee {
         let cx = uuvs.iter().map(|u| u.x_m).sum::<f64>() / n;
         let cy = uuvs.iter().map(|u| u.y_m).sum::<f64>() / n;
         let bearing = libm::atan2(obs.own.y_m - cy, obs.own.x_m - cx);
-        Command { accel_mps2: p.max_accel_mps2, dpsi_rad: turn_to(obs.own, bearing) }
+        Command {
+            accel_mps2: p.max_accel_mps2,
+            dpsi_rad: turn_to(obs.own, bearing),
+        }
     }
 }
 
@@ -119,7 +129,10 @@ impl Policy for RandomWalk {
     fn decide(&mut self, _obs: &Observation, p: &VehicleParams, rng: &mut Stream) -> Command {
         let a = rng.uniform(-p.max_accel_mps2, p.max_accel_mps2);
         let d = rng.uniform(-p.turn_range_rad, p.turn_range_rad);
-        Command { accel_mps2: a, dpsi_rad: d }
+        Command {
+            accel_mps2: a,
+            dpsi_rad: d,
+        }
     }
 }
 
@@ -149,19 +162,51 @@ mod tests {
     #[test]
     fn pursuit_turns_toward_and_flee_away() {
         let p = VehicleParams::from(&VehicleCfg::uuv_default());
-        let own = VehicleState { x_m: 0.0, y_m: 0.0, psi_rad: 0.0, ..Default::default() };
+        let own = VehicleState {
+            x_m: 0.0,
+            y_m: 0.0,
+            psi_rad: 0.0,
+            ..Default::default()
+        };
         let views = [
-            NodeView { x_m: 0.0, y_m: 0.0, ..Default::default() },
-            NodeView { x_m: 0.0, y_m: -10.0, ..Default::default() },
-            NodeView { x_m: 0.0, y_m: 10.0, ..Default::default() },
+            NodeView {
+                x_m: 0.0,
+                y_m: 0.0,
+                ..Default::default()
+            },
+            NodeView {
+                x_m: 0.0,
+                y_m: -10.0,
+                ..Default::default()
+            },
+            NodeView {
+                x_m: 0.0,
+                y_m: 10.0,
+                ..Default::default()
+            },
         ];
         let mut rng = Stream::new(0, 0, "policy");
-        let obs = Observation { node: 0, num_uuvs: 2, own: &own, views: &views };
+        let obs = Observation {
+            node: 0,
+            num_uuvs: 2,
+            own: &own,
+            views: &views,
+        };
         let c = Pursuit::default().decide(&obs, &p, &mut rng);
         assert!((c.dpsi_rad - std::f64::consts::FRAC_PI_2).abs() < 1e-15);
         assert_eq!(c.accel_mps2, p.max_accel_mps2);
-        let t_own = VehicleState { x_m: 0.0, y_m: 10.0, psi_rad: 0.0, ..Default::default() };
-        let obs = Observation { node: 2, num_uuvs: 2, own: &t_own, views: &views };
+        let t_own = VehicleState {
+            x_m: 0.0,
+            y_m: 10.0,
+            psi_rad: 0.0,
+            ..Default::default()
+        };
+        let obs = Observation {
+            node: 2,
+            num_uuvs: 2,
+            own: &t_own,
+            views: &views,
+        };
         let c = Flee.decide(&obs, &p, &mut rng);
         // Centroid (0, -5): away is +y.
         assert!((c.dpsi_rad - std::f64::consts::FRAC_PI_2).abs() < 1e-15);

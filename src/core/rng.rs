@@ -105,10 +105,12 @@ mod tests {
 
     #[test]
     fn streams_are_independent_and_reproducible() {
-        let a1: Vec<u64> = (0..4).map({
-            let mut s = Stream::new(7, 0, "spawn");
-            move |_| s.next_u64()
-        }).collect();
+        let a1: Vec<u64> = (0..4)
+            .map({
+                let mut s = Stream::new(7, 0, "spawn");
+                move |_| s.next_u64()
+            })
+            .collect();
         let mut s = Stream::new(7, 0, "spawn");
         let a2: Vec<u64> = (0..4).map(|_| s.next_u64()).collect();
         assert_eq!(a1, a2);
@@ -127,7 +129,10 @@ mod tests {
         let first = s.next_u64();
         let mut again = Stream::new(1, 0, "spawn");
         assert_eq!(first, again.next_u64());
-        assert_eq!(first, PINNED_FIRST_WORD, "stream derivation changed: bump the version");
+        assert_eq!(
+            first, PINNED_FIRST_WORD,
+            "stream derivation changed: bump the version"
+        );
     }
 
     /// First word of stream (seed 1, scope 0, "spawn") under derivation version 1.

@@ -58,12 +58,14 @@ impl Scheduler {
 
     /// Removes and returns the earliest event.
     pub fn pop(&mut self) -> Option<Event> {
-        self.heap.pop().map(|Reverse((t_ns, kind, seq, payload))| Event {
-            t_ns,
-            kind,
-            seq,
-            payload,
-        })
+        self.heap
+            .pop()
+            .map(|Reverse((t_ns, kind, seq, payload))| Event {
+                t_ns,
+                kind,
+                seq,
+                payload,
+            })
     }
 
     pub fn len(&self) -> usize {

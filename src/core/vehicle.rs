@@ -226,7 +226,11 @@ struct Kinematic {
 /// (zero when the damping is zero). The kinematic model has no mass, so this is how it feels
 /// a force disturbance.
 fn drift(force_n: f64, lin_damping: f64) -> f64 {
-    if lin_damping > 0.0 { force_n / lin_damping } else { 0.0 }
+    if lin_damping > 0.0 {
+        force_n / lin_damping
+    } else {
+        0.0
+    }
 }
 
 /// Unicycle: the speed ramps linearly to the new reference over the sub-step, the heading turns
@@ -309,7 +313,13 @@ mod tests {
         });
         let mut max_seen: f64 = 0.0;
         for _ in 0..seconds {
-            veh.set_command(&p, Command { accel_mps2: 1.0, dpsi_rad: 0.0 });
+            veh.set_command(
+                &p,
+                Command {
+                    accel_mps2: 1.0,
+                    dpsi_rad: 0.0,
+                },
+            );
             for _ in 0..20 {
                 veh.substep(&p, &Environment::default(), 0.05, 1.0);
                 let s = &veh.state;
@@ -324,12 +334,22 @@ mod tests {
         for model in [VehicleModel::Fossen3dof, VehicleModel::Kinematic] {
             let vmax = VehicleCfg::uuv_default().max_speed_mps();
             let (veh, max_seen) = run_full_accel(model, 1200);
-            assert!((veh.state.u_mps - vmax).abs() < 1e-3 * vmax, "{model:?}: {:?}", veh.state);
-            assert!(max_seen <= vmax * (1.0 + 1e-12), "{model:?} exceeded: {max_seen}");
+            assert!(
+                (veh.state.u_mps - vmax).abs() < 1e-3 * vmax,
+                "{model:?}: {:?}",
+                veh.state
+            );
+            assert!(
+                max_seen <= vmax * (1.0 + 1e-12),
+                "{model:?} exceeded: {max_seen}"
+            );
             // The acceleration limit holds: after 100 s the speed has grown by at most a_max*100.
             let (early, _) = run_full_accel(model, 100);
             let a = VehicleCfg::uuv_default().max_accel_mps2();
-            assert!(early.state.u_mps <= VehicleCfg::uuv_default().initial_speed_mps() + a * 100.0 + 1e-9);
+            assert!(
+                early.state.u_mps
+                    <= VehicleCfg::uuv_default().initial_speed_mps() + a * 100.0 + 1e-9
+            );
         }
     }
 
@@ -339,17 +359,24 @@ mod tests {
         // 70 u + 100 u^2 = 1000 N (2.83 m/s, above V1); the speed limit holds it at V1.
         let cfg = VehicleCfg::uuv_default();
         let p = VehicleParams::from(&cfg);
-        let act = Actuation { tau_u_n: p.max_tau_u_n, tau_r_nm: 0.0 };
+        let act = Actuation {
+            tau_u_n: p.max_tau_u_n,
+            tau_r_nm: 0.0,
+        };
         let mut s = VehicleState::default();
         for _ in 0..20_000 {
-            s = rk4(&s, 0.05, |x| fossen_derivative(&p, x, &act, &Environment::default()));
+            s = rk4(&s, 0.05, |x| {
+                fossen_derivative(&p, x, &act, &Environment::default())
+            });
             limit_speed(&mut s, p.max_speed_mps);
         }
         assert!((s.u_mps - p.max_speed_mps).abs() < 1e-12, "{s:?}");
         // Without the limit it settles at the damping balance.
         let mut free = VehicleState::default();
         for _ in 0..20_000 {
-            free = rk4(&free, 0.05, |x| fossen_derivative(&p, x, &act, &Environment::default()));
+            free = rk4(&free, 0.05, |x| {
+                fossen_derivative(&p, x, &act, &Environment::default())
+            });
         }
         let u_balance = (-70.0 + libm::sqrt(4900.0 + 400_000.0)) / 200.0;
         assert!((free.u_mps - u_balance).abs() < 1e-9, "{free:?}");
@@ -359,14 +386,29 @@ mod tests {
     fn heading_command_is_tracked() {
         let cfg = VehicleCfg::uuv_default();
         let p = VehicleParams::from(&cfg);
-        let mut veh = Vehicle::new(VehicleState { u_mps: 1.0, ..Default::default() });
-        veh.set_command(&p, Command { accel_mps2: 0.0, dpsi_rad: 1.0 });
+        let mut veh = Vehicle::new(VehicleState {
+            u_mps: 1.0,
+            ..Default::default()
+        });
+        veh.set_command(
+            &p,
+            Command {
+                accel_mps2: 0.0,
+                dpsi_rad: 1.0,
+            },
+        );
         for _ in 0..200 {
             veh.substep(&p, &Environment::default(), 0.05, 1.0);
         }
         assert!((veh.state.psi_rad - 1.0).abs() < 0.05, "{:?}", veh.state);
         // Commands outside the range are clamped.
-        let c = veh.set_command(&p, Command { accel_mps2: 9.0, dpsi_rad: 9.0 });
+        let c = veh.set_command(
+            &p,
+            Command {
+                accel_mps2: 9.0,
+                dpsi_rad: 9.0,
+            },
+        );
         assert_eq!(c.dpsi_rad, p.turn_range_rad);
         assert_eq!(c.accel_mps2, p.max_accel_mps2);
     }
@@ -376,7 +418,10 @@ mod tests {
         let p = VehicleParams::from(&VehicleCfg::uuv_default());
         let mut veh = Vehicle::new(VehicleState::default());
         veh.set_command(&p, Command::default());
-        let env = Environment { tau_d: [0.0; 3], current_mps: [0.0, 0.3] };
+        let env = Environment {
+            tau_d: [0.0; 3],
+            current_mps: [0.0, 0.3],
+        };
         for _ in 0..20 {
             veh.substep(&p, &env, 0.05, 1.0);
         }

@@ -20,13 +20,13 @@ use super::acoustics::{self, Interval, LinkBudget, LossReason, MacTiming, NodeAi
 use super::disturbance::Disturbances;
 use super::payoff::{self, PayoffTotals};
 use super::policy::{self, NodeView, Observation, Policy};
-use super::rng::{Stream, STREAM_DERIVATION_VERSION};
+use super::rng::{STREAM_DERIVATION_VERSION, Stream};
 use super::sched::{Kind, Scheduler};
-use super::vehicle::{ground_velocity, Command, Environment, Vehicle, VehicleParams, VehicleState};
+use super::vehicle::{Command, Environment, Vehicle, VehicleParams, VehicleState, ground_velocity};
 use crate::config::{Config, DelayModel, Mac};
 use crate::msg::{
-    BeliefMsg, EpisodeEnd, EpisodeStart, Outcome, Packet, PacketEvent, RunEnd, RunStart, SimStep,
-    SubStep, VehicleMsg, FORMAT_VERSION, PROGRAM, PROGRAM_VERSION,
+    BeliefMsg, EpisodeEnd, EpisodeStart, FORMAT_VERSION, Outcome, PROGRAM, PROGRAM_VERSION, Packet,
+    PacketEvent, RunEnd, RunStart, SimStep, SubStep, VehicleMsg,
 };
 
 /// One record handed to a [`Sink`], by value (a sink may keep it, e.g. to encode it on
@@ -386,13 +386,20 @@ impl<'a> Episode<'a> {
         // Every belief starts at the initial state ("waking with initial settings").
         let initial = ep.true_views();
         ep.beliefs = (0..n * n)
-            .map(|k| Belief { view: initial[k % n], t_emit_ns: 0 })
+            .map(|k| Belief {
+                view: initial[k % n],
+                t_emit_ns: 0,
+            })
             .collect();
         ep
     }
 
     fn params(&self, node: usize) -> &'a VehicleParams {
-        if node < self.sim.num_uuvs { &self.sim.uuv } else { &self.sim.target }
+        if node < self.sim.num_uuvs {
+            &self.sim.uuv
+        } else {
+            &self.sim.target
+        }
     }
 
     fn current_mps(&self) -> [f64; 2] {
@@ -402,7 +409,14 @@ impl<'a> Episode<'a> {
     fn true_view(&self, node: usize) -> NodeView {
         let s = &self.vehicles[node].state;
         let v = ground_velocity(s, self.current_mps());
-        NodeView { x_m: s.x_m, y_m: s.y_m, psi_rad: s.psi_rad, vx_mps: v[0], vy_mps: v[1], age_ns: 0 }
+        NodeView {
+            x_m: s.x_m,
+            y_m: s.y_m,
+            psi_rad: s.psi_rad,
+            vx_mps: v[0],
+            vy_mps: v[1],
+            age_ns: 0,
+        }
     }
 
     fn true_views(&self) -> Vec<NodeView> {
@@ -411,7 +425,10 @@ impl<'a> Episode<'a> {
 
     fn vehicle_msgs(&self) -> Vec<VehicleMsg> {
         let c = self.current_mps();
-        self.vehicles.iter().map(|v| vehicle_msg(&v.state, c)).collect()
+        self.vehicles
+            .iter()
+            .map(|v| vehicle_msg(&v.state, c))
+            .collect()
     }
 
     fn pos(&self, node: usize) -> [f64; 2] {
@@ -443,7 +460,10 @@ impl<'a> Episode<'a> {
             }
         }
         loop {
-            let ev = self.sched.pop().expect("the decision chain keeps the queue non-empty");
+            let ev = self
+                .sched
+                .pop()
+                .expect("the decision chain keeps the queue non-empty");
             match ev.kind {
                 Kind::Decode => self.on_decode(ev.t_ns, ev.payload as usize, sink)?,
                 Kind::Decision => {
@@ -474,13 +494,22 @@ impl<'a> Episode<'a> {
         self.rng_acoustic.below(mac.slot_ns - mac.tx_ns + 1)
     }
 
-    fn on_emission<S: Sink>(&mut self, t: u64, sender: usize, sink: &mut S) -> Result<(), S::Error> {
+    fn on_emission<S: Sink>(
+        &mut self,
+        t: u64,
+        sender: usize,
+        sink: &mut S,
+    ) -> Result<(), S::Error> {
         let sim = self.sim;
         let mac = &sim.mac;
         let packet_id = self.next_packet_id;
         self.next_packet_id += 1;
         self.packets_emitted += 1;
-        self.air[sender].add_transmission(Interval { start_ns: t, end_ns: t + mac.tx_ns, id: packet_id });
+        self.air[sender].add_transmission(Interval {
+            start_ns: t,
+            end_ns: t + mac.tx_ns,
+            id: packet_id,
+        });
         let content = self.true_view(sender);
         let p_s = self.pos(sender);
         if self.recording {
@@ -508,12 +537,21 @@ impl<'a> Episode<'a> {
             let rv = self.true_view(receiver);
             let p_n = [rv.x_m, rv.y_m];
             let d = dist(p_s, p_n);
-            let delay_s = acoustics::propagation_delay_s(p_s, p_n, [rv.vx_mps, rv.vy_mps], sim.sound_speed_mps);
+            let delay_s = acoustics::propagation_delay_s(
+                p_s,
+                p_n,
+                [rv.vx_mps, rv.vy_mps],
+                sim.sound_speed_mps,
+            );
             let start_ns = t + acoustics::s_to_ns(delay_s);
             let end_ns = start_ns + mac.tx_ns;
             let snr_db = sim.link.snr_db(d);
             let idx = self.receptions.len();
-            let interval = Interval { start_ns, end_ns, id: idx as u64 };
+            let interval = Interval {
+                start_ns,
+                end_ns,
+                id: idx as u64,
+            };
             self.receptions.push(Reception {
                 packet_id,
                 sender,
@@ -557,7 +595,10 @@ impl<'a> Episode<'a> {
                 self.packets_decoded += 1;
                 let b = &mut self.beliefs[r.receiver * n + r.sender];
                 if r.t_emit_ns >= b.t_emit_ns {
-                    *b = Belief { view: r.content, t_emit_ns: r.t_emit_ns };
+                    *b = Belief {
+                        view: r.content,
+                        t_emit_ns: r.t_emit_ns,
+                    };
                 }
             }
             Some(why) => {
@@ -572,7 +613,11 @@ impl<'a> Episode<'a> {
             let msg = Packet {
                 episode: self.episode,
                 packet_id: r.packet_id,
-                event: if reason.is_none() { PacketEvent::Decode } else { PacketEvent::Loss },
+                event: if reason.is_none() {
+                    PacketEvent::Decode
+                } else {
+                    PacketEvent::Loss
+                },
                 sender: r.sender as u32,
                 receiver: Some(r.receiver as u32),
                 t_emit_ns: r.t_emit_ns,
@@ -591,25 +636,39 @@ impl<'a> Episode<'a> {
 
     fn on_substep<S: Sink>(&mut self, t: u64, sink: &mut S) -> Result<(), S::Error> {
         let sim = self.sim;
+        if t > 0 {
+            self.record_substep_state(t, sink)?;
+        }
         let current = self.current_mps();
         for i in 0..sim.num_nodes {
-            let env = Environment { tau_d: self.dist.forces[i], current_mps: current };
+            let env = Environment {
+                tau_d: self.dist.forces[i],
+                current_mps: current,
+            };
             let p = self.params(i);
             self.vehicles[i].substep(p, &env, sim.substep_s, sim.slot_s);
         }
-        let t_end = t + sim.substep_ns;
-        if self.record_substeps {
-            let msg = SubStep {
-                episode: self.episode,
-                slot: (t / sim.slot_ns) as u32,
-                substep: ((t % sim.slot_ns) / sim.substep_ns) as u32,
-                t_ns: t_end,
-                vehicles: self.vehicle_msgs(),
-            };
-            sink.record(self.t0_ns + t_end, Record::SubStep(msg))?;
-        }
-        self.sched.push(t_end, Kind::Substep, 0);
+        self.sched.push(t + sim.substep_ns, Kind::Substep, 0);
         Ok(())
+    }
+
+    /// Records the state at `t` (> 0), the end of a sub-step, when sub-steps are recorded.
+    /// It is recorded at `t` itself, not when it is computed (one sub-step earlier), so log
+    /// times never go back: decodes and emissions inside the sub-step come first.
+    fn record_substep_state<S: Sink>(&mut self, t: u64, sink: &mut S) -> Result<(), S::Error> {
+        if !self.record_substeps {
+            return Ok(());
+        }
+        let sim = self.sim;
+        let begun = t - sim.substep_ns;
+        let msg = SubStep {
+            episode: self.episode,
+            slot: (begun / sim.slot_ns) as u32,
+            substep: ((begun % sim.slot_ns) / sim.substep_ns) as u32,
+            t_ns: t,
+            vehicles: self.vehicle_msgs(),
+        };
+        sink.record(self.t0_ns + t, Record::SubStep(msg))
     }
 
     /// The views node `node` decides from at slot `slot`.
@@ -633,7 +692,10 @@ impl<'a> Episode<'a> {
                         truth[node]
                     } else {
                         let b = &self.beliefs[node * n + j];
-                        NodeView { age_ns: t - b.t_emit_ns, ..b.view }
+                        NodeView {
+                            age_ns: t - b.t_emit_ns,
+                            ..b.view
+                        }
                     }
                 })
                 .collect(),
@@ -676,6 +738,10 @@ impl<'a> Episode<'a> {
             None
         };
         if let Some(outcome) = outcome {
+            if t > 0 {
+                // The last sub-step's state: no Substep event at t runs after the end.
+                self.record_substep_state(t, sink)?;
+            }
             let end = self.finish(t, slot, outcome, &e);
             if self.recording {
                 sink.record(self.t0_ns + t, Record::EpisodeEnd(end.clone()))?;
@@ -701,7 +767,12 @@ impl<'a> Episode<'a> {
                 }
             }
             let own = self.vehicles[node].state;
-            let obs = Observation { node, num_uuvs: m, own: &own, views: &views };
+            let obs = Observation {
+                node,
+                num_uuvs: m,
+                own: &own,
+                views: &views,
+            };
             let p = self.params(node);
             let raw = if node < m {
                 self.hunters.decide(&obs, p, &mut self.rng_policy)
@@ -756,12 +827,23 @@ impl<'a> Episode<'a> {
                 open.commands[i].dpsi_rad,
             ]
         };
-        let p: Vec<[f64; 4]> = (0..m).map(|i| control(i, &self.vehicles, &self.open)).collect();
+        let p: Vec<[f64; 4]> = (0..m)
+            .map(|i| control(i, &self.vehicles, &self.open))
+            .collect();
         let q = control(m, &self.vehicles, &self.open);
-        let start_pos: Vec<[f64; 2]> =
-            (0..m).map(|i| [self.open.start[i].x_m, self.open.start[i].y_m]).collect();
+        let start_pos: Vec<[f64; 2]> = (0..m)
+            .map(|i| [self.open.start[i].x_m, self.open.start[i].y_m])
+            .collect();
         let tstart = [self.open.start[m].x_m, self.open.start[m].y_m];
-        let sp = payoff::slot_payoff(&sim.cfg.payoff, sim.cfg.scenario.safe_radius_m, dt, &start_pos, tstart, &p, &q);
+        let sp = payoff::slot_payoff(
+            &sim.cfg.payoff,
+            sim.cfg.scenario.safe_radius_m,
+            dt,
+            &start_pos,
+            tstart,
+            &p,
+            &q,
+        );
         self.totals.add(&sp, dt);
         if collided {
             self.collision_slots += 1;
@@ -813,10 +895,19 @@ impl<'a> Episode<'a> {
         let cfg = &self.sim.cfg.payoff;
         let phi = payoff::phi(cfg, outcome == Outcome::Escape, outcome == Outcome::Capture);
         let terminal: Vec<f64> = e.iter().map(|d| -phi * d * d).collect();
-        let payoff_uuv: Vec<f64> =
-            self.totals.running_uuv.iter().zip(&terminal).map(|(r, t)| r + t).collect();
+        let payoff_uuv: Vec<f64> = self
+            .totals
+            .running_uuv
+            .iter()
+            .zip(&terminal)
+            .map(|(r, t)| r + t)
+            .collect();
         let payoff_target = self.totals.running_target.clone();
-        let payoff_system = payoff_uuv.iter().zip(&payoff_target).map(|(a, b)| a - b).sum();
+        let payoff_system = payoff_uuv
+            .iter()
+            .zip(&payoff_target)
+            .map(|(a, b)| a - b)
+            .sum();
         EpisodeEnd {
             episode: self.episode,
             outcome,

@@ -24,7 +24,11 @@ impl AtomicFile {
             .into_owned();
         let tmp = target.with_file_name(format!(".{name}.{}.tmp", std::process::id()));
         let file = File::create(&tmp)?;
-        Ok(AtomicFile { tmp, target: target.to_path_buf(), file: Some(file) })
+        Ok(AtomicFile {
+            tmp,
+            target: target.to_path_buf(),
+            file: Some(file),
+        })
     }
 
     /// The temporary path being written.

@@ -5,7 +5,7 @@ use std::fmt;
 
 use serde::Deserialize;
 
-use super::{read_messages, RawMessage, ReadError};
+use super::{RawMessage, ReadError, read_messages};
 
 /// Where a message sits in a run.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -93,8 +93,17 @@ pub fn first_difference(a: &[u8], b: &[u8]) -> Result<Option<Difference>, ReadEr
         let in_first = ma.len() > mb.len();
         let n = ma.len().min(mb.len());
         let m = if in_first { &ma[n] } else { &mb[n] };
-        return Ok(Some(Difference::Extra { in_first, at: locate(n as u64, m) }));
+        return Ok(Some(Difference::Extra {
+            in_first,
+            at: locate(n as u64, m),
+        }));
     }
-    let first_byte = a.iter().zip(b).position(|(x, y)| x != y).unwrap_or(a.len().min(b.len()));
-    Ok(Some(Difference::Container { first_byte: first_byte as u64 }))
+    let first_byte = a
+        .iter()
+        .zip(b)
+        .position(|(x, y)| x != y)
+        .unwrap_or(a.len().min(b.len()));
+    Ok(Some(Difference::Container {
+        first_byte: first_byte as u64,
+    }))
 }

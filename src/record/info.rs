@@ -6,7 +6,7 @@ use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 
-use super::{check_magic, ReadError};
+use super::{ReadError, check_magic};
 use crate::msg::{Channel, EpisodeEnd, RunStart};
 
 /// One channel as seen in the file.
@@ -160,18 +160,29 @@ pub fn describe(bytes: &[u8]) -> Result<Report, ReadError> {
                     continue;
                 };
                 match channel {
-                    Channel::RunStart if index == 0 => match rmp_serde::from_slice::<RunStart>(&m.data) {
-                        Ok(rs) if rs.program == crate::msg::PROGRAM => run_start = Some(rs),
-                        Ok(rs) => foreign = Some(format!("written by `{}`", rs.program)),
-                        Err(e) => foreign = Some(format!("/run/start does not decode: {e}")),
-                    },
-                    _ if index == 0 => foreign = Some(format!("the first message is on {}, not /run/start", ch.topic)),
+                    Channel::RunStart if index == 0 => {
+                        match rmp_serde::from_slice::<RunStart>(&m.data) {
+                            Ok(rs) if rs.program == crate::msg::PROGRAM => run_start = Some(rs),
+                            Ok(rs) => foreign = Some(format!("written by `{}`", rs.program)),
+                            Err(e) => foreign = Some(format!("/run/start does not decode: {e}")),
+                        }
+                    }
+                    _ if index == 0 => {
+                        foreign = Some(format!(
+                            "the first message is on {}, not /run/start",
+                            ch.topic
+                        ))
+                    }
                     Channel::EpisodeEnd => match rmp_serde::from_slice::<EpisodeEnd>(&m.data) {
                         Ok(e) => {
                             episodes_complete += 1;
                             *outcomes.entry(e.outcome.as_str().to_string()).or_default() += 1;
                         }
-                        Err(e) => foreign = Some(format!("message {index} on /episode/end does not decode: {e}")),
+                        Err(e) => {
+                            foreign = Some(format!(
+                                "message {index} on /episode/end does not decode: {e}"
+                            ))
+                        }
                     },
                     Channel::RunEnd => run_end = true,
                     _ => {}
@@ -214,35 +225,68 @@ impl Report {
     pub fn to_text(&self) -> String {
         use std::fmt::Write;
         let mut s = String::new();
-        let _ = writeln!(s, "MCAP file, {} bytes, profile {:?}, library {:?}", self.bytes,
-            self.profile.as_deref().unwrap_or(""), self.library.as_deref().unwrap_or(""));
+        let _ = writeln!(
+            s,
+            "MCAP file, {} bytes, profile {:?}, library {:?}",
+            self.bytes,
+            self.profile.as_deref().unwrap_or(""),
+            self.library.as_deref().unwrap_or("")
+        );
         if self.intact {
             let _ = writeln!(s, "intact: {} messages", self.messages_intact);
         } else {
-            let _ = writeln!(s, "DAMAGED: {} messages intact; {}", self.messages_intact,
-                self.damage.as_deref().unwrap_or("unknown damage"));
+            let _ = writeln!(
+                s,
+                "DAMAGED: {} messages intact; {}",
+                self.messages_intact,
+                self.damage.as_deref().unwrap_or("unknown damage")
+            );
         }
         if !self.summary {
-            let _ = writeln!(s, "no readable summary section (footer, indexes, statistics)");
+            let _ = writeln!(
+                s,
+                "no readable summary section (footer, indexes, statistics)"
+            );
         }
         match (&self.run, &self.not_uwhunt_because) {
             (Some(r), _) => {
-                let _ = writeln!(s, "uwhunt recording: program {}, format {}, streams v{}",
-                    r.program_version, r.format_version, r.stream_derivation_version);
-                let _ = writeln!(s, "seed {}, config digest {}, {} UUVs", r.seed, r.config_digest, r.num_uuvs);
-                let outcomes: Vec<String> = r.outcomes.iter().map(|(k, v)| format!("{k} {v}")).collect();
-                let _ = writeln!(s, "episodes: {} of {} complete ({}){}", r.episodes_complete,
-                    r.episodes_planned, outcomes.join(", "), if r.complete { "" } else { "; no /run/end" });
+                let _ = writeln!(
+                    s,
+                    "uwhunt recording: program {}, format {}, streams v{}",
+                    r.program_version, r.format_version, r.stream_derivation_version
+                );
+                let _ = writeln!(
+                    s,
+                    "seed {}, config digest {}, {} UUVs",
+                    r.seed, r.config_digest, r.num_uuvs
+                );
+                let outcomes: Vec<String> =
+                    r.outcomes.iter().map(|(k, v)| format!("{k} {v}")).collect();
+                let _ = writeln!(
+                    s,
+                    "episodes: {} of {} complete ({}){}",
+                    r.episodes_complete,
+                    r.episodes_planned,
+                    outcomes.join(", "),
+                    if r.complete { "" } else { "; no /run/end" }
+                );
                 let _ = writeln!(s, "simulated duration: {:.3} s", r.sim_duration_s);
             }
             (None, why) => {
-                let _ = writeln!(s, "not a uwhunt recording: {}", why.as_deref().unwrap_or("unknown"));
+                let _ = writeln!(
+                    s,
+                    "not a uwhunt recording: {}",
+                    why.as_deref().unwrap_or("unknown")
+                );
             }
         }
         let _ = writeln!(s, "channels:");
         for c in &self.channels {
-            let _ = writeln!(s, "  {:<20} {:>8} messages  schema {:?} ({}), encoding {}", c.topic,
-                c.messages, c.schema, c.schema_encoding, c.message_encoding);
+            let _ = writeln!(
+                s,
+                "  {:<20} {:>8} messages  schema {:?} ({}), encoding {}",
+                c.topic, c.messages, c.schema, c.schema_encoding, c.message_encoding
+            );
         }
         if !self.metadata.is_empty() {
             let _ = writeln!(s, "metadata records: {}", self.metadata.join(", "));

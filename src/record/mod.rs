@@ -16,7 +16,7 @@ pub mod info;
 mod writer;
 
 pub use atomic::AtomicFile;
-pub use writer::{McapSink, record_run_to_path, record_run_to_vec, RecordError};
+pub use writer::{McapSink, RecordError, record_run_to_path, record_run_to_vec};
 
 use crate::msg::{Channel, RunStart};
 
@@ -58,13 +58,23 @@ pub fn read_messages(bytes: &[u8]) -> Result<(RunStart, Vec<RawMessage>), ReadEr
     let mut out = Vec::new();
     let mut run_start: Option<RunStart> = None;
     for (index, m) in stream.enumerate() {
-        let m = m.map_err(|e| ReadError::Damaged { intact: index as u64, what: e.to_string() })?;
+        let m = m.map_err(|e| ReadError::Damaged {
+            intact: index as u64,
+            what: e.to_string(),
+        })?;
         let topic = m.channel.topic.as_str();
         let channel = Channel::from_topic(topic).ok_or_else(|| {
-            ReadError::Foreign(format!("message {index} is on channel {topic}, not a uwhunt channel"))
+            ReadError::Foreign(format!(
+                "message {index} is on channel {topic}, not a uwhunt channel"
+            ))
         })?;
         let spec = channel.spec();
-        let schema_name = m.channel.schema.as_ref().map(|s| s.name.as_str()).unwrap_or("");
+        let schema_name = m
+            .channel
+            .schema
+            .as_ref()
+            .map(|s| s.name.as_str())
+            .unwrap_or("");
         if schema_name != spec.schema || m.channel.message_encoding != "msgpack" {
             return Err(ReadError::Foreign(format!(
                 "channel {topic} has schema `{schema_name}` and encoding `{}`, expected `{}` and `msgpack`",
@@ -73,7 +83,9 @@ pub fn read_messages(bytes: &[u8]) -> Result<(RunStart, Vec<RawMessage>), ReadEr
         }
         if index == 0 {
             if channel != Channel::RunStart {
-                return Err(ReadError::Foreign(format!("the first message is on {topic}, not /run/start")));
+                return Err(ReadError::Foreign(format!(
+                    "the first message is on {topic}, not /run/start"
+                )));
             }
             let rs: RunStart = rmp_serde::from_slice(&m.data).map_err(|e| ReadError::Decode {
                 index: 0,
@@ -86,7 +98,11 @@ pub fn read_messages(bytes: &[u8]) -> Result<(RunStart, Vec<RawMessage>), ReadEr
             }
             run_start = Some(rs);
         }
-        out.push(RawMessage { channel, log_time_ns: m.log_time, data: m.data.into_owned() });
+        out.push(RawMessage {
+            channel,
+            log_time_ns: m.log_time,
+            data: m.data.into_owned(),
+        });
     }
     let rs = run_start.ok_or_else(|| ReadError::Foreign("the file holds no messages".into()))?;
     Ok((rs, out))

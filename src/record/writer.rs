@@ -6,7 +6,7 @@ use std::path::Path;
 
 /// zstd level of the chunks (part of the format: it changes the bytes).
 pub const ZSTD_LEVEL: u32 = 1;
-use std::sync::mpsc::{sync_channel, Receiver, SyncSender};
+use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
 use std::thread::JoinHandle;
 
 use mcap::records::{MessageHeader, Metadata};
@@ -17,7 +17,7 @@ use super::{AtomicFile, PROFILE};
 use crate::config::Config;
 use crate::core::rng::STREAM_DERIVATION_VERSION;
 use crate::core::world::{Record, Sim, Sink};
-use crate::msg::{Channel, EpisodeEnd, RunEnd, CHANNELS, FORMAT_VERSION, PROGRAM_VERSION, SCHEMAS};
+use crate::msg::{CHANNELS, Channel, EpisodeEnd, FORMAT_VERSION, PROGRAM_VERSION, RunEnd, SCHEMAS};
 
 /// Why a recording could not be written.
 #[derive(Debug, thiserror::Error)]
@@ -111,12 +111,22 @@ impl<W: Write + Seek + Send + 'static> McapSink<W> {
         metadata.insert("program".into(), crate::msg::PROGRAM.into());
         metadata.insert("program_version".into(), PROGRAM_VERSION.into());
         metadata.insert("format_version".into(), FORMAT_VERSION.to_string());
-        metadata.insert("stream_derivation_version".into(), STREAM_DERIVATION_VERSION.to_string());
+        metadata.insert(
+            "stream_derivation_version".into(),
+            STREAM_DERIVATION_VERSION.to_string(),
+        );
         metadata.insert("seed".into(), cfg.run.seed.to_string());
         metadata.insert("config_digest".into(), cfg.digest());
         metadata.insert("config_toml".into(), cfg.to_canonical_toml());
-        writer.write_metadata(&Metadata { name: "uwhunt".into(), metadata })?;
-        let encoder = Encoder { writer, channel_ids, sequences: vec![0; CHANNELS.len()] };
+        writer.write_metadata(&Metadata {
+            name: "uwhunt".into(),
+            metadata,
+        })?;
+        let encoder = Encoder {
+            writer,
+            channel_ids,
+            sequences: vec![0; CHANNELS.len()],
+        };
         let (tx, rx) = sync_channel::<Vec<u8>>(8);
         let worker = std::thread::Builder::new()
             .name("uwhunt-mcap-writer".into())
@@ -134,13 +144,19 @@ impl<W: Write + Seek + Send + 'static> McapSink<W> {
         })
     }
 
-    fn encode<T: Serialize>(&mut self, ch: Channel, log_time_ns: u64, msg: &T) -> Result<(), RecordError> {
+    fn encode<T: Serialize>(
+        &mut self,
+        ch: Channel,
+        log_time_ns: u64,
+        msg: &T,
+    ) -> Result<(), RecordError> {
         let at = self.batch.len();
         self.batch.push(ch as u8);
         self.batch.extend_from_slice(&log_time_ns.to_le_bytes());
         self.batch.extend_from_slice(&[0; 4]);
         rmp_serde::encode::write_named(&mut self.batch, msg)?;
-        let len = u32::try_from(self.batch.len() - at - FRAME_HEADER).expect("a message is under 4 GiB");
+        let len =
+            u32::try_from(self.batch.len() - at - FRAME_HEADER).expect("a message is under 4 GiB");
         self.batch[at + 9..at + FRAME_HEADER].copy_from_slice(&len.to_le_bytes());
         if self.batch.len() >= BATCH_BYTES {
             self.flush_batch()?;
@@ -170,7 +186,10 @@ impl<W: Write + Seek + Send + 'static> McapSink<W> {
 
     fn join(&mut self) -> Result<W, RecordError> {
         self.tx.take();
-        let worker = self.worker.take().expect("the writer thread is joined once");
+        let worker = self
+            .worker
+            .take()
+            .expect("the writer thread is joined once");
         match worker.join() {
             Ok(r) => r,
             Err(panic) => std::panic::resume_unwind(panic),
@@ -243,9 +262,13 @@ pub fn record_run_to_path(
     let mut sink = McapSink::new(BufWriter::new(file), cfg, substeps)?;
     let end = Sim::new(cfg).run(&mut sink, on_episode)?;
     let buffered = sink.finish()?;
-    let file = buffered
-        .into_inner()
-        .map_err(|e| RecordError::Io { what: "cannot write", path: tmp.display().to_string(), source: e.into_error() })?;
-    atomic.commit_file(file).map_err(io("cannot finish", path))?;
+    let file = buffered.into_inner().map_err(|e| RecordError::Io {
+        what: "cannot write",
+        path: tmp.display().to_string(),
+        source: e.into_error(),
+    })?;
+    atomic
+        .commit_file(file)
+        .map_err(io("cannot finish", path))?;
     Ok(end)
 }

@@ -27,9 +27,18 @@ fn bad_configs_exit_2_with_one_line_naming_the_key() {
     let cases: &[(&str, &str)] = &[
         ("[scenario]\nnum_uuvs = 0\n", "scenario.num_uuvs"),
         ("[scenario]\nnum_uuvs = 1\n", "scenario.num_uuvs"),
-        ("[scenario]\nsafe_radius_m = -5.0\n", "scenario.safe_radius_m"),
-        ("[scenario]\nsensing_radius_m = -80.0\n", "scenario.sensing_radius_m"),
-        ("[scenario]\nattack_radius_m = 90.0\n", "scenario.attack_radius_m"),
+        (
+            "[scenario]\nsafe_radius_m = -5.0\n",
+            "scenario.safe_radius_m",
+        ),
+        (
+            "[scenario]\nsensing_radius_m = -80.0\n",
+            "scenario.sensing_radius_m",
+        ),
+        (
+            "[scenario]\nattack_radius_m = 90.0\n",
+            "scenario.attack_radius_m",
+        ),
         ("[uuv]\nmax_speed_kn = nan\n", "uuv.max_speed_kn"),
         ("[disturbance]\ntau_max_n = inf\n", "disturbance.tau_max_n"),
         ("[acoustics]\nbitrate_bps = 0.0\n", "acoustics.bitrate_bps"),
@@ -41,18 +50,32 @@ fn bad_configs_exit_2_with_one_line_naming_the_key() {
     for (i, (text, key)) in cases.iter().enumerate() {
         let f = dir.join(format!("bad{i}.toml"));
         std::fs::write(&f, text).unwrap();
-        let o = uwhunt(&["record", "--config", f.to_str().unwrap(), "-o", "x.mcap"], &dir);
+        let o = uwhunt(
+            &["record", "--config", f.to_str().unwrap(), "-o", "x.mcap"],
+            &dir,
+        );
         let err = stderr(&o);
         assert_eq!(o.status.code(), Some(2), "{text}: {err}");
-        assert_eq!(err.trim_end().lines().count(), 1, "{text}: one line expected: {err}");
+        assert_eq!(
+            err.trim_end().lines().count(),
+            1,
+            "{text}: one line expected: {err}"
+        );
         assert!(err.contains(key), "{text}: {err}");
         assert!(!dir.join("x.mcap").exists());
     }
     // The same through --set.
-    for (set, key) in [("scenario.num_uuvs=0", "scenario.num_uuvs"), ("acoustics.bitrate_bps=0", "acoustics.bitrate_bps")] {
+    for (set, key) in [
+        ("scenario.num_uuvs=0", "scenario.num_uuvs"),
+        ("acoustics.bitrate_bps=0", "acoustics.bitrate_bps"),
+    ] {
         let o = uwhunt(&["record", "--set", set, "-o", "x.mcap"], &dir);
         assert_eq!(o.status.code(), Some(2));
-        assert!(stderr(&o).contains(key) && stderr(&o).contains("allowed"), "{}", stderr(&o));
+        assert!(
+            stderr(&o).contains(key) && stderr(&o).contains("allowed"),
+            "{}",
+            stderr(&o)
+        );
     }
     let o = uwhunt(&["record", "--bogus-flag"], &dir);
     assert_eq!(o.status.code(), Some(2), "usage errors exit 2");
@@ -64,7 +87,19 @@ fn print_default_is_a_loadable_config() {
     let o = uwhunt(&["config", "--print-default"], &dir);
     assert_eq!(o.status.code(), Some(0));
     std::fs::write(dir.join("s.toml"), &o.stdout).unwrap();
-    let o = uwhunt(&["record", "--config", "s.toml", "--episodes", "1", "-o", "r.mcap", "--json"], &dir);
+    let o = uwhunt(
+        &[
+            "record",
+            "--config",
+            "s.toml",
+            "--episodes",
+            "1",
+            "-o",
+            "r.mcap",
+            "--json",
+        ],
+        &dir,
+    );
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("--json prints JSON");
     assert_eq!(v["episodes"], 1);
@@ -92,7 +127,12 @@ fn info_json_matches_the_recording() {
     assert_eq!(v["intact"], true);
     assert_eq!(v["run"]["episodes_complete"], 2);
     assert_eq!(v["run"]["seed"], 1);
-    let steps = v["channels"].as_array().unwrap().iter().find(|c| c["topic"] == "/sim/step").unwrap();
+    let steps = v["channels"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|c| c["topic"] == "/sim/step")
+        .unwrap();
     assert!(steps["messages"].as_u64().unwrap() > 10);
 }
 
@@ -104,20 +144,34 @@ fn truncated_recordings_report_their_intact_prefix() {
     let full = std::fs::read(dir.join("r.mcap")).unwrap();
     let step = (full.len() / 40).max(1);
     let mut last_intact = 0u64;
-    for cut in (0..full.len()).step_by(step).chain([full.len() - 1, 9, 8, 7]) {
+    for cut in (0..full.len())
+        .step_by(step)
+        .chain([full.len() - 1, 9, 8, 7])
+    {
         std::fs::write(dir.join("t.mcap"), &full[..cut]).unwrap();
         let o = uwhunt(&["info", "t.mcap", "--json"], &dir);
         let code = o.status.code();
-        assert!(code == Some(0) || code == Some(2), "cut {cut}: {code:?} {}", stderr(&o));
+        assert!(
+            code == Some(0) || code == Some(2),
+            "cut {cut}: {code:?} {}",
+            stderr(&o)
+        );
         if code == Some(2) {
-            assert!(stderr(&o).contains("not an MCAP file") || stderr(&o).contains("empty"), "cut {cut}: {}", stderr(&o));
+            assert!(
+                stderr(&o).contains("not an MCAP file") || stderr(&o).contains("empty"),
+                "cut {cut}: {}",
+                stderr(&o)
+            );
             continue;
         }
         let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
         assert_eq!(v["intact"], false, "cut {cut}");
         assert!(v["damage"].is_string());
         let n = v["messages_intact"].as_u64().unwrap();
-        assert!(n >= last_intact || cut < 10, "cut {cut}: intact count went down");
+        assert!(
+            n >= last_intact || cut < 10,
+            "cut {cut}: intact count went down"
+        );
         last_intact = last_intact.max(n);
     }
     assert!(last_intact > 0);
@@ -135,7 +189,12 @@ fn foreign_mcap_files_are_described_without_a_panic() {
         seen += 1;
         let o = uwhunt(&["info", p.to_str().unwrap()], &dir);
         assert_eq!(o.status.code(), Some(0), "{}: {}", p.display(), stderr(&o));
-        assert!(stdout(&o).contains("not a uwhunt recording"), "{}: {}", p.display(), stdout(&o));
+        assert!(
+            stdout(&o).contains("not a uwhunt recording"),
+            "{}: {}",
+            p.display(),
+            stdout(&o)
+        );
         let o = uwhunt(&["info", p.to_str().unwrap(), "--json"], &dir);
         let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
         assert_eq!(v["uwhunt"], false);
@@ -151,7 +210,11 @@ fn not_mcap_files_exit_2() {
     for f in ["empty.mcap", "text.mcap", "missing.mcap"] {
         let o = uwhunt(&["info", f], &dir);
         assert_eq!(o.status.code(), Some(2), "{f}");
-        assert!(stderr(&o).contains(f), "{f}: the message names the file: {}", stderr(&o));
+        assert!(
+            stderr(&o).contains(f),
+            "{f}: the message names the file: {}",
+            stderr(&o)
+        );
     }
 }
 
@@ -178,10 +241,16 @@ fn an_interrupted_recording_never_leaves_the_final_name() {
         }
         std::thread::sleep(std::time::Duration::from_millis(25));
     }
-    assert!(tmp_exists(), "the recording is written under a temporary name");
+    assert!(
+        tmp_exists(),
+        "the recording is written under a temporary name"
+    );
     child.kill().unwrap();
     child.wait().unwrap();
-    assert!(!dir.join("big.mcap").exists(), "a killed recording left a file under its final name");
+    assert!(
+        !dir.join("big.mcap").exists(),
+        "a killed recording left a file under its final name"
+    );
 }
 
 #[test]

@@ -19,7 +19,11 @@ pub fn repo() -> PathBuf {
 /// there, and a missing folder is a failure, not a skip.
 pub fn shared_data() -> PathBuf {
     let p = repo().join("../shared/data");
-    assert!(p.is_dir(), "{} is missing: the foreign-MCAP tests need it", p.display());
+    assert!(
+        p.is_dir(),
+        "{} is missing: the foreign-MCAP tests need it",
+        p.display()
+    );
     p
 }
 
@@ -31,7 +35,9 @@ pub fn config(sets: &[&str]) -> Config {
 
 /// Records a run into memory.
 pub fn record(cfg: &Config, substeps: bool) -> Vec<u8> {
-    uwhunt::record::record_run_to_vec(cfg, substeps, |_| {}).expect("recording succeeds").0
+    uwhunt::record::record_run_to_vec(cfg, substeps, |_| {})
+        .expect("recording succeeds")
+        .0
 }
 
 /// A fresh scratch directory under the target dir.

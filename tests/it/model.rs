@@ -6,7 +6,9 @@ use uwhunt::msg::{Channel, SimStep};
 use crate::config;
 
 fn run(sets: &[&str]) -> uwhunt::msg::RunEnd {
-    Sim::new(&config(sets)).run(&mut NullSink, |_| {}).expect("NullSink never fails")
+    Sim::new(&config(sets))
+        .run(&mut NullSink, |_| {})
+        .expect("NullSink never fails")
 }
 
 #[test]
@@ -19,14 +21,23 @@ fn tdma_has_no_collisions_at_the_default_geometry() {
 
 #[test]
 fn aloha_with_many_nodes_has_collisions() {
-    let end = run(&["run.episodes=3", "acoustics.mac=aloha", "scenario.num_uuvs=5", "acoustics.aloha_period_s=8"]);
+    let end = run(&[
+        "run.episodes=3",
+        "acoustics.mac=aloha",
+        "scenario.num_uuvs=5",
+        "acoustics.aloha_period_s=8",
+    ]);
     assert!(end.packets_collided > 0, "{end:?}");
     assert!(end.packets_decoded > 0, "{end:?}");
 }
 
 #[test]
 fn drop_probability_one_loses_everything() {
-    let end = run(&["run.episodes=1", "acoustics.drop_probability=1", "scenario.max_slots=50"]);
+    let end = run(&[
+        "run.episodes=1",
+        "acoustics.drop_probability=1",
+        "scenario.max_slots=50",
+    ]);
     assert_eq!(end.packets_decoded, 0, "{end:?}");
     assert!(end.packets_lost > 0);
 }
@@ -58,19 +69,33 @@ fn delta_paper_is_distance_over_sound_speed_and_beliefs_age() {
         let e = &steps[k - 1].target_distance_m;
         let lo = e.iter().cloned().fold(f64::INFINITY, f64::min) / (c + 5.0);
         let hi = e.iter().cloned().fold(0.0, f64::max) / (c - 5.0);
-        assert!(s.delta_paper_s >= lo && s.delta_paper_s <= hi, "slot {k}: {} not in [{lo}, {hi}]", s.delta_paper_s);
+        assert!(
+            s.delta_paper_s >= lo && s.delta_paper_s <= hi,
+            "slot {k}: {} not in [{lo}, {hi}]",
+            s.delta_paper_s
+        );
         for b in &s.beliefs {
             max_age_ns = max_age_ns.max(b.age_ns);
         }
     }
     // Under TDMA a belief is refreshed every frame (2.8 s) plus tx time and propagation.
     assert!(max_age_ns > 640_000_000, "{max_age_ns}");
-    assert!(max_age_ns < 2_800_000_000 + 700_000_000 + 1_000_000_000, "{max_age_ns}");
+    assert!(
+        max_age_ns < 2_800_000_000 + 700_000_000 + 1_000_000_000,
+        "{max_age_ns}"
+    );
 }
 
 #[test]
 fn without_delay_beliefs_are_the_truth() {
-    let bytes = crate::record(&config(&["run.episodes=1", "delay.model=none", "scenario.max_slots=20"]), false);
+    let bytes = crate::record(
+        &config(&[
+            "run.episodes=1",
+            "delay.model=none",
+            "scenario.max_slots=20",
+        ]),
+        false,
+    );
     let (_, msgs) = uwhunt::record::read_messages(&bytes).unwrap();
     let mut prev: Option<SimStep> = None;
     for m in msgs.iter().filter(|m| m.channel == Channel::SimStep) {
@@ -89,7 +114,15 @@ fn without_delay_beliefs_are_the_truth() {
 
 #[test]
 fn fixed_delay_sees_the_state_n_slots_ago() {
-    let bytes = crate::record(&config(&["run.episodes=1", "delay.model=fixed", "delay.fixed_slots=3", "scenario.max_slots=20"]), false);
+    let bytes = crate::record(
+        &config(&[
+            "run.episodes=1",
+            "delay.model=fixed",
+            "delay.fixed_slots=3",
+            "scenario.max_slots=20",
+        ]),
+        false,
+    );
     let (_, msgs) = uwhunt::record::read_messages(&bytes).unwrap();
     let steps: Vec<SimStep> = msgs
         .iter()
@@ -108,7 +141,13 @@ fn fixed_delay_sees_the_state_n_slots_ago() {
 
 #[test]
 fn kinematic_and_current_runs_complete() {
-    let end = run(&["run.episodes=3", "uuv.model=kinematic", "target.model=kinematic", "disturbance.current=true", "disturbance.tau_max_n=20"]);
+    let end = run(&[
+        "run.episodes=3",
+        "uuv.model=kinematic",
+        "target.model=kinematic",
+        "disturbance.current=true",
+        "disturbance.tau_max_n=20",
+    ]);
     assert_eq!(end.episodes, 3);
     assert!(end.total_slots > 0);
 }
@@ -130,7 +169,10 @@ fn payoff_totals_add_up() {
                 let e: uwhunt::msg::EpisodeEnd = rmp_serde::from_slice(&m.data).unwrap();
                 for i in 0..3 {
                     let want = running[i] + e.terminal_uuv[i];
-                    assert!((e.payoff_uuv[i] - want).abs() <= 1e-9 * want.abs().max(1.0), "{i}");
+                    assert!(
+                        (e.payoff_uuv[i] - want).abs() <= 1e-9 * want.abs().max(1.0),
+                        "{i}"
+                    );
                 }
                 running = vec![0.0; 3];
             }

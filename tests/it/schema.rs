@@ -22,7 +22,9 @@ fn type_ok(t: &str, v: &Value) -> bool {
 }
 
 fn as_f64(v: &Value) -> Option<f64> {
-    v.as_f64().or_else(|| v.as_u64().map(|x| x as f64)).or_else(|| v.as_i64().map(|x| x as f64))
+    v.as_f64()
+        .or_else(|| v.as_u64().map(|x| x as f64))
+        .or_else(|| v.as_i64().map(|x| x as f64))
 }
 
 fn to_json(v: &Value) -> J {
@@ -69,7 +71,9 @@ fn validate(schema: &J, v: &Value, path: &str) -> Result<(), String> {
     if let Value::Map(entries) = v {
         let props = schema.get("properties").and_then(J::as_object);
         for (k, val) in entries {
-            let key = k.as_str().ok_or_else(|| format!("{path}: non-string key"))?;
+            let key = k
+                .as_str()
+                .ok_or_else(|| format!("{path}: non-string key"))?;
             match props.and_then(|p| p.get(key)) {
                 Some(s) => validate(s, val, &format!("{path}.{key}"))?,
                 None if schema.get("additionalProperties") == Some(&J::Bool(false)) => {
@@ -110,7 +114,8 @@ fn validate(schema: &J, v: &Value, path: &str) -> Result<(), String> {
 #[test]
 fn schemas_on_disk_are_the_embedded_ones() {
     for (spec, embedded) in CHANNELS.iter().zip(SCHEMAS) {
-        let on_disk = std::fs::read_to_string(crate::repo().join("schemas").join(spec.file)).unwrap();
+        let on_disk =
+            std::fs::read_to_string(crate::repo().join("schemas").join(spec.file)).unwrap();
         assert_eq!(&on_disk, embedded, "{}", spec.file);
         let j: J = serde_json::from_str(embedded).unwrap();
         assert_eq!(j["title"], spec.schema);
@@ -119,9 +124,16 @@ fn schemas_on_disk_are_the_embedded_ones() {
 
 #[test]
 fn every_message_validates_against_its_schema() {
-    let schemas: Vec<J> = SCHEMAS.iter().map(|s| serde_json::from_str(s).unwrap()).collect();
+    let schemas: Vec<J> = SCHEMAS
+        .iter()
+        .map(|s| serde_json::from_str(s).unwrap())
+        .collect();
     let runs = [
-        crate::config(&["run.episodes=2", "disturbance.tau_max_n=10", "disturbance.current=true"]),
+        crate::config(&[
+            "run.episodes=2",
+            "disturbance.tau_max_n=10",
+            "disturbance.current=true",
+        ]),
         // Losses of every kind, collisions between UUVs (pure pursuit), a random target.
         crate::config(&[
             "run.episodes=2",
@@ -131,13 +143,23 @@ fn every_message_validates_against_its_schema() {
             "policy.pursuit_separation_m=0",
             "policy.target=random",
         ]),
-        crate::config(&["run.episodes=1", "delay.model=none", "scenario.max_slots=10"]),
+        crate::config(&[
+            "run.episodes=1",
+            "delay.model=none",
+            "scenario.max_slots=10",
+        ]),
     ];
     let mut counts = vec![0usize; CHANNELS.len()];
     for (r, cfg) in runs.iter().enumerate() {
         let bytes = crate::record(cfg, r == 2);
         let (_, msgs) = uwhunt::record::read_messages(&bytes).unwrap();
+        let mut last_t = 0;
         for (i, m) in msgs.iter().enumerate() {
+            assert!(
+                m.log_time_ns >= last_t,
+                "run {r} message {i}: log time went back"
+            );
+            last_t = m.log_time_ns;
             let v = rmpv::decode::read_value(&mut &m.data[..]).unwrap();
             let ch = m.channel as usize;
             counts[ch] += 1;
@@ -145,7 +167,10 @@ fn every_message_validates_against_its_schema() {
                 .unwrap_or_else(|e| panic!("run {r} message {i}: {e}"));
         }
     }
-    assert!(counts.iter().all(|&c| c > 0), "every channel was exercised: {counts:?}");
+    assert!(
+        counts.iter().all(|&c| c > 0),
+        "every channel was exercised: {counts:?}"
+    );
 }
 
 #[test]
