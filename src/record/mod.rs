@@ -12,6 +12,7 @@
 
 mod atomic;
 pub mod compare;
+pub mod fastenc;
 pub mod info;
 mod writer;
 

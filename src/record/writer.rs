@@ -13,7 +13,7 @@ use mcap::records::{MessageHeader, Metadata};
 use mcap::{Compression, WriteOptions};
 use serde::Serialize;
 
-use super::{AtomicFile, PROFILE};
+use super::{fastenc, AtomicFile, PROFILE};
 use crate::config::Config;
 use crate::core::rng::STREAM_DERIVATION_VERSION;
 use crate::core::world::{Record, Sim, Sink};
@@ -144,17 +144,18 @@ impl<W: Write + Seek + Send + 'static> McapSink<W> {
         })
     }
 
-    fn encode<T: Serialize>(
+    /// Frames one message: `put` appends its msgpack bytes to the batch.
+    fn encode(
         &mut self,
         ch: Channel,
         log_time_ns: u64,
-        msg: &T,
+        put: impl FnOnce(&mut Vec<u8>) -> Result<(), RecordError>,
     ) -> Result<(), RecordError> {
         let at = self.batch.len();
         self.batch.push(ch as u8);
         self.batch.extend_from_slice(&log_time_ns.to_le_bytes());
         self.batch.extend_from_slice(&[0; 4]);
-        rmp_serde::encode::write_named(&mut self.batch, msg)?;
+        put(&mut self.batch)?;
         let len =
             u32::try_from(self.batch.len() - at - FRAME_HEADER).expect("a message is under 4 GiB");
         self.batch[at + 9..at + FRAME_HEADER].copy_from_slice(&len.to_le_bytes());
@@ -221,14 +222,24 @@ impl<W: Write + Seek + Send + 'static> Sink for McapSink<W> {
     }
 
     fn record(&mut self, t: u64, rec: Record) -> Result<(), RecordError> {
+        fn named<T: Serialize>(m: &T) -> impl FnOnce(&mut Vec<u8>) -> Result<(), RecordError> + '_ {
+            move |out| Ok(rmp_serde::encode::write_named(out, m)?)
+        }
         match &rec {
-            Record::RunStart(m) => self.encode(Channel::RunStart, t, m),
-            Record::EpisodeStart(m) => self.encode(Channel::EpisodeStart, t, m),
-            Record::SimStep(m) => self.encode(Channel::SimStep, t, m),
-            Record::SubStep(m) => self.encode(Channel::SubStep, t, m),
-            Record::Packet(m) => self.encode(Channel::Packet, t, m),
-            Record::EpisodeEnd(m) => self.encode(Channel::EpisodeEnd, t, m),
-            Record::RunEnd(m) => self.encode(Channel::RunEnd, t, m),
+            Record::RunStart(m) => self.encode(Channel::RunStart, t, named(m)),
+            Record::EpisodeStart(m) => self.encode(Channel::EpisodeStart, t, named(m)),
+            // The two high-volume channels: the same bytes, written by hand (see fastenc).
+            Record::SimStep(m) => self.encode(Channel::SimStep, t, |out| {
+                fastenc::sim_step(out, m);
+                Ok(())
+            }),
+            Record::Packet(m) => self.encode(Channel::Packet, t, |out| {
+                fastenc::packet(out, m);
+                Ok(())
+            }),
+            Record::SubStep(m) => self.encode(Channel::SubStep, t, named(m)),
+            Record::EpisodeEnd(m) => self.encode(Channel::EpisodeEnd, t, named(m)),
+            Record::RunEnd(m) => self.encode(Channel::RunEnd, t, named(m)),
         }
     }
 }

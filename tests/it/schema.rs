@@ -179,3 +179,41 @@ fn the_validator_rejects_what_it_should() {
     let bad = Value::Map(vec![(Value::from("episodes"), Value::from("three"))]);
     assert!(validate(&schema, &bad, "/run/end").is_err());
 }
+
+#[test]
+fn hand_encoders_write_the_bytes_rmp_serde_writes() {
+    use uwhunt::msg::{Channel, Packet, SimStep};
+    let cfg = crate::config(&[
+        "run.episodes=2",
+        "acoustics.mac=aloha",
+        "scenario.num_uuvs=6",
+        "acoustics.drop_probability=0.2",
+        "policy.pursuit_separation_m=0",
+        "disturbance.tau_max_n=10",
+        "disturbance.current=true",
+    ]);
+    let bytes = crate::record(&cfg, false);
+    let (_, msgs) = uwhunt::record::read_messages(&bytes).unwrap();
+    let (mut steps, mut packets) = (0, 0);
+    for m in &msgs {
+        let mut mine = Vec::new();
+        let theirs = match m.channel {
+            Channel::SimStep => {
+                let s: SimStep = rmp_serde::from_slice(&m.data).unwrap();
+                uwhunt::record::fastenc::sim_step(&mut mine, &s);
+                steps += 1;
+                rmp_serde::to_vec_named(&s).unwrap()
+            }
+            Channel::Packet => {
+                let p: Packet = rmp_serde::from_slice(&m.data).unwrap();
+                uwhunt::record::fastenc::packet(&mut mine, &p);
+                packets += 1;
+                rmp_serde::to_vec_named(&p).unwrap()
+            }
+            _ => continue,
+        };
+        assert_eq!(mine, theirs);
+        assert_eq!(mine, m.data);
+    }
+    assert!(steps > 10 && packets > 100, "{steps} {packets}");
+}

@@ -1,0 +1,262 @@
+//! Hand-written msgpack encoders for the two high-volume messages (`/sim/step` and
+//! `/acoustic/packet`). They write exactly the bytes rmp-serde's `write_named` writes (a test
+//! checks this on every message of several runs), only faster: keys are written straight from
+//! constants and no serde machinery runs per field. Any other message goes through rmp-serde.
+
+use crate::core::disturbance::Current;
+use crate::core::vehicle::Command;
+use crate::msg::{BeliefMsg, Packet, PacketEvent, SimStep, VehicleMsg};
+
+fn map(out: &mut Vec<u8>, n: usize) {
+    if n < 16 {
+        out.push(0x80 | n as u8);
+    } else {
+        out.push(0xde);
+        out.extend_from_slice(&(n as u16).to_be_bytes());
+    }
+}
+
+fn array(out: &mut Vec<u8>, n: usize) {
+    if n < 16 {
+        out.push(0x90 | n as u8);
+    } else if n <= u16::MAX as usize {
+        out.push(0xdc);
+        out.extend_from_slice(&(n as u16).to_be_bytes());
+    } else {
+        out.push(0xdd);
+        out.extend_from_slice(&(n as u32).to_be_bytes());
+    }
+}
+
+fn str(out: &mut Vec<u8>, s: &str) {
+    let n = s.len();
+    if n < 32 {
+        out.push(0xa0 | n as u8);
+    } else if n < 256 {
+        out.push(0xd9);
+        out.push(n as u8);
+    } else if n <= u16::MAX as usize {
+        out.push(0xda);
+        out.extend_from_slice(&(n as u16).to_be_bytes());
+    } else {
+        out.push(0xdb);
+        out.extend_from_slice(&(n as u32).to_be_bytes());
+    }
+    out.extend_from_slice(s.as_bytes());
+}
+
+fn f64(out: &mut Vec<u8>, v: f64) {
+    out.push(0xcb);
+    out.extend_from_slice(&v.to_bits().to_be_bytes());
+}
+
+fn uint(out: &mut Vec<u8>, v: u64) {
+    if v < 128 {
+        out.push(v as u8);
+    } else if v < 256 {
+        out.extend_from_slice(&[0xcc, v as u8]);
+    } else if v < 65_536 {
+        out.push(0xcd);
+        out.extend_from_slice(&(v as u16).to_be_bytes());
+    } else if v < 4_294_967_296 {
+        out.push(0xce);
+        out.extend_from_slice(&(v as u32).to_be_bytes());
+    } else {
+        out.push(0xcf);
+        out.extend_from_slice(&v.to_be_bytes());
+    }
+}
+
+fn boolean(out: &mut Vec<u8>, v: bool) {
+    out.push(if v { 0xc3 } else { 0xc2 });
+}
+
+fn nil(out: &mut Vec<u8>) {
+    out.push(0xc0);
+}
+
+fn f64s(out: &mut Vec<u8>, v: &[f64]) {
+    array(out, v.len());
+    for &x in v {
+        f64(out, x);
+    }
+}
+
+fn vehicle(out: &mut Vec<u8>, v: &VehicleMsg) {
+    map(out, 8);
+    for (k, x) in [
+        ("x_m", v.x_m),
+        ("y_m", v.y_m),
+        ("psi_rad", v.psi_rad),
+        ("u_mps", v.u_mps),
+        ("v_mps", v.v_mps),
+        ("r_radps", v.r_radps),
+        ("vx_mps", v.vx_mps),
+        ("vy_mps", v.vy_mps),
+    ] {
+        str(out, k);
+        f64(out, x);
+    }
+}
+
+fn command(out: &mut Vec<u8>, c: &Command) {
+    map(out, 2);
+    str(out, "accel_mps2");
+    f64(out, c.accel_mps2);
+    str(out, "dpsi_rad");
+    f64(out, c.dpsi_rad);
+}
+
+fn current(out: &mut Vec<u8>, c: &Current) {
+    map(out, 2);
+    str(out, "speed_mps");
+    f64(out, c.speed_mps);
+    str(out, "direction_rad");
+    f64(out, c.direction_rad);
+}
+
+fn belief(out: &mut Vec<u8>, b: &BeliefMsg) {
+    map(out, 8);
+    str(out, "observer");
+    uint(out, u64::from(b.observer));
+    str(out, "subject");
+    uint(out, u64::from(b.subject));
+    for (k, x) in [
+        ("x_m", b.x_m),
+        ("y_m", b.y_m),
+        ("psi_rad", b.psi_rad),
+        ("vx_mps", b.vx_mps),
+        ("vy_mps", b.vy_mps),
+    ] {
+        str(out, k);
+        f64(out, x);
+    }
+    str(out, "age_ns");
+    uint(out, b.age_ns);
+}
+
+/// Appends `m` as rmp-serde's `write_named` would.
+pub fn sim_step(out: &mut Vec<u8>, m: &SimStep) {
+    map(out, 16);
+    str(out, "episode");
+    uint(out, u64::from(m.episode));
+    str(out, "slot");
+    uint(out, u64::from(m.slot));
+    str(out, "t_ns");
+    uint(out, m.t_ns);
+    str(out, "vehicles");
+    array(out, m.vehicles.len());
+    for v in &m.vehicles {
+        vehicle(out, v);
+    }
+    str(out, "commands");
+    array(out, m.commands.len());
+    for c in &m.commands {
+        command(out, c);
+    }
+    str(out, "disturbance");
+    array(out, m.disturbance.len());
+    for d in &m.disturbance {
+        f64s(out, d);
+    }
+    str(out, "current");
+    current(out, &m.current);
+    str(out, "beliefs");
+    array(out, m.beliefs.len());
+    for b in &m.beliefs {
+        belief(out, b);
+    }
+    str(out, "g_d");
+    f64s(out, &m.g_d);
+    str(out, "g_c");
+    f64s(out, &m.g_c);
+    str(out, "running_uuv");
+    f64s(out, &m.running_uuv);
+    str(out, "running_target");
+    f64s(out, &m.running_target);
+    str(out, "running_system");
+    f64(out, m.running_system);
+    str(out, "delta_paper_s");
+    f64(out, m.delta_paper_s);
+    str(out, "target_distance_m");
+    f64s(out, &m.target_distance_m);
+    str(out, "collided");
+    boolean(out, m.collided);
+}
+
+/// Appends `m` as rmp-serde's `write_named` would.
+pub fn packet(out: &mut Vec<u8>, m: &Packet) {
+    map(out, 13);
+    str(out, "episode");
+    uint(out, u64::from(m.episode));
+    str(out, "packet_id");
+    uint(out, m.packet_id);
+    str(out, "event");
+    str(
+        out,
+        match m.event {
+            PacketEvent::Emit => "emit",
+            PacketEvent::Decode => "decode",
+            PacketEvent::Loss => "loss",
+        },
+    );
+    str(out, "sender");
+    uint(out, u64::from(m.sender));
+    str(out, "receiver");
+    match m.receiver {
+        Some(r) => uint(out, u64::from(r)),
+        None => nil(out),
+    }
+    str(out, "t_emit_ns");
+    uint(out, m.t_emit_ns);
+    str(out, "t_ns");
+    uint(out, m.t_ns);
+    str(out, "t_decode_ns");
+    match m.t_decode_ns {
+        Some(t) => uint(out, t),
+        None => nil(out),
+    }
+    for (k, x) in [
+        ("distance_m", m.distance_m),
+        ("delay_s", m.delay_s),
+        ("snr_db", m.snr_db),
+        ("per", m.per),
+    ] {
+        str(out, k);
+        match x {
+            Some(v) => f64(out, v),
+            None => nil(out),
+        }
+    }
+    str(out, "reason");
+    match &m.reason {
+        Some(r) => str(out, r),
+        None => nil(out),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn integers_and_strings_match_rmp() {
+        for v in [0u64, 1, 127, 128, 255, 256, 65_535, 65_536, 4_294_967_295, 4_294_967_296, u64::MAX] {
+            let mut a = Vec::new();
+            uint(&mut a, v);
+            assert_eq!(a, rmp_serde::to_vec(&v).unwrap(), "{v}");
+        }
+        for n in [0usize, 31, 32, 255, 256, 70_000] {
+            let s = "x".repeat(n);
+            let mut a = Vec::new();
+            str(&mut a, &s);
+            assert_eq!(a, rmp_serde::to_vec(&s).unwrap(), "{n}");
+        }
+        for n in [0usize, 15, 16, 65_535, 65_536] {
+            let v = vec![0.5f64; n];
+            let mut a = Vec::new();
+            f64s(&mut a, &v);
+            assert_eq!(a, rmp_serde::to_vec(&v).unwrap(), "{n}");
+        }
+    }
+}
