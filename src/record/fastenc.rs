@@ -241,7 +241,19 @@ mod tests {
 
     #[test]
     fn integers_and_strings_match_rmp() {
-        for v in [0u64, 1, 127, 128, 255, 256, 65_535, 65_536, 4_294_967_295, 4_294_967_296, u64::MAX] {
+        for v in [
+            0u64,
+            1,
+            127,
+            128,
+            255,
+            256,
+            65_535,
+            65_536,
+            4_294_967_295,
+            4_294_967_296,
+            u64::MAX,
+        ] {
             let mut a = Vec::new();
             uint(&mut a, v);
             assert_eq!(a, rmp_serde::to_vec(&v).unwrap(), "{v}");

@@ -13,7 +13,7 @@ use mcap::records::{MessageHeader, Metadata};
 use mcap::{Compression, WriteOptions};
 use serde::Serialize;
 
-use super::{fastenc, AtomicFile, PROFILE};
+use super::{AtomicFile, PROFILE, fastenc};
 use crate::config::Config;
 use crate::core::rng::STREAM_DERIVATION_VERSION;
 use crate::core::world::{Record, Sim, Sink};
