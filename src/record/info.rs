@@ -109,85 +109,75 @@ pub fn describe(bytes: &[u8]) -> Result<Report, ReadError> {
     let mut episodes_complete = 0u32;
     let mut run_end = false;
     let (mut first_t, mut last_t) = (None::<u64>, 0u64);
-    match mcap::MessageStream::new(bytes) {
-        Err(e) => {
-            report.intact = false;
-            report.damage = Some(e.to_string());
-        }
-        Ok(stream) => {
-            for m in stream {
-                let m = match m {
-                    Ok(m) => m,
-                    Err(e) => {
-                        report.intact = false;
-                        report.damage = Some(format!(
-                            "{e} (after {} intact messages)",
-                            report.messages_intact
-                        ));
-                        break;
-                    }
-                };
-                let index = report.messages_intact;
-                report.messages_intact += 1;
-                first_t.get_or_insert(m.log_time);
-                last_t = last_t.max(m.log_time);
-                let ch = &m.channel;
-                let (schema, schema_encoding) = ch
-                    .schema
-                    .as_ref()
-                    .map(|s| (s.name.clone(), s.encoding.clone()))
-                    .unwrap_or_default();
-                channels
-                    .entry(ch.id)
-                    .or_insert_with(|| ChannelInfo {
-                        topic: ch.topic.clone(),
-                        schema: schema.clone(),
-                        schema_encoding,
-                        message_encoding: ch.message_encoding.clone(),
-                        messages: 0,
-                    })
-                    .messages += 1;
-                if foreign.is_some() {
-                    continue;
-                }
-                let known = Channel::from_topic(&ch.topic)
-                    .filter(|c| c.spec().schema == schema && ch.message_encoding == "msgpack");
-                let Some(channel) = known else {
-                    foreign = Some(format!(
-                        "channel {} (schema `{schema}`, encoding `{}`) is not a uwhunt channel",
-                        ch.topic, ch.message_encoding
-                    ));
-                    continue;
-                };
-                match channel {
-                    Channel::RunStart if index == 0 => {
-                        match rmp_serde::from_slice::<RunStart>(&m.data) {
-                            Ok(rs) if rs.program == crate::msg::PROGRAM => run_start = Some(rs),
-                            Ok(rs) => foreign = Some(format!("written by `{}`", rs.program)),
-                            Err(e) => foreign = Some(format!("/run/start does not decode: {e}")),
-                        }
-                    }
-                    _ if index == 0 => {
-                        foreign = Some(format!(
-                            "the first message is on {}, not /run/start",
-                            ch.topic
-                        ))
-                    }
-                    Channel::EpisodeEnd => match rmp_serde::from_slice::<EpisodeEnd>(&m.data) {
-                        Ok(e) => {
-                            episodes_complete += 1;
-                            *outcomes.entry(e.outcome.as_str().to_string()).or_default() += 1;
-                        }
-                        Err(e) => {
-                            foreign = Some(format!(
-                                "message {index} on /episode/end does not decode: {e}"
-                            ))
-                        }
-                    },
-                    Channel::RunEnd => run_end = true,
-                    _ => {}
-                }
+    for m in super::message_reader(bytes) {
+        let m = match m {
+            Ok(m) => m,
+            Err(e) => {
+                report.intact = false;
+                report.damage = Some(format!(
+                    "{e} (after {} intact messages)",
+                    report.messages_intact
+                ));
+                break;
             }
+        };
+        let index = report.messages_intact;
+        report.messages_intact += 1;
+        first_t.get_or_insert(m.log_time);
+        last_t = last_t.max(m.log_time);
+        let ch = &m.channel;
+        let (schema, schema_encoding) = ch
+            .schema
+            .as_ref()
+            .map(|s| (s.name.clone(), s.encoding.clone()))
+            .unwrap_or_default();
+        channels
+            .entry(ch.id)
+            .or_insert_with(|| ChannelInfo {
+                topic: ch.topic.clone(),
+                schema: schema.clone(),
+                schema_encoding,
+                message_encoding: ch.message_encoding.clone(),
+                messages: 0,
+            })
+            .messages += 1;
+        if foreign.is_some() {
+            continue;
+        }
+        let known = Channel::from_topic(&ch.topic)
+            .filter(|c| c.spec().schema == schema && ch.message_encoding == "msgpack");
+        let Some(channel) = known else {
+            foreign = Some(format!(
+                "channel {} (schema `{schema}`, encoding `{}`) is not a uwhunt channel",
+                ch.topic, ch.message_encoding
+            ));
+            continue;
+        };
+        match channel {
+            Channel::RunStart if index == 0 => match rmp_serde::from_slice::<RunStart>(&m.data) {
+                Ok(rs) if rs.program == crate::msg::PROGRAM => run_start = Some(rs),
+                Ok(rs) => foreign = Some(format!("written by `{}`", rs.program)),
+                Err(e) => foreign = Some(format!("/run/start does not decode: {e}")),
+            },
+            _ if index == 0 => {
+                foreign = Some(format!(
+                    "the first message is on {}, not /run/start",
+                    ch.topic
+                ))
+            }
+            Channel::EpisodeEnd => match rmp_serde::from_slice::<EpisodeEnd>(&m.data) {
+                Ok(e) => {
+                    episodes_complete += 1;
+                    *outcomes.entry(e.outcome.as_str().to_string()).or_default() += 1;
+                }
+                Err(e) => {
+                    foreign = Some(format!(
+                        "message {index} on /episode/end does not decode: {e}"
+                    ))
+                }
+            },
+            Channel::RunEnd => run_end = true,
+            _ => {}
         }
     }
     report.channels = channels.into_values().collect();

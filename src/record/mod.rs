@@ -55,7 +55,7 @@ pub struct RawMessage {
 /// schema and `msgpack` encoding. Returns the decoded `/run/start` and all raw messages.
 pub fn read_messages(bytes: &[u8]) -> Result<(RunStart, Vec<RawMessage>), ReadError> {
     check_magic(bytes)?;
-    let stream = mcap::MessageStream::new(bytes).map_err(|e| ReadError::NotMcap(e.to_string()))?;
+    let stream = message_reader(bytes);
     let mut out = Vec::new();
     let mut run_start: Option<RunStart> = None;
     for (index, m) in stream.enumerate() {
@@ -107,6 +107,19 @@ pub fn read_messages(bytes: &[u8]) -> Result<(RunStart, Vec<RawMessage>), ReadEr
     }
     let rs = run_start.ok_or_else(|| ReadError::Foreign("the file holds no messages".into()))?;
     Ok((rs, out))
+}
+
+/// Largest record the readers accept. The mcap reader reserves a record's declared length
+/// before reading it, so without a bound one flipped byte inside a chunk could make it try to
+/// allocate exabytes and abort; with it, the damage is reported as an error.
+pub const MAX_RECORD_BYTES: usize = 256 * 1024 * 1024;
+
+/// A streaming message reader over `bytes` with the record length bound.
+pub(crate) fn message_reader(bytes: &[u8]) -> mcap::io::MessageReader<std::io::Cursor<&[u8]>> {
+    let opts = mcap::sans_io::LinearReaderOptions::default().with_record_length_limit(
+        MAX_RECORD_BYTES.min(bytes.len().saturating_mul(64).max(1 << 20)),
+    );
+    mcap::io::MessageReader::new_with_options(std::io::Cursor::new(bytes), opts)
 }
 
 /// The MCAP magic: 0x89 "MCAP0" "\r\n".

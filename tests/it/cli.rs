@@ -271,3 +271,35 @@ fn help_has_examples() {
         assert!(stdout(&o).contains("Examples:"), "{cmd}");
     }
 }
+
+#[test]
+fn flipped_bytes_never_panic_info() {
+    let dir = scratch("cli-flipped");
+    let o = uwhunt(
+        &[
+            "record",
+            "--episodes",
+            "1",
+            "--set",
+            "scenario.max_slots=30",
+            "-o",
+            "r.mcap",
+        ],
+        &dir,
+    );
+    assert_eq!(o.status.code(), Some(0));
+    let full = std::fs::read(dir.join("r.mcap")).unwrap();
+    let step = (full.len() / 60).max(1);
+    for at in (0..full.len()).step_by(step) {
+        let mut bad = full.clone();
+        bad[at] ^= 0x5a;
+        std::fs::write(dir.join("f.mcap"), &bad).unwrap();
+        let o = uwhunt(&["info", "f.mcap", "--json"], &dir);
+        let code = o.status.code();
+        assert!(
+            code == Some(0) || code == Some(2),
+            "flip at {at}: {code:?} {}",
+            stderr(&o)
+        );
+    }
+}
