@@ -5,6 +5,15 @@ use uwhunt::msg::{Channel, SimStep};
 
 use crate::config;
 
+/// Every `/sim/step` of a recording, decoded.
+fn steps(bytes: &[u8]) -> Vec<SimStep> {
+    let (_, msgs) = uwhunt::record::read_messages(bytes).unwrap();
+    msgs.iter()
+        .filter(|m| m.channel == Channel::SimStep)
+        .map(|m| rmp_serde::from_slice(&m.data).unwrap())
+        .collect()
+}
+
 fn run(sets: &[&str]) -> uwhunt::msg::RunEnd {
     Sim::new(&config(sets))
         .run(&mut NullSink, |_| {})
@@ -54,13 +63,7 @@ fn pursuit_captures_a_fleeing_target_within_the_slot_limit() {
 
 #[test]
 fn delta_paper_is_distance_over_sound_speed_and_beliefs_age() {
-    let bytes = crate::record(&config(&["run.episodes=1"]), false);
-    let (_, msgs) = uwhunt::record::read_messages(&bytes).unwrap();
-    let steps: Vec<SimStep> = msgs
-        .iter()
-        .filter(|m| m.channel == Channel::SimStep)
-        .map(|m| rmp_serde::from_slice(&m.data).unwrap())
-        .collect();
+    let steps = steps(&crate::record(&config(&["run.episodes=1"]), false));
     assert!(!steps.is_empty());
     let c = 1492.05;
     let mut max_age_ns = 0;
@@ -123,12 +126,7 @@ fn fixed_delay_sees_the_state_n_slots_ago() {
         ]),
         false,
     );
-    let (_, msgs) = uwhunt::record::read_messages(&bytes).unwrap();
-    let steps: Vec<SimStep> = msgs
-        .iter()
-        .filter(|m| m.channel == Channel::SimStep)
-        .map(|m| rmp_serde::from_slice(&m.data).unwrap())
-        .collect();
+    let steps = steps(&bytes);
     for k in 4..steps.len() {
         for b in &steps[k].beliefs {
             assert_eq!(b.age_ns, 3_000_000_000);
