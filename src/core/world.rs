@@ -711,6 +711,9 @@ impl<'a> Episode<'a> {
         let sim = self.sim;
         let m = sim.num_uuvs;
         let sc = &sim.cfg.scenario;
+        // The true views at t serve both the closed slot's record and this slot's decision
+        // (the disturbance resample at t runs after the decision, so the current is the same).
+        let truth = self.true_views();
         let tpos = self.pos(m);
         let e: Vec<f64> = (0..m).map(|i| dist(self.pos(i), tpos)).collect();
         let mut collided = false;
@@ -720,7 +723,7 @@ impl<'a> Episode<'a> {
             }
         }
         if slot > 0 {
-            self.close_slot(t, slot - 1, &e, collided, sink)?;
+            self.close_slot(t, slot - 1, &truth, &e, collided, sink)?;
         }
         let captured = e.iter().any(|&d| d < sc.attack_radius_m);
         let escaped = e.iter().any(|&d| d > sc.sensing_radius_m);
@@ -751,7 +754,6 @@ impl<'a> Episode<'a> {
 
         // The slot goes on: resample the disturbance at this instant, then decide.
         self.sched.push(t, Kind::Disturbance, 0);
-        let truth = self.true_views();
         if sim.cfg.delay.model == DelayModel::Fixed {
             self.history.push(truth.clone());
         }
@@ -808,6 +810,7 @@ impl<'a> Episode<'a> {
         &mut self,
         t: u64,
         slot: u32,
+        truth: &[NodeView],
         e: &[f64],
         collided: bool,
         sink: &mut S,
@@ -872,7 +875,21 @@ impl<'a> Episode<'a> {
                 episode: self.episode,
                 slot,
                 t_ns: t,
-                vehicles: self.vehicle_msgs(),
+                vehicles: self
+                    .vehicles
+                    .iter()
+                    .zip(truth)
+                    .map(|(v, view)| VehicleMsg {
+                        x_m: v.state.x_m,
+                        y_m: v.state.y_m,
+                        psi_rad: v.state.psi_rad,
+                        u_mps: v.state.u_mps,
+                        v_mps: v.state.v_mps,
+                        r_radps: v.state.r_radps,
+                        vx_mps: view.vx_mps,
+                        vy_mps: view.vy_mps,
+                    })
+                    .collect(),
                 commands: self.open.commands.clone(),
                 disturbance: self.dist.forces.clone(),
                 current: self.dist.current,

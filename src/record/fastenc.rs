@@ -7,6 +7,7 @@ use crate::core::disturbance::Current;
 use crate::core::vehicle::Command;
 use crate::msg::{BeliefMsg, Packet, PacketEvent, SimStep, VehicleMsg};
 
+#[inline]
 fn map(out: &mut Vec<u8>, n: usize) {
     if n < 16 {
         out.push(0x80 | n as u8);
@@ -16,6 +17,7 @@ fn map(out: &mut Vec<u8>, n: usize) {
     }
 }
 
+#[inline]
 fn array(out: &mut Vec<u8>, n: usize) {
     if n < 16 {
         out.push(0x90 | n as u8);
@@ -28,11 +30,18 @@ fn array(out: &mut Vec<u8>, n: usize) {
     }
 }
 
+#[inline]
 fn str(out: &mut Vec<u8>, s: &str) {
     let n = s.len();
     if n < 32 {
-        out.push(0xa0 | n as u8);
-    } else if n < 256 {
+        // The common case (every key): header and bytes in one copy from a stack buffer.
+        let mut b = [0u8; 32];
+        b[0] = 0xa0 | n as u8;
+        b[1..=n].copy_from_slice(s.as_bytes());
+        out.extend_from_slice(&b[..=n]);
+        return;
+    }
+    if n < 256 {
         out.push(0xd9);
         out.push(n as u8);
     } else if n <= u16::MAX as usize {
@@ -45,11 +54,13 @@ fn str(out: &mut Vec<u8>, s: &str) {
     out.extend_from_slice(s.as_bytes());
 }
 
+#[inline]
 fn f64(out: &mut Vec<u8>, v: f64) {
-    out.push(0xcb);
-    out.extend_from_slice(&v.to_bits().to_be_bytes());
+    let b = v.to_bits().to_be_bytes();
+    out.extend_from_slice(&[0xcb, b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7]]);
 }
 
+#[inline]
 fn uint(out: &mut Vec<u8>, v: u64) {
     if v < 128 {
         out.push(v as u8);
@@ -67,14 +78,17 @@ fn uint(out: &mut Vec<u8>, v: u64) {
     }
 }
 
+#[inline]
 fn boolean(out: &mut Vec<u8>, v: bool) {
     out.push(if v { 0xc3 } else { 0xc2 });
 }
 
+#[inline]
 fn nil(out: &mut Vec<u8>) {
     out.push(0xc0);
 }
 
+#[inline]
 fn f64s(out: &mut Vec<u8>, v: &[f64]) {
     array(out, v.len());
     for &x in v {
@@ -82,6 +96,7 @@ fn f64s(out: &mut Vec<u8>, v: &[f64]) {
     }
 }
 
+#[inline]
 fn vehicle(out: &mut Vec<u8>, v: &VehicleMsg) {
     map(out, 8);
     for (k, x) in [
@@ -99,6 +114,7 @@ fn vehicle(out: &mut Vec<u8>, v: &VehicleMsg) {
     }
 }
 
+#[inline]
 fn command(out: &mut Vec<u8>, c: &Command) {
     map(out, 2);
     str(out, "accel_mps2");
@@ -107,6 +123,7 @@ fn command(out: &mut Vec<u8>, c: &Command) {
     f64(out, c.dpsi_rad);
 }
 
+#[inline]
 fn current(out: &mut Vec<u8>, c: &Current) {
     map(out, 2);
     str(out, "speed_mps");
@@ -115,6 +132,7 @@ fn current(out: &mut Vec<u8>, c: &Current) {
     f64(out, c.direction_rad);
 }
 
+#[inline]
 fn belief(out: &mut Vec<u8>, b: &BeliefMsg) {
     map(out, 8);
     str(out, "observer");
@@ -137,6 +155,8 @@ fn belief(out: &mut Vec<u8>, b: &BeliefMsg) {
 
 /// Appends `m` as rmp-serde's `write_named` would.
 pub fn sim_step(out: &mut Vec<u8>, m: &SimStep) {
+    // One reservation for the whole message: about 160 bytes per vehicle, 120 per belief.
+    out.reserve(512 + 200 * m.vehicles.len() + 120 * m.beliefs.len());
     map(out, 16);
     str(out, "episode");
     uint(out, u64::from(m.episode));
@@ -186,6 +206,7 @@ pub fn sim_step(out: &mut Vec<u8>, m: &SimStep) {
 
 /// Appends `m` as rmp-serde's `write_named` would.
 pub fn packet(out: &mut Vec<u8>, m: &Packet) {
+    out.reserve(256);
     map(out, 13);
     str(out, "episode");
     uint(out, u64::from(m.episode));

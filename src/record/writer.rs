@@ -51,6 +51,9 @@ const FRAME_HEADER: usize = 1 + 8 + 4;
 pub struct McapSink<W: Write + Seek + Send + 'static> {
     batch: Vec<u8>,
     tx: Option<SyncSender<Vec<u8>>>,
+    /// Emptied batches coming back from the writer thread, to reuse: a fresh 320 KiB buffer
+    /// per batch would cost an mmap and page faults each time.
+    spare: Receiver<Vec<u8>>,
     worker: Option<JoinHandle<Result<W, RecordError>>>,
     substeps: bool,
 }
@@ -63,8 +66,8 @@ struct Encoder<W: Write + Seek> {
 }
 
 impl<W: Write + Seek> Encoder<W> {
-    fn run(mut self, rx: Receiver<Vec<u8>>) -> Result<W, RecordError> {
-        for batch in rx {
+    fn run(mut self, rx: Receiver<Vec<u8>>, spare: SyncSender<Vec<u8>>) -> Result<W, RecordError> {
+        for mut batch in rx {
             let mut at = 0;
             while at < batch.len() {
                 let h = &batch[at..at + FRAME_HEADER];
@@ -82,6 +85,9 @@ impl<W: Write + Seek> Encoder<W> {
                 self.writer.write_to_known_channel(&header, data)?;
                 at += FRAME_HEADER + len;
             }
+            batch.clear();
+            // The simulation may have stopped taking spares; then the buffer is just freed.
+            let _ = spare.try_send(batch);
         }
         self.writer.finish()?;
         Ok(self.writer.into_inner())
@@ -128,9 +134,10 @@ impl<W: Write + Seek + Send + 'static> McapSink<W> {
             sequences: vec![0; CHANNELS.len()],
         };
         let (tx, rx) = sync_channel::<Vec<u8>>(8);
+        let (spare_tx, spare_rx) = sync_channel::<Vec<u8>>(10);
         let worker = std::thread::Builder::new()
             .name("uwhunt-mcap-writer".into())
-            .spawn(move || encoder.run(rx))
+            .spawn(move || encoder.run(rx, spare_tx))
             .map_err(|source| RecordError::Io {
                 what: "cannot start the writer thread",
                 path: String::new(),
@@ -139,6 +146,7 @@ impl<W: Write + Seek + Send + 'static> McapSink<W> {
         Ok(McapSink {
             batch: Vec::with_capacity(BATCH_BYTES + 64 * 1024),
             tx: Some(tx),
+            spare: spare_rx,
             worker: Some(worker),
             substeps,
         })
@@ -169,7 +177,11 @@ impl<W: Write + Seek + Send + 'static> McapSink<W> {
         if self.batch.is_empty() {
             return Ok(());
         }
-        let full = std::mem::replace(&mut self.batch, Vec::with_capacity(BATCH_BYTES + 64 * 1024));
+        let next = self
+            .spare
+            .try_recv()
+            .unwrap_or_else(|_| Vec::with_capacity(BATCH_BYTES + 64 * 1024));
+        let full = std::mem::replace(&mut self.batch, next);
         let tx = self.tx.as_ref().expect("the channel is open until finish");
         if tx.send(full).is_err() {
             // The writer stopped early: its error says why.
