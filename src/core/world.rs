@@ -255,7 +255,8 @@ struct Reception {
 struct OpenSlot {
     start: Vec<VehicleState>,
     commands: Vec<Command>,
-    views: Vec<NodeView>,
+    /// What every node believed of every other at the decision (recording only).
+    beliefs: Vec<BeliefMsg>,
     delta_paper_s: f64,
 }
 
@@ -759,7 +760,7 @@ impl<'a> Episode<'a> {
         }
         let n = sim.num_nodes;
         let mut commands = Vec::with_capacity(n);
-        let mut all_views = Vec::with_capacity(if self.recording { n * n } else { 0 });
+        let mut beliefs = Vec::with_capacity(if self.recording { n * (n - 1) } else { 0 });
         for node in 0..n {
             let views = self.views_for(node, slot, t, &truth);
             for (j, v) in views.iter().enumerate() {
@@ -783,7 +784,18 @@ impl<'a> Episode<'a> {
             };
             commands.push(self.vehicles[node].set_command(p, raw));
             if self.recording {
-                all_views.extend_from_slice(&views);
+                for (subj, v) in views.iter().enumerate().filter(|(j, _)| *j != node) {
+                    beliefs.push(BeliefMsg {
+                        observer: node as u32,
+                        subject: subj as u32,
+                        x_m: v.x_m,
+                        y_m: v.y_m,
+                        psi_rad: v.psi_rad,
+                        vx_mps: v.vx_mps,
+                        vy_mps: v.vy_mps,
+                        age_ns: v.age_ns,
+                    });
+                }
             }
         }
         let uuv_pos: Vec<[f64; 2]> = (0..m).map(|i| self.pos(i)).collect();
@@ -798,7 +810,7 @@ impl<'a> Episode<'a> {
         self.open = OpenSlot {
             start: self.vehicles.iter().map(|v| v.state).collect(),
             commands,
-            views: all_views,
+            beliefs,
             delta_paper_s: delta,
         };
         self.sched.push(t + sim.slot_ns, Kind::Decision, 0);
@@ -817,7 +829,6 @@ impl<'a> Episode<'a> {
     ) -> Result<(), S::Error> {
         let sim = self.sim;
         let m = sim.num_uuvs;
-        let n = sim.num_nodes;
         let dt = sim.slot_s;
         // p_i = [u_dot, v_dot, r_dot, dpsi_cmd]: the slot's mean body accelerations and the
         // commanded heading change (SPEC 7).
@@ -852,25 +863,6 @@ impl<'a> Episode<'a> {
             self.collision_slots += 1;
         }
         if self.recording {
-            let mut beliefs = Vec::with_capacity(n * (n - 1));
-            for obs in 0..n {
-                for subj in 0..n {
-                    if obs == subj {
-                        continue;
-                    }
-                    let v = &self.open.views[obs * n + subj];
-                    beliefs.push(BeliefMsg {
-                        observer: obs as u32,
-                        subject: subj as u32,
-                        x_m: v.x_m,
-                        y_m: v.y_m,
-                        psi_rad: v.psi_rad,
-                        vx_mps: v.vx_mps,
-                        vy_mps: v.vy_mps,
-                        age_ns: v.age_ns,
-                    });
-                }
-            }
             let msg = SimStep {
                 episode: self.episode,
                 slot,
@@ -890,10 +882,10 @@ impl<'a> Episode<'a> {
                         vy_mps: view.vy_mps,
                     })
                     .collect(),
-                commands: self.open.commands.clone(),
+                commands: std::mem::take(&mut self.open.commands),
                 disturbance: self.dist.forces.clone(),
                 current: self.dist.current,
-                beliefs,
+                beliefs: std::mem::take(&mut self.open.beliefs),
                 g_d: sp.g_d,
                 g_c: sp.g_c,
                 running_uuv: sp.running_uuv,
