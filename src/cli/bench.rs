@@ -16,23 +16,26 @@ use crate::record::McapSink;
 pub struct BenchArgs {
     #[command(flatten)]
     pub scenario: ScenarioArgs,
-    /// Repetitions of each measurement; the best is reported.
-    #[arg(long, default_value_t = 3)]
+    /// Pairs of (bare, recorded) runs; the medians are reported.
+    #[arg(long, default_value_t = 9)]
     pub repeat: u32,
     /// Print the figures as JSON.
     #[arg(long)]
     pub json: bool,
 }
 
-/// Runs `f` `repeat` times and returns the best wall time in seconds.
-fn best_of(repeat: u32, mut f: impl FnMut() -> Result<()>) -> Result<f64> {
-    let mut best = f64::INFINITY;
-    for _ in 0..repeat.max(1) {
-        let t = Instant::now();
-        f()?;
-        best = best.min(t.elapsed().as_secs_f64());
-    }
-    Ok(best)
+/// Wall time of one call of `f`, in seconds.
+fn timed(f: impl FnOnce() -> Result<()>) -> Result<f64> {
+    let t = Instant::now();
+    f()?;
+    Ok(t.elapsed().as_secs_f64())
+}
+
+/// The median of a non-empty list.
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) }
 }
 
 pub fn run(args: BenchArgs) -> Result<()> {
@@ -42,26 +45,33 @@ pub fn run(args: BenchArgs) -> Result<()> {
     }
     let cfg = scenario.load()?;
     let sim = Sim::new(&cfg);
-    let slots = sim
-        .run(&mut NullSink, |_| {})
-        .expect("NullSink never fails")
-        .total_slots;
-    let bare = best_of(args.repeat, || {
-        sim.run(&mut NullSink, |_| {})
-            .expect("NullSink never fails");
-        Ok(())
-    })?;
+    // A warm-up run, which also counts the slots.
+    let slots = sim.run(&mut NullSink, |_| {}).expect("NullSink never fails").total_slots;
+    // Bare and recorded runs alternate, and each pair gives one overhead ratio, so slow spells
+    // of a shared machine hit both sides of a pair; the medians are reported.
+    let (mut bare_s, mut rec_s, mut ratios) = (Vec::new(), Vec::new(), Vec::new());
     let mut bytes = 0usize;
-    let recorded = best_of(args.repeat, || {
-        let mut sink = McapSink::new(Cursor::new(Vec::new()), &cfg, false)?;
-        sim.run(&mut sink, |_| {})?;
-        bytes = sink.finish()?.into_inner().len();
-        Ok(())
-    })
-    .context("recording into memory failed")?;
+    for _ in 0..args.repeat.max(1) {
+        let bare = timed(|| {
+            sim.run(&mut NullSink, |_| {}).expect("NullSink never fails");
+            Ok(())
+        })?;
+        let recorded = timed(|| {
+            let mut sink = McapSink::new(Cursor::new(Vec::new()), &cfg, false)?;
+            sim.run(&mut sink, |_| {})?;
+            bytes = sink.finish()?.into_inner().len();
+            Ok(())
+        })
+        .context("recording into memory failed")?;
+        bare_s.push(bare);
+        rec_s.push(recorded);
+        ratios.push(recorded / bare - 1.0);
+    }
+    let bare = median(bare_s);
+    let recorded = median(rec_s);
+    let overhead = median(ratios);
     let bare_rate = slots as f64 / bare;
     let rec_rate = slots as f64 / recorded;
-    let overhead = recorded / bare - 1.0;
     if args.json {
         let v = serde_json::json!({
             "episodes": cfg.run.episodes,
@@ -78,7 +88,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
         );
     } else {
         println!(
-            "{} episodes, {slots} decision slots (best of {})",
+            "{} episodes, {slots} decision slots (medians of {} alternating runs)",
             cfg.run.episodes, args.repeat
         );
         println!("without recording: {bare_rate:>12.0} slots/s");
