@@ -3,7 +3,7 @@ code, and checks it against `uwhunt info --json`.
 
 Checks: the file reads end to end (summary and messages); every message decodes as msgpack and
 validates against the JSON Schema embedded in the file for its channel; the first message is
-/run/start from uwhunt; per-channel message counts equal those of `uwhunt info --json` and of
+/run/start from uwhunt; every chunk CRC and the data section CRC are right; per-channel message counts equal those of `uwhunt info --json` and of
 the file's statistics record; log times never decrease.
 """
 import json
@@ -13,6 +13,7 @@ from collections import Counter
 import jsonschema
 import msgpack
 from mcap.reader import make_reader
+from mcap.stream_reader import StreamReader
 
 
 def main(path: str, info_path: str) -> None:
@@ -48,6 +49,10 @@ def main(path: str, info_path: str) -> None:
         stats = summary.statistics
         stat_counts = {summary.channels[cid].topic: n for cid, n in stats.channel_message_counts.items() if n}
     assert first_topic == "/run/start", first_topic
+    # A second, linear pass that checks every chunk CRC and the data section CRC.
+    with open(path, "rb") as f:
+        linear = sum(1 for r in StreamReader(f, validate_crcs=True).records if type(r).__name__ == "Message")
+    assert linear == sum(counts.values()), f"{path}: linear pass read {linear} messages"
     ours = {c["topic"]: c["messages"] for c in info["channels"]}
     assert dict(counts) == ours, f"{path}: python {dict(counts)} != uwhunt info {ours}"
     assert dict(counts) == stat_counts, f"{path}: python {dict(counts)} != statistics {stat_counts}"

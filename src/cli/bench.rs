@@ -35,7 +35,11 @@ fn timed(f: impl FnOnce() -> Result<()>) -> Result<f64> {
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
     let n = v.len();
-    if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) }
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
 }
 
 pub fn run(args: BenchArgs) -> Result<()> {
@@ -46,14 +50,18 @@ pub fn run(args: BenchArgs) -> Result<()> {
     let cfg = scenario.load()?;
     let sim = Sim::new(&cfg);
     // A warm-up run, which also counts the slots.
-    let slots = sim.run(&mut NullSink, |_| {}).expect("NullSink never fails").total_slots;
+    let slots = sim
+        .run(&mut NullSink, |_| {})
+        .expect("NullSink never fails")
+        .total_slots;
     // Bare and recorded runs alternate, and each pair gives one overhead ratio, so slow spells
     // of a shared machine hit both sides of a pair; the medians are reported.
     let (mut bare_s, mut rec_s, mut ratios) = (Vec::new(), Vec::new(), Vec::new());
     let mut bytes = 0usize;
     for _ in 0..args.repeat.max(1) {
         let bare = timed(|| {
-            sim.run(&mut NullSink, |_| {}).expect("NullSink never fails");
+            sim.run(&mut NullSink, |_| {})
+                .expect("NullSink never fails");
             Ok(())
         })?;
         let recorded = timed(|| {

@@ -8,12 +8,15 @@
 //! - a metadata record `uwhunt` with the program and format versions, seed and config;
 //! - messages in simulation order, log_time = publish_time = the global simulated clock, the
 //!   sequence number counting messages per channel from 0;
-//! - zstd chunks (level 3, single-threaded, 1 MiB), with indexes and statistics.
+//! - zstd chunks (level 1, one single-threaded call per 1 MiB chunk), each followed by its
+//!   message indexes; a summary with schemas, channels, statistics, chunk and metadata
+//!   indexes. Written by [`mcapw`] (uwhunt's own writer); read by the `mcap` crate.
 
 mod atomic;
 pub mod compare;
 pub mod fastenc;
 pub mod info;
+mod mcapw;
 mod writer;
 
 pub use atomic::AtomicFile;
@@ -116,9 +119,12 @@ pub const MAX_RECORD_BYTES: usize = 256 * 1024 * 1024;
 
 /// A streaming message reader over `bytes` with the record length bound.
 pub(crate) fn message_reader(bytes: &[u8]) -> mcap::io::MessageReader<std::io::Cursor<&[u8]>> {
-    let opts = mcap::sans_io::LinearReaderOptions::default().with_record_length_limit(
-        MAX_RECORD_BYTES.min(bytes.len().saturating_mul(64).max(1 << 20)),
-    );
+    // Every CRC is checked (chunks, data section, summary): damage is reported, not decoded.
+    let opts = mcap::sans_io::LinearReaderOptions::default()
+        .with_record_length_limit(MAX_RECORD_BYTES.min(bytes.len().saturating_mul(64).max(1 << 20)))
+        .with_validate_chunk_crcs(true)
+        .with_validate_data_section_crc(true)
+        .with_validate_summary_section_crc(true);
     mcap::io::MessageReader::new_with_options(std::io::Cursor::new(bytes), opts)
 }
 

@@ -3,16 +3,12 @@
 use std::collections::BTreeMap;
 use std::io::{BufWriter, Cursor, Seek, Write};
 use std::path::Path;
-
-/// zstd level of the chunks (part of the format: it changes the bytes).
-pub const ZSTD_LEVEL: u32 = 1;
 use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
 use std::thread::JoinHandle;
 
-use mcap::records::{MessageHeader, Metadata};
-use mcap::{Compression, WriteOptions};
 use serde::Serialize;
 
+use super::mcapw::McapWriter;
 use super::{AtomicFile, PROFILE, fastenc};
 use crate::config::Config;
 use crate::core::rng::STREAM_DERIVATION_VERSION;
@@ -23,7 +19,7 @@ use crate::msg::{CHANNELS, Channel, EpisodeEnd, FORMAT_VERSION, PROGRAM_VERSION,
 #[derive(Debug, thiserror::Error)]
 pub enum RecordError {
     #[error("MCAP write failed: {0}")]
-    Mcap(#[from] mcap::McapError),
+    Write(#[from] std::io::Error),
     #[error("msgpack encoding failed: {0}")]
     Encode(#[from] rmp_serde::encode::Error),
     #[error("{what} {path}: {source}")]
@@ -33,6 +29,13 @@ pub enum RecordError {
         source: std::io::Error,
     },
 }
+
+/// zstd level of the chunks (part of the format: it changes the bytes). zstd is used
+/// single-threaded, one call per chunk, so the bytes do not depend on the thread count.
+pub const ZSTD_LEVEL: i32 = 1;
+
+/// Uncompressed size at which a chunk is closed.
+pub const CHUNK_BYTES: usize = 1024 * 1024;
 
 /// Bytes of encoded messages the simulation hands to the writer thread at a time.
 const BATCH_BYTES: usize = 256 * 1024;
@@ -44,7 +47,7 @@ const FRAME_HEADER: usize = 1 + 8 + 4;
 /// Writes records to an MCAP stream.
 ///
 /// The simulation thread encodes each record to msgpack into a batch; full batches go over a
-/// bounded channel to one writer thread that owns the `mcap::Writer` and does the chunking,
+/// bounded channel to one writer thread that owns the [`McapWriter`] and does the chunking,
 /// zstd compression and CRCs. The writer sees exactly the same sequence of messages whatever
 /// the timing, so the bytes do not depend on threads; the pipeline only lets compression run
 /// beside the simulation on a second core.
@@ -60,7 +63,7 @@ pub struct McapSink<W: Write + Seek + Send + 'static> {
 
 /// The writer thread's state.
 struct Encoder<W: Write + Seek> {
-    writer: mcap::Writer<W>,
+    writer: McapWriter<W>,
     channel_ids: Vec<u16>,
     sequences: Vec<u32>,
 }
@@ -75,37 +78,30 @@ impl<W: Write + Seek> Encoder<W> {
                 let log_time = u64::from_le_bytes(h[1..9].try_into().expect("8 bytes"));
                 let len = u32::from_le_bytes(h[9..13].try_into().expect("4 bytes")) as usize;
                 let data = &batch[at + FRAME_HEADER..at + FRAME_HEADER + len];
-                let header = MessageHeader {
-                    channel_id: self.channel_ids[ch],
-                    sequence: self.sequences[ch],
+                let sequence = self.sequences[ch];
+                self.sequences[ch] = sequence.wrapping_add(1);
+                self.writer.write_message(
+                    self.channel_ids[ch],
+                    sequence,
                     log_time,
-                    publish_time: log_time,
-                };
-                self.sequences[ch] = self.sequences[ch].wrapping_add(1);
-                self.writer.write_to_known_channel(&header, data)?;
+                    log_time,
+                    data,
+                )?;
                 at += FRAME_HEADER + len;
             }
             batch.clear();
             // The simulation may have stopped taking spares; then the buffer is just freed.
             let _ = spare.try_send(batch);
         }
-        self.writer.finish()?;
-        Ok(self.writer.into_inner())
+        Ok(self.writer.finish()?)
     }
 }
 
 impl<W: Write + Seek + Send + 'static> McapSink<W> {
     /// Starts a recording of `cfg` on `out`: header, schemas, channels and the metadata record.
     pub fn new(out: W, cfg: &Config, substeps: bool) -> Result<Self, RecordError> {
-        let opts = WriteOptions::new()
-            .profile(PROFILE)
-            .library(format!("uwhunt {PROGRAM_VERSION}"))
-            .compression(Some(Compression::Zstd))
-            .compression_level(ZSTD_LEVEL)
-            // Multi-threaded zstd would make the bytes depend on the thread count (SPEC 13).
-            .compression_threads(0)
-            .chunk_size(Some(1024 * 1024));
-        let mut writer = opts.create(out)?;
+        let library = format!("uwhunt {PROGRAM_VERSION}");
+        let mut writer = McapWriter::new(out, PROFILE, &library, ZSTD_LEVEL, CHUNK_BYTES)?;
         let mut channel_ids = Vec::with_capacity(CHANNELS.len());
         for (spec, schema) in CHANNELS.iter().zip(SCHEMAS) {
             let sid = writer.add_schema(spec.schema, "jsonschema", schema.as_bytes())?;
@@ -124,10 +120,7 @@ impl<W: Write + Seek + Send + 'static> McapSink<W> {
         metadata.insert("seed".into(), cfg.run.seed.to_string());
         metadata.insert("config_digest".into(), cfg.digest());
         metadata.insert("config_toml".into(), cfg.to_canonical_toml());
-        writer.write_metadata(&Metadata {
-            name: "uwhunt".into(),
-            metadata,
-        })?;
+        writer.write_metadata("uwhunt", &metadata)?;
         let encoder = Encoder {
             writer,
             channel_ids,
