@@ -22,7 +22,7 @@ pub const DEFAULT_RECORDING: &str = "out/run.mcap";
     name = "uwhunt",
     version,
     about = "Deterministic log-and-replay platform for underwater multi-UUV target hunting",
-    after_help = "Examples:\n  uwhunt record --episodes 5 -o run.mcap\n  uwhunt info run.mcap --json\n  uwhunt config --print-default > scenario.toml\n  uwhunt bench"
+    after_help = "Examples:\n  uwhunt record --episodes 5 -o run.mcap\n  uwhunt info run.mcap --json\n  uwhunt replay run.mcap\n  uwhunt diff a.mcap b.mcap\n  uwhunt config --print-default > scenario.toml\n  uwhunt bench"
 )]
 pub struct Cli {
     #[command(subcommand)]
@@ -40,6 +40,36 @@ pub enum Command {
     #[command(after_help = "Examples:\n  uwhunt info run.mcap\n  uwhunt info run.mcap --json")]
     Info {
         file: PathBuf,
+        /// Print the report as JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Re-simulate a recording from what it holds and prove it bit-identical.
+    #[command(
+        after_help = "Exit codes: 0 identical, 1 a message differs, 2 not replayable.\n\nExamples:\n  uwhunt replay run.mcap\n  uwhunt replay run.mcap --episodes 3..5    # episodes 3 and 4 only\n  uwhunt replay run.mcap --json"
+    )]
+    Replay {
+        file: PathBuf,
+        /// Replay only these episodes: `A..B` (B excluded), `A..=B` or `A`.
+        #[arg(long, value_name = "RANGE")]
+        episodes: Option<String>,
+        /// Print the result as JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Compare two recordings: config keys first, then every channel message by message.
+    #[command(
+        after_help = "Exit codes: 0 same, 1 different, 2 bad input.\n\nExamples:\n  uwhunt diff a.mcap b.mcap\n  uwhunt diff a.mcap b.mcap --tolerance 1e-9 --channel /sim/step\n  uwhunt diff a.mcap b.mcap --json"
+    )]
+    Diff {
+        a: PathBuf,
+        b: PathBuf,
+        /// Numbers closer than this count as equal.
+        #[arg(long, default_value_t = 0.0)]
+        tolerance: f64,
+        /// Compare only this channel (repeatable), e.g. --channel /sim/step.
+        #[arg(long = "channel", value_name = "TOPIC")]
+        channels: Vec<String>,
         /// Print the report as JSON.
         #[arg(long)]
         json: bool,
@@ -129,6 +159,18 @@ pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Record(args) => cmd_record(args),
         Command::Info { file, json } => cmd_info(&file, json),
+        Command::Replay {
+            file,
+            episodes,
+            json,
+        } => cmd_replay(&file, episodes.as_deref(), json),
+        Command::Diff {
+            a,
+            b,
+            tolerance,
+            channels,
+            json,
+        } => cmd_diff(&a, &b, tolerance, &channels, json),
         Command::Config {
             print_default,
             check,
@@ -234,6 +276,93 @@ fn cmd_info(file: &Path, json: bool) -> Result<()> {
         print!("{}", report.to_text());
     }
     Ok(())
+}
+
+/// Parses `A..B`, `A..=B` or `A` into a half-open range.
+pub fn parse_episode_range(s: &str) -> Result<std::ops::Range<u32>> {
+    let num = |x: &str| {
+        x.trim().parse::<u32>().with_context(|| {
+            format!("--episodes {s}: `{x}` is not an episode number (expected A..B, A..=B or A)")
+        })
+    };
+    if let Some((a, b)) = s.split_once("..=") {
+        Ok(num(a)?..num(b)?.saturating_add(1))
+    } else if let Some((a, b)) = s.split_once("..") {
+        Ok(num(a)?..num(b)?)
+    } else {
+        let a = num(s)?;
+        Ok(a..a.saturating_add(1))
+    }
+}
+
+fn cmd_replay(file: &Path, episodes: Option<&str>, json: bool) -> Result<()> {
+    use crate::record::replay::{ReplayError, replay};
+    let range = episodes.map(parse_episode_range).transpose()?;
+    let f = std::fs::File::open(file).with_context(|| format!("cannot open {}", file.display()))?;
+    let recording = crate::record::Recording::open(std::io::BufReader::new(f))
+        .with_context(|| format!("cannot replay {}", file.display()))?;
+    let planned = match &range {
+        Some(r) => u64::from(r.end.saturating_sub(r.start)),
+        None => u64::from(recording.run_start.episodes),
+    };
+    let bar = episode_bar(planned);
+    let result = replay(recording, range, |_| bar.inc(1));
+    bar.finish_and_clear();
+    let done = match result {
+        Ok(r) => r,
+        Err(ReplayError::Mismatch(m)) => {
+            if json {
+                let v = serde_json::json!({
+                    "identical": false, "topic": m.at.topic, "message": m.at.index,
+                    "episode": m.at.episode, "slot": m.at.slot, "field": m.field,
+                    "recorded": m.recorded, "replayed": m.replayed,
+                });
+                println!("{v}");
+            }
+            return Err(CheckFailed(format!("{}: replay differs at {m}", file.display())).into());
+        }
+        Err(e) => return Err(anyhow::Error::new(e).context(format!("{}", file.display()))),
+    };
+    if json {
+        let v = serde_json::json!({
+            "identical": true, "messages": done.messages, "slots": done.slots,
+            "episodes": [done.episodes.start, done.episodes.end], "partial": done.partial,
+        });
+        println!("{v}");
+    } else {
+        println!("{} messages identical", done.messages);
+        if done.partial {
+            println!(
+                "replayed episodes {}..{} only: each episode's state derives from (seed, episode) \
+                 and it starts at its recorded /episode/start time",
+                done.episodes.start, done.episodes.end
+            );
+        }
+    }
+    Ok(())
+}
+
+fn cmd_diff(a: &Path, b: &Path, tolerance: f64, channels: &[String], json: bool) -> Result<()> {
+    if !(tolerance.is_finite() && tolerance >= 0.0) {
+        anyhow::bail!("--tolerance {tolerance}: must be a finite number >= 0");
+    }
+    let read = |p: &Path| std::fs::read(p).with_context(|| format!("cannot read {}", p.display()));
+    let (ba, bb) = (read(a)?, read(b)?);
+    let report = crate::record::diff::diff(&ba, &bb, tolerance, channels)
+        .with_context(|| format!("cannot diff {} and {}", a.display(), b.display()))?;
+    if json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&report).context("cannot encode the report")?
+        );
+    } else {
+        print!("{}", report.to_text());
+    }
+    if report.same {
+        Ok(())
+    } else {
+        Err(CheckFailed(format!("{} and {} differ", a.display(), b.display())).into())
+    }
 }
 
 fn cmd_config(print_default: bool, check: Option<PathBuf>, set: Vec<String>) -> Result<()> {

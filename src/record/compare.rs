@@ -107,3 +107,87 @@ pub fn first_difference(a: &[u8], b: &[u8]) -> Result<Option<Difference>, ReadEr
         first_byte: first_byte as u64,
     }))
 }
+
+/// Renders a msgpack value for a message: floats with all their digits.
+pub fn show(v: &rmpv::Value) -> String {
+    match v {
+        rmpv::Value::F64(x) => format!("{x:?}"),
+        rmpv::Value::F32(x) => format!("{x:?}"),
+        rmpv::Value::String(s) => format!("{:?}", s.as_str().unwrap_or("<not utf-8>")),
+        other => other.to_string(),
+    }
+}
+
+/// The first leaf where two msgpack values differ: its path (`vehicles[2].x_m`) and both
+/// values. `None` when they are equal.
+pub fn first_field_difference(
+    a: &rmpv::Value,
+    b: &rmpv::Value,
+) -> Option<(String, String, String)> {
+    fn walk(
+        a: &rmpv::Value,
+        b: &rmpv::Value,
+        path: &mut String,
+    ) -> Option<(String, String, String)> {
+        use rmpv::Value::{Array, Map};
+        match (a, b) {
+            (Map(x), Map(y)) => {
+                for (k, va) in x {
+                    let key = k.as_str().unwrap_or("?");
+                    let len = path.len();
+                    if !path.is_empty() {
+                        path.push('.');
+                    }
+                    path.push_str(key);
+                    let vb = y.iter().find(|(kb, _)| kb == k).map(|(_, v)| v);
+                    let found = match vb {
+                        Some(vb) => walk(va, vb, path),
+                        None => Some((path.clone(), show(va), "<absent>".into())),
+                    };
+                    path.truncate(len);
+                    if found.is_some() {
+                        return found;
+                    }
+                }
+                y.iter()
+                    .find(|(k, _)| !x.iter().any(|(ka, _)| ka == k))
+                    .map(|(k, v)| {
+                        (
+                            format!("{path}.{}", k.as_str().unwrap_or("?")),
+                            "<absent>".into(),
+                            show(v),
+                        )
+                    })
+            }
+            (Array(x), Array(y)) => {
+                for (i, (va, vb)) in x.iter().zip(y).enumerate() {
+                    let len = path.len();
+                    path.push_str(&format!("[{i}]"));
+                    let found = walk(va, vb, path);
+                    path.truncate(len);
+                    if found.is_some() {
+                        return found;
+                    }
+                }
+                (x.len() != y.len()).then(|| {
+                    (
+                        format!("{path}.len"),
+                        x.len().to_string(),
+                        y.len().to_string(),
+                    )
+                })
+            }
+            _ if a == b => None,
+            // NaN equals NaN bit for bit here: the comparison is of the recorded bytes.
+            (rmpv::Value::F64(x), rmpv::Value::F64(y)) if x.to_bits() == y.to_bits() => None,
+            _ => Some((path.clone(), show(a), show(b))),
+        }
+    }
+    walk(a, b, &mut String::new())
+}
+
+/// Decodes a message's msgpack bytes (an undecodable one becomes its byte count).
+pub fn decode(data: &[u8]) -> rmpv::Value {
+    rmpv::decode::read_value(&mut &data[..])
+        .unwrap_or_else(|_| rmpv::Value::from(format!("<{} undecodable bytes>", data.len())))
+}

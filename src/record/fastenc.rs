@@ -5,6 +5,8 @@
 
 use crate::core::disturbance::Current;
 use crate::core::vehicle::Command;
+use crate::core::world::Record;
+use crate::msg::Channel;
 use crate::msg::{BeliefMsg, Packet, PacketEvent, SimStep, VehicleMsg};
 
 #[inline]
@@ -204,6 +206,13 @@ pub fn sim_step(out: &mut Vec<u8>, m: &SimStep) {
     boolean(out, m.collided);
 }
 
+/// `m` encoded alone.
+pub fn sim_step_bytes(m: &SimStep) -> Vec<u8> {
+    let mut out = Vec::new();
+    sim_step(&mut out, m);
+    out
+}
+
 /// Appends `m` as rmp-serde's `write_named` would.
 pub fn packet(out: &mut Vec<u8>, m: &Packet) {
     out.reserve(256);
@@ -254,6 +263,27 @@ pub fn packet(out: &mut Vec<u8>, m: &Packet) {
         Some(r) => str(out, r),
         None => nil(out),
     }
+}
+
+/// Encodes any record exactly as a recording holds it (the hand encoders for the two
+/// high-volume channels, rmp-serde's named maps for the rest); returns its channel.
+pub fn encode(out: &mut Vec<u8>, rec: &Record) -> Result<Channel, rmp_serde::encode::Error> {
+    use rmp_serde::encode::write_named as named;
+    Ok(match rec {
+        Record::RunStart(m) => named(out, m).map(|_| Channel::RunStart)?,
+        Record::EpisodeStart(m) => named(out, m).map(|_| Channel::EpisodeStart)?,
+        Record::SimStep(m) => {
+            sim_step(out, m);
+            Channel::SimStep
+        }
+        Record::SubStep(m) => named(out, m).map(|_| Channel::SubStep)?,
+        Record::Packet(m) => {
+            packet(out, m);
+            Channel::Packet
+        }
+        Record::EpisodeEnd(m) => named(out, m).map(|_| Channel::EpisodeEnd)?,
+        Record::RunEnd(m) => named(out, m).map(|_| Channel::RunEnd)?,
+    })
 }
 
 #[cfg(test)]

@@ -14,13 +14,19 @@
 
 mod atomic;
 pub mod compare;
+pub mod diff;
 pub mod fastenc;
 pub mod info;
 mod mcapw;
+pub mod replay;
 mod writer;
 
 pub use atomic::AtomicFile;
-pub use writer::{McapSink, RecordError, record_run_to_path, record_run_to_vec};
+pub use writer::{
+    McapSink, RecordError, record_run_to_path, record_run_to_vec, write_raw_recording,
+};
+
+use std::io::Read;
 
 use crate::msg::{Channel, RunStart};
 
@@ -57,21 +63,97 @@ pub struct RawMessage {
 /// message must be a `/run/start` from `uwhunt`, every topic must be a uwhunt channel with its
 /// schema and `msgpack` encoding. Returns the decoded `/run/start` and all raw messages.
 pub fn read_messages(bytes: &[u8]) -> Result<(RunStart, Vec<RawMessage>), ReadError> {
-    check_magic(bytes)?;
-    let stream = message_reader(bytes);
-    let mut out = Vec::new();
-    let mut run_start: Option<RunStart> = None;
-    for (index, m) in stream.enumerate() {
-        let m = m.map_err(|e| ReadError::Damaged {
-            intact: index as u64,
+    let rec = Recording::open(bytes)?;
+    let run_start = rec.run_start.clone();
+    let messages = rec.collect::<Result<Vec<_>, _>>()?;
+    Ok((run_start, messages))
+}
+
+/// A uwhunt recording read as a stream: memory stays bounded by one chunk, whatever the file's
+/// size. Yields every message, the `/run/start` first, checked as [`read_messages`] says.
+pub struct Recording<R: Read> {
+    /// The decoded first message.
+    pub run_start: RunStart,
+    first: Option<RawMessage>,
+    inner: mcap::io::MessageReader<std::io::Chain<std::io::Cursor<Vec<u8>>, R>>,
+    index: u64,
+    done: bool,
+}
+
+impl<R: Read> Recording<R> {
+    /// Opens a recording from any reader (a file, a byte slice).
+    pub fn open(mut reader: R) -> Result<Self, ReadError> {
+        let mut head = Vec::with_capacity(MAGIC.len());
+        (&mut reader)
+            .take(MAGIC.len() as u64)
+            .read_to_end(&mut head)
+            .map_err(|e| ReadError::NotMcap(format!("cannot read: {e}")))?;
+        check_magic(&head)?;
+        let inner = message_reader_from(std::io::Cursor::new(head).chain(reader), MAX_RECORD_BYTES);
+        let mut rec = Recording {
+            run_start: RunStart {
+                program: String::new(),
+                program_version: String::new(),
+                format_version: 0,
+                stream_derivation_version: 0,
+                seed: 0,
+                episodes: 0,
+                num_uuvs: 0,
+                config_digest: String::new(),
+                config_toml: String::new(),
+                substeps: false,
+            },
+            first: None,
+            inner,
+            index: 0,
+            done: false,
+        };
+        let first = rec
+            .next_checked()
+            .ok_or_else(|| ReadError::Foreign("the file holds no messages".into()))??;
+        if first.channel != Channel::RunStart {
+            return Err(ReadError::Foreign(format!(
+                "the first message is on {}, not /run/start",
+                first.channel.spec().topic
+            )));
+        }
+        let rs: RunStart = rmp_serde::from_slice(&first.data).map_err(|e| ReadError::Decode {
+            index: 0,
+            topic: "/run/start".into(),
+            schema: Channel::RunStart.spec().schema.into(),
             what: e.to_string(),
         })?;
+        if rs.program != crate::msg::PROGRAM {
+            return Err(ReadError::Foreign(format!("written by `{}`", rs.program)));
+        }
+        rec.run_start = rs;
+        rec.first = Some(first);
+        Ok(rec)
+    }
+
+    fn next_checked(&mut self) -> Option<Result<RawMessage, ReadError>> {
+        if self.done {
+            return None;
+        }
+        let index = self.index;
+        let m = match self.inner.next()? {
+            Ok(m) => m,
+            Err(e) => {
+                self.done = true;
+                return Some(Err(ReadError::Damaged {
+                    intact: index,
+                    what: e.to_string(),
+                }));
+            }
+        };
+        self.index += 1;
         let topic = m.channel.topic.as_str();
-        let channel = Channel::from_topic(topic).ok_or_else(|| {
-            ReadError::Foreign(format!(
+        let Some(channel) = Channel::from_topic(topic) else {
+            self.done = true;
+            return Some(Err(ReadError::Foreign(format!(
                 "message {index} is on channel {topic}, not a uwhunt channel"
-            ))
-        })?;
+            ))));
+        };
         let spec = channel.spec();
         let schema_name = m
             .channel
@@ -80,36 +162,29 @@ pub fn read_messages(bytes: &[u8]) -> Result<(RunStart, Vec<RawMessage>), ReadEr
             .map(|s| s.name.as_str())
             .unwrap_or("");
         if schema_name != spec.schema || m.channel.message_encoding != "msgpack" {
-            return Err(ReadError::Foreign(format!(
+            self.done = true;
+            return Some(Err(ReadError::Foreign(format!(
                 "channel {topic} has schema `{schema_name}` and encoding `{}`, expected `{}` and `msgpack`",
                 m.channel.message_encoding, spec.schema
-            )));
+            ))));
         }
-        if index == 0 {
-            if channel != Channel::RunStart {
-                return Err(ReadError::Foreign(format!(
-                    "the first message is on {topic}, not /run/start"
-                )));
-            }
-            let rs: RunStart = rmp_serde::from_slice(&m.data).map_err(|e| ReadError::Decode {
-                index: 0,
-                topic: topic.to_string(),
-                schema: spec.schema.to_string(),
-                what: e.to_string(),
-            })?;
-            if rs.program != crate::msg::PROGRAM {
-                return Err(ReadError::Foreign(format!("written by `{}`", rs.program)));
-            }
-            run_start = Some(rs);
-        }
-        out.push(RawMessage {
+        Some(Ok(RawMessage {
             channel,
             log_time_ns: m.log_time,
             data: m.data.into_owned(),
-        });
+        }))
     }
-    let rs = run_start.ok_or_else(|| ReadError::Foreign("the file holds no messages".into()))?;
-    Ok((rs, out))
+}
+
+impl<R: Read> Iterator for Recording<R> {
+    type Item = Result<RawMessage, ReadError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        if let Some(first) = self.first.take() {
+            return Some(Ok(first));
+        }
+        self.next_checked()
+    }
 }
 
 /// Largest record the readers accept. The mcap reader reserves a record's declared length
@@ -119,13 +194,19 @@ pub const MAX_RECORD_BYTES: usize = 256 * 1024 * 1024;
 
 /// A streaming message reader over `bytes` with the record length bound.
 pub(crate) fn message_reader(bytes: &[u8]) -> mcap::io::MessageReader<std::io::Cursor<&[u8]>> {
-    // Every CRC is checked (chunks, data section, summary): damage is reported, not decoded.
+    let limit = MAX_RECORD_BYTES.min(bytes.len().saturating_mul(64).max(1 << 20));
+    message_reader_from(std::io::Cursor::new(bytes), limit)
+}
+
+/// A streaming message reader over any source, records bounded by `limit` bytes, every CRC
+/// checked (chunks, data section, summary): damage is reported, not decoded.
+fn message_reader_from<R: Read>(source: R, limit: usize) -> mcap::io::MessageReader<R> {
     let opts = mcap::sans_io::LinearReaderOptions::default()
-        .with_record_length_limit(MAX_RECORD_BYTES.min(bytes.len().saturating_mul(64).max(1 << 20)))
+        .with_record_length_limit(limit)
         .with_validate_chunk_crcs(true)
         .with_validate_data_section_crc(true)
         .with_validate_summary_section_crc(true);
-    mcap::io::MessageReader::new_with_options(std::io::Cursor::new(bytes), opts)
+    mcap::io::MessageReader::new_with_options(source, opts)
 }
 
 /// The MCAP magic: 0x89 "MCAP0" "\r\n".

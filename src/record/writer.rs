@@ -6,14 +6,12 @@ use std::path::Path;
 use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
 use std::thread::JoinHandle;
 
-use serde::Serialize;
-
 use super::mcapw::McapWriter;
 use super::{AtomicFile, PROFILE, fastenc};
 use crate::config::Config;
 use crate::core::rng::STREAM_DERIVATION_VERSION;
 use crate::core::world::{Record, Sim, Sink};
-use crate::msg::{CHANNELS, Channel, EpisodeEnd, FORMAT_VERSION, PROGRAM_VERSION, RunEnd, SCHEMAS};
+use crate::msg::{CHANNELS, EpisodeEnd, FORMAT_VERSION, PROGRAM_VERSION, RunEnd, SCHEMAS};
 
 /// Why a recording could not be written.
 #[derive(Debug, thiserror::Error)]
@@ -145,21 +143,29 @@ impl<W: Write + Seek + Send + 'static> McapSink<W> {
         })
     }
 
-    /// Frames one message: `put` appends its msgpack bytes to the batch.
-    fn encode(
-        &mut self,
-        ch: Channel,
-        log_time_ns: u64,
-        put: impl FnOnce(&mut Vec<u8>) -> Result<(), RecordError>,
-    ) -> Result<(), RecordError> {
+    /// Frames one record: its channel, log time, length and msgpack bytes.
+    fn encode(&mut self, log_time_ns: u64, rec: &Record) -> Result<(), RecordError> {
         let at = self.batch.len();
-        self.batch.push(ch as u8);
-        self.batch.extend_from_slice(&log_time_ns.to_le_bytes());
-        self.batch.extend_from_slice(&[0; 4]);
-        put(&mut self.batch)?;
+        self.batch.extend_from_slice(&[0; FRAME_HEADER]);
+        let ch = fastenc::encode(&mut self.batch, rec)?;
         let len =
             u32::try_from(self.batch.len() - at - FRAME_HEADER).expect("a message is under 4 GiB");
+        self.batch[at] = ch as u8;
+        self.batch[at + 1..at + 9].copy_from_slice(&log_time_ns.to_le_bytes());
         self.batch[at + 9..at + FRAME_HEADER].copy_from_slice(&len.to_le_bytes());
+        if self.batch.len() >= BATCH_BYTES {
+            self.flush_batch()?;
+        }
+        Ok(())
+    }
+
+    /// Writes an already-encoded message as it is (for tools that rewrite recordings).
+    pub fn write_raw(&mut self, m: &super::RawMessage) -> Result<(), RecordError> {
+        let len = u32::try_from(m.data.len()).expect("a message is under 4 GiB");
+        self.batch.push(m.channel as u8);
+        self.batch.extend_from_slice(&m.log_time_ns.to_le_bytes());
+        self.batch.extend_from_slice(&len.to_le_bytes());
+        self.batch.extend_from_slice(&m.data);
         if self.batch.len() >= BATCH_BYTES {
             self.flush_batch()?;
         }
@@ -227,26 +233,28 @@ impl<W: Write + Seek + Send + 'static> Sink for McapSink<W> {
     }
 
     fn record(&mut self, t: u64, rec: Record) -> Result<(), RecordError> {
-        fn named<T: Serialize>(m: &T) -> impl FnOnce(&mut Vec<u8>) -> Result<(), RecordError> + '_ {
-            move |out| Ok(rmp_serde::encode::write_named(out, m)?)
-        }
-        match &rec {
-            Record::RunStart(m) => self.encode(Channel::RunStart, t, named(m)),
-            Record::EpisodeStart(m) => self.encode(Channel::EpisodeStart, t, named(m)),
-            // The two high-volume channels: the same bytes, written by hand (see fastenc).
-            Record::SimStep(m) => self.encode(Channel::SimStep, t, |out| {
-                fastenc::sim_step(out, m);
-                Ok(())
-            }),
-            Record::Packet(m) => self.encode(Channel::Packet, t, |out| {
-                fastenc::packet(out, m);
-                Ok(())
-            }),
-            Record::SubStep(m) => self.encode(Channel::SubStep, t, named(m)),
-            Record::EpisodeEnd(m) => self.encode(Channel::EpisodeEnd, t, named(m)),
-            Record::RunEnd(m) => self.encode(Channel::RunEnd, t, named(m)),
-        }
+        self.encode(t, &rec)
     }
+}
+
+/// Writes `messages` (the first a `/run/start`) as a recording, each message's bytes as they
+/// are: what a tool that edits a recording (or a test that tampers with one) needs.
+pub fn write_raw_recording(messages: &[super::RawMessage]) -> Result<Vec<u8>, RecordError> {
+    let rs: crate::msg::RunStart = messages
+        .first()
+        .and_then(|m| rmp_serde::from_slice(&m.data).ok())
+        .ok_or_else(|| {
+            RecordError::Write(std::io::Error::other(
+                "the first message must be a /run/start",
+            ))
+        })?;
+    let cfg = Config::from_toml(&rs.config_toml)
+        .map_err(|e| RecordError::Write(std::io::Error::other(e.to_string())))?;
+    let mut sink = McapSink::new(Cursor::new(Vec::new()), &cfg, rs.substeps)?;
+    for m in messages {
+        sink.write_raw(m)?;
+    }
+    Ok(sink.finish()?.into_inner())
 }
 
 /// Records a whole run of `cfg` into memory.

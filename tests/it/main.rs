@@ -4,6 +4,7 @@ mod cli;
 mod determinism;
 mod golden;
 mod model;
+mod replay;
 mod schema;
 
 use std::path::PathBuf;
