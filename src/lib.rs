@@ -7,10 +7,13 @@
 //!   policies and the episode loop.
 //! - [`msg`]: the recorded message types (one per MCAP channel).
 //! - [`record`]: the IO shell around the core: MCAP writing and reading, `info`.
+//! - `export` (feature `rerun`): recordings to Rerun `.rrd` files.
 //! - [`cli`]: the command-line adapter (clap, anyhow, progress bars).
 
 pub mod cli;
 pub mod config;
 pub mod core;
+#[cfg(feature = "rerun")]
+pub mod export;
 pub mod msg;
 pub mod record;

@@ -1,8 +1,10 @@
 #!/usr/bin/env bash
-# Independent readers of our files: the official Python `mcap` reader and `msgpack`, in a venv
-# of pinned packages, read every golden recording and a fresh `uwhunt record` file end to end,
-# decode every message, validate it against the schema embedded in the file, and compare the
-# per-channel counts with `uwhunt info --json`.
+# Independent readers of our files, in a venv of pinned packages:
+# - the official Python `mcap` reader and `msgpack` read every golden recording and fresh
+#   `uwhunt record` files end to end, check every CRC, decode every message, validate it against
+#   the schema embedded in the file, and compare the per-channel counts with `uwhunt info --json`;
+# - the Rerun CLI of `rerun-sdk` verifies the `.rrd` export of each, checks its entity paths and
+#   timelines, and compares two exports of the same file.
 #
 # Usage: tools/check-external.sh [UWHUNT_BINARY]
 # Without an argument it builds and uses the debug binary (the profile `cargo test` already
@@ -38,5 +40,12 @@ files+=("$work/fresh-substeps.mcap")
 for f in "${files[@]}"; do
   "$bin" info "$f" --json > "$work/info.json"
   "$venv/bin/python" tools/check_external.py "$f" "$work/info.json"
+done
+
+# The Rerun exports, read by the pinned Rerun CLI.
+"$venv/bin/rerun" analytics disable >/dev/null 2>&1 || true
+for f in "${files[@]}"; do
+  "$bin" info "$f" --json > "$work/info.json"
+  RERUN_ANALYTICS=0 "$venv/bin/python" tools/check_rrd.py "$venv/bin/rerun" "$bin" "$f" "$work" "$work/info.json"
 done
 echo "check-external: ${#files[@]} files read independently, all consistent"

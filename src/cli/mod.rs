@@ -74,6 +74,19 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Export a recording to a Rerun .rrd file (map, packets and plots, with a blueprint).
+    #[command(
+        after_help = "Examples:\n  uwhunt export run.mcap              # writes run.rrd\n  uwhunt export run.mcap -o ep3.rrd --episodes 3\n  rerun run.rrd"
+    )]
+    Export {
+        file: PathBuf,
+        /// Output file (default: the input with .rrd).
+        #[arg(short = 'o', long = "output", value_name = "FILE")]
+        output: Option<PathBuf>,
+        /// Export only these episodes: `A..B` (B excluded), `A..=B` or `A`.
+        #[arg(long, value_name = "RANGE")]
+        episodes: Option<String>,
+    },
     /// Print or check scenario configurations.
     #[command(
         after_help = "Examples:\n  uwhunt config --print-default > scenario.toml\n  uwhunt config --check scenario.toml --set scenario.num_uuvs=4"
@@ -141,6 +154,9 @@ pub struct RecordArgs {
     /// Output file (default: out/run.mcap).
     #[arg(short = 'o', long = "output", value_name = "FILE")]
     pub output: Option<PathBuf>,
+    /// Also export the recording to this Rerun .rrd file.
+    #[arg(long, value_name = "FILE")]
+    pub rrd: Option<PathBuf>,
     /// Also record every physics sub-step on /sim/substep.
     #[arg(long)]
     pub substeps: bool,
@@ -159,6 +175,11 @@ pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Record(args) => cmd_record(args),
         Command::Info { file, json } => cmd_info(&file, json),
+        Command::Export {
+            file,
+            output,
+            episodes,
+        } => cmd_export(&file, output, episodes.as_deref()),
         Command::Replay {
             file,
             episodes,
@@ -232,6 +253,9 @@ fn cmd_record(args: RecordArgs) -> Result<()> {
     } else {
         print_run_summary(&end, &cfg);
         println!("wrote {}", path.display());
+    }
+    if let Some(rrd) = &args.rrd {
+        export_to(&path, rrd, None)?;
     }
     Ok(())
 }
@@ -340,6 +364,44 @@ fn cmd_replay(file: &Path, episodes: Option<&str>, json: bool) -> Result<()> {
         }
     }
     Ok(())
+}
+
+#[cfg(feature = "rerun")]
+fn cmd_export(file: &Path, output: Option<PathBuf>, episodes: Option<&str>) -> Result<()> {
+    let range = episodes.map(parse_episode_range).transpose()?;
+    let out = output.unwrap_or_else(|| file.with_extension("rrd"));
+    export_to(file, &out, range)
+}
+
+#[cfg(feature = "rerun")]
+fn export_to(file: &Path, out: &Path, range: Option<std::ops::Range<u32>>) -> Result<()> {
+    let bar = indicatif::ProgressBar::new_spinner();
+    let done = crate::export::export(file, out, range, |e| {
+        bar.set_message(format!("episode {e}"))
+    })
+    .with_context(|| format!("cannot export {} to {}", file.display(), out.display()))?;
+    bar.finish_and_clear();
+    println!(
+        "exported {} episodes ({} slots, {} messages) to {} (recording id {})",
+        done.episodes,
+        done.slots,
+        done.messages,
+        out.display(),
+        done.recording_id
+    );
+    Ok(())
+}
+
+#[cfg(not(feature = "rerun"))]
+fn cmd_export(_: &Path, _: Option<PathBuf>, _: Option<&str>) -> Result<()> {
+    anyhow::bail!(
+        "this uwhunt was built without the `rerun` feature: rebuild with default features to export"
+    )
+}
+
+#[cfg(not(feature = "rerun"))]
+fn export_to(_: &Path, _: &Path, _: Option<std::ops::Range<u32>>) -> Result<()> {
+    anyhow::bail!("this uwhunt was built without the `rerun` feature: --rrd needs it")
 }
 
 fn cmd_diff(a: &Path, b: &Path, tolerance: f64, channels: &[String], json: bool) -> Result<()> {

@@ -1,0 +1,65 @@
+"""Checks uwhunt's .rrd exports with the Rerun CLI of the pinned rerun-sdk (independently of the
+Rust code): `rerun rrd verify` passes, `rerun rrd print` shows the entity paths the export
+promises, and two exports of the same recording compare equal with `rerun rrd compare`.
+
+Usage: check_rrd.py RERUN_BIN UWHUNT_BIN RECORDING.mcap WORKDIR INFO.json
+(INFO.json is `uwhunt info --json` of the recording: packet entities are required only when
+the recording has packets.)
+"""
+import json
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+REQUIRED = [
+    r"/map/uuv/0", r"/map/target", r"/map/target/r1", r"/map/target/r2",
+    r"/map/paths/uuv/0", r"/map/paths/target", r"/plots/belief_age/uuv0", r"/plots/delta_paper",
+    r"/plots/disturbance/uuv0/u", r"/plots/command/uuv0/accel", r"/plots/payoff/uuv0",
+    r"/plots/payoff/target0", r"/plots/payoff/system", r"/episode/outcome",
+    r"/episode/payoff/uuv0", r"/episode/payoff/system", r"/run/config",
+]
+WITH_PACKETS = [r"/map/packets/.+_to_.+", r"/plots/delay/.+_to_.+"]
+TIMELINES = ["sim_time", "slot", "episode"]
+
+
+def run(*args: str) -> str:
+    out = subprocess.run(args, capture_output=True, text=True)
+    if out.returncode != 0:
+        raise SystemExit(f"{' '.join(args)} failed ({out.returncode}):\n{out.stdout[-2000:]}\n{out.stderr[-2000:]}")
+    return out.stdout
+
+
+def main(rerun: str, uwhunt: str, mcap: str, work: str, info_path: str) -> None:
+    with open(info_path, encoding="utf-8") as f:
+        info = json.load(f)
+    decoded = sum(c["messages"] for c in info["channels"] if c["topic"] == "/acoustic/packet")
+    required = REQUIRED + (WITH_PACKETS if decoded else [])
+    stem = Path(mcap).stem
+    a = str(Path(work) / f"{stem}.a.rrd")
+    b = str(Path(work) / f"{stem}.b.rrd")
+    run(uwhunt, "export", mcap, "-o", a)
+    run(uwhunt, "export", mcap, "-o", b)
+    run(rerun, "rrd", "verify", a)
+    listing = run(rerun, "rrd", "print", a)
+    paths = set(re.findall(r" - (/[^ ]+)", listing))
+    missing = [p for p in required if not any(re.fullmatch(p, q) for q in paths)]
+    assert not missing, f"{a}: missing entity paths {missing}"
+    headers = run(rerun, "rrd", "print", "-vv", a)
+    # Per chunk of recorded data (the blueprint store has its own timelines): the three
+    # timelines are there and log_time is not.
+    blocks = re.split(r"(?=Chunk\(chunk_)", headers)
+    data_blocks = [blk for blk in blocks if re.match(r"Chunk\(\S+\) with \d+ rows \([^)]*\) - /(map|plots|episode)/", blk)]
+    assert data_blocks, f"{a}: no data chunks in the listing"
+    for blk in data_blocks:
+        assert "log_time" not in blk, f"{a}: log_time should be off: {blk[:200]}"
+    steps = [blk for blk in data_blocks if " - /map/uuv/0 " in blk]
+    assert steps, f"{a}: no /map/uuv/0 chunk"
+    for t in TIMELINES:
+        assert re.search(rf"\b{t}\b", steps[0]), f"{a}: no timeline {t}"
+    run(rerun, "rrd", "compare", a, b)
+    print(f"ok {mcap}: rrd verified, {len(paths)} entity paths, two exports compare equal")
+
+
+if __name__ == "__main__":
+    main(*sys.argv[1:6])
