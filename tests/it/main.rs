@@ -3,6 +3,7 @@
 mod cli;
 mod determinism;
 mod export;
+mod fuzz;
 mod golden;
 mod model;
 mod replay;

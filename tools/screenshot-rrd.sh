@@ -1,0 +1,36 @@
+#!/usr/bin/env bash
+# Photographs an .rrd file in the Rerun web viewer 0.36.3, as a user sees it.
+#
+# Usage: tools/screenshot-rrd.sh FILE.rrd OUT.png [WAIT_SECONDS]
+#
+# Serves FILE.rrd with `rerun --bind 127.0.0.1 --serve-web` (the pinned rerun-sdk's CLI), opens
+# the viewer in Debian's headless chromium (WebGL on SwiftShader: `&renderer=webgl`) driven by
+# Python playwright (no browser download: it uses /usr/bin/chromium), lets it load, and saves a
+# screenshot. Installs chromium (apt) and playwright (pip) when missing.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+rrd="$(realpath "$1")"
+out="$2"
+wait_s="${3:-20}"
+
+venv=".venv-external"
+if [ ! -x "$venv/bin/python" ]; then
+  python3 -m venv "$venv"
+fi
+"$venv/bin/python" -m pip install --quiet --disable-pip-version-check -r tools/requirements-external.txt playwright==1.66.0
+if [ ! -x /usr/bin/chromium ]; then
+  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium
+fi
+
+web_port=19090
+grpc_port=19876
+RERUN_ANALYTICS=0 "$venv/bin/rerun" --bind 127.0.0.1 --serve-web --web-viewer-port "$web_port" --port "$grpc_port" "$rrd" >/tmp/uwhunt-rerun-serve.log 2>&1 &
+server=$!
+trap 'kill $server 2>/dev/null || true' EXIT
+for _ in $(seq 1 100); do
+  if (echo > /dev/tcp/127.0.0.1/$web_port) 2>/dev/null; then break; fi
+  sleep 0.2
+done
+url="http://127.0.0.1:${web_port}/?url=rerun%2Bhttp://127.0.0.1:${grpc_port}/proxy&renderer=webgl"
+"$venv/bin/python" tools/screenshot_rrd.py "$url" "$out" "$wait_s"
+echo "wrote $out"
