@@ -87,24 +87,24 @@ pub enum Channel {
     RunEnd = 6,
 }
 
+/// Every channel, in [`CHANNELS`] order (index = `Channel as usize`).
+pub const ALL_CHANNELS: [Channel; 7] = [
+    Channel::RunStart,
+    Channel::EpisodeStart,
+    Channel::SimStep,
+    Channel::SubStep,
+    Channel::Packet,
+    Channel::EpisodeEnd,
+    Channel::RunEnd,
+];
+
 impl Channel {
     pub fn spec(self) -> &'static ChannelSpec {
         &CHANNELS[self as usize]
     }
 
     pub fn from_topic(topic: &str) -> Option<Channel> {
-        use Channel::*;
-        [
-            RunStart,
-            EpisodeStart,
-            SimStep,
-            SubStep,
-            Packet,
-            EpisodeEnd,
-            RunEnd,
-        ]
-        .into_iter()
-        .find(|c| c.spec().topic == topic)
+        ALL_CHANNELS.into_iter().find(|c| c.spec().topic == topic)
     }
 }
 

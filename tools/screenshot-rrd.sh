@@ -24,9 +24,11 @@ fi
 
 web_port=19090
 grpc_port=19876
-RERUN_ANALYTICS=0 "$venv/bin/rerun" --bind 127.0.0.1 --serve-web --web-viewer-port "$web_port" --port "$grpc_port" "$rrd" >/tmp/uwhunt-rerun-serve.log 2>&1 &
+# In its own process group, so the viewer server (a child of the pip entry point) is stopped
+# with it.
+RERUN_ANALYTICS=0 setsid "$venv/bin/rerun" --bind 127.0.0.1 --serve-web --web-viewer-port "$web_port" --port "$grpc_port" "$rrd" >/tmp/uwhunt-rerun-serve.log 2>&1 &
 server=$!
-trap 'kill $server 2>/dev/null || true' EXIT
+trap 'kill -- -$server 2>/dev/null || true' EXIT
 for _ in $(seq 1 100); do
   if (echo > /dev/tcp/127.0.0.1/$web_port) 2>/dev/null; then break; fi
   sleep 0.2

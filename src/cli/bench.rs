@@ -78,6 +78,17 @@ pub fn run(args: BenchArgs) -> Result<()> {
     let bare = median(bare_s);
     let recorded = median(rec_s);
     let overhead = median(ratios);
+    // Replay: re-simulate a recording from memory and compare every message.
+    let file = crate::record::record_run_to_vec(&cfg, false, |_| {}).context("recording failed")?.0;
+    let mut replay_s = Vec::new();
+    for _ in 0..args.repeat.max(1) {
+        replay_s.push(timed(|| {
+            let rec = crate::record::Recording::open(&file[..])?;
+            crate::record::replay::replay(rec, None, |_| {})?;
+            Ok(())
+        })?);
+    }
+    let replay_rate = slots as f64 / median(replay_s);
     let bare_rate = slots as f64 / bare;
     let rec_rate = slots as f64 / recorded;
     if args.json {
@@ -87,6 +98,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
             "slots_per_s_no_recording": bare_rate,
             "slots_per_s_recording": rec_rate,
             "recording_overhead": overhead,
+            "slots_per_s_replay": replay_rate,
             "recording_bytes": bytes,
             "delay_model": format!("{:?}", cfg.delay.model).to_lowercase(),
         });
@@ -102,6 +114,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
         println!("without recording: {bare_rate:>12.0} slots/s");
         println!("with recording:    {rec_rate:>12.0} slots/s ({bytes} bytes)");
         println!("recording costs {:.1} %", overhead * 100.0);
+        println!("replay verifies: {replay_rate:>12.0} slots/s");
     }
     Ok(())
 }

@@ -18,6 +18,7 @@ pub mod diff;
 pub mod fastenc;
 pub mod info;
 mod mcapw;
+mod pipe;
 pub mod replay;
 mod writer;
 

@@ -3,11 +3,11 @@
 use std::collections::BTreeMap;
 use std::io::{BufWriter, Cursor, Seek, Write};
 use std::path::Path;
-use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
 use std::thread::JoinHandle;
 
 use super::mcapw::McapWriter;
-use super::{AtomicFile, PROFILE, fastenc};
+use super::pipe::{pipe, Closed, FrameReceiver, FrameSender};
+use super::{AtomicFile, PROFILE};
 use crate::config::Config;
 use crate::core::rng::STREAM_DERIVATION_VERSION;
 use crate::core::world::{Record, Sim, Sink};
@@ -35,26 +35,14 @@ pub const ZSTD_LEVEL: i32 = 1;
 /// Uncompressed size at which a chunk is closed.
 pub const CHUNK_BYTES: usize = 1024 * 1024;
 
-/// Bytes of encoded messages the simulation hands to the writer thread at a time.
-const BATCH_BYTES: usize = 256 * 1024;
-
-/// A batch frames each message as: channel index (u8), log time (u64 LE), length (u32 LE),
-/// then the msgpack bytes.
-const FRAME_HEADER: usize = 1 + 8 + 4;
-
 /// Writes records to an MCAP stream.
 ///
-/// The simulation thread encodes each record to msgpack into a batch; full batches go over a
-/// bounded channel to one writer thread that owns the [`McapWriter`] and does the chunking,
-/// zstd compression and CRCs. The writer sees exactly the same sequence of messages whatever
-/// the timing, so the bytes do not depend on threads; the pipeline only lets compression run
-/// beside the simulation on a second core.
+/// The simulation thread encodes each record to msgpack into a [`pipe`](super::pipe); one
+/// writer thread owns the [`McapWriter`] and does the chunking, zstd compression and CRCs. The
+/// writer sees exactly the same sequence of messages whatever the timing, so the bytes do not
+/// depend on threads; the pipeline only lets compression run beside the simulation.
 pub struct McapSink<W: Write + Seek + Send + 'static> {
-    batch: Vec<u8>,
-    tx: Option<SyncSender<Vec<u8>>>,
-    /// Emptied batches coming back from the writer thread, to reuse: a fresh 320 KiB buffer
-    /// per batch would cost an mmap and page faults each time.
-    spare: Receiver<Vec<u8>>,
+    pipe: FrameSender,
     worker: Option<JoinHandle<Result<W, RecordError>>>,
     substeps: bool,
 }
@@ -67,30 +55,13 @@ struct Encoder<W: Write + Seek> {
 }
 
 impl<W: Write + Seek> Encoder<W> {
-    fn run(mut self, rx: Receiver<Vec<u8>>, spare: SyncSender<Vec<u8>>) -> Result<W, RecordError> {
-        for mut batch in rx {
-            let mut at = 0;
-            while at < batch.len() {
-                let h = &batch[at..at + FRAME_HEADER];
-                let ch = usize::from(h[0]);
-                let log_time = u64::from_le_bytes(h[1..9].try_into().expect("8 bytes"));
-                let len = u32::from_le_bytes(h[9..13].try_into().expect("4 bytes")) as usize;
-                let data = &batch[at + FRAME_HEADER..at + FRAME_HEADER + len];
-                let sequence = self.sequences[ch];
-                self.sequences[ch] = sequence.wrapping_add(1);
-                self.writer.write_message(
-                    self.channel_ids[ch],
-                    sequence,
-                    log_time,
-                    log_time,
-                    data,
-                )?;
-                at += FRAME_HEADER + len;
-            }
-            batch.clear();
-            // The simulation may have stopped taking spares; then the buffer is just freed.
-            let _ = spare.try_send(batch);
-        }
+    fn run(mut self, frames: FrameReceiver) -> Result<W, RecordError> {
+        frames.for_each(|ch, log_time, data| {
+            let ch = ch as usize;
+            let sequence = self.sequences[ch];
+            self.sequences[ch] = sequence.wrapping_add(1);
+            self.writer.write_message(self.channel_ids[ch], sequence, log_time, log_time, data)
+        })?;
         Ok(self.writer.finish()?)
     }
 }
@@ -124,84 +95,38 @@ impl<W: Write + Seek + Send + 'static> McapSink<W> {
             channel_ids,
             sequences: vec![0; CHANNELS.len()],
         };
-        let (tx, rx) = sync_channel::<Vec<u8>>(8);
-        let (spare_tx, spare_rx) = sync_channel::<Vec<u8>>(10);
+        let (pipe, frames) = pipe();
         let worker = std::thread::Builder::new()
             .name("uwhunt-mcap-writer".into())
-            .spawn(move || encoder.run(rx, spare_tx))
+            .spawn(move || encoder.run(frames))
             .map_err(|source| RecordError::Io {
                 what: "cannot start the writer thread",
                 path: String::new(),
                 source,
             })?;
-        Ok(McapSink {
-            batch: Vec::with_capacity(BATCH_BYTES + 64 * 1024),
-            tx: Some(tx),
-            spare: spare_rx,
-            worker: Some(worker),
-            substeps,
-        })
+        Ok(McapSink { pipe, worker: Some(worker), substeps })
     }
 
-    /// Frames one record: its channel, log time, length and msgpack bytes.
-    fn encode(&mut self, log_time_ns: u64, rec: &Record) -> Result<(), RecordError> {
-        let at = self.batch.len();
-        self.batch.extend_from_slice(&[0; FRAME_HEADER]);
-        let ch = fastenc::encode(&mut self.batch, rec)?;
-        let len =
-            u32::try_from(self.batch.len() - at - FRAME_HEADER).expect("a message is under 4 GiB");
-        self.batch[at] = ch as u8;
-        self.batch[at + 1..at + 9].copy_from_slice(&log_time_ns.to_le_bytes());
-        self.batch[at + 9..at + FRAME_HEADER].copy_from_slice(&len.to_le_bytes());
-        if self.batch.len() >= BATCH_BYTES {
-            self.flush_batch()?;
+    /// The writer stopped early: its error says why.
+    fn writer_error(&mut self) -> RecordError {
+        match self.join() {
+            Err(e) => e,
+            Ok(_) => RecordError::Io {
+                what: "the writer thread stopped early",
+                path: String::new(),
+                source: std::io::Error::other("writer thread ended"),
+            },
         }
-        Ok(())
     }
 
     /// Writes an already-encoded message as it is (for tools that rewrite recordings).
     pub fn write_raw(&mut self, m: &super::RawMessage) -> Result<(), RecordError> {
-        let len = u32::try_from(m.data.len()).expect("a message is under 4 GiB");
-        self.batch.push(m.channel as u8);
-        self.batch.extend_from_slice(&m.log_time_ns.to_le_bytes());
-        self.batch.extend_from_slice(&len.to_le_bytes());
-        self.batch.extend_from_slice(&m.data);
-        if self.batch.len() >= BATCH_BYTES {
-            self.flush_batch()?;
-        }
-        Ok(())
-    }
-
-    fn flush_batch(&mut self) -> Result<(), RecordError> {
-        if self.batch.is_empty() {
-            return Ok(());
-        }
-        let next = self
-            .spare
-            .try_recv()
-            .unwrap_or_else(|_| Vec::with_capacity(BATCH_BYTES + 64 * 1024));
-        let full = std::mem::replace(&mut self.batch, next);
-        let tx = self.tx.as_ref().expect("the channel is open until finish");
-        if tx.send(full).is_err() {
-            // The writer stopped early: its error says why.
-            return Err(match self.join() {
-                Err(e) => e,
-                Ok(_) => RecordError::Io {
-                    what: "the writer thread stopped early",
-                    path: String::new(),
-                    source: std::io::Error::other("writer thread ended"),
-                },
-            });
-        }
-        Ok(())
+        self.pipe.push_raw(m).map_err(|Closed| self.writer_error())
     }
 
     fn join(&mut self) -> Result<W, RecordError> {
-        self.tx.take();
-        let worker = self
-            .worker
-            .take()
-            .expect("the writer thread is joined once");
+        let _ = self.pipe.finish();
+        let worker = self.worker.take().expect("the writer thread is joined once");
         match worker.join() {
             Ok(r) => r,
             Err(panic) => std::panic::resume_unwind(panic),
@@ -210,7 +135,9 @@ impl<W: Write + Seek + Send + 'static> McapSink<W> {
 
     /// Writes the remaining messages and the summary section and returns the stream.
     pub fn finish(mut self) -> Result<W, RecordError> {
-        self.flush_batch()?;
+        if self.pipe.finish().is_err() {
+            return Err(self.writer_error());
+        }
         self.join()
     }
 }
@@ -218,7 +145,7 @@ impl<W: Write + Seek + Send + 'static> McapSink<W> {
 impl<W: Write + Seek + Send + 'static> Drop for McapSink<W> {
     fn drop(&mut self) {
         // Dropped without finish (an error upstream): stop the writer and discard its result.
-        self.tx.take();
+        let _ = self.pipe.finish();
         if let Some(w) = self.worker.take() {
             let _ = w.join();
         }
@@ -233,7 +160,7 @@ impl<W: Write + Seek + Send + 'static> Sink for McapSink<W> {
     }
 
     fn record(&mut self, t: u64, rec: Record) -> Result<(), RecordError> {
-        self.encode(t, &rec)
+        self.pipe.push(t, &rec)?.map_err(|Closed| self.writer_error())
     }
 }
 
