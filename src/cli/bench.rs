@@ -79,7 +79,9 @@ pub fn run(args: BenchArgs) -> Result<()> {
     let recorded = median(rec_s);
     let overhead = median(ratios);
     // Replay: re-simulate a recording from memory and compare every message.
-    let file = crate::record::record_run_to_vec(&cfg, false, |_| {}).context("recording failed")?.0;
+    let file = crate::record::record_run_to_vec(&cfg, false, |_| {})
+        .context("recording failed")?
+        .0;
     let mut replay_s = Vec::new();
     for _ in 0..args.repeat.max(1) {
         replay_s.push(timed(|| {

@@ -4,9 +4,9 @@
 //! 320 KiB buffer per batch would cost an mmap and page faults each time). The consumer sees
 //! the messages in exactly the order they were sent, so nothing downstream depends on timing.
 
-use std::sync::mpsc::{sync_channel, Receiver, SyncSender};
+use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
 
-use super::{fastenc, RawMessage};
+use super::{RawMessage, fastenc};
 use crate::core::world::Record;
 use crate::msg::Channel;
 
@@ -34,8 +34,15 @@ pub(crate) fn pipe() -> (FrameSender, FrameReceiver) {
     let (tx, rx) = sync_channel::<Vec<u8>>(8);
     let (spare_tx, spare_rx) = sync_channel::<Vec<u8>>(10);
     (
-        FrameSender { batch: Vec::with_capacity(BATCH_BYTES + 64 * 1024), tx: Some(tx), spare: spare_rx },
-        FrameReceiver { rx, spare: spare_tx },
+        FrameSender {
+            batch: Vec::with_capacity(BATCH_BYTES + 64 * 1024),
+            tx: Some(tx),
+            spare: spare_rx,
+        },
+        FrameReceiver {
+            rx,
+            spare: spare_tx,
+        },
     )
 }
 
@@ -45,7 +52,11 @@ pub(crate) struct Closed;
 
 impl FrameSender {
     /// Encodes `rec` (as [`fastenc::encode`] does) into the batch.
-    pub fn push(&mut self, log_time_ns: u64, rec: &Record) -> Result<Result<(), Closed>, rmp_serde::encode::Error> {
+    pub fn push(
+        &mut self,
+        log_time_ns: u64,
+        rec: &Record,
+    ) -> Result<Result<(), Closed>, rmp_serde::encode::Error> {
         let at = self.batch.len();
         self.batch.extend_from_slice(&[0; FRAME_HEADER]);
         let ch = fastenc::encode(&mut self.batch, rec)?;
@@ -63,21 +74,29 @@ impl FrameSender {
     }
 
     fn seal(&mut self, at: usize, ch: Channel, log_time_ns: u64) {
-        let len = u32::try_from(self.batch.len() - at - FRAME_HEADER).expect("a message is under 4 GiB");
+        let len =
+            u32::try_from(self.batch.len() - at - FRAME_HEADER).expect("a message is under 4 GiB");
         self.batch[at] = ch as u8;
         self.batch[at + 1..at + 9].copy_from_slice(&log_time_ns.to_le_bytes());
         self.batch[at + 9..at + FRAME_HEADER].copy_from_slice(&len.to_le_bytes());
     }
 
     fn flush_if_full(&mut self) -> Result<(), Closed> {
-        if self.batch.len() >= BATCH_BYTES { self.flush() } else { Ok(()) }
+        if self.batch.len() >= BATCH_BYTES {
+            self.flush()
+        } else {
+            Ok(())
+        }
     }
 
     fn flush(&mut self) -> Result<(), Closed> {
         if self.batch.is_empty() {
             return Ok(());
         }
-        let next = self.spare.try_recv().unwrap_or_else(|_| Vec::with_capacity(BATCH_BYTES + 64 * 1024));
+        let next = self
+            .spare
+            .try_recv()
+            .unwrap_or_else(|_| Vec::with_capacity(BATCH_BYTES + 64 * 1024));
         let full = std::mem::replace(&mut self.batch, next);
         match &self.tx {
             Some(tx) => tx.send(full).map_err(|_| Closed),
@@ -96,7 +115,10 @@ impl FrameSender {
 impl FrameReceiver {
     /// Calls `f` with (channel, log time, bytes) for every message, in order, until the pipe
     /// closes or `f` fails.
-    pub fn for_each<E>(self, mut f: impl FnMut(Channel, u64, &[u8]) -> Result<(), E>) -> Result<(), E> {
+    pub fn for_each<E>(
+        self,
+        mut f: impl FnMut(Channel, u64, &[u8]) -> Result<(), E>,
+    ) -> Result<(), E> {
         for mut batch in self.rx {
             let mut at = 0;
             while at < batch.len() {
@@ -104,7 +126,11 @@ impl FrameReceiver {
                 let ch = crate::msg::ALL_CHANNELS[usize::from(h[0])];
                 let log_time = u64::from_le_bytes(h[1..9].try_into().expect("8 bytes"));
                 let len = u32::from_le_bytes(h[9..13].try_into().expect("4 bytes")) as usize;
-                f(ch, log_time, &batch[at + FRAME_HEADER..at + FRAME_HEADER + len])?;
+                f(
+                    ch,
+                    log_time,
+                    &batch[at + FRAME_HEADER..at + FRAME_HEADER + len],
+                )?;
                 at += FRAME_HEADER + len;
             }
             batch.clear();

@@ -12,7 +12,8 @@ use std::io::Read;
 use std::ops::Range;
 
 use super::compare::{Location, decode, first_field_difference, locate};
-use super::{RawMessage, ReadError, Recording, fastenc};
+use super::pipe::{Closed, FrameReceiver, FrameSender, pipe};
+use super::{RawMessage, ReadError, Recording};
 use crate::config::{Config, ConfigError};
 use crate::core::rng::STREAM_DERIVATION_VERSION;
 use crate::core::world::{Record, Sim, Sink};
@@ -56,6 +57,10 @@ pub enum ReplayError {
     /// A message differs (exit 1).
     #[error("replay differs at {0}")]
     Mismatch(Box<Mismatch>),
+    /// Internal: the comparing thread stopped; its own error is the one reported.
+    #[doc(hidden)]
+    #[error("the comparison stopped early")]
+    Stopped,
 }
 
 /// What a successful replay checked.
@@ -69,32 +74,13 @@ pub struct Replayed {
     pub slots: u64,
 }
 
-/// Compares what the simulation produces with the next recorded message.
-struct Comparer<I> {
-    recorded: I,
-    index: u64,
-    buf: Vec<u8>,
+/// The simulation's side: encodes every record into the pipe to the comparing thread.
+struct ReplaySink {
+    pipe: FrameSender,
     substeps: bool,
 }
 
-impl<I: Iterator<Item = Result<RawMessage, ReadError>>> Comparer<I> {
-    fn mismatch(
-        &self,
-        m: &RawMessage,
-        field: &str,
-        recorded: String,
-        replayed: String,
-    ) -> ReplayError {
-        ReplayError::Mismatch(Box::new(Mismatch {
-            at: locate(self.index, m),
-            field: field.to_string(),
-            recorded,
-            replayed,
-        }))
-    }
-}
-
-impl<I: Iterator<Item = Result<RawMessage, ReadError>>> Sink for Comparer<I> {
+impl Sink for ReplaySink {
     type Error = ReplayError;
 
     fn substeps(&self) -> bool {
@@ -102,19 +88,51 @@ impl<I: Iterator<Item = Result<RawMessage, ReadError>>> Sink for Comparer<I> {
     }
 
     fn record(&mut self, t: u64, rec: Record) -> Result<(), ReplayError> {
-        self.buf.clear();
-        let ch = fastenc::encode(&mut self.buf, &rec).map_err(|e| {
-            ReplayError::Incompatible(format!("cannot encode a replayed message: {e}"))
-        })?;
-        let m = match self.recorded.next() {
+        self.pipe
+            .push(t, &rec)
+            .map_err(|e| {
+                ReplayError::Incompatible(format!("cannot encode a replayed message: {e}"))
+            })?
+            .map_err(|Closed| ReplayError::Stopped)
+    }
+}
+
+fn mismatch(
+    index: u64,
+    m: &RawMessage,
+    field: &str,
+    recorded: String,
+    replayed: String,
+) -> ReplayError {
+    ReplayError::Mismatch(Box::new(Mismatch {
+        at: locate(index, m),
+        field: field.to_string(),
+        recorded,
+        replayed,
+    }))
+}
+
+/// The comparing thread: each replayed frame against the next recorded message. `index` is
+/// the file index of the first one; with `check_end`, recorded messages left over are a
+/// mismatch too. Returns the number of messages compared.
+fn compare_frames(
+    frames: FrameReceiver,
+    mut recorded: impl Iterator<Item = Result<RawMessage, ReadError>>,
+    mut index: u64,
+    check_end: bool,
+) -> Result<u64, ReplayError> {
+    let first = index;
+    frames.for_each(|ch, t, data| {
+        let m = match recorded.next() {
             Some(m) => m?,
             None => {
                 let replayed = RawMessage {
                     channel: ch,
                     log_time_ns: t,
-                    data: self.buf.clone(),
+                    data: data.to_vec(),
                 };
-                return Err(self.mismatch(
+                return Err(mismatch(
+                    index,
                     &replayed,
                     "message",
                     "<end of recording>".into(),
@@ -123,7 +141,8 @@ impl<I: Iterator<Item = Result<RawMessage, ReadError>>> Sink for Comparer<I> {
             }
         };
         if m.channel != ch {
-            return Err(self.mismatch(
+            return Err(mismatch(
+                index,
                 &m,
                 "channel",
                 m.channel.spec().topic.into(),
@@ -131,16 +150,35 @@ impl<I: Iterator<Item = Result<RawMessage, ReadError>>> Sink for Comparer<I> {
             ));
         }
         if m.log_time_ns != t {
-            return Err(self.mismatch(&m, "log_time", m.log_time_ns.to_string(), t.to_string()));
+            return Err(mismatch(
+                index,
+                &m,
+                "log_time",
+                m.log_time_ns.to_string(),
+                t.to_string(),
+            ));
         }
-        if m.data != self.buf {
-            let (field, a, b) = first_field_difference(&decode(&m.data), &decode(&self.buf))
+        if m.data != data {
+            let (field, a, b) = first_field_difference(&decode(&m.data), &decode(data))
                 .unwrap_or_else(|| ("message".into(), "other bytes".into(), "other bytes".into()));
-            return Err(self.mismatch(&m, &field, a, b));
+            return Err(mismatch(index, &m, &field, a, b));
         }
-        self.index += 1;
+        index += 1;
         Ok(())
+    })?;
+    if check_end {
+        if let Some(extra) = recorded.next() {
+            let m = extra?;
+            return Err(mismatch(
+                index,
+                &m,
+                "message",
+                "a message".into(),
+                "<end of replay>".into(),
+            ));
+        }
     }
+    Ok(index - first)
 }
 
 /// Checks that this program can replay the recording bit for bit.
@@ -169,8 +207,12 @@ fn check_compatible(rs: &crate::msg::RunStart) -> Result<(), ReplayError> {
 
 /// Replays `recording` (all of it, or the episodes in `episodes`); `on_episode` is called after
 /// each replayed episode.
-pub fn replay<R: Read>(
-    recording: Recording<R>,
+///
+/// The simulation runs on this thread and encodes what it produces into a pipe; a second thread
+/// reads and decompresses the recording and compares, message by message, in file order. The
+/// first difference stops both.
+pub fn replay<R: Read + Send>(
+    mut recording: Recording<R>,
     episodes: Option<Range<u32>>,
     mut on_episode: impl FnMut(&EpisodeEnd),
 ) -> Result<Replayed, ReplayError> {
@@ -178,51 +220,68 @@ pub fn replay<R: Read>(
     check_compatible(&rs)?;
     let cfg = Config::from_toml(&rs.config_toml)?;
     let sim = Sim::new(&cfg);
-    let mut cmp = Comparer {
-        recorded: recording,
-        index: 0,
-        buf: Vec::with_capacity(8192),
-        substeps: rs.substeps,
-    };
-    let Some(range) = episodes else {
-        let end = sim.run(&mut cmp, &mut on_episode)?;
-        if let Some(extra) = cmp.recorded.next() {
-            let m = extra?;
-            return Err(cmp.mismatch(&m, "message", "a message".into(), "<end of replay>".into()));
+    // A partial replay first reads, on this thread, up to the asked episode's recorded start.
+    let (start, first_index, t0_ns) = match &episodes {
+        None => (None, 0, 0),
+        Some(range) => {
+            if range.start >= range.end || range.end > rs.episodes {
+                return Err(ReplayError::Range {
+                    why: format!("the run has episodes 0..{}", rs.episodes),
+                    range: range.clone(),
+                });
+            }
+            let (index, m, t0) = skip_to_episode(&mut recording, range)?;
+            (Some(m), index, t0)
         }
-        return Ok(Replayed {
-            messages: cmp.index,
-            episodes: 0..rs.episodes,
-            partial: false,
-            slots: end.total_slots,
-        });
     };
-    if range.start >= range.end || range.end > rs.episodes {
-        return Err(ReplayError::Range {
-            why: format!("the run has episodes 0..{}", rs.episodes),
-            range,
-        });
-    }
-    // Skip to the recorded start of the first episode asked for, and put that message back in
-    // front: the replayed episode produces it again.
-    let (start_msg, t0_ns) = skip_to_episode(&mut cmp, &range)?;
-    let mut from_start = Comparer {
-        recorded: std::iter::once(Ok(start_msg)).chain(cmp.recorded),
-        index: cmp.index,
-        buf: cmp.buf,
-        substeps: cmp.substeps,
-    };
-    replay_range(&sim, &mut from_start, range, t0_ns, &mut on_episode)
+    let recorded = start.map(Ok).into_iter().chain(recording);
+    let (pipe, frames) = pipe();
+    let full = episodes.is_none();
+    std::thread::scope(|scope| {
+        let checker = scope.spawn(move || compare_frames(frames, recorded, first_index, full));
+        let mut sink = ReplaySink {
+            pipe,
+            substeps: rs.substeps,
+        };
+        let simulated: Result<(Range<u32>, u64), ReplayError> = match &episodes {
+            None => sim
+                .run(&mut sink, &mut on_episode)
+                .map(|end| (0..rs.episodes, end.total_slots)),
+            Some(range) => (|| {
+                let (mut t0, mut slots) = (t0_ns, 0u64);
+                for e in range.clone() {
+                    let summary = sim.run_episode(e, t0, &mut sink)?;
+                    t0 += summary.end.t_ns;
+                    slots += u64::from(summary.end.slots);
+                    on_episode(&summary.end);
+                }
+                Ok((range.clone(), slots))
+            })(),
+        };
+        let _ = sink.pipe.finish();
+        let compared = match checker.join() {
+            Ok(r) => r?,
+            Err(panic) => std::panic::resume_unwind(panic),
+        };
+        let (range, slots) = simulated?;
+        Ok(Replayed {
+            messages: compared,
+            episodes: range,
+            partial: !full,
+            slots,
+        })
+    })
 }
 
-/// Reads the recording up to the `/episode/start` of `range.start`; returns that message and
-/// the episode's start time. `cmp.index` is left at that message's index.
-fn skip_to_episode<I: Iterator<Item = Result<RawMessage, ReadError>>>(
-    cmp: &mut Comparer<I>,
+/// Reads the recording up to the `/episode/start` of `range.start`; returns its file index,
+/// the message and the episode's start time.
+fn skip_to_episode<R: Read>(
+    recording: &mut Recording<R>,
     range: &Range<u32>,
-) -> Result<(RawMessage, u64), ReplayError> {
+) -> Result<(u64, RawMessage, u64), ReplayError> {
+    let mut index = 0u64;
     loop {
-        let Some(m) = cmp.recorded.next() else {
+        let Some(m) = recording.next() else {
             return Err(ReplayError::Range {
                 why: format!("the recording ends before episode {} starts", range.start),
                 range: range.clone(),
@@ -232,38 +291,15 @@ fn skip_to_episode<I: Iterator<Item = Result<RawMessage, ReadError>>>(
         if m.channel == Channel::EpisodeStart {
             let start: EpisodeStart =
                 rmp_serde::from_slice(&m.data).map_err(|e| ReadError::Decode {
-                    index: cmp.index,
+                    index,
                     topic: "/episode/start".into(),
                     schema: Channel::EpisodeStart.spec().schema.into(),
                     what: e.to_string(),
                 })?;
             if start.episode == range.start {
-                return Ok((m, start.t0_ns));
+                return Ok((index, m, start.t0_ns));
             }
         }
-        cmp.index += 1;
+        index += 1;
     }
-}
-
-fn replay_range<I: Iterator<Item = Result<RawMessage, ReadError>>>(
-    sim: &Sim,
-    cmp: &mut Comparer<I>,
-    range: Range<u32>,
-    mut t0_ns: u64,
-    on_episode: &mut impl FnMut(&EpisodeEnd),
-) -> Result<Replayed, ReplayError> {
-    let first = cmp.index;
-    let mut slots = 0;
-    for e in range.clone() {
-        let summary = sim.run_episode(e, t0_ns, cmp)?;
-        t0_ns += summary.end.t_ns;
-        slots += u64::from(summary.end.slots);
-        on_episode(&summary.end);
-    }
-    Ok(Replayed {
-        messages: cmp.index - first,
-        episodes: range,
-        partial: true,
-        slots,
-    })
 }

@@ -6,7 +6,7 @@ use std::path::Path;
 use std::thread::JoinHandle;
 
 use super::mcapw::McapWriter;
-use super::pipe::{pipe, Closed, FrameReceiver, FrameSender};
+use super::pipe::{Closed, FrameReceiver, FrameSender, pipe};
 use super::{AtomicFile, PROFILE};
 use crate::config::Config;
 use crate::core::rng::STREAM_DERIVATION_VERSION;
@@ -60,7 +60,8 @@ impl<W: Write + Seek> Encoder<W> {
             let ch = ch as usize;
             let sequence = self.sequences[ch];
             self.sequences[ch] = sequence.wrapping_add(1);
-            self.writer.write_message(self.channel_ids[ch], sequence, log_time, log_time, data)
+            self.writer
+                .write_message(self.channel_ids[ch], sequence, log_time, log_time, data)
         })?;
         Ok(self.writer.finish()?)
     }
@@ -104,7 +105,11 @@ impl<W: Write + Seek + Send + 'static> McapSink<W> {
                 path: String::new(),
                 source,
             })?;
-        Ok(McapSink { pipe, worker: Some(worker), substeps })
+        Ok(McapSink {
+            pipe,
+            worker: Some(worker),
+            substeps,
+        })
     }
 
     /// The writer stopped early: its error says why.
@@ -126,7 +131,10 @@ impl<W: Write + Seek + Send + 'static> McapSink<W> {
 
     fn join(&mut self) -> Result<W, RecordError> {
         let _ = self.pipe.finish();
-        let worker = self.worker.take().expect("the writer thread is joined once");
+        let worker = self
+            .worker
+            .take()
+            .expect("the writer thread is joined once");
         match worker.join() {
             Ok(r) => r,
             Err(panic) => std::panic::resume_unwind(panic),
@@ -160,7 +168,9 @@ impl<W: Write + Seek + Send + 'static> Sink for McapSink<W> {
     }
 
     fn record(&mut self, t: u64, rec: Record) -> Result<(), RecordError> {
-        self.pipe.push(t, &rec)?.map_err(|Closed| self.writer_error())
+        self.pipe
+            .push(t, &rec)?
+            .map_err(|Closed| self.writer_error())
     }
 }
 
