@@ -265,19 +265,15 @@ impl State {
         self.rec
             .set_time("sim_time", Duration::from_nanos(log_time_ns));
         let link = format!("{}_to_{}", flat_name(s, self.m), flat_name(r, self.m));
-        let (c, label) = match p.event {
-            PacketEvent::Decode => (Color::from_rgb(46, 204, 113), "decoded".to_string()),
-            _ => (
-                Color::from_rgb(231, 76, 60),
-                format!("lost: {}", p.reason.as_deref().unwrap_or("?")),
-            ),
+        let line = LineStrips2D::new([vec![self.positions[s], self.positions[r]]]);
+        // Decoded packets are green lines; lost ones red and labelled with the reason.
+        let line = match p.event {
+            PacketEvent::Decode => line.with_colors([Color::from_rgb(46, 204, 113)]),
+            _ => line
+                .with_colors([Color::from_rgb(231, 76, 60)])
+                .with_labels([format!("lost: {}", p.reason.as_deref().unwrap_or("?"))]),
         };
-        rr(self.rec.log(
-            format!("map/packets/{link}"),
-            &LineStrips2D::new([vec![self.positions[s], self.positions[r]]])
-                .with_colors([c])
-                .with_labels([label]),
-        ))?;
+        rr(self.rec.log(format!("map/packets/{link}"), &line))?;
         if p.event == PacketEvent::Decode {
             if let Some(d) = p.delay_s {
                 self.scalar(format!("plots/delay/{link}"), d)?;
