@@ -9,7 +9,7 @@ use crate::core::disturbance::Current;
 use crate::core::vehicle::Command;
 
 /// Version of the message layout; recorded in `/run/start`.
-pub const FORMAT_VERSION: u32 = 1;
+pub const FORMAT_VERSION: u32 = 2;
 
 /// The program that writes recordings.
 pub const PROGRAM: &str = "uwhunt";
@@ -196,6 +196,10 @@ pub struct SimStep {
     pub target_distance_m: Vec<f64>,
     /// Two UUVs closer than the safe radius at the slot's end.
     pub collided: bool,
+    /// The learner's reward for the slot (config `reward`, SPEC 10).
+    pub reward: f64,
+    /// Whether the paper reward's guard 1/max(P_E,k, eps) fired.
+    pub reward_guarded: bool,
 }
 
 /// `/sim/substep`: the true state after one physics sub-step (with `--substeps`).
@@ -283,6 +287,10 @@ pub struct EpisodeEnd {
     pub mean_belief_age_s: f64,
     /// Slots that ended with two UUVs inside the safe radius.
     pub collision_slots: u32,
+    /// Sum of the slots' rewards.
+    pub reward_total: f64,
+    /// Slots where the paper reward's guard fired.
+    pub reward_guard_count: u32,
 }
 
 /// `/run/end`: the run's summary.

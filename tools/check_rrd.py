@@ -16,7 +16,8 @@ REQUIRED = [
     r"/map/uuv/0", r"/map/target", r"/map/target/r1", r"/map/target/r2",
     r"/map/paths/uuv/0", r"/map/paths/target", r"/plots/belief_age/uuv0", r"/plots/delta_paper",
     r"/plots/disturbance/uuv0/u", r"/plots/command/uuv0/accel", r"/plots/payoff/uuv0",
-    r"/plots/payoff/target0", r"/plots/payoff/system", r"/episode/outcome",
+    r"/plots/payoff/target0", r"/plots/payoff/system", r"/plots/reward", r"/episode/outcome",
+    r"/episode/reward",
     r"/episode/payoff/uuv0", r"/episode/payoff/system", r"/run/config",
 ]
 WITH_PACKETS = [r"/map/packets/.+_to_.+", r"/plots/delay/.+_to_.+"]

@@ -65,6 +65,7 @@ pub struct Config {
     pub acoustics: AcousticsCfg,
     pub delay: DelayCfg,
     pub payoff: PayoffCfg,
+    pub reward: RewardCfg,
     pub policy: PolicyCfg,
 }
 
@@ -80,6 +81,7 @@ impl Default for Config {
             acoustics: AcousticsCfg::default(),
             delay: DelayCfg::default(),
             payoff: PayoffCfg::default(),
+            reward: RewardCfg::default(),
             policy: PolicyCfg::default(),
         }
     }
@@ -399,6 +401,47 @@ impl Default for PayoffCfg {
             c: 0.5,
             alpha_d: 1.0,
             beta_c: 1e-3,
+        }
+    }
+}
+
+/// Which reward (SPEC 10).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum RewardKind {
+    /// Eq. 27 as written: 1 / max(P_E,k, eps) inside the ring, b on capture, a on escape.
+    Paper,
+    /// -w_c P_E,k + w_d (chi Phi(s_k+1) - Phi(s_k)), Phi = -mean_i ||e_i|| / R1, plus the
+    /// terminal rewards (the default).
+    Shaped,
+}
+
+/// The per-slot reward the learner sees (SPEC 10), computed and recorded every slot.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RewardCfg {
+    pub kind: RewardKind,
+    /// Weight w_c of the running payoff in the shaped reward.
+    pub w_c: f64,
+    /// Weight w_d of the potential-based shaping term.
+    pub w_d: f64,
+    /// Discount chi (also the DQN's discount).
+    pub discount: f64,
+    /// The paper reward's guard: 1 / max(P_E,k, eps).
+    pub guard_eps: f64,
+    /// Reward on a collision that ends the episode (shaped reward).
+    pub collision_penalty: f64,
+}
+
+impl Default for RewardCfg {
+    fn default() -> Self {
+        RewardCfg {
+            kind: RewardKind::Shaped,
+            w_c: 1.0,
+            w_d: 10.0,
+            discount: 0.9,
+            guard_eps: 1e-3,
+            collision_penalty: -1.0,
         }
     }
 }

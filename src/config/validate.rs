@@ -223,6 +223,13 @@ pub fn validate(c: &Config) -> Result<(), ConfigError> {
 
     non_negative("policy.pursuit_separation_m", c.policy.pursuit_separation_m)?;
 
+    let r = &c.reward;
+    finite("reward.w_c", r.w_c)?;
+    finite("reward.w_d", r.w_d)?;
+    within("reward.discount", r.discount, 0.0, 1.0)?;
+    positive("reward.guard_eps", r.guard_eps)?;
+    finite("reward.collision_penalty", r.collision_penalty)?;
+
     // payoff
     let p = &c.payoff;
     check(

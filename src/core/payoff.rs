@@ -97,6 +97,48 @@ pub fn phi(cfg: &PayoffCfg, escaped: bool, captured: bool) -> f64 {
     }
 }
 
+/// The reward of one slot (SPEC 10) and whether the paper reward's guard fired.
+///
+/// `e_start` / `e_end` are every ||e_i|| at the slot's start and end, `running_system` the
+/// slot's P_E,k, `outcome` the episode's outcome when it ends at this slot's end.
+pub fn slot_reward(
+    cfg: &crate::config::Config,
+    e_start: &[f64],
+    e_end: &[f64],
+    running_system: f64,
+    outcome: Option<crate::msg::Outcome>,
+) -> (f64, bool) {
+    use crate::config::RewardKind;
+    use crate::msg::Outcome;
+    let r = &cfg.reward;
+    let (a, b) = (cfg.payoff.a, cfg.payoff.b);
+    let sc = &cfg.scenario;
+    let terminal = match outcome {
+        Some(Outcome::Capture) => b,
+        Some(Outcome::Escape) => a,
+        Some(Outcome::Collision) => r.collision_penalty,
+        Some(Outcome::Timeout) | None => 0.0,
+    };
+    match r.kind {
+        RewardKind::Shaped => {
+            let phi = |e: &[f64]| -(e.iter().sum::<f64>() / e.len() as f64) / sc.sensing_radius_m;
+            let shaping = r.discount * phi(e_end) - phi(e_start);
+            (-r.w_c * running_system + r.w_d * shaping + terminal, false)
+        }
+        RewardKind::Paper => match outcome {
+            Some(Outcome::Capture | Outcome::Escape) => (terminal, false),
+            _ if e_end
+                .iter()
+                .all(|&d| (sc.attack_radius_m..=sc.sensing_radius_m).contains(&d)) =>
+            {
+                let guarded = running_system < r.guard_eps;
+                (1.0 / running_system.max(r.guard_eps), guarded)
+            }
+            _ => (terminal, false),
+        },
+    }
+}
+
 /// Running totals of one episode.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct PayoffTotals {
@@ -163,6 +205,34 @@ mod tests {
             &[0.0; 4],
         );
         assert!(sp.g_d[0].is_infinite());
+    }
+
+    #[test]
+    fn rewards_of_both_kinds() {
+        use crate::config::{Config, RewardKind};
+        use crate::msg::Outcome;
+        let mut cfg = Config::default();
+        // Shaped: closing in from 40 m to 30 m on average with no running payoff.
+        let (r, g) = slot_reward(&cfg, &[40.0; 3], &[30.0; 3], 0.0, None);
+        let want = 10.0 * (0.9 * (-30.0 / 80.0) - (-40.0 / 80.0));
+        assert!((r - want).abs() < 1e-12 && !g, "{r}");
+        let (r, _) = slot_reward(&cfg, &[20.0; 3], &[14.0; 3], 0.5, Some(Outcome::Capture));
+        let want = -0.5 + 10.0 * (0.9 * (-14.0 / 80.0) - (-20.0 / 80.0)) + 10.0;
+        assert!((r - want).abs() < 1e-12, "{r}");
+        // Paper: 1 / P_E inside the ring, guarded below eps; b on capture.
+        cfg.reward.kind = RewardKind::Paper;
+        assert_eq!(
+            slot_reward(&cfg, &[30.0; 3], &[30.0; 3], 0.5, None),
+            (2.0, false)
+        );
+        assert_eq!(
+            slot_reward(&cfg, &[30.0; 3], &[30.0; 3], -0.2, None),
+            (1000.0, true)
+        );
+        assert_eq!(
+            slot_reward(&cfg, &[20.0; 3], &[14.0; 3], 0.5, Some(Outcome::Capture)),
+            (10.0, false)
+        );
     }
 
     #[test]

@@ -290,6 +290,8 @@ struct Episode<'a> {
     age_sum_s: f64,
     age_count: u64,
     collision_slots: u32,
+    reward_total: f64,
+    reward_guard_count: u32,
 }
 
 fn vehicle_msg(s: &VehicleState, current: [f64; 2]) -> VehicleMsg {
@@ -383,6 +385,8 @@ impl<'a> Episode<'a> {
             age_sum_s: 0.0,
             age_count: 0,
             collision_slots: 0,
+            reward_total: 0.0,
+            reward_guard_count: 0,
         };
         // Every belief starts at the initial state ("waking with initial settings").
         let initial = ep.true_views();
@@ -723,9 +727,6 @@ impl<'a> Episode<'a> {
                 collided |= dist(self.pos(i), self.pos(j)) < sc.safe_radius_m;
             }
         }
-        if slot > 0 {
-            self.close_slot(t, slot - 1, &truth, &e, collided, sink)?;
-        }
         let captured = e.iter().any(|&d| d < sc.attack_radius_m);
         let escaped = e.iter().any(|&d| d > sc.sensing_radius_m);
         // Priority: capture (wins a tie with escape, SPEC 2), then collision (when it ends the
@@ -741,6 +742,9 @@ impl<'a> Episode<'a> {
         } else {
             None
         };
+        if slot > 0 {
+            self.close_slot(t, slot - 1, &truth, &e, collided, outcome, sink)?;
+        }
         if let Some(outcome) = outcome {
             if t > 0 {
                 // The last sub-step's state: no Substep event at t runs after the end.
@@ -825,6 +829,7 @@ impl<'a> Episode<'a> {
         truth: &[NodeView],
         e: &[f64],
         collided: bool,
+        outcome: Option<Outcome>,
         sink: &mut S,
     ) -> Result<(), S::Error> {
         let sim = self.sim;
@@ -859,6 +864,11 @@ impl<'a> Episode<'a> {
             &q,
         );
         self.totals.add(&sp, dt);
+        let e_start: Vec<f64> = start_pos.iter().map(|&p| dist(p, tstart)).collect();
+        let (reward, reward_guarded) =
+            payoff::slot_reward(&sim.cfg, &e_start, e, sp.running_system, outcome);
+        self.reward_total += reward;
+        self.reward_guard_count += u32::from(reward_guarded);
         if collided {
             self.collision_slots += 1;
         }
@@ -894,6 +904,8 @@ impl<'a> Episode<'a> {
                 delta_paper_s: self.open.delta_paper_s,
                 target_distance_m: e.to_vec(),
                 collided,
+                reward,
+                reward_guarded,
             };
             sink.record(self.t0_ns + t, Record::SimStep(msg))?;
         }
@@ -936,6 +948,8 @@ impl<'a> Episode<'a> {
                 0.0
             },
             collision_slots: self.collision_slots,
+            reward_total: self.reward_total,
+            reward_guard_count: self.reward_guard_count,
         }
     }
 }

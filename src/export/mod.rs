@@ -19,8 +19,9 @@
 //! | `plots/disturbance/{node}/{u,v,r}` | body-frame disturbance (N, N, N m) |
 //! | `plots/command/{node}/{accel,dpsi}` | the slot's command |
 //! | `plots/payoff/{uuv{i},target{i},system}` | running payoff terms L_i, L_T^i and P_E,k |
+//! | `plots/reward` | the learner's reward of the slot (config `reward`) |
 //! | `episode/outcome` | each episode's outcome (text log) |
-//! | `episode/payoff/{uuv{i},system}`, `episode/slots` | per-episode totals P_i, P_E and length |
+//! | `episode/payoff/{uuv{i},system}`, `episode/reward`, `episode/slots` | per-episode totals P_i, P_E, reward and length |
 //! | `run/config`, `run/summary` | the config (TOML) and the run summary (text documents) |
 //!
 //! A blueprint made here lays the map out beside the plots.
@@ -133,9 +134,11 @@ pub fn blueprint() -> Blueprint {
                 plot("belief age of the target (s)", "/plots/belief_age"),
                 plot("delta, Eq. 7 (s)", "/plots/delta_paper"),
                 plot("running payoff terms", "/plots/payoff"),
+                plot("reward", "/plots/reward"),
                 plot("disturbance", "/plots/disturbance"),
                 plot("commands", "/plots/command"),
                 plot("per-episode payoffs", "/episode/payoff"),
+                plot("episode reward", "/episode/reward"),
                 plot("episode length (slots)", "/episode/slots"),
             ])
             .with_grid_columns(2)
@@ -253,7 +256,8 @@ impl State {
             self.scalar(format!("plots/payoff/uuv{i}"), *u)?;
             self.scalar(format!("plots/payoff/target{i}"), *t)?;
         }
-        self.scalar("plots/payoff/system".into(), s.running_system)
+        self.scalar("plots/payoff/system".into(), s.running_system)?;
+        self.scalar("plots/reward".into(), s.reward)
     }
 
     fn packet(&mut self, log_time_ns: u64, p: &Packet) -> Result<(), ExportError> {
@@ -304,6 +308,7 @@ impl State {
             self.scalar(format!("episode/payoff/uuv{i}"), *p)?;
         }
         self.scalar("episode/payoff/system".into(), e.payoff_system)?;
+        self.scalar("episode/reward".into(), e.reward_total)?;
         self.scalar("episode/slots".into(), f64::from(e.slots))?;
         // The whole path, stamped at the episode's start so it shows while the episode plays.
         self.set_times(self.t0_ns, self.slot_base);

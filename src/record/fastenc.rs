@@ -159,7 +159,7 @@ fn belief(out: &mut Vec<u8>, b: &BeliefMsg) {
 pub fn sim_step(out: &mut Vec<u8>, m: &SimStep) {
     // One reservation for the whole message: about 160 bytes per vehicle, 120 per belief.
     out.reserve(512 + 200 * m.vehicles.len() + 120 * m.beliefs.len());
-    map(out, 16);
+    map(out, 18);
     str(out, "episode");
     uint(out, u64::from(m.episode));
     str(out, "slot");
@@ -204,6 +204,10 @@ pub fn sim_step(out: &mut Vec<u8>, m: &SimStep) {
     f64s(out, &m.target_distance_m);
     str(out, "collided");
     boolean(out, m.collided);
+    str(out, "reward");
+    f64(out, m.reward);
+    str(out, "reward_guarded");
+    boolean(out, m.reward_guarded);
 }
 
 /// `m` encoded alone.
