@@ -2,7 +2,7 @@
 //! insertions, deletions and truncations of small recordings, each handed to every reader
 //! (`read_messages`, `info`, `diff`, `replay`). None may panic or abort; each either reads the
 //! intact prefix or returns an error. `UWHUNT_FUZZ_ITERS` sets the number of mutants (default
-//! 400; CI runs the default, longer runs are a matter of setting it).
+//! 400; CI runs 5000), `UWHUNT_SLOW_TESTS=1` makes the truncation test cut at every byte.
 
 use uwhunt::core::rng::Stream;
 use uwhunt::record::{Recording, diff::diff, info::describe, read_messages, replay::replay};
@@ -73,4 +73,66 @@ fn mutated_recordings_never_panic_a_reader() {
         refused > iters / 2,
         "most mutants are refused: {refused} of {iters}"
     );
+}
+
+#[test]
+fn every_truncation_point_reads_its_intact_prefix() {
+    let full = record(&config(&["run.episodes=1", "scenario.max_slots=3"]), false);
+    let (_, all) = read_messages(&full).unwrap();
+    // Every byte with UWHUNT_SLOW_TESTS=1 (CI sets it); every 11th byte otherwise.
+    let step = if std::env::var("UWHUNT_SLOW_TESTS").is_ok_and(|v| v == "1") {
+        1
+    } else {
+        11
+    };
+    for cut in (0..full.len()).step_by(step) {
+        let part = &full[..cut];
+        // Every reader returns, never panics; a prefix never yields more than the whole.
+        let _ = describe(part);
+        // diff and replay read through read_messages / Recording: a truncated file is refused.
+        assert!(
+            read_messages(part).is_err(),
+            "cut {cut}: a truncated file is refused"
+        );
+        if let Ok(rec) = Recording::open(part) {
+            let mut n = 0;
+            for m in rec {
+                match m {
+                    Ok(m) => {
+                        assert_eq!(m, all[n], "cut {cut}: message {n} of the prefix is intact");
+                        n += 1;
+                    }
+                    Err(_) => break,
+                }
+            }
+            assert!(n <= all.len());
+        }
+        if cut % 97 == 0 {
+            assert!(diff(part, &full, 0.0, &[]).is_err(), "cut {cut}");
+            if let Ok(rec) = Recording::open(part) {
+                assert!(
+                    replay(rec, None, |_| {}).is_err(),
+                    "cut {cut}: a truncated file does not replay"
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn foreign_files_are_refused_by_every_reader() {
+    let good = record(&config(&["run.episodes=1", "scenario.max_slots=3"]), false);
+    for entry in std::fs::read_dir(crate::shared_data().join("foreign-mcap")).unwrap() {
+        let p = entry.unwrap().path();
+        let bytes = std::fs::read(&p).unwrap();
+        let name = p.display().to_string();
+        assert!(read_messages(&bytes).is_err(), "{name}");
+        assert!(diff(&bytes, &good, 0.0, &[]).is_err(), "{name}");
+        assert!(diff(&good, &bytes, 0.0, &[]).is_err(), "{name}");
+        assert!(Recording::open(&bytes[..]).is_err(), "{name}");
+        if p.extension().is_some_and(|x| x == "mcap") {
+            let report = describe(&bytes).unwrap();
+            assert!(!report.uwhunt, "{name}");
+        }
+    }
 }
