@@ -15,5 +15,6 @@ pub mod config;
 pub mod core;
 #[cfg(feature = "rerun")]
 pub mod export;
+pub mod game;
 pub mod msg;
 pub mod record;
