@@ -54,6 +54,11 @@ pub const CHANNELS: &[ChannelSpec] = &[
         schema: "uwhunt.RunEnd",
         file: "run_end.json",
     },
+    ChannelSpec {
+        topic: "/game/decision",
+        schema: "uwhunt.GameDecision",
+        file: "game_decision.json",
+    },
 ];
 
 /// One channel: topic, schema name and the schema's file in `schemas/`.
@@ -73,6 +78,7 @@ pub const SCHEMAS: &[&str] = &[
     include_str!("../schemas/acoustic_packet.json"),
     include_str!("../schemas/episode_end.json"),
     include_str!("../schemas/run_end.json"),
+    include_str!("../schemas/game_decision.json"),
 ];
 
 /// Index of each channel in [`CHANNELS`].
@@ -85,10 +91,11 @@ pub enum Channel {
     Packet = 4,
     EpisodeEnd = 5,
     RunEnd = 6,
+    GameDecision = 7,
 }
 
 /// Every channel, in [`CHANNELS`] order (index = `Channel as usize`).
-pub const ALL_CHANNELS: [Channel; 7] = [
+pub const ALL_CHANNELS: [Channel; 8] = [
     Channel::RunStart,
     Channel::EpisodeStart,
     Channel::SimStep,
@@ -96,6 +103,7 @@ pub const ALL_CHANNELS: [Channel; 7] = [
     Channel::Packet,
     Channel::EpisodeEnd,
     Channel::RunEnd,
+    Channel::GameDecision,
 ];
 
 impl Channel {
@@ -311,4 +319,21 @@ pub struct RunEnd {
     pub packets_decoded: u64,
     pub packets_lost: u64,
     pub packets_collided: u64,
+}
+
+/// `/game/decision`: what one `game` policy decision used (SPEC 8), at the decision's time.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GameDecision {
+    pub episode: u32,
+    pub slot: u32,
+    pub node: u32,
+    /// The horizon the saddle point is for.
+    pub horizon_s: f64,
+    /// Whether a conjugate point forced a shorter horizon than configured.
+    pub fallback: bool,
+    pub conjugate_tau_s: Option<f64>,
+    /// Frobenius norm of the hunters' gain matrix R^-1 P.
+    pub gain_norm: f64,
+    /// The game's value 1/2 e' P e.
+    pub value: f64,
 }

@@ -3,6 +3,7 @@
 //! codes (1: a check failed, 2: bad input or usage).
 
 mod bench;
+pub mod eval;
 
 use std::path::{Path, PathBuf};
 
@@ -87,6 +88,11 @@ pub enum Command {
         #[arg(long, value_name = "RANGE")]
         episodes: Option<String>,
     },
+    /// Evaluate a hunters-vs-target matchup over N seeded episodes (in parallel).
+    #[command(
+        after_help = "Examples:\n  uwhunt eval --hunters game --target flee --episodes 200\n  uwhunt eval --hunters pursuit --target game --set delay.model=none --json\n  uwhunt eval --hunters game --target game --threads 1 -o eval.mcap"
+    )]
+    Eval(eval::EvalArgs),
     /// Print or check scenario configurations.
     #[command(
         after_help = "Examples:\n  uwhunt config --print-default > scenario.toml\n  uwhunt config --check scenario.toml --set scenario.num_uuvs=4"
@@ -198,6 +204,7 @@ pub fn run(cli: Cli) -> Result<()> {
             set,
         } => cmd_config(print_default, check, set),
         Command::Bench(args) => bench::run(args),
+        Command::Eval(args) => eval::run(args),
     }
 }
 

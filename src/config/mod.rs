@@ -66,6 +66,7 @@ pub struct Config {
     pub delay: DelayCfg,
     pub payoff: PayoffCfg,
     pub reward: RewardCfg,
+    pub game: GameCfg,
     pub policy: PolicyCfg,
 }
 
@@ -82,6 +83,7 @@ impl Default for Config {
             delay: DelayCfg::default(),
             payoff: PayoffCfg::default(),
             reward: RewardCfg::default(),
+            game: GameCfg::default(),
             policy: PolicyCfg::default(),
         }
     }
@@ -446,11 +448,54 @@ impl Default for RewardCfg {
     }
 }
 
-/// Hunter policies (SPEC 9). Later issues add `game` and `dqn`.
+/// How the game policies solve the Riccati equation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum GameSolver {
+    /// P(τ) = (Qf^-1 + τ S)^-1, exact for the frozen weights of SPEC 8.
+    Exact,
+    /// Classical RK4 in time-to-go with `rk4_step_s`.
+    Rk4,
+}
+
+/// The differential game and its feedback policies (SPEC 8).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GameCfg {
+    /// Receding horizon H.
+    pub horizon_s: f64,
+    /// Qf = w_f I.
+    pub w_f: f64,
+    /// R_T = w_T sum_i ||U_i - T||^-2.
+    pub w_t: f64,
+    pub solver: GameSolver,
+    pub rk4_step_s: f64,
+    /// P entries beyond this count as a blow-up (RK4 solver).
+    pub blowup: f64,
+    /// Past a conjugate point tau_c the policies use this fraction of tau_c as the horizon.
+    pub fallback_fraction: f64,
+}
+
+impl Default for GameCfg {
+    fn default() -> Self {
+        GameCfg {
+            horizon_s: 30.0,
+            w_f: 1.0,
+            w_t: 1e4,
+            solver: GameSolver::Exact,
+            rk4_step_s: 0.01,
+            blowup: 1e9,
+            fallback_fraction: 0.9,
+        }
+    }
+}
+
+/// Hunter policies (SPEC 9). Issue 5 adds `dqn`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum HunterPolicyKind {
     Pursuit,
+    Game,
 }
 
 /// Target policies (SPEC 9).
@@ -459,6 +504,7 @@ pub enum HunterPolicyKind {
 pub enum TargetPolicyKind {
     Flee,
     Random,
+    Game,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

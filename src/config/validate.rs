@@ -223,6 +223,19 @@ pub fn validate(c: &Config) -> Result<(), ConfigError> {
 
     non_negative("policy.pursuit_separation_m", c.policy.pursuit_separation_m)?;
 
+    let g = &c.game;
+    within("game.horizon_s", g.horizon_s, 1e-3, 1e6)?;
+    positive("game.w_f", g.w_f)?;
+    positive("game.w_t", g.w_t)?;
+    within("game.rk4_step_s", g.rk4_step_s, 1e-6, 1e3)?;
+    positive("game.blowup", g.blowup)?;
+    check(
+        "game.fallback_fraction",
+        g.fallback_fraction,
+        |x| x > 0.0 && x < 1.0,
+        "> 0 and < 1",
+    )?;
+
     let r = &c.reward;
     finite("reward.w_c", r.w_c)?;
     finite("reward.w_d", r.w_d)?;

@@ -46,6 +46,11 @@ impl Observation<'_> {
 pub trait Policy: Send {
     /// The command of `obs.node` for this slot; `rng` is the episode's `policy` stream.
     fn decide(&mut self, obs: &Observation, params: &VehicleParams, rng: &mut Stream) -> Command;
+
+    /// What the last decision of a game policy used (recorded on `/game/decision`).
+    fn take_diagnostics(&mut self) -> Option<crate::game::policy::GameDiagnostics> {
+        None
+    }
 }
 
 /// Turn toward a bearing: the heading change, wrapped, to reach `bearing` (clamping to the
@@ -143,6 +148,7 @@ pub fn hunter_policy(cfg: &Config) -> Box<dyn Policy> {
             separation_m: cfg.policy.pursuit_separation_m,
             safe_radius_m: cfg.scenario.safe_radius_m,
         }),
+        HunterPolicyKind::Game => Box::new(crate::game::policy::GamePolicy::new(cfg)),
     }
 }
 
@@ -151,6 +157,7 @@ pub fn target_policy(cfg: &Config) -> Box<dyn Policy> {
     match cfg.policy.target {
         TargetPolicyKind::Flee => Box::new(Flee),
         TargetPolicyKind::Random => Box::new(RandomWalk),
+        TargetPolicyKind::Game => Box::new(crate::game::policy::GamePolicy::new(cfg)),
     }
 }
 

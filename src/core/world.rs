@@ -25,8 +25,8 @@ use super::sched::{Kind, Scheduler};
 use super::vehicle::{Command, Environment, Vehicle, VehicleParams, VehicleState, ground_velocity};
 use crate::config::{Config, DelayModel, Mac};
 use crate::msg::{
-    BeliefMsg, EpisodeEnd, EpisodeStart, FORMAT_VERSION, Outcome, PROGRAM, PROGRAM_VERSION, Packet,
-    PacketEvent, RunEnd, RunStart, SimStep, SubStep, VehicleMsg,
+    BeliefMsg, EpisodeEnd, EpisodeStart, FORMAT_VERSION, GameDecision, Outcome, PROGRAM,
+    PROGRAM_VERSION, Packet, PacketEvent, RunEnd, RunStart, SimStep, SubStep, VehicleMsg,
 };
 
 /// One record handed to a [`Sink`], by value (a sink may keep it, e.g. to encode it on
@@ -40,6 +40,7 @@ pub enum Record {
     Packet(Packet),
     EpisodeEnd(EpisodeEnd),
     RunEnd(RunEnd),
+    GameDecision(GameDecision),
 }
 
 /// Where records go. `log_time_ns` is the run's global simulated clock.
@@ -787,6 +788,26 @@ impl<'a> Episode<'a> {
                 self.target.decide(&obs, p, &mut self.rng_policy)
             };
             commands.push(self.vehicles[node].set_command(p, raw));
+            if self.recording {
+                let policy = if node < m {
+                    &mut self.hunters
+                } else {
+                    &mut self.target
+                };
+                if let Some(d) = policy.take_diagnostics() {
+                    let msg = GameDecision {
+                        episode: self.episode,
+                        slot,
+                        node: node as u32,
+                        horizon_s: d.horizon_s,
+                        fallback: d.conjugate_tau_s.is_some(),
+                        conjugate_tau_s: d.conjugate_tau_s,
+                        gain_norm: d.gain_norm,
+                        value: d.value,
+                    };
+                    sink.record(self.t0_ns + t, Record::GameDecision(msg))?;
+                }
+            }
             if self.recording {
                 for (subj, v) in views.iter().enumerate().filter(|(j, _)| *j != node) {
                     beliefs.push(BeliefMsg {

@@ -25,6 +25,8 @@
 
 use nalgebra::{DMatrix, DVector};
 
+pub mod policy;
+
 /// The frozen weights of one game.
 #[derive(Debug, Clone, PartialEq)]
 pub struct GameWeights {

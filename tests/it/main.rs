@@ -4,6 +4,7 @@ mod cli;
 mod determinism;
 mod export;
 mod fuzz;
+mod game;
 mod golden;
 mod model;
 mod replay;

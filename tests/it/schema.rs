@@ -148,6 +148,12 @@ fn every_message_validates_against_its_schema() {
             "delay.model=none",
             "scenario.max_slots=10",
         ]),
+        crate::config(&[
+            "run.episodes=1",
+            "policy.hunters=game",
+            "policy.target=game",
+            "scenario.max_slots=10",
+        ]),
     ];
     let mut counts = vec![0usize; CHANNELS.len()];
     for (r, cfg) in runs.iter().enumerate() {

@@ -1,0 +1,167 @@
+//! `uwhunt eval`: N seeded episodes of a hunters-vs-target matchup and their statistics. The
+//! episodes run in parallel (each derives from (seed, episode) alone); results are collected by
+//! episode index, so they are identical at any thread count.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result};
+use clap::Args;
+use serde::Serialize;
+
+use super::ScenarioArgs;
+use crate::core::world::{NullSink, Sim};
+use crate::msg::{EpisodeEnd, Outcome};
+
+#[derive(Debug, Args)]
+pub struct EvalArgs {
+    /// Hunters' policy (same as --set policy.hunters=P): pursuit or game.
+    #[arg(long)]
+    pub hunters: Option<String>,
+    /// Target's policy (same as --set policy.target=Q): flee, random or game.
+    #[arg(long)]
+    pub target: Option<String>,
+    #[command(flatten)]
+    pub scenario: ScenarioArgs,
+    /// Worker threads (default: every core). Results do not depend on it.
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Also record the run to this MCAP file.
+    #[arg(short = 'o', long = "output", value_name = "FILE")]
+    pub output: Option<PathBuf>,
+    /// Print the statistics as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// The statistics `eval` reports.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct EvalStats {
+    pub hunters: String,
+    pub target: String,
+    pub delay_model: String,
+    pub episodes: u32,
+    pub captures: u32,
+    pub capture_rate: f64,
+    pub mean_capture_slots: Option<f64>,
+    pub median_capture_slots: Option<f64>,
+    pub escapes: u32,
+    pub collisions: u32,
+    pub timeouts: u32,
+    pub mean_payoff_system: f64,
+    pub mean_belief_age_s: f64,
+}
+
+/// Runs every episode of `sim` on `threads` threads; the ends come back in episode order.
+pub fn run_episodes(sim: &Sim, threads: usize) -> Vec<EpisodeEnd> {
+    let n = sim.cfg.run.episodes as usize;
+    let threads = threads.clamp(1, n.max(1));
+    let mut ends: Vec<Option<EpisodeEnd>> = vec![None; n];
+    std::thread::scope(|s| {
+        let chunks: Vec<_> = ends.chunks_mut(n.div_ceil(threads)).enumerate().collect();
+        let size = n.div_ceil(threads);
+        for (k, chunk) in chunks {
+            s.spawn(move || {
+                for (j, slot) in chunk.iter_mut().enumerate() {
+                    let e = (k * size + j) as u32;
+                    let summary = sim
+                        .run_episode(e, 0, &mut NullSink)
+                        .expect("NullSink never fails");
+                    *slot = Some(summary.end);
+                }
+            });
+        }
+    });
+    ends.into_iter()
+        .map(|e| e.expect("every episode ran"))
+        .collect()
+}
+
+/// Statistics over episode ends (in episode order).
+pub fn stats(sim: &Sim, ends: &[EpisodeEnd]) -> EvalStats {
+    let mut capture_slots: Vec<f64> = ends
+        .iter()
+        .filter(|e| e.outcome == Outcome::Capture)
+        .map(|e| f64::from(e.slots))
+        .collect();
+    let count = |o: Outcome| ends.iter().filter(|e| e.outcome == o).count() as u32;
+    let n = ends.len().max(1) as f64;
+    let captures = capture_slots.len() as u32;
+    let mean = (!capture_slots.is_empty())
+        .then(|| capture_slots.iter().sum::<f64>() / capture_slots.len() as f64);
+    capture_slots.sort_by(f64::total_cmp);
+    let median = (!capture_slots.is_empty()).then(|| {
+        let k = capture_slots.len();
+        if k % 2 == 1 {
+            capture_slots[k / 2]
+        } else {
+            0.5 * (capture_slots[k / 2 - 1] + capture_slots[k / 2])
+        }
+    });
+    let cfg = &sim.cfg;
+    EvalStats {
+        hunters: format!("{:?}", cfg.policy.hunters).to_lowercase(),
+        target: format!("{:?}", cfg.policy.target).to_lowercase(),
+        delay_model: format!("{:?}", cfg.delay.model).to_lowercase(),
+        episodes: ends.len() as u32,
+        captures,
+        capture_rate: f64::from(captures) / n,
+        mean_capture_slots: mean,
+        median_capture_slots: median,
+        escapes: count(Outcome::Escape),
+        collisions: count(Outcome::Collision),
+        timeouts: count(Outcome::Timeout),
+        mean_payoff_system: ends.iter().map(|e| e.payoff_system).sum::<f64>() / n,
+        mean_belief_age_s: ends.iter().map(|e| e.mean_belief_age_s).sum::<f64>() / n,
+    }
+}
+
+pub fn run(args: EvalArgs) -> Result<()> {
+    let mut scenario = args.scenario;
+    if let Some(h) = &args.hunters {
+        scenario.set.push(format!("policy.hunters={h}"));
+    }
+    if let Some(t) = &args.target {
+        scenario.set.push(format!("policy.target={t}"));
+    }
+    let cfg = scenario.load()?;
+    let sim = Sim::new(&cfg);
+    let threads = args
+        .threads
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let ends = match &args.output {
+        // A recording is one ordered stream: the episodes run in turn.
+        Some(path) => {
+            let mut ends = Vec::new();
+            crate::record::record_run_to_path(&cfg, path, false, |e| ends.push(e.clone()))
+                .with_context(|| format!("cannot record to {}", path.display()))?;
+            ends
+        }
+        None => run_episodes(&sim, threads),
+    };
+    let s = stats(&sim, &ends);
+    if args.json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&s).context("cannot encode")?
+        );
+    } else {
+        let f = |x: Option<f64>| x.map_or("-".into(), |v| format!("{v:.1}"));
+        println!(
+            "{} vs {} ({} delay), {} episodes: capture rate {:.3}, capture time mean {} median {} slots; \
+             escape {}, collision {}, timeout {}; mean P_E {:.4}, mean belief age {:.3} s",
+            s.hunters,
+            s.target,
+            s.delay_model,
+            s.episodes,
+            s.capture_rate,
+            f(s.mean_capture_slots),
+            f(s.median_capture_slots),
+            s.escapes,
+            s.collisions,
+            s.timeouts,
+            s.mean_payoff_system,
+            s.mean_belief_age_s
+        );
+    }
+    Ok(())
+}
