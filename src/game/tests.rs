@@ -251,3 +251,53 @@ fn saddle_point_inequalities_hold_on_random_instances() {
         }
     }
 }
+
+#[test]
+fn with_a_conjugate_point_the_saddle_point_inequalities_fail() {
+    // R_T < M ρ: a conjugate point at τ_c = 1/(w_f |s|). On a horizon past τ_c there is no
+    // saddle point: the best the policies can play is the fallback feedback (the horizon
+    // 0.9 τ_c), and the same random deviations that never beat a real saddle point (the test
+    // above) now break one of the inequalities of Eq. 16.
+    let mut rng = Stream::new(17, 0, "policy");
+    let w = GameWeights {
+        r: vec![1.0; 3],
+        r_t: 1.0,
+        w_f: 1.0,
+    };
+    let tc = conjugate_tau(&w).expect("a conjugate point");
+    let horizon = 4.0 * tc;
+    let pf = p_exact(&w, 0.9 * tc).unwrap();
+    let ps = |_t: f64, e: &[[f64; 2]]| saddle_point(&w, &pf, e).0;
+    let qs = |_t: f64, e: &[[f64; 2]]| saddle_point(&w, &pf, e).1;
+    let e0 = vec![[10.0, 0.0], [-5.0, 8.0], [-5.0, -8.0]];
+    let j_star = cost(&w, &e0, horizon, &ps, &qs);
+    let mut violations = 0;
+    for _ in 0..6 {
+        let dp: Vec<[f64; 2]> = (0..3)
+            .map(|_| [rng.uniform(-1.0, 1.0), rng.uniform(-1.0, 1.0)])
+            .collect();
+        let dq = [rng.uniform(-1.0, 1.0), rng.uniform(-1.0, 1.0)];
+        let p_dev = |t: f64, e: &[[f64; 2]]| -> Vec<[f64; 2]> {
+            ps(t, e)
+                .iter()
+                .zip(&dp)
+                .map(|(a, d)| [a[0] + d[0], a[1] + d[1]])
+                .collect()
+        };
+        let q_dev = |t: f64, e: &[[f64; 2]]| {
+            let a = qs(t, e);
+            [a[0] + dq[0], a[1] + dq[1]]
+        };
+        let tol = 1e-9 * j_star.abs().max(1.0);
+        if cost(&w, &e0, horizon, &ps, &q_dev) > j_star + tol {
+            violations += 1;
+        }
+        if j_star > cost(&w, &e0, horizon, &p_dev, &qs) + tol {
+            violations += 1;
+        }
+    }
+    assert!(
+        violations > 0,
+        "no deviation broke Eq. 16 although the game has no saddle point"
+    );
+}
