@@ -91,6 +91,55 @@ pub fn run(args: BenchArgs) -> Result<()> {
         })?);
     }
     let replay_rate = slots as f64 / median(replay_s);
+    // The game: one Riccati solve (M = 3, H = 30 s, the default spawn's weights) and whole
+    // slots with game policies on both sides, against the same scenario's pursuit vs flee.
+    use crate::game::{GameWeights, solve_exact, solve_rk4};
+    let w = GameWeights {
+        r: vec![0.7206; 3],
+        r_t: cfg.game.w_t * 0.00204,
+        w_f: cfg.game.w_f,
+    };
+    let n_exact = 20_000u32;
+    let exact_s = timed(|| {
+        for _ in 0..n_exact {
+            std::hint::black_box(solve_exact(
+                std::hint::black_box(&w),
+                cfg.game.horizon_s,
+                0.9,
+            ));
+        }
+        Ok(())
+    })? / f64::from(n_exact);
+    let n_rk4 = 20u32;
+    let rk4_s = timed(|| {
+        for _ in 0..n_rk4 {
+            std::hint::black_box(solve_rk4(
+                &w,
+                cfg.game.horizon_s,
+                cfg.game.rk4_step_s,
+                cfg.game.blowup,
+            ));
+        }
+        Ok(())
+    })? / f64::from(n_rk4);
+    let mut game_cfg = cfg.clone();
+    game_cfg.policy.hunters = crate::config::HunterPolicyKind::Game;
+    game_cfg.policy.target = crate::config::TargetPolicyKind::Game;
+    let game_sim = Sim::new(&game_cfg);
+    let game_slots = game_sim
+        .run(&mut NullSink, |_| {})
+        .expect("NullSink never fails")
+        .total_slots;
+    let mut game_s = Vec::new();
+    for _ in 0..args.repeat.max(1) {
+        game_s.push(timed(|| {
+            game_sim
+                .run(&mut NullSink, |_| {})
+                .expect("NullSink never fails");
+            Ok(())
+        })?);
+    }
+    let game_rate = game_slots as f64 / median(game_s);
     let bare_rate = slots as f64 / bare;
     let rec_rate = slots as f64 / recorded;
     if args.json {
@@ -101,6 +150,10 @@ pub fn run(args: BenchArgs) -> Result<()> {
             "slots_per_s_recording": rec_rate,
             "recording_overhead": overhead,
             "slots_per_s_replay": replay_rate,
+            "riccati_exact_solve_s": exact_s,
+            "riccati_rk4_solve_s": rk4_s,
+            "slots_per_s_game_vs_game": game_rate,
+            "game_cost_vs_pursuit": bare_rate / game_rate,
             "recording_bytes": bytes,
             "delay_model": format!("{:?}", cfg.delay.model).to_lowercase(),
         });
@@ -117,6 +170,17 @@ pub fn run(args: BenchArgs) -> Result<()> {
         println!("with recording:    {rec_rate:>12.0} slots/s ({bytes} bytes)");
         println!("recording costs {:.1} %", overhead * 100.0);
         println!("replay verifies: {replay_rate:>12.0} slots/s");
+        println!(
+            "Riccati solve (M = 3, H = {} s): exact {:.2} us, RK4 step {} s {:.2} ms",
+            cfg.game.horizon_s,
+            exact_s * 1e6,
+            cfg.game.rk4_step_s,
+            rk4_s * 1e3
+        );
+        println!(
+            "game vs game:      {game_rate:>12.0} slots/s ({:.2}x the cost of pursuit vs flee per slot)",
+            bare_rate / game_rate
+        );
     }
     Ok(())
 }
