@@ -269,14 +269,19 @@ impl State {
         self.rec
             .set_time("sim_time", Duration::from_nanos(log_time_ns));
         let link = format!("{}_to_{}", flat_name(s, self.m), flat_name(r, self.m));
-        let line = LineStrips2D::new([vec![self.positions[s], self.positions[r]]]);
-        // Decoded packets are green lines; lost ones red and labelled with the reason.
-        let line = match p.event {
-            PacketEvent::Decode => line.with_colors([Color::from_rgb(46, 204, 113)]),
-            _ => line
-                .with_colors([Color::from_rgb(231, 76, 60)])
-                .with_labels([format!("lost: {}", p.reason.as_deref().unwrap_or("?"))]),
+        // Decoded packets are green lines; lost ones red and labelled with the reason. Every row
+        // has the same components (an empty label for a decoded packet), so the entity's rows
+        // always batch into the same chunks.
+        let (color, label) = match p.event {
+            PacketEvent::Decode => (Color::from_rgb(46, 204, 113), String::new()),
+            _ => (
+                Color::from_rgb(231, 76, 60),
+                format!("lost: {}", p.reason.as_deref().unwrap_or("?")),
+            ),
         };
+        let line = LineStrips2D::new([vec![self.positions[s], self.positions[r]]])
+            .with_colors([color])
+            .with_labels([label]);
         rr(self.rec.log(format!("map/packets/{link}"), &line))?;
         if p.event == PacketEvent::Decode {
             if let Some(d) = p.delay_s {
@@ -319,7 +324,8 @@ impl State {
             ))?;
         }
         self.slot_base += u64::from(e.slots);
-        Ok(())
+        // A deterministic chunk boundary, and memory bounded by one episode.
+        rr(self.rec.flush_blocking())
     }
 }
 
@@ -357,14 +363,10 @@ pub fn export(
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
     let tmp = out.with_file_name(format!(".{name}.{}.tmp", std::process::id()));
-    // Chunks are cut by size only, never by a wall-clock tick, so the same input gives the
+    // Chunks are cut only where the export says so (at every episode's end, see `episode_end`),
+    // never by a wall-clock tick or by the batcher's own timing, so the same input gives the
     // same chunks.
-    let batcher = rerun::log::ChunkBatcherConfig {
-        flush_tick: Duration::MAX,
-        flush_num_bytes: 2 * 1024 * 1024,
-        flush_num_rows: u64::MAX,
-        ..rerun::log::ChunkBatcherConfig::DEFAULT
-    };
+    let batcher = rerun::log::ChunkBatcherConfig::NEVER;
     let rec = rr(rerun::RecordingStreamBuilder::new("uwhunt")
         .recording_id(recording_id.clone())
         .batcher_config(batcher)
