@@ -27,7 +27,7 @@ fn text(o: &Output) -> String {
 #[test]
 fn replay_passes_on_goldens_and_every_delay_model() {
     let dir = scratch("replay-ok");
-    for golden in ["none", "acoustic-disturbed"] {
+    for golden in ["none", "acoustic-disturbed", "game"] {
         let p = repo().join("recordings").join(format!("{golden}.mcap"));
         let o = uwhunt(&["replay", p.to_str().unwrap()], &dir);
         assert_eq!(o.status.code(), Some(0), "{golden}: {}", text(&o));
