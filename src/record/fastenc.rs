@@ -9,6 +9,29 @@ use crate::core::world::Record;
 use crate::msg::Channel;
 use crate::msg::{BeliefMsg, Packet, PacketEvent, SimStep, VehicleMsg};
 
+/// A map key (every key is under 32 bytes) as msgpack: fixstr header and bytes, made at
+/// compile time so writing it is one fixed-size copy.
+const fn key_bytes<const N: usize>(s: &str) -> [u8; N] {
+    let b = s.as_bytes();
+    assert!(b.len() + 1 == N && b.len() < 32, "a fixstr key");
+    let mut out = [0u8; N];
+    out[0] = 0xa0 | b.len() as u8;
+    let mut i = 0;
+    while i < b.len() {
+        out[i + 1] = b[i];
+        i += 1;
+    }
+    out
+}
+
+/// Writes the map key `$s`.
+macro_rules! key {
+    ($out:expr, $s:literal) => {{
+        const K: [u8; $s.len() + 1] = key_bytes::<{ $s.len() + 1 }>($s);
+        $out.extend_from_slice(&K);
+    }};
+}
+
 #[inline]
 fn map(out: &mut Vec<u8>, n: usize) {
     if n < 16 {
@@ -81,6 +104,14 @@ fn uint(out: &mut Vec<u8>, v: u64) {
 }
 
 #[inline]
+fn opt_f64(out: &mut Vec<u8>, v: Option<f64>) {
+    match v {
+        Some(v) => f64(out, v),
+        None => nil(out),
+    }
+}
+
+#[inline]
 fn boolean(out: &mut Vec<u8>, v: bool) {
     out.push(if v { 0xc3 } else { 0xc2 });
 }
@@ -101,57 +132,60 @@ fn f64s(out: &mut Vec<u8>, v: &[f64]) {
 #[inline]
 fn vehicle(out: &mut Vec<u8>, v: &VehicleMsg) {
     map(out, 8);
-    for (k, x) in [
-        ("x_m", v.x_m),
-        ("y_m", v.y_m),
-        ("psi_rad", v.psi_rad),
-        ("u_mps", v.u_mps),
-        ("v_mps", v.v_mps),
-        ("r_radps", v.r_radps),
-        ("vx_mps", v.vx_mps),
-        ("vy_mps", v.vy_mps),
-    ] {
-        str(out, k);
-        f64(out, x);
-    }
+    key!(out, "x_m");
+    f64(out, v.x_m);
+    key!(out, "y_m");
+    f64(out, v.y_m);
+    key!(out, "psi_rad");
+    f64(out, v.psi_rad);
+    key!(out, "u_mps");
+    f64(out, v.u_mps);
+    key!(out, "v_mps");
+    f64(out, v.v_mps);
+    key!(out, "r_radps");
+    f64(out, v.r_radps);
+    key!(out, "vx_mps");
+    f64(out, v.vx_mps);
+    key!(out, "vy_mps");
+    f64(out, v.vy_mps);
 }
 
 #[inline]
 fn command(out: &mut Vec<u8>, c: &Command) {
     map(out, 2);
-    str(out, "accel_mps2");
+    key!(out, "accel_mps2");
     f64(out, c.accel_mps2);
-    str(out, "dpsi_rad");
+    key!(out, "dpsi_rad");
     f64(out, c.dpsi_rad);
 }
 
 #[inline]
 fn current(out: &mut Vec<u8>, c: &Current) {
     map(out, 2);
-    str(out, "speed_mps");
+    key!(out, "speed_mps");
     f64(out, c.speed_mps);
-    str(out, "direction_rad");
+    key!(out, "direction_rad");
     f64(out, c.direction_rad);
 }
 
 #[inline]
 fn belief(out: &mut Vec<u8>, b: &BeliefMsg) {
     map(out, 8);
-    str(out, "observer");
+    key!(out, "observer");
     uint(out, u64::from(b.observer));
-    str(out, "subject");
+    key!(out, "subject");
     uint(out, u64::from(b.subject));
-    for (k, x) in [
-        ("x_m", b.x_m),
-        ("y_m", b.y_m),
-        ("psi_rad", b.psi_rad),
-        ("vx_mps", b.vx_mps),
-        ("vy_mps", b.vy_mps),
-    ] {
-        str(out, k);
-        f64(out, x);
-    }
-    str(out, "age_ns");
+    key!(out, "x_m");
+    f64(out, b.x_m);
+    key!(out, "y_m");
+    f64(out, b.y_m);
+    key!(out, "psi_rad");
+    f64(out, b.psi_rad);
+    key!(out, "vx_mps");
+    f64(out, b.vx_mps);
+    key!(out, "vy_mps");
+    f64(out, b.vy_mps);
+    key!(out, "age_ns");
     uint(out, b.age_ns);
 }
 
@@ -160,53 +194,53 @@ pub fn sim_step(out: &mut Vec<u8>, m: &SimStep) {
     // One reservation for the whole message: about 160 bytes per vehicle, 120 per belief.
     out.reserve(512 + 200 * m.vehicles.len() + 120 * m.beliefs.len());
     map(out, 18);
-    str(out, "episode");
+    key!(out, "episode");
     uint(out, u64::from(m.episode));
-    str(out, "slot");
+    key!(out, "slot");
     uint(out, u64::from(m.slot));
-    str(out, "t_ns");
+    key!(out, "t_ns");
     uint(out, m.t_ns);
-    str(out, "vehicles");
+    key!(out, "vehicles");
     array(out, m.vehicles.len());
     for v in &m.vehicles {
         vehicle(out, v);
     }
-    str(out, "commands");
+    key!(out, "commands");
     array(out, m.commands.len());
     for c in &m.commands {
         command(out, c);
     }
-    str(out, "disturbance");
+    key!(out, "disturbance");
     array(out, m.disturbance.len());
     for d in &m.disturbance {
         f64s(out, d);
     }
-    str(out, "current");
+    key!(out, "current");
     current(out, &m.current);
-    str(out, "beliefs");
+    key!(out, "beliefs");
     array(out, m.beliefs.len());
     for b in &m.beliefs {
         belief(out, b);
     }
-    str(out, "g_d");
+    key!(out, "g_d");
     f64s(out, &m.g_d);
-    str(out, "g_c");
+    key!(out, "g_c");
     f64s(out, &m.g_c);
-    str(out, "running_uuv");
+    key!(out, "running_uuv");
     f64s(out, &m.running_uuv);
-    str(out, "running_target");
+    key!(out, "running_target");
     f64s(out, &m.running_target);
-    str(out, "running_system");
+    key!(out, "running_system");
     f64(out, m.running_system);
-    str(out, "delta_paper_s");
+    key!(out, "delta_paper_s");
     f64(out, m.delta_paper_s);
-    str(out, "target_distance_m");
+    key!(out, "target_distance_m");
     f64s(out, &m.target_distance_m);
-    str(out, "collided");
+    key!(out, "collided");
     boolean(out, m.collided);
-    str(out, "reward");
+    key!(out, "reward");
     f64(out, m.reward);
-    str(out, "reward_guarded");
+    key!(out, "reward_guarded");
     boolean(out, m.reward_guarded);
 }
 
@@ -221,11 +255,11 @@ pub fn sim_step_bytes(m: &SimStep) -> Vec<u8> {
 pub fn packet(out: &mut Vec<u8>, m: &Packet) {
     out.reserve(256);
     map(out, 13);
-    str(out, "episode");
+    key!(out, "episode");
     uint(out, u64::from(m.episode));
-    str(out, "packet_id");
+    key!(out, "packet_id");
     uint(out, m.packet_id);
-    str(out, "event");
+    key!(out, "event");
     str(
         out,
         match m.event {
@@ -234,35 +268,31 @@ pub fn packet(out: &mut Vec<u8>, m: &Packet) {
             PacketEvent::Loss => "loss",
         },
     );
-    str(out, "sender");
+    key!(out, "sender");
     uint(out, u64::from(m.sender));
-    str(out, "receiver");
+    key!(out, "receiver");
     match m.receiver {
         Some(r) => uint(out, u64::from(r)),
         None => nil(out),
     }
-    str(out, "t_emit_ns");
+    key!(out, "t_emit_ns");
     uint(out, m.t_emit_ns);
-    str(out, "t_ns");
+    key!(out, "t_ns");
     uint(out, m.t_ns);
-    str(out, "t_decode_ns");
+    key!(out, "t_decode_ns");
     match m.t_decode_ns {
         Some(t) => uint(out, t),
         None => nil(out),
     }
-    for (k, x) in [
-        ("distance_m", m.distance_m),
-        ("delay_s", m.delay_s),
-        ("snr_db", m.snr_db),
-        ("per", m.per),
-    ] {
-        str(out, k);
-        match x {
-            Some(v) => f64(out, v),
-            None => nil(out),
-        }
-    }
-    str(out, "reason");
+    key!(out, "distance_m");
+    opt_f64(out, m.distance_m);
+    key!(out, "delay_s");
+    opt_f64(out, m.delay_s);
+    key!(out, "snr_db");
+    opt_f64(out, m.snr_db);
+    key!(out, "per");
+    opt_f64(out, m.per);
+    key!(out, "reason");
     match &m.reason {
         Some(r) => str(out, r),
         None => nil(out),
