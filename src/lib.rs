@@ -16,5 +16,6 @@ pub mod core;
 #[cfg(feature = "rerun")]
 pub mod export;
 pub mod game;
+pub mod learn;
 pub mod msg;
 pub mod record;

@@ -140,6 +140,28 @@ pub fn run(args: BenchArgs) -> Result<()> {
         })?);
     }
     let game_rate = game_slots as f64 / median(game_s);
+    // One DQN gradient step (SPEC 10): 30 -> 64 -> 64 -> 15, batch 128, f32, MSE, Adam.
+    use crate::learn::nn::{Adam, Loss, Mlp, loss_and_grad};
+    let mut rng = crate::core::rng::Stream::new(0, crate::core::rng::RUN_SCOPE, "net-init");
+    let mut net: Mlp<f32> = Mlp::new(&[30, 64, 64, 15], |fan_in| {
+        rng.uniform(-1.0, 1.0) as f32 / (fan_in as f32).sqrt()
+    });
+    let mut adam = Adam::new(&net, 2e-4f32);
+    let x: Vec<f32> = (0..128 * 30)
+        .map(|_| rng.uniform(-1.0, 1.0) as f32)
+        .collect();
+    let sel: Vec<usize> = (0..128).map(|_| rng.below(15) as usize).collect();
+    let target: Vec<f32> = (0..128).map(|_| rng.uniform(-1.0, 1.0) as f32).collect();
+    let n_steps = 200u32;
+    let step_s = timed(|| {
+        for _ in 0..n_steps {
+            let t = net.forward(&x, 128);
+            let (_, d) = loss_and_grad(Loss::Mse, &t.output, 15, &sel, &target);
+            let g = net.backward(&t, &d);
+            adam.step(&mut net, &g);
+        }
+        Ok(())
+    })? / f64::from(n_steps);
     let bare_rate = slots as f64 / bare;
     let rec_rate = slots as f64 / recorded;
     if args.json {
@@ -154,6 +176,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
             "riccati_rk4_solve_s": rk4_s,
             "slots_per_s_game_vs_game": game_rate,
             "game_cost_vs_pursuit": bare_rate / game_rate,
+            "nn_gradient_step_s": step_s,
             "recording_bytes": bytes,
             "delay_model": format!("{:?}", cfg.delay.model).to_lowercase(),
         });
@@ -180,6 +203,10 @@ pub fn run(args: BenchArgs) -> Result<()> {
         println!(
             "game vs game:      {game_rate:>12.0} slots/s ({:.2}x the cost of pursuit vs flee per slot)",
             bare_rate / game_rate
+        );
+        println!(
+            "DQN gradient step (30-64-64-15, batch 128, f32): {:.3} ms",
+            step_s * 1e3
         );
     }
     Ok(())

@@ -1,0 +1,3 @@
+//! Learning (SPEC 10): the network, and (next) the DQN agent.
+
+pub mod nn;
