@@ -9,7 +9,7 @@ use crate::core::disturbance::Current;
 use crate::core::vehicle::Command;
 
 /// Version of the message layout; recorded in `/run/start`.
-pub const FORMAT_VERSION: u32 = 2;
+pub const FORMAT_VERSION: u32 = 3;
 
 /// The program that writes recordings.
 pub const PROGRAM: &str = "uwhunt";
@@ -59,6 +59,11 @@ pub const CHANNELS: &[ChannelSpec] = &[
         schema: "uwhunt.GameDecision",
         file: "game_decision.json",
     },
+    ChannelSpec {
+        topic: "/train/episode",
+        schema: "uwhunt.TrainEpisode",
+        file: "train_episode.json",
+    },
 ];
 
 /// One channel: topic, schema name and the schema's file in `schemas/`.
@@ -79,6 +84,7 @@ pub const SCHEMAS: &[&str] = &[
     include_str!("../schemas/episode_end.json"),
     include_str!("../schemas/run_end.json"),
     include_str!("../schemas/game_decision.json"),
+    include_str!("../schemas/train_episode.json"),
 ];
 
 /// Index of each channel in [`CHANNELS`].
@@ -92,10 +98,11 @@ pub enum Channel {
     EpisodeEnd = 5,
     RunEnd = 6,
     GameDecision = 7,
+    TrainEpisode = 8,
 }
 
 /// Every channel, in [`CHANNELS`] order (index = `Channel as usize`).
-pub const ALL_CHANNELS: [Channel; 8] = [
+pub const ALL_CHANNELS: [Channel; 9] = [
     Channel::RunStart,
     Channel::EpisodeStart,
     Channel::SimStep,
@@ -104,6 +111,7 @@ pub const ALL_CHANNELS: [Channel; 8] = [
     Channel::EpisodeEnd,
     Channel::RunEnd,
     Channel::GameDecision,
+    Channel::TrainEpisode,
 ];
 
 impl Channel {
@@ -132,6 +140,13 @@ pub struct RunStart {
     pub config_toml: String,
     /// Whether `/sim/substep` messages were recorded.
     pub substeps: bool,
+    /// The trained model `dqn` hunters used (absent otherwise), so a replay needs no file.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub model: Option<crate::learn::dqn::Model>,
+    /// A training recording (`uwhunt train`): its episodes were driven by a learner, so it
+    /// cannot be replayed by re-simulation. Absent (false) for runs.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub training: bool,
 }
 
 /// A vehicle's true state in a record.
@@ -336,4 +351,34 @@ pub struct GameDecision {
     pub gain_norm: f64,
     /// The game's value 1/2 e' P e.
     pub value: f64,
+}
+
+/// `/train/episode`: one training episode's outcome and learning statistics (SPEC 10-11).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrainEpisode {
+    pub episode: u32,
+    pub outcome: Outcome,
+    pub slots: u32,
+    pub reward_total: f64,
+    /// P_i of every UUV (Eq. 9 with the terminal term), the input of the consistency.
+    pub payoff_uuv: Vec<f64>,
+    /// Probability of the greedy action (the paper's 0.9) and epsilon = 1 - it.
+    pub greedy_probability: f64,
+    pub epsilon: f64,
+    pub gradient_steps: u32,
+    /// Mean loss over the episode's gradient steps (absent before learning starts).
+    pub mean_loss: Option<f64>,
+    /// Mean |Q(s, a)| over the episode's minibatches.
+    pub mean_abs_q: Option<f64>,
+    pub learn_steps: u64,
+    pub memory_len: u32,
+    /// Kendall consistency over every episode so far: tau-a (Eq. 30) and tau-b (absent while
+    /// undefined: fewer than two episodes, or a constant payoff for tau-b).
+    pub kappa_a: Option<f64>,
+    pub kappa_b: Option<f64>,
+    /// The same over the last `dqn.kappa_window` episodes.
+    pub kappa_window_a: Option<f64>,
+    pub kappa_window_b: Option<f64>,
+    /// Whether this episode's slots are in the recording.
+    pub slots_recorded: bool,
 }

@@ -123,8 +123,7 @@ pub fn run(args: EvalArgs) -> Result<()> {
     if let Some(t) = &args.target {
         scenario.set.push(format!("policy.target={t}"));
     }
-    let cfg = scenario.load()?;
-    let sim = Sim::new(&cfg);
+    let sim = scenario.load_sim()?;
     let threads = args
         .threads
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
@@ -132,7 +131,7 @@ pub fn run(args: EvalArgs) -> Result<()> {
         // A recording is one ordered stream: the episodes run in turn.
         Some(path) => {
             let mut ends = Vec::new();
-            crate::record::record_run_to_path(&cfg, path, false, |e| ends.push(e.clone()))
+            crate::record::record_sim_to_path(&sim, path, false, |e| ends.push(e.clone()))
                 .with_context(|| format!("cannot record to {}", path.display()))?;
             ends
         }

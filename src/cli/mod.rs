@@ -4,6 +4,8 @@
 
 mod bench;
 pub mod eval;
+mod paper;
+mod train;
 
 use std::path::{Path, PathBuf};
 
@@ -75,7 +77,7 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
-    /// Export a recording to a Rerun .rrd file (map, packets and plots, with a blueprint).
+    /// Export a recording (or a `uwhunt paper` directory) to a Rerun .rrd file.
     #[command(
         after_help = "Examples:\n  uwhunt export run.mcap              # writes run.rrd\n  uwhunt export run.mcap -o ep3.rrd --episodes 3\n  rerun run.rrd"
     )]
@@ -93,6 +95,18 @@ pub enum Command {
         after_help = "Examples:\n  uwhunt eval --hunters game --target flee --episodes 200\n  uwhunt eval --hunters pursuit --target game --set delay.model=none --json\n  uwhunt eval --hunters game --target game --threads 1 -o eval.mcap"
     )]
     Eval(eval::EvalArgs),
+    /// Train the hunters with the modified DQN (SPEC 10): a model file, a training recording and
+    /// checkpoints.
+    #[command(
+        after_help = "Examples:\n  uwhunt train -o out/dqn.uwm                       # 5000 episodes on the paper scenario\n  uwhunt train --episodes 200 --set dqn.observation=baseline -o out/base.uwm\n  uwhunt train --episodes 1000 --checkpoint-every 100 -o out/m.uwm\n  uwhunt train --resume out/m.ckpt/ep0000500.ckpt -o out/m.uwm\n  uwhunt eval --model out/dqn.uwm --episodes 200"
+    )]
+    Train(train::TrainArgs),
+    /// The paper's Fig. 3 grid from one command: train every cell (delay x disturbance x DQN
+    /// variant) in parallel, evaluate, and write report.md, report.json and paper.rrd.
+    #[command(
+        after_help = "Examples:\n  uwhunt paper                               # 5000 episodes per cell, like the paper\n  uwhunt paper --episodes 200 --out out/quick --jobs 2\n  uwhunt paper --levels 0,10 --no-baseline --episodes 1000\n  uwhunt export out/paper                    # paper.rrd again, from the cells' recordings"
+    )]
+    Paper(paper::PaperArgs),
     /// Print or check scenario configurations.
     #[command(
         after_help = "Examples:\n  uwhunt config --print-default > scenario.toml\n  uwhunt config --check scenario.toml --set scenario.num_uuvs=4"
@@ -127,6 +141,9 @@ pub struct ScenarioArgs {
     /// Number of episodes (same as --set run.episodes=N).
     #[arg(long)]
     pub episodes: Option<u32>,
+    /// A trained model (`uwhunt train -o`) for the hunters (implies --set policy.hunters=dqn).
+    #[arg(long, value_name = "FILE")]
+    pub model: Option<PathBuf>,
 }
 
 impl ScenarioArgs {
@@ -137,7 +154,11 @@ impl ScenarioArgs {
                 .with_context(|| format!("cannot read config file {}", p.display()))?,
             None => String::new(),
         };
-        let mut sets = self.set.clone();
+        let mut sets = Vec::new();
+        if self.model.is_some() {
+            sets.push("policy.hunters=dqn".to_string());
+        }
+        sets.extend(self.set.iter().cloned());
         if let Some(s) = self.seed {
             sets.push(format!("run.seed={s}"));
         }
@@ -151,6 +172,26 @@ impl ScenarioArgs {
             })?;
         Ok(cfg)
     }
+
+    /// Loads the config and the model (if any) into a [`Sim`](crate::core::world::Sim).
+    pub fn load_sim(&self) -> Result<crate::core::world::Sim> {
+        let cfg = self.load()?;
+        let model = self.model.as_deref().map(load_model).transpose()?;
+        let sim = crate::core::world::Sim::with_model(&cfg, model.map(std::sync::Arc::new))
+            .with_context(|| match &self.model {
+                Some(p) => format!("model {}", p.display()),
+                None => "policy.hunters".to_string(),
+            })?;
+        Ok(sim)
+    }
+}
+
+/// Reads and checks a model file.
+pub fn load_model(path: &Path) -> Result<crate::learn::dqn::Model> {
+    let bytes =
+        std::fs::read(path).with_context(|| format!("cannot read model {}", path.display()))?;
+    crate::learn::dqn::Model::from_bytes(&bytes)
+        .with_context(|| format!("cannot load model {}", path.display()))
 }
 
 #[derive(Debug, Args)]
@@ -205,6 +246,8 @@ pub fn run(cli: Cli) -> Result<()> {
         } => cmd_config(print_default, check, set),
         Command::Bench(args) => bench::run(args),
         Command::Eval(args) => eval::run(args),
+        Command::Train(args) => train::run(args),
+        Command::Paper(args) => paper::run(args),
     }
 }
 
@@ -228,7 +271,8 @@ pub fn episode_bar(len: u64) -> ProgressBar {
 }
 
 fn cmd_record(args: RecordArgs) -> Result<()> {
-    let cfg = args.scenario.load()?;
+    let sim = args.scenario.load_sim()?;
+    let cfg = sim.cfg.clone();
     let path = args
         .output
         .clone()
@@ -239,7 +283,7 @@ fn cmd_record(args: RecordArgs) -> Result<()> {
     }
     let bar = episode_bar(u64::from(cfg.run.episodes));
     let mut captures = 0u32;
-    let end = record::record_run_to_path(&cfg, &path, args.substeps, |e| {
+    let end = record::record_sim_to_path(&sim, &path, args.substeps, |e| {
         captures += u32::from(e.outcome == crate::msg::Outcome::Capture);
         bar.inc(1);
         bar.set_message(format!(
@@ -375,6 +419,17 @@ fn cmd_replay(file: &Path, episodes: Option<&str>, json: bool) -> Result<()> {
 
 #[cfg(feature = "rerun")]
 fn cmd_export(file: &Path, output: Option<PathBuf>, episodes: Option<&str>) -> Result<()> {
+    if file.is_dir() {
+        // A `uwhunt paper` directory: all its cells in one .rrd.
+        if episodes.is_some() {
+            anyhow::bail!("--episodes applies to a recording, not to a paper directory");
+        }
+        let out = output.unwrap_or_else(|| file.join("paper.rrd"));
+        let n = crate::export::paper::export_paper(file, &out)
+            .with_context(|| format!("cannot export {} to {}", file.display(), out.display()))?;
+        println!("exported {n} cells to {}", out.display());
+        return Ok(());
+    }
     let range = episodes.map(parse_episode_range).transpose()?;
     let out = output.unwrap_or_else(|| file.with_extension("rrd"));
     export_to(file, &out, range)
@@ -444,6 +499,7 @@ fn cmd_config(print_default: bool, check: Option<PathBuf>, set: Vec<String>) -> 
         set,
         seed: None,
         episodes: None,
+        model: None,
     };
     if args.config.is_none() && args.set.is_empty() {
         anyhow::bail!("nothing to do: give --print-default or --check FILE (see --help)");

@@ -68,6 +68,7 @@ pub struct Config {
     pub reward: RewardCfg,
     pub game: GameCfg,
     pub policy: PolicyCfg,
+    pub dqn: DqnCfg,
 }
 
 impl Default for Config {
@@ -85,6 +86,7 @@ impl Default for Config {
             reward: RewardCfg::default(),
             game: GameCfg::default(),
             policy: PolicyCfg::default(),
+            dqn: DqnCfg::default(),
         }
     }
 }
@@ -427,8 +429,17 @@ pub struct RewardCfg {
     pub w_c: f64,
     /// Weight w_d of the potential-based shaping term.
     pub w_d: f64,
-    /// Discount chi (also the DQN's discount).
+    /// Discount chi (the DQN's discount).
     pub discount: f64,
+    /// The discount applied to the potential in the shaping term: w_d (gamma_phi Phi(s_k+1) -
+    /// Phi(s_k)).
+    ///
+    /// Departure from SPEC 10, documented: SPEC writes chi (0.9) here; the default is 1, a plain
+    /// progress reward. With gamma_phi = chi and Phi < 0 every slot pays -(1 - chi) Phi(s_k+1)
+    /// > 0, most when the hunters are farthest, and the per-slot signal of closing in is about
+    /// 0.01; trained that way the DQN learned to linger and never captured (measured: 2 captures
+    /// in 2000 episodes). `reward.potential_discount = 0.9` restores SPEC's formula.
+    pub potential_discount: f64,
     /// The paper reward's guard: 1 / max(P_E,k, eps).
     pub guard_eps: f64,
     /// Reward on a collision that ends the episode (shaped reward).
@@ -442,6 +453,7 @@ impl Default for RewardCfg {
             w_c: 1.0,
             w_d: 10.0,
             discount: 0.9,
+            potential_discount: 1.0,
             guard_eps: 1e-3,
             collision_penalty: -1.0,
         }
@@ -490,12 +502,15 @@ impl Default for GameCfg {
     }
 }
 
-/// Hunter policies (SPEC 9). Issue 5 adds `dqn`.
+/// Hunter policies (SPEC 9).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum HunterPolicyKind {
     Pursuit,
     Game,
+    /// A trained model (SPEC 10), greedy. The model is not a config value: the shell loads the
+    /// file given with `--model` and the recording embeds it, so a replay needs no path.
+    Dqn,
 }
 
 /// Target policies (SPEC 9).
@@ -522,6 +537,75 @@ impl Default for PolicyCfg {
             hunters: HunterPolicyKind::Pursuit,
             target: TargetPolicyKind::Flee,
             pursuit_separation_m: 12.0,
+        }
+    }
+}
+
+/// What a DQN hunter observes (SPEC 10).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ObservationKind {
+    /// The modified DQN of Algorithm 1: every belief's age and its dead-reckoned position.
+    DelayAware,
+    /// "DQN without considering delay": beliefs as if they were current.
+    Baseline,
+}
+
+/// The DQN's loss.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum LossKind {
+    Mse,
+    Huber,
+}
+
+/// The modified DQN of SPEC 10 and its training run (`uwhunt train`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DqnCfg {
+    pub observation: ObservationKind,
+    /// Hidden layer widths (ReLU between layers).
+    pub hidden: Vec<u32>,
+    pub learning_rate: f64,
+    pub batch: u32,
+    /// Replay memory capacity in transitions (a ring buffer).
+    pub memory: u32,
+    /// Probability of the greedy action while training (the paper's epsilon-greedy 0.9).
+    pub greedy_probability: f64,
+    /// The target network is copied from the online one every this many learning steps.
+    pub target_update_steps: u32,
+    pub loss: LossKind,
+    /// Gradient steps per decision slot once the memory holds one batch.
+    pub steps_per_slot: u32,
+    /// Belief ages are divided by this in the delay-aware observation.
+    pub age_scale_s: f64,
+    /// Training episodes.
+    pub episodes: u32,
+    /// Every slot of every this-many-th training episode is recorded (0: none).
+    pub record_every: u32,
+    /// A checkpoint every this many episodes (0: none).
+    pub checkpoint_every: u32,
+    /// Sliding window of the windowed consistency curve (SPEC 11).
+    pub kappa_window: u32,
+}
+
+impl Default for DqnCfg {
+    fn default() -> Self {
+        DqnCfg {
+            observation: ObservationKind::DelayAware,
+            hidden: vec![64, 64],
+            learning_rate: 2e-4,
+            batch: 128,
+            memory: 10_000,
+            greedy_probability: 0.9,
+            target_update_steps: 100,
+            loss: LossKind::Mse,
+            steps_per_slot: 1,
+            age_scale_s: 10.0,
+            episodes: 5000,
+            record_every: 100,
+            checkpoint_every: 500,
+            kappa_window: 200,
         }
     }
 }

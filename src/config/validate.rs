@@ -236,10 +236,50 @@ pub fn validate(c: &Config) -> Result<(), ConfigError> {
         "> 0 and < 1",
     )?;
 
+    let d = &c.dqn;
+    if d.hidden.is_empty() || d.hidden.len() > 8 {
+        return Err(range_err(
+            "dqn.hidden",
+            format!("{:?}", d.hidden),
+            "1 to 8 layer widths",
+        ));
+    }
+    for (i, &w) in d.hidden.iter().enumerate() {
+        if !(1..=4096).contains(&w) {
+            return Err(range_err(&format!("dqn.hidden[{i}]"), w, "1 to 4096"));
+        }
+    }
+    within("dqn.learning_rate", d.learning_rate, 1e-9, 1.0)?;
+    if !(1..=65_536).contains(&d.batch) {
+        return Err(range_err("dqn.batch", d.batch, "1 to 65536"));
+    }
+    if d.memory < d.batch || d.memory > 10_000_000 {
+        return Err(range_err(
+            "dqn.memory",
+            d.memory,
+            &format!("dqn.batch = {} to 10000000", d.batch),
+        ));
+    }
+    within("dqn.greedy_probability", d.greedy_probability, 0.0, 1.0)?;
+    if d.target_update_steps == 0 {
+        return Err(range_err("dqn.target_update_steps", 0, ">= 1"));
+    }
+    if d.steps_per_slot > 64 {
+        return Err(range_err("dqn.steps_per_slot", d.steps_per_slot, "0 to 64"));
+    }
+    positive("dqn.age_scale_s", d.age_scale_s)?;
+    if d.episodes == 0 || d.episodes > 10_000_000 {
+        return Err(range_err("dqn.episodes", d.episodes, "1 to 10000000"));
+    }
+    if d.kappa_window < 2 {
+        return Err(range_err("dqn.kappa_window", d.kappa_window, ">= 2"));
+    }
+
     let r = &c.reward;
     finite("reward.w_c", r.w_c)?;
     finite("reward.w_d", r.w_d)?;
     within("reward.discount", r.discount, 0.0, 1.0)?;
+    within("reward.potential_discount", r.potential_discount, 0.0, 1.0)?;
     positive("reward.guard_eps", r.guard_eps)?;
     finite("reward.collision_penalty", r.collision_penalty)?;
 

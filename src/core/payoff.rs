@@ -122,7 +122,7 @@ pub fn slot_reward(
     match r.kind {
         RewardKind::Shaped => {
             let phi = |e: &[f64]| -(e.iter().sum::<f64>() / e.len() as f64) / sc.sensing_radius_m;
-            let shaping = r.discount * phi(e_end) - phi(e_start);
+            let shaping = r.potential_discount * phi(e_end) - phi(e_start);
             (-r.w_c * running_system + r.w_d * shaping + terminal, false)
         }
         RewardKind::Paper => match outcome {
@@ -213,12 +213,22 @@ mod tests {
         use crate::msg::Outcome;
         let mut cfg = Config::default();
         // Shaped: closing in from 40 m to 30 m on average with no running payoff.
-        let (r, g) = slot_reward(&cfg, &[40.0; 3], &[30.0; 3], 0.0, None);
-        let want = 10.0 * (0.9 * (-30.0 / 80.0) - (-40.0 / 80.0));
-        assert!((r - want).abs() < 1e-12 && !g, "{r}");
+        let (wd, g) = (cfg.reward.w_d, cfg.reward.potential_discount);
+        let (r, guarded) = slot_reward(&cfg, &[40.0; 3], &[30.0; 3], 0.0, None);
+        let want = wd * (g * (-30.0 / 80.0) - (-40.0 / 80.0));
+        assert!((r - want).abs() < 1e-12 && !guarded, "{r}");
         let (r, _) = slot_reward(&cfg, &[20.0; 3], &[14.0; 3], 0.5, Some(Outcome::Capture));
-        let want = -0.5 + 10.0 * (0.9 * (-14.0 / 80.0) - (-20.0 / 80.0)) + 10.0;
+        let want = -0.5 + wd * (g * (-14.0 / 80.0) - (-20.0 / 80.0)) + 10.0;
         assert!((r - want).abs() < 1e-12, "{r}");
+        // SPEC 10's formula: the potential discounted by chi = 0.9.
+        let mut spec = cfg.clone();
+        spec.reward.potential_discount = 0.9;
+        spec.reward.w_d = 10.0;
+        let (r, _) = slot_reward(&spec, &[40.0; 3], &[30.0; 3], 0.0, None);
+        assert!((r - 10.0 * (0.9 * (-30.0 / 80.0) - (-40.0 / 80.0))).abs() < 1e-12);
+        // A collision that ends the episode pays the configured penalty.
+        let (r, _) = slot_reward(&cfg, &[30.0; 3], &[30.0; 3], 0.0, Some(Outcome::Collision));
+        assert!((r - (wd * (g - 1.0) * (-30.0 / 80.0) + cfg.reward.collision_penalty)).abs() < 1e-12);
         // Paper: 1 / P_E inside the ring, guarded below eps; b on capture.
         cfg.reward.kind = RewardKind::Paper;
         assert_eq!(

@@ -51,6 +51,13 @@ pub trait Policy: Send {
     fn take_diagnostics(&mut self) -> Option<crate::game::policy::GameDiagnostics> {
         None
     }
+
+    /// The team's reward for the slot just closed (SPEC 10), before the next decisions;
+    /// `terminal` when the episode ends with that slot. Learners use it; others ignore it.
+    fn reward(&mut self, _reward: f64, _terminal: bool) {}
+
+    /// Called once per slot after every node has decided (a learner's gradient steps).
+    fn after_decisions(&mut self) {}
 }
 
 /// Turn toward a bearing: the heading change, wrapped, to reach `bearing` (clamping to the
@@ -141,9 +148,16 @@ impl Policy for RandomWalk {
     }
 }
 
-/// The configured hunters' policy.
-pub fn hunter_policy(cfg: &Config) -> Box<dyn Policy> {
+/// The configured hunters' policy. `dqn` hunters need the model the shell loaded.
+pub fn hunter_policy(
+    cfg: &Config,
+    model: Option<&std::sync::Arc<crate::learn::dqn::Model>>,
+) -> Box<dyn Policy> {
     match cfg.policy.hunters {
+        HunterPolicyKind::Dqn => Box::new(crate::learn::dqn::DqnPolicy::new(
+            cfg,
+            model.expect("Sim::with_model checked that dqn hunters have a model"),
+        )),
         HunterPolicyKind::Pursuit => Box::new(Pursuit {
             separation_m: cfg.policy.pursuit_separation_m,
             safe_radius_m: cfg.scenario.safe_radius_m,

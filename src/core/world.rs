@@ -41,6 +41,8 @@ pub enum Record {
     EpisodeEnd(EpisodeEnd),
     RunEnd(RunEnd),
     GameDecision(GameDecision),
+    /// Written by the trainer, never by the world.
+    TrainEpisode(crate::msg::TrainEpisode),
 }
 
 /// Where records go. `log_time_ns` is the run's global simulated clock.
@@ -93,6 +95,8 @@ pub struct Sim {
     pub target: VehicleParams,
     pub num_uuvs: usize,
     pub num_nodes: usize,
+    /// The trained model `dqn` hunters use (none for other policies).
+    pub model: Option<std::sync::Arc<crate::learn::dqn::Model>>,
 }
 
 impl Sim {
@@ -117,8 +121,28 @@ impl Sim {
             target: VehicleParams::from(&cfg.target),
             num_uuvs,
             num_nodes,
+            model: None,
             cfg: cfg.clone(),
         }
+    }
+
+    /// The run's constants with the trained model `dqn` hunters load. Refuses a model that
+    /// does not fit the config, and a `dqn` config without a model.
+    pub fn with_model(
+        cfg: &Config,
+        model: Option<std::sync::Arc<crate::learn::dqn::Model>>,
+    ) -> Result<Sim, crate::learn::dqn::ModelError> {
+        use crate::config::HunterPolicyKind;
+        if let Some(m) = &model {
+            m.check_compatible(cfg)?;
+        } else if cfg.policy.hunters == HunterPolicyKind::Dqn {
+            return Err(crate::learn::dqn::ModelError::Foreign(
+                "policy.hunters = \"dqn\" needs a trained model (--model FILE)".into(),
+            ));
+        }
+        let mut sim = Sim::new(cfg);
+        sim.model = model;
+        Ok(sim)
     }
 
     /// The `/run/start` record of a run of this config.
@@ -134,6 +158,8 @@ impl Sim {
             config_digest: self.cfg.digest(),
             config_toml: self.cfg.to_canonical_toml(),
             substeps,
+            model: self.model.as_deref().cloned(),
+            training: false,
         }
     }
 
@@ -144,7 +170,26 @@ impl Sim {
         t0_ns: u64,
         sink: &mut S,
     ) -> Result<EpisodeSummary, S::Error> {
-        let mut ep = Episode::new(self, episode, t0_ns, sink.enabled(), sink.substeps());
+        let mut hunters = policy::hunter_policy(&self.cfg, self.model.as_ref());
+        self.run_episode_with(episode, t0_ns, sink, hunters.as_mut())
+    }
+
+    /// Runs one episode with the caller's hunters' policy (a learner that outlives episodes).
+    pub fn run_episode_with<S: Sink>(
+        &self,
+        episode: u32,
+        t0_ns: u64,
+        sink: &mut S,
+        hunters: &mut dyn Policy,
+    ) -> Result<EpisodeSummary, S::Error> {
+        let mut ep = Episode::new(
+            self,
+            episode,
+            t0_ns,
+            sink.enabled(),
+            sink.substeps(),
+            hunters,
+        );
         ep.run(sink)
     }
 
@@ -175,7 +220,7 @@ impl Sim {
 }
 
 /// Sums episode ends into a [`RunEnd`].
-#[derive(Debug, Default, Clone)]
+#[derive(Debug, Default, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct RunAccumulator {
     end: Option<RunEnd>,
     capture_slots: u64,
@@ -261,7 +306,7 @@ struct OpenSlot {
     delta_paper_s: f64,
 }
 
-struct Episode<'a> {
+struct Episode<'a, 'p> {
     sim: &'a Sim,
     episode: u32,
     t0_ns: u64,
@@ -272,7 +317,7 @@ struct Episode<'a> {
     rng_dist: Stream,
     rng_acoustic: Stream,
     rng_policy: Stream,
-    hunters: Box<dyn Policy>,
+    hunters: &'p mut dyn Policy,
     target: Box<dyn Policy>,
     sched: Scheduler,
     /// beliefs[observer * n + subject]
@@ -315,8 +360,15 @@ fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
     libm::sqrt(dx * dx + dy * dy)
 }
 
-impl<'a> Episode<'a> {
-    fn new(sim: &'a Sim, episode: u32, t0_ns: u64, recording: bool, record_substeps: bool) -> Self {
+impl<'a, 'p> Episode<'a, 'p> {
+    fn new(
+        sim: &'a Sim,
+        episode: u32,
+        t0_ns: u64,
+        recording: bool,
+        record_substeps: bool,
+        hunters: &'p mut dyn Policy,
+    ) -> Self {
         let cfg = &sim.cfg;
         let seed = cfg.run.seed;
         let scope = u64::from(episode);
@@ -369,7 +421,7 @@ impl<'a> Episode<'a> {
             rng_dist,
             rng_acoustic: Stream::new(seed, scope, "acoustic"),
             rng_policy: Stream::new(seed, scope, "policy"),
-            hunters: policy::hunter_policy(cfg),
+            hunters,
             target: policy::target_policy(cfg),
             sched: Scheduler::new(),
             beliefs: Vec::new(),
@@ -789,12 +841,12 @@ impl<'a> Episode<'a> {
             };
             commands.push(self.vehicles[node].set_command(p, raw));
             if self.recording {
-                let policy = if node < m {
-                    &mut self.hunters
+                let d = if node < m {
+                    self.hunters.take_diagnostics()
                 } else {
-                    &mut self.target
+                    self.target.take_diagnostics()
                 };
-                if let Some(d) = policy.take_diagnostics() {
+                if let Some(d) = d {
                     let msg = GameDecision {
                         episode: self.episode,
                         slot,
@@ -823,6 +875,7 @@ impl<'a> Episode<'a> {
                 }
             }
         }
+        self.hunters.after_decisions();
         let uuv_pos: Vec<[f64; 2]> = (0..m).map(|i| self.pos(i)).collect();
         let uuv_vel: Vec<[f64; 2]> = (0..m).map(|i| [truth[i].vx_mps, truth[i].vy_mps]).collect();
         let delta = acoustics::delta_paper_s(
@@ -890,6 +943,7 @@ impl<'a> Episode<'a> {
             payoff::slot_reward(&sim.cfg, &e_start, e, sp.running_system, outcome);
         self.reward_total += reward;
         self.reward_guard_count += u32::from(reward_guarded);
+        self.hunters.reward(reward, outcome.is_some());
         if collided {
             self.collision_slots += 1;
         }

@@ -26,6 +26,8 @@
 //!
 //! A blueprint made here lays the map out beside the plots.
 
+pub mod paper;
+
 use std::io::{BufReader, Read};
 use std::ops::Range;
 use std::path::Path;

@@ -1,4 +1,7 @@
-//! Learning (SPEC 10): the network, and (next) the DQN agent.
+//! Learning (SPEC 10-11): the network, the DQN agent and Kendall consistency.
 
+pub mod dqn;
 pub mod kendall;
+pub mod paper;
+pub mod train;
 pub mod nn;

@@ -4,6 +4,7 @@
 //! dispatch, no parallel reductions. Generic over the float type so the gradient checks can run
 //! the same code in f64.
 
+use serde::{Deserialize, Serialize};
 use std::ops::{Add, Div, Mul, Neg, Sub};
 
 /// The float types the network runs in (f32 for training, f64 for reference checks).
@@ -83,16 +84,39 @@ fn dot<T: Real>(a: &[T], b: &[T]) -> T {
     ((s[0] + s[1]) + (s[2] + s[3])) + ((s[4] + s[5]) + (s[6] + s[7]))
 }
 
-/// `acc += k * x`, elementwise.
+/// Four dot products of consecutive rows of `rows` (4 × x.len()) with `x`, each in exactly
+/// [`dot`]'s order.
 #[inline]
-fn axpy<T: Real>(acc: &mut [T], k: T, x: &[T]) {
-    for (a, x) in acc.iter_mut().zip(x) {
-        *a = *a + k * *x;
+fn dot4<T: Real>(rows: &[T], x: &[T]) -> [T; 4] {
+    let k = x.len();
+    let (r0, r1, r2, r3) = (&rows[..k], &rows[k..2 * k], &rows[2 * k..3 * k], &rows[3 * k..4 * k]);
+    let mut s = [[T::zero(); 8]; 4];
+    let full = k / 8 * 8;
+    let mut i = 0;
+    while i < full {
+        let xc = &x[i..i + 8];
+        let (a, b, c, d) = (&r0[i..i + 8], &r1[i..i + 8], &r2[i..i + 8], &r3[i..i + 8]);
+        for j in 0..8 {
+            s[0][j] = s[0][j] + a[j] * xc[j];
+            s[1][j] = s[1][j] + b[j] * xc[j];
+            s[2][j] = s[2][j] + c[j] * xc[j];
+            s[3][j] = s[3][j] + d[j] * xc[j];
+        }
+        i += 8;
     }
+    for j in 0..k - full {
+        s[0][j] = s[0][j] + r0[full + j] * x[full + j];
+        s[1][j] = s[1][j] + r1[full + j] * x[full + j];
+        s[2][j] = s[2][j] + r2[full + j] * x[full + j];
+        s[3][j] = s[3][j] + r3[full + j] * x[full + j];
+    }
+    let fold = |s: &[T; 8]| ((s[0] + s[1]) + (s[2] + s[3])) + ((s[4] + s[5]) + (s[6] + s[7]));
+    [fold(&s[0]), fold(&s[1]), fold(&s[2]), fold(&s[3])]
 }
 
+
 /// One dense layer: y = W x + b, W row-major (out × in).
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Dense<T> {
     pub inputs: usize,
     pub outputs: usize,
@@ -101,7 +125,7 @@ pub struct Dense<T> {
 }
 
 /// A network: dense layers with ReLU after every layer but the last.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Mlp<T> {
     pub layers: Vec<Dense<T>>,
 }
@@ -116,7 +140,7 @@ pub struct Trace<T> {
 }
 
 /// Gradients, shaped like the layers.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Grads<T> {
     pub w: Vec<Vec<T>>,
     pub b: Vec<Vec<T>>,
@@ -149,16 +173,30 @@ impl<T: Real> Mlp<T> {
         let last = self.layers.len() - 1;
         for (li, l) in self.layers.iter().enumerate() {
             let mut out = vec![T::zero(); batch * l.outputs];
+            let relu = |acc: T| {
+                if li < last && acc < T::zero() {
+                    T::zero()
+                } else {
+                    acc
+                }
+            };
+            let k = l.inputs;
             for n in 0..batch {
-                let xin = &cur[n * l.inputs..(n + 1) * l.inputs];
-                for o in 0..l.outputs {
-                    let row = &l.w[o * l.inputs..(o + 1) * l.inputs];
-                    let acc = l.b[o] + dot(row, xin);
-                    out[n * l.outputs + o] = if li < last && acc < T::zero() {
-                        T::zero()
-                    } else {
-                        acc
-                    };
+                let xin = &cur[n * k..(n + 1) * k];
+                let o_out = &mut out[n * l.outputs..(n + 1) * l.outputs];
+                // Four outputs at a time share the loads of x; each dot is still summed in
+                // `dot`'s order, so the blocking does not change a bit.
+                let mut o = 0;
+                while o + 4 <= l.outputs {
+                    let d = dot4(&l.w[o * k..(o + 4) * k], xin);
+                    for j in 0..4 {
+                        o_out[o + j] = relu(l.b[o + j] + d[j]);
+                    }
+                    o += 4;
+                }
+                while o < l.outputs {
+                    o_out[o] = relu(l.b[o] + dot(&l.w[o * k..(o + 1) * k], xin));
+                    o += 1;
                 }
             }
             inputs.push(cur);
@@ -190,36 +228,115 @@ impl<T: Real> Mlp<T> {
         for li in (0..nl).rev() {
             let l = &self.layers[li];
             let xin = &trace.inputs[li];
+            let (ni, no) = (l.inputs, l.outputs);
+            // Bias: sum over the batch in sample order.
             for n in 0..batch {
-                for o in 0..l.outputs {
-                    let d = delta[n * l.outputs + o];
-                    gb[li][o] = gb[li][o] + d;
-                    let row = &mut gw[li][o * l.inputs..(o + 1) * l.inputs];
-                    axpy(row, d, &xin[n * l.inputs..(n + 1) * l.inputs]);
+                for o in 0..no {
+                    gb[li][o] = gb[li][o] + delta[n * no + o];
                 }
             }
+            // Weights: gw[o][i] += d[n][o] x[n][i] for n in order, every element on its own,
+            // so the loops can go in any nest: blocks of eight inputs stay in registers while
+            // the batch streams past.
+            weight_grads(&mut gw[li], &delta, xin, batch, ni, no);
             if li > 0 {
-                // The input of this layer is the ReLU output of the previous one.
-                // prev = W' delta, accumulated row by row of W (o in order), then masked by the
-                // ReLU: elementwise, so it vectorises with a fixed order.
-                let mut prev = vec![T::zero(); batch * l.inputs];
-                for n in 0..batch {
-                    let p = &mut prev[n * l.inputs..(n + 1) * l.inputs];
-                    for o in 0..l.outputs {
-                        let d = delta[n * l.outputs + o];
-                        axpy(p, d, &l.w[o * l.inputs..(o + 1) * l.inputs]);
-                    }
-                    let x = &xin[n * l.inputs..(n + 1) * l.inputs];
-                    for i in 0..l.inputs {
-                        if !(x[i] > T::zero()) {
-                            p[i] = T::zero();
-                        }
+                // The input of this layer is the ReLU output of the previous one:
+                // prev[n][i] = sum over o in order of d[n][o] W[o][i], then masked by the ReLU.
+                let mut prev = vec![T::zero(); batch * ni];
+                input_grads(&mut prev, &delta, &l.w, batch, ni, no);
+                for (p, x) in prev.iter_mut().zip(xin) {
+                    if !(*x > T::zero()) {
+                        *p = T::zero();
                     }
                 }
                 delta = prev;
             }
         }
         Grads { w: gw, b: gb }
+    }
+}
+
+/// gw[o][i] += d[n][o] x[n][i], n ascending, for every (o, i) (see [`Mlp::backward`]).
+/// Blocks of four outputs by eight inputs stay in registers while the batch streams past
+/// (32 independent sums, so the adds do not wait on each other).
+fn weight_grads<T: Real>(gw: &mut [T], d: &[T], x: &[T], batch: usize, ni: usize, no: usize) {
+    let mut i0 = 0;
+    while i0 < ni {
+        let w = (ni - i0).min(8);
+        let mut o = 0;
+        while o < no {
+            let q = (no - o).min(4);
+            let mut acc = [[T::zero(); 8]; 4];
+            for (r, a) in acc.iter_mut().enumerate().take(q) {
+                a[..w].copy_from_slice(&gw[(o + r) * ni + i0..(o + r) * ni + i0 + w]);
+            }
+            if w == 8 && q == 4 {
+                for n in 0..batch {
+                    let k = &d[n * no + o..n * no + o + 4];
+                    let xc = &x[n * ni + i0..n * ni + i0 + 8];
+                    for j in 0..8 {
+                        acc[0][j] = acc[0][j] + k[0] * xc[j];
+                        acc[1][j] = acc[1][j] + k[1] * xc[j];
+                        acc[2][j] = acc[2][j] + k[2] * xc[j];
+                        acc[3][j] = acc[3][j] + k[3] * xc[j];
+                    }
+                }
+            } else {
+                for n in 0..batch {
+                    for (r, a) in acc.iter_mut().enumerate().take(q) {
+                        let k = d[n * no + o + r];
+                        for j in 0..w {
+                            a[j] = a[j] + k * x[n * ni + i0 + j];
+                        }
+                    }
+                }
+            }
+            for (r, a) in acc.iter().enumerate().take(q) {
+                gw[(o + r) * ni + i0..(o + r) * ni + i0 + w].copy_from_slice(&a[..w]);
+            }
+            o += q;
+        }
+        i0 += 8;
+    }
+}
+
+/// prev[n][i] += d[n][o] W[o][i], o ascending, for every (n, i) (see [`Mlp::backward`]).
+/// Blocks of four samples by eight inputs stay in registers while the outputs stream past.
+fn input_grads<T: Real>(prev: &mut [T], d: &[T], wt: &[T], batch: usize, ni: usize, no: usize) {
+    let mut i0 = 0;
+    while i0 < ni {
+        let w = (ni - i0).min(8);
+        let mut n = 0;
+        while n < batch {
+            let q = (batch - n).min(4);
+            let mut acc = [[T::zero(); 8]; 4];
+            if w == 8 && q == 4 {
+                for o in 0..no {
+                    let wc = &wt[o * ni + i0..o * ni + i0 + 8];
+                    let k = [d[n * no + o], d[(n + 1) * no + o], d[(n + 2) * no + o], d[(n + 3) * no + o]];
+                    for j in 0..8 {
+                        acc[0][j] = acc[0][j] + k[0] * wc[j];
+                        acc[1][j] = acc[1][j] + k[1] * wc[j];
+                        acc[2][j] = acc[2][j] + k[2] * wc[j];
+                        acc[3][j] = acc[3][j] + k[3] * wc[j];
+                    }
+                }
+            } else {
+                for o in 0..no {
+                    for (r, a) in acc.iter_mut().enumerate().take(q) {
+                        let k = d[(n + r) * no + o];
+                        for j in 0..w {
+                            a[j] = a[j] + k * wt[o * ni + i0 + j];
+                        }
+                    }
+                }
+            }
+            for (r, a) in acc.iter().enumerate().take(q) {
+                prev[(n + r) * ni + i0..(n + r) * ni + i0 + w].copy_from_slice(&a[..w]);
+            }
+            n += q;
+        }
+        i0 += 8;
     }
 }
 
@@ -268,7 +385,7 @@ pub fn loss_and_grad<T: Real>(
 }
 
 /// Adam (Kingma and Ba), with bias correction.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Adam<T> {
     pub lr: T,
     pub beta1: T,

@@ -318,6 +318,7 @@ pub fn encode(out: &mut Vec<u8>, rec: &Record) -> Result<Channel, rmp_serde::enc
         Record::EpisodeEnd(m) => named(out, m).map(|_| Channel::EpisodeEnd)?,
         Record::RunEnd(m) => named(out, m).map(|_| Channel::RunEnd)?,
         Record::GameDecision(m) => named(out, m).map(|_| Channel::GameDecision)?,
+        Record::TrainEpisode(m) => named(out, m).map(|_| Channel::TrainEpisode)?,
     })
 }
 

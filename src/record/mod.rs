@@ -20,11 +20,13 @@ pub mod info;
 mod mcapw;
 mod pipe;
 pub mod replay;
+pub mod train;
 mod writer;
 
 pub use atomic::AtomicFile;
 pub use writer::{
-    McapSink, RecordError, record_run_to_path, record_run_to_vec, write_raw_recording,
+    McapSink, RecordError, record_run_to_path, record_run_to_vec, record_sim_to_path,
+    record_sim_to_vec, write_raw_recording,
 };
 
 use std::io::Read;
@@ -103,6 +105,8 @@ impl<R: Read> Recording<R> {
                 config_digest: String::new(),
                 config_toml: String::new(),
                 substeps: false,
+                model: None,
+                training: false,
             },
             first: None,
             inner,

@@ -218,8 +218,17 @@ pub fn replay<R: Read + Send>(
 ) -> Result<Replayed, ReplayError> {
     let rs = recording.run_start.clone();
     check_compatible(&rs)?;
+    if rs.training {
+        return Err(ReplayError::Incompatible(
+            "this is a training recording (uwhunt train): its hunters learned while it ran, so \
+             it is reproduced by training again (same config and seed), not by replay"
+                .into(),
+        ));
+    }
     let cfg = Config::from_toml(&rs.config_toml)?;
-    let sim = Sim::new(&cfg);
+    let model = rs.model.clone().map(std::sync::Arc::new);
+    let sim = Sim::with_model(&cfg, model)
+        .map_err(|e| ReplayError::Incompatible(format!("the embedded model is refused: {e}")))?;
     // A partial replay first reads, on this thread, up to the asked episode's recorded start.
     let (start, first_index, t0_ns) = match &episodes {
         None => (None, 0, 0),

@@ -200,8 +200,17 @@ pub fn record_run_to_vec(
     substeps: bool,
     on_episode: impl FnMut(&EpisodeEnd),
 ) -> Result<(Vec<u8>, RunEnd), RecordError> {
-    let mut sink = McapSink::new(Cursor::new(Vec::new()), cfg, substeps)?;
-    let end = Sim::new(cfg).run(&mut sink, on_episode)?;
+    record_sim_to_vec(&Sim::new(cfg), substeps, on_episode)
+}
+
+/// Records a whole run of `sim` (a config with its model, if any) into memory.
+pub fn record_sim_to_vec(
+    sim: &Sim,
+    substeps: bool,
+    on_episode: impl FnMut(&EpisodeEnd),
+) -> Result<(Vec<u8>, RunEnd), RecordError> {
+    let mut sink = McapSink::new(Cursor::new(Vec::new()), &sim.cfg, substeps)?;
+    let end = sim.run(&mut sink, on_episode)?;
     Ok((sink.finish()?.into_inner(), end))
 }
 
@@ -213,6 +222,17 @@ pub fn record_run_to_path(
     substeps: bool,
     on_episode: impl FnMut(&EpisodeEnd),
 ) -> Result<RunEnd, RecordError> {
+    record_sim_to_path(&Sim::new(cfg), path, substeps, on_episode)
+}
+
+/// [`record_run_to_path`] for a `sim` (a config with its model, if any).
+pub fn record_sim_to_path(
+    sim: &Sim,
+    path: &Path,
+    substeps: bool,
+    on_episode: impl FnMut(&EpisodeEnd),
+) -> Result<RunEnd, RecordError> {
+    let cfg = &sim.cfg;
     let io = |what: &'static str, p: &Path| {
         let path = p.display().to_string();
         move |source| RecordError::Io { what, path, source }
@@ -221,7 +241,7 @@ pub fn record_run_to_path(
     let tmp = atomic.temp_path().to_path_buf();
     let file = atomic.take();
     let mut sink = McapSink::new(BufWriter::new(file), cfg, substeps)?;
-    let end = Sim::new(cfg).run(&mut sink, on_episode)?;
+    let end = sim.run(&mut sink, on_episode)?;
     let buffered = sink.finish()?;
     let file = buffered.into_inner().map_err(|e| RecordError::Io {
         what: "cannot write",

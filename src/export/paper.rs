@@ -1,0 +1,198 @@
+//! The `.rrd` of a `uwhunt paper` directory: every cell's training curves, smoothed as SPEC 12
+//! says, and its example paths, laid out like Fig. 3.
+//!
+//! | entity | what |
+//! |---|---|
+//! | `fig3/reward/{delay}/{cell}` | episode reward, moving average of 100 (timeline `episode`) — panels (b), (e) |
+//! | `fig3/kappa/{delay}/{cell}` | cumulative Kendall kappa (tau-a), smoothed — panels (c), (f) |
+//! | `fig3/kappa_window/{delay}/{cell}` | windowed kappa (tau-a), smoothed |
+//! | `fig3/capture_rate/{delay}/{cell}` | capture indicator, moving average of 100 |
+//! | `fig3/paths/{delay}/{cell}/uuv/{i}`, `.../target` | the last recorded training episode's paths — panels (a), (d) |
+//!
+//! `{cell}` is `tau{N}-{modified|baseline}`. The recording id is `uwhunt-paper-` plus the FNV-1a
+//! of the cells' file hashes in name order, and chunks are cut once per cell, so the same
+//! directory gives the same file.
+
+use std::io::BufReader;
+use std::path::{Path, PathBuf};
+
+use rerun::blueprint::{Blueprint, BlueprintActivation, Grid, Spatial2DView, TimeSeriesView};
+use rerun::{LineStrips2D, Scalars};
+
+use super::{ExportError, color, rr};
+use crate::learn::paper::{SMOOTH_WINDOW, smooth};
+use crate::msg::{Channel, EpisodeStart, Outcome, SimStep, TrainEpisode};
+use crate::record::Recording;
+
+/// The cells' training recordings in `dir/cells`, sorted by name.
+pub fn cell_files(dir: &Path) -> Result<Vec<PathBuf>, ExportError> {
+    let cells = dir.join("cells");
+    let io = |source| ExportError::Io {
+        what: "cannot list",
+        path: cells.display().to_string(),
+        source,
+    };
+    let mut v: Vec<PathBuf> = std::fs::read_dir(&cells)
+        .map_err(io)?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.to_string_lossy().ends_with(".train.mcap"))
+        .collect();
+    v.sort();
+    if v.is_empty() {
+        return Err(ExportError::Rerun(format!(
+            "{} holds no training recordings (*.train.mcap): not a `uwhunt paper` directory",
+            cells.display()
+        )));
+    }
+    Ok(v)
+}
+
+struct CellData {
+    delay: String,
+    cell: String,
+    episodes: Vec<TrainEpisode>,
+    paths: Vec<Vec<(f32, f32)>>,
+}
+
+fn read_cell(path: &Path) -> Result<CellData, ExportError> {
+    let file = std::fs::File::open(path).map_err(|source| ExportError::Io {
+        what: "cannot open",
+        path: path.display().to_string(),
+        source,
+    })?;
+    let rec = Recording::open(BufReader::new(file))?;
+    let cfg = crate::config::Config::from_toml(&rec.run_start.config_toml)
+        .map_err(|e| ExportError::Rerun(format!("the recorded config is refused: {e}")))?;
+    let n = cfg.num_nodes();
+    let name = path
+        .file_name()
+        .map(|s| s.to_string_lossy().trim_end_matches(".train.mcap").to_string())
+        .unwrap_or_default();
+    let (delay, cell) = name.split_once('-').unwrap_or(("run", &name));
+    let mut episodes = Vec::new();
+    let mut current: Vec<Vec<(f32, f32)>> = vec![Vec::new(); n];
+    let mut last: Vec<Vec<(f32, f32)>> = vec![Vec::new(); n];
+    for (index, m) in rec.enumerate() {
+        let m = m?;
+        let index = index as u64;
+        match m.channel {
+            Channel::TrainEpisode => episodes.push(super::decode(index, m.channel, &m.data)?),
+            Channel::EpisodeStart => {
+                let s: EpisodeStart = super::decode(index, m.channel, &m.data)?;
+                for (p, v) in current.iter_mut().zip(&s.vehicles) {
+                    p.clear();
+                    p.push((v.x_m as f32, v.y_m as f32));
+                }
+            }
+            Channel::SimStep => {
+                let s: SimStep = super::decode(index, m.channel, &m.data)?;
+                for (p, v) in current.iter_mut().zip(&s.vehicles) {
+                    p.push((v.x_m as f32, v.y_m as f32));
+                }
+            }
+            Channel::EpisodeEnd => last.clone_from(&current),
+            _ => {}
+        }
+    }
+    Ok(CellData {
+        delay: delay.to_string(),
+        cell: cell.to_string(),
+        episodes,
+        paths: last,
+    })
+}
+
+/// The layout: Fig. 3's six panels.
+fn blueprint(delays: &[String]) -> Blueprint {
+    let mut views = Vec::new();
+    for d in delays {
+        views.push(
+            Spatial2DView::new(format!("example paths, delay {d}"))
+                .with_origin(format!("/fig3/paths/{d}"))
+                .into(),
+        );
+        views.push(
+            TimeSeriesView::new(format!("episode reward (smoothed), delay {d}"))
+                .with_origin(format!("/fig3/reward/{d}"))
+                .into(),
+        );
+        views.push(
+            TimeSeriesView::new(format!("consistency kappa (smoothed), delay {d}"))
+                .with_origin(format!("/fig3/kappa/{d}"))
+                .into(),
+        );
+    }
+    Blueprint::new(Grid::new(views).with_grid_columns(3))
+}
+
+/// Writes the `.rrd` of the paper directory `dir` to `out` (under a temporary name first).
+pub fn export_paper(dir: &Path, out: &Path) -> Result<u32, ExportError> {
+    let files = cell_files(dir)?;
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for f in &files {
+        for b in super::content_hash(f)?.to_le_bytes() {
+            h ^= u64::from(b);
+            h = h.wrapping_mul(0x0000_0100_0000_01b3);
+        }
+    }
+    let name = out
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let tmp = out.with_file_name(format!(".{name}.{}.tmp", std::process::id()));
+    let rec = rr(rerun::RecordingStreamBuilder::new("uwhunt-paper")
+        .recording_id(format!("uwhunt-paper-{h:016x}"))
+        .batcher_config(rerun::log::ChunkBatcherConfig::NEVER)
+        .save(&tmp))?;
+    rec.set_log_time_enabled(false);
+    rec.set_log_tick_enabled(false);
+    let cells: Vec<CellData> = files.iter().map(|f| read_cell(f)).collect::<Result<_, _>>()?;
+    let mut delays: Vec<String> = cells.iter().map(|c| c.delay.clone()).collect();
+    delays.dedup();
+    let result = (|| -> Result<(), ExportError> {
+        rr(blueprint(&delays).send(&rec, BlueprintActivation::default()))?;
+        for c in &cells {
+            let series = |f: &dyn Fn(&TrainEpisode) -> f64| {
+                smooth(&c.episodes.iter().map(f).collect::<Vec<_>>(), SMOOTH_WINDOW)
+            };
+            let reward = series(&|e| e.reward_total);
+            let kappa = series(&|e| e.kappa_a.unwrap_or(0.0));
+            let window = series(&|e| e.kappa_window_a.unwrap_or(0.0));
+            let capture = series(&|e| f64::from(u8::from(e.outcome == Outcome::Capture)));
+            let base = |what: &str| format!("fig3/{what}/{}/{}", c.delay, c.cell);
+            for (k, e) in c.episodes.iter().enumerate() {
+                rec.set_time_sequence("episode", i64::from(e.episode));
+                rr(rec.log(base("reward"), &Scalars::single(reward[k])))?;
+                rr(rec.log(base("kappa"), &Scalars::single(kappa[k])))?;
+                rr(rec.log(base("kappa_window"), &Scalars::single(window[k])))?;
+                rr(rec.log(base("capture_rate"), &Scalars::single(capture[k])))?;
+            }
+            let m = c.paths.len().saturating_sub(1);
+            for (node, p) in c.paths.iter().enumerate() {
+                let who = if node < m {
+                    format!("uuv/{node}")
+                } else {
+                    "target".into()
+                };
+                rr(rec.log_static(
+                    format!("fig3/paths/{}/{}/{who}", c.delay, c.cell),
+                    &LineStrips2D::new([p.clone()]).with_colors([color(node, m)]),
+                ))?;
+            }
+            rr(rec.flush_blocking())?;
+        }
+        Ok(())
+    })();
+    let flushed = rec.flush_blocking();
+    drop(rec);
+    if let Err(e) = result.and(rr(flushed)) {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(e);
+    }
+    std::fs::rename(&tmp, out).map_err(|source| ExportError::Io {
+        what: "cannot finish",
+        path: out.display().to_string(),
+        source,
+    })?;
+    Ok(cells.len() as u32)
+}

@@ -1,0 +1,631 @@
+//! The modified DQN of Algorithm 1 (SPEC 10): observations with and without delay awareness,
+//! the 15 actions, a replay memory ring buffer, the shared Q-network with its target network,
+//! epsilon-greedy, and the model file that `dqn` policies load.
+//!
+//! Pure: a [`Learner`] is a [`Policy`] the world drives slot by slot; it takes values and
+//! returns commands, and its whole state is a value ([`LearnerState`]) a checkpoint can hold.
+//!
+//! # Order of work in a slot (a choice SPEC 10 leaves open, documented here)
+//!
+//! At the decision of slot k the world first closes slot k-1, which hands the team reward
+//! r_{k-1} to [`Policy::reward`]. Then each UUV decides in index order: its observation s_k
+//! completes its transition (s_{k-1}, a_{k-1}, r_{k-1}, s_k) into the memory, and it picks a_k
+//! with the network as it is. After every node has decided, [`Policy::after_decisions`] runs
+//! the slot's gradient steps. So the step learns from every UUV's newest transition, and the
+//! actions of slot k come from the network before that step. An episode's last transitions are
+//! terminal (no bootstrap), timeouts included.
+//!
+//! # Randomness
+//!
+//! Exploration draws from the episode's `policy` stream (the `decide` argument); minibatch
+//! sampling from the `replay-memory` stream of scope (seed, episode), made afresh every
+//! episode; the initial weights from `net-init` of the run scope. No stream outlives an
+//! episode, so a checkpoint between episodes needs no generator state.
+
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use super::nn::{Adam, Loss, Mlp, loss_and_grad};
+use crate::config::{Config, DqnCfg, LossKind, ObservationKind};
+use crate::core::policy::{Observation, Policy};
+use crate::core::rng::{RUN_SCOPE, Stream};
+use crate::core::vehicle::{Command, VehicleParams};
+
+/// Number of actions: {-a_max, 0, +a_max} x {-1, -1/2, 0, 1/2, 1} x the turn range.
+pub const NUM_ACTIONS: usize = 15;
+
+/// The model file's format version (inside the file).
+pub const MODEL_FORMAT_VERSION: u32 = 1;
+
+/// The magic string at the start of a model file's map.
+pub const MODEL_MAGIC: &str = "uwhunt-model";
+
+/// The command of action `a` (acceleration index a / 5, turn index a % 5).
+pub fn action_command(a: usize, p: &VehicleParams) -> Command {
+    const TURN: [f64; 5] = [-1.0, -0.5, 0.0, 0.5, 1.0];
+    let accel = [-p.max_accel_mps2, 0.0, p.max_accel_mps2][a / 5];
+    Command {
+        accel_mps2: accel,
+        dpsi_rad: TURN[a % 5] * p.turn_range_rad,
+    }
+}
+
+/// Length of a UUV's observation: own velocity (2) and heading (2), then per other node
+/// (the other UUVs in index order, then the target) the relative position (2) and velocity
+/// (2), and in the delay-aware variant the belief's age (1) and dead-reckoned position (2).
+pub fn observation_len(kind: ObservationKind, num_uuvs: usize) -> usize {
+    let per = match kind {
+        ObservationKind::DelayAware => 7,
+        ObservationKind::Baseline => 4,
+    };
+    4 + per * num_uuvs
+}
+
+/// Scales of the observation: positions by R1, velocities by V1, ages by `age_scale_s`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ObsScale {
+    pub kind: ObservationKind,
+    pub sensing_radius_m: f64,
+    pub max_speed_mps: f64,
+    pub age_scale_s: f64,
+}
+
+impl ObsScale {
+    pub fn new(cfg: &Config) -> ObsScale {
+        ObsScale {
+            kind: cfg.dqn.observation,
+            sensing_radius_m: cfg.scenario.sensing_radius_m,
+            max_speed_mps: cfg.uuv.max_speed_kn * crate::config::KNOT_MPS,
+            age_scale_s: cfg.dqn.age_scale_s,
+        }
+    }
+}
+
+/// Writes UUV `obs.node`'s observation into `out` (cleared first).
+///
+/// Departure from SPEC 10's wording, documented: relative positions and velocities are
+/// expressed in the UUV's own frame (rotated by -psi), not the Earth frame. The actions are
+/// turns relative to the heading, so the egocentric frame lets one network generalise over
+/// every bearing; the heading itself (sin, cos) is still observed as SPEC 10 lists it.
+pub fn observe(obs: &Observation, sc: &ObsScale, out: &mut Vec<f32>) {
+    out.clear();
+    let own = obs.views[obs.node];
+    let (s, c) = libm::sincos(own.psi_rad);
+    let rot = |dx: f64, dy: f64| (c * dx + s * dy, -s * dx + c * dy);
+    let inv_r = 1.0 / sc.sensing_radius_m;
+    let inv_v = 1.0 / sc.max_speed_mps;
+    let (vx, vy) = rot(own.vx_mps, own.vy_mps);
+    out.extend_from_slice(&[(vx * inv_v) as f32, (vy * inv_v) as f32, s as f32, c as f32]);
+    let others = (0..obs.num_uuvs)
+        .filter(|&j| j != obs.node)
+        .chain(std::iter::once(obs.num_uuvs));
+    for j in others {
+        let b = obs.views[j];
+        let (px, py) = rot(b.x_m - own.x_m, b.y_m - own.y_m);
+        let (wx, wy) = rot(b.vx_mps - own.vx_mps, b.vy_mps - own.vy_mps);
+        out.extend_from_slice(&[
+            (px * inv_r) as f32,
+            (py * inv_r) as f32,
+            (wx * inv_v) as f32,
+            (wy * inv_v) as f32,
+        ]);
+        if sc.kind == ObservationKind::DelayAware {
+            let age_s = b.age_ns as f64 / 1e9;
+            let (dx, dy) = rot(
+                b.x_m + b.vx_mps * age_s - own.x_m,
+                b.y_m + b.vy_mps * age_s - own.y_m,
+            );
+            out.extend_from_slice(&[
+                (age_s / sc.age_scale_s) as f32,
+                (dx * inv_r) as f32,
+                (dy * inv_r) as f32,
+            ]);
+        }
+    }
+}
+
+/// Index of the largest value; the first one on ties (a fixed rule, so greedy choices are
+/// reproducible).
+pub fn argmax(q: &[f32]) -> usize {
+    let mut best = 0;
+    for (i, &v) in q.iter().enumerate() {
+        if v > q[best] {
+            best = i;
+        }
+    }
+    best
+}
+
+/// The layer sizes of the Q-network for a config.
+pub fn layer_sizes(cfg: &Config) -> Vec<usize> {
+    let mut sizes = vec![observation_len(
+        cfg.dqn.observation,
+        cfg.scenario.num_uuvs as usize,
+    )];
+    sizes.extend(cfg.dqn.hidden.iter().map(|&h| h as usize));
+    sizes.push(NUM_ACTIONS);
+    sizes
+}
+
+/// A fresh network: weights uniform in ±1/sqrt(fan_in) (PyTorch's default for linear layers)
+/// from the run's `net-init` stream, biases zero.
+pub fn initial_network(cfg: &Config) -> Mlp<f32> {
+    let mut rng = Stream::new(cfg.run.seed, RUN_SCOPE, "net-init");
+    Mlp::new(&layer_sizes(cfg), |fan_in| {
+        let bound = 1.0 / libm::sqrt(fan_in as f64);
+        rng.uniform(-bound, bound) as f32
+    })
+}
+
+/// The replay memory: a ring buffer of transitions of all UUVs (SPEC 10).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ReplayMemory {
+    pub capacity: usize,
+    pub obs_len: usize,
+    /// Transitions stored so far, up to `capacity`.
+    pub len: usize,
+    /// Where the next transition goes.
+    pub head: usize,
+    states: Vec<f32>,
+    next_states: Vec<f32>,
+    actions: Vec<u8>,
+    rewards: Vec<f32>,
+    terminal: Vec<bool>,
+}
+
+impl ReplayMemory {
+    pub fn new(capacity: usize, obs_len: usize) -> ReplayMemory {
+        ReplayMemory {
+            capacity,
+            obs_len,
+            len: 0,
+            head: 0,
+            states: vec![0.0; capacity * obs_len],
+            next_states: vec![0.0; capacity * obs_len],
+            actions: vec![0; capacity],
+            rewards: vec![0.0; capacity],
+            terminal: vec![false; capacity],
+        }
+    }
+
+    /// Stores one transition, overwriting the oldest when full. `next` is ignored (zeros) when
+    /// `terminal`.
+    pub fn push(&mut self, s: &[f32], a: usize, r: f32, next: Option<&[f32]>) {
+        let d = self.obs_len;
+        let i = self.head;
+        self.states[i * d..(i + 1) * d].copy_from_slice(s);
+        match next {
+            Some(n) => self.next_states[i * d..(i + 1) * d].copy_from_slice(n),
+            None => self.next_states[i * d..(i + 1) * d].fill(0.0),
+        }
+        self.actions[i] = a as u8;
+        self.rewards[i] = r;
+        self.terminal[i] = next.is_none();
+        self.head = (self.head + 1) % self.capacity;
+        self.len = (self.len + 1).min(self.capacity);
+    }
+}
+
+/// One UUV's decision waiting for its reward and next observation.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+struct Pending {
+    state: Vec<f32>,
+    action: usize,
+    reward: Option<f32>,
+}
+
+/// Per-episode learning statistics.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct EpisodeLearning {
+    pub gradient_steps: u32,
+    pub loss_sum: f64,
+    pub abs_q_sum: f64,
+    pub q_count: u64,
+}
+
+impl EpisodeLearning {
+    pub fn mean_loss(&self) -> Option<f64> {
+        (self.gradient_steps > 0).then(|| self.loss_sum / f64::from(self.gradient_steps))
+    }
+    pub fn mean_abs_q(&self) -> Option<f64> {
+        (self.q_count > 0).then(|| self.abs_q_sum / self.q_count as f64)
+    }
+}
+
+/// Everything a learner carries from one episode to the next: what a checkpoint holds.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LearnerState {
+    pub net: Mlp<f32>,
+    pub target: Mlp<f32>,
+    pub adam: Adam<f32>,
+    pub memory: ReplayMemory,
+    /// Gradient steps taken so far (the target copy counts these).
+    pub learn_steps: u64,
+    /// Transitions stored so far.
+    pub transitions: u64,
+}
+
+impl LearnerState {
+    pub fn new(cfg: &Config) -> LearnerState {
+        let net = initial_network(cfg);
+        let d = observation_len(cfg.dqn.observation, cfg.scenario.num_uuvs as usize);
+        LearnerState {
+            target: net.clone(),
+            adam: Adam::new(&net, cfg.dqn.learning_rate as f32),
+            net,
+            memory: ReplayMemory::new(cfg.dqn.memory as usize, d),
+            learn_steps: 0,
+            transitions: 0,
+        }
+    }
+}
+
+/// The training-time hunters' policy: epsilon-greedy on the shared network, storing every
+/// UUV's transitions and learning once per slot.
+#[derive(Debug, Clone)]
+pub struct Learner {
+    pub state: LearnerState,
+    cfg: DqnCfg,
+    scale: ObsScale,
+    discount: f32,
+    seed: u64,
+    rng_memory: Stream,
+    pending: Vec<Option<Pending>>,
+    scratch: Vec<f32>,
+    pub episode: EpisodeLearning,
+}
+
+impl Learner {
+    pub fn new(cfg: &Config, state: LearnerState) -> Learner {
+        Learner {
+            state,
+            cfg: cfg.dqn.clone(),
+            scale: ObsScale::new(cfg),
+            discount: cfg.reward.discount as f32,
+            seed: cfg.run.seed,
+            rng_memory: Stream::new(cfg.run.seed, 0, "replay-memory"),
+            pending: vec![None; cfg.scenario.num_uuvs as usize],
+            scratch: Vec::new(),
+            episode: EpisodeLearning::default(),
+        }
+    }
+
+    /// Prepares episode `episode`: its replay-memory stream and fresh statistics.
+    pub fn begin_episode(&mut self, episode: u32) {
+        self.rng_memory = Stream::new(self.seed, u64::from(episode), "replay-memory");
+        self.episode = EpisodeLearning::default();
+        self.pending.iter_mut().for_each(|p| *p = None);
+    }
+
+    /// One gradient step on a minibatch sampled uniformly (with replacement).
+    fn learn(&mut self) {
+        let st = &mut self.state;
+        let b = self.cfg.batch as usize;
+        let d = st.memory.obs_len;
+        let mut s = Vec::with_capacity(b * d);
+        let mut s2 = Vec::with_capacity(b * d);
+        let mut idx = Vec::with_capacity(b);
+        for _ in 0..b {
+            let i = self.rng_memory.below(st.memory.len as u64) as usize;
+            s.extend_from_slice(&st.memory.states[i * d..(i + 1) * d]);
+            s2.extend_from_slice(&st.memory.next_states[i * d..(i + 1) * d]);
+            idx.push(i);
+        }
+        let next_q = st.target.forward(&s2, b).output;
+        let target: Vec<f32> = idx
+            .iter()
+            .enumerate()
+            .map(|(n, &i)| {
+                let r = st.memory.rewards[i];
+                if st.memory.terminal[i] {
+                    r
+                } else {
+                    let row = &next_q[n * NUM_ACTIONS..(n + 1) * NUM_ACTIONS];
+                    r + self.discount * row[argmax(row)]
+                }
+            })
+            .collect();
+        let selected: Vec<usize> = idx.iter().map(|&i| st.memory.actions[i] as usize).collect();
+        let trace = st.net.forward(&s, b);
+        let loss = match self.cfg.loss {
+            LossKind::Mse => Loss::Mse,
+            LossKind::Huber => Loss::Huber,
+        };
+        let (l, grad) = loss_and_grad(loss, &trace.output, NUM_ACTIONS, &selected, &target);
+        let g = st.net.backward(&trace, &grad);
+        st.adam.step(&mut st.net, &g);
+        st.learn_steps += 1;
+        if st.learn_steps % u64::from(self.cfg.target_update_steps) == 0 {
+            st.target = st.net.clone();
+        }
+        let e = &mut self.episode;
+        e.gradient_steps += 1;
+        e.loss_sum += f64::from(l);
+        for (n, &a) in selected.iter().enumerate() {
+            e.abs_q_sum += f64::from(trace.output[n * NUM_ACTIONS + a].abs());
+        }
+        e.q_count += b as u64;
+    }
+}
+
+impl Policy for Learner {
+    fn decide(&mut self, obs: &Observation, p: &VehicleParams, rng: &mut Stream) -> Command {
+        let mut cur = std::mem::take(&mut self.scratch);
+        observe(obs, &self.scale, &mut cur);
+        if let Some(prev) = self.pending[obs.node].take() {
+            let r = prev
+                .reward
+                .expect("the world hands out a slot's reward before the next decision");
+            self.state.memory.push(&prev.state, prev.action, r, Some(&cur));
+            self.state.transitions += 1;
+        }
+        let action = if rng.unit() < self.cfg.greedy_probability {
+            argmax(&self.state.net.forward(&cur, 1).output)
+        } else {
+            rng.below(NUM_ACTIONS as u64) as usize
+        };
+        self.pending[obs.node] = Some(Pending {
+            state: cur.clone(),
+            action,
+            reward: None,
+        });
+        self.scratch = cur;
+        action_command(action, p)
+    }
+
+    fn reward(&mut self, reward: f64, terminal: bool) {
+        for slot in self.pending.iter_mut() {
+            if let Some(p) = slot {
+                p.reward = Some(reward as f32);
+                if terminal {
+                    self.state
+                        .memory
+                        .push(&p.state, p.action, reward as f32, None);
+                    self.state.transitions += 1;
+                    *slot = None;
+                }
+            }
+        }
+    }
+
+    fn after_decisions(&mut self) {
+        if self.state.memory.len >= self.cfg.batch as usize {
+            for _ in 0..self.cfg.steps_per_slot {
+                self.learn();
+            }
+        }
+    }
+}
+
+/// A trained model: the network, the observation it expects and the config it was trained
+/// under. Its content hash is the FNV-1a 64 of its msgpack encoding.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Model {
+    pub format_version: u32,
+    pub program_version: String,
+    pub observation: ObservationKind,
+    pub num_uuvs: u32,
+    pub age_scale_s: f64,
+    pub episodes_trained: u32,
+    /// The full config of the training run (canonical TOML).
+    pub config_toml: String,
+    pub net: Mlp<f32>,
+}
+
+/// The model file: a msgpack map of the magic, the hash and the model.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+struct ModelFile {
+    magic: String,
+    hash: String,
+    model: Model,
+}
+
+/// Why a model file was refused.
+#[derive(Debug, Error)]
+pub enum ModelError {
+    #[error("not a uwhunt model file: {0}")]
+    Foreign(String),
+    #[error("model format version {found} is not the supported {MODEL_FORMAT_VERSION}")]
+    Version { found: u32 },
+    #[error("model content hash mismatch: the file says {stored}, its content hashes to {actual}")]
+    Hash { stored: String, actual: String },
+    #[error("the model was trained for {model} UUVs, the config has scenario.num_uuvs = {config}")]
+    NumUuvs { model: u32, config: u32 },
+    #[error("the model's network does not fit its observation: {0}")]
+    Shape(String),
+}
+
+impl Model {
+    /// The model of a learner's network after training under `cfg`.
+    pub fn from_training(cfg: &Config, net: &Mlp<f32>, episodes_trained: u32) -> Model {
+        Model {
+            format_version: MODEL_FORMAT_VERSION,
+            program_version: crate::msg::PROGRAM_VERSION.to_string(),
+            observation: cfg.dqn.observation,
+            num_uuvs: cfg.scenario.num_uuvs,
+            age_scale_s: cfg.dqn.age_scale_s,
+            episodes_trained,
+            config_toml: cfg.to_canonical_toml(),
+            net: net.clone(),
+        }
+    }
+
+    /// The content hash: 16 hex digits of FNV-1a 64 over the model's msgpack bytes.
+    pub fn hash(&self) -> String {
+        let bytes = rmp_serde::to_vec_named(self).expect("a model always serialises");
+        format!("{:016x}", crate::config::fnv1a64(&bytes))
+    }
+
+    /// The file bytes.
+    pub fn to_bytes(&self) -> Vec<u8> {
+        let f = ModelFile {
+            magic: MODEL_MAGIC.to_string(),
+            hash: self.hash(),
+            model: self.clone(),
+        };
+        rmp_serde::to_vec_named(&f).expect("a model always serialises")
+    }
+
+    /// Parses and checks a model file (magic, version, hash, shapes).
+    pub fn from_bytes(bytes: &[u8]) -> Result<Model, ModelError> {
+        let f: ModelFile =
+            rmp_serde::from_slice(bytes).map_err(|e| ModelError::Foreign(e.to_string()))?;
+        if f.magic != MODEL_MAGIC {
+            return Err(ModelError::Foreign(format!("magic {:?}", f.magic)));
+        }
+        if f.model.format_version != MODEL_FORMAT_VERSION {
+            return Err(ModelError::Version {
+                found: f.model.format_version,
+            });
+        }
+        let actual = f.model.hash();
+        if actual != f.hash {
+            return Err(ModelError::Hash {
+                stored: f.hash,
+                actual,
+            });
+        }
+        f.model.check_shape()?;
+        Ok(f.model)
+    }
+
+    fn check_shape(&self) -> Result<(), ModelError> {
+        let want = observation_len(self.observation, self.num_uuvs as usize);
+        let layers = &self.net.layers;
+        if layers.is_empty() {
+            return Err(ModelError::Shape("no layers".into()));
+        }
+        if layers[0].inputs != want {
+            return Err(ModelError::Shape(format!(
+                "{} inputs, the observation has {want}",
+                layers[0].inputs
+            )));
+        }
+        for (i, l) in layers.iter().enumerate() {
+            if l.w.len() != l.inputs * l.outputs || l.b.len() != l.outputs {
+                return Err(ModelError::Shape(format!("layer {i} has the wrong size")));
+            }
+            if i > 0 && layers[i - 1].outputs != l.inputs {
+                return Err(ModelError::Shape(format!("layer {i} does not fit layer {}", i - 1)));
+            }
+            if l.w.iter().chain(&l.b).any(|v| !v.is_finite()) {
+                return Err(ModelError::Shape(format!("layer {i} holds a NaN or infinity")));
+            }
+        }
+        if self.net.outputs() != NUM_ACTIONS {
+            return Err(ModelError::Shape(format!(
+                "{} outputs, there are {NUM_ACTIONS} actions",
+                self.net.outputs()
+            )));
+        }
+        if !(self.age_scale_s.is_finite() && self.age_scale_s > 0.0) {
+            return Err(ModelError::Shape("age_scale_s must be > 0".into()));
+        }
+        Ok(())
+    }
+
+    /// Whether the model can drive the hunters of `cfg`.
+    pub fn check_compatible(&self, cfg: &Config) -> Result<(), ModelError> {
+        if self.num_uuvs != cfg.scenario.num_uuvs {
+            return Err(ModelError::NumUuvs {
+                model: self.num_uuvs,
+                config: cfg.scenario.num_uuvs,
+            });
+        }
+        Ok(())
+    }
+}
+
+/// The evaluation-time hunters' policy: greedy (epsilon 0) on a trained model. It observes
+/// as the model was trained (its observation kind and age scale) under the run's R1 and V1.
+#[derive(Debug, Clone)]
+pub struct DqnPolicy {
+    net: std::sync::Arc<Mlp<f32>>,
+    scale: ObsScale,
+    scratch: Vec<f32>,
+}
+
+impl DqnPolicy {
+    pub fn new(cfg: &Config, model: &std::sync::Arc<Model>) -> DqnPolicy {
+        DqnPolicy {
+            net: std::sync::Arc::new(model.net.clone()),
+            scale: ObsScale {
+                kind: model.observation,
+                age_scale_s: model.age_scale_s,
+                ..ObsScale::new(cfg)
+            },
+            scratch: Vec::new(),
+        }
+    }
+}
+
+impl Policy for DqnPolicy {
+    fn decide(&mut self, obs: &Observation, p: &VehicleParams, _rng: &mut Stream) -> Command {
+        observe(obs, &self.scale, &mut self.scratch);
+        let a = argmax(&self.net.forward(&self.scratch, 1).output);
+        action_command(a, p)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn actions_cover_the_grid() {
+        let p = VehicleParams::from(&crate::config::VehicleCfg::uuv_default());
+        let cmds: Vec<Command> = (0..NUM_ACTIONS).map(|a| action_command(a, &p)).collect();
+        assert_eq!(cmds[0].accel_mps2, -p.max_accel_mps2);
+        assert_eq!(cmds[0].dpsi_rad, -p.turn_range_rad);
+        assert_eq!(cmds[7].accel_mps2, 0.0);
+        assert_eq!(cmds[7].dpsi_rad, 0.0);
+        assert_eq!(cmds[14].accel_mps2, p.max_accel_mps2);
+        assert_eq!(cmds[14].dpsi_rad, p.turn_range_rad);
+        for i in 0..NUM_ACTIONS {
+            for j in i + 1..NUM_ACTIONS {
+                assert_ne!(cmds[i], cmds[j], "actions {i} and {j}");
+            }
+        }
+    }
+
+    #[test]
+    fn ring_buffer_overwrites_the_oldest() {
+        let mut m = ReplayMemory::new(3, 2);
+        for k in 0..5 {
+            let s = [k as f32, 0.0];
+            m.push(&s, k, k as f32, if k == 4 { None } else { Some(&s) });
+        }
+        assert_eq!(m.len, 3);
+        assert_eq!(m.head, 2);
+        // Slots hold transitions 3, 4, 2.
+        assert_eq!(m.rewards, vec![3.0, 4.0, 2.0]);
+        assert_eq!(m.terminal, vec![false, true, false]);
+        assert_eq!(&m.next_states[2..4], &[0.0, 0.0]);
+    }
+
+    #[test]
+    fn model_file_round_trips_and_refuses_tampering() {
+        let cfg = Config::default();
+        let m = Model::from_training(&cfg, &initial_network(&cfg), 0);
+        let bytes = m.to_bytes();
+        assert_eq!(Model::from_bytes(&bytes).expect("round trip"), m);
+        // Flip a byte inside the weights (the end of the file is the last layer's biases).
+        let mut bad = bytes.clone();
+        let k = bad.len() - 3;
+        bad[k] ^= 0x40;
+        assert!(Model::from_bytes(&bad).is_err());
+        assert!(matches!(
+            Model::from_bytes(b"\x81\xa1x\x01"),
+            Err(ModelError::Foreign(_))
+        ));
+        let mut cfg4 = cfg.clone();
+        cfg4.scenario.num_uuvs = 4;
+        assert!(m.check_compatible(&cfg4).is_err());
+    }
+
+    #[test]
+    fn observation_lengths() {
+        assert_eq!(observation_len(ObservationKind::Baseline, 3), 16);
+        assert_eq!(observation_len(ObservationKind::DelayAware, 3), 25);
+    }
+}

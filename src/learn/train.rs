@@ -1,0 +1,198 @@
+//! A training run of the modified DQN (SPEC 10) as a pure state machine: one call trains one
+//! episode and returns its `/train/episode` record. The shell (`uwhunt train`, `uwhunt paper`)
+//! decides where records go, when to checkpoint and what to print.
+//!
+//! The run's state between episodes is a value ([`TrainState`]): the learner (weights, target
+//! network, Adam moments, replay memory, counters), the per-UUV payoff history the consistency
+//! is computed from, and the run's totals. Every random stream is derived per episode (see
+//! [`super::dqn`]), so that value is the whole state: training on from it gives the same
+//! numbers as never having stopped.
+
+use serde::{Deserialize, Serialize};
+
+use super::dqn::{Learner, LearnerState, Model};
+use super::kendall::{Tau, consistency};
+use crate::config::{Config, HunterPolicyKind};
+use crate::core::world::{NullSink, Record, RunAccumulator, Sim, Sink};
+use crate::msg::{RunEnd, RunStart, TrainEpisode};
+
+/// Everything a training run carries between episodes.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrainState {
+    pub learner: LearnerState,
+    pub next_episode: u32,
+    /// The run's global clock at the start of the next episode.
+    pub t0_ns: u64,
+    /// P_i of every finished episode, per UUV.
+    pub payoffs: Vec<Vec<f64>>,
+    pub totals: RunAccumulator,
+}
+
+/// The config a training run of `cfg` uses: hunters are the learner (`policy.hunters = dqn`)
+/// and the run has `dqn.episodes` episodes. The training recording holds this config.
+pub fn training_config(cfg: &Config) -> Config {
+    let mut c = cfg.clone();
+    c.policy.hunters = HunterPolicyKind::Dqn;
+    c.run.episodes = c.dqn.episodes;
+    c
+}
+
+/// A training run.
+pub struct Trainer {
+    sim: Sim,
+    learner: Learner,
+    next_episode: u32,
+    t0_ns: u64,
+    payoffs: Vec<Vec<f64>>,
+    totals: RunAccumulator,
+}
+
+fn finite(x: f64) -> Option<f64> {
+    x.is_finite().then_some(x)
+}
+
+fn split(t: Option<Tau>) -> (Option<f64>, Option<f64>) {
+    match t {
+        Some(t) => (finite(t.a), finite(t.b)),
+        None => (None, None),
+    }
+}
+
+impl Trainer {
+    /// A fresh run of `cfg` (already a [`training_config`]).
+    pub fn new(cfg: &Config) -> Trainer {
+        let state = TrainState {
+            learner: LearnerState::new(cfg),
+            next_episode: 0,
+            t0_ns: 0,
+            payoffs: vec![Vec::new(); cfg.scenario.num_uuvs as usize],
+            totals: RunAccumulator::default(),
+        };
+        Trainer::resume(cfg, state)
+    }
+
+    /// Goes on from a checkpointed state.
+    pub fn resume(cfg: &Config, state: TrainState) -> Trainer {
+        let mut sim = Sim::new(cfg);
+        sim.model = None;
+        Trainer {
+            learner: Learner::new(cfg, state.learner),
+            sim,
+            next_episode: state.next_episode,
+            t0_ns: state.t0_ns,
+            payoffs: state.payoffs,
+            totals: state.totals,
+        }
+    }
+
+    pub fn config(&self) -> &Config {
+        &self.sim.cfg
+    }
+
+    /// The state to checkpoint (between episodes).
+    pub fn state(&self) -> TrainState {
+        TrainState {
+            learner: self.learner.state.clone(),
+            next_episode: self.next_episode,
+            t0_ns: self.t0_ns,
+            payoffs: self.payoffs.clone(),
+            totals: self.totals.clone(),
+        }
+    }
+
+    pub fn next_episode(&self) -> u32 {
+        self.next_episode
+    }
+
+    pub fn finished(&self) -> bool {
+        self.next_episode >= self.sim.cfg.dqn.episodes
+    }
+
+    /// Whether episode `e`'s slots are recorded: every `record_every`-th (from 0), or all.
+    pub fn records_slots(&self, e: u32, all: bool) -> bool {
+        let k = self.sim.cfg.dqn.record_every;
+        all || (k > 0 && e % k == 0)
+    }
+
+    /// The training recording's `/run/start`.
+    pub fn run_start(&self) -> RunStart {
+        RunStart {
+            training: true,
+            ..self.sim.run_start(false)
+        }
+    }
+
+    /// Trains one episode. Its world records go to `sink` when `record_slots`; its
+    /// `/train/episode` record always does (at the episode's end time).
+    pub fn train_episode<S: Sink>(
+        &mut self,
+        sink: &mut S,
+        record_slots: bool,
+    ) -> Result<TrainEpisode, S::Error> {
+        let e = self.next_episode;
+        self.learner.begin_episode(e);
+        let summary = if record_slots && sink.enabled() {
+            self.sim
+                .run_episode_with(e, self.t0_ns, sink, &mut self.learner)?
+        } else {
+            match self
+                .sim
+                .run_episode_with(e, self.t0_ns, &mut NullSink, &mut self.learner)
+            {
+                Ok(s) => s,
+                Err(never) => match never {},
+            }
+        };
+        let end = summary.end;
+        for (series, p) in self.payoffs.iter_mut().zip(&end.payoff_uuv) {
+            series.push(*p);
+        }
+        let l = self.payoffs[0].len();
+        let cumulative = (l >= 2).then(|| consistency(&self.payoffs));
+        let w = (self.sim.cfg.dqn.kappa_window as usize).min(l);
+        let windowed = (w >= 2).then(|| {
+            let tail: Vec<Vec<f64>> = self.payoffs.iter().map(|s| s[l - w..].to_vec()).collect();
+            consistency(&tail)
+        });
+        let (kappa_a, kappa_b) = split(cumulative);
+        let (kappa_window_a, kappa_window_b) = split(windowed);
+        let learning = self.learner.episode;
+        let greedy = self.sim.cfg.dqn.greedy_probability;
+        let msg = TrainEpisode {
+            episode: e,
+            outcome: end.outcome,
+            slots: end.slots,
+            reward_total: end.reward_total,
+            payoff_uuv: end.payoff_uuv.clone(),
+            greedy_probability: greedy,
+            epsilon: 1.0 - greedy,
+            gradient_steps: learning.gradient_steps,
+            mean_loss: learning.mean_loss(),
+            mean_abs_q: learning.mean_abs_q(),
+            learn_steps: self.learner.state.learn_steps,
+            memory_len: self.learner.state.memory.len as u32,
+            kappa_a,
+            kappa_b,
+            kappa_window_a,
+            kappa_window_b,
+            slots_recorded: record_slots,
+        };
+        self.t0_ns += end.t_ns;
+        self.totals.add(&end);
+        self.next_episode += 1;
+        if sink.enabled() {
+            sink.record(self.t0_ns, Record::TrainEpisode(msg.clone()))?;
+        }
+        Ok(msg)
+    }
+
+    /// The run's `/run/end` (after at least one episode).
+    pub fn run_end(&self) -> RunEnd {
+        self.totals.clone().finish(self.t0_ns)
+    }
+
+    /// The model of the network as it is now.
+    pub fn model(&self) -> Model {
+        Model::from_training(&self.sim.cfg, &self.learner.state.net, self.next_episode)
+    }
+}

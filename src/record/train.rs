@@ -1,0 +1,379 @@
+//! The IO side of a training run: the training recording (MCAP), the model file and the
+//! checkpoints, around the pure [`Trainer`].
+//!
+//! # Checkpoints and `--resume`
+//!
+//! A checkpoint, written between episodes, holds the config, the whole [`TrainState`] and every
+//! message the recording has received so far (zstd-compressed frames, one blob per checkpoint
+//! interval). Resuming writes those messages into a fresh recording, in order, then trains on
+//! from the state. The MCAP writer's output is a function of its message sequence only, so the
+//! resumed recording and model are byte-identical to an uninterrupted run's. A checkpoint is
+//! self-contained: it needs neither the interrupted recording nor any path.
+
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use super::atomic::AtomicFile;
+use super::writer::{McapSink, RecordError};
+use super::{RawMessage, fastenc};
+use crate::config::Config;
+use crate::core::world::{Record, Sink};
+use crate::learn::dqn::Model;
+use crate::learn::train::{TrainState, Trainer};
+use crate::msg::{ALL_CHANNELS, Channel, PROGRAM_VERSION, RunEnd, TrainEpisode};
+
+/// The magic string of a checkpoint file.
+pub const CHECKPOINT_MAGIC: &str = "uwhunt-checkpoint";
+/// The checkpoint layout's version.
+pub const CHECKPOINT_VERSION: u32 = 1;
+
+/// What went wrong in a training run's files.
+#[derive(Debug, thiserror::Error)]
+pub enum TrainError {
+    #[error(transparent)]
+    Record(#[from] RecordError),
+    #[error("{what} {path}: {source}")]
+    Io {
+        what: &'static str,
+        path: String,
+        source: std::io::Error,
+    },
+    #[error("checkpoint {path}: {why}")]
+    Checkpoint { path: String, why: String },
+}
+
+fn io_err(what: &'static str, p: &Path) -> impl FnOnce(std::io::Error) -> TrainError {
+    let path = p.display().to_string();
+    move |source| TrainError::Io { what, path, source }
+}
+
+/// The checkpoint's body, hashed.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CheckpointBody {
+    pub program_version: String,
+    pub config_toml: String,
+    pub record_all_slots: bool,
+    pub state: TrainState,
+    /// The recording's messages so far: zstd-compressed frames (channel u8, log time u64 LE,
+    /// length u32 LE, bytes), one blob per checkpoint interval.
+    pub log: Vec<Vec<u8>>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+struct CheckpointFile {
+    magic: String,
+    version: u32,
+    /// FNV-1a 64 of `body`, 16 hex digits.
+    hash: String,
+    #[serde(with = "serde_bytes_compat")]
+    body: Vec<u8>,
+}
+
+/// msgpack `bin` for a byte vector (rmp-serde writes `Vec<u8>` as an array otherwise).
+mod serde_bytes_compat {
+    use serde::{Deserializer, Serializer};
+    pub fn serialize<S: Serializer>(v: &[u8], s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_bytes(v)
+    }
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<u8>, D::Error> {
+        struct V;
+        impl<'de> serde::de::Visitor<'de> for V {
+            type Value = Vec<u8>;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("bytes")
+            }
+            fn visit_bytes<E>(self, v: &[u8]) -> Result<Vec<u8>, E> {
+                Ok(v.to_vec())
+            }
+            fn visit_byte_buf<E>(self, v: Vec<u8>) -> Result<Vec<u8>, E> {
+                Ok(v)
+            }
+        }
+        d.deserialize_byte_buf(V)
+    }
+}
+
+impl CheckpointBody {
+    pub fn to_bytes(&self) -> Vec<u8> {
+        let body = rmp_serde::to_vec_named(self).expect("a checkpoint always serialises");
+        let f = CheckpointFile {
+            magic: CHECKPOINT_MAGIC.into(),
+            version: CHECKPOINT_VERSION,
+            hash: format!("{:016x}", crate::config::fnv1a64(&body)),
+            body,
+        };
+        rmp_serde::to_vec_named(&f).expect("a checkpoint always serialises")
+    }
+
+    /// Parses and checks a checkpoint (magic, version, hash, program version).
+    pub fn from_bytes(bytes: &[u8], path: &Path) -> Result<CheckpointBody, TrainError> {
+        let bad = |why: String| TrainError::Checkpoint {
+            path: path.display().to_string(),
+            why,
+        };
+        let f: CheckpointFile = rmp_serde::from_slice(bytes)
+            .map_err(|e| bad(format!("not a uwhunt checkpoint ({e})")))?;
+        if f.magic != CHECKPOINT_MAGIC {
+            return Err(bad(format!("not a uwhunt checkpoint (magic {:?})", f.magic)));
+        }
+        if f.version != CHECKPOINT_VERSION {
+            return Err(bad(format!(
+                "checkpoint version {} is not the supported {CHECKPOINT_VERSION}",
+                f.version
+            )));
+        }
+        let actual = format!("{:016x}", crate::config::fnv1a64(&f.body));
+        if actual != f.hash {
+            return Err(bad(format!(
+                "content hash mismatch (stored {}, content {actual}): the file is damaged",
+                f.hash
+            )));
+        }
+        let body: CheckpointBody =
+            rmp_serde::from_slice(&f.body).map_err(|e| bad(format!("cannot decode: {e}")))?;
+        if body.program_version != PROGRAM_VERSION {
+            return Err(bad(format!(
+                "written by uwhunt {}, this is {PROGRAM_VERSION}: training on would not match",
+                body.program_version
+            )));
+        }
+        Ok(body)
+    }
+}
+
+/// Where a training run writes.
+#[derive(Debug, Clone)]
+pub struct TrainPaths {
+    pub model: PathBuf,
+    pub recording: PathBuf,
+    /// Checkpoints go here as `ep<NNNNNNN>.ckpt` (the episode to go on from).
+    pub checkpoints: PathBuf,
+}
+
+impl TrainPaths {
+    /// The defaults beside `model`: `<stem>.train.mcap` and `<stem>.ckpt/`.
+    pub fn beside(model: &Path) -> TrainPaths {
+        let stem = model
+            .file_stem()
+            .map_or_else(|| "model".into(), |s| s.to_string_lossy().into_owned());
+        TrainPaths {
+            model: model.to_path_buf(),
+            recording: model.with_file_name(format!("{stem}.train.mcap")),
+            checkpoints: model.with_file_name(format!("{stem}.ckpt")),
+        }
+    }
+
+    pub fn checkpoint(&self, next_episode: u32) -> PathBuf {
+        self.checkpoints.join(format!("ep{next_episode:07}.ckpt"))
+    }
+}
+
+/// A sink that encodes every record once, keeps the frames for checkpoints (when asked) and
+/// hands them to the MCAP writer.
+struct TeeSink<W: Write + std::io::Seek + Send + 'static> {
+    mcap: McapSink<W>,
+    keep: bool,
+    frames: Vec<u8>,
+    scratch: Vec<u8>,
+}
+
+impl<W: Write + std::io::Seek + Send + 'static> TeeSink<W> {
+    fn write(&mut self, channel: Channel, log_time_ns: u64, data: Vec<u8>) -> Result<(), RecordError> {
+        if self.keep {
+            self.frames.push(channel as u8);
+            self.frames.extend_from_slice(&log_time_ns.to_le_bytes());
+            let len = u32::try_from(data.len()).expect("a message is under 4 GiB");
+            self.frames.extend_from_slice(&len.to_le_bytes());
+            self.frames.extend_from_slice(&data);
+        }
+        self.mcap.write_raw(&RawMessage {
+            channel,
+            log_time_ns,
+            data,
+        })
+    }
+}
+
+impl<W: Write + std::io::Seek + Send + 'static> Sink for TeeSink<W> {
+    type Error = RecordError;
+    fn record(&mut self, t: u64, rec: Record) -> Result<(), RecordError> {
+        self.scratch.clear();
+        let ch = fastenc::encode(&mut self.scratch, &rec)?;
+        let data = self.scratch.clone();
+        self.write(ch, t, data)
+    }
+}
+
+/// Parses a blob of frames back into messages.
+fn frames_to_messages(frames: &[u8]) -> Result<Vec<RawMessage>, String> {
+    let mut out = Vec::new();
+    let mut at = 0;
+    while at < frames.len() {
+        let h = frames
+            .get(at..at + 13)
+            .ok_or_else(|| format!("frame header cut at byte {at}"))?;
+        let ch = *ALL_CHANNELS
+            .get(usize::from(h[0]))
+            .ok_or_else(|| format!("unknown channel {} at byte {at}", h[0]))?;
+        let t = u64::from_le_bytes(h[1..9].try_into().expect("8 bytes"));
+        let len = u32::from_le_bytes(h[9..13].try_into().expect("4 bytes")) as usize;
+        let data = frames
+            .get(at + 13..at + 13 + len)
+            .ok_or_else(|| format!("frame cut at byte {at}"))?;
+        out.push(RawMessage {
+            channel: ch,
+            log_time_ns: t,
+            data: data.to_vec(),
+        });
+        at += 13 + len;
+    }
+    Ok(out)
+}
+
+/// What a finished training run reports.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TrainSummary {
+    pub run: RunEnd,
+    pub last: TrainEpisode,
+    pub model_hash: String,
+    pub episodes: u32,
+    pub resumed_from: Option<u32>,
+    pub checkpoints_written: u32,
+}
+
+/// How a training run starts.
+pub enum Start {
+    /// From scratch with this (already training) config.
+    Fresh { cfg: Config, record_all_slots: bool },
+    /// From a checkpoint.
+    Resume(Box<CheckpointBody>),
+}
+
+/// Trains to `paths`: the recording and the model appear under their names only when complete;
+/// checkpoints every `dqn.checkpoint_every` episodes. `on_episode` sees every episode's record.
+pub fn train_to_files(
+    start: Start,
+    paths: &TrainPaths,
+    mut on_episode: impl FnMut(&TrainEpisode),
+) -> Result<(TrainSummary, Model), TrainError> {
+    let (cfg, record_all, state, log, resumed_from) = match start {
+        Start::Fresh {
+            cfg,
+            record_all_slots,
+        } => (cfg, record_all_slots, None, Vec::new(), None),
+        Start::Resume(body) => {
+            let cfg = Config::from_toml(&body.config_toml).map_err(|e| TrainError::Checkpoint {
+                path: String::new(),
+                why: format!("its config is refused: {e}"),
+            })?;
+            let from = body.state.next_episode;
+            (cfg, body.record_all_slots, Some(body.state), body.log, Some(from))
+        }
+    };
+    let every = cfg.dqn.checkpoint_every;
+    for p in [&paths.model, &paths.recording] {
+        if let Some(dir) = p.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir).map_err(io_err("cannot create directory", dir))?;
+        }
+    }
+    if every > 0 {
+        std::fs::create_dir_all(&paths.checkpoints)
+            .map_err(io_err("cannot create directory", &paths.checkpoints))?;
+    }
+    let mut atomic = AtomicFile::create(&paths.recording).map_err(io_err("cannot create", &paths.recording))?;
+    let tmp = atomic.temp_path().to_path_buf();
+    let file = atomic.take();
+    let mut trainer = match state {
+        Some(s) => Trainer::resume(&cfg, s),
+        None => Trainer::new(&cfg),
+    };
+    let mut sink = TeeSink {
+        mcap: McapSink::new(BufWriter::new(file), &cfg, false)?,
+        keep: every > 0,
+        frames: Vec::new(),
+        scratch: Vec::new(),
+    };
+    let mut blobs = log;
+    if resumed_from.is_none() {
+        sink.record(0, Record::RunStart(trainer.run_start()))?;
+    } else {
+        for blob in &blobs {
+            let frames = zstd::stream::decode_all(&blob[..]).map_err(|e| TrainError::Checkpoint {
+                path: String::new(),
+                why: format!("its recording log does not decompress: {e}"),
+            })?;
+            let msgs = frames_to_messages(&frames).map_err(|why| TrainError::Checkpoint {
+                path: String::new(),
+                why: format!("its recording log is damaged: {why}"),
+            })?;
+            for m in msgs {
+                sink.mcap.write_raw(&m)?;
+            }
+        }
+    }
+    let mut last = None;
+    let mut checkpoints_written = 0;
+    while !trainer.finished() {
+        let e = trainer.next_episode();
+        let slots = trainer.records_slots(e, record_all);
+        let msg = trainer.train_episode(&mut sink, slots)?;
+        on_episode(&msg);
+        last = Some(msg);
+        let next = trainer.next_episode();
+        if every > 0 && next % every == 0 && !trainer.finished() {
+            let frames = std::mem::take(&mut sink.frames);
+            blobs.push(zstd::bulk::compress(&frames, 3).map_err(io_err("cannot compress", &paths.checkpoints))?);
+            let body = CheckpointBody {
+                program_version: PROGRAM_VERSION.into(),
+                config_toml: cfg.to_canonical_toml(),
+                record_all_slots: record_all,
+                state: trainer.state(),
+                log: blobs.clone(),
+            };
+            write_atomic(&paths.checkpoint(next), &body.to_bytes())?;
+            checkpoints_written += 1;
+        }
+    }
+    let run = trainer.run_end();
+    sink.record(trainer_end_time(&run), Record::RunEnd(run.clone()))?;
+    let buffered = sink.mcap.finish()?;
+    let file = buffered.into_inner().map_err(|e| TrainError::Io {
+        what: "cannot write",
+        path: tmp.display().to_string(),
+        source: e.into_error(),
+    })?;
+    atomic
+        .commit_file(file)
+        .map_err(io_err("cannot finish", &paths.recording))?;
+    let model = trainer.model();
+    write_atomic(&paths.model, &model.to_bytes())?;
+    let last = last.ok_or_else(|| TrainError::Checkpoint {
+        path: String::new(),
+        why: "the checkpoint is of a finished run: nothing left to train".into(),
+    })?;
+    Ok((
+        TrainSummary {
+            run,
+            last,
+            model_hash: model.hash(),
+            episodes: trainer.next_episode(),
+            resumed_from,
+            checkpoints_written,
+        },
+        model,
+    ))
+}
+
+fn trainer_end_time(r: &RunEnd) -> u64 {
+    r.sim_duration_ns
+}
+
+/// Writes `bytes` to `path` atomically.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), TrainError> {
+    let mut a = AtomicFile::create(path).map_err(io_err("cannot create", path))?;
+    a.file().write_all(bytes).map_err(io_err("cannot write", path))?;
+    let f = a.take();
+    a.commit_file(f).map_err(io_err("cannot finish", path))
+}
