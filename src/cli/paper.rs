@@ -60,7 +60,10 @@ pub const EVAL_SEED_OFFSET: u64 = 1_000_003;
 
 fn cells(base: &Config, levels: &[f64], baseline: bool) -> Result<Vec<Cell>> {
     let mut out = Vec::new();
-    for (delay, model) in [("none", DelayModel::None), ("acoustic", DelayModel::Acoustic)] {
+    for (delay, model) in [
+        ("none", DelayModel::None),
+        ("acoustic", DelayModel::Acoustic),
+    ] {
         for &tau in levels {
             let variants: &[(&str, ObservationKind)] = if baseline {
                 &[
@@ -102,7 +105,13 @@ fn evaluate(cfg: &Config, model: Model, episodes: u32) -> Result<crate::cli::eva
     Ok(super::eval::stats(&sim, &ends))
 }
 
-fn analyse(cell: &Cell, curve: &[TrainEpisode], hash: String, trained: Model, eval_n: u32) -> Result<CellResult> {
+fn analyse(
+    cell: &Cell,
+    curve: &[TrainEpisode],
+    hash: String,
+    trained: Model,
+    eval_n: u32,
+) -> Result<CellResult> {
     let n = curve.len();
     let kappa: Vec<f64> = curve.iter().map(|e| e.kappa_a.unwrap_or(0.0)).collect();
     let skappa = paper::smooth(&kappa, paper::SMOOTH_WINDOW);
@@ -197,8 +206,14 @@ pub fn run(mut args: PaperArgs) -> Result<()> {
     bar.finish_and_clear();
     let wall_s = wall.elapsed().as_secs_f64();
     let mut out = Vec::new();
-    for (cell, r) in grid.iter().zip(results.into_inner().expect("the workers are done")) {
-        out.push(r.expect("every cell ran").with_context(|| format!("cell {}", cell.name))?);
+    for (cell, r) in grid
+        .iter()
+        .zip(results.into_inner().expect("the workers are done"))
+    {
+        out.push(
+            r.expect("every cell ran")
+                .with_context(|| format!("cell {}", cell.name))?,
+        );
     }
     let claims = paper::judge(&out);
     let header = format!(
@@ -248,7 +263,12 @@ fn write(path: &Path, bytes: &[u8]) -> Result<()> {
         .with_context(|| format!("cannot write {}", path.display()))
 }
 
-fn run_cell(cell: &Cell, dir: &Path, eval_n: u32, bar: &indicatif::ProgressBar) -> Result<CellResult> {
+fn run_cell(
+    cell: &Cell,
+    dir: &Path,
+    eval_n: u32,
+    bar: &indicatif::ProgressBar,
+) -> Result<CellResult> {
     let paths = TrainPaths::beside(&dir.join(format!("{}.uwm", cell.name)));
     let mut curve = Vec::new();
     let (summary, model) = train_to_files(

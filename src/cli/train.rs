@@ -55,7 +55,10 @@ impl Progress {
         }
         let rate = self.recent.iter().filter(|&&c| c).count() as f64 / self.recent.len() as f64;
         let kappa = m.kappa_a.map_or("-".into(), |k| format!("{k:.3}"));
-        format!("episode {} capture rate (last 100) {rate:.2} kappa {kappa}", m.episode)
+        format!(
+            "episode {} capture rate (last 100) {rate:.2} kappa {kappa}",
+            m.episode
+        )
     }
 }
 
@@ -73,8 +76,7 @@ pub fn run(mut args: TrainArgs) -> Result<()> {
     let start = match &args.resume {
         Some(ckpt) => {
             let s = &args.scenario;
-            if s.config.is_some() || !s.set.is_empty() || s.seed.is_some() || s.episodes.is_some()
-            {
+            if s.config.is_some() || !s.set.is_empty() || s.seed.is_some() || s.episodes.is_some() {
                 anyhow::bail!(
                     "--resume goes on with the checkpoint's own config: leave out --config, --set, --seed and --episodes"
                 );
@@ -105,11 +107,9 @@ pub fn run(mut args: TrainArgs) -> Result<()> {
     };
     let total = match &start {
         Start::Fresh { cfg, .. } => cfg.dqn.episodes,
-        Start::Resume(b) => {
-            crate::config::Config::from_toml(&b.config_toml)
-                .map(|c| c.dqn.episodes)
-                .unwrap_or(0)
-        }
+        Start::Resume(b) => crate::config::Config::from_toml(&b.config_toml)
+            .map(|c| c.dqn.episodes)
+            .unwrap_or(0),
     };
     let bar = episode_bar(u64::from(total));
     if let Start::Resume(b) = &start {

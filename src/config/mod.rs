@@ -427,7 +427,10 @@ pub struct RewardCfg {
     pub kind: RewardKind,
     /// Weight w_c of the running payoff in the shaped reward.
     pub w_c: f64,
-    /// Weight w_d of the potential-based shaping term.
+    /// Weight w_d of the shaping term. Departure from SPEC 10's default of 10, documented: with
+    /// Phi normalised by R1 and averaged over the UUVs, closing in at the hunters' speeds moves
+    /// Phi by about 0.005 a slot, and at w_d = 10 that signal drowns in the Q-network's error;
+    /// 100 is the smallest round value with which the DQN learned to capture (measured).
     pub w_d: f64,
     /// Discount chi (the DQN's discount).
     pub discount: f64,
@@ -442,7 +445,10 @@ pub struct RewardCfg {
     pub potential_discount: f64,
     /// The paper reward's guard: 1 / max(P_E,k, eps).
     pub guard_eps: f64,
-    /// Reward on a collision that ends the episode (shaped reward).
+    /// Reward on a collision that ends the episode (shaped reward). SPEC 10 leaves it open; the
+    /// default -30 is about the progress reward of a whole approach (w_d x 25 m / 80 m), so a
+    /// collision costs what a capture run earns; at -1 and -10 the learner collided in about
+    /// 40 % of its episodes (measured).
     pub collision_penalty: f64,
 }
 
@@ -451,11 +457,11 @@ impl Default for RewardCfg {
         RewardCfg {
             kind: RewardKind::Shaped,
             w_c: 1.0,
-            w_d: 10.0,
+            w_d: 100.0,
             discount: 0.9,
             potential_discount: 1.0,
             guard_eps: 1e-3,
-            collision_penalty: -1.0,
+            collision_penalty: -30.0,
         }
     }
 }

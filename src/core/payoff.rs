@@ -228,7 +228,9 @@ mod tests {
         assert!((r - 10.0 * (0.9 * (-30.0 / 80.0) - (-40.0 / 80.0))).abs() < 1e-12);
         // A collision that ends the episode pays the configured penalty.
         let (r, _) = slot_reward(&cfg, &[30.0; 3], &[30.0; 3], 0.0, Some(Outcome::Collision));
-        assert!((r - (wd * (g - 1.0) * (-30.0 / 80.0) + cfg.reward.collision_penalty)).abs() < 1e-12);
+        assert!(
+            (r - (wd * (g - 1.0) * (-30.0 / 80.0) + cfg.reward.collision_penalty)).abs() < 1e-12
+        );
         // Paper: 1 / P_E inside the ring, guarded below eps; b on capture.
         cfg.reward.kind = RewardKind::Paper;
         assert_eq!(

@@ -66,7 +66,11 @@ fn read_cell(path: &Path) -> Result<CellData, ExportError> {
     let n = cfg.num_nodes();
     let name = path
         .file_name()
-        .map(|s| s.to_string_lossy().trim_end_matches(".train.mcap").to_string())
+        .map(|s| {
+            s.to_string_lossy()
+                .trim_end_matches(".train.mcap")
+                .to_string()
+        })
         .unwrap_or_default();
     let (delay, cell) = name.split_once('-').unwrap_or(("run", &name));
     let mut episodes = Vec::new();
@@ -146,7 +150,10 @@ pub fn export_paper(dir: &Path, out: &Path) -> Result<u32, ExportError> {
         .save(&tmp))?;
     rec.set_log_time_enabled(false);
     rec.set_log_tick_enabled(false);
-    let cells: Vec<CellData> = files.iter().map(|f| read_cell(f)).collect::<Result<_, _>>()?;
+    let cells: Vec<CellData> = files
+        .iter()
+        .map(|f| read_cell(f))
+        .collect::<Result<_, _>>()?;
     let mut delays: Vec<String> = cells.iter().map(|c| c.delay.clone()).collect();
     delays.dedup();
     let result = (|| -> Result<(), ExportError> {

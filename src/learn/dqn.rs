@@ -356,7 +356,9 @@ impl Policy for Learner {
             let r = prev
                 .reward
                 .expect("the world hands out a slot's reward before the next decision");
-            self.state.memory.push(&prev.state, prev.action, r, Some(&cur));
+            self.state
+                .memory
+                .push(&prev.state, prev.action, r, Some(&cur));
             self.state.transitions += 1;
         }
         let action = if rng.unit() < self.cfg.greedy_probability {
@@ -506,10 +508,15 @@ impl Model {
                 return Err(ModelError::Shape(format!("layer {i} has the wrong size")));
             }
             if i > 0 && layers[i - 1].outputs != l.inputs {
-                return Err(ModelError::Shape(format!("layer {i} does not fit layer {}", i - 1)));
+                return Err(ModelError::Shape(format!(
+                    "layer {i} does not fit layer {}",
+                    i - 1
+                )));
             }
             if l.w.iter().chain(&l.b).any(|v| !v.is_finite()) {
-                return Err(ModelError::Shape(format!("layer {i} holds a NaN or infinity")));
+                return Err(ModelError::Shape(format!(
+                    "layer {i} holds a NaN or infinity"
+                )));
             }
         }
         if self.net.outputs() != NUM_ACTIONS {

@@ -2,6 +2,6 @@
 
 pub mod dqn;
 pub mod kendall;
+pub mod nn;
 pub mod paper;
 pub mod train;
-pub mod nn;

@@ -89,7 +89,12 @@ fn dot<T: Real>(a: &[T], b: &[T]) -> T {
 #[inline]
 fn dot4<T: Real>(rows: &[T], x: &[T]) -> [T; 4] {
     let k = x.len();
-    let (r0, r1, r2, r3) = (&rows[..k], &rows[k..2 * k], &rows[2 * k..3 * k], &rows[3 * k..4 * k]);
+    let (r0, r1, r2, r3) = (
+        &rows[..k],
+        &rows[k..2 * k],
+        &rows[2 * k..3 * k],
+        &rows[3 * k..4 * k],
+    );
     let mut s = [[T::zero(); 8]; 4];
     let full = k / 8 * 8;
     let mut i = 0;
@@ -113,7 +118,6 @@ fn dot4<T: Real>(rows: &[T], x: &[T]) -> [T; 4] {
     let fold = |s: &[T; 8]| ((s[0] + s[1]) + (s[2] + s[3])) + ((s[4] + s[5]) + (s[6] + s[7]));
     [fold(&s[0]), fold(&s[1]), fold(&s[2]), fold(&s[3])]
 }
-
 
 /// One dense layer: y = W x + b, W row-major (out × in).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -313,7 +317,12 @@ fn input_grads<T: Real>(prev: &mut [T], d: &[T], wt: &[T], batch: usize, ni: usi
             if w == 8 && q == 4 {
                 for o in 0..no {
                     let wc = &wt[o * ni + i0..o * ni + i0 + 8];
-                    let k = [d[n * no + o], d[(n + 1) * no + o], d[(n + 2) * no + o], d[(n + 3) * no + o]];
+                    let k = [
+                        d[n * no + o],
+                        d[(n + 1) * no + o],
+                        d[(n + 2) * no + o],
+                        d[(n + 3) * no + o],
+                    ];
                     for j in 0..8 {
                         acc[0][j] = acc[0][j] + k[0] * wc[j];
                         acc[1][j] = acc[1][j] + k[1] * wc[j];

@@ -124,7 +124,12 @@ pub fn judge(cells: &[CellResult]) -> Vec<Claim> {
     let ac = modified(cells, "acoustic");
     let episodes = cells.first().map_or(1, |c| c.episodes).max(1);
     let margin_ep = (f64::from(episodes) * 0.025).max(1.0);
-    let conv = |v: &[&CellResult]| mean(v.iter().filter_map(|c| c.convergence_episode.map(f64::from)));
+    let conv = |v: &[&CellResult]| {
+        mean(
+            v.iter()
+                .filter_map(|c| c.convergence_episode.map(f64::from)),
+        )
+    };
     let kap = |v: &[&CellResult]| mean(v.iter().filter_map(|c| c.final_kappa_a));
     let mut claims = Vec::new();
 

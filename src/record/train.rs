@@ -116,7 +116,10 @@ impl CheckpointBody {
         let f: CheckpointFile = rmp_serde::from_slice(bytes)
             .map_err(|e| bad(format!("not a uwhunt checkpoint ({e})")))?;
         if f.magic != CHECKPOINT_MAGIC {
-            return Err(bad(format!("not a uwhunt checkpoint (magic {:?})", f.magic)));
+            return Err(bad(format!(
+                "not a uwhunt checkpoint (magic {:?})",
+                f.magic
+            )));
         }
         if f.version != CHECKPOINT_VERSION {
             return Err(bad(format!(
@@ -180,7 +183,12 @@ struct TeeSink<W: Write + std::io::Seek + Send + 'static> {
 }
 
 impl<W: Write + std::io::Seek + Send + 'static> TeeSink<W> {
-    fn write(&mut self, channel: Channel, log_time_ns: u64, data: Vec<u8>) -> Result<(), RecordError> {
+    fn write(
+        &mut self,
+        channel: Channel,
+        log_time_ns: u64,
+        data: Vec<u8>,
+    ) -> Result<(), RecordError> {
         if self.keep {
             self.frames.push(channel as u8);
             self.frames.extend_from_slice(&log_time_ns.to_le_bytes());
@@ -269,7 +277,13 @@ pub fn train_to_files(
                 why: format!("its config is refused: {e}"),
             })?;
             let from = body.state.next_episode;
-            (cfg, body.record_all_slots, Some(body.state), body.log, Some(from))
+            (
+                cfg,
+                body.record_all_slots,
+                Some(body.state),
+                body.log,
+                Some(from),
+            )
         }
     };
     let every = cfg.dqn.checkpoint_every;
@@ -282,7 +296,8 @@ pub fn train_to_files(
         std::fs::create_dir_all(&paths.checkpoints)
             .map_err(io_err("cannot create directory", &paths.checkpoints))?;
     }
-    let mut atomic = AtomicFile::create(&paths.recording).map_err(io_err("cannot create", &paths.recording))?;
+    let mut atomic =
+        AtomicFile::create(&paths.recording).map_err(io_err("cannot create", &paths.recording))?;
     let tmp = atomic.temp_path().to_path_buf();
     let file = atomic.take();
     let mut trainer = match state {
@@ -300,10 +315,11 @@ pub fn train_to_files(
         sink.record(0, Record::RunStart(trainer.run_start()))?;
     } else {
         for blob in &blobs {
-            let frames = zstd::stream::decode_all(&blob[..]).map_err(|e| TrainError::Checkpoint {
-                path: String::new(),
-                why: format!("its recording log does not decompress: {e}"),
-            })?;
+            let frames =
+                zstd::stream::decode_all(&blob[..]).map_err(|e| TrainError::Checkpoint {
+                    path: String::new(),
+                    why: format!("its recording log does not decompress: {e}"),
+                })?;
             let msgs = frames_to_messages(&frames).map_err(|why| TrainError::Checkpoint {
                 path: String::new(),
                 why: format!("its recording log is damaged: {why}"),
@@ -324,7 +340,10 @@ pub fn train_to_files(
         let next = trainer.next_episode();
         if every > 0 && next % every == 0 && !trainer.finished() {
             let frames = std::mem::take(&mut sink.frames);
-            blobs.push(zstd::bulk::compress(&frames, 3).map_err(io_err("cannot compress", &paths.checkpoints))?);
+            blobs.push(
+                zstd::bulk::compress(&frames, 3)
+                    .map_err(io_err("cannot compress", &paths.checkpoints))?,
+            );
             let body = CheckpointBody {
                 program_version: PROGRAM_VERSION.into(),
                 config_toml: cfg.to_canonical_toml(),
@@ -373,7 +392,9 @@ fn trainer_end_time(r: &RunEnd) -> u64 {
 /// Writes `bytes` to `path` atomically.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), TrainError> {
     let mut a = AtomicFile::create(path).map_err(io_err("cannot create", path))?;
-    a.file().write_all(bytes).map_err(io_err("cannot write", path))?;
+    a.file()
+        .write_all(bytes)
+        .map_err(io_err("cannot write", path))?;
     let f = a.take();
     a.commit_file(f).map_err(io_err("cannot finish", path))
 }

@@ -6,6 +6,7 @@ mod export;
 mod fuzz;
 mod game;
 mod golden;
+mod learn;
 mod model;
 mod replay;
 mod schema;

@@ -156,9 +156,44 @@ fn every_message_validates_against_its_schema() {
         ]),
     ];
     let mut counts = vec![0usize; CHANNELS.len()];
-    for (r, cfg) in runs.iter().enumerate() {
-        let bytes = crate::record(cfg, r == 2);
-        let (_, msgs) = uwhunt::record::read_messages(&bytes).unwrap();
+    let mut files: Vec<Vec<u8>> = runs
+        .iter()
+        .enumerate()
+        .map(|(r, cfg)| crate::record(cfg, r == 2))
+        .collect();
+    // A training recording (with /train/episode) and a run of its model (the model embedded
+    // in /run/start).
+    let dir = crate::scratch("schema-train");
+    let train_cfg = uwhunt::learn::train::training_config(&crate::config(&[
+        "dqn.episodes=3",
+        "dqn.batch=8",
+        "dqn.memory=32",
+        "dqn.hidden=[8]",
+        "dqn.record_every=2",
+        "scenario.max_slots=20",
+    ]));
+    let paths = uwhunt::record::train::TrainPaths::beside(&dir.join("m.uwm"));
+    let (_, model) = uwhunt::record::train::train_to_files(
+        uwhunt::record::train::Start::Fresh {
+            cfg: train_cfg.clone(),
+            record_all_slots: false,
+        },
+        &paths,
+        |_| {},
+    )
+    .unwrap();
+    files.push(std::fs::read(&paths.recording).unwrap());
+    let mut run_cfg = train_cfg;
+    run_cfg.run.episodes = 1;
+    let sim =
+        uwhunt::core::world::Sim::with_model(&run_cfg, Some(std::sync::Arc::new(model))).unwrap();
+    files.push(
+        uwhunt::record::record_sim_to_vec(&sim, false, |_| {})
+            .unwrap()
+            .0,
+    );
+    for (r, bytes) in files.iter().enumerate() {
+        let (_, msgs) = uwhunt::record::read_messages(bytes).unwrap();
         let mut last_t = 0;
         for (i, m) in msgs.iter().enumerate() {
             assert!(

@@ -1,0 +1,219 @@
+//! The DQN (issue 5): training is deterministic, `--resume` gives the same bytes, trained
+//! models drive `record`, `eval` and replay, and `paper` gives the same numbers at any --jobs.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+use uwhunt::learn::dqn::Model;
+use uwhunt::learn::train::training_config;
+use uwhunt::record::train::{CheckpointBody, Start, TrainPaths, train_to_files};
+
+use crate::{config, scratch};
+
+/// A small, quick training config (debug builds run it in about a second).
+const SMALL: &[&str] = &[
+    "dqn.episodes=6",
+    "dqn.batch=16",
+    "dqn.memory=64",
+    "dqn.hidden=[16, 16]",
+    "dqn.record_every=2",
+    "dqn.checkpoint_every=3",
+    "dqn.target_update_steps=10",
+    "scenario.max_slots=60",
+];
+
+fn uwhunt(args: &[&str], dir: &Path) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_uwhunt"))
+        .args(args)
+        .current_dir(dir)
+        .output()
+        .expect("the binary runs")
+}
+
+fn ok(o: &Output) {
+    assert!(
+        o.status.success(),
+        "exit {:?}\nstdout: {}\nstderr: {}",
+        o.status.code(),
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
+
+fn train(dir: &Path, name: &str, start: Start) -> (Vec<u8>, Vec<u8>, Model) {
+    let paths = TrainPaths::beside(&dir.join(format!("{name}.uwm")));
+    let (_, model) = train_to_files(start, &paths, |_| {}).expect("training succeeds");
+    (
+        std::fs::read(&paths.model).expect("model file"),
+        std::fs::read(&paths.recording).expect("recording"),
+        model,
+    )
+}
+
+fn fresh() -> Start {
+    Start::Fresh {
+        cfg: training_config(&config(SMALL)),
+        record_all_slots: false,
+    }
+}
+
+#[test]
+fn same_seed_same_bytes_and_resume_is_seamless() {
+    let dir = scratch("learn-resume");
+    let (m1, r1, model) = train(&dir, "a", fresh());
+    let (m2, r2, _) = train(&dir, "b", fresh());
+    assert_eq!(m1, m2, "model files of two runs with one seed");
+    assert_eq!(r1, r2, "training recordings of two runs with one seed");
+    assert_eq!(Model::from_bytes(&m1).expect("model loads"), model);
+    // The network learned something: it is not the initial one.
+    let init = uwhunt::learn::dqn::initial_network(&training_config(&config(SMALL)));
+    assert_ne!(model.net, init);
+
+    // A checkpoint after episode 3 holds everything: resuming gives the same bytes.
+    let ckpt = dir.join("a.ckpt/ep0000003.ckpt");
+    let bytes = std::fs::read(&ckpt).expect("the mid-run checkpoint exists");
+    let body = CheckpointBody::from_bytes(&bytes, &ckpt).expect("checkpoint loads");
+    assert_eq!(body.state.next_episode, 3);
+    let (m3, r3, _) = train(&dir, "c", Start::Resume(Box::new(body)));
+    assert_eq!(m3, m1, "resumed model");
+    assert_eq!(r3, r1, "resumed recording");
+
+    // Another seed trains another network.
+    let other = Start::Fresh {
+        cfg: training_config(&config(&[SMALL, &["run.seed=2"]].concat())),
+        record_all_slots: false,
+    };
+    let (m4, _, _) = train(&dir, "d", other);
+    assert_ne!(m4, m1);
+
+    // A damaged checkpoint is refused, naming the file.
+    let mut bad = bytes.clone();
+    let k = bad.len() / 2;
+    bad[k] ^= 0x01;
+    let err = CheckpointBody::from_bytes(&bad, &ckpt)
+        .expect_err("damaged")
+        .to_string();
+    assert!(err.contains("ep0000003.ckpt"), "{err}");
+}
+
+/// The model a fixed small run trains, pinned: the same hash in debug and release builds (CI
+/// also compares the model files the two builds write).
+#[test]
+fn model_hash_is_pinned() {
+    let dir = scratch("learn-pinned");
+    let (_, _, model) = train(&dir, "p", fresh());
+    assert_eq!(
+        model.hash(),
+        PINNED_MODEL_HASH,
+        "the training arithmetic changed"
+    );
+}
+
+const PINNED_MODEL_HASH: &str = "532e54a7ef7e6180";
+
+#[test]
+fn cli_train_eval_record_replay_and_refusals() {
+    let dir = scratch("learn-cli");
+    let mut args = vec!["train", "-o", "m.uwm", "--json"];
+    for s in SMALL {
+        args.extend(["--set", s]);
+    }
+    let o = uwhunt(&args, &dir);
+    ok(&o);
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("--json is JSON");
+    assert_eq!(v["episodes"], 6);
+    assert!(dir.join("m.train.mcap").is_file() && dir.join("m.ckpt").is_dir());
+
+    // The training recording is described, and refused by replay (exit 2) with the reason.
+    let o = uwhunt(&["info", "m.train.mcap"], &dir);
+    ok(&o);
+    let o = uwhunt(&["replay", "m.train.mcap"], &dir);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("training recording"));
+
+    // A run with the model embeds it: replay needs no model file.
+    let o = uwhunt(
+        &[
+            "record",
+            "--model",
+            "m.uwm",
+            "--episodes",
+            "2",
+            "--set",
+            "scenario.max_slots=60",
+            "-o",
+            "dqn.mcap",
+        ],
+        &dir,
+    );
+    ok(&o);
+    std::fs::remove_file(dir.join("m.uwm")).expect("remove the model");
+    let o = uwhunt(&["replay", "dqn.mcap"], &dir);
+    ok(&o);
+
+    // dqn hunters without a model, a damaged or foreign model: exit 2 with the reason.
+    let o = uwhunt(
+        &["record", "--set", "policy.hunters=dqn", "-o", "x.mcap"],
+        &dir,
+    );
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--model"));
+    std::fs::write(dir.join("bad.uwm"), b"not a model").expect("write");
+    let o = uwhunt(&["eval", "--model", "bad.uwm", "--episodes", "2"], &dir);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("bad.uwm"));
+    // --resume with scenario options is refused.
+    let o = uwhunt(
+        &[
+            "train",
+            "--resume",
+            "m.ckpt/ep0000003.ckpt",
+            "--seed",
+            "3",
+            "-o",
+            "n.uwm",
+        ],
+        &dir,
+    );
+    assert_eq!(o.status.code(), Some(2));
+}
+
+#[test]
+fn paper_report_is_the_same_at_any_jobs() {
+    let dir = scratch("learn-paper");
+    let run = |jobs: &str, out: &str| {
+        let mut args = vec![
+            "paper",
+            "--episodes",
+            "3",
+            "--levels",
+            "0,10",
+            "--eval-episodes",
+            "2",
+            "--jobs",
+            jobs,
+            "--out",
+            out,
+        ];
+        for s in SMALL.iter().filter(|s| !s.starts_with("dqn.episodes")) {
+            args.extend(["--set", s]);
+        }
+        ok(&uwhunt(&args, &dir));
+        std::fs::read_to_string(dir.join(out).join("report.json")).expect("report.json")
+    };
+    let one = run("1", "p1");
+    let two = run("2", "p2");
+    assert_eq!(one, two, "report.json at --jobs 1 and 2");
+    let v: serde_json::Value = serde_json::from_str(&one).expect("JSON");
+    assert_eq!(v["cells"].as_array().map(Vec::len), Some(8));
+    assert_eq!(v["claims"].as_array().map(Vec::len), Some(4));
+    let md = std::fs::read_to_string(dir.join("p1/report.md")).expect("report.md");
+    for claim in ["1. **", "2. **", "3. **", "4. **"] {
+        assert!(md.contains(claim), "{md}");
+    }
+    for f in ["none-tau0-modified", "acoustic-tau10-baseline"] {
+        let a = std::fs::read(dir.join(format!("p1/cells/{f}.uwm"))).expect("cell model");
+        let b = std::fs::read(dir.join(format!("p2/cells/{f}.uwm"))).expect("cell model");
+        assert_eq!(a, b, "{f}");
+    }
+}
