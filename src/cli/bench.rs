@@ -162,6 +162,25 @@ pub fn run(args: BenchArgs) -> Result<()> {
         }
         Ok(())
     })? / f64::from(n_steps);
+    // DQN training (SPEC 10 defaults, the paper scenario): slots per second with one gradient
+    // step per slot, over `train_episodes` episodes from scratch (the first batch-worth of
+    // slots has no step; it is a small share).
+    let train_episodes = 30u32;
+    let mut train_cfg = cfg.clone();
+    train_cfg.dqn.episodes = train_episodes;
+    let train_cfg = crate::learn::train::training_config(&train_cfg);
+    let mut train_slots = 0u64;
+    let mut train_steps = 0u64;
+    let train_s = timed(|| {
+        let mut t = crate::learn::train::Trainer::new(&train_cfg);
+        while !t.finished() {
+            let e = t.train_episode(&mut NullSink, false).expect("NullSink never fails");
+            train_slots += u64::from(e.slots);
+            train_steps += u64::from(e.gradient_steps);
+        }
+        Ok(())
+    })?;
+    let train_rate = train_slots as f64 / train_s;
     let bare_rate = slots as f64 / bare;
     let rec_rate = slots as f64 / recorded;
     if args.json {
@@ -177,6 +196,10 @@ pub fn run(args: BenchArgs) -> Result<()> {
             "slots_per_s_game_vs_game": game_rate,
             "game_cost_vs_pursuit": bare_rate / game_rate,
             "nn_gradient_step_s": step_s,
+            "nn_gradient_steps_per_s": 1.0 / step_s,
+            "train_slots_per_s": train_rate,
+            "train_gradient_steps": train_steps,
+            "train_slots": train_slots,
             "recording_bytes": bytes,
             "delay_model": format!("{:?}", cfg.delay.model).to_lowercase(),
         });
@@ -205,8 +228,12 @@ pub fn run(args: BenchArgs) -> Result<()> {
             bare_rate / game_rate
         );
         println!(
-            "DQN gradient step (30-64-64-15, batch 128, f32): {:.3} ms",
-            step_s * 1e3
+            "DQN gradient step (30-64-64-15, batch 128, f32): {:.3} ms ({:.0} steps/s)",
+            step_s * 1e3,
+            1.0 / step_s
+        );
+        println!(
+            "DQN training (25-64-64-15, batch 128, one step per slot): {train_rate:>8.0} slots/s ({train_slots} slots, {train_steps} gradient steps, {train_episodes} episodes)"
         );
     }
     Ok(())

@@ -104,7 +104,7 @@ pub enum Command {
     /// The paper's Fig. 3 grid from one command: train every cell (delay x disturbance x DQN
     /// variant) in parallel, evaluate, and write report.md, report.json and paper.rrd.
     #[command(
-        after_help = "Examples:\n  uwhunt paper                               # 5000 episodes per cell, like the paper\n  uwhunt paper --episodes 200 --out out/quick --jobs 2\n  uwhunt paper --levels 0,10 --no-baseline --episodes 1000\n  uwhunt export out/paper                    # paper.rrd again, from the cells' recordings"
+        after_help = "Examples:\n  uwhunt paper                               # 5000 episodes per cell, like the paper\n  uwhunt paper --episodes 200 --out out/quick --jobs 2\n  uwhunt paper --levels 0,10 --no-baseline --episodes 1000\n  uwhunt paper --reuse                       # the report again; trains only missing cells\n  uwhunt export out/paper                    # paper.rrd again, from the cells' recordings"
     )]
     Paper(paper::PaperArgs),
     /// Print or check scenario configurations.

@@ -40,6 +40,10 @@ pub struct PaperArgs {
     /// Leave out the baseline DQN ("without considering delay").
     #[arg(long)]
     pub no_baseline: bool,
+    /// Reuse the cells already trained in --out (same config digest and program version:
+    /// their curves are read back from their recordings) and train only the missing ones.
+    #[arg(long)]
+    pub reuse: bool,
     /// Print the results as JSON.
     #[arg(long)]
     pub json: bool,
@@ -197,7 +201,7 @@ pub fn run(mut args: PaperArgs) -> Result<()> {
                 loop {
                     let i = next.fetch_add(1, Ordering::SeqCst);
                     let Some(cell) = grid.get(i) else { break };
-                    let r = run_cell(cell, &cells_dir, args.eval_episodes, &bar);
+                    let r = run_cell(cell, &cells_dir, args.eval_episodes, args.reuse, &bar);
                     results.lock().expect("no thread panics holding the lock")[i] = Some(r);
                 }
             });
@@ -222,8 +226,10 @@ pub fn run(mut args: PaperArgs) -> Result<()> {
          + {EVAL_SEED_OFFSET}. Curves are smoothed by a trailing moving average of {} episodes; \
          convergence is the first episode after which the smoothed cumulative kappa stays within \
          {} % of its final value. Capture rates and times in the table are over the last training \
-         episodes (epsilon-greedy) and over the greedy evaluation. `uwhunt paper` writes this \
-         file; the numbers are the same at any --jobs.\n",
+         episodes (epsilon-greedy) and over the greedy evaluation. Each cell is one training run \
+         from one seed, so a difference between cells of the size of the seed-to-seed spread is \
+         noise; the claims' thresholds are stated with them. `uwhunt paper` writes this file; \
+         the numbers are the same at any --jobs.\n",
         base.dqn.episodes,
         base.run.seed,
         base.digest(),
@@ -263,13 +269,52 @@ fn write(path: &Path, bytes: &[u8]) -> Result<()> {
         .with_context(|| format!("cannot write {}", path.display()))
 }
 
+/// A cell trained before: its curve from its recording and its model, if both are there and
+/// were made from this cell's config by this program version.
+fn trained_before(cell: &Cell, paths: &TrainPaths) -> Result<Option<(Vec<TrainEpisode>, Model)>> {
+    if !(paths.model.is_file() && paths.recording.is_file()) {
+        return Ok(None);
+    }
+    let model = super::load_model(&paths.model)?;
+    let f = std::fs::File::open(&paths.recording)
+        .with_context(|| format!("cannot open {}", paths.recording.display()))?;
+    let rec = crate::record::Recording::open(std::io::BufReader::new(f))
+        .with_context(|| format!("cannot read {}", paths.recording.display()))?;
+    if rec.run_start.config_digest != cell.cfg.digest()
+        || rec.run_start.program_version != crate::msg::PROGRAM_VERSION
+    {
+        return Ok(None);
+    }
+    let mut curve = Vec::new();
+    for m in rec {
+        let m = m.with_context(|| format!("cannot read {}", paths.recording.display()))?;
+        if m.channel == crate::msg::Channel::TrainEpisode {
+            curve.push(rmp_serde::from_slice(&m.data).with_context(|| {
+                format!("{}: a /train/episode does not decode", paths.recording.display())
+            })?);
+        }
+    }
+    if curve.len() != cell.cfg.dqn.episodes as usize {
+        return Ok(None);
+    }
+    Ok(Some((curve, model)))
+}
+
 fn run_cell(
     cell: &Cell,
     dir: &Path,
     eval_n: u32,
+    reuse: bool,
     bar: &indicatif::ProgressBar,
 ) -> Result<CellResult> {
     let paths = TrainPaths::beside(&dir.join(format!("{}.uwm", cell.name)));
+    if reuse {
+        if let Some((curve, model)) = trained_before(cell, &paths)? {
+            bar.inc(curve.len() as u64);
+            let hash = model.hash();
+            return analyse(cell, &curve, hash, model, eval_n);
+        }
+    }
     let mut curve = Vec::new();
     let (summary, model) = train_to_files(
         Start::Fresh {
