@@ -36,6 +36,14 @@ done
 files+=("$work/fresh.mcap")
 "$bin" record --episodes 1 --substeps --set acoustics.mac=aloha --set scenario.max_slots=40 -o "$work/fresh-substeps.mcap" >/dev/null
 files+=("$work/fresh-substeps.mcap")
+# A training recording (/train/episode, slots of every 2nd episode) and a run of its model
+# (the model embedded in /run/start).
+small=(--set dqn.batch=16 --set dqn.memory=64 --set "dqn.hidden=[16, 16]" --set dqn.record_every=2 --set scenario.max_slots=60)
+"$bin" train --episodes 4 "${small[@]}" -o "$work/m.uwm" >/dev/null
+files+=("$work/m.train.mcap")
+"$bin" record --model "$work/m.uwm" --episodes 2 --set scenario.max_slots=60 -o "$work/dqn-run.mcap" >/dev/null
+files+=("$work/dqn-run.mcap")
+"$venv/bin/python" tools/check_external.py --model "$work/m.uwm"
 
 for f in "${files[@]}"; do
   "$bin" info "$f" --json > "$work/info.json"
@@ -48,4 +56,7 @@ for f in "${files[@]}"; do
   "$bin" info "$f" --json > "$work/info.json"
   RERUN_ANALYTICS=0 "$venv/bin/python" tools/check_rrd.py "$venv/bin/rerun" "$bin" "$f" "$work" "$work/info.json"
 done
-echo "check-external: ${#files[@]} files read independently, all consistent"
+# The .rrd of a `uwhunt paper` directory: every cell's curves and paths.
+"$bin" paper --episodes 3 --levels 0,10 --eval-episodes 2 "${small[@]}" --out "$work/paper" >/dev/null
+RERUN_ANALYTICS=0 "$venv/bin/python" tools/check_rrd.py --paper "$venv/bin/rerun" "$bin" "$work/paper" "$work"
+echo "check-external: ${#files[@]} files, a model file and a paper .rrd read independently, all consistent"

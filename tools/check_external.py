@@ -61,5 +61,28 @@ def main(path: str, info_path: str) -> None:
     print(f"ok {path}: {sum(counts.values())} messages on {len(counts)} channels, all valid")
 
 
+def model(path: str) -> None:
+    """A model file: a msgpack map with the magic, a 16-hex-digit hash and a network whose
+    layer shapes chain from the observation to the 15 actions, every weight finite."""
+    import math
+    with open(path, "rb") as f:
+        m = msgpack.unpackb(f.read(), raw=False)
+    assert m["magic"] == "uwhunt-model", m.get("magic")
+    assert len(m["hash"]) == 16 and int(m["hash"], 16) >= 0
+    net = m["model"]["net"]["layers"]
+    obs = {"delay_aware": 7, "baseline": 4}[m["model"]["observation"]]
+    assert net[0]["inputs"] == 4 + obs * m["model"]["num_uuvs"], net[0]["inputs"]
+    for a, b in zip(net, net[1:]):
+        assert a["outputs"] == b["inputs"]
+    assert net[-1]["outputs"] == 15
+    for layer in net:
+        assert len(layer["w"]) == layer["inputs"] * layer["outputs"] and len(layer["b"]) == layer["outputs"]
+        assert all(math.isfinite(v) for v in layer["w"] + layer["b"])
+    print(f"ok {path}: model {m['hash']}, layers {[l['inputs'] for l in net] + [15]}")
+
+
 if __name__ == "__main__":
-    main(sys.argv[1], sys.argv[2])
+    if sys.argv[1] == "--model":
+        model(sys.argv[2])
+    else:
+        main(sys.argv[1], sys.argv[2])

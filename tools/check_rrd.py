@@ -62,5 +62,29 @@ def main(rerun: str, uwhunt: str, mcap: str, work: str, info_path: str) -> None:
     print(f"ok {mcap}: rrd verified, {len(paths)} entity paths, two exports compare equal")
 
 
+def paper(rerun: str, uwhunt: str, directory: str, work: str) -> None:
+    """The .rrd of a paper directory: verified, every cell's four curves and its paths, and two
+    exports compare equal."""
+    cells = sorted(p.name[: -len(".train.mcap")] for p in (Path(directory) / "cells").glob("*.train.mcap"))
+    assert cells, f"{directory}: no cells"
+    a = str(Path(work) / "paper.a.rrd")
+    b = str(Path(work) / "paper.b.rrd")
+    run(uwhunt, "export", directory, "-o", a)
+    run(uwhunt, "export", directory, "-o", b)
+    run(rerun, "rrd", "verify", a)
+    listing = run(rerun, "rrd", "print", a)
+    paths = set(re.findall(r" - (/[^ ]+)", listing))
+    for c in cells:
+        delay, cell = c.split("-", 1)
+        for what in ("reward", "kappa", "kappa_window", "capture_rate"):
+            assert f"/fig3/{what}/{delay}/{cell}" in paths, f"{a}: no /fig3/{what}/{delay}/{cell}"
+        assert f"/fig3/paths/{delay}/{cell}/target" in paths, f"{a}: no paths of {c}"
+    run(rerun, "rrd", "compare", a, b)
+    print(f"ok {directory}: paper rrd verified, {len(cells)} cells, two exports compare equal")
+
+
 if __name__ == "__main__":
-    main(*sys.argv[1:6])
+    if sys.argv[1] == "--paper":
+        paper(*sys.argv[2:6])
+    else:
+        main(*sys.argv[1:6])

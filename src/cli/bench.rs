@@ -174,7 +174,9 @@ pub fn run(args: BenchArgs) -> Result<()> {
     let train_s = timed(|| {
         let mut t = crate::learn::train::Trainer::new(&train_cfg);
         while !t.finished() {
-            let e = t.train_episode(&mut NullSink, false).expect("NullSink never fails");
+            let e = t
+                .train_episode(&mut NullSink, false)
+                .expect("NullSink never fails");
             train_slots += u64::from(e.slots);
             train_steps += u64::from(e.gradient_steps);
         }

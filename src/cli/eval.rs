@@ -14,7 +14,7 @@ use crate::msg::{EpisodeEnd, Outcome};
 
 #[derive(Debug, Args)]
 pub struct EvalArgs {
-    /// Hunters' policy (same as --set policy.hunters=P): pursuit or game.
+    /// Hunters' policy (same as --set policy.hunters=P): pursuit, game or dqn (with --model).
     #[arg(long)]
     pub hunters: Option<String>,
     /// Target's policy (same as --set policy.target=Q): flee, random or game.
@@ -28,6 +28,10 @@ pub struct EvalArgs {
     /// Also record the run to this MCAP file.
     #[arg(short = 'o', long = "output", value_name = "FILE")]
     pub output: Option<PathBuf>,
+    /// DQN hunters with an untrained network (the `net-init` weights of the config's seed
+    /// and `[dqn]` settings): the baseline a trained model is compared with.
+    #[arg(long, conflicts_with = "model")]
+    pub untrained: bool,
     /// Print the statistics as JSON.
     #[arg(long)]
     pub json: bool,
@@ -123,7 +127,15 @@ pub fn run(args: EvalArgs) -> Result<()> {
     if let Some(t) = &args.target {
         scenario.set.push(format!("policy.target={t}"));
     }
-    let sim = scenario.load_sim()?;
+    let sim = if args.untrained {
+        scenario.set.insert(0, "policy.hunters=dqn".into());
+        let cfg = scenario.load()?;
+        let net = crate::learn::dqn::initial_network(&cfg);
+        let model = crate::learn::dqn::Model::from_training(&cfg, &net, 0);
+        Sim::with_model(&cfg, Some(std::sync::Arc::new(model)))?
+    } else {
+        scenario.load_sim()?
+    };
     let threads = args
         .threads
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));

@@ -290,7 +290,10 @@ fn trained_before(cell: &Cell, paths: &TrainPaths) -> Result<Option<(Vec<TrainEp
         let m = m.with_context(|| format!("cannot read {}", paths.recording.display()))?;
         if m.channel == crate::msg::Channel::TrainEpisode {
             curve.push(rmp_serde::from_slice(&m.data).with_context(|| {
-                format!("{}: a /train/episode does not decode", paths.recording.display())
+                format!(
+                    "{}: a /train/episode does not decode",
+                    paths.recording.display()
+                )
             })?);
         }
     }
