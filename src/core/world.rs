@@ -136,9 +136,7 @@ impl Sim {
         if let Some(m) = &model {
             m.check_compatible(cfg)?;
         } else if cfg.policy.hunters == HunterPolicyKind::Dqn {
-            return Err(crate::learn::dqn::ModelError::Foreign(
-                "policy.hunters = \"dqn\" needs a trained model (--model FILE)".into(),
-            ));
+            return Err(crate::learn::dqn::ModelError::Missing);
         }
         let mut sim = Sim::new(cfg);
         sim.model = model;

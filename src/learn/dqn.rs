@@ -435,6 +435,8 @@ pub enum ModelError {
     NumUuvs { model: u32, config: u32 },
     #[error("the model's network does not fit its observation: {0}")]
     Shape(String),
+    #[error("policy.hunters = \"dqn\" needs a trained model (--model FILE, from `uwhunt train`)")]
+    Missing,
 }
 
 impl Model {

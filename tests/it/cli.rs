@@ -5,7 +5,8 @@ use std::process::{Command, Output};
 
 use crate::{scratch, shared_data};
 
-fn uwhunt(args: &[&str], dir: &Path) -> Output {
+/// Runs the binary in `dir`.
+pub fn uwhunt(args: &[&str], dir: &Path) -> Output {
     Command::new(env!("CARGO_BIN_EXE_uwhunt"))
         .args(args)
         .current_dir(dir)

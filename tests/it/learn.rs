@@ -2,7 +2,9 @@
 //! models drive `record`, `eval` and replay, and `paper` gives the same numbers at any --jobs.
 
 use std::path::Path;
-use std::process::{Command, Output};
+use std::process::Output;
+
+use crate::cli::uwhunt;
 
 use uwhunt::learn::dqn::Model;
 use uwhunt::learn::train::training_config;
@@ -21,14 +23,6 @@ const SMALL: &[&str] = &[
     "dqn.target_update_steps=10",
     "scenario.max_slots=60",
 ];
-
-fn uwhunt(args: &[&str], dir: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_uwhunt"))
-        .args(args)
-        .current_dir(dir)
-        .output()
-        .expect("the binary runs")
-}
 
 fn ok(o: &Output) {
     assert!(
