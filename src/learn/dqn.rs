@@ -188,6 +188,11 @@ impl ReplayMemory {
         }
     }
 
+    /// Whether the transition in slot `i` ended its episode.
+    pub fn next_state_is_terminal(&self, i: usize) -> bool {
+        self.terminal[i]
+    }
+
     /// Stores one transition, overwriting the oldest when full. `next` is ignored (zeros) when
     /// `terminal`.
     pub fn push(&mut self, s: &[f32], a: usize, r: f32, next: Option<&[f32]>) {

@@ -196,3 +196,50 @@ impl Trainer {
         Model::from_training(&self.sim.cfg, &self.learner.state.net, self.next_episode)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn small() -> Config {
+        let sets: Vec<String> = [
+            "dqn.episodes=2",
+            "dqn.batch=8",
+            "dqn.memory=4096",
+            "dqn.hidden=[8]",
+            "scenario.max_slots=40",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+        training_config(&Config::from_toml_with_overrides("", &sets).expect("valid"))
+    }
+
+    #[test]
+    fn every_uuv_decision_becomes_one_transition_and_each_slot_one_step() {
+        let cfg = small();
+        let mut t = Trainer::new(&cfg);
+        let e = t.train_episode(&mut NullSink, false).expect("infallible");
+        let m = cfg.scenario.num_uuvs as u64;
+        let st = &t.learner.state;
+        // A decision at every slot 0..slots; each closes into one transition per UUV.
+        assert_eq!(st.transitions, m * u64::from(e.slots));
+        assert_eq!(st.memory.len as u64, st.transitions);
+        // The episode's last transition of each UUV is terminal.
+        let terminal = (0..st.memory.len)
+            .filter(|&i| st.memory.next_state_is_terminal(i))
+            .count();
+        assert_eq!(terminal as u64, m);
+        // One gradient step per slot once the memory holds a batch: after the decisions of
+        // slot k it holds the 3k transitions of slots 0..k, so steps run from slot 3 (8 / 3
+        // rounded up) to the last decision, slot slots - 1.
+        let first = (cfg.dqn.batch as u64).div_ceil(m);
+        assert_eq!(st.learn_steps, u64::from(e.slots) - first);
+        assert_eq!(e.gradient_steps as u64, st.learn_steps);
+        // A second episode goes on from the first one's state, and the curve says so.
+        let e2 = t.train_episode(&mut NullSink, false).expect("infallible");
+        assert_eq!(e2.episode, 1);
+        assert!(e2.kappa_a.is_some() && e.kappa_a.is_none());
+        assert!(t.finished());
+    }
+}

@@ -37,6 +37,15 @@ pub struct RunInfo {
     pub sim_duration_s: f64,
     /// Whether the `/run/end` message is present.
     pub complete: bool,
+    /// A training recording (`uwhunt train`): its episodes are counted from `/train/episode`
+    /// and `outcomes` are theirs; `episodes_complete` counts the episodes with recorded slots.
+    #[serde(default)]
+    pub training: bool,
+    #[serde(default)]
+    pub episodes_trained: u32,
+    /// The content hash of the model embedded in `/run/start` (runs of `dqn` hunters).
+    #[serde(default)]
+    pub model_hash: Option<String>,
 }
 
 /// Everything `info` reports.
@@ -106,7 +115,9 @@ pub fn describe(bytes: &[u8]) -> Result<Report, ReadError> {
     let mut run_start: Option<RunStart> = None;
     let mut foreign: Option<String> = None;
     let mut outcomes: BTreeMap<String, u32> = BTreeMap::new();
+    let mut train_outcomes: BTreeMap<String, u32> = BTreeMap::new();
     let mut episodes_complete = 0u32;
+    let mut episodes_trained = 0u32;
     let mut run_end = false;
     let (mut first_t, mut last_t) = (None::<u64>, 0u64);
     for m in super::message_reader(bytes) {
@@ -176,6 +187,21 @@ pub fn describe(bytes: &[u8]) -> Result<Report, ReadError> {
                     ))
                 }
             },
+            Channel::TrainEpisode => {
+                match rmp_serde::from_slice::<crate::msg::TrainEpisode>(&m.data) {
+                    Ok(e) => {
+                        episodes_trained += 1;
+                        *train_outcomes
+                            .entry(e.outcome.as_str().to_string())
+                            .or_default() += 1;
+                    }
+                    Err(e) => {
+                        foreign = Some(format!(
+                            "message {index} on /train/episode does not decode: {e}"
+                        ))
+                    }
+                }
+            }
             Channel::RunEnd => run_end = true,
             _ => {}
         }
@@ -184,7 +210,12 @@ pub fn describe(bytes: &[u8]) -> Result<Report, ReadError> {
     match (run_start, foreign) {
         (Some(rs), None) => {
             report.uwhunt = true;
+            let model_hash = rs.model.as_ref().map(|m| m.hash());
+            let training = rs.training;
             report.run = Some(RunInfo {
+                training,
+                episodes_trained,
+                model_hash,
                 program_version: rs.program_version,
                 format_version: rs.format_version,
                 stream_derivation_version: rs.stream_derivation_version,
@@ -193,7 +224,7 @@ pub fn describe(bytes: &[u8]) -> Result<Report, ReadError> {
                 num_uuvs: rs.num_uuvs,
                 episodes_planned: rs.episodes,
                 episodes_complete,
-                outcomes,
+                outcomes: if training { train_outcomes } else { outcomes },
                 sim_duration_s: (last_t - first_t.unwrap_or(0)) as f64 / 1e9,
                 complete: run_end,
             });
@@ -252,14 +283,29 @@ impl Report {
                 );
                 let outcomes: Vec<String> =
                     r.outcomes.iter().map(|(k, v)| format!("{k} {v}")).collect();
-                let _ = writeln!(
-                    s,
-                    "episodes: {} of {} complete ({}){}",
-                    r.episodes_complete,
-                    r.episodes_planned,
-                    outcomes.join(", "),
-                    if r.complete { "" } else { "; no /run/end" }
-                );
+                if r.training {
+                    let _ = writeln!(
+                        s,
+                        "training recording: {} of {} episodes trained ({}), slots of {} recorded{}",
+                        r.episodes_trained,
+                        r.episodes_planned,
+                        outcomes.join(", "),
+                        r.episodes_complete,
+                        if r.complete { "" } else { "; no /run/end" }
+                    );
+                } else {
+                    let _ = writeln!(
+                        s,
+                        "episodes: {} of {} complete ({}){}",
+                        r.episodes_complete,
+                        r.episodes_planned,
+                        outcomes.join(", "),
+                        if r.complete { "" } else { "; no /run/end" }
+                    );
+                }
+                if let Some(h) = &r.model_hash {
+                    let _ = writeln!(s, "hunters: dqn, embedded model {h}");
+                }
                 let _ = writeln!(s, "simulated duration: {:.3} s", r.sim_duration_s);
             }
             (None, why) => {

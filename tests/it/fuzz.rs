@@ -9,7 +9,7 @@ use uwhunt::record::{Recording, diff::diff, info::describe, read_messages, repla
 
 use crate::{config, record};
 
-fn mutate(base: &[u8], rng: &mut Stream) -> Vec<u8> {
+pub fn mutate(base: &[u8], rng: &mut Stream) -> Vec<u8> {
     let mut b = base.to_vec();
     for _ in 0..=rng.below(4) {
         if b.is_empty() {

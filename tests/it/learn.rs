@@ -121,6 +121,11 @@ fn cli_train_eval_record_replay_and_refusals() {
     // The training recording is described, and refused by replay (exit 2) with the reason.
     let o = uwhunt(&["info", "m.train.mcap"], &dir);
     ok(&o);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        text.contains("training recording: 6 of 6 episodes trained"),
+        "{text}"
+    );
     let o = uwhunt(&["replay", "m.train.mcap"], &dir);
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("training recording"));
@@ -141,6 +146,8 @@ fn cli_train_eval_record_replay_and_refusals() {
         &dir,
     );
     ok(&o);
+    let o = uwhunt(&["info", "dqn.mcap"], &dir);
+    assert!(String::from_utf8_lossy(&o.stdout).contains("hunters: dqn, embedded model"));
     std::fs::remove_file(dir.join("m.uwm")).expect("remove the model");
     let o = uwhunt(&["replay", "dqn.mcap"], &dir);
     ok(&o);
@@ -209,5 +216,38 @@ fn paper_report_is_the_same_at_any_jobs() {
         let a = std::fs::read(dir.join(format!("p1/cells/{f}.uwm"))).expect("cell model");
         let b = std::fs::read(dir.join(format!("p2/cells/{f}.uwm"))).expect("cell model");
         assert_eq!(a, b, "{f}");
+    }
+}
+
+/// Mutated model files and checkpoints are refused with an error, never a panic; the intact
+/// ones load.
+#[test]
+fn mutated_models_and_checkpoints_never_panic() {
+    let dir = scratch("learn-fuzz");
+    let (model_bytes, _, _) = train(&dir, "f", fresh());
+    let ckpt = dir.join("f.ckpt/ep0000003.ckpt");
+    let ckpt_bytes = std::fs::read(&ckpt).expect("checkpoint");
+    assert!(Model::from_bytes(&model_bytes).is_ok());
+    assert!(CheckpointBody::from_bytes(&ckpt_bytes, &ckpt).is_ok());
+    let iters: u32 = std::env::var("UWHUNT_FUZZ_ITERS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(300);
+    let mut rng = uwhunt::core::rng::Stream::new(5, 0, "policy");
+    let mut refused = 0;
+    for _ in 0..iters {
+        let m = crate::fuzz::mutate(&model_bytes, &mut rng);
+        refused += u32::from(Model::from_bytes(&m).is_err());
+        let c = crate::fuzz::mutate(&ckpt_bytes, &mut rng);
+        refused += u32::from(CheckpointBody::from_bytes(&c, &ckpt).is_err());
+    }
+    // Nearly every mutant is refused (one that only appends bytes may still read).
+    assert!(
+        refused >= iters,
+        "{refused} of {} mutants refused",
+        2 * iters
+    );
+    for cut in [0, 1, model_bytes.len() / 2, model_bytes.len() - 1] {
+        assert!(Model::from_bytes(&model_bytes[..cut]).is_err(), "cut {cut}");
     }
 }
