@@ -106,14 +106,25 @@ fn read_cell(path: &Path) -> Result<CellData, ExportError> {
     })
 }
 
-/// The layout: Fig. 3's six panels.
-fn blueprint(delays: &[String]) -> Blueprint {
+/// The layout: Fig. 3's six panels. Each example-paths panel shows one cell (the first modified
+/// one of its delay model, tau = 0 when the grid has it; the other cells' paths are in the
+/// recording, a click away in the blueprint's entity tree).
+fn blueprint(delays: &[String], cells: &[CellData]) -> Blueprint {
     let mut views = Vec::new();
     for d in delays {
+        let example = cells
+            .iter()
+            .filter(|c| &c.delay == d)
+            .find(|c| c.cell.ends_with("-modified"))
+            .or_else(|| cells.iter().find(|c| &c.delay == d))
+            .map_or(String::new(), |c| format!("/{}", c.cell));
         views.push(
-            Spatial2DView::new(format!("example paths, delay {d}"))
-                .with_origin(format!("/fig3/paths/{d}"))
-                .into(),
+            Spatial2DView::new(format!(
+                "example paths, delay {d}{}",
+                example.replace('/', ", ")
+            ))
+            .with_origin(format!("/fig3/paths/{d}{example}"))
+            .into(),
         );
         views.push(
             TimeSeriesView::new(format!("episode reward (smoothed), delay {d}"))
@@ -157,7 +168,7 @@ pub fn export_paper(dir: &Path, out: &Path) -> Result<u32, ExportError> {
     let mut delays: Vec<String> = cells.iter().map(|c| c.delay.clone()).collect();
     delays.dedup();
     let result = (|| -> Result<(), ExportError> {
-        rr(blueprint(&delays).send(&rec, BlueprintActivation::default()))?;
+        rr(blueprint(&delays, &cells).send(&rec, BlueprintActivation::default()))?;
         for c in &cells {
             let series = |f: &dyn Fn(&TrainEpisode) -> f64| {
                 smooth(&c.episodes.iter().map(f).collect::<Vec<_>>(), SMOOTH_WINDOW)
