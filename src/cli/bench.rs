@@ -141,24 +141,12 @@ pub fn run(args: BenchArgs) -> Result<()> {
     }
     let game_rate = game_slots as f64 / median(game_s);
     // One DQN gradient step (SPEC 10): 30 -> 64 -> 64 -> 15, batch 128, f32, MSE, Adam.
-    use crate::learn::nn::{Adam, Loss, Mlp, loss_and_grad};
     let mut rng = crate::core::rng::Stream::new(0, crate::core::rng::RUN_SCOPE, "net-init");
-    let mut net: Mlp<f32> = Mlp::new(&[30, 64, 64, 15], |fan_in| {
-        rng.uniform(-1.0, 1.0) as f32 / (fan_in as f32).sqrt()
-    });
-    let mut adam = Adam::new(&net, 2e-4f32);
-    let x: Vec<f32> = (0..128 * 30)
-        .map(|_| rng.uniform(-1.0, 1.0) as f32)
-        .collect();
-    let sel: Vec<usize> = (0..128).map(|_| rng.below(15) as usize).collect();
-    let target: Vec<f32> = (0..128).map(|_| rng.uniform(-1.0, 1.0) as f32).collect();
+    let mut fixture = crate::learn::nn::StepFixture::new(&mut rng);
     let n_steps = 200u32;
     let step_s = timed(|| {
         for _ in 0..n_steps {
-            let t = net.forward(&x, 128);
-            let (_, d) = loss_and_grad(Loss::Mse, &t.output, 15, &sel, &target);
-            let g = net.backward(&t, &d);
-            adam.step(&mut net, &g);
+            fixture.step(crate::learn::nn::Loss::Mse);
         }
         Ok(())
     })? / f64::from(n_steps);

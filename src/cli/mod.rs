@@ -339,17 +339,27 @@ fn print_run_summary(e: &RunEnd, cfg: &Config) {
     );
 }
 
-fn cmd_info(file: &Path, json: bool) -> Result<()> {
-    let bytes = std::fs::read(file).with_context(|| format!("cannot read {}", file.display()))?;
-    let report = record::info::describe(&bytes).with_context(|| format!("{}", file.display()))?;
+/// Prints `report` as pretty JSON, or as its text.
+fn print_report(
+    json: bool,
+    report: &impl serde::Serialize,
+    text: impl FnOnce() -> String,
+) -> Result<()> {
     if json {
         println!(
             "{}",
-            serde_json::to_string_pretty(&report).context("cannot encode the report")?
+            serde_json::to_string_pretty(report).context("cannot encode the report")?
         );
     } else {
-        print!("{}", report.to_text());
+        print!("{}", text());
     }
+    Ok(())
+}
+
+fn cmd_info(file: &Path, json: bool) -> Result<()> {
+    let bytes = std::fs::read(file).with_context(|| format!("cannot read {}", file.display()))?;
+    let report = record::info::describe(&bytes).with_context(|| format!("{}", file.display()))?;
+    print_report(json, &report, || report.to_text())?;
     Ok(())
 }
 
@@ -474,14 +484,7 @@ fn cmd_diff(a: &Path, b: &Path, tolerance: f64, channels: &[String], json: bool)
     let (ba, bb) = (read(a)?, read(b)?);
     let report = crate::record::diff::diff(&ba, &bb, tolerance, channels)
         .with_context(|| format!("cannot diff {} and {}", a.display(), b.display()))?;
-    if json {
-        println!(
-            "{}",
-            serde_json::to_string_pretty(&report).context("cannot encode the report")?
-        );
-    } else {
-        print!("{}", report.to_text());
-    }
+    print_report(json, &report, || report.to_text())?;
     if report.same {
         Ok(())
     } else {

@@ -107,9 +107,7 @@ pub fn run(mut args: TrainArgs) -> Result<()> {
     };
     let total = match &start {
         Start::Fresh { cfg, .. } => cfg.dqn.episodes,
-        Start::Resume(b) => crate::config::Config::from_toml(&b.config_toml)
-            .map(|c| c.dqn.episodes)
-            .unwrap_or(0),
+        Start::Resume(b) => b.config()?.dqn.episodes,
     };
     let bar = episode_bar(u64::from(total));
     if let Start::Resume(b) = &start {

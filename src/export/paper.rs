@@ -143,13 +143,11 @@ fn blueprint(delays: &[String], cells: &[CellData]) -> Blueprint {
 /// Writes the `.rrd` of the paper directory `dir` to `out` (under a temporary name first).
 pub fn export_paper(dir: &Path, out: &Path) -> Result<u32, ExportError> {
     let files = cell_files(dir)?;
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    let mut hashes = Vec::with_capacity(8 * files.len());
     for f in &files {
-        for b in super::content_hash(f)?.to_le_bytes() {
-            h ^= u64::from(b);
-            h = h.wrapping_mul(0x0000_0100_0000_01b3);
-        }
+        hashes.extend_from_slice(&super::content_hash(f)?.to_le_bytes());
     }
+    let h = crate::config::fnv1a64(&hashes);
     let name = out
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())

@@ -276,7 +276,6 @@ pub struct Learner {
     seed: u64,
     rng_memory: Stream,
     pending: Vec<Option<Pending>>,
-    scratch: Vec<f32>,
     pub episode: EpisodeLearning,
 }
 
@@ -290,7 +289,6 @@ impl Learner {
             seed: cfg.run.seed,
             rng_memory: Stream::new(cfg.run.seed, 0, "replay-memory"),
             pending: vec![None; cfg.scenario.num_uuvs as usize],
-            scratch: Vec::new(),
             episode: EpisodeLearning::default(),
         }
     }
@@ -355,7 +353,7 @@ impl Learner {
 
 impl Policy for Learner {
     fn decide(&mut self, obs: &Observation, p: &VehicleParams, rng: &mut Stream) -> Command {
-        let mut cur = std::mem::take(&mut self.scratch);
+        let mut cur = Vec::with_capacity(self.state.memory.obs_len);
         observe(obs, &self.scale, &mut cur);
         if let Some(prev) = self.pending[obs.node].take() {
             let r = prev
@@ -372,11 +370,10 @@ impl Policy for Learner {
             rng.below(NUM_ACTIONS as u64) as usize
         };
         self.pending[obs.node] = Some(Pending {
-            state: cur.clone(),
+            state: cur,
             action,
             reward: None,
         });
-        self.scratch = cur;
         action_command(action, p)
     }
 

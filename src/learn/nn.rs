@@ -611,6 +611,50 @@ mod tests {
     }
 }
 
+/// A fixed gradient-step problem: a 30-64-64-15 network at batch 128 with random inputs,
+/// chosen actions and targets, all drawn from `rng`. `uwhunt bench` times its steps and a test
+/// pins the weights it reaches.
+pub struct StepFixture {
+    pub net: Mlp<f32>,
+    pub adam: Adam<f32>,
+    pub x: Vec<f32>,
+    pub selected: Vec<usize>,
+    pub target: Vec<f32>,
+}
+
+impl StepFixture {
+    pub const BATCH: usize = 128;
+
+    pub fn new(rng: &mut crate::core::rng::Stream) -> StepFixture {
+        let net: Mlp<f32> = Mlp::new(&[30, 64, 64, 15], |f| {
+            rng.uniform(-1.0, 1.0) as f32 / (f as f32).sqrt()
+        });
+        let adam = Adam::new(&net, 2e-4f32);
+        let x = (0..Self::BATCH * 30)
+            .map(|_| rng.uniform(-1.0, 1.0) as f32)
+            .collect();
+        let selected = (0..Self::BATCH).map(|_| rng.below(15) as usize).collect();
+        let target = (0..Self::BATCH)
+            .map(|_| rng.uniform(-1.0, 1.0) as f32)
+            .collect();
+        StepFixture {
+            net,
+            adam,
+            x,
+            selected,
+            target,
+        }
+    }
+
+    /// One gradient step: forward, loss, backward, Adam.
+    pub fn step(&mut self, loss: Loss) {
+        let t = self.net.forward(&self.x, Self::BATCH);
+        let (_, d) = loss_and_grad(loss, &t.output, 15, &self.selected, &self.target);
+        let g = self.net.backward(&t, &d);
+        self.adam.step(&mut self.net, &g);
+    }
+}
+
 #[cfg(test)]
 mod pinned {
     use super::*;
@@ -620,21 +664,11 @@ mod pinned {
     /// order: if it changes, models trained before and after differ (bump the format).
     pub fn trained_hash() -> u64 {
         let mut rng = Stream::new(9, 0, "net-init");
-        let mut net: Mlp<f32> = Mlp::new(&[30, 64, 64, 15], |f| {
-            rng.uniform(-1.0, 1.0) as f32 / (f as f32).sqrt()
-        });
-        let mut adam = Adam::new(&net, 2e-4f32);
-        let x: Vec<f32> = (0..128 * 30)
-            .map(|_| rng.uniform(-1.0, 1.0) as f32)
-            .collect();
-        let sel: Vec<usize> = (0..128).map(|_| rng.below(15) as usize).collect();
-        let target: Vec<f32> = (0..128).map(|_| rng.uniform(-1.0, 1.0) as f32).collect();
+        let mut fixture = StepFixture::new(&mut rng);
         for _ in 0..10 {
-            let t = net.forward(&x, 128);
-            let (_, d) = loss_and_grad(Loss::Huber, &t.output, 15, &sel, &target);
-            let g = net.backward(&t, &d);
-            adam.step(&mut net, &g);
+            fixture.step(Loss::Huber);
         }
+        let net = fixture.net;
         let bytes: Vec<u8> = net
             .layers
             .iter()

@@ -73,11 +73,9 @@ impl Trainer {
 
     /// Goes on from a checkpointed state.
     pub fn resume(cfg: &Config, state: TrainState) -> Trainer {
-        let mut sim = Sim::new(cfg);
-        sim.model = None;
         Trainer {
             learner: Learner::new(cfg, state.learner),
-            sim,
+            sim: Sim::new(cfg),
             next_episode: state.next_episode,
             t0_ns: state.t0_ns,
             payoffs: state.payoffs,

@@ -25,8 +25,8 @@ mod writer;
 
 pub use atomic::AtomicFile;
 pub use writer::{
-    McapSink, RecordError, record_run_to_path, record_run_to_vec, record_sim_to_path,
-    record_sim_to_vec, write_raw_recording,
+    AtomicRecording, McapSink, RecordError, record_run_to_path, record_run_to_vec,
+    record_sim_to_path, record_sim_to_vec, write_raw_recording,
 };
 
 use std::io::Read;

@@ -10,19 +10,19 @@
 //! resumed recording and model are byte-identical to an uninterrupted run's. A checkpoint is
 //! self-contained: it needs neither the interrupted recording nor any path.
 
-use std::io::{BufWriter, Write};
+use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
 use super::atomic::AtomicFile;
-use super::writer::{McapSink, RecordError};
+use super::writer::{AtomicRecording, RecordError};
 use super::{RawMessage, fastenc};
 use crate::config::Config;
 use crate::core::world::{Record, Sink};
 use crate::learn::dqn::Model;
 use crate::learn::train::{TrainState, Trainer};
-use crate::msg::{ALL_CHANNELS, Channel, PROGRAM_VERSION, RunEnd, TrainEpisode};
+use crate::msg::{ALL_CHANNELS, PROGRAM_VERSION, RunEnd, TrainEpisode};
 
 /// The magic string of a checkpoint file.
 pub const CHECKPOINT_MAGIC: &str = "uwhunt-checkpoint";
@@ -96,6 +96,14 @@ mod serde_bytes_compat {
 }
 
 impl CheckpointBody {
+    /// The config of the checkpointed run.
+    pub fn config(&self) -> Result<Config, TrainError> {
+        Config::from_toml(&self.config_toml).map_err(|e| TrainError::Checkpoint {
+            path: String::new(),
+            why: format!("its config is refused: {e}"),
+        })
+    }
+
     pub fn to_bytes(&self) -> Vec<u8> {
         let body = rmp_serde::to_vec_named(self).expect("a checkpoint always serialises");
         let f = CheckpointFile {
@@ -175,20 +183,17 @@ impl TrainPaths {
 
 /// A sink that encodes every record once, keeps the frames for checkpoints (when asked) and
 /// hands them to the MCAP writer.
-struct TeeSink<W: Write + std::io::Seek + Send + 'static> {
-    mcap: McapSink<W>,
+struct TeeSink {
+    out: AtomicRecording,
     keep: bool,
     frames: Vec<u8>,
-    scratch: Vec<u8>,
 }
 
-impl<W: Write + std::io::Seek + Send + 'static> TeeSink<W> {
-    fn write(
-        &mut self,
-        channel: Channel,
-        log_time_ns: u64,
-        data: Vec<u8>,
-    ) -> Result<(), RecordError> {
+impl Sink for TeeSink {
+    type Error = RecordError;
+    fn record(&mut self, log_time_ns: u64, rec: Record) -> Result<(), RecordError> {
+        let mut data = Vec::new();
+        let channel = fastenc::encode(&mut data, &rec)?;
         if self.keep {
             self.frames.push(channel as u8);
             self.frames.extend_from_slice(&log_time_ns.to_le_bytes());
@@ -196,21 +201,11 @@ impl<W: Write + std::io::Seek + Send + 'static> TeeSink<W> {
             self.frames.extend_from_slice(&len.to_le_bytes());
             self.frames.extend_from_slice(&data);
         }
-        self.mcap.write_raw(&RawMessage {
+        self.out.sink.write_raw(&RawMessage {
             channel,
             log_time_ns,
             data,
         })
-    }
-}
-
-impl<W: Write + std::io::Seek + Send + 'static> Sink for TeeSink<W> {
-    type Error = RecordError;
-    fn record(&mut self, t: u64, rec: Record) -> Result<(), RecordError> {
-        self.scratch.clear();
-        let ch = fastenc::encode(&mut self.scratch, &rec)?;
-        let data = self.scratch.clone();
-        self.write(ch, t, data)
     }
 }
 
@@ -272,11 +267,14 @@ pub fn train_to_files(
             record_all_slots,
         } => (cfg, record_all_slots, None, Vec::new(), None),
         Start::Resume(body) => {
-            let cfg = Config::from_toml(&body.config_toml).map_err(|e| TrainError::Checkpoint {
-                path: String::new(),
-                why: format!("its config is refused: {e}"),
-            })?;
+            let cfg = body.config()?;
             let from = body.state.next_episode;
+            if from >= cfg.dqn.episodes {
+                return Err(TrainError::Checkpoint {
+                    path: String::new(),
+                    why: "the checkpoint is of a finished run: nothing left to train".into(),
+                });
+            }
             (
                 cfg,
                 body.record_all_slots,
@@ -296,19 +294,14 @@ pub fn train_to_files(
         std::fs::create_dir_all(&paths.checkpoints)
             .map_err(io_err("cannot create directory", &paths.checkpoints))?;
     }
-    let mut atomic =
-        AtomicFile::create(&paths.recording).map_err(io_err("cannot create", &paths.recording))?;
-    let tmp = atomic.temp_path().to_path_buf();
-    let file = atomic.take();
     let mut trainer = match state {
         Some(s) => Trainer::resume(&cfg, s),
         None => Trainer::new(&cfg),
     };
     let mut sink = TeeSink {
-        mcap: McapSink::new(BufWriter::new(file), &cfg, false)?,
+        out: AtomicRecording::create(&paths.recording, &cfg, false)?,
         keep: every > 0,
         frames: Vec::new(),
-        scratch: Vec::new(),
     };
     let mut blobs = log;
     if resumed_from.is_none() {
@@ -325,7 +318,7 @@ pub fn train_to_files(
                 why: format!("its recording log is damaged: {why}"),
             })?;
             for m in msgs {
-                sink.mcap.write_raw(&m)?;
+                sink.out.sink.write_raw(&m)?;
             }
         }
     }
@@ -356,22 +349,11 @@ pub fn train_to_files(
         }
     }
     let run = trainer.run_end();
-    sink.record(trainer_end_time(&run), Record::RunEnd(run.clone()))?;
-    let buffered = sink.mcap.finish()?;
-    let file = buffered.into_inner().map_err(|e| TrainError::Io {
-        what: "cannot write",
-        path: tmp.display().to_string(),
-        source: e.into_error(),
-    })?;
-    atomic
-        .commit_file(file)
-        .map_err(io_err("cannot finish", &paths.recording))?;
+    sink.record(run.sim_duration_ns, Record::RunEnd(run.clone()))?;
+    sink.out.commit()?;
     let model = trainer.model();
     write_atomic(&paths.model, &model.to_bytes())?;
-    let last = last.ok_or_else(|| TrainError::Checkpoint {
-        path: String::new(),
-        why: "the checkpoint is of a finished run: nothing left to train".into(),
-    })?;
+    let last = last.expect("a fresh run trains at least one episode, a resumed one was checked");
     Ok((
         TrainSummary {
             run,
@@ -383,10 +365,6 @@ pub fn train_to_files(
         },
         model,
     ))
-}
-
-fn trainer_end_time(r: &RunEnd) -> u64 {
-    r.sim_duration_ns
 }
 
 /// Writes `bytes` to `path` atomically.

@@ -232,24 +232,53 @@ pub fn record_sim_to_path(
     substeps: bool,
     on_episode: impl FnMut(&EpisodeEnd),
 ) -> Result<RunEnd, RecordError> {
-    let cfg = &sim.cfg;
-    let io = |what: &'static str, p: &Path| {
-        let path = p.display().to_string();
-        move |source| RecordError::Io { what, path, source }
-    };
-    let mut atomic = AtomicFile::create(path).map_err(io("cannot create", path))?;
-    let tmp = atomic.temp_path().to_path_buf();
-    let file = atomic.take();
-    let mut sink = McapSink::new(BufWriter::new(file), cfg, substeps)?;
-    let end = sim.run(&mut sink, on_episode)?;
-    let buffered = sink.finish()?;
-    let file = buffered.into_inner().map_err(|e| RecordError::Io {
-        what: "cannot write",
-        path: tmp.display().to_string(),
-        source: e.into_error(),
-    })?;
-    atomic
-        .commit_file(file)
-        .map_err(io("cannot finish", path))?;
+    let mut file = AtomicRecording::create(path, &sim.cfg, substeps)?;
+    let end = sim.run(&mut file.sink, on_episode)?;
+    file.commit()?;
     Ok(end)
+}
+
+/// A recording being written to a file that appears under its name only when complete (see
+/// [`AtomicFile`]): record into `sink`, then [`AtomicRecording::commit`].
+pub struct AtomicRecording {
+    pub sink: McapSink<BufWriter<std::fs::File>>,
+    atomic: AtomicFile,
+    path: std::path::PathBuf,
+}
+
+impl AtomicRecording {
+    pub fn create(path: &Path, cfg: &Config, substeps: bool) -> Result<Self, RecordError> {
+        let mut atomic = AtomicFile::create(path).map_err(|source| RecordError::Io {
+            what: "cannot create",
+            path: path.display().to_string(),
+            source,
+        })?;
+        let file = atomic.take();
+        Ok(AtomicRecording {
+            sink: McapSink::new(BufWriter::new(file), cfg, substeps)?,
+            atomic,
+            path: path.to_path_buf(),
+        })
+    }
+
+    /// Writes the summary, syncs and renames the file to its final name.
+    pub fn commit(self) -> Result<(), RecordError> {
+        let tmp = self.atomic.temp_path().display().to_string();
+        let file = self
+            .sink
+            .finish()?
+            .into_inner()
+            .map_err(|e| RecordError::Io {
+                what: "cannot write",
+                path: tmp,
+                source: e.into_error(),
+            })?;
+        self.atomic
+            .commit_file(file)
+            .map_err(|source| RecordError::Io {
+                what: "cannot finish",
+                path: self.path.display().to_string(),
+                source,
+            })
+    }
 }

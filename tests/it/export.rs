@@ -2,7 +2,7 @@
 //! by the Rerun CLI in tools/check-external.sh.
 #![cfg(feature = "rerun")]
 
-use crate::replay::uwhunt;
+use crate::cli::uwhunt;
 use crate::{config, record, scratch, shared_data};
 
 #[test]

@@ -4,7 +4,7 @@ use uwhunt::cli::eval::{run_episodes, stats};
 use uwhunt::core::world::Sim;
 use uwhunt::msg::{Channel, GameDecision};
 
-use crate::replay::uwhunt;
+use crate::cli::uwhunt;
 use crate::{config, record, scratch};
 
 #[test]

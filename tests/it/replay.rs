@@ -1,20 +1,14 @@
 //! `uwhunt replay`: recordings prove themselves by re-simulation; a changed byte is named.
 
 use std::path::Path;
-use std::process::{Command, Output};
+use std::process::Output;
+
+use crate::cli::uwhunt;
 
 use uwhunt::msg::{Channel, Packet, RunStart, SimStep};
 use uwhunt::record::{RawMessage, read_messages, write_raw_recording};
 
 use crate::{config, record, repo, scratch, shared_data};
-
-pub fn uwhunt(args: &[&str], dir: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_uwhunt"))
-        .args(args)
-        .current_dir(dir)
-        .output()
-        .expect("runs")
-}
 
 fn text(o: &Output) -> String {
     format!(
