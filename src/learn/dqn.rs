@@ -25,7 +25,7 @@
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-use super::nn::{Adam, Loss, Mlp, loss_and_grad};
+use super::nn::{Adam, Backprop, Loss, Mlp, Trace, loss_and_grad_into};
 use crate::config::{Config, DqnCfg, LossKind, ObservationKind};
 use crate::core::policy::{Observation, Policy};
 use crate::core::rng::{RUN_SCOPE, Stream};
@@ -34,8 +34,10 @@ use crate::core::vehicle::{Command, VehicleParams};
 /// Number of actions: {-a_max, 0, +a_max} x {-1, -1/2, 0, 1/2, 1} x the turn range.
 pub const NUM_ACTIONS: usize = 15;
 
-/// The model file's format version (inside the file).
-pub const MODEL_FORMAT_VERSION: u32 = 1;
+/// The model file's format version (inside the file). Version 2: weights input-major (see
+/// [`super::nn::Dense`]) and the fma arithmetic of [`super::nn`]; a version-1 file (weights
+/// output-major) is read by transposing them ([`Model::from_bytes`]).
+pub const MODEL_FORMAT_VERSION: u32 = 2;
 
 /// The magic string at the start of a model file's map.
 pub const MODEL_MAGIC: &str = "uwhunt-model";
@@ -265,6 +267,22 @@ impl LearnerState {
     }
 }
 
+/// The buffers of a gradient step and of acting, reused so a slot allocates nothing. Not part
+/// of the learner's state: every value in them is recomputed before it is read.
+#[derive(Debug, Clone)]
+struct Scratch {
+    s: Vec<f32>,
+    s2: Vec<f32>,
+    idx: Vec<usize>,
+    target: Vec<f32>,
+    selected: Vec<usize>,
+    grad: Vec<f32>,
+    trace: Trace<f32>,
+    target_trace: Trace<f32>,
+    act: Trace<f32>,
+    bp: Backprop<f32>,
+}
+
 /// The training-time hunters' policy: epsilon-greedy on the shared network, storing every
 /// UUV's transitions and learning once per slot.
 #[derive(Debug, Clone)]
@@ -277,11 +295,24 @@ pub struct Learner {
     rng_memory: Stream,
     pending: Vec<Option<Pending>>,
     pub episode: EpisodeLearning,
+    work: Scratch,
 }
 
 impl Learner {
     pub fn new(cfg: &Config, state: LearnerState) -> Learner {
         Learner {
+            work: Scratch {
+                s: Vec::new(),
+                s2: Vec::new(),
+                idx: Vec::new(),
+                target: Vec::new(),
+                selected: Vec::new(),
+                grad: Vec::new(),
+                trace: Trace::default(),
+                target_trace: Trace::default(),
+                act: Trace::default(),
+                bp: Backprop::new(&state.net),
+            },
             state,
             cfg: cfg.dqn.clone(),
             scale: ObsScale::new(cfg),
@@ -303,49 +334,58 @@ impl Learner {
     /// One gradient step on a minibatch sampled uniformly (with replacement).
     fn learn(&mut self) {
         let st = &mut self.state;
+        let w = &mut self.work;
         let b = self.cfg.batch as usize;
         let d = st.memory.obs_len;
-        let mut s = Vec::with_capacity(b * d);
-        let mut s2 = Vec::with_capacity(b * d);
-        let mut idx = Vec::with_capacity(b);
+        w.s.clear();
+        w.s2.clear();
+        w.idx.clear();
         for _ in 0..b {
             let i = self.rng_memory.below(st.memory.len as u64) as usize;
-            s.extend_from_slice(&st.memory.states[i * d..(i + 1) * d]);
-            s2.extend_from_slice(&st.memory.next_states[i * d..(i + 1) * d]);
-            idx.push(i);
+            w.s.extend_from_slice(&st.memory.states[i * d..(i + 1) * d]);
+            w.s2.extend_from_slice(&st.memory.next_states[i * d..(i + 1) * d]);
+            w.idx.push(i);
         }
-        let next_q = st.target.forward(&s2, b).output;
-        let target: Vec<f32> = idx
-            .iter()
-            .enumerate()
-            .map(|(n, &i)| {
-                let r = st.memory.rewards[i];
-                if st.memory.terminal[i] {
-                    r
-                } else {
-                    let row = &next_q[n * NUM_ACTIONS..(n + 1) * NUM_ACTIONS];
-                    r + self.discount * row[argmax(row)]
-                }
-            })
-            .collect();
-        let selected: Vec<usize> = idx.iter().map(|&i| st.memory.actions[i] as usize).collect();
-        let trace = st.net.forward(&s, b);
+        st.target.forward_into(&w.s2, b, &mut w.target_trace);
+        let next_q = &w.target_trace.output;
+        w.target.clear();
+        w.target.extend(w.idx.iter().enumerate().map(|(n, &i)| {
+            let r = st.memory.rewards[i];
+            if st.memory.terminal[i] {
+                r
+            } else {
+                let row = &next_q[n * NUM_ACTIONS..(n + 1) * NUM_ACTIONS];
+                r + self.discount * row[argmax(row)]
+            }
+        }));
+        w.selected.clear();
+        w.selected
+            .extend(w.idx.iter().map(|&i| st.memory.actions[i] as usize));
+        st.net.forward_into(&w.s, b, &mut w.trace);
         let loss = match self.cfg.loss {
             LossKind::Mse => Loss::Mse,
             LossKind::Huber => Loss::Huber,
         };
-        let (l, grad) = loss_and_grad(loss, &trace.output, NUM_ACTIONS, &selected, &target);
-        let g = st.net.backward(&trace, &grad);
-        st.adam.step(&mut st.net, &g);
+        let l = loss_and_grad_into(
+            loss,
+            &w.trace.output,
+            NUM_ACTIONS,
+            &w.selected,
+            &w.target,
+            &mut w.grad,
+        );
+        st.net
+            .backward_into(&w.s, &w.trace, &w.selected, &w.grad, &mut w.bp);
+        st.adam.step(&mut st.net, &w.bp.grads);
         st.learn_steps += 1;
         if st.learn_steps % u64::from(self.cfg.target_update_steps) == 0 {
-            st.target = st.net.clone();
+            st.target.clone_from(&st.net);
         }
         let e = &mut self.episode;
         e.gradient_steps += 1;
         e.loss_sum += f64::from(l);
-        for (n, &a) in selected.iter().enumerate() {
-            e.abs_q_sum += f64::from(trace.output[n * NUM_ACTIONS + a].abs());
+        for (n, &a) in w.selected.iter().enumerate() {
+            e.abs_q_sum += f64::from(w.trace.output[n * NUM_ACTIONS + a].abs());
         }
         e.q_count += b as u64;
     }
@@ -365,7 +405,8 @@ impl Policy for Learner {
             self.state.transitions += 1;
         }
         let action = if rng.unit() < self.cfg.greedy_probability {
-            argmax(&self.state.net.forward(&cur, 1).output)
+            self.state.net.forward_into(&cur, 1, &mut self.work.act);
+            argmax(&self.work.act.output)
         } else {
             rng.below(NUM_ACTIONS as u64) as usize
         };
@@ -479,7 +520,7 @@ impl Model {
         if f.magic != MODEL_MAGIC {
             return Err(ModelError::Foreign(format!("magic {:?}", f.magic)));
         }
-        if f.model.format_version != MODEL_FORMAT_VERSION {
+        if !(1..=MODEL_FORMAT_VERSION).contains(&f.model.format_version) {
             return Err(ModelError::Version {
                 found: f.model.format_version,
             });
@@ -491,8 +532,33 @@ impl Model {
                 actual,
             });
         }
-        f.model.check_shape()?;
-        Ok(f.model)
+        let model = f.model.upgraded()?;
+        model.check_shape()?;
+        Ok(model)
+    }
+
+    /// The model in the current format: a version-1 model (weights output-major, trained with
+    /// the arithmetic before fma) gets its weights transposed to input-major, which keeps the
+    /// network it is; its hash is then the converted model's. Greedy actions computed from it
+    /// now may differ from those of the program that trained it where two Q-values were within
+    /// rounding of each other.
+    pub fn upgraded(mut self) -> Result<Model, ModelError> {
+        if self.format_version == 1 {
+            for (i, l) in self.net.layers.iter_mut().enumerate() {
+                if l.w.len() != l.inputs * l.outputs {
+                    return Err(ModelError::Shape(format!("layer {i} has the wrong size")));
+                }
+                let mut w = vec![0.0f32; l.w.len()];
+                for o in 0..l.outputs {
+                    for k in 0..l.inputs {
+                        w[k * l.outputs + o] = l.w[o * l.inputs + k];
+                    }
+                }
+                l.w = w;
+            }
+            self.format_version = MODEL_FORMAT_VERSION;
+        }
+        Ok(self)
     }
 
     fn check_shape(&self) -> Result<(), ModelError> {
@@ -554,6 +620,7 @@ pub struct DqnPolicy {
     net: std::sync::Arc<Mlp<f32>>,
     scale: ObsScale,
     scratch: Vec<f32>,
+    trace: Trace<f32>,
 }
 
 impl DqnPolicy {
@@ -566,6 +633,7 @@ impl DqnPolicy {
                 ..ObsScale::new(cfg)
             },
             scratch: Vec::new(),
+            trace: Trace::default(),
         }
     }
 }
@@ -573,7 +641,8 @@ impl DqnPolicy {
 impl Policy for DqnPolicy {
     fn decide(&mut self, obs: &Observation, p: &VehicleParams, _rng: &mut Stream) -> Command {
         observe(obs, &self.scale, &mut self.scratch);
-        let a = argmax(&self.net.forward(&self.scratch, 1).output);
+        self.net.forward_into(&self.scratch, 1, &mut self.trace);
+        let a = argmax(&self.trace.output);
         action_command(a, p)
     }
 }

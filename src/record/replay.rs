@@ -202,6 +202,16 @@ fn check_compatible(rs: &crate::msg::RunStart) -> Result<(), ReplayError> {
             rs.program_version
         )));
     }
+    if let Some(m) = &rs.model
+        && m.format_version != crate::learn::dqn::MODEL_FORMAT_VERSION
+    {
+        return Err(ReplayError::Incompatible(format!(
+            "the embedded model is format version {}, computed with another network arithmetic \
+             than this uwhunt's (model format {})",
+            m.format_version,
+            crate::learn::dqn::MODEL_FORMAT_VERSION
+        )));
+    }
     Ok(())
 }
 

@@ -26,8 +26,9 @@ use crate::msg::{ALL_CHANNELS, PROGRAM_VERSION, RunEnd, TrainEpisode};
 
 /// The magic string of a checkpoint file.
 pub const CHECKPOINT_MAGIC: &str = "uwhunt-checkpoint";
-/// The checkpoint layout's version.
-pub const CHECKPOINT_VERSION: u32 = 1;
+/// The checkpoint layout's version (2: the network and Adam moments input-major, the fma
+/// arithmetic of `learn::nn`).
+pub const CHECKPOINT_VERSION: u32 = 2;
 
 /// What went wrong in a training run's files.
 #[derive(Debug, thiserror::Error)]

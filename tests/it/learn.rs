@@ -90,16 +90,37 @@ fn same_seed_same_bytes_and_resume_is_seamless() {
     assert!(err.contains("ep0000003.ckpt"), "{err}");
 }
 
-/// The model a fixed small run trains, pinned: the same hash in debug and release builds (CI
-/// also compares the model files the two builds write).
+/// The model a fixed small run trains, pinned on every instruction set the CPU has (the same
+/// hash in debug and release builds: CI also compares the model files the two builds write).
+/// A path the CPU lacks is named on stderr as skipped.
 #[test]
-fn model_hash_is_pinned() {
+fn model_hash_is_pinned_on_every_path() {
+    use std::io::Write;
+    use uwhunt::learn::nn::isa::{self, Isa};
     let dir = scratch("learn-pinned");
-    let (_, _, model) = train(&dir, "p", fresh());
-    assert_eq!(
-        model.hash(),
-        PINNED_MODEL_HASH,
-        "the training arithmetic changed"
+    let mut ran = Vec::new();
+    for p in Isa::ALL {
+        if !p.supported() {
+            let _ = writeln!(
+                std::io::stderr(),
+                "pinned model hash: SKIPPED {} (this CPU lacks {})",
+                p.name(),
+                p.requires()
+            );
+            continue;
+        }
+        let (_, _, model) = isa::with(p, || train(&dir, p.name(), fresh())).expect("supported");
+        assert_eq!(
+            model.hash(),
+            PINNED_MODEL_HASH,
+            "{p}: the training arithmetic changed"
+        );
+        ran.push(p.name());
+    }
+    let _ = writeln!(
+        std::io::stderr(),
+        "pinned model hash: ran on {}",
+        ran.join(", ")
     );
 }
 
