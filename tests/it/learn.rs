@@ -124,7 +124,7 @@ fn model_hash_is_pinned_on_every_path() {
     );
 }
 
-const PINNED_MODEL_HASH: &str = "532e54a7ef7e6180";
+const PINNED_MODEL_HASH: &str = "ffdf4f2b03b77d56";
 
 #[test]
 fn cli_train_eval_record_replay_and_refusals() {

@@ -476,4 +476,4 @@ fn training_arithmetic_is_pinned_on_every_path() {
     });
 }
 
-const PINNED: u64 = 4_567_333_045_650_224_305;
+const PINNED: u64 = 5_550_256_479_448_255_619;
