@@ -140,16 +140,56 @@ pub fn run(args: BenchArgs) -> Result<()> {
         })?);
     }
     let game_rate = game_slots as f64 / median(game_s);
-    // One DQN gradient step (SPEC 10): 30 -> 64 -> 64 -> 15, batch 128, f32, MSE, Adam.
-    let mut rng = crate::core::rng::Stream::new(0, crate::core::rng::RUN_SCOPE, "net-init");
-    let mut fixture = crate::learn::nn::StepFixture::new(&mut rng);
-    let n_steps = 200u32;
-    let step_s = timed(|| {
-        for _ in 0..n_steps {
-            fixture.step(crate::learn::nn::Loss::Mse);
+    // One DQN gradient step (SPEC 10): 30 -> 64 -> 64 -> 15, batch 128, f32, MSE, Adam, on the
+    // active instruction set (medians of `repeat` batches of steps), then once on every path
+    // the CPU has, to show what each costs (they compute the same bits).
+    use crate::learn::nn::isa::{self, Isa};
+    use crate::learn::nn::{Loss, StepFixture};
+    let active = isa::active();
+    let step_time = |n_steps: u32, repeat: u32| -> Result<f64> {
+        let mut rng = crate::core::rng::Stream::new(0, crate::core::rng::RUN_SCOPE, "net-init");
+        let mut fixture = StepFixture::new(&mut rng);
+        fixture.step(Loss::Mse);
+        let mut v = Vec::new();
+        for _ in 0..repeat.max(1) {
+            v.push(
+                timed(|| {
+                    for _ in 0..n_steps {
+                        fixture.step(Loss::Mse);
+                    }
+                    Ok(())
+                })? / f64::from(n_steps),
+            );
         }
-        Ok(())
-    })? / f64::from(n_steps);
+        Ok(median(v))
+    };
+    let step_s = step_time(200, args.repeat)?;
+    let macs = StepFixture::macs_per_step();
+    let mut per_path = Vec::new();
+    for p in Isa::available() {
+        let n = match p {
+            Isa::Scalar => 10,
+            Isa::Sse2 => 40,
+            _ => 200,
+        };
+        per_path.push((p, isa::with(p, || step_time(n, 3))??));
+    }
+    // Acting: one forward pass of a single observation (25-64-64-15).
+    let act_s = {
+        let mut rng = crate::core::rng::Stream::new(0, crate::core::rng::RUN_SCOPE, "net-init");
+        let net = crate::learn::nn::Mlp::<f32>::new(&[25, 64, 64, 15], |f| {
+            rng.uniform(-1.0, 1.0) as f32 / (f as f32).sqrt()
+        });
+        let x: Vec<f32> = (0..25).map(|i| i as f32 / 25.0).collect();
+        let mut trace = crate::learn::nn::Trace::default();
+        let n = 20_000u32;
+        timed(|| {
+            for _ in 0..n {
+                net.forward_into(std::hint::black_box(&x), 1, &mut trace);
+            }
+            Ok(())
+        })? / f64::from(n)
+    };
     // DQN training (SPEC 10 defaults, the paper scenario): slots per second with one gradient
     // step per slot, over `train_episodes` episodes from scratch (the first batch-worth of
     // slots has no step; it is a small share).
@@ -185,8 +225,15 @@ pub fn run(args: BenchArgs) -> Result<()> {
             "riccati_rk4_solve_s": rk4_s,
             "slots_per_s_game_vs_game": game_rate,
             "game_cost_vs_pursuit": bare_rate / game_rate,
+            "nn_isa": active.name(),
+            "nn_isa_forced": std::env::var(super::ISA_ENV).ok(),
+            "nn_isa_available": Isa::available().iter().map(|p| p.name()).collect::<Vec<_>>(),
             "nn_gradient_step_s": step_s,
             "nn_gradient_steps_per_s": 1.0 / step_s,
+            "nn_gradient_step_macs": macs,
+            "nn_gradient_step_gmacs_per_s": macs as f64 / step_s / 1e9,
+            "nn_gradient_step_s_by_isa": per_path.iter().map(|(p, t)| (p.name().to_string(), serde_json::json!(t))).collect::<serde_json::Map<_, _>>(),
+            "nn_act_forward_s": act_s,
             "train_slots_per_s": train_rate,
             "train_gradient_steps": train_steps,
             "train_slots": train_slots,
@@ -217,10 +264,32 @@ pub fn run(args: BenchArgs) -> Result<()> {
             "game vs game:      {game_rate:>12.0} slots/s ({:.2}x the cost of pursuit vs flee per slot)",
             bare_rate / game_rate
         );
+        let forced = std::env::var(super::ISA_ENV)
+            .map(|v| format!("{}={v}", super::ISA_ENV))
+            .unwrap_or_else(|_| "auto".into());
+        let avail: Vec<&str> = Isa::available().iter().map(|p| p.name()).collect();
         println!(
-            "DQN gradient step (30-64-64-15, batch 128, f32): {:.3} ms ({:.0} steps/s)",
+            "network kernels: {active} ({forced}; this CPU runs {})",
+            avail.join(", ")
+        );
+        println!(
+            "DQN gradient step (30-64-64-15, batch 128, f32): {:.3} ms ({:.0} steps/s, {:.2} Mmac, {:.1} Gmac/s)",
             step_s * 1e3,
-            1.0 / step_s
+            1.0 / step_s,
+            macs as f64 / 1e6,
+            macs as f64 / step_s / 1e9
+        );
+        let by: Vec<String> = per_path
+            .iter()
+            .map(|(p, t)| format!("{p} {:.3} ms", t * 1e3))
+            .collect();
+        println!(
+            "  the same step on every path (same bits): {}",
+            by.join(", ")
+        );
+        println!(
+            "acting (one 25-64-64-15 forward pass): {:.2} us",
+            act_s * 1e6
         );
         println!(
             "DQN training (25-64-64-15, batch 128, one step per slot): {train_rate:>8.0} slots/s ({train_slots} slots, {train_steps} gradient steps, {train_episodes} episodes)"

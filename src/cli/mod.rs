@@ -25,7 +25,7 @@ pub const DEFAULT_RECORDING: &str = "out/run.mcap";
     name = "uwhunt",
     version,
     about = "Deterministic log-and-replay platform for underwater multi-UUV target hunting",
-    after_help = "Examples:\n  uwhunt record --episodes 5 -o run.mcap\n  uwhunt info run.mcap --json\n  uwhunt replay run.mcap\n  uwhunt diff a.mcap b.mcap\n  uwhunt config --print-default > scenario.toml\n  uwhunt bench"
+    after_help = "Examples:\n  uwhunt record --episodes 5 -o run.mcap\n  uwhunt info run.mcap --json\n  uwhunt replay run.mcap\n  uwhunt diff a.mcap b.mcap\n  uwhunt config --print-default > scenario.toml\n  uwhunt bench\n\nEnvironment:\n  UWHUNT_ISA=auto|scalar|sse2|avx2|avx512   the network kernels' instruction set (default: the\n                                           best this CPU has; every one computes the same bits)"
 )]
 pub struct Cli {
     #[command(subcommand)]
@@ -217,8 +217,27 @@ pub struct RecordArgs {
 #[error("{0}")]
 pub struct CheckFailed(pub String);
 
+/// The environment variable that forces the network's kernels onto one instruction set.
+pub const ISA_ENV: &str = "UWHUNT_ISA";
+
+/// Sets the network kernels' instruction set from `UWHUNT_ISA` (`auto`, unset or empty: the
+/// best the CPU has). Every path computes the same bits, so this changes speed only; a name the
+/// CPU cannot run is refused (exit 2).
+pub fn select_kernels() -> Result<crate::learn::nn::isa::Isa> {
+    use crate::learn::nn::isa;
+    let choice = match std::env::var(ISA_ENV) {
+        Ok(v) => isa::Isa::parse(&v).with_context(|| format!("{ISA_ENV}={v:?}"))?,
+        Err(std::env::VarError::NotPresent) => None,
+        Err(std::env::VarError::NotUnicode(v)) => {
+            anyhow::bail!("{ISA_ENV}={v:?} is not a name (auto, scalar, sse2, avx2, avx512)")
+        }
+    };
+    isa::set_default(choice).with_context(|| format!("{ISA_ENV} asks for another path"))
+}
+
 /// Runs a parsed command line. The returned error's exit code is [`exit_code`].
 pub fn run(cli: Cli) -> Result<()> {
+    select_kernels()?;
     match cli.command {
         Command::Record(args) => cmd_record(args),
         Command::Info { file, json } => cmd_info(&file, json),

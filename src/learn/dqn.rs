@@ -281,6 +281,16 @@ struct Scratch {
     target_trace: Trace<f32>,
     act: Trace<f32>,
     bp: Backprop<f32>,
+    /// The memory slots of this step whose target value is computed now.
+    missing: Vec<usize>,
+    /// Per memory slot: max over actions of the target network's Q of its next state, valid
+    /// while `target_gen` holds the target network's generation + 1 (the number of target
+    /// copies so far + 1; 0: stale, set when the slot is overwritten). A row's Q-values have
+    /// the same bits alone or in any batch (see `nn`), so a cached value is exactly the one a
+    /// fresh forward pass would give, and a learner resumed with an empty cache trains on
+    /// bit for bit.
+    target_max: Vec<f32>,
+    target_gen: Vec<u64>,
 }
 
 /// The training-time hunters' policy: epsilon-greedy on the shared network, storing every
@@ -312,6 +322,9 @@ impl Learner {
                 target_trace: Trace::default(),
                 act: Trace::default(),
                 bp: Backprop::new(&state.net),
+                missing: Vec::new(),
+                target_max: vec![0.0; state.memory.capacity],
+                target_gen: vec![0; state.memory.capacity],
             },
             state,
             cfg: cfg.dqn.clone(),
@@ -340,22 +353,34 @@ impl Learner {
         w.s.clear();
         w.s2.clear();
         w.idx.clear();
+        w.missing.clear();
+        let generation = st.learn_steps / u64::from(self.cfg.target_update_steps) + 1;
         for _ in 0..b {
             let i = self.rng_memory.below(st.memory.len as u64) as usize;
             w.s.extend_from_slice(&st.memory.states[i * d..(i + 1) * d]);
-            w.s2.extend_from_slice(&st.memory.next_states[i * d..(i + 1) * d]);
+            if !st.memory.terminal[i] && w.target_gen[i] != generation {
+                w.target_gen[i] = generation;
+                w.s2.extend_from_slice(&st.memory.next_states[i * d..(i + 1) * d]);
+                w.missing.push(i);
+            }
             w.idx.push(i);
         }
-        st.target.forward_into(&w.s2, b, &mut w.target_trace);
-        let next_q = &w.target_trace.output;
+        if !w.missing.is_empty() {
+            st.target
+                .forward_into(&w.s2, w.missing.len(), &mut w.target_trace);
+            let next_q = &w.target_trace.output;
+            for (n, &i) in w.missing.iter().enumerate() {
+                let row = &next_q[n * NUM_ACTIONS..(n + 1) * NUM_ACTIONS];
+                w.target_max[i] = row[argmax(row)];
+            }
+        }
         w.target.clear();
-        w.target.extend(w.idx.iter().enumerate().map(|(n, &i)| {
+        w.target.extend(w.idx.iter().map(|&i| {
             let r = st.memory.rewards[i];
             if st.memory.terminal[i] {
                 r
             } else {
-                let row = &next_q[n * NUM_ACTIONS..(n + 1) * NUM_ACTIONS];
-                r + self.discount * row[argmax(row)]
+                r + self.discount * w.target_max[i]
             }
         }));
         w.selected.clear();
@@ -399,6 +424,7 @@ impl Policy for Learner {
             let r = prev
                 .reward
                 .expect("the world hands out a slot's reward before the next decision");
+            self.work.target_gen[self.state.memory.head] = 0;
             self.state
                 .memory
                 .push(&prev.state, prev.action, r, Some(&cur));
@@ -423,6 +449,7 @@ impl Policy for Learner {
             if let Some(p) = slot {
                 p.reward = Some(reward as f32);
                 if terminal {
+                    self.work.target_gen[self.state.memory.head] = 0;
                     self.state
                         .memory
                         .push(&p.state, p.action, reward as f32, None);

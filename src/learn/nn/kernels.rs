@@ -448,11 +448,28 @@ unsafe fn tile<V: Simd, const R: usize, const NV: usize, const PART: bool>(
         for (r, p) in arow.iter_mut().enumerate() {
             *p = a.add((r0 + r) * g.a_row);
         }
+        // With PART, the rows of B whose last vector can be read whole without leaving `b`
+        // are read whole (the extra lanes belong to the next row, feed lanes that are never
+        // stored, and cost no masked load); only the rest are read masked.
+        let whole = if PART {
+            let end = col + NV * l; // one past the last vector's last lane in row 0
+            if g.b.len() >= end && g.ldb > 0 {
+                g.depth.min((g.b.len() - end) / g.ldb + 1)
+            } else {
+                0
+            }
+        } else {
+            g.depth
+        };
         let mut brow = g.b.as_ptr().add(col);
-        for _ in 0..g.depth {
+        let mut step = |brow: *const V::E, masked: bool, arow: &mut [*const V::E; R]| {
             let mut bv = [V::zero(); NV];
             for (v, x) in bv.iter_mut().enumerate() {
-                *x = ld(brow.add(v * l), v);
+                *x = if masked {
+                    ld(brow.add(v * l), v)
+                } else {
+                    V::load(brow.add(v * l))
+                };
             }
             for r in 0..R {
                 let av = V::splat(*arow[r]);
@@ -461,6 +478,13 @@ unsafe fn tile<V: Simd, const R: usize, const NV: usize, const PART: bool>(
                 }
                 arow[r] = arow[r].add(g.a_depth);
             }
+        };
+        for _ in 0..whole {
+            step(brow, false, &mut arow);
+            brow = brow.add(g.ldb);
+        }
+        for _ in whole..g.depth {
+            step(brow, true, &mut arow);
             brow = brow.add(g.ldb);
         }
         for (r, row) in acc.iter().enumerate() {
