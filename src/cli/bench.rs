@@ -22,6 +22,9 @@ pub struct BenchArgs {
     /// Print the figures as JSON.
     #[arg(long)]
     pub json: bool,
+    /// Only the network's figures (gradient step on every path, acting, DQN training).
+    #[arg(long)]
+    pub nn: bool,
 }
 
 /// Wall time of one call of `f`, in seconds.
@@ -48,7 +51,51 @@ pub fn run(args: BenchArgs) -> Result<()> {
         scenario.episodes = Some(50);
     }
     let cfg = scenario.load()?;
-    let sim = Sim::new(&cfg);
+    let repeat = args.repeat.max(1);
+    let sim = if args.nn {
+        None
+    } else {
+        Some(sim_figures(&cfg, repeat)?)
+    };
+    let nn = nn_figures(&cfg, repeat)?;
+    if args.json {
+        let mut v = serde_json::json!({});
+        if let Some(s) = &sim {
+            v = s.json();
+        }
+        if let (Some(o), serde_json::Value::Object(n)) = (v.as_object_mut(), nn.json()) {
+            o.extend(n);
+        }
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&v).context("cannot encode")?
+        );
+    } else {
+        if let Some(s) = &sim {
+            s.print(&cfg, repeat);
+        }
+        nn.print();
+    }
+    Ok(())
+}
+
+/// The simulation's figures: slots per second bare, recorded, replayed; the game.
+struct SimFigures {
+    episodes: u32,
+    slots: u64,
+    bare_rate: f64,
+    rec_rate: f64,
+    overhead: f64,
+    bytes: usize,
+    replay_rate: f64,
+    exact_s: f64,
+    rk4_s: f64,
+    game_rate: f64,
+    delay_model: String,
+}
+
+fn sim_figures(cfg: &crate::config::Config, repeat: u32) -> Result<SimFigures> {
+    let sim = Sim::new(cfg);
     // A warm-up run, which also counts the slots.
     let slots = sim
         .run(&mut NullSink, |_| {})
@@ -58,14 +105,14 @@ pub fn run(args: BenchArgs) -> Result<()> {
     // of a shared machine hit both sides of a pair; the medians are reported.
     let (mut bare_s, mut rec_s, mut ratios) = (Vec::new(), Vec::new(), Vec::new());
     let mut bytes = 0usize;
-    for _ in 0..args.repeat.max(1) {
+    for _ in 0..repeat {
         let bare = timed(|| {
             sim.run(&mut NullSink, |_| {})
                 .expect("NullSink never fails");
             Ok(())
         })?;
         let recorded = timed(|| {
-            let mut sink = McapSink::new(Cursor::new(Vec::new()), &cfg, false)?;
+            let mut sink = McapSink::new(Cursor::new(Vec::new()), cfg, false)?;
             sim.run(&mut sink, |_| {})?;
             bytes = sink.finish()?.into_inner().len();
             Ok(())
@@ -79,11 +126,11 @@ pub fn run(args: BenchArgs) -> Result<()> {
     let recorded = median(rec_s);
     let overhead = median(ratios);
     // Replay: re-simulate a recording from memory and compare every message.
-    let file = crate::record::record_run_to_vec(&cfg, false, |_| {})
+    let file = crate::record::record_run_to_vec(cfg, false, |_| {})
         .context("recording failed")?
         .0;
     let mut replay_s = Vec::new();
-    for _ in 0..args.repeat.max(1) {
+    for _ in 0..repeat {
         replay_s.push(timed(|| {
             let rec = crate::record::Recording::open(&file[..])?;
             crate::record::replay::replay(rec, None, |_| {})?;
@@ -131,7 +178,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
         .expect("NullSink never fails")
         .total_slots;
     let mut game_s = Vec::new();
-    for _ in 0..args.repeat.max(1) {
+    for _ in 0..repeat {
         game_s.push(timed(|| {
             game_sim
                 .run(&mut NullSink, |_| {})
@@ -139,10 +186,86 @@ pub fn run(args: BenchArgs) -> Result<()> {
             Ok(())
         })?);
     }
-    let game_rate = game_slots as f64 / median(game_s);
+    Ok(SimFigures {
+        episodes: cfg.run.episodes,
+        slots,
+        bare_rate: slots as f64 / bare,
+        rec_rate: slots as f64 / recorded,
+        overhead,
+        bytes,
+        replay_rate,
+        exact_s,
+        rk4_s,
+        game_rate: game_slots as f64 / median(game_s),
+        delay_model: format!("{:?}", cfg.delay.model).to_lowercase(),
+    })
+}
+
+impl SimFigures {
+    fn json(&self) -> serde_json::Value {
+        serde_json::json!({
+            "episodes": self.episodes,
+            "slots": self.slots,
+            "slots_per_s_no_recording": self.bare_rate,
+            "slots_per_s_recording": self.rec_rate,
+            "recording_overhead": self.overhead,
+            "slots_per_s_replay": self.replay_rate,
+            "riccati_exact_solve_s": self.exact_s,
+            "riccati_rk4_solve_s": self.rk4_s,
+            "slots_per_s_game_vs_game": self.game_rate,
+            "game_cost_vs_pursuit": self.bare_rate / self.game_rate,
+            "recording_bytes": self.bytes,
+            "delay_model": self.delay_model,
+        })
+    }
+
+    fn print(&self, cfg: &crate::config::Config, repeat: u32) {
+        println!(
+            "{} episodes, {} decision slots (medians of {repeat} alternating runs)",
+            self.episodes, self.slots
+        );
+        println!("without recording: {:>12.0} slots/s", self.bare_rate);
+        println!(
+            "with recording:    {:>12.0} slots/s ({} bytes)",
+            self.rec_rate, self.bytes
+        );
+        println!("recording costs {:.1} %", self.overhead * 100.0);
+        println!("replay verifies: {:>12.0} slots/s", self.replay_rate);
+        println!(
+            "Riccati solve (M = 3, H = {} s): exact {:.2} us, RK4 step {} s {:.2} ms",
+            cfg.game.horizon_s,
+            self.exact_s * 1e6,
+            cfg.game.rk4_step_s,
+            self.rk4_s * 1e3
+        );
+        println!(
+            "game vs game:      {:>12.0} slots/s ({:.2}x the cost of pursuit vs flee per slot)",
+            self.game_rate,
+            self.bare_rate / self.game_rate
+        );
+    }
+}
+
+/// The network's figures: the gradient step on the active path and on every path, acting,
+/// and DQN training.
+struct NnFigures {
+    active: crate::learn::nn::isa::Isa,
+    step_s: f64,
+    macs: u64,
+    per_path: Vec<(crate::learn::nn::isa::Isa, f64)>,
+    act_s: f64,
+    train_rate: f64,
+    train_slots: u64,
+    train_steps: u64,
+    train_episodes: u32,
+    warm_episodes: u32,
+    memory_len: usize,
+}
+
+fn nn_figures(cfg: &crate::config::Config, repeat: u32) -> Result<NnFigures> {
     // One DQN gradient step (SPEC 10): 30 -> 64 -> 64 -> 15, batch 128, f32, MSE, Adam, on the
-    // active instruction set (medians of `repeat` batches of steps), then once on every path
-    // the CPU has, to show what each costs (they compute the same bits).
+    // active instruction set (medians of `repeat` batches of steps), then on every path the
+    // CPU has, to show what each costs (they compute the same bits).
     use crate::learn::nn::isa::{self, Isa};
     use crate::learn::nn::{Loss, StepFixture};
     let active = isa::active();
@@ -163,8 +286,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
         }
         Ok(median(v))
     };
-    let step_s = step_time(200, args.repeat)?;
-    let macs = StepFixture::macs_per_step();
+    let step_s = step_time(200, repeat)?;
     let mut per_path = Vec::new();
     for p in Isa::available() {
         let n = match p {
@@ -191,16 +313,21 @@ pub fn run(args: BenchArgs) -> Result<()> {
         })? / f64::from(n)
     };
     // DQN training (SPEC 10 defaults, the paper scenario): slots per second with one gradient
-    // step per slot, over `train_episodes` episodes from scratch (the first batch-worth of
-    // slots has no step; it is a small share).
-    let train_episodes = 30u32;
+    // step per slot, timed over `train_episodes` episodes after `warm_episodes` untimed ones
+    // that fill most of the replay memory, as in the bulk of a long training.
+    let (warm_episodes, train_episodes) = (40u32, 30u32);
     let mut train_cfg = cfg.clone();
-    train_cfg.dqn.episodes = train_episodes;
+    train_cfg.dqn.episodes = warm_episodes + train_episodes;
     let train_cfg = crate::learn::train::training_config(&train_cfg);
+    let mut t = crate::learn::train::Trainer::new(&train_cfg);
+    for _ in 0..warm_episodes {
+        t.train_episode(&mut NullSink, false)
+            .expect("NullSink never fails");
+    }
+    let memory_len = t.state_view().learner.memory.len;
     let mut train_slots = 0u64;
     let mut train_steps = 0u64;
     let train_s = timed(|| {
-        let mut t = crate::learn::train::Trainer::new(&train_cfg);
         while !t.finished() {
             let e = t
                 .train_episode(&mut NullSink, false)
@@ -210,76 +337,70 @@ pub fn run(args: BenchArgs) -> Result<()> {
         }
         Ok(())
     })?;
-    let train_rate = train_slots as f64 / train_s;
-    let bare_rate = slots as f64 / bare;
-    let rec_rate = slots as f64 / recorded;
-    if args.json {
-        let v = serde_json::json!({
-            "episodes": cfg.run.episodes,
-            "slots": slots,
-            "slots_per_s_no_recording": bare_rate,
-            "slots_per_s_recording": rec_rate,
-            "recording_overhead": overhead,
-            "slots_per_s_replay": replay_rate,
-            "riccati_exact_solve_s": exact_s,
-            "riccati_rk4_solve_s": rk4_s,
-            "slots_per_s_game_vs_game": game_rate,
-            "game_cost_vs_pursuit": bare_rate / game_rate,
-            "nn_isa": active.name(),
-            "nn_isa_forced": std::env::var(super::ISA_ENV).ok(),
+    Ok(NnFigures {
+        active,
+        step_s,
+        macs: StepFixture::macs_per_step(),
+        per_path,
+        act_s,
+        train_rate: train_slots as f64 / train_s,
+        train_slots,
+        train_steps,
+        train_episodes,
+        warm_episodes,
+        memory_len,
+    })
+}
+
+impl NnFigures {
+    fn forced() -> Option<String> {
+        std::env::var(super::ISA_ENV).ok()
+    }
+
+    fn json(&self) -> serde_json::Value {
+        use crate::learn::nn::isa::Isa;
+        serde_json::json!({
+            "nn_isa": self.active.name(),
+            "nn_isa_forced": Self::forced(),
             "nn_isa_available": Isa::available().iter().map(|p| p.name()).collect::<Vec<_>>(),
-            "nn_gradient_step_s": step_s,
-            "nn_gradient_steps_per_s": 1.0 / step_s,
-            "nn_gradient_step_macs": macs,
-            "nn_gradient_step_gmacs_per_s": macs as f64 / step_s / 1e9,
-            "nn_gradient_step_s_by_isa": per_path.iter().map(|(p, t)| (p.name().to_string(), serde_json::json!(t))).collect::<serde_json::Map<_, _>>(),
-            "nn_act_forward_s": act_s,
-            "train_slots_per_s": train_rate,
-            "train_gradient_steps": train_steps,
-            "train_slots": train_slots,
-            "recording_bytes": bytes,
-            "delay_model": format!("{:?}", cfg.delay.model).to_lowercase(),
-        });
-        println!(
-            "{}",
-            serde_json::to_string_pretty(&v).context("cannot encode")?
-        );
-    } else {
-        println!(
-            "{} episodes, {slots} decision slots (medians of {} alternating runs)",
-            cfg.run.episodes, args.repeat
-        );
-        println!("without recording: {bare_rate:>12.0} slots/s");
-        println!("with recording:    {rec_rate:>12.0} slots/s ({bytes} bytes)");
-        println!("recording costs {:.1} %", overhead * 100.0);
-        println!("replay verifies: {replay_rate:>12.0} slots/s");
-        println!(
-            "Riccati solve (M = 3, H = {} s): exact {:.2} us, RK4 step {} s {:.2} ms",
-            cfg.game.horizon_s,
-            exact_s * 1e6,
-            cfg.game.rk4_step_s,
-            rk4_s * 1e3
-        );
-        println!(
-            "game vs game:      {game_rate:>12.0} slots/s ({:.2}x the cost of pursuit vs flee per slot)",
-            bare_rate / game_rate
-        );
-        let forced = std::env::var(super::ISA_ENV)
+            "nn_gradient_step_s": self.step_s,
+            "nn_gradient_steps_per_s": 1.0 / self.step_s,
+            "nn_gradient_step_macs": self.macs,
+            "nn_gradient_step_gmacs_per_s": self.macs as f64 / self.step_s / 1e9,
+            "nn_gradient_step_s_by_isa": self
+                .per_path
+                .iter()
+                .map(|(p, t)| (p.name().to_string(), serde_json::json!(t)))
+                .collect::<serde_json::Map<_, _>>(),
+            "nn_act_forward_s": self.act_s,
+            "train_slots_per_s": self.train_rate,
+            "train_gradient_steps": self.train_steps,
+            "train_slots": self.train_slots,
+            "train_warmup_episodes": self.warm_episodes,
+            "train_memory_len_at_start": self.memory_len,
+        })
+    }
+
+    fn print(&self) {
+        use crate::learn::nn::isa::Isa;
+        let forced = Self::forced()
             .map(|v| format!("{}={v}", super::ISA_ENV))
-            .unwrap_or_else(|_| "auto".into());
+            .unwrap_or_else(|| "auto".into());
         let avail: Vec<&str> = Isa::available().iter().map(|p| p.name()).collect();
         println!(
-            "network kernels: {active} ({forced}; this CPU runs {})",
+            "network kernels: {} ({forced}; this CPU runs {})",
+            self.active,
             avail.join(", ")
         );
         println!(
             "DQN gradient step (30-64-64-15, batch 128, f32): {:.3} ms ({:.0} steps/s, {:.2} Mmac, {:.1} Gmac/s)",
-            step_s * 1e3,
-            1.0 / step_s,
-            macs as f64 / 1e6,
-            macs as f64 / step_s / 1e9
+            self.step_s * 1e3,
+            1.0 / self.step_s,
+            self.macs as f64 / 1e6,
+            self.macs as f64 / self.step_s / 1e9
         );
-        let by: Vec<String> = per_path
+        let by: Vec<String> = self
+            .per_path
             .iter()
             .map(|(p, t)| format!("{p} {:.3} ms", t * 1e3))
             .collect();
@@ -289,11 +410,16 @@ pub fn run(args: BenchArgs) -> Result<()> {
         );
         println!(
             "acting (one 25-64-64-15 forward pass): {:.2} us",
-            act_s * 1e6
+            self.act_s * 1e6
         );
         println!(
-            "DQN training (25-64-64-15, batch 128, one step per slot): {train_rate:>8.0} slots/s ({train_slots} slots, {train_steps} gradient steps, {train_episodes} episodes)"
+            "DQN training (25-64-64-15, batch 128, one step per slot): {:>8.0} slots/s ({} slots, {} gradient steps, {} episodes after {} warm-up episodes, memory {} at the start)",
+            self.train_rate,
+            self.train_slots,
+            self.train_steps,
+            self.train_episodes,
+            self.warm_episodes,
+            self.memory_len
         );
     }
-    Ok(())
 }

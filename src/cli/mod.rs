@@ -121,8 +121,11 @@ pub enum Command {
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
     },
-    /// Measure decision slots per second on the paper scenario, with and without recording.
-    #[command(after_help = "Examples:\n  uwhunt bench\n  uwhunt bench --episodes 50 --json")]
+    /// Measure decision slots per second (without and with recording, replay, game) and the
+    /// network's speed (gradient step on every instruction set, acting, DQN training).
+    #[command(
+        after_help = "Examples:\n  uwhunt bench\n  uwhunt bench --episodes 50 --json\n  uwhunt bench --nn                  # only the network: gradient step, every path, acting, training\n  UWHUNT_ISA=sse2 uwhunt bench --nn  # force one instruction set (same bits, another speed)"
+    )]
     Bench(bench::BenchArgs),
 }
 
@@ -225,14 +228,15 @@ pub const ISA_ENV: &str = "UWHUNT_ISA";
 /// CPU cannot run is refused (exit 2).
 pub fn select_kernels() -> Result<crate::learn::nn::isa::Isa> {
     use crate::learn::nn::isa;
-    let choice = match std::env::var(ISA_ENV) {
-        Ok(v) => isa::Isa::parse(&v).with_context(|| format!("{ISA_ENV}={v:?}"))?,
-        Err(std::env::VarError::NotPresent) => None,
+    let value = match std::env::var(ISA_ENV) {
+        Ok(v) => v,
+        Err(std::env::VarError::NotPresent) => String::new(),
         Err(std::env::VarError::NotUnicode(v)) => {
             anyhow::bail!("{ISA_ENV}={v:?} is not a name (auto, scalar, sse2, avx2, avx512)")
         }
     };
-    isa::set_default(choice).with_context(|| format!("{ISA_ENV} asks for another path"))
+    let choice = isa::Isa::parse(&value).with_context(|| format!("{ISA_ENV}={value:?}"))?;
+    isa::set_default(choice).with_context(|| format!("{ISA_ENV}={value:?}"))
 }
 
 /// Runs a parsed command line. The returned error's exit code is [`exit_code`].

@@ -28,6 +28,29 @@ pub struct TrainState {
     pub totals: RunAccumulator,
 }
 
+/// A [`TrainState`] by reference: the same serialised form, for writing a checkpoint without
+/// copying the learner.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct TrainStateRef<'a> {
+    pub learner: &'a LearnerState,
+    pub next_episode: u32,
+    pub t0_ns: u64,
+    pub payoffs: &'a [Vec<f64>],
+    pub totals: &'a RunAccumulator,
+}
+
+impl TrainState {
+    pub fn view(&self) -> TrainStateRef<'_> {
+        TrainStateRef {
+            learner: &self.learner,
+            next_episode: self.next_episode,
+            t0_ns: self.t0_ns,
+            payoffs: &self.payoffs,
+            totals: &self.totals,
+        }
+    }
+}
+
 /// The config a training run of `cfg` uses: hunters are the learner (`policy.hunters = dqn`)
 /// and the run has `dqn.episodes` episodes. The training recording holds this config.
 pub fn training_config(cfg: &Config) -> Config {
@@ -95,6 +118,17 @@ impl Trainer {
             t0_ns: self.t0_ns,
             payoffs: self.payoffs.clone(),
             totals: self.totals.clone(),
+        }
+    }
+
+    /// The state to checkpoint, by reference.
+    pub fn state_view(&self) -> TrainStateRef<'_> {
+        TrainStateRef {
+            learner: &self.learner.state,
+            next_episode: self.next_episode,
+            t0_ns: self.t0_ns,
+            payoffs: &self.payoffs,
+            totals: &self.totals,
         }
     }
 

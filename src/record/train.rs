@@ -21,6 +21,7 @@ use super::{RawMessage, fastenc};
 use crate::config::Config;
 use crate::core::world::{Record, Sink};
 use crate::learn::dqn::Model;
+use crate::learn::train::TrainStateRef;
 use crate::learn::train::{TrainState, Trainer};
 use crate::msg::{ALL_CHANNELS, PROGRAM_VERSION, RunEnd, TrainEpisode};
 
@@ -58,8 +59,67 @@ pub struct CheckpointBody {
     pub record_all_slots: bool,
     pub state: TrainState,
     /// The recording's messages so far: zstd-compressed frames (channel u8, log time u64 LE,
-    /// length u32 LE, bytes), one blob per checkpoint interval.
+    /// length u32 LE, bytes), one blob per checkpoint interval (msgpack `bin` each).
+    #[serde(with = "bin_seq")]
     pub log: Vec<Vec<u8>>,
+}
+
+/// What a checkpoint is written from: the body by reference (the same msgpack as
+/// [`CheckpointBody`]), so writing one copies neither the learner nor the log.
+#[derive(Serialize)]
+struct CheckpointBodyRef<'a> {
+    program_version: &'a str,
+    config_toml: &'a str,
+    record_all_slots: bool,
+    state: TrainStateRef<'a>,
+    #[serde(serialize_with = "bin_seq::serialize")]
+    log: &'a [Vec<u8>],
+}
+
+/// A sequence of msgpack `bin`s for a list of byte vectors.
+mod bin_seq {
+    use serde::de::{SeqAccess, Visitor};
+    use serde::ser::SerializeSeq;
+    use serde::{Deserializer, Serializer};
+
+    struct Bin<'a>(&'a [u8]);
+    impl serde::Serialize for Bin<'_> {
+        fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+            s.serialize_bytes(self.0)
+        }
+    }
+
+    pub fn serialize<S: Serializer>(v: &[Vec<u8>], s: S) -> Result<S::Ok, S::Error> {
+        let mut seq = s.serialize_seq(Some(v.len()))?;
+        for b in v {
+            seq.serialize_element(&Bin(b))?;
+        }
+        seq.end()
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<Vec<u8>>, D::Error> {
+        struct Bytes(Vec<u8>);
+        impl<'de> serde::Deserialize<'de> for Bytes {
+            fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+                super::serde_bytes_compat::deserialize(d).map(Bytes)
+            }
+        }
+        struct V;
+        impl<'de> Visitor<'de> for V {
+            type Value = Vec<Vec<u8>>;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("a list of bytes")
+            }
+            fn visit_seq<A: SeqAccess<'de>>(self, mut a: A) -> Result<Self::Value, A::Error> {
+                let mut out = Vec::new();
+                while let Some(Bytes(b)) = a.next_element()? {
+                    out.push(b);
+                }
+                Ok(out)
+            }
+        }
+        d.deserialize_seq(V)
+    }
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -106,14 +166,17 @@ impl CheckpointBody {
     }
 
     pub fn to_bytes(&self) -> Vec<u8> {
-        let body = rmp_serde::to_vec_named(self).expect("a checkpoint always serialises");
-        let f = CheckpointFile {
-            magic: CHECKPOINT_MAGIC.into(),
-            version: CHECKPOINT_VERSION,
-            hash: format!("{:016x}", crate::config::fnv1a64(&body)),
-            body,
-        };
-        rmp_serde::to_vec_named(&f).expect("a checkpoint always serialises")
+        let mut out = Vec::new();
+        CheckpointBodyRef {
+            program_version: &self.program_version,
+            config_toml: &self.config_toml,
+            record_all_slots: self.record_all_slots,
+            state: self.state.view(),
+            log: &self.log,
+        }
+        .write_to(&mut out)
+        .expect("writing to memory does not fail");
+        out
     }
 
     /// Parses and checks a checkpoint (magic, version, hash, program version).
@@ -152,6 +215,27 @@ impl CheckpointBody {
             )));
         }
         Ok(body)
+    }
+}
+
+impl CheckpointBodyRef<'_> {
+    /// Writes the checkpoint file ([`CheckpointFile`]'s msgpack, its body encoded once and
+    /// written as it is, not copied into a second buffer).
+    fn write_to(&self, w: &mut impl Write) -> std::io::Result<()> {
+        let body = rmp_serde::to_vec_named(self).expect("a checkpoint always serialises");
+        let hash = format!("{:016x}", crate::config::fnv1a64(&body));
+        let enc = |e: rmp::encode::ValueWriteError| std::io::Error::other(e.to_string());
+        rmp::encode::write_map_len(w, 4).map_err(enc)?;
+        rmp::encode::write_str(w, "magic").map_err(enc)?;
+        rmp::encode::write_str(w, CHECKPOINT_MAGIC).map_err(enc)?;
+        rmp::encode::write_str(w, "version").map_err(enc)?;
+        rmp::encode::write_uint(w, u64::from(CHECKPOINT_VERSION)).map_err(enc)?;
+        rmp::encode::write_str(w, "hash").map_err(enc)?;
+        rmp::encode::write_str(w, &hash).map_err(enc)?;
+        rmp::encode::write_str(w, "body").map_err(enc)?;
+        let len = u32::try_from(body.len()).map_err(std::io::Error::other)?;
+        rmp::encode::write_bin_len(w, len).map_err(enc)?;
+        w.write_all(&body)
     }
 }
 
@@ -338,14 +422,23 @@ pub fn train_to_files(
                 zstd::bulk::compress(&frames, 3)
                     .map_err(io_err("cannot compress", &paths.checkpoints))?,
             );
-            let body = CheckpointBody {
-                program_version: PROGRAM_VERSION.into(),
-                config_toml: cfg.to_canonical_toml(),
+            let config_toml = cfg.to_canonical_toml();
+            let body = CheckpointBodyRef {
+                program_version: PROGRAM_VERSION,
+                config_toml: &config_toml,
                 record_all_slots: record_all,
-                state: trainer.state(),
-                log: blobs.clone(),
+                state: trainer.state_view(),
+                log: &blobs,
             };
-            write_atomic(&paths.checkpoint(next), &body.to_bytes())?;
+            let path = paths.checkpoint(next);
+            let mut a = AtomicFile::create(&path).map_err(io_err("cannot create", &path))?;
+            let mut f = std::io::BufWriter::new(a.take());
+            body.write_to(&mut f)
+                .map_err(io_err("cannot write", &path))?;
+            let f = f
+                .into_inner()
+                .map_err(|e| io_err("cannot write", &path)(e.into_error()))?;
+            a.commit_file(f).map_err(io_err("cannot finish", &path))?;
             checkpoints_written += 1;
         }
     }

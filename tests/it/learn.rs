@@ -68,6 +68,8 @@ fn same_seed_same_bytes_and_resume_is_seamless() {
     let bytes = std::fs::read(&ckpt).expect("the mid-run checkpoint exists");
     let body = CheckpointBody::from_bytes(&bytes, &ckpt).expect("checkpoint loads");
     assert_eq!(body.state.next_episode, 3);
+    // Written by reference during training, re-encoded from the parsed value: the same bytes.
+    assert_eq!(body.to_bytes(), bytes, "checkpoint encoding");
     let (m3, r3, _) = train(&dir, "c", Start::Resume(Box::new(body)));
     assert_eq!(m3, m1, "resumed model");
     assert_eq!(r3, r1, "resumed recording");
@@ -271,4 +273,49 @@ fn mutated_models_and_checkpoints_never_panic() {
     for cut in [0, 1, model_bytes.len() / 2, model_bytes.len() - 1] {
         assert!(Model::from_bytes(&model_bytes[..cut]).is_err(), "cut {cut}");
     }
+}
+
+/// `UWHUNT_ISA` forces the kernels' path: every path the CPU has trains the same model file;
+/// an unknown name, or a path the CPU lacks, is refused with exit 2 and the reason.
+#[test]
+fn uwhunt_isa_forces_a_path_with_the_same_bytes_and_refuses_bad_names() {
+    use std::process::Command;
+    use uwhunt::learn::nn::isa::Isa;
+    let dir = scratch("learn-isa");
+    let run = |isa: &str, out: &str| {
+        let mut args = vec!["train", "-o", out, "--checkpoint-every", "0"];
+        for s in SMALL {
+            args.extend(["--set", s]);
+        }
+        Command::new(env!("CARGO_BIN_EXE_uwhunt"))
+            .args(&args)
+            .env("UWHUNT_ISA", isa)
+            .current_dir(&dir)
+            .output()
+            .expect("the binary runs")
+    };
+    let o = run("auto", "auto.uwm");
+    ok(&o);
+    let want = std::fs::read(dir.join("auto.uwm")).expect("model");
+    for p in Isa::ALL {
+        let out = format!("{}.uwm", p.name());
+        let o = run(p.name(), &out);
+        if p.supported() {
+            ok(&o);
+            assert_eq!(
+                std::fs::read(dir.join(&out)).expect("model"),
+                want,
+                "{p}: another model"
+            );
+        } else {
+            assert_eq!(o.status.code(), Some(2), "{p}");
+            let err = String::from_utf8_lossy(&o.stderr);
+            assert!(err.contains(p.requires()), "{err}");
+        }
+    }
+    let o = run("neon", "x.uwm");
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("UWHUNT_ISA=\"neon\"") && err.contains("avx2"), "{err}");
+    assert!(!dir.join("x.uwm").exists());
 }
