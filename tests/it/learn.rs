@@ -316,6 +316,9 @@ fn uwhunt_isa_forces_a_path_with_the_same_bytes_and_refuses_bad_names() {
     let o = run("neon", "x.uwm");
     assert_eq!(o.status.code(), Some(2));
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(err.contains("UWHUNT_ISA=\"neon\"") && err.contains("avx2"), "{err}");
+    assert!(
+        err.contains("UWHUNT_ISA=\"neon\"") && err.contains("avx2"),
+        "{err}"
+    );
     assert!(!dir.join("x.uwm").exists());
 }

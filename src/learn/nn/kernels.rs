@@ -415,6 +415,48 @@ impl<E> Gemm<'_, E> {
     }
 }
 
+/// Vector `v` of NV at `p`: masked when it is the partial last one (PART).
+#[inline(always)]
+unsafe fn load_vec<V: Simd, const NV: usize, const PART: bool>(
+    p: *const V::E,
+    v: usize,
+    part: usize,
+) -> V {
+    unsafe {
+        if PART && v == NV - 1 {
+            V::load_part(p, part)
+        } else {
+            V::load(p)
+        }
+    }
+}
+
+/// One depth step of a tile: `acc[r][v] = fma(A(r), B[v], acc[r][v])`, then every A pointer
+/// moves on by `a_depth`. MASKED: the last vector of B is read masked.
+#[inline(always)]
+unsafe fn depth_step<V: Simd, const R: usize, const NV: usize, const MASKED: bool>(
+    acc: &mut [[V; NV]; R],
+    arow: &mut [*const V::E; R],
+    brow: *const V::E,
+    a_depth: usize,
+    part: usize,
+) {
+    let l = V::LANES;
+    unsafe {
+        let mut bv = [V::zero(); NV];
+        for (v, x) in bv.iter_mut().enumerate() {
+            *x = load_vec::<V, NV, MASKED>(brow.add(v * l), v, part);
+        }
+        for r in 0..R {
+            let av = V::splat(*arow[r]);
+            for v in 0..NV {
+                acc[r][v] = V::fma(av, bv[v], acc[r][v]);
+            }
+            arow[r] = arow[r].add(a_depth);
+        }
+    }
+}
+
 /// One register tile: rows r0..r0+R, NV vectors of columns from `col`; with PART the last
 /// vector holds only `part` columns.
 #[inline(always)]
@@ -427,17 +469,10 @@ unsafe fn tile<V: Simd, const R: usize, const NV: usize, const PART: bool>(
 ) {
     let l = V::LANES;
     unsafe {
-        let ld = |p: *const V::E, v: usize| {
-            if PART && v == NV - 1 {
-                V::load_part(p, part)
-            } else {
-                V::load(p)
-            }
-        };
         let mut acc = [[V::zero(); NV]; R];
         if let Init::Bias(bias) = g.init {
             for v in 0..NV {
-                let bv = ld(bias.as_ptr().add(col + v * l), v);
+                let bv = load_vec::<V, NV, PART>(bias.as_ptr().add(col + v * l), v, part);
                 for row in acc.iter_mut() {
                     row[v] = bv;
                 }
@@ -462,29 +497,12 @@ unsafe fn tile<V: Simd, const R: usize, const NV: usize, const PART: bool>(
             g.depth
         };
         let mut brow = g.b.as_ptr().add(col);
-        let mut step = |brow: *const V::E, masked: bool, arow: &mut [*const V::E; R]| {
-            let mut bv = [V::zero(); NV];
-            for (v, x) in bv.iter_mut().enumerate() {
-                *x = if masked {
-                    ld(brow.add(v * l), v)
-                } else {
-                    V::load(brow.add(v * l))
-                };
-            }
-            for r in 0..R {
-                let av = V::splat(*arow[r]);
-                for v in 0..NV {
-                    acc[r][v] = V::fma(av, bv[v], acc[r][v]);
-                }
-                arow[r] = arow[r].add(g.a_depth);
-            }
-        };
         for _ in 0..whole {
-            step(brow, false, &mut arow);
+            depth_step::<V, R, NV, false>(&mut acc, &mut arow, brow, g.a_depth, part);
             brow = brow.add(g.ldb);
         }
         for _ in whole..g.depth {
-            step(brow, true, &mut arow);
+            depth_step::<V, R, NV, PART>(&mut acc, &mut arow, brow, g.a_depth, part);
             brow = brow.add(g.ldb);
         }
         for (r, row) in acc.iter().enumerate() {
@@ -494,8 +512,8 @@ unsafe fn tile<V: Simd, const R: usize, const NV: usize, const PART: bool>(
                     Epilogue::None => x,
                     Epilogue::Relu => V::relu(x),
                     Epilogue::KeepPositive(m) => {
-                        let mv = ld(m.as_ptr().add((r0 + r) * g.cols + col + v * l), v);
-                        V::keep_positive(mv, x)
+                        let mp = m.as_ptr().add((r0 + r) * g.cols + col + v * l);
+                        V::keep_positive(load_vec::<V, NV, PART>(mp, v, part), x)
                     }
                 };
                 if PART && v == NV - 1 {
@@ -542,18 +560,25 @@ unsafe fn row_block<V: Simd, const R: usize, const NVMAX: usize>(
     }
 }
 
-/// The GEMM body: blocks of four rows (two vectors wide), then single rows (four wide).
+/// The GEMM body: blocks of four rows (two vectors wide); the last 5 or 6 rows in one block
+/// (12 accumulators still fit 16 registers), 1 to 3 left over in one narrower block (four
+/// vectors wide for a single row, whose chains are otherwise too few to hide the fma latency).
 #[inline(always)]
 unsafe fn gemm_body<V: Simd>(g: &Gemm<'_, V::E>, c: *mut V::E) {
     let mut r0 = 0;
     unsafe {
-        while r0 + 4 <= g.rows {
+        while g.rows - r0 >= 8 || g.rows - r0 == 4 || g.rows - r0 == 7 {
             row_block::<V, 4, 2>(g, c, r0);
             r0 += 4;
         }
-        while r0 < g.rows {
-            row_block::<V, 1, 4>(g, c, r0);
-            r0 += 1;
+        match g.rows - r0 {
+            0 => {}
+            1 => row_block::<V, 1, 4>(g, c, r0),
+            2 => row_block::<V, 2, 2>(g, c, r0),
+            3 => row_block::<V, 3, 2>(g, c, r0),
+            5 => row_block::<V, 5, 2>(g, c, r0),
+            6 => row_block::<V, 6, 2>(g, c, r0),
+            _ => unreachable!("gemm_body: fewer than 8 rows are left, and not 4 or 7"),
         }
     }
 }
