@@ -79,6 +79,10 @@ def paper(rerun: str, uwhunt: str, directory: str, work: str) -> None:
         for what in ("reward", "kappa", "kappa_window", "capture_rate"):
             assert f"/fig3/{what}/{delay}/{cell}" in paths, f"{a}: no /fig3/{what}/{delay}/{cell}"
         assert f"/fig3/paths/{delay}/{cell}/target" in paths, f"{a}: no paths of {c}"
+        base = re.sub(r"-s[0-9]+$", "", cell)
+        for what in ("reward", "kappa"):
+            for band in ("mean", "min", "max"):
+                assert f"/fig3/{what}/{delay}/{base}/{band}" in paths, f"{a}: no /fig3/{what}/{delay}/{base}/{band}"
     run(rerun, "rrd", "compare", a, b)
     print(f"ok {directory}: paper rrd verified, {len(cells)} cells, two exports compare equal")
 

@@ -14,7 +14,8 @@ use crate::msg::{EpisodeEnd, Outcome};
 
 #[derive(Debug, Args)]
 pub struct EvalArgs {
-    /// Hunters' policy (same as --set policy.hunters=P): pursuit, game or dqn (with --model).
+    /// Hunters' policy (same as --set policy.hunters=P): pursuit, game, dqn (with --model) or
+    /// random.
     #[arg(long)]
     pub hunters: Option<String>,
     /// Target's policy (same as --set policy.target=Q): flee, random or game.

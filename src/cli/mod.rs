@@ -460,7 +460,7 @@ fn cmd_export(file: &Path, output: Option<PathBuf>, episodes: Option<&str>) -> R
         let out = output.unwrap_or_else(|| file.join("paper.rrd"));
         let n = crate::export::paper::export_paper(file, &out)
             .with_context(|| format!("cannot export {} to {}", file.display(), out.display()))?;
-        println!("exported {n} cells to {}", out.display());
+        println!("exported {n} training runs to {}", out.display());
         return Ok(());
     }
     let range = episodes.map(parse_episode_range).transpose()?;

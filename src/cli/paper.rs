@@ -1,8 +1,10 @@
-//! `uwhunt paper`: the Fig. 3 grid of SPEC 12 from one command. Every cell (delay model x
-//! disturbance level x DQN variant) trains on its own, from the same seed, in a pool of
-//! `--jobs` threads; results are gathered by cell index, so the report is the same at any J.
-//! Then each trained model and an untrained network are evaluated greedily, and the report,
-//! its JSON twin and (with the `rerun` feature) one `.rrd` of all curves are written.
+//! `uwhunt paper`: the Fig. 3 grid of SPEC 12 over seeds, from one command. Every cell (delay
+//! model x disturbance level x DQN variant) trains once per seed; seeds are shared across
+//! cells, so comparisons pair. Each run also gets a team that never learns (the same training
+//! with no gradient step), a greedy evaluation of its network and of the untrained one; each
+//! condition and seed gets the pursuit and random-turn teams and the measured conditions. The
+//! units run on a pool of `--jobs` threads and are gathered by index, so the report and its
+//! figures are the same bytes at any J.
 
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
@@ -13,34 +15,42 @@ use clap::Args;
 use serde::Serialize;
 
 use super::{ScenarioArgs, episode_bar};
-use crate::config::{Config, DelayModel, ObservationKind};
-use crate::core::world::Sim;
+use crate::config::{Config, DelayModel, HunterPolicyKind, ObservationKind};
+use crate::core::world::{NullSink, Sim};
 use crate::learn::dqn::{Model, initial_network};
-use crate::learn::paper::{self, CellResult};
-use crate::learn::train::training_config;
-use crate::msg::{Outcome, TrainEpisode};
+use crate::learn::paper::plots::{Series, panel_svg};
+use crate::learn::paper::{
+    self, ConditionsSink, CurveSummary, ReferenceResult, SeedMetrics, UnitResult,
+};
+use crate::learn::train::{Trainer, training_config};
+use crate::msg::{EpisodeEnd, TrainEpisode};
 use crate::record::train::{Start, TrainPaths, train_to_files};
 
 #[derive(Debug, Args)]
 pub struct PaperArgs {
     #[command(flatten)]
     pub scenario: ScenarioArgs,
-    /// Output directory: cells/<name>.uwm and .train.mcap, report.md, report.json, paper.rrd.
+    /// Output directory: cells/<cell>-s<seed>.uwm and .train.mcap, report.md, report.json, the
+    /// figures (fig3-*.svg) and paper.rrd.
     #[arg(long, value_name = "DIR", default_value = "out/paper")]
     pub out: PathBuf,
     /// Worker threads (default: every core). The numbers do not depend on it.
     #[arg(long)]
     pub jobs: Option<usize>,
+    /// Seeds: a count N (the config's seed and the N - 1 after it), a list (1,2,5) or a range
+    /// (1..=10 or 1..11). Every cell trains with each; the claims are tested across them.
+    #[arg(long, value_name = "N|LIST|RANGE", default_value = "1")]
+    pub seeds: String,
     /// Disturbance levels tau_max in N (Fig. 3 uses 0, 5, 10, 20).
     #[arg(long, value_delimiter = ',', default_value = "0,5,10,20")]
     pub levels: Vec<f64>,
-    /// Greedy evaluation episodes per trained model (and for the untrained network).
+    /// Greedy evaluation episodes per trained model and per reference team.
     #[arg(long, default_value_t = 200)]
     pub eval_episodes: u32,
     /// Leave out the baseline DQN ("without considering delay").
     #[arg(long)]
     pub no_baseline: bool,
-    /// Reuse the cells already trained in --out (same config digest and program version:
+    /// Reuse the runs already trained in --out (same config digest and program version:
     /// their curves are read back from their recordings) and train only the missing ones.
     #[arg(long)]
     pub reuse: bool,
@@ -49,7 +59,7 @@ pub struct PaperArgs {
     pub json: bool,
 }
 
-/// One cell to run.
+/// One cell (its config is the training config with the base seed).
 #[derive(Debug, Clone)]
 struct Cell {
     name: String,
@@ -61,6 +71,9 @@ struct Cell {
 
 /// The evaluation seed is the training seed plus this, so evaluation spawns are unseen ones.
 pub const EVAL_SEED_OFFSET: u64 = 1_000_003;
+
+/// Plot every k-th episode, k chosen so a curve has at most this many points.
+const PLOT_POINTS: usize = 500;
 
 fn cells(base: &Config, levels: &[f64], baseline: bool) -> Result<Vec<Cell>> {
     let mut out = Vec::new();
@@ -98,180 +111,90 @@ fn cells(base: &Config, levels: &[f64], baseline: bool) -> Result<Vec<Cell>> {
     Ok(out)
 }
 
-/// Greedy evaluation of `model` on `cfg`'s scenario with the evaluation seed.
-fn evaluate(cfg: &Config, model: Model, episodes: u32) -> Result<crate::cli::eval::EvalStats> {
+/// `--seeds`: a count from `base`, a comma list, or a range `A..B` / `A..=B`.
+pub fn parse_seeds(spec: &str, base: u64) -> Result<Vec<u64>> {
+    let bad = || {
+        anyhow::anyhow!(
+            "--seeds {spec:?}: give a count (3), a list (1,2,5) or a range (1..=10, 1..11)"
+        )
+    };
+    let num = |s: &str| s.trim().parse::<u64>().map_err(|_| bad());
+    let seeds: Vec<u64> = if spec.contains(',') {
+        spec.split(',').map(num).collect::<Result<_>>()?
+    } else if let Some((a, b)) = spec.split_once("..=") {
+        (num(a)?..=num(b)?).collect()
+    } else if let Some((a, b)) = spec.split_once("..") {
+        (num(a)?..num(b)?).collect()
+    } else {
+        let n = num(spec)?;
+        (0..n).map(|k| base.wrapping_add(k)).collect()
+    };
+    let mut sorted = seeds.clone();
+    sorted.sort_unstable();
+    sorted.dedup();
+    if seeds.is_empty() || sorted.len() != seeds.len() || seeds.len() > 10_000 {
+        anyhow::bail!("--seeds {spec:?}: between 1 and 10000 distinct seeds");
+    }
+    Ok(sorted)
+}
+
+/// Runs every episode of `cfg` with the given hunters (and model) and returns the ends.
+fn run_team(cfg: &Config, model: Option<Model>) -> Result<Vec<EpisodeEnd>> {
+    let sim = Sim::with_model(cfg, model.map(std::sync::Arc::new))?;
+    Ok(super::eval::run_episodes(&sim, 1))
+}
+
+/// `cfg`'s evaluation config: the evaluation seed, `episodes` episodes, these hunters.
+fn eval_config(cfg: &Config, episodes: u32, hunters: HunterPolicyKind) -> Config {
     let mut c = cfg.clone();
     c.run.seed = cfg.run.seed.wrapping_add(EVAL_SEED_OFFSET);
     c.run.episodes = episodes;
-    c.policy.hunters = crate::config::HunterPolicyKind::Dqn;
-    let sim = Sim::with_model(&c, Some(std::sync::Arc::new(model)))?;
-    let ends = super::eval::run_episodes(&sim, 1);
-    Ok(super::eval::stats(&sim, &ends))
+    c.policy.hunters = hunters;
+    c
 }
 
-fn analyse(
-    cell: &Cell,
-    curve: &[TrainEpisode],
-    hash: String,
-    trained: Model,
-    eval_n: u32,
-) -> Result<CellResult> {
-    let n = curve.len();
-    let kappa: Vec<f64> = curve.iter().map(|e| e.kappa_a.unwrap_or(0.0)).collect();
-    let skappa = paper::smooth(&kappa, paper::SMOOTH_WINDOW);
-    let reward: Vec<f64> = curve.iter().map(|e| e.reward_total).collect();
-    let sreward = paper::smooth(&reward, paper::SMOOTH_WINDOW);
-    let tail = (n as u32).min(500);
-    let last = &curve[n - tail as usize..];
-    let caps: Vec<f64> = last
-        .iter()
-        .filter(|e| e.outcome == Outcome::Capture)
-        .map(|e| f64::from(e.slots))
-        .collect();
-    let e = evaluate(&cell.cfg, trained, eval_n)?;
-    let untrained = Model::from_training(&cell.cfg, &initial_network(&cell.cfg), 0);
-    let u = evaluate(&cell.cfg, untrained, eval_n)?;
-    let fin = curve.last().expect("a cell trains at least one episode");
-    Ok(CellResult {
-        name: cell.name.clone(),
-        delay: cell.delay.into(),
-        tau_max_n: cell.tau_max_n,
-        variant: cell.variant.into(),
-        episodes: n as u32,
-        model_hash: hash,
-        convergence_episode: paper::convergence_episode(&skappa).map(|e| e as u32),
-        final_kappa_a: fin.kappa_a,
-        final_kappa_b: fin.kappa_b,
-        final_kappa_window_a: fin.kappa_window_a,
-        tail,
-        train_capture_rate: caps.len() as f64 / f64::from(tail),
-        train_mean_capture_slots: (!caps.is_empty())
-            .then(|| caps.iter().sum::<f64>() / caps.len() as f64),
-        final_reward_smoothed: *sreward.last().expect("non-empty"),
-        reward_convergence_episode: paper::convergence_episode(&sreward).map(|e| e as u32),
-        eval_episodes: eval_n,
-        eval_capture_rate: e.capture_rate,
-        eval_mean_capture_slots: e.mean_capture_slots,
-        eval_collisions: e.collisions,
-        eval_escapes: e.escapes,
-        untrained_capture_rate: u.capture_rate,
-    })
+/// A run's curve: its summary and the plotted series (smoothed reward and cumulative kappa).
+struct Curve {
+    summary: CurveSummary,
+    reward: Vec<f64>,
+    kappa: Vec<f64>,
 }
 
-/// What `paper --json` prints and `report.json` holds.
-#[derive(Debug, Serialize)]
-struct PaperOutput {
-    episodes: u32,
-    seed: u64,
-    config_digest: String,
-    cells: Vec<CellResult>,
-    claims: Vec<paper::Claim>,
-}
-
-pub fn run(mut args: PaperArgs) -> Result<()> {
-    if let Some(e) = args.scenario.episodes.take() {
-        args.scenario.set.push(format!("dqn.episodes={e}"));
-    }
-    if args.levels.is_empty() || args.levels.iter().any(|l| !(l.is_finite() && *l >= 0.0)) {
-        anyhow::bail!("--levels: every level must be a finite number >= 0 (N)");
-    }
-    if args.eval_episodes == 0 {
-        anyhow::bail!("--eval-episodes: must be >= 1");
-    }
-    let base = args.scenario.load()?;
-    let grid = cells(&base, &args.levels, !args.no_baseline)?;
-    let jobs = args
-        .jobs
-        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
-        .clamp(1, grid.len());
-    let dir = &args.out;
-    let cells_dir = dir.join("cells");
-    std::fs::create_dir_all(&cells_dir)
-        .with_context(|| format!("cannot create output directory {}", cells_dir.display()))?;
-    let total: u64 = grid.iter().map(|c| u64::from(c.cfg.dqn.episodes)).sum();
-    let bar = episode_bar(total);
-    bar.set_message(format!("{} cells on {jobs} threads", grid.len()));
-    let wall = std::time::Instant::now();
-    let next = AtomicUsize::new(0);
-    let results: Mutex<Vec<Option<Result<CellResult>>>> =
-        Mutex::new((0..grid.len()).map(|_| None).collect());
-    std::thread::scope(|s| {
-        for _ in 0..jobs {
-            s.spawn(|| {
-                loop {
-                    let i = next.fetch_add(1, Ordering::SeqCst);
-                    let Some(cell) = grid.get(i) else { break };
-                    let r = run_cell(cell, &cells_dir, args.eval_episodes, args.reuse, &bar);
-                    results.lock().expect("no thread panics holding the lock")[i] = Some(r);
-                }
-            });
-        }
-    });
-    bar.finish_and_clear();
-    let wall_s = wall.elapsed().as_secs_f64();
-    let mut out = Vec::new();
-    for (cell, r) in grid
-        .iter()
-        .zip(results.into_inner().expect("the workers are done"))
-    {
-        out.push(
-            r.expect("every cell ran")
-                .with_context(|| format!("cell {}", cell.name))?,
-        );
-    }
-    let claims = paper::judge(&out);
-    let header = format!(
-        "Each cell trains the DQN for {} episodes on the paper scenario (seed {}, base config {}), \
-         then its greedy policy and an untrained network are evaluated on {} episodes with seed \
-         + {EVAL_SEED_OFFSET}. Curves are smoothed by a trailing moving average of {} episodes; \
-         convergence is the first episode after which the smoothed cumulative kappa stays within \
-         {} % of its final value. Capture rates and times in the table are over the last training \
-         episodes (epsilon-greedy) and over the greedy evaluation. Each cell is one training run \
-         from one seed, so a difference between cells of the size of the seed-to-seed spread is \
-         noise; the claims' thresholds are stated with them. `uwhunt paper` writes this file; \
-         the numbers are the same at any --jobs.\n",
-        base.dqn.episodes,
-        base.run.seed,
-        base.digest(),
-        args.eval_episodes,
+fn curve(episodes: &[TrainEpisode], window: usize) -> Curve {
+    let step = episodes.len().div_ceil(PLOT_POINTS).max(1);
+    let pick = |v: Vec<f64>| -> Vec<f64> { v.into_iter().step_by(step).collect() };
+    let reward = paper::smooth(
+        &episodes.iter().map(|e| e.reward_total).collect::<Vec<_>>(),
         paper::SMOOTH_WINDOW,
-        paper::CONVERGENCE_BAND * 100.0
     );
-    let md = paper::report_markdown(&out, &claims, &header);
-    let po = PaperOutput {
-        episodes: base.dqn.episodes,
-        seed: base.run.seed,
-        config_digest: base.digest(),
-        cells: out,
-        claims,
-    };
-    let json = serde_json::to_string_pretty(&po).context("cannot encode the results")?;
-    write(&dir.join("report.md"), md.as_bytes())?;
-    write(&dir.join("report.json"), json.as_bytes())?;
-    let rrd = write_rrd(dir)?;
-    if args.json {
-        println!("{json}");
-    } else {
-        print!("{md}");
-        println!(
-            "\n{} cells, {} episodes each, in {wall_s:.1} s wall on {jobs} threads; wrote {}{}",
-            po.cells.len(),
-            base.dqn.episodes,
-            dir.join("report.md").display(),
-            rrd.map_or(String::new(), |p| format!(" and {}", p.display()))
-        );
+    let kappa = paper::smooth(
+        &episodes
+            .iter()
+            .map(|e| e.kappa_a.unwrap_or(0.0))
+            .collect::<Vec<_>>(),
+        paper::SMOOTH_WINDOW,
+    );
+    Curve {
+        summary: paper::summarize_curve(episodes, window),
+        reward: pick(reward),
+        kappa: pick(kappa),
     }
-    Ok(())
 }
 
-fn write(path: &Path, bytes: &[u8]) -> Result<()> {
-    crate::record::train::write_atomic(path, bytes)
-        .with_context(|| format!("cannot write {}", path.display()))
+/// One unit of work.
+enum Job {
+    Run { cell: usize, seed: u64 },
+    Reference { cell: usize, seed: u64 },
 }
 
-/// A cell trained before: its curve from its recording and its model, if both are there and
-/// were made from this cell's config by this program version.
-fn trained_before(cell: &Cell, paths: &TrainPaths) -> Result<Option<(Vec<TrainEpisode>, Model)>> {
+enum Done {
+    Run(Box<UnitResult>, Curve),
+    Reference(Box<ReferenceResult>),
+}
+
+/// A run trained before: its curve and model, if both are there and were made from this
+/// config by this program version.
+fn trained_before(cfg: &Config, paths: &TrainPaths) -> Result<Option<(Vec<TrainEpisode>, Model)>> {
     if !(paths.model.is_file() && paths.recording.is_file()) {
         return Ok(None);
     }
@@ -280,7 +203,7 @@ fn trained_before(cell: &Cell, paths: &TrainPaths) -> Result<Option<(Vec<TrainEp
         .with_context(|| format!("cannot open {}", paths.recording.display()))?;
     let rec = crate::record::Recording::open(std::io::BufReader::new(f))
         .with_context(|| format!("cannot read {}", paths.recording.display()))?;
-    if rec.run_start.config_digest != cell.cfg.digest()
+    if rec.run_start.config_digest != cfg.digest()
         || rec.run_start.program_version != crate::msg::PROGRAM_VERSION
     {
         return Ok(None);
@@ -297,41 +220,408 @@ fn trained_before(cell: &Cell, paths: &TrainPaths) -> Result<Option<(Vec<TrainEp
             })?);
         }
     }
-    if curve.len() != cell.cfg.dqn.episodes as usize {
+    if curve.len() != cfg.dqn.episodes as usize {
         return Ok(None);
     }
     Ok(Some((curve, model)))
 }
 
-fn run_cell(
+/// Trains (or reuses) one cell with one seed, runs its never-learning twin and evaluates both
+/// networks.
+fn run_unit(
     cell: &Cell,
+    seed: u64,
     dir: &Path,
     eval_n: u32,
     reuse: bool,
     bar: &indicatif::ProgressBar,
-) -> Result<CellResult> {
-    let paths = TrainPaths::beside(&dir.join(format!("{}.uwm", cell.name)));
-    if reuse {
-        if let Some((curve, model)) = trained_before(cell, &paths)? {
-            bar.inc(curve.len() as u64);
-            let hash = model.hash();
-            return analyse(cell, &curve, hash, model, eval_n);
+) -> Result<(UnitResult, Curve)> {
+    let mut cfg = cell.cfg.clone();
+    cfg.run.seed = seed;
+    let paths = TrainPaths::beside(&dir.join(format!("{}-s{seed}.uwm", cell.name)));
+    let before = if reuse {
+        trained_before(&cfg, &paths)?
+    } else {
+        None
+    };
+    let (episodes, model) = match before {
+        Some((episodes, model)) => {
+            bar.inc(episodes.len() as u64);
+            (episodes, model)
+        }
+        None => {
+            let mut episodes = Vec::new();
+            let (_, model) = train_to_files(
+                Start::Fresh {
+                    cfg: cfg.clone(),
+                    record_all_slots: false,
+                },
+                &paths,
+                |m| {
+                    episodes.push(m.clone());
+                    bar.inc(1);
+                },
+            )
+            .with_context(|| format!("cannot train {} with seed {seed}", cell.name))?;
+            (episodes, model)
+        }
+    };
+    // The twin that never learns: the same run, no gradient step.
+    let mut nl_cfg = cfg.clone();
+    nl_cfg.dqn.steps_per_slot = 0;
+    let mut t = Trainer::new(&nl_cfg);
+    let mut nl = Vec::with_capacity(cfg.dqn.episodes as usize);
+    while !t.finished() {
+        nl.push(
+            t.train_episode(&mut NullSink, false)
+                .expect("NullSink never fails"),
+        );
+        bar.inc(1);
+    }
+    let window = cfg.dqn.kappa_window as usize;
+    let c = curve(&episodes, window);
+    let hash = model.hash();
+    let eval = paper::team_eval(&run_team(
+        &eval_config(&cfg, eval_n, HunterPolicyKind::Dqn),
+        Some(model),
+    )?);
+    let untrained = Model::from_training(&cfg, &initial_network(&cfg), 0);
+    let u = paper::team_eval(&run_team(
+        &eval_config(&cfg, eval_n, HunterPolicyKind::Dqn),
+        Some(untrained),
+    )?);
+    Ok((
+        UnitResult {
+            cell: cell.name.clone(),
+            delay: cell.delay.into(),
+            tau_max_n: cell.tau_max_n,
+            variant: cell.variant.into(),
+            seed,
+            model_hash: hash,
+            training: c.summary.clone(),
+            no_learning: paper::summarize_curve(&nl, window),
+            eval,
+            untrained: u,
+        },
+        c,
+    ))
+}
+
+/// The reference teams of one condition and seed: pursuit (whose episodes also measure the
+/// conditions, against the same episodes without disturbance) and random turns.
+fn run_reference(cell: &Cell, seed: u64, eval_n: u32) -> Result<ReferenceResult> {
+    let mut cfg = cell.cfg.clone();
+    cfg.run.seed = seed;
+    let pursuit = eval_config(&cfg, eval_n, HunterPolicyKind::Pursuit);
+    let measure = |c: &Config| -> Result<ConditionsSink> {
+        let sim = Sim::new(c);
+        let mut sink = ConditionsSink::new(c.scenario.num_uuvs as usize, c.time.slot_s);
+        match sim.run(&mut sink, |_| {}) {
+            Ok(_) => Ok(sink),
+            Err(never) => match never {},
+        }
+    };
+    let with = measure(&pursuit)?;
+    let calm = if cell.tau_max_n > 0.0 {
+        let mut c = pursuit.clone();
+        c.disturbance.tau_max_n = 0.0;
+        Some(measure(&c)?)
+    } else {
+        None
+    };
+    let random = run_team(&eval_config(&cfg, eval_n, HunterPolicyKind::Random), None)?;
+    Ok(ReferenceResult {
+        delay: cell.delay.into(),
+        tau_max_n: cell.tau_max_n,
+        seed,
+        pursuit: paper::team_eval(&with.ends),
+        random: paper::team_eval(&random),
+        conditions: with.finish(calm.as_ref()),
+    })
+}
+
+/// What `paper --json` prints and `report.json` holds.
+#[derive(Debug, Serialize)]
+struct PaperOutput {
+    episodes: u32,
+    seeds: Vec<u64>,
+    eval_episodes: u32,
+    config_digest: String,
+    rows: Vec<paper::Row>,
+    conditions: Vec<paper::ConditionRow>,
+    claims: Vec<paper::Claim>,
+    runs: Vec<UnitResult>,
+    references: Vec<ReferenceResult>,
+}
+
+/// Times a short training of `cfg` (in memory): slots per second and slots per episode.
+fn measure_speed(cfg: &Config) -> (f64, f64) {
+    let mut c = cfg.clone();
+    c.dqn.episodes = c.dqn.episodes.min(10);
+    let mut t = Trainer::new(&c);
+    let start = std::time::Instant::now();
+    let mut slots = 0u64;
+    while !t.finished() {
+        slots += u64::from(
+            t.train_episode(&mut NullSink, false)
+                .expect("NullSink never fails")
+                .slots,
+        );
+    }
+    let s = start.elapsed().as_secs_f64().max(1e-9);
+    (
+        slots as f64 / s,
+        slots as f64 / f64::from(c.dqn.episodes.max(1)),
+    )
+}
+
+pub fn run(mut args: PaperArgs) -> Result<()> {
+    if let Some(e) = args.scenario.episodes.take() {
+        args.scenario.set.push(format!("dqn.episodes={e}"));
+    }
+    if args.levels.is_empty() || args.levels.iter().any(|l| !(l.is_finite() && *l >= 0.0)) {
+        anyhow::bail!("--levels: every level must be a finite number >= 0 (N)");
+    }
+    if args.eval_episodes == 0 {
+        anyhow::bail!("--eval-episodes: must be >= 1");
+    }
+    let base = args.scenario.load()?;
+    let seeds = parse_seeds(&args.seeds, base.run.seed)?;
+    let grid = cells(&base, &args.levels, !args.no_baseline)?;
+    // One reference set per condition: the first cell of each (delay, level).
+    let conditions: Vec<usize> = (0..grid.len())
+        .filter(|&i| {
+            !grid[..i]
+                .iter()
+                .any(|c| c.delay == grid[i].delay && c.tau_max_n == grid[i].tau_max_n)
+        })
+        .collect();
+    let mut jobs = Vec::new();
+    for &seed in &seeds {
+        for cell in 0..grid.len() {
+            jobs.push(Job::Run { cell, seed });
+        }
+        for &cell in &conditions {
+            jobs.push(Job::Reference { cell, seed });
         }
     }
-    let mut curve = Vec::new();
-    let (summary, model) = train_to_files(
-        Start::Fresh {
-            cfg: cell.cfg.clone(),
-            record_all_slots: false,
-        },
-        &paths,
-        |m| {
-            curve.push(m.clone());
-            bar.inc(1);
-        },
-    )
-    .with_context(|| format!("cannot train cell {}", cell.name))?;
-    analyse(cell, &curve, summary.model_hash, model, eval_n)
+    let threads = args
+        .jobs
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+        .clamp(1, jobs.len());
+    let episodes = base.dqn.episodes;
+    let runs = grid.len() * seeds.len();
+    let (slots_per_s, slots_per_episode) = measure_speed(&grid[0].cfg);
+    let core_h = runs as f64 * f64::from(episodes) * slots_per_episode / slots_per_s / 3600.0;
+    eprintln!(
+        "paper: {runs} trainings ({} cells x {} seeds) of {episodes} episodes, each with a \
+         never-learning twin and greedy evaluations, plus {} reference sets; estimated {core_h:.2} \
+         core-hours, about {:.2} h wall on {threads} threads (measured {slots_per_s:.0} training \
+         slots/s here, {slots_per_episode:.0} slots per early episode: an upper bound, trained \
+         hunters end episodes sooner)",
+        grid.len(),
+        seeds.len(),
+        conditions.len() * seeds.len(),
+        core_h / threads as f64,
+    );
+    let dir = &args.out;
+    let cells_dir = dir.join("cells");
+    std::fs::create_dir_all(&cells_dir)
+        .with_context(|| format!("cannot create output directory {}", cells_dir.display()))?;
+    let total = 2 * runs as u64 * u64::from(episodes);
+    let bar = episode_bar(total);
+    bar.set_message(format!("{} units on {threads} threads", jobs.len()));
+    let wall = std::time::Instant::now();
+    let next = AtomicUsize::new(0);
+    let results: Mutex<Vec<Option<Result<Done>>>> =
+        Mutex::new((0..jobs.len()).map(|_| None).collect());
+    std::thread::scope(|s| {
+        for _ in 0..threads {
+            s.spawn(|| {
+                loop {
+                    let i = next.fetch_add(1, Ordering::SeqCst);
+                    let Some(job) = jobs.get(i) else { break };
+                    let r = match *job {
+                        Job::Run { cell, seed } => run_unit(
+                            &grid[cell],
+                            seed,
+                            &cells_dir,
+                            args.eval_episodes,
+                            args.reuse,
+                            &bar,
+                        )
+                        .map(|(u, c)| Done::Run(Box::new(u), c)),
+                        Job::Reference { cell, seed } => {
+                            run_reference(&grid[cell], seed, args.eval_episodes)
+                                .map(|r| Done::Reference(Box::new(r)))
+                                .with_context(|| {
+                                    format!(
+                                        "the reference teams of {} with seed {seed}",
+                                        grid[cell].name
+                                    )
+                                })
+                        }
+                    };
+                    results.lock().expect("no thread panics holding the lock")[i] = Some(r);
+                }
+            });
+        }
+    });
+    bar.finish_and_clear();
+    let wall_s = wall.elapsed().as_secs_f64();
+    let mut units = Vec::new();
+    let mut curves = Vec::new();
+    let mut refs = Vec::new();
+    for r in results.into_inner().expect("the workers are done") {
+        match r.expect("every job ran")? {
+            Done::Run(u, c) => {
+                units.push(*u);
+                curves.push(c);
+            }
+            Done::Reference(r) => refs.push(*r),
+        }
+    }
+    let modified: Vec<SeedMetrics> = units
+        .iter()
+        .filter(|u| u.variant == "modified")
+        .map(SeedMetrics::of)
+        .collect();
+    let claims = paper::judge(&modified);
+    let rows = paper::rows(&units, &refs);
+    let cond_rows = paper::condition_rows(&refs);
+    let plots = write_plots(dir, &grid, &units, &curves)?;
+    let header = format!(
+        "Each cell trains the DQN for {episodes} episodes on the paper scenario (base config {}) \
+         with each of {} seed(s) ({}); seeds are shared across cells, so every comparison is \
+         paired by seed. Every trained network, the untrained network of the same seed and \
+         config, and the reference teams (pursuit, random turns) are evaluated greedily on \
+         {} episodes with seed + {EVAL_SEED_OFFSET}; \"never learns\" is the same training run \
+         with no gradient step (dqn.steps_per_slot = 0), so its curve shows what exploration \
+         alone gives. Curves are smoothed by a trailing moving average of {} episodes. \
+         Convergence: the windowed kappa ({}-episode windows, read at non-overlapping window \
+         ends) shows a change that a hinge fit finds significant (sup-F above its 95 % quantile \
+         for i.i.d. blocks); runs without one count as not converged, and runs of fewer than \
+         {} windows are too short to test. `uwhunt paper` writes this file; the numbers are the \
+         same at any --jobs.\n",
+        base.digest(),
+        seeds.len(),
+        seeds
+            .iter()
+            .map(|s| s.to_string())
+            .collect::<Vec<_>>()
+            .join(", "),
+        args.eval_episodes,
+        paper::SMOOTH_WINDOW,
+        base.dqn.kappa_window,
+        paper::CONVERGENCE_MIN_BLOCKS,
+    );
+    let md = paper::report_markdown(&header, &rows, &cond_rows, &claims, &plots);
+    let po = PaperOutput {
+        episodes,
+        seeds: seeds.clone(),
+        eval_episodes: args.eval_episodes,
+        config_digest: base.digest(),
+        rows,
+        conditions: cond_rows,
+        claims,
+        runs: units,
+        references: refs,
+    };
+    let json = serde_json::to_string_pretty(&po).context("cannot encode the results")?;
+    write(&dir.join("report.md"), md.as_bytes())?;
+    write(&dir.join("report.json"), json.as_bytes())?;
+    let rrd = write_rrd(dir)?;
+    if args.json {
+        println!("{json}");
+    } else {
+        print!("{md}");
+        println!(
+            "\n{runs} trainings ({} cells x {} seeds), {episodes} episodes each, in {wall_s:.1} s \
+             wall on {threads} threads; wrote {}{}",
+            grid.len(),
+            seeds.len(),
+            dir.join("report.md").display(),
+            rrd.map_or(String::new(), |p| format!(" and {}", p.display()))
+        );
+    }
+    Ok(())
+}
+
+/// The four Fig. 3 curve panels (reward and kappa, per delay model) as SVGs beside the report;
+/// returns (title, file name) of each written.
+fn write_plots(
+    dir: &Path,
+    grid: &[Cell],
+    units: &[UnitResult],
+    curves: &[Curve],
+) -> Result<Vec<(String, String)>> {
+    let mut out = Vec::new();
+    let mut levels: Vec<f64> = grid.iter().map(|c| c.tau_max_n).collect();
+    levels.sort_by(f64::total_cmp);
+    levels.dedup();
+    for (delay, panels) in [("none", ["b", "c"]), ("acoustic", ["e", "f"])] {
+        for (what, panel) in ["reward", "kappa"].into_iter().zip(panels) {
+            let mut series = Vec::new();
+            for cell in grid.iter().filter(|c| c.delay == delay) {
+                let runs: Vec<&Curve> = units
+                    .iter()
+                    .zip(curves)
+                    .filter(|(u, _)| u.cell == cell.name)
+                    .map(|(_, c)| c)
+                    .collect();
+                let Some(first) = runs.first() else { continue };
+                let n = first.reward.len();
+                let step = (units[0].training.episodes as usize)
+                    .div_ceil(PLOT_POINTS)
+                    .max(1);
+                series.push(Series {
+                    label: format!("tau {} N, {}", cell.tau_max_n, cell.variant),
+                    color_index: levels
+                        .iter()
+                        .position(|l| *l == cell.tau_max_n)
+                        .unwrap_or(0),
+                    light: cell.variant == "baseline",
+                    episodes: (0..n).map(|k| (k * step) as u32).collect(),
+                    seeds: runs
+                        .iter()
+                        .map(|c| {
+                            if what == "reward" {
+                                c.reward.clone()
+                            } else {
+                                c.kappa.clone()
+                            }
+                        })
+                        .collect(),
+                });
+            }
+            let (title, y) = if what == "reward" {
+                (
+                    format!(
+                        "Fig. 3 ({panel}): episode reward, delay {delay} (mean over seeds, band: their range)"
+                    ),
+                    "reward (moving average of 100)",
+                )
+            } else {
+                (
+                    format!(
+                        "Fig. 3 ({panel}): consistency kappa, delay {delay} (mean over seeds, band: their range)"
+                    ),
+                    "cumulative kappa, tau-a (moving average of 100)",
+                )
+            };
+            if let Some(svg) = panel_svg(&title, y, &series) {
+                let file = format!("fig3-{what}-{delay}.svg");
+                write(&dir.join(&file), svg.as_bytes())?;
+                out.push((title, file));
+            }
+        }
+    }
+    Ok(out)
+}
+
+fn write(path: &Path, bytes: &[u8]) -> Result<()> {
+    crate::record::train::write_atomic(path, bytes)
+        .with_context(|| format!("cannot write {}", path.display()))
 }
 
 /// Writes `paper.rrd` from the cells' training recordings (needs the `rerun` feature).
@@ -351,4 +641,20 @@ pub fn write_rrd(dir: &Path) -> Result<Option<PathBuf>> {
         dir.display()
     );
     Ok(None)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn seeds_parse() {
+        assert_eq!(parse_seeds("3", 7).expect("count"), vec![7, 8, 9]);
+        assert_eq!(parse_seeds("1,5,2", 7).expect("list"), vec![1, 2, 5]);
+        assert_eq!(parse_seeds("1..=3", 7).expect("range"), vec![1, 2, 3]);
+        assert_eq!(parse_seeds("1..3", 7).expect("range"), vec![1, 2]);
+        for bad in ["0", "x", "1,1", "3..1", "1..=x"] {
+            assert!(parse_seeds(bad, 1).is_err(), "{bad}");
+        }
+    }
 }

@@ -517,6 +517,9 @@ pub enum HunterPolicyKind {
     /// A trained model (SPEC 10), greedy. The model is not a config value: the shell loads the
     /// file given with `--model` and the recording embeds it, so a replay needs no path.
     Dqn,
+    /// Random commands (acceleration and turn uniform in their ranges, from the `policy`
+    /// stream): the reference team that does not coordinate at all (not in SPEC 9).
+    Random,
 }
 
 /// Target policies (SPEC 9).

@@ -132,7 +132,8 @@ impl Policy for Flee {
     }
 }
 
-/// A target that wanders: acceleration uniform in [-a_max, a_max], heading change uniform in
+/// A node that wanders (the `random` target, and the `random` hunters' reference team):
+/// acceleration uniform in [-a_max, a_max], heading change uniform in
 /// the command range, two draws per decision from the `policy` stream.
 #[derive(Debug, Clone, Default)]
 pub struct RandomWalk;
@@ -163,6 +164,7 @@ pub fn hunter_policy(
             safe_radius_m: cfg.scenario.safe_radius_m,
         }),
         HunterPolicyKind::Game => Box::new(crate::game::policy::GamePolicy::new(cfg)),
+        HunterPolicyKind::Random => Box::new(RandomWalk),
     }
 }
 

@@ -9,9 +9,12 @@
 //! | `fig3/capture_rate/{delay}/{cell}` | capture indicator, moving average of 100 |
 //! | `fig3/paths/{delay}/{cell}/uuv/{i}`, `.../target` | the last recorded training episode's paths — panels (a), (d) |
 //!
-//! `{cell}` is `tau{N}-{modified|baseline}`. The recording id is `uwhunt-paper-` plus the FNV-1a
-//! of the cells' file hashes in name order, and chunks are cut once per cell, so the same
-//! directory gives the same file.
+//! | `fig3/{reward,kappa,kappa_window,capture_rate}/{delay}/{cell}/{mean,min,max}` | the same curve's mean over the cell's seeds and their range (the band) |
+//!
+//! A run's `{cell}` is `tau{N}-{modified|baseline}-s{seed}` (the file name without its delay);
+//! the across-seed entities drop the `-s{seed}`. The recording id is `uwhunt-paper-` plus the
+//! FNV-1a of the runs' file hashes in name order, and chunks are cut once per run and per
+//! cell, so the same directory gives the same file.
 
 use std::io::BufReader;
 use std::path::{Path, PathBuf};
@@ -106,6 +109,14 @@ fn read_cell(path: &Path) -> Result<CellData, ExportError> {
     })
 }
 
+/// A run's cell name without its `-s{seed}` suffix.
+fn seedless(cell: &str) -> &str {
+    match cell.rsplit_once("-s") {
+        Some((head, seed)) if !seed.is_empty() && seed.bytes().all(|b| b.is_ascii_digit()) => head,
+        _ => cell,
+    }
+}
+
 /// The layout: Fig. 3's six panels. Each example-paths panel shows one cell (the first modified
 /// one of its delay model, tau = 0 when the grid has it; the other cells' paths are in the
 /// recording, a click away in the blueprint's entity tree).
@@ -115,7 +126,7 @@ fn blueprint(delays: &[String], cells: &[CellData]) -> Blueprint {
         let example = cells
             .iter()
             .filter(|c| &c.delay == d)
-            .find(|c| c.cell.ends_with("-modified"))
+            .find(|c| seedless(&c.cell).ends_with("-modified"))
             .or_else(|| cells.iter().find(|c| &c.delay == d))
             .map_or(String::new(), |c| format!("/{}", c.cell));
         views.push(
@@ -194,6 +205,47 @@ pub fn export_paper(dir: &Path, out: &Path) -> Result<u32, ExportError> {
                     format!("fig3/paths/{}/{}/{who}", c.delay, c.cell),
                     &LineStrips2D::new([p.clone()]).with_colors([color(node, m)]),
                 ))?;
+            }
+            rr(rec.flush_blocking())?;
+        }
+        // Across seeds: every cell's curves' mean and range per episode.
+        let mut groups: Vec<(String, String)> = cells
+            .iter()
+            .map(|c| (c.delay.clone(), seedless(&c.cell).to_string()))
+            .collect();
+        groups.dedup();
+        for (delay, cell) in groups {
+            let runs: Vec<&CellData> = cells
+                .iter()
+                .filter(|c| c.delay == delay && seedless(&c.cell) == cell)
+                .collect();
+            let n = runs.iter().map(|c| c.episodes.len()).min().unwrap_or(0);
+            let curves = |f: &dyn Fn(&TrainEpisode) -> f64| -> Vec<Vec<f64>> {
+                runs.iter()
+                    .map(|c| smooth(&c.episodes.iter().map(f).collect::<Vec<_>>(), SMOOTH_WINDOW))
+                    .collect()
+            };
+            let what: [(&str, Vec<Vec<f64>>); 4] = [
+                ("reward", curves(&|e| e.reward_total)),
+                ("kappa", curves(&|e| e.kappa_a.unwrap_or(0.0))),
+                ("kappa_window", curves(&|e| e.kappa_window_a.unwrap_or(0.0))),
+                (
+                    "capture_rate",
+                    curves(&|e| f64::from(u8::from(e.outcome == Outcome::Capture))),
+                ),
+            ];
+            for k in 0..n {
+                rec.set_time_sequence("episode", i64::from(runs[0].episodes[k].episode));
+                for (name, series) in &what {
+                    let v: Vec<f64> = series.iter().map(|s| s[k]).collect();
+                    let mean = v.iter().sum::<f64>() / v.len() as f64;
+                    let lo = v.iter().copied().fold(f64::INFINITY, f64::min);
+                    let hi = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+                    let base = format!("fig3/{name}/{delay}/{cell}");
+                    rr(rec.log(format!("{base}/mean"), &Scalars::single(mean)))?;
+                    rr(rec.log(format!("{base}/min"), &Scalars::single(lo)))?;
+                    rr(rec.log(format!("{base}/max"), &Scalars::single(hi)))?;
+                }
             }
             rr(rec.flush_blocking())?;
         }

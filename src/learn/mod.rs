@@ -4,4 +4,5 @@ pub mod dqn;
 pub mod kendall;
 pub mod nn;
 pub mod paper;
+pub mod stats;
 pub mod train;

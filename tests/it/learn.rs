@@ -202,18 +202,22 @@ fn cli_train_eval_record_replay_and_refusals() {
     assert_eq!(o.status.code(), Some(2));
 }
 
+/// `paper --seeds 2`: the report (intervals, tests, reference rows, conditions, figures) is the
+/// same bytes at --jobs 1 and 2, and so are the runs' model files.
 #[test]
 fn paper_report_is_the_same_at_any_jobs() {
     let dir = scratch("learn-paper");
     let run = |jobs: &str, out: &str| {
         let mut args = vec![
             "paper",
+            "--seeds",
+            "2",
             "--episodes",
             "3",
             "--levels",
             "0,10",
             "--eval-episodes",
-            "2",
+            "4",
             "--jobs",
             jobs,
             "--out",
@@ -222,24 +226,86 @@ fn paper_report_is_the_same_at_any_jobs() {
         for s in SMALL.iter().filter(|s| !s.starts_with("dqn.episodes")) {
             args.extend(["--set", s]);
         }
-        ok(&uwhunt(&args, &dir));
-        std::fs::read_to_string(dir.join(out).join("report.json")).expect("report.json")
+        let o = uwhunt(&args, &dir);
+        ok(&o);
+        let err = String::from_utf8_lossy(&o.stderr).into_owned();
+        assert!(
+            err.contains("16 trainings (8 cells x 2 seeds)") && err.contains("core-hours"),
+            "{err}"
+        );
     };
-    let one = run("1", "p1");
-    let two = run("2", "p2");
-    assert_eq!(one, two, "report.json at --jobs 1 and 2");
-    let v: serde_json::Value = serde_json::from_str(&one).expect("JSON");
-    assert_eq!(v["cells"].as_array().map(Vec::len), Some(8));
-    assert_eq!(v["claims"].as_array().map(Vec::len), Some(4));
-    let md = std::fs::read_to_string(dir.join("p1/report.md")).expect("report.md");
-    for claim in ["1. **", "2. **", "3. **", "4. **"] {
-        assert!(md.contains(claim), "{md}");
+    run("1", "p1");
+    run("2", "p2");
+    let files = [
+        "report.md",
+        "report.json",
+        "fig3-reward-none.svg",
+        "fig3-kappa-none.svg",
+        "fig3-reward-acoustic.svg",
+        "fig3-kappa-acoustic.svg",
+    ];
+    for f in files {
+        let a = std::fs::read(dir.join("p1").join(f)).expect("written at --jobs 1");
+        let b = std::fs::read(dir.join("p2").join(f)).expect("written at --jobs 2");
+        assert_eq!(a, b, "{f} at --jobs 1 and 2");
     }
-    for f in ["none-tau0-modified", "acoustic-tau10-baseline"] {
-        let a = std::fs::read(dir.join(format!("p1/cells/{f}.uwm"))).expect("cell model");
-        let b = std::fs::read(dir.join(format!("p2/cells/{f}.uwm"))).expect("cell model");
+    let json = std::fs::read_to_string(dir.join("p1/report.json")).expect("report.json");
+    let v: serde_json::Value = serde_json::from_str(&json).expect("JSON");
+    assert_eq!(v["runs"].as_array().map(Vec::len), Some(16));
+    assert_eq!(v["references"].as_array().map(Vec::len), Some(8));
+    assert_eq!(v["claims"].as_array().map(Vec::len), Some(4));
+    assert_eq!(v["seeds"], serde_json::json!([1, 2]));
+    let md = std::fs::read_to_string(dir.join("p1/report.md")).expect("report.md");
+    for part in [
+        "1. **",
+        "4. **",
+        "sign-flip p =",
+        "Holm p =",
+        "| untrained network |",
+        "| never learns (training curve) |",
+        "| pursuit |",
+        "| random turns |",
+        "## Conditions",
+        "RMS displacement",
+        "](fig3-kappa-acoustic.svg)",
+        "**inconclusive**",
+    ] {
+        assert!(md.contains(part), "no {part:?} in\n{md}");
+    }
+    // Two seeds cannot pass the Holm level, and the report says so.
+    assert!(md.contains("no verdict can pass the Holm level"), "{md}");
+    for f in ["none-tau0-modified-s1", "acoustic-tau10-baseline-s2"] {
+        let a = std::fs::read(dir.join(format!("p1/cells/{f}.uwm"))).expect("run model");
+        let b = std::fs::read(dir.join(format!("p2/cells/{f}.uwm"))).expect("run model");
         assert_eq!(a, b, "{f}");
     }
+    // --reuse reads the runs back and writes the same report.
+    let mut args = vec![
+        "paper",
+        "--seeds",
+        "2",
+        "--episodes",
+        "3",
+        "--levels",
+        "0,10",
+        "--eval-episodes",
+        "4",
+        "--out",
+        "p1",
+        "--reuse",
+    ];
+    for s in SMALL.iter().filter(|s| !s.starts_with("dqn.episodes")) {
+        args.extend(["--set", s]);
+    }
+    ok(&uwhunt(&args, &dir));
+    assert_eq!(
+        std::fs::read_to_string(dir.join("p1/report.md")).expect("report.md"),
+        md,
+        "report after --reuse"
+    );
+    let o = uwhunt(&["paper", "--seeds", "1,1", "--out", "bad"], &dir);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--seeds"));
 }
 
 /// Mutated model files and checkpoints are refused with an error, never a panic; the intact
