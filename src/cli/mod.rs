@@ -102,9 +102,10 @@ pub enum Command {
     )]
     Train(train::TrainArgs),
     /// The paper's Fig. 3 grid from one command: train every cell (delay x disturbance x DQN
-    /// variant) in parallel, evaluate, and write report.md, report.json and paper.rrd.
+    /// variant) with every seed in parallel, run the reference teams, judge the claims with
+    /// tests across seeds, and write report.md, report.json, the figures and paper.rrd.
     #[command(
-        after_help = "Examples:\n  uwhunt paper                               # 5000 episodes per cell, like the paper\n  uwhunt paper --episodes 200 --out out/quick --jobs 2\n  uwhunt paper --levels 0,10 --no-baseline --episodes 1000\n  uwhunt paper --reuse                       # the report again; trains only missing cells\n  uwhunt export out/paper                    # paper.rrd again, from the cells' recordings"
+        after_help = "Examples:\n  uwhunt paper                               # one seed, 5000 episodes per cell, like the paper\n  uwhunt paper --seeds 10                    # seeds 1..=10: enough for the claims' tests to decide\n  uwhunt paper --seeds 1,4,9 --levels 0,20   # a list of seeds, two disturbance levels\n  uwhunt paper --episodes 200 --out out/quick --jobs 2\n  uwhunt paper --seeds 12 --reuse            # add seeds 11 and 12 to a 10-seed directory\n  uwhunt export out/paper                    # paper.rrd again, from the runs' recordings"
     )]
     Paper(paper::PaperArgs),
     /// Print or check scenario configurations.

@@ -416,9 +416,9 @@ pub fn run(mut args: PaperArgs) -> Result<()> {
     eprintln!(
         "paper: {runs} trainings ({} cells x {} seeds) of {episodes} episodes, each with a \
          never-learning twin and greedy evaluations, plus {} reference sets; estimated {core_h:.2} \
-         core-hours, about {:.2} h wall on {threads} threads (measured {slots_per_s:.0} training \
-         slots/s here, {slots_per_episode:.0} slots per early episode: an upper bound, trained \
-         hunters end episodes sooner)",
+         core-hours, about {:.2} h wall on {threads} threads (from the first 10 episodes of one \
+         training here: {slots_per_s:.0} slots/s, {slots_per_episode:.0} slots per episode; \
+         learned policies change episode lengths, so read it as a rough figure)",
         grid.len(),
         seeds.len(),
         conditions.len() * seeds.len(),

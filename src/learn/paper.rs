@@ -414,6 +414,11 @@ pub struct Claim {
     /// Seeds an exact test at the Holm-corrected level needs for 80 % power at the observed
     /// standardized effect (normal approximation), when that effect is not 0.
     pub seeds_for_80_power: Option<u32>,
+    /// The effect the paper reports, in the per-seed value's units, where it gives one (claim
+    /// 1: 2300 - 1800 = 500 episodes of 5000, scaled to the run length).
+    pub paper_effect: Option<f64>,
+    /// Seeds for 80 % power at the paper's effect and the observed seed-to-seed SD.
+    pub seeds_for_80_power_at_paper_effect: Option<u32>,
     pub note: String,
 }
 
@@ -536,6 +541,7 @@ fn seeds_for_power(d: f64, alpha: f64) -> Option<u32> {
 /// Judges SPEC 12's four claims on the modified-DQN runs (see the module's rules).
 pub fn judge(runs: &[SeedMetrics]) -> Vec<Claim> {
     let values = claim_values(runs);
+    let episodes = runs.iter().map(|r| r.episodes).max().unwrap_or(5000);
     let mut rng = Stream::new(0, RUN_SCOPE, "paper-sign-flip");
     let p: Vec<f64> = values
         .iter()
@@ -576,6 +582,13 @@ pub fn judge(runs: &[SeedMetrics]) -> Vec<Claim> {
             p_holm: p_holm[i],
             verdict,
             seeds_for_80_power: d.and_then(|d| seeds_for_power(d, ALPHA / 4.0)),
+            paper_effect: (i == 0).then_some(500.0 * f64::from(episodes) / 5000.0),
+            seeds_for_80_power_at_paper_effect: (i == 0)
+                .then(|| {
+                    let sd = effect.and_then(|e| e.sd).filter(|s| *s > 0.0)?;
+                    seeds_for_power(500.0 * f64::from(episodes) / 5000.0 / sd, ALPHA / 4.0)
+                })
+                .flatten(),
             note,
             values: v,
         });
@@ -821,6 +834,32 @@ pub fn report_markdown(
             ));
         }
     }
+    let spread: Vec<&Row> = rows
+        .iter()
+        .filter(|r| (r.team == "modified" || r.team == "baseline") && r.seeds >= 2)
+        .collect();
+    if !spread.is_empty() {
+        s.push_str("\n## Seed-to-seed spread\n\nThe standard deviation across seeds of each DQN metric (what a single-seed comparison is up against).\n\n| delay | tau_max (N) | DQN | seeds | convergence episode | final windowed kappa | final reward | eval capture rate | eval kappa | eval reward |\n|---|---|---|---|---|---|---|---|---|---|\n");
+        let sd = |i: &Option<Interval>, digits: usize| {
+            i.and_then(|i| i.sd)
+                .map_or("-".to_string(), |v| format!("{v:.digits$}"))
+        };
+        for r in spread {
+            s.push_str(&format!(
+                "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
+                r.delay,
+                r.tau_max_n,
+                r.team,
+                r.seeds,
+                sd(&r.convergence_episode, 0),
+                sd(&r.final_kappa_window, 4),
+                sd(&r.final_reward, 2),
+                sd(&r.eval_capture_rate, 3),
+                sd(&r.eval_kappa, 4),
+                sd(&r.eval_reward, 2),
+            ));
+        }
+    }
     if !conditions.is_empty() {
         s.push_str("\n## Conditions (measured from the pursuit team's evaluation episodes)\n\nBelief ages: every UUV's beliefs of every other node at every decision. delta: the paper's average delay (Eq. 7) at the decisions, in s and in whole slots. RMS displacement: distance of the UUVs from where the same episodes (same seed and policy) put them without disturbance, over the slots both runs reach. Mean over seeds [95 % interval]; packet counts summed over seeds.\n\n| delay | tau_max (N) | seeds | belief age mean (s) | p50 (s) | p95 (s) | packets emitted | decoded | lost (by reason) | delta (s) | delta (slots) | RMS displacement (m) |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n");
         for c in conditions {
@@ -865,6 +904,9 @@ pub fn report_markdown(
             c.p_holm,
             c.seeds_for_80_power.map_or(String::new(), |n| format!(
                 " At this effect, about {n} seeds would give 80 % power (normal approximation, at least the exact test's minimum)."
+            )) + &c.seeds_for_80_power_at_paper_effect.map_or(String::new(), |n| format!(
+                " At the paper's effect ({:.0} episodes) and this spread, about {n} seeds.",
+                c.paper_effect.unwrap_or(0.0)
             )),
             if c.note.is_empty() {
                 String::new()
