@@ -355,24 +355,55 @@ struct PaperOutput {
 }
 
 /// Times a short training of `cfg` (in memory): slots per second and slots per episode.
-fn measure_speed(cfg: &Config) -> (f64, f64) {
-    let mut c = cfg.clone();
-    c.dqn.episodes = c.dqn.episodes.min(10);
-    let mut t = Trainer::new(&c);
-    let start = std::time::Instant::now();
-    let mut slots = 0u64;
-    while !t.finished() {
-        slots += u64::from(
-            t.train_episode(&mut NullSink, false)
-                .expect("NullSink never fails")
-                .slots,
-        );
+/// A rough speed probe for the cost estimate printed before the grid starts (stderr only, never
+/// in a report): a training's slots per second once its replay memory is full (a full memory
+/// samples from a buffer larger than the cache, which is what most of a long training does), the
+/// never-learning twin's slots per second (acting only), and the slots per episode seen while the
+/// memory filled. Learned policies change episode lengths, so the estimate is a rough figure;
+/// the CLI says so.
+struct SpeedProbe {
+    train_slots_per_s: f64,
+    act_slots_per_s: f64,
+    slots_per_episode: f64,
+}
+
+fn measure_speed(cfg: &Config) -> SpeedProbe {
+    let timed = |c: &Config, warm_slots: u64, timed_episodes: u32| -> (f64, f64) {
+        let mut c = c.clone();
+        c.dqn.episodes = 2000;
+        let mut t = Trainer::new(&c);
+        let mut episode = |t: &mut Trainer| {
+            u64::from(
+                t.train_episode(&mut NullSink, false)
+                    .expect("NullSink never fails")
+                    .slots,
+            )
+        };
+        let (mut warm, mut warm_episodes) = (0u64, 0u32);
+        while warm < warm_slots && warm_episodes < 1000 && !t.finished() {
+            warm += episode(&mut t);
+            warm_episodes += 1;
+        }
+        let start = std::time::Instant::now();
+        let mut slots = 0u64;
+        for _ in 0..timed_episodes {
+            slots += episode(&mut t);
+        }
+        let s = start.elapsed().as_secs_f64().max(1e-9);
+        let per_episode = (warm + slots) as f64 / f64::from(warm_episodes + timed_episodes);
+        (slots as f64 / s, per_episode)
+    };
+    // The memory holds `memory` transitions, one per UUV per slot.
+    let fill = u64::from(cfg.dqn.memory) / u64::from(cfg.scenario.num_uuvs.max(1)) + 1;
+    let (train_slots_per_s, slots_per_episode) = timed(cfg, fill, 10);
+    let mut twin = cfg.clone();
+    twin.dqn.steps_per_slot = 0;
+    let (act_slots_per_s, _) = timed(&twin, 0, 10);
+    SpeedProbe {
+        train_slots_per_s,
+        act_slots_per_s,
+        slots_per_episode,
     }
-    let s = start.elapsed().as_secs_f64().max(1e-9);
-    (
-        slots as f64 / s,
-        slots as f64 / f64::from(c.dqn.episodes.max(1)),
-    )
 }
 
 pub fn run(mut args: PaperArgs) -> Result<()> {
@@ -411,18 +442,28 @@ pub fn run(mut args: PaperArgs) -> Result<()> {
         .clamp(1, jobs.len());
     let episodes = base.dqn.episodes;
     let runs = grid.len() * seeds.len();
-    let (slots_per_s, slots_per_episode) = measure_speed(&grid[0].cfg);
-    let core_h = runs as f64 * f64::from(episodes) * slots_per_episode / slots_per_s / 3600.0;
+    let probe = measure_speed(&grid[0].cfg);
+    // Per run: the training, its never-learning twin (acting only) and two greedy evaluations;
+    // the reference sets are acting-only episodes too (pursuit twice, random once).
+    let train_s = f64::from(episodes) * probe.slots_per_episode / probe.train_slots_per_s;
+    let act_episodes = runs as f64 * f64::from(episodes + 2 * args.eval_episodes)
+        + (conditions.len() * seeds.len()) as f64 * 3.0 * f64::from(args.eval_episodes);
+    let core_h = (runs as f64 * train_s
+        + act_episodes * probe.slots_per_episode / probe.act_slots_per_s)
+        / 3600.0;
     eprintln!(
         "paper: {runs} trainings ({} cells x {} seeds) of {episodes} episodes, each with a \
          never-learning twin and greedy evaluations, plus {} reference sets; estimated {core_h:.2} \
-         core-hours, about {:.2} h wall on {threads} threads (from the first 10 episodes of one \
-         training here: {slots_per_s:.0} slots/s, {slots_per_episode:.0} slots per episode; \
-         learned policies change episode lengths, so read it as a rough figure)",
+         core-hours, about {:.2} h wall on {threads} threads (probe here: {:.0} slots/s training \
+         with a full replay memory, {:.0} slots/s acting only, {:.0} slots per episode; learned \
+         policies change episode lengths, so read it as a rough figure)",
         grid.len(),
         seeds.len(),
         conditions.len() * seeds.len(),
         core_h / threads as f64,
+        probe.train_slots_per_s,
+        probe.act_slots_per_s,
+        probe.slots_per_episode,
     );
     let dir = &args.out;
     let cells_dir = dir.join("cells");
