@@ -372,7 +372,7 @@ fn measure_speed(cfg: &Config) -> SpeedProbe {
         let mut c = c.clone();
         c.dqn.episodes = 2000;
         let mut t = Trainer::new(&c);
-        let mut episode = |t: &mut Trainer| {
+        let episode = |t: &mut Trainer| {
             u64::from(
                 t.train_episode(&mut NullSink, false)
                     .expect("NullSink never fails")
