@@ -33,9 +33,36 @@ pub struct EvalArgs {
     /// and `[dqn]` settings): the baseline a trained model is compared with.
     #[arg(long, conflicts_with = "model")]
     pub untrained: bool,
+    /// Also run these hunters (pursuit, game or random) against the same target on the same
+    /// seed and episodes, and print them beside the first: the reference a model is read
+    /// against. With --json the reference's statistics are under `vs`, with the ratio of the
+    /// mean capture times.
+    #[arg(long, value_name = "HUNTERS")]
+    pub vs: Option<String>,
     /// Print the statistics as JSON.
     #[arg(long)]
     pub json: bool,
+}
+
+/// `eval --vs`: the reference run and how the evaluated team compares.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct VsStats {
+    #[serde(flatten)]
+    pub stats: EvalStats,
+    /// Mean capture time of the evaluated hunters over the reference's (absent when either
+    /// captured nothing).
+    pub capture_time_ratio: Option<f64>,
+    /// Capture rate of the evaluated hunters minus the reference's.
+    pub capture_rate_difference: f64,
+}
+
+/// What `eval --json` prints: the statistics and, with `--vs`, the reference's.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+struct EvalOutput {
+    #[serde(flatten)]
+    stats: EvalStats,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    vs: Option<VsStats>,
 }
 
 /// The statistics `eval` reports.
@@ -120,13 +147,49 @@ pub fn stats(sim: &Sim, ends: &[EpisodeEnd]) -> EvalStats {
     }
 }
 
+fn line(s: &EvalStats) -> String {
+    let f = |x: Option<f64>| x.map_or("-".into(), |v| format!("{v:.1}"));
+    format!(
+        "{} vs {} ({} delay), {} episodes: capture rate {:.3}, capture time mean {} median {} slots; \
+         escape {}, collision {}, timeout {}; mean P_E {:.4}, mean belief age {:.3} s",
+        s.hunters,
+        s.target,
+        s.delay_model,
+        s.episodes,
+        s.capture_rate,
+        f(s.mean_capture_slots),
+        f(s.median_capture_slots),
+        s.escapes,
+        s.collisions,
+        s.timeouts,
+        s.mean_payoff_system,
+        s.mean_belief_age_s
+    )
+}
+
 pub fn run(args: EvalArgs) -> Result<()> {
     let mut scenario = args.scenario;
-    if let Some(h) = &args.hunters {
-        scenario.set.push(format!("policy.hunters={h}"));
-    }
     if let Some(t) = &args.target {
         scenario.set.push(format!("policy.target={t}"));
+    }
+    // The reference: the same config, seed and episodes with other hunters (parsed before the
+    // evaluated hunters are set, so `--vs` overrides nothing but the hunters).
+    let reference = match &args.vs {
+        Some(h) => {
+            let mut r = scenario.clone();
+            r.model = None;
+            r.set.push(format!("policy.hunters={h}"));
+            if r.load()?.policy.hunters == crate::config::HunterPolicyKind::Dqn {
+                anyhow::bail!(
+                    "--vs {h}: the reference must be a scripted team (pursuit, game or random)"
+                );
+            }
+            Some(r.load_sim()?)
+        }
+        None => None,
+    };
+    if let Some(h) = &args.hunters {
+        scenario.set.push(format!("policy.hunters={h}"));
     }
     let sim = if args.untrained {
         scenario.set.insert(0, "policy.hunters=dqn".into());
@@ -151,29 +214,36 @@ pub fn run(args: EvalArgs) -> Result<()> {
         None => run_episodes(&sim, threads),
     };
     let s = stats(&sim, &ends);
+    let vs = reference.map(|r| {
+        let v = stats(&r, &run_episodes(&r, threads));
+        VsStats {
+            capture_time_ratio: match (s.mean_capture_slots, v.mean_capture_slots) {
+                (Some(a), Some(b)) if b > 0.0 => Some(a / b),
+                _ => None,
+            },
+            capture_rate_difference: s.capture_rate - v.capture_rate,
+            stats: v,
+        }
+    });
     if args.json {
+        let out = EvalOutput { stats: s, vs };
         println!(
             "{}",
-            serde_json::to_string_pretty(&s).context("cannot encode")?
+            serde_json::to_string_pretty(&out).context("cannot encode")?
         );
     } else {
-        let f = |x: Option<f64>| x.map_or("-".into(), |v| format!("{v:.1}"));
-        println!(
-            "{} vs {} ({} delay), {} episodes: capture rate {:.3}, capture time mean {} median {} slots; \
-             escape {}, collision {}, timeout {}; mean P_E {:.4}, mean belief age {:.3} s",
-            s.hunters,
-            s.target,
-            s.delay_model,
-            s.episodes,
-            s.capture_rate,
-            f(s.mean_capture_slots),
-            f(s.median_capture_slots),
-            s.escapes,
-            s.collisions,
-            s.timeouts,
-            s.mean_payoff_system,
-            s.mean_belief_age_s
-        );
+        println!("{}", line(&s));
+        if let Some(v) = &vs {
+            println!("{}", line(&v.stats));
+            println!(
+                "{} against {} on the same seed and episodes: capture rate {:+.3}, capture time {}",
+                s.hunters,
+                v.stats.hunters,
+                v.capture_rate_difference,
+                v.capture_time_ratio
+                    .map_or("- (no captures on one side)".into(), |r| format!("{r:.2}x"))
+            );
+        }
     }
     Ok(())
 }

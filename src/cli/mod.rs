@@ -92,7 +92,7 @@ pub enum Command {
     },
     /// Evaluate a hunters-vs-target matchup over N seeded episodes (in parallel).
     #[command(
-        after_help = "Examples:\n  uwhunt eval --hunters game --target flee --episodes 200\n  uwhunt eval --hunters pursuit --target game --set delay.model=none --json\n  uwhunt eval --hunters game --target game --threads 1 -o eval.mcap"
+        after_help = "Examples:\n  uwhunt eval --hunters game --target flee --episodes 200\n  uwhunt eval --hunters pursuit --target game --set delay.model=none --json\n  uwhunt eval --hunters game --target game --threads 1 -o eval.mcap\n  uwhunt eval --model out/dqn.uwm --episodes 200 --vs pursuit   # a model beside pursuit, same seeds"
     )]
     Eval(eval::EvalArgs),
     /// Train the hunters with the modified DQN (SPEC 10): a model file, a training recording and
@@ -131,7 +131,7 @@ pub enum Command {
 }
 
 /// Scenario selection shared by the commands that simulate.
-#[derive(Debug, Args)]
+#[derive(Debug, Clone, Args)]
 pub struct ScenarioArgs {
     /// A TOML scenario (keys left out keep their defaults; see `uwhunt config --print-default`).
     #[arg(long, value_name = "FILE")]

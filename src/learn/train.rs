@@ -53,6 +53,11 @@ impl TrainState {
 
 /// The config a training run of `cfg` uses: hunters are the learner (`policy.hunters = dqn`)
 /// and the run has `dqn.episodes` episodes. The training recording holds this config.
+///
+/// The target keeps `cfg`'s scripted `policy.target` (`flee` by default) and does not learn.
+/// Departure from Algorithm 1, documented: the paper's Q-update takes the target's best reply
+/// (a minimum over the joint action of hunters and target); here the hunters learn against a
+/// fixed target policy.
 pub fn training_config(cfg: &Config) -> Config {
     let mut c = cfg.clone();
     c.policy.hunters = HunterPolicyKind::Dqn;

@@ -57,6 +57,51 @@ fn eval_recording_replays_and_agrees_with_the_parallel_run() {
     );
 }
 
+/// `eval --vs pursuit` runs the reference on the same seed and episodes: its numbers are those of
+/// `eval --hunters pursuit` alone, and the comparison is computed from both.
+#[test]
+fn eval_vs_runs_the_reference_on_the_same_episodes() {
+    let dir = scratch("eval-vs");
+    let base = ["eval", "--episodes", "6", "--seed", "3", "--json"];
+    let run = |extra: &[&str]| -> serde_json::Value {
+        let o = uwhunt(&[&base[..], extra].concat(), &dir);
+        assert_eq!(
+            o.status.code(),
+            Some(0),
+            "{}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        serde_json::from_slice(&o.stdout).expect("json")
+    };
+    let both = run(&["--hunters", "random", "--vs", "pursuit"]);
+    let random = run(&["--hunters", "random"]);
+    let pursuit = run(&["--hunters", "pursuit"]);
+    let vs = both["vs"].clone();
+    let mut first = both.clone();
+    first.as_object_mut().expect("object").remove("vs");
+    assert_eq!(first, random, "the evaluated team is unchanged by --vs");
+    let mut reference = vs.clone();
+    let obj = reference.as_object_mut().expect("object");
+    obj.remove("capture_time_ratio");
+    let diff = obj.remove("capture_rate_difference").expect("difference");
+    assert_eq!(
+        reference, pursuit,
+        "the reference is pursuit on the same episodes"
+    );
+    let expected = random["capture_rate"].as_f64().expect("rate")
+        - pursuit["capture_rate"].as_f64().expect("rate");
+    assert_eq!(diff.as_f64(), Some(expected));
+    assert!(random.get("vs").is_none(), "no reference without --vs");
+    // A learning team is no reference.
+    let o = uwhunt(&["eval", "--episodes", "2", "--vs", "dqn"], &dir);
+    assert_eq!(
+        o.status.code(),
+        Some(2),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
+
 #[test]
 fn game_decisions_are_recorded_every_slot() {
     let bytes = record(
