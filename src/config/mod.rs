@@ -581,6 +581,32 @@ pub struct DqnCfg {
     pub memory: u32,
     /// Probability of the greedy action while training (the paper's epsilon-greedy 0.9).
     pub greedy_probability: f64,
+    /// Exploration schedule (a departure from Algorithm 1 when on): the greedy probability is
+    /// `greedy_start` at episode 0 and rises linearly to `greedy_probability` at episode
+    /// `greedy_ramp_episodes`, then stays there. 0 episodes (the paper's): `greedy_probability`
+    /// throughout.
+    #[serde(default = "default_greedy_start")]
+    pub greedy_start: f64,
+    #[serde(default)]
+    pub greedy_ramp_episodes: u32,
+    /// Double DQN targets (van Hasselt et al., 2016; a departure from Algorithm 1 when on): the
+    /// online network picks the next action and the target network values it. false (the
+    /// paper's): the target network's max.
+    #[serde(default)]
+    pub double_dqn: bool,
+    /// n-step returns (a departure from Algorithm 1 when above 1): a transition's target is
+    /// sum_{k<n} gamma^k r_k + gamma^n Q(s_n), shorter and without bootstrap at an episode's
+    /// end. 1 (the paper's): one-step.
+    #[serde(default = "default_n_step")]
+    pub n_step: u32,
+    /// The gradient is scaled down so its global L2 norm (over every weight and bias) is at most
+    /// this (a departure from Algorithm 1 when on). 0 (the paper's): no clipping.
+    #[serde(default)]
+    pub grad_clip_norm: f64,
+    /// Gradient steps start once the memory holds this many transitions (never fewer than one
+    /// batch). 0 (the paper's): as soon as it holds one batch.
+    #[serde(default)]
+    pub learning_starts: u32,
     /// The target network is copied from the online one every this many learning steps.
     pub target_update_steps: u32,
     pub loss: LossKind,
@@ -598,6 +624,14 @@ pub struct DqnCfg {
     pub kappa_window: u32,
 }
 
+fn default_greedy_start() -> f64 {
+    0.9
+}
+
+fn default_n_step() -> u32 {
+    1
+}
+
 impl Default for DqnCfg {
     fn default() -> Self {
         DqnCfg {
@@ -607,6 +641,12 @@ impl Default for DqnCfg {
             batch: 128,
             memory: 10_000,
             greedy_probability: 0.9,
+            greedy_start: default_greedy_start(),
+            greedy_ramp_episodes: 0,
+            double_dqn: false,
+            n_step: default_n_step(),
+            grad_clip_norm: 0.0,
+            learning_starts: 0,
             target_update_steps: 100,
             loss: LossKind::Mse,
             steps_per_slot: 1,

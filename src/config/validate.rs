@@ -261,6 +261,25 @@ pub fn validate(c: &Config) -> Result<(), ConfigError> {
         ));
     }
     within("dqn.greedy_probability", d.greedy_probability, 0.0, 1.0)?;
+    within("dqn.greedy_start", d.greedy_start, 0.0, 1.0)?;
+    if d.greedy_ramp_episodes > 10_000_000 {
+        return Err(range_err(
+            "dqn.greedy_ramp_episodes",
+            d.greedy_ramp_episodes,
+            "0 to 10000000",
+        ));
+    }
+    if !(1..=64).contains(&d.n_step) {
+        return Err(range_err("dqn.n_step", d.n_step, "1 to 64"));
+    }
+    non_negative("dqn.grad_clip_norm", d.grad_clip_norm)?;
+    if d.learning_starts > d.memory {
+        return Err(range_err(
+            "dqn.learning_starts",
+            d.learning_starts,
+            &format!("0 to dqn.memory = {}", d.memory),
+        ));
+    }
     if d.target_update_steps == 0 {
         return Err(range_err("dqn.target_update_steps", 0, ">= 1"));
     }

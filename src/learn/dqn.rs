@@ -25,7 +25,7 @@
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-use super::nn::{Adam, Backprop, Loss, Mlp, Trace, loss_and_grad_into};
+use super::nn::{Adam, Backprop, Grads, Loss, Mlp, Trace, loss_and_grad_into};
 use crate::config::{Config, DqnCfg, LossKind, ObservationKind};
 use crate::core::policy::{Observation, Policy};
 use crate::core::rng::{RUN_SCOPE, Stream};
@@ -159,6 +159,125 @@ pub fn initial_network(cfg: &Config) -> Mlp<f32> {
     })
 }
 
+/// The greedy probability of training episode `episode`: `greedy_probability` when the schedule
+/// is off (`greedy_ramp_episodes = 0`, the paper's), else linear from `greedy_start` at episode 0
+/// to `greedy_probability` at episode `greedy_ramp_episodes` and constant after.
+pub fn greedy_probability_at(d: &DqnCfg, episode: u32) -> f64 {
+    if d.greedy_ramp_episodes == 0 || episode >= d.greedy_ramp_episodes {
+        return d.greedy_probability;
+    }
+    let f = f64::from(episode) / f64::from(d.greedy_ramp_episodes);
+    d.greedy_start + (d.greedy_probability - d.greedy_start) * f
+}
+
+/// The bootstrap value of one next state: the target network's max over actions (DQN, the
+/// paper's), or with Double DQN the target network's value of the online network's greedy
+/// action (the first on ties, as [`argmax`]).
+pub fn bootstrap_value(target_q: &[f32], online_q: Option<&[f32]>) -> f32 {
+    match online_q {
+        None => target_q[argmax(target_q)],
+        Some(q) => target_q[argmax(q)],
+    }
+}
+
+/// Scales `g` so its global L2 norm is at most `max_norm` (0: no clipping) and returns the norm
+/// before scaling. The squares are summed in f64 in a fixed order (layer by layer, weights
+/// then biases, in index order), so the result is the same on every instruction set.
+pub fn clip_global_norm(g: &mut Grads<f32>, max_norm: f64) -> f64 {
+    let mut sum = 0.0f64;
+    for v in g.w.iter().chain(g.b.iter()) {
+        for &x in v {
+            sum += f64::from(x) * f64::from(x);
+        }
+    }
+    let norm = sum.sqrt();
+    if max_norm > 0.0 && norm > max_norm {
+        let scale = (max_norm / norm) as f32;
+        for v in g.w.iter_mut().chain(g.b.iter_mut()) {
+            for x in v.iter_mut() {
+                *x *= scale;
+            }
+        }
+    }
+    norm
+}
+
+/// One UUV's decisions waiting to become n-step transitions: at most n, oldest first, each
+/// with its slot's reward once the world hands it out.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct NStepQueue {
+    steps: std::collections::VecDeque<(Vec<f32>, usize, Option<f64>)>,
+}
+
+/// A transition out of an [`NStepQueue`]: state, action and the discounted sum of its rewards.
+pub type NStepTransition = (Vec<f32>, usize, f64);
+
+impl NStepQueue {
+    pub fn len(&self) -> usize {
+        self.steps.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.steps.is_empty()
+    }
+
+    pub fn clear(&mut self) {
+        self.steps.clear();
+    }
+
+    /// A new decision (its reward comes later).
+    pub fn push(&mut self, state: Vec<f32>, action: usize) {
+        self.steps.push_back((state, action, None));
+    }
+
+    /// The newest decision's reward.
+    pub fn reward(&mut self, r: f64) {
+        if let Some(last) = self.steps.back_mut() {
+            last.2 = Some(r);
+        }
+    }
+
+    /// sum_k gamma^k r_k over the decisions from `from` on, by Horner's rule from the newest
+    /// (for one decision: its reward, exactly).
+    fn discounted(&self, from: usize, gamma: f64) -> f64 {
+        let r = |i: usize| {
+            self.steps[i]
+                .2
+                .expect("the world hands out a slot's reward before the next decision")
+        };
+        let last = self.steps.len() - 1;
+        let mut acc = r(last);
+        for i in (from..last).rev() {
+            acc = r(i) + gamma * acc;
+        }
+        acc
+    }
+
+    /// With `n` rewarded decisions queued, the oldest one's n-step transition (bootstrapped
+    /// from the state that follows the newest).
+    pub fn pop_ready(&mut self, n: usize, gamma: f64) -> Option<NStepTransition> {
+        if self.steps.len() < n {
+            return None;
+        }
+        let ret = self.discounted(0, gamma);
+        let (s, a, _) = self.steps.pop_front().expect("n >= 1 decisions");
+        Some((s, a, ret))
+    }
+
+    /// At an episode's end: every queued decision's truncated return (terminal, no
+    /// bootstrap), oldest first.
+    pub fn flush(&mut self, gamma: f64) -> Vec<NStepTransition> {
+        let out = (0..self.steps.len())
+            .map(|i| {
+                let (s, a, _) = &self.steps[i];
+                (s.clone(), *a, self.discounted(i, gamma))
+            })
+            .collect();
+        self.steps.clear();
+        out
+    }
+}
+
 /// The replay memory: a ring buffer of transitions of all UUVs (SPEC 10).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ReplayMemory {
@@ -211,14 +330,6 @@ impl ReplayMemory {
         self.head = (self.head + 1) % self.capacity;
         self.len = (self.len + 1).min(self.capacity);
     }
-}
-
-/// One UUV's decision waiting for its reward and next observation.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-struct Pending {
-    state: Vec<f32>,
-    action: usize,
-    reward: Option<f32>,
 }
 
 /// Per-episode learning statistics.
@@ -291,6 +402,10 @@ struct Scratch {
     /// bit for bit.
     target_max: Vec<f32>,
     target_gen: Vec<u64>,
+    /// Double DQN: the online network's Q of the batch's next states.
+    online_next: Trace<f32>,
+    /// Double DQN: per batch row, its row among the next states (terminal rows: none).
+    next_row: Vec<Option<usize>>,
 }
 
 /// The training-time hunters' policy: epsilon-greedy on the shared network, storing every
@@ -300,10 +415,14 @@ pub struct Learner {
     pub state: LearnerState,
     cfg: DqnCfg,
     scale: ObsScale,
-    discount: f32,
+    /// gamma, and gamma^n (the bootstrap discount of an n-step transition; gamma for n = 1).
+    gamma: f64,
+    discount_n: f32,
+    /// The greedy probability of the current episode.
+    greedy: f64,
     seed: u64,
     rng_memory: Stream,
-    pending: Vec<Option<Pending>>,
+    pending: Vec<NStepQueue>,
     pub episode: EpisodeLearning,
     work: Scratch,
 }
@@ -325,14 +444,24 @@ impl Learner {
                 missing: Vec::new(),
                 target_max: vec![0.0; state.memory.capacity],
                 target_gen: vec![0; state.memory.capacity],
+                online_next: Trace::default(),
+                next_row: Vec::new(),
             },
             state,
             cfg: cfg.dqn.clone(),
             scale: ObsScale::new(cfg),
-            discount: cfg.reward.discount as f32,
+            gamma: cfg.reward.discount,
+            discount_n: {
+                let mut g = 1.0f64;
+                for _ in 0..cfg.dqn.n_step {
+                    g *= cfg.reward.discount;
+                }
+                g as f32
+            },
+            greedy: cfg.dqn.greedy_probability,
             seed: cfg.run.seed,
             rng_memory: Stream::new(cfg.run.seed, 0, "replay-memory"),
-            pending: vec![None; cfg.scenario.num_uuvs as usize],
+            pending: vec![NStepQueue::default(); cfg.scenario.num_uuvs as usize],
             episode: EpisodeLearning::default(),
         }
     }
@@ -341,7 +470,20 @@ impl Learner {
     pub fn begin_episode(&mut self, episode: u32) {
         self.rng_memory = Stream::new(self.seed, u64::from(episode), "replay-memory");
         self.episode = EpisodeLearning::default();
-        self.pending.iter_mut().for_each(|p| *p = None);
+        self.greedy = greedy_probability_at(&self.cfg, episode);
+        self.pending.iter_mut().for_each(NStepQueue::clear);
+    }
+
+    /// The greedy probability of the current episode (see [`greedy_probability_at`]).
+    pub fn greedy_probability(&self) -> f64 {
+        self.greedy
+    }
+
+    /// Stores one transition (the target cache of its slot goes stale).
+    fn store(&mut self, s: &[f32], a: usize, r: f64, next: Option<&[f32]>) {
+        self.work.target_gen[self.state.memory.head] = 0;
+        self.state.memory.push(s, a, r as f32, next);
+        self.state.transitions += 1;
     }
 
     /// One gradient step on a minibatch sampled uniformly (with replacement).
@@ -355,10 +497,21 @@ impl Learner {
         w.idx.clear();
         w.missing.clear();
         let generation = st.learn_steps / u64::from(self.cfg.target_update_steps) + 1;
+        let double = self.cfg.double_dqn;
+        w.next_row.clear();
         for _ in 0..b {
             let i = self.rng_memory.below(st.memory.len as u64) as usize;
             w.s.extend_from_slice(&st.memory.states[i * d..(i + 1) * d]);
-            if !st.memory.terminal[i] && w.target_gen[i] != generation {
+            if double {
+                // Every step's online network differs, so nothing is cached.
+                if st.memory.terminal[i] {
+                    w.next_row.push(None);
+                } else {
+                    w.next_row.push(Some(w.missing.len()));
+                    w.s2.extend_from_slice(&st.memory.next_states[i * d..(i + 1) * d]);
+                    w.missing.push(i);
+                }
+            } else if !st.memory.terminal[i] && w.target_gen[i] != generation {
                 w.target_gen[i] = generation;
                 w.s2.extend_from_slice(&st.memory.next_states[i * d..(i + 1) * d]);
                 w.missing.push(i);
@@ -368,21 +521,36 @@ impl Learner {
         if !w.missing.is_empty() {
             st.target
                 .forward_into(&w.s2, w.missing.len(), &mut w.target_trace);
-            let next_q = &w.target_trace.output;
-            for (n, &i) in w.missing.iter().enumerate() {
-                let row = &next_q[n * NUM_ACTIONS..(n + 1) * NUM_ACTIONS];
-                w.target_max[i] = row[argmax(row)];
+            if double {
+                st.net
+                    .forward_into(&w.s2, w.missing.len(), &mut w.online_next);
+            } else {
+                let next_q = &w.target_trace.output;
+                for (n, &i) in w.missing.iter().enumerate() {
+                    let row = &next_q[n * NUM_ACTIONS..(n + 1) * NUM_ACTIONS];
+                    w.target_max[i] = bootstrap_value(row, None);
+                }
             }
         }
+        let discount = self.discount_n;
         w.target.clear();
-        w.target.extend(w.idx.iter().map(|&i| {
+        for (k, &i) in w.idx.iter().enumerate() {
             let r = st.memory.rewards[i];
-            if st.memory.terminal[i] {
+            let y = if st.memory.terminal[i] {
                 r
+            } else if double {
+                let n = w.next_row[k].expect("a non-terminal row has a next state");
+                let row = n * NUM_ACTIONS..(n + 1) * NUM_ACTIONS;
+                let v = bootstrap_value(
+                    &w.target_trace.output[row.clone()],
+                    Some(&w.online_next.output[row]),
+                );
+                r + discount * v
             } else {
-                r + self.discount * w.target_max[i]
-            }
-        }));
+                r + discount * w.target_max[i]
+            };
+            w.target.push(y);
+        }
         w.selected.clear();
         w.selected
             .extend(w.idx.iter().map(|&i| st.memory.actions[i] as usize));
@@ -401,6 +569,9 @@ impl Learner {
         );
         st.net
             .backward_into(&w.s, &w.trace, &w.selected, &w.grad, &mut w.bp);
+        if self.cfg.grad_clip_norm > 0.0 {
+            clip_global_norm(&mut w.bp.grads, self.cfg.grad_clip_norm);
+        }
         st.adam.step(&mut st.net, &w.bp.grads);
         st.learn_steps += 1;
         if st.learn_steps % u64::from(self.cfg.target_update_steps) == 0 {
@@ -420,48 +591,36 @@ impl Policy for Learner {
     fn decide(&mut self, obs: &Observation, p: &VehicleParams, rng: &mut Stream) -> Command {
         let mut cur = Vec::with_capacity(self.state.memory.obs_len);
         observe(obs, &self.scale, &mut cur);
-        if let Some(prev) = self.pending[obs.node].take() {
-            let r = prev
-                .reward
-                .expect("the world hands out a slot's reward before the next decision");
-            self.work.target_gen[self.state.memory.head] = 0;
-            self.state
-                .memory
-                .push(&prev.state, prev.action, r, Some(&cur));
-            self.state.transitions += 1;
+        // With n decisions queued (all rewarded), the oldest becomes an n-step transition
+        // whose next state is this one. For n = 1: the previous decision's transition.
+        let n = self.cfg.n_step as usize;
+        if let Some((s, a, r)) = self.pending[obs.node].pop_ready(n, self.gamma) {
+            self.store(&s, a, r, Some(&cur));
         }
-        let action = if rng.unit() < self.cfg.greedy_probability {
+        let action = if rng.unit() < self.greedy {
             self.state.net.forward_into(&cur, 1, &mut self.work.act);
             argmax(&self.work.act.output)
         } else {
             rng.below(NUM_ACTIONS as u64) as usize
         };
-        self.pending[obs.node] = Some(Pending {
-            state: cur,
-            action,
-            reward: None,
-        });
+        self.pending[obs.node].push(cur, action);
         action_command(action, p)
     }
 
     fn reward(&mut self, reward: f64, terminal: bool) {
-        for slot in self.pending.iter_mut() {
-            if let Some(p) = slot {
-                p.reward = Some(reward as f32);
-                if terminal {
-                    self.work.target_gen[self.state.memory.head] = 0;
-                    self.state
-                        .memory
-                        .push(&p.state, p.action, reward as f32, None);
-                    self.state.transitions += 1;
-                    *slot = None;
+        for node in 0..self.pending.len() {
+            self.pending[node].reward(reward);
+            if terminal {
+                for (s, a, r) in self.pending[node].flush(self.gamma) {
+                    self.store(&s, a, r, None);
                 }
             }
         }
     }
 
     fn after_decisions(&mut self) {
-        if self.state.memory.len >= self.cfg.batch as usize {
+        let start = (self.cfg.batch as usize).max(self.cfg.learning_starts as usize);
+        if self.state.memory.len >= start {
             for _ in 0..self.cfg.steps_per_slot {
                 self.learn();
             }
@@ -677,6 +836,82 @@ impl Policy for DqnPolicy {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_greedy_schedule_ramps_and_the_papers_is_constant() {
+        let mut d = DqnCfg::default();
+        for e in [0, 1, 100, 4999] {
+            assert_eq!(greedy_probability_at(&d, e), 0.9);
+        }
+        d.greedy_start = 0.1;
+        d.greedy_ramp_episodes = 100;
+        assert_eq!(greedy_probability_at(&d, 0), 0.1);
+        assert!((greedy_probability_at(&d, 50) - 0.5).abs() < 1e-12);
+        assert_eq!(greedy_probability_at(&d, 100), 0.9);
+        assert_eq!(greedy_probability_at(&d, 1000), 0.9);
+    }
+
+    #[test]
+    fn double_dqn_values_the_online_networks_action() {
+        // The target network's best action is 1; the online network prefers action 0.
+        let target = [0.5f32, 2.0, -1.0];
+        let online = [3.0f32, 1.0, 0.0];
+        assert_eq!(bootstrap_value(&target, None), 2.0);
+        assert_eq!(bootstrap_value(&target, Some(&online)), 0.5);
+        // Ties go to the first action on both.
+        assert_eq!(bootstrap_value(&[1.0, 1.0], Some(&[0.0, 0.0])), 1.0);
+    }
+
+    #[test]
+    fn gradient_clipping_bounds_the_global_norm() {
+        let mut g = Grads {
+            w: vec![vec![3.0f32, 0.0], vec![0.0]],
+            b: vec![vec![4.0f32], vec![0.0]],
+        };
+        let before = g.clone();
+        assert_eq!(clip_global_norm(&mut g, 0.0), 5.0);
+        assert_eq!(g, before, "0: no clipping");
+        assert_eq!(clip_global_norm(&mut g, 10.0), 5.0);
+        assert_eq!(g, before, "under the bound: unchanged");
+        assert_eq!(clip_global_norm(&mut g, 1.0), 5.0);
+        assert_eq!(g.w[0][0], 0.6);
+        assert_eq!(g.b[0][0], 0.8);
+    }
+
+    #[test]
+    fn n_step_returns_sum_the_discounted_rewards() {
+        let gamma = 0.5;
+        let mut q = NStepQueue::default();
+        let rewards = [1.0, 2.0, 4.0, 8.0];
+        let mut out = Vec::new();
+        for (k, r) in rewards.iter().enumerate() {
+            if let Some(t) = q.pop_ready(3, gamma) {
+                out.push(t);
+            }
+            q.push(vec![k as f32], k);
+            q.reward(*r);
+        }
+        // Decision 0's 3-step return is ready at decision 3: 1 + 0.5 * 2 + 0.25 * 4.
+        assert_eq!(out, vec![(vec![0.0], 0, 3.0)]);
+        // The episode ends: decisions 1..=3 get their truncated returns, oldest first.
+        let rest = q.flush(gamma);
+        assert_eq!(
+            rest,
+            vec![
+                (vec![1.0], 1, 2.0 + 0.5 * 4.0 + 0.25 * 8.0),
+                (vec![2.0], 2, 4.0 + 0.5 * 8.0),
+                (vec![3.0], 3, 8.0),
+            ]
+        );
+        assert!(q.is_empty());
+        // One step: a decision's own reward, exactly (-0.0 included).
+        assert!(q.pop_ready(1, gamma).is_none(), "nothing queued");
+        let mut one = NStepQueue::default();
+        one.push(vec![0.0], 0);
+        one.reward(-0.0);
+        let (_, _, r) = one.pop_ready(1, gamma).expect("ready");
+        assert!(r == 0.0 && r.is_sign_negative());
+    }
 
     #[test]
     fn actions_cover_the_grid() {

@@ -194,7 +194,7 @@ impl Trainer {
         let (kappa_a, kappa_b) = split(cumulative);
         let (kappa_window_a, kappa_window_b) = split(windowed);
         let learning = self.learner.episode;
-        let greedy = self.sim.cfg.dqn.greedy_probability;
+        let greedy = self.learner.greedy_probability();
         let msg = TrainEpisode {
             episode: e,
             outcome: end.outcome,
@@ -239,6 +239,10 @@ mod tests {
     use super::*;
 
     fn small() -> Config {
+        small_with(&[])
+    }
+
+    fn small_with(extra: &[&str]) -> Config {
         let sets: Vec<String> = [
             "dqn.episodes=2",
             "dqn.batch=8",
@@ -247,6 +251,7 @@ mod tests {
             "scenario.max_slots=40",
         ]
         .iter()
+        .chain(extra)
         .map(|s| s.to_string())
         .collect();
         training_config(&Config::from_toml_with_overrides("", &sets).expect("valid"))
@@ -278,5 +283,96 @@ mod tests {
         assert_eq!(e2.episode, 1);
         assert!(e2.kappa_a.is_some() && e.kappa_a.is_none());
         assert!(t.finished());
+    }
+
+    fn trained(cfg: &Config) -> (Trainer, Vec<TrainEpisode>) {
+        let mut t = Trainer::new(cfg);
+        let mut eps = Vec::new();
+        while !t.finished() {
+            eps.push(t.train_episode(&mut NullSink, false).expect("infallible"));
+        }
+        (t, eps)
+    }
+
+    /// Every training option changes what is learned (none is silently ignored), and the
+    /// paper's values of the keys, set explicitly, change nothing.
+    #[test]
+    fn every_training_option_acts_and_the_papers_values_are_the_defaults() {
+        let (base, base_eps) = trained(&small());
+        let explicit = small_with(&[
+            "dqn.greedy_start=0.9",
+            "dqn.greedy_ramp_episodes=0",
+            "dqn.double_dqn=false",
+            "dqn.n_step=1",
+            "dqn.grad_clip_norm=0",
+            "dqn.learning_starts=0",
+        ]);
+        let (same, same_eps) = trained(&explicit);
+        assert_eq!(same.learner.state, base.learner.state);
+        assert_eq!(same_eps, base_eps);
+        for opt in [
+            "dqn.double_dqn=true",
+            "dqn.n_step=3",
+            "dqn.grad_clip_norm=0.01",
+            "dqn.learning_starts=60",
+        ] {
+            let (t, _) = trained(&small_with(&[opt]));
+            assert_ne!(
+                t.learner.state.net, base.learner.state.net,
+                "{opt} is ignored"
+            );
+        }
+        // The schedule: episode 0 explores more and says so in its record.
+        let (_, eps) = trained(&small_with(&[
+            "dqn.greedy_start=0.1",
+            "dqn.greedy_ramp_episodes=2",
+        ]));
+        assert_eq!(eps[0].greedy_probability, 0.1);
+        assert!((eps[0].epsilon - 0.9).abs() < 1e-12);
+        assert!((eps[1].greedy_probability - 0.5).abs() < 1e-12);
+        assert_ne!(eps[0], base_eps[0]);
+        // Learning starts later: fewer steps in the first episode.
+        let (_, eps) = trained(&small_with(&["dqn.learning_starts=60"]));
+        let m = u64::from(small().scenario.num_uuvs);
+        assert_eq!(
+            u64::from(eps[0].gradient_steps),
+            u64::from(eps[0].slots).saturating_sub(60u64.div_ceil(m))
+        );
+        assert!(eps[0].gradient_steps < base_eps[0].gradient_steps);
+    }
+
+    /// With every option on, training on from a mid-run state gives the same learner as never
+    /// stopping.
+    #[test]
+    fn resuming_with_every_option_on_is_seamless() {
+        let cfg = small_with(&[
+            "dqn.episodes=3",
+            "dqn.greedy_start=0.2",
+            "dqn.greedy_ramp_episodes=2",
+            "dqn.double_dqn=true",
+            "dqn.n_step=3",
+            "dqn.grad_clip_norm=0.5",
+            "dqn.learning_starts=30",
+        ]);
+        let (whole, whole_eps) = trained(&cfg);
+        let mut first = Trainer::new(&cfg);
+        let mut eps = vec![
+            first
+                .train_episode(&mut NullSink, false)
+                .expect("infallible"),
+        ];
+        let state: TrainState =
+            rmp_serde::from_slice(&rmp_serde::to_vec_named(&first.state()).expect("encodes"))
+                .expect("decodes");
+        let mut resumed = Trainer::resume(&cfg, state);
+        while !resumed.finished() {
+            eps.push(
+                resumed
+                    .train_episode(&mut NullSink, false)
+                    .expect("infallible"),
+            );
+        }
+        assert_eq!(eps, whole_eps);
+        assert_eq!(resumed.learner.state, whole.learner.state);
     }
 }

@@ -92,6 +92,35 @@ fn same_seed_same_bytes_and_resume_is_seamless() {
     assert!(err.contains("ep0000003.ckpt"), "{err}");
 }
 
+/// Every training option of issue 11 on: a checkpoint still resumes to the same model and
+/// training recording bytes.
+#[test]
+fn resume_is_seamless_with_every_training_option_on() {
+    let dir = scratch("learn-resume-options");
+    let options: &[&str] = &[
+        "dqn.greedy_start=0.3",
+        "dqn.greedy_ramp_episodes=4",
+        "dqn.double_dqn=true",
+        "dqn.n_step=3",
+        "dqn.grad_clip_norm=1.0",
+        "dqn.learning_starts=40",
+    ];
+    let cfg = training_config(&config(&[SMALL, options].concat()));
+    let start = || Start::Fresh {
+        cfg: cfg.clone(),
+        record_all_slots: false,
+    };
+    let (m1, r1, _) = train(&dir, "a", start());
+    let (m0, _, _) = train(&dir, "plain", fresh());
+    assert_ne!(m1, m0, "the options change the training");
+    let ckpt = dir.join("a.ckpt/ep0000003.ckpt");
+    let bytes = std::fs::read(&ckpt).expect("the mid-run checkpoint exists");
+    let body = CheckpointBody::from_bytes(&bytes, &ckpt).expect("checkpoint loads");
+    let (m2, r2, _) = train(&dir, "b", Start::Resume(Box::new(body)));
+    assert_eq!(m2, m1, "resumed model");
+    assert_eq!(r2, r1, "resumed recording");
+}
+
 /// The model a fixed small run trains, pinned on every instruction set the CPU has (the same
 /// hash in debug and release builds: CI also compares the model files the two builds write).
 /// A path the CPU lacks is named on stderr as skipped.
@@ -117,6 +146,11 @@ fn model_hash_is_pinned_on_every_path() {
             PINNED_MODEL_HASH,
             "{p}: the training arithmetic changed"
         );
+        assert_eq!(
+            net_hash(&model),
+            PINNED_NET_HASH,
+            "{p}: the trained weights changed"
+        );
         ran.push(p.name());
     }
     let _ = writeln!(
@@ -127,6 +161,15 @@ fn model_hash_is_pinned_on_every_path() {
 }
 
 const PINNED_MODEL_HASH: &str = "ffdf4f2b03b77d56";
+
+/// The trained weights alone (the model hash also covers the config and program version the
+/// model file embeds, which change when the config gains a key): pinned so that a change of
+/// the config's keys can be told from a change of the training arithmetic.
+const PINNED_NET_HASH: u64 = 7_578_896_364_392_468_024;
+
+fn net_hash(model: &Model) -> u64 {
+    uwhunt::config::fnv1a64(&rmp_serde::to_vec_named(&model.net).expect("a network serialises"))
+}
 
 #[test]
 fn cli_train_eval_record_replay_and_refusals() {
