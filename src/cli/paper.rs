@@ -354,7 +354,13 @@ struct PaperOutput {
     references: Vec<ReferenceResult>,
 }
 
-/// Times a short training of `cfg` (in memory): slots per second and slots per episode.
+/// How much longer a training's episodes are on average than the first ones the probe sees: as
+/// the hunters learn, fewer episodes end early in a collision or an escape. Measured on the
+/// paper scenario (the 10-seed pilot of issue 10, 80 trainings of 5000 episodes): 119-157 slots
+/// per episode over a whole training (mean 138) against 66 in the probe's first episodes. A
+/// rough factor for a rough estimate; other scenarios may differ, which the printed line says.
+const LEARNED_EPISODE_FACTOR: f64 = 2.1;
+
 /// A rough speed probe for the cost estimate printed before the grid starts (stderr only, never
 /// in a report): a training's slots per second once its replay memory is full (a full memory
 /// samples from a buffer larger than the cache, which is what most of a long training does), the
@@ -445,7 +451,8 @@ pub fn run(mut args: PaperArgs) -> Result<()> {
     let probe = measure_speed(&grid[0].cfg);
     // Per run: the training, its never-learning twin (acting only) and two greedy evaluations;
     // the reference sets are acting-only episodes too (pursuit twice, random once).
-    let train_s = f64::from(episodes) * probe.slots_per_episode / probe.train_slots_per_s;
+    let train_s = f64::from(episodes) * probe.slots_per_episode * LEARNED_EPISODE_FACTOR
+        / probe.train_slots_per_s;
     let act_episodes = runs as f64 * f64::from(episodes + 2 * args.eval_episodes)
         + (conditions.len() * seeds.len()) as f64 * 3.0 * f64::from(args.eval_episodes);
     let core_h = (runs as f64 * train_s
@@ -455,7 +462,8 @@ pub fn run(mut args: PaperArgs) -> Result<()> {
         "paper: {runs} trainings ({} cells x {} seeds) of {episodes} episodes, each with a \
          never-learning twin and greedy evaluations, plus {} reference sets; estimated {core_h:.2} \
          core-hours, about {:.2} h wall on {threads} threads (probe here: {:.0} slots/s training \
-         with a full replay memory, {:.0} slots/s acting only, {:.0} slots per episode; learned \
+         with a full replay memory, {:.0} slots/s acting only, {:.0} slots per episode, and training \
+         episodes taken {LEARNED_EPISODE_FACTOR}x longer as on the paper scenario; learned \
          policies change episode lengths, so read it as a rough figure)",
         grid.len(),
         seeds.len(),
