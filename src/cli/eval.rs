@@ -179,12 +179,13 @@ pub fn run(args: EvalArgs) -> Result<()> {
             let mut r = scenario.clone();
             r.model = None;
             r.set.push(format!("policy.hunters={h}"));
-            if r.load()?.policy.hunters == crate::config::HunterPolicyKind::Dqn {
+            let cfg = r.load()?;
+            if cfg.policy.hunters == crate::config::HunterPolicyKind::Dqn {
                 anyhow::bail!(
                     "--vs {h}: the reference must be a scripted team (pursuit, game or random)"
                 );
             }
-            Some(r.load_sim()?)
+            Some(Sim::with_model(&cfg, None).context("policy.hunters")?)
         }
         None => None,
     };

@@ -267,14 +267,14 @@ impl NStepQueue {
     /// At an episode's end: every queued decision's truncated return (terminal, no
     /// bootstrap), oldest first.
     pub fn flush(&mut self, gamma: f64) -> Vec<NStepTransition> {
-        let out = (0..self.steps.len())
-            .map(|i| {
-                let (s, a, _) = &self.steps[i];
-                (s.clone(), *a, self.discounted(i, gamma))
-            })
+        let returns: Vec<f64> = (0..self.steps.len())
+            .map(|i| self.discounted(i, gamma))
             .collect();
-        self.steps.clear();
-        out
+        self.steps
+            .drain(..)
+            .zip(returns)
+            .map(|((s, a, _), r)| (s, a, r))
+            .collect()
     }
 }
 
