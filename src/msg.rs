@@ -381,4 +381,21 @@ pub struct TrainEpisode {
     pub kappa_window_b: Option<f64>,
     /// Whether this episode's slots are in the recording.
     pub slots_recorded: bool,
+    /// The learning target's side of the episode (`policy.target = "dqn"`; absent otherwise,
+    /// and then absent from the message).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub target: Option<TrainTarget>,
+}
+
+/// A learning target's training episode (inside `/train/episode`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrainTarget {
+    /// The target's reward summed over the episode: the negative of the hunters'.
+    pub reward_total: f64,
+    pub greedy_probability: f64,
+    pub gradient_steps: u32,
+    pub mean_loss: Option<f64>,
+    pub mean_abs_q: Option<f64>,
+    pub learn_steps: u64,
+    pub memory_len: u32,
 }

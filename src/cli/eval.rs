@@ -177,7 +177,6 @@ pub fn run(args: EvalArgs) -> Result<()> {
     let reference = match &args.vs {
         Some(h) => {
             let mut r = scenario.clone();
-            r.model = None;
             r.set.push(format!("policy.hunters={h}"));
             let cfg = r.load()?;
             if cfg.policy.hunters == crate::config::HunterPolicyKind::Dqn {
@@ -185,7 +184,12 @@ pub fn run(args: EvalArgs) -> Result<()> {
                     "--vs {h}: the reference must be a scripted team (pursuit, game or random)"
                 );
             }
-            Some(Sim::with_model(&cfg, None).context("policy.hunters")?)
+            // A learning target (policy.target = "dqn") is the model's in both runs, so the
+            // reference keeps the model for its target network; otherwise it needs none.
+            if cfg.policy.target != crate::config::TargetPolicyKind::Dqn {
+                r.model = None;
+            }
+            Some(r.load_sim()?)
         }
         None => None,
     };

@@ -184,7 +184,7 @@ impl ScenarioArgs {
         let sim = crate::core::world::Sim::with_model(&cfg, model.map(std::sync::Arc::new))
             .with_context(|| match &self.model {
                 Some(p) => format!("model {}", p.display()),
-                None => "policy.hunters".to_string(),
+                None => "policy".to_string(),
             })?;
         Ok(sim)
     }

@@ -450,6 +450,12 @@ pub struct RewardCfg {
     /// collision costs what a capture run earns; at -1 and -10 the learner collided in about
     /// 40 % of its episodes (measured).
     pub collision_penalty: f64,
+    /// Reward on an escape (shaped reward). Absent (the paper's): payoff.a (-1). A departure
+    /// from SPEC 10 when set (issue 11): with an escape worth -1 against -30 for a collision,
+    /// a learner that keeps its distance from the other UUVs lets the target get away (measured
+    /// on the tuning seeds: half the failures were escapes).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub escape_penalty: Option<f64>,
 }
 
 impl Default for RewardCfg {
@@ -462,6 +468,7 @@ impl Default for RewardCfg {
             potential_discount: 1.0,
             guard_eps: 1e-3,
             collision_penalty: -30.0,
+            escape_penalty: Some(-30.0),
         }
     }
 }
@@ -529,6 +536,10 @@ pub enum TargetPolicyKind {
     Flee,
     Random,
     Game,
+    /// A learning target (beyond SPEC 9, issue 11): `uwhunt train` trains its own Q-network
+    /// beside the hunters' (simultaneously, on the negative of the hunters' reward); `eval`,
+    /// `record` and `replay` drive it from the model file's target network.
+    Dqn,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -568,10 +579,86 @@ pub enum LossKind {
     Huber,
 }
 
+/// A named set of the learner's settings (`dqn.preset`, issue 11). A preset gives the keys of
+/// [`DqnPreset::KEYS`] their values; keys the config sets itself win over the preset's.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum DqnPreset {
+    /// SPEC 10's Algorithm 1 exactly: every issue-11 option off, memory 10 000, greedy 0.9
+    /// from the first episode, an escape worth payoff.a.
+    Paper,
+    /// The default: chosen on the tuning seeds 1000-1003 (see the README and the issue-11
+    /// note), never on the report seeds 1-10. Departures from Algorithm 1: a replay memory of
+    /// 100 000 transitions, learning from 1 000, Double DQN targets, gradient-norm clipping at
+    /// 10, a greedy probability ramped from 0.1 to 0.95 over the first 1 000 episodes, and an
+    /// escape penalised like a collision (-30).
+    Tuned,
+}
+
+impl DqnPreset {
+    /// The keys a preset sets (section, key).
+    pub const KEYS: [(&'static str, &'static str); 9] = [
+        ("dqn", "memory"),
+        ("dqn", "learning_starts"),
+        ("dqn", "double_dqn"),
+        ("dqn", "grad_clip_norm"),
+        ("dqn", "greedy_start"),
+        ("dqn", "greedy_ramp_episodes"),
+        ("dqn", "greedy_probability"),
+        ("dqn", "uuv_position_scale_m"),
+        ("reward", "escape_penalty"),
+    ];
+
+    /// The preset's value of each of [`DqnPreset::KEYS`], in order (None: the key is absent).
+    pub fn values(self) -> [Option<toml::Value>; 9] {
+        use toml::Value::{Boolean as B, Float as F, Integer as I};
+        match self {
+            DqnPreset::Paper => [
+                Some(I(10_000)),
+                Some(I(0)),
+                Some(B(false)),
+                Some(F(0.0)),
+                Some(F(0.9)),
+                Some(I(0)),
+                Some(F(0.9)),
+                Some(F(0.0)),
+                None,
+            ],
+            DqnPreset::Tuned => [
+                Some(I(100_000)),
+                Some(I(1000)),
+                Some(B(true)),
+                Some(F(10.0)),
+                Some(F(0.1)),
+                Some(I(1000)),
+                Some(F(0.95)),
+                Some(F(0.0)),
+                Some(F(-30.0)),
+            ],
+        }
+    }
+
+    /// Lays the preset's values onto a config table.
+    fn apply(self, table: &mut toml::Table) {
+        for ((section, key), value) in Self::KEYS.iter().zip(self.values()) {
+            if let Some(toml::Value::Table(t)) = table.get_mut(*section) {
+                match value {
+                    Some(v) => t.insert((*key).to_string(), v),
+                    None => t.remove(*key),
+                };
+            }
+        }
+    }
+}
+
 /// The modified DQN of SPEC 10 and its training run (`uwhunt train`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct DqnCfg {
+    /// The preset the learner's settings start from ([`DqnPreset`]): "tuned" (the default) or
+    /// "paper" (SPEC 10's Algorithm 1 exactly). Keys set explicitly win over the preset.
+    #[serde(default = "default_preset")]
+    pub preset: DqnPreset,
     pub observation: ObservationKind,
     /// Hidden layer widths (ReLU between layers).
     pub hidden: Vec<u32>,
@@ -604,7 +691,8 @@ pub struct DqnCfg {
     #[serde(default)]
     pub grad_clip_norm: f64,
     /// Gradient steps start once the memory holds this many transitions (never fewer than one
-    /// batch). 0 (the paper's): as soon as it holds one batch.
+    /// batch, never more than `memory`: a larger value is capped at it). 0 (the paper's): as
+    /// soon as it holds one batch.
     #[serde(default)]
     pub learning_starts: u32,
     /// The target network is copied from the online one every this many learning steps.
@@ -614,6 +702,12 @@ pub struct DqnCfg {
     pub steps_per_slot: u32,
     /// Belief ages are divided by this in the delay-aware observation.
     pub age_scale_s: f64,
+    /// Observation scaling (a departure from SPEC 10 when on): a UUV's observation divides the
+    /// other UUVs' relative (and dead-reckoned) positions by this length instead of R1, so the
+    /// few metres that separate a safe distance from a collision span a larger part of the
+    /// input. 0 (the paper's): R1, like the target's. A target's observation always uses R1.
+    #[serde(default)]
+    pub uuv_position_scale_m: f64,
     /// Training episodes.
     pub episodes: u32,
     /// Every slot of every this-many-th training episode is recorded (0: none).
@@ -628,6 +722,10 @@ fn default_greedy_start() -> f64 {
     0.9
 }
 
+fn default_preset() -> DqnPreset {
+    DqnPreset::Paper
+}
+
 fn default_n_step() -> u32 {
     1
 }
@@ -635,22 +733,24 @@ fn default_n_step() -> u32 {
 impl Default for DqnCfg {
     fn default() -> Self {
         DqnCfg {
+            preset: DqnPreset::Tuned,
             observation: ObservationKind::DelayAware,
             hidden: vec![64, 64],
             learning_rate: 2e-4,
             batch: 128,
-            memory: 10_000,
-            greedy_probability: 0.9,
-            greedy_start: default_greedy_start(),
-            greedy_ramp_episodes: 0,
-            double_dqn: false,
+            memory: 100_000,
+            greedy_probability: 0.95,
+            greedy_start: 0.1,
+            greedy_ramp_episodes: 1000,
+            double_dqn: true,
             n_step: default_n_step(),
-            grad_clip_norm: 0.0,
-            learning_starts: 0,
+            grad_clip_norm: 10.0,
+            learning_starts: 1000,
             target_update_steps: 100,
             loss: LossKind::Mse,
             steps_per_slot: 1,
             age_scale_s: 10.0,
+            uuv_position_scale_m: 0.0,
             episodes: 5000,
             record_every: 100,
             checkpoint_every: 500,
@@ -666,16 +766,25 @@ impl Config {
         text: &str,
         overrides: &[String],
     ) -> Result<Config, ConfigError> {
-        let user: toml::Table =
+        let mut user: toml::Table =
             toml::from_str(text).map_err(|e| ConfigError::Syntax(e.to_string()))?;
+        for spec in overrides {
+            apply_override(&mut user, spec)?;
+        }
         // Keys the text leaves out keep their defaults: the user's table is laid over the
-        // default one, so each vehicle class keeps its own defaults key by key.
+        // default one (with the chosen preset's values), so each vehicle class keeps its own
+        // defaults key by key and a key set explicitly wins over the preset.
+        let preset = match user.get("dqn").and_then(|d| d.get("preset")) {
+            None => DqnCfg::default().preset,
+            Some(v) => DqnPreset::deserialize(v.clone()).map_err(|e| ConfigError::Key {
+                path: "dqn.preset".into(),
+                message: format!("{} (allowed: \"paper\", \"tuned\")", e.message()),
+            })?,
+        };
         let mut table: toml::Table = toml::from_str(&Config::default().to_canonical_toml())
             .expect("the canonical default config is valid TOML");
+        preset.apply(&mut table);
         merge_tables(&mut table, user);
-        for spec in overrides {
-            apply_override(&mut table, spec)?;
-        }
         let config: Config =
             serde_path_to_error::deserialize(toml::Value::Table(table)).map_err(|e| {
                 ConfigError::Key {
@@ -690,6 +799,24 @@ impl Config {
     /// Parses and validates TOML text with no overrides.
     pub fn from_toml(text: &str) -> Result<Config, ConfigError> {
         Self::from_toml_with_overrides(text, &[])
+    }
+
+    /// Parses a config a file recorded (a recording's `/run/start`, a checkpoint, a model).
+    /// A recorded config without `dqn.preset` was written before presets existed, when every
+    /// setting was the paper's: it is read with `dqn.preset = "paper"`, so keys it lacks
+    /// (`reward.escape_penalty`) keep the values it ran with.
+    pub fn from_recorded_toml(text: &str) -> Result<Config, ConfigError> {
+        let table: toml::Table =
+            toml::from_str(text).map_err(|e| ConfigError::Syntax(e.to_string()))?;
+        let has_preset = table
+            .get("dqn")
+            .and_then(|d| d.as_table())
+            .is_some_and(|d| d.contains_key("preset"));
+        if has_preset {
+            Self::from_toml(text)
+        } else {
+            Self::from_toml_with_overrides(text, &["dqn.preset=\"paper\"".to_string()])
+        }
     }
 
     /// The canonical TOML form of this config: every key, in declaration order. It is what a
@@ -772,6 +899,68 @@ fn apply_override(table: &mut toml::Table, spec: &str) -> Result<(), ConfigError
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The paper preset is SPEC 10's Algorithm 1 exactly (every issue-11 key at its paper
+    /// value, nothing else moved); keys set explicitly win over either preset; an unknown preset
+    /// is refused with its path and the allowed names; a recorded config from before presets
+    /// reads as the paper's.
+    #[test]
+    fn presets_paper_and_tuned() {
+        let paper = Config::from_toml_with_overrides("", &["dqn.preset=paper".into()]).unwrap();
+        let mut want = Config::default();
+        want.dqn = DqnCfg {
+            preset: DqnPreset::Paper,
+            memory: 10_000,
+            greedy_probability: 0.9,
+            greedy_start: 0.9,
+            greedy_ramp_episodes: 0,
+            double_dqn: false,
+            n_step: 1,
+            grad_clip_norm: 0.0,
+            learning_starts: 0,
+            uuv_position_scale_m: 0.0,
+            ..want.dqn
+        };
+        want.reward.escape_penalty = None;
+        assert_eq!(paper, want);
+        assert_eq!(
+            (
+                paper.dqn.learning_rate,
+                paper.dqn.batch,
+                paper.dqn.target_update_steps
+            ),
+            (2e-4, 128, 100)
+        );
+        assert_eq!(Config::from_toml("").unwrap(), Config::default());
+        assert_eq!(Config::default().dqn.preset, DqnPreset::Tuned);
+        let mixed = Config::from_toml_with_overrides(
+            "[dqn]\npreset = \"paper\"\nmemory = 500\n",
+            &["reward.escape_penalty=-5".into()],
+        )
+        .unwrap();
+        assert_eq!((mixed.dqn.memory, mixed.dqn.double_dqn), (500, false));
+        assert_eq!(mixed.reward.escape_penalty, Some(-5.0));
+        let tuned_but =
+            Config::from_toml_with_overrides("", &["dqn.double_dqn=false".into()]).unwrap();
+        assert_eq!(
+            (tuned_but.dqn.double_dqn, tuned_but.dqn.memory),
+            (false, 100_000)
+        );
+        let err = Config::from_toml_with_overrides("", &["dqn.preset=fast".into()]).unwrap_err();
+        assert_eq!(err.path(), Some("dqn.preset"));
+        assert!(err.to_string().contains("\"paper\", \"tuned\""), "{err}");
+        // The canonical form names the preset; without it, a recorded config is the paper's.
+        let text = paper.to_canonical_toml();
+        assert!(text.contains("preset = \"paper\""));
+        assert_eq!(Config::from_recorded_toml(&text).unwrap(), paper);
+        let old = text.replace("preset = \"paper\"\n", "");
+        assert_eq!(Config::from_recorded_toml(&old).unwrap(), paper);
+        let tuned = Config::default().to_canonical_toml();
+        assert_eq!(
+            Config::from_recorded_toml(&tuned).unwrap(),
+            Config::default()
+        );
+    }
 
     #[test]
     fn default_toml_parses_to_the_defaults() {

@@ -273,11 +273,13 @@ pub fn validate(c: &Config) -> Result<(), ConfigError> {
         return Err(range_err("dqn.n_step", d.n_step, "1 to 64"));
     }
     non_negative("dqn.grad_clip_norm", d.grad_clip_norm)?;
-    if d.learning_starts > d.memory {
+    // dqn.learning_starts above dqn.memory is capped at it (see DqnCfg), so a small memory
+    // under the tuned preset's 1000 is not an error.
+    if d.learning_starts > 100_000_000 {
         return Err(range_err(
             "dqn.learning_starts",
             d.learning_starts,
-            &format!("0 to dqn.memory = {}", d.memory),
+            "0 to 100000000",
         ));
     }
     if d.target_update_steps == 0 {
@@ -287,6 +289,7 @@ pub fn validate(c: &Config) -> Result<(), ConfigError> {
         return Err(range_err("dqn.steps_per_slot", d.steps_per_slot, "0 to 64"));
     }
     positive("dqn.age_scale_s", d.age_scale_s)?;
+    non_negative("dqn.uuv_position_scale_m", d.uuv_position_scale_m)?;
     if d.episodes == 0 || d.episodes > 10_000_000 {
         return Err(range_err("dqn.episodes", d.episodes, "1 to 10000000"));
     }
@@ -301,6 +304,9 @@ pub fn validate(c: &Config) -> Result<(), ConfigError> {
     within("reward.potential_discount", r.potential_discount, 0.0, 1.0)?;
     positive("reward.guard_eps", r.guard_eps)?;
     finite("reward.collision_penalty", r.collision_penalty)?;
+    if let Some(e) = r.escape_penalty {
+        finite("reward.escape_penalty", e)?;
+    }
 
     // payoff
     let p = &c.payoff;

@@ -115,7 +115,10 @@ pub fn slot_reward(
     let sc = &cfg.scenario;
     let terminal = match outcome {
         Some(Outcome::Capture) => b,
-        Some(Outcome::Escape) => a,
+        Some(Outcome::Escape) => match r.kind {
+            RewardKind::Shaped => r.escape_penalty.unwrap_or(a),
+            RewardKind::Paper => a,
+        },
         Some(Outcome::Collision) => r.collision_penalty,
         Some(Outcome::Timeout) | None => 0.0,
     };
@@ -231,6 +234,15 @@ mod tests {
         assert!(
             (r - (wd * (g - 1.0) * (-30.0 / 80.0) + cfg.reward.collision_penalty)).abs() < 1e-12
         );
+        // An escape pays reward.escape_penalty when set (the tuned preset's -30), else payoff.a
+        // (the paper's -1); the paper reward always pays payoff.a.
+        let esc = |c: &Config| slot_reward(c, &[70.0; 3], &[70.0; 3], 0.0, Some(Outcome::Escape)).0;
+        let stay = wd * (g - 1.0) * (-70.0 / 80.0);
+        assert_eq!(cfg.reward.escape_penalty, Some(-30.0));
+        assert!((esc(&cfg) - (stay - 30.0)).abs() < 1e-12);
+        cfg.reward.escape_penalty = None;
+        assert!((esc(&cfg) - (stay + cfg.payoff.a)).abs() < 1e-12);
+        cfg.reward.escape_penalty = Some(-30.0);
         // Paper: 1 / P_E inside the ring, guarded below eps; b on capture.
         cfg.reward.kind = RewardKind::Paper;
         assert_eq!(
@@ -245,6 +257,7 @@ mod tests {
             slot_reward(&cfg, &[20.0; 3], &[14.0; 3], 0.5, Some(Outcome::Capture)),
             (10.0, false)
         );
+        assert_eq!(esc(&cfg), cfg.payoff.a);
     }
 
     #[test]

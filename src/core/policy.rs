@@ -168,12 +168,20 @@ pub fn hunter_policy(
     }
 }
 
-/// The configured target's policy.
-pub fn target_policy(cfg: &Config) -> Box<dyn Policy> {
+/// The configured target's policy (a `dqn` target drives the model's target network).
+pub fn target_policy(
+    cfg: &Config,
+    model: Option<&std::sync::Arc<crate::learn::dqn::Model>>,
+) -> Box<dyn Policy> {
     match cfg.policy.target {
         TargetPolicyKind::Flee => Box::new(Flee),
         TargetPolicyKind::Random => Box::new(RandomWalk),
         TargetPolicyKind::Game => Box::new(crate::game::policy::GamePolicy::new(cfg)),
+        TargetPolicyKind::Dqn => Box::new(
+            model
+                .and_then(|m| crate::learn::dqn::DqnPolicy::target(cfg, m))
+                .expect("Sim::with_model checked that a dqn target has a target network"),
+        ),
     }
 }
 

@@ -132,11 +132,16 @@ impl Sim {
         cfg: &Config,
         model: Option<std::sync::Arc<crate::learn::dqn::Model>>,
     ) -> Result<Sim, crate::learn::dqn::ModelError> {
-        use crate::config::HunterPolicyKind;
+        use crate::config::{HunterPolicyKind, TargetPolicyKind};
         if let Some(m) = &model {
             m.check_compatible(cfg)?;
         } else if cfg.policy.hunters == HunterPolicyKind::Dqn {
             return Err(crate::learn::dqn::ModelError::Missing);
+        }
+        if cfg.policy.target == TargetPolicyKind::Dqn
+            && model.as_ref().is_none_or(|m| m.target_net.is_none())
+        {
+            return Err(crate::learn::dqn::ModelError::MissingTarget);
         }
         let mut sim = Sim::new(cfg);
         sim.model = model;
@@ -180,6 +185,20 @@ impl Sim {
         sink: &mut S,
         hunters: &mut dyn Policy,
     ) -> Result<EpisodeSummary, S::Error> {
+        let mut target = policy::target_policy(&self.cfg, self.model.as_ref());
+        self.run_episode_with_target(episode, t0_ns, sink, hunters, target.as_mut())
+    }
+
+    /// Runs one episode with the caller's hunters' and target's policies (a learning target).
+    /// The target's policy is handed the hunters' reward of every slot, like the hunters'.
+    pub fn run_episode_with_target<S: Sink>(
+        &self,
+        episode: u32,
+        t0_ns: u64,
+        sink: &mut S,
+        hunters: &mut dyn Policy,
+        target: &mut dyn Policy,
+    ) -> Result<EpisodeSummary, S::Error> {
         let mut ep = Episode::new(
             self,
             episode,
@@ -187,6 +206,7 @@ impl Sim {
             sink.enabled(),
             sink.substeps(),
             hunters,
+            target,
         );
         ep.run(sink)
     }
@@ -316,7 +336,7 @@ struct Episode<'a, 'p> {
     rng_acoustic: Stream,
     rng_policy: Stream,
     hunters: &'p mut dyn Policy,
-    target: Box<dyn Policy>,
+    target: &'p mut dyn Policy,
     sched: Scheduler,
     /// beliefs[observer * n + subject]
     beliefs: Vec<Belief>,
@@ -366,6 +386,7 @@ impl<'a, 'p> Episode<'a, 'p> {
         recording: bool,
         record_substeps: bool,
         hunters: &'p mut dyn Policy,
+        target: &'p mut dyn Policy,
     ) -> Self {
         let cfg = &sim.cfg;
         let seed = cfg.run.seed;
@@ -420,7 +441,7 @@ impl<'a, 'p> Episode<'a, 'p> {
             rng_acoustic: Stream::new(seed, scope, "acoustic"),
             rng_policy: Stream::new(seed, scope, "policy"),
             hunters,
-            target: policy::target_policy(cfg),
+            target,
             sched: Scheduler::new(),
             beliefs: Vec::new(),
             history: Vec::new(),
@@ -874,6 +895,7 @@ impl<'a, 'p> Episode<'a, 'p> {
             }
         }
         self.hunters.after_decisions();
+        self.target.after_decisions();
         let uuv_pos: Vec<[f64; 2]> = (0..m).map(|i| self.pos(i)).collect();
         let uuv_vel: Vec<[f64; 2]> = (0..m).map(|i| [truth[i].vx_mps, truth[i].vy_mps]).collect();
         let delta = acoustics::delta_paper_s(
@@ -942,6 +964,7 @@ impl<'a, 'p> Episode<'a, 'p> {
         self.reward_total += reward;
         self.reward_guard_count += u32::from(reward_guarded);
         self.hunters.reward(reward, outcome.is_some());
+        self.target.reward(reward, outcome.is_some());
         if collided {
             self.collision_slots += 1;
         }

@@ -358,7 +358,7 @@ pub fn export(
     let file = std::fs::File::open(src).map_err(io("cannot open", src))?;
     let recording = Recording::open(BufReader::new(file))?;
     let recording_id = format!("uwhunt-{:016x}", content_hash(src)?);
-    let cfg = crate::config::Config::from_toml(&recording.run_start.config_toml)
+    let cfg = crate::config::Config::from_recorded_toml(&recording.run_start.config_toml)
         .map_err(|e| ExportError::Rerun(format!("the recorded config is refused: {e}")))?;
     let name = out
         .file_name()

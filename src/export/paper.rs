@@ -64,7 +64,7 @@ fn read_cell(path: &Path) -> Result<CellData, ExportError> {
         source,
     })?;
     let rec = Recording::open(BufReader::new(file))?;
-    let cfg = crate::config::Config::from_toml(&rec.run_start.config_toml)
+    let cfg = crate::config::Config::from_recorded_toml(&rec.run_start.config_toml)
         .map_err(|e| ExportError::Rerun(format!("the recorded config is refused: {e}")))?;
     let n = cfg.num_nodes();
     let name = path

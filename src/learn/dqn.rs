@@ -63,13 +63,15 @@ pub fn observation_len(kind: ObservationKind, num_uuvs: usize) -> usize {
     4 + per * num_uuvs
 }
 
-/// Scales of the observation: positions by R1, velocities by V1, ages by `age_scale_s`.
+/// Scales of the observation: positions by R1 (the other UUVs' in a UUV's observation by
+/// `uuv_position_scale_m` when it is above 0), velocities by V1, ages by `age_scale_s`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ObsScale {
     pub kind: ObservationKind,
     pub sensing_radius_m: f64,
     pub max_speed_mps: f64,
     pub age_scale_s: f64,
+    pub uuv_position_scale_m: f64,
 }
 
 impl ObsScale {
@@ -79,11 +81,15 @@ impl ObsScale {
             sensing_radius_m: cfg.scenario.sensing_radius_m,
             max_speed_mps: cfg.uuv.max_speed_kn * crate::config::KNOT_MPS,
             age_scale_s: cfg.dqn.age_scale_s,
+            uuv_position_scale_m: cfg.dqn.uuv_position_scale_m,
         }
     }
 }
 
-/// Writes UUV `obs.node`'s observation into `out` (cleared first).
+/// Writes node `obs.node`'s observation into `out` (cleared first): a UUV's (the other UUVs in
+/// index order, then the target) or, for a learning target (`policy.target = "dqn"`), the
+/// target's own (every UUV in index order). Both have [`observation_len`] values, since each
+/// node sees M others.
 ///
 /// Departure from SPEC 10's wording, documented: relative positions and velocities are
 /// expressed in the UUV's own frame (rotated by -psi), not the Earth frame. The actions are
@@ -95,14 +101,17 @@ pub fn observe(obs: &Observation, sc: &ObsScale, out: &mut Vec<f32>) {
     let (s, c) = libm::sincos(own.psi_rad);
     let rot = |dx: f64, dy: f64| (c * dx + s * dy, -s * dx + c * dy);
     let inv_r = 1.0 / sc.sensing_radius_m;
+    let inv_near = if sc.uuv_position_scale_m > 0.0 && obs.node < obs.num_uuvs {
+        1.0 / sc.uuv_position_scale_m
+    } else {
+        inv_r
+    };
     let inv_v = 1.0 / sc.max_speed_mps;
     let (vx, vy) = rot(own.vx_mps, own.vy_mps);
     out.extend_from_slice(&[(vx * inv_v) as f32, (vy * inv_v) as f32, s as f32, c as f32]);
-    let others = (0..obs.num_uuvs)
-        .filter(|&j| j != obs.node)
-        .chain(std::iter::once(obs.num_uuvs));
-    for j in others {
+    for j in (0..=obs.num_uuvs).filter(|&j| j != obs.node) {
         let b = obs.views[j];
+        let inv_r = if j < obs.num_uuvs { inv_near } else { inv_r };
         let (px, py) = rot(b.x_m - own.x_m, b.y_m - own.y_m);
         let (wx, wy) = rot(b.vx_mps - own.vx_mps, b.vy_mps - own.vy_mps);
         out.extend_from_slice(&[
@@ -124,6 +133,10 @@ pub fn observe(obs: &Observation, sc: &ObsScale, out: &mut Vec<f32>) {
             ]);
         }
     }
+}
+
+fn is_zero(x: &f64) -> bool {
+    *x == 0.0
 }
 
 /// Index of the largest value; the first one on ties (a fixed rule, so greedy choices are
@@ -149,10 +162,44 @@ pub fn layer_sizes(cfg: &Config) -> Vec<usize> {
     sizes
 }
 
+/// Who a learner drives: the hunters (the shared network of every UUV, learning the hunters'
+/// reward) or a learning target (`policy.target = "dqn"`: its own network, learning the
+/// negative of the hunters' reward, so the game is zero-sum). Each role has its own random
+/// streams (`net-init` / `target-net-init`, `replay-memory` / `target-replay-memory`), so
+/// adding a learning target changes nothing the hunters draw.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Role {
+    Hunters,
+    Target,
+}
+
+impl Role {
+    fn stream(self, name: &'static str) -> String {
+        match self {
+            Role::Hunters => name.to_string(),
+            Role::Target => format!("target-{name}"),
+        }
+    }
+
+    /// The sign of the hunters' reward in this role's reward.
+    fn reward_sign(self) -> f64 {
+        match self {
+            Role::Hunters => 1.0,
+            Role::Target => -1.0,
+        }
+    }
+}
+
 /// A fresh network: weights uniform in ±1/sqrt(fan_in) (PyTorch's default for linear layers)
 /// from the run's `net-init` stream, biases zero.
 pub fn initial_network(cfg: &Config) -> Mlp<f32> {
-    let mut rng = Stream::new(cfg.run.seed, RUN_SCOPE, "net-init");
+    initial_network_for(cfg, Role::Hunters)
+}
+
+/// A fresh network of `role` (the target's from the `target-net-init` stream).
+pub fn initial_network_for(cfg: &Config, role: Role) -> Mlp<f32> {
+    let mut rng = Stream::new(cfg.run.seed, RUN_SCOPE, &role.stream("net-init"));
     Mlp::new(&layer_sizes(cfg), |fan_in| {
         let bound = 1.0 / libm::sqrt(fan_in as f64);
         rng.uniform(-bound, bound) as f32
@@ -365,7 +412,12 @@ pub struct LearnerState {
 
 impl LearnerState {
     pub fn new(cfg: &Config) -> LearnerState {
-        let net = initial_network(cfg);
+        LearnerState::new_for(cfg, Role::Hunters)
+    }
+
+    /// A fresh learner of `role`.
+    pub fn new_for(cfg: &Config, role: Role) -> LearnerState {
+        let net = initial_network_for(cfg, role);
         let d = observation_len(cfg.dqn.observation, cfg.scenario.num_uuvs as usize);
         LearnerState {
             target: net.clone(),
@@ -413,6 +465,7 @@ struct Scratch {
 #[derive(Debug, Clone)]
 pub struct Learner {
     pub state: LearnerState,
+    role: Role,
     cfg: DqnCfg,
     scale: ObsScale,
     /// gamma, and gamma^n (the bootstrap discount of an n-step transition; gamma for n = 1).
@@ -428,8 +481,15 @@ pub struct Learner {
 }
 
 impl Learner {
+    /// The hunters' learner.
     pub fn new(cfg: &Config, state: LearnerState) -> Learner {
+        Learner::new_for(cfg, state, Role::Hunters)
+    }
+
+    /// A learner of `role`.
+    pub fn new_for(cfg: &Config, state: LearnerState, role: Role) -> Learner {
         Learner {
+            role,
             work: Scratch {
                 s: Vec::new(),
                 s2: Vec::new(),
@@ -460,15 +520,20 @@ impl Learner {
             },
             greedy: cfg.dqn.greedy_probability,
             seed: cfg.run.seed,
-            rng_memory: Stream::new(cfg.run.seed, 0, "replay-memory"),
-            pending: vec![NStepQueue::default(); cfg.scenario.num_uuvs as usize],
+            rng_memory: Stream::new(cfg.run.seed, 0, &role.stream("replay-memory")),
+            // Indexed by node: the hunters' use 0..M, a target's node M.
+            pending: vec![NStepQueue::default(); cfg.scenario.num_uuvs as usize + 1],
             episode: EpisodeLearning::default(),
         }
     }
 
     /// Prepares episode `episode`: its replay-memory stream and fresh statistics.
     pub fn begin_episode(&mut self, episode: u32) {
-        self.rng_memory = Stream::new(self.seed, u64::from(episode), "replay-memory");
+        self.rng_memory = Stream::new(
+            self.seed,
+            u64::from(episode),
+            &self.role.stream("replay-memory"),
+        );
         self.episode = EpisodeLearning::default();
         self.greedy = greedy_probability_at(&self.cfg, episode);
         self.pending.iter_mut().for_each(NStepQueue::clear);
@@ -608,6 +673,7 @@ impl Policy for Learner {
     }
 
     fn reward(&mut self, reward: f64, terminal: bool) {
+        let reward = self.role.reward_sign() * reward;
         for node in 0..self.pending.len() {
             self.pending[node].reward(reward);
             if terminal {
@@ -619,7 +685,8 @@ impl Policy for Learner {
     }
 
     fn after_decisions(&mut self) {
-        let start = (self.cfg.batch as usize).max(self.cfg.learning_starts as usize);
+        let start = (self.cfg.batch as usize)
+            .max((self.cfg.learning_starts as usize).min(self.state.memory.capacity));
         if self.state.memory.len >= start {
             for _ in 0..self.cfg.steps_per_slot {
                 self.learn();
@@ -637,10 +704,18 @@ pub struct Model {
     pub observation: ObservationKind,
     pub num_uuvs: u32,
     pub age_scale_s: f64,
+    /// `dqn.uuv_position_scale_m` of the training (0: R1); absent from the file when 0.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub uuv_position_scale_m: f64,
     pub episodes_trained: u32,
     /// The full config of the training run (canonical TOML).
     pub config_toml: String,
     pub net: Mlp<f32>,
+    /// The learning target's network (`policy.target = "dqn"`), trained in the same run; the
+    /// same observation kind and actions as the hunters'. Absent from a hunters-only model's
+    /// file, so such a model's bytes and hash are what they were before targets learned.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub target_net: Option<Mlp<f32>>,
 }
 
 /// The model file: a msgpack map of the magic, the hash and the model.
@@ -666,20 +741,36 @@ pub enum ModelError {
     Shape(String),
     #[error("policy.hunters = \"dqn\" needs a trained model (--model FILE, from `uwhunt train`)")]
     Missing,
+    #[error(
+        "policy.target = \"dqn\" needs a model with a target network (--model FILE, from `uwhunt train --set policy.target=dqn`)"
+    )]
+    MissingTarget,
 }
 
 impl Model {
     /// The model of a learner's network after training under `cfg`.
     pub fn from_training(cfg: &Config, net: &Mlp<f32>, episodes_trained: u32) -> Model {
+        Model::from_training_with_target(cfg, net, None, episodes_trained)
+    }
+
+    /// The model of the hunters' network and, when the target learned too, the target's.
+    pub fn from_training_with_target(
+        cfg: &Config,
+        net: &Mlp<f32>,
+        target_net: Option<&Mlp<f32>>,
+        episodes_trained: u32,
+    ) -> Model {
         Model {
             format_version: MODEL_FORMAT_VERSION,
             program_version: crate::msg::PROGRAM_VERSION.to_string(),
             observation: cfg.dqn.observation,
             num_uuvs: cfg.scenario.num_uuvs,
             age_scale_s: cfg.dqn.age_scale_s,
+            uuv_position_scale_m: cfg.dqn.uuv_position_scale_m,
             episodes_trained,
             config_toml: cfg.to_canonical_toml(),
             net: net.clone(),
+            target_net: target_net.cloned(),
         }
     }
 
@@ -729,6 +820,11 @@ impl Model {
     /// now may differ from those of the program that trained it where two Q-values were within
     /// rounding of each other.
     pub fn upgraded(mut self) -> Result<Model, ModelError> {
+        if self.format_version == 1 && self.target_net.is_some() {
+            return Err(ModelError::Shape(
+                "a format-1 model cannot hold a target network".into(),
+            ));
+        }
         if self.format_version == 1 {
             for (i, l) in self.net.layers.iter_mut().enumerate() {
                 if l.w.len() != l.inputs * l.outputs {
@@ -748,8 +844,29 @@ impl Model {
     }
 
     fn check_shape(&self) -> Result<(), ModelError> {
-        let want = observation_len(self.observation, self.num_uuvs as usize);
-        let layers = &self.net.layers;
+        Self::check_net(&self.net, self.observation, self.num_uuvs)?;
+        if let Some(t) = &self.target_net {
+            Self::check_net(t, self.observation, self.num_uuvs)
+                .map_err(|e| ModelError::Shape(format!("target network: {e}")))?;
+        }
+        if !(self.age_scale_s.is_finite() && self.age_scale_s > 0.0) {
+            return Err(ModelError::Shape("age_scale_s must be > 0".into()));
+        }
+        if !(self.uuv_position_scale_m.is_finite() && self.uuv_position_scale_m >= 0.0) {
+            return Err(ModelError::Shape(
+                "uuv_position_scale_m must be >= 0".into(),
+            ));
+        }
+        Ok(())
+    }
+
+    fn check_net(
+        net: &Mlp<f32>,
+        observation: ObservationKind,
+        num_uuvs: u32,
+    ) -> Result<(), ModelError> {
+        let want = observation_len(observation, num_uuvs as usize);
+        let layers = &net.layers;
         if layers.is_empty() {
             return Err(ModelError::Shape("no layers".into()));
         }
@@ -775,14 +892,11 @@ impl Model {
                 )));
             }
         }
-        if self.net.outputs() != NUM_ACTIONS {
+        if net.outputs() != NUM_ACTIONS {
             return Err(ModelError::Shape(format!(
                 "{} outputs, there are {NUM_ACTIONS} actions",
-                self.net.outputs()
+                net.outputs()
             )));
-        }
-        if !(self.age_scale_s.is_finite() && self.age_scale_s > 0.0) {
-            return Err(ModelError::Shape("age_scale_s must be > 0".into()));
         }
         Ok(())
     }
@@ -810,12 +924,26 @@ pub struct DqnPolicy {
 }
 
 impl DqnPolicy {
+    /// The hunters of a model.
     pub fn new(cfg: &Config, model: &std::sync::Arc<Model>) -> DqnPolicy {
+        DqnPolicy::with_net(cfg, model, &model.net)
+    }
+
+    /// The learning target of a model, if it has one.
+    pub fn target(cfg: &Config, model: &std::sync::Arc<Model>) -> Option<DqnPolicy> {
+        model
+            .target_net
+            .as_ref()
+            .map(|net| DqnPolicy::with_net(cfg, model, net))
+    }
+
+    fn with_net(cfg: &Config, model: &Model, net: &Mlp<f32>) -> DqnPolicy {
         DqnPolicy {
-            net: std::sync::Arc::new(model.net.clone()),
+            net: std::sync::Arc::new(net.clone()),
             scale: ObsScale {
                 kind: model.observation,
                 age_scale_s: model.age_scale_s,
+                uuv_position_scale_m: model.uuv_position_scale_m,
                 ..ObsScale::new(cfg)
             },
             scratch: Vec::new(),
@@ -839,7 +967,8 @@ mod tests {
 
     #[test]
     fn the_greedy_schedule_ramps_and_the_papers_is_constant() {
-        let mut d = DqnCfg::default();
+        let paper = Config::from_toml_with_overrides("", &["dqn.preset=paper".into()]);
+        let mut d = paper.expect("valid").dqn;
         for e in [0, 1, 100, 4999] {
             assert_eq!(greedy_probability_at(&d, e), 0.9);
         }
@@ -969,5 +1098,64 @@ mod tests {
     fn observation_lengths() {
         assert_eq!(observation_len(ObservationKind::Baseline, 3), 16);
         assert_eq!(observation_len(ObservationKind::DelayAware, 3), 25);
+    }
+
+    /// Observation scaling divides only the other UUVs' positions in a UUV's observation; a
+    /// target's observation (every UUV, in index order) keeps R1 and has the same length.
+    #[test]
+    fn observation_scaling_and_the_targets_observation() {
+        use crate::core::policy::NodeView;
+        use crate::core::vehicle::VehicleState;
+        let view = |x: f64, y: f64| NodeView {
+            x_m: x,
+            y_m: y,
+            vx_mps: 0.5,
+            age_ns: 2_000_000_000,
+            ..Default::default()
+        };
+        // Heading 0: the egocentric frame is the Earth frame.
+        let views = [
+            view(0.0, 0.0),
+            view(8.0, 0.0),
+            view(0.0, -16.0),
+            view(40.0, 0.0),
+        ];
+        let own = VehicleState::default();
+        let obs = |node| Observation {
+            node,
+            num_uuvs: 3,
+            own: &own,
+            views: &views,
+        };
+        let mut sc = ObsScale::new(&Config::default());
+        sc.uuv_position_scale_m = 0.0;
+        let (mut plain, mut scaled) = (Vec::new(), Vec::new());
+        observe(&obs(0), &sc, &mut plain);
+        let mut sc20 = sc;
+        sc20.uuv_position_scale_m = 20.0;
+        observe(&obs(0), &sc20, &mut scaled);
+        assert_eq!(plain.len(), 25);
+        // Block of UUV 1: x 8 m over 80 m, then over 20 m; its dead-reckoned x (8 + 0.5 x 2).
+        assert_eq!((plain[4], scaled[4]), (0.1, 0.4));
+        assert_eq!((plain[9], scaled[9]), (9.0 / 80.0, 9.0 / 20.0));
+        let r1 = |x_m: f64| (x_m * (1.0 / 80.0)) as f32;
+        // Block of UUV 2 (from index 11): y -16 m.
+        assert_eq!((plain[11], scaled[11]), (0.0, 0.0));
+        assert_eq!((plain[12], scaled[12]), (r1(-16.0), -0.8));
+        // The target's block keeps R1; velocities and ages are not scaled.
+        assert_eq!(plain[18..], scaled[18..]);
+        assert_eq!(plain[18], 0.5);
+        assert_eq!(
+            (plain[6], scaled[6], plain[8], scaled[8]),
+            (0.0, 0.0, 0.2, 0.2)
+        );
+        // The target sees the three UUVs in order, at R1 whatever the UUV scale.
+        let (mut t0, mut t20) = (Vec::new(), Vec::new());
+        observe(&obs(3), &sc, &mut t0);
+        observe(&obs(3), &sc20, &mut t20);
+        assert_eq!(t0, t20);
+        assert_eq!(t0.len(), 25);
+        assert_eq!((t0[4], t0[11], t0[18]), (r1(-40.0), r1(-32.0), r1(-40.0)));
+        assert_eq!((t0[5], t0[12], t0[19]), (0.0, 0.0, r1(-16.0)));
     }
 }

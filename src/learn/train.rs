@@ -10,16 +10,20 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::dqn::{Learner, LearnerState, Model};
+use super::dqn::{Learner, LearnerState, Model, Role};
 use super::kendall::{Tau, consistency};
-use crate::config::{Config, HunterPolicyKind};
+use crate::config::{Config, HunterPolicyKind, TargetPolicyKind};
 use crate::core::world::{NullSink, Record, RunAccumulator, Sim, Sink};
-use crate::msg::{RunEnd, RunStart, TrainEpisode};
+use crate::msg::{RunEnd, RunStart, TrainEpisode, TrainTarget};
 
 /// Everything a training run carries between episodes.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TrainState {
     pub learner: LearnerState,
+    /// The learning target's learner (`policy.target = "dqn"`); absent otherwise, and then
+    /// absent from the checkpoint's bytes too.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub target_learner: Option<LearnerState>,
     pub next_episode: u32,
     /// The run's global clock at the start of the next episode.
     pub t0_ns: u64,
@@ -33,6 +37,8 @@ pub struct TrainState {
 #[derive(Debug, Clone, Copy, Serialize)]
 pub struct TrainStateRef<'a> {
     pub learner: &'a LearnerState,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub target_learner: Option<&'a LearnerState>,
     pub next_episode: u32,
     pub t0_ns: u64,
     pub payoffs: &'a [Vec<f64>],
@@ -43,6 +49,7 @@ impl TrainState {
     pub fn view(&self) -> TrainStateRef<'_> {
         TrainStateRef {
             learner: &self.learner,
+            target_learner: self.target_learner.as_ref(),
             next_episode: self.next_episode,
             t0_ns: self.t0_ns,
             payoffs: &self.payoffs,
@@ -54,10 +61,13 @@ impl TrainState {
 /// The config a training run of `cfg` uses: hunters are the learner (`policy.hunters = dqn`)
 /// and the run has `dqn.episodes` episodes. The training recording holds this config.
 ///
-/// The target keeps `cfg`'s scripted `policy.target` (`flee` by default) and does not learn.
-/// Departure from Algorithm 1, documented: the paper's Q-update takes the target's best reply
-/// (a minimum over the joint action of hunters and target); here the hunters learn against a
-/// fixed target policy.
+/// The target keeps `cfg`'s `policy.target`: a scripted one (`flee` by default) does not
+/// learn. Departure from Algorithm 1, documented: the paper's Q-update takes the target's best
+/// reply (a minimum over the joint action of hunters and target); here the hunters learn
+/// against a fixed target policy. With `policy.target = "dqn"` the target learns too, in the
+/// same run (simultaneous training: each side an independent DQN, the target's reward the
+/// negative of the hunters', so the game is zero-sum), the nearest to the paper's two-player
+/// game that independent learners give.
 pub fn training_config(cfg: &Config) -> Config {
     let mut c = cfg.clone();
     c.policy.hunters = HunterPolicyKind::Dqn;
@@ -69,6 +79,7 @@ pub fn training_config(cfg: &Config) -> Config {
 pub struct Trainer {
     sim: Sim,
     learner: Learner,
+    target_learner: Option<Learner>,
     next_episode: u32,
     t0_ns: u64,
     payoffs: Vec<Vec<f64>>,
@@ -91,6 +102,8 @@ impl Trainer {
     pub fn new(cfg: &Config) -> Trainer {
         let state = TrainState {
             learner: LearnerState::new(cfg),
+            target_learner: (cfg.policy.target == TargetPolicyKind::Dqn)
+                .then(|| LearnerState::new_for(cfg, Role::Target)),
             next_episode: 0,
             t0_ns: 0,
             payoffs: vec![Vec::new(); cfg.scenario.num_uuvs as usize],
@@ -103,6 +116,9 @@ impl Trainer {
     pub fn resume(cfg: &Config, state: TrainState) -> Trainer {
         Trainer {
             learner: Learner::new(cfg, state.learner),
+            target_learner: state
+                .target_learner
+                .map(|s| Learner::new_for(cfg, s, Role::Target)),
             sim: Sim::new(cfg),
             next_episode: state.next_episode,
             t0_ns: state.t0_ns,
@@ -119,6 +135,7 @@ impl Trainer {
     pub fn state(&self) -> TrainState {
         TrainState {
             learner: self.learner.state.clone(),
+            target_learner: self.target_learner.as_ref().map(|l| l.state.clone()),
             next_episode: self.next_episode,
             t0_ns: self.t0_ns,
             payoffs: self.payoffs.clone(),
@@ -130,6 +147,7 @@ impl Trainer {
     pub fn state_view(&self) -> TrainStateRef<'_> {
         TrainStateRef {
             learner: &self.learner.state,
+            target_learner: self.target_learner.as_ref().map(|l| &l.state),
             next_episode: self.next_episode,
             t0_ns: self.t0_ns,
             payoffs: &self.payoffs,
@@ -168,14 +186,27 @@ impl Trainer {
     ) -> Result<TrainEpisode, S::Error> {
         let e = self.next_episode;
         self.learner.begin_episode(e);
+        if let Some(t) = &mut self.target_learner {
+            t.begin_episode(e);
+        }
+        let mut scripted = None;
+        let target: &mut dyn crate::core::policy::Policy = match &mut self.target_learner {
+            Some(t) => t,
+            None => scripted
+                .insert(crate::core::policy::target_policy(&self.sim.cfg, None))
+                .as_mut(),
+        };
         let summary = if record_slots && sink.enabled() {
             self.sim
-                .run_episode_with(e, self.t0_ns, sink, &mut self.learner)?
+                .run_episode_with_target(e, self.t0_ns, sink, &mut self.learner, target)?
         } else {
-            match self
-                .sim
-                .run_episode_with(e, self.t0_ns, &mut NullSink, &mut self.learner)
-            {
+            match self.sim.run_episode_with_target(
+                e,
+                self.t0_ns,
+                &mut NullSink,
+                &mut self.learner,
+                target,
+            ) {
                 Ok(s) => s,
                 Err(never) => match never {},
             }
@@ -213,6 +244,15 @@ impl Trainer {
             kappa_window_a,
             kappa_window_b,
             slots_recorded: record_slots,
+            target: self.target_learner.as_ref().map(|t| TrainTarget {
+                reward_total: -end.reward_total,
+                greedy_probability: t.greedy_probability(),
+                gradient_steps: t.episode.gradient_steps,
+                mean_loss: t.episode.mean_loss(),
+                mean_abs_q: t.episode.mean_abs_q(),
+                learn_steps: t.state.learn_steps,
+                memory_len: t.state.memory.len as u32,
+            }),
         };
         self.t0_ns += end.t_ns;
         self.totals.add(&end);
@@ -230,7 +270,12 @@ impl Trainer {
 
     /// The model of the network as it is now.
     pub fn model(&self) -> Model {
-        Model::from_training(&self.sim.cfg, &self.learner.state.net, self.next_episode)
+        Model::from_training_with_target(
+            &self.sim.cfg,
+            &self.learner.state.net,
+            self.target_learner.as_ref().map(|t| &t.state.net),
+            self.next_episode,
+        )
     }
 }
 
@@ -244,6 +289,7 @@ mod tests {
 
     fn small_with(extra: &[&str]) -> Config {
         let sets: Vec<String> = [
+            "dqn.preset=paper",
             "dqn.episodes=2",
             "dqn.batch=8",
             "dqn.memory=4096",
@@ -295,7 +341,7 @@ mod tests {
     }
 
     /// Every training option changes what is learned (none is silently ignored), and the
-    /// paper's values of the keys, set explicitly, change nothing.
+    /// paper's values of the keys, set explicitly, change nothing (under the paper preset).
     #[test]
     fn every_training_option_acts_and_the_papers_values_are_the_defaults() {
         let (base, base_eps) = trained(&small());
@@ -306,6 +352,9 @@ mod tests {
             "dqn.n_step=1",
             "dqn.grad_clip_norm=0",
             "dqn.learning_starts=0",
+            "dqn.memory=4096",
+            "dqn.greedy_probability=0.9",
+            "dqn.uuv_position_scale_m=0",
         ]);
         let (same, same_eps) = trained(&explicit);
         assert_eq!(same.learner.state, base.learner.state);
@@ -315,6 +364,7 @@ mod tests {
             "dqn.n_step=3",
             "dqn.grad_clip_norm=0.01",
             "dqn.learning_starts=60",
+            "dqn.uuv_position_scale_m=20",
         ] {
             let (t, _) = trained(&small_with(&[opt]));
             assert_ne!(

@@ -235,7 +235,7 @@ pub fn replay<R: Read + Send>(
                 .into(),
         ));
     }
-    let cfg = Config::from_toml(&rs.config_toml)?;
+    let cfg = Config::from_recorded_toml(&rs.config_toml)?;
     let model = rs.model.clone().map(std::sync::Arc::new);
     let sim = Sim::with_model(&cfg, model)
         .map_err(|e| ReplayError::Incompatible(format!("the embedded model is refused: {e}")))?;

@@ -159,7 +159,7 @@ mod serde_bytes_compat {
 impl CheckpointBody {
     /// The config of the checkpointed run.
     pub fn config(&self) -> Result<Config, TrainError> {
-        Config::from_toml(&self.config_toml).map_err(|e| TrainError::Checkpoint {
+        Config::from_recorded_toml(&self.config_toml).map_err(|e| TrainError::Checkpoint {
             path: String::new(),
             why: format!("its config is refused: {e}"),
         })

@@ -185,7 +185,7 @@ pub fn write_raw_recording(messages: &[super::RawMessage]) -> Result<Vec<u8>, Re
                 "the first message must be a /run/start",
             ))
         })?;
-    let cfg = Config::from_toml(&rs.config_toml)
+    let cfg = Config::from_recorded_toml(&rs.config_toml)
         .map_err(|e| RecordError::Write(std::io::Error::other(e.to_string())))?;
     let mut sink = McapSink::new(Cursor::new(Vec::new()), &cfg, rs.substeps)?;
     for m in messages {

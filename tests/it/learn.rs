@@ -13,7 +13,9 @@ use uwhunt::record::train::{CheckpointBody, Start, TrainPaths, train_to_files};
 use crate::{config, scratch};
 
 /// A small, quick training config (debug builds run it in about a second).
+/// The paper's preset: the pinned hash is of SPEC 10's Algorithm 1.
 const SMALL: &[&str] = &[
+    "dqn.preset=paper",
     "dqn.episodes=6",
     "dqn.batch=16",
     "dqn.memory=64",
@@ -141,15 +143,16 @@ fn model_hash_is_pinned_on_every_path() {
             continue;
         }
         let (_, _, model) = isa::with(p, || train(&dir, p.name(), fresh())).expect("supported");
-        assert_eq!(
-            model.hash(),
-            PINNED_MODEL_HASH,
-            "{p}: the training arithmetic changed"
-        );
+        // The weights first: a config that gained a key moves only the model hash.
         assert_eq!(
             net_hash(&model),
             PINNED_NET_HASH,
             "{p}: the trained weights changed"
+        );
+        assert_eq!(
+            model.hash(),
+            PINNED_MODEL_HASH,
+            "{p}: the model file changed (its config or program version)"
         );
         ran.push(p.name());
     }
@@ -430,4 +433,113 @@ fn uwhunt_isa_forces_a_path_with_the_same_bytes_and_refuses_bad_names() {
         "{err}"
     );
     assert!(!dir.join("x.uwm").exists());
+}
+
+/// `policy.target = "dqn"` (issue 11): the target trains its own network beside the hunters'
+/// in the same run, on the negative of their reward; its model lives in the same file; a
+/// checkpoint resumes to the same bytes; `record --model` drives both networks and replay
+/// proves the recording; a hunters-only model is refused for a learning target.
+#[test]
+fn a_learning_target_trains_beside_the_hunters_and_replays() {
+    use uwhunt::core::world::NullSink;
+    use uwhunt::learn::train::Trainer;
+    let dir = scratch("learn-target");
+    let with_target = [SMALL, &["policy.target=dqn"]].concat();
+    let cfg = training_config(&config(&with_target));
+    let start = || Start::Fresh {
+        cfg: cfg.clone(),
+        record_all_slots: false,
+    };
+    let (m1, r1, model) = train(&dir, "a", start());
+    let (m2, r2, _) = train(&dir, "b", start());
+    assert_eq!((&m1, &r1), (&m2, &r2), "two runs with one seed");
+    let target_net = model
+        .target_net
+        .as_ref()
+        .expect("the model holds the target's network");
+    let init = uwhunt::learn::dqn::initial_network_for(&cfg, uwhunt::learn::dqn::Role::Target);
+    assert_ne!(*target_net, init, "the target learned");
+    assert_ne!(*target_net, model.net, "two networks");
+    assert_ne!(
+        init,
+        uwhunt::learn::dqn::initial_network(&cfg),
+        "the target's initial weights come from its own stream"
+    );
+    // Every episode's record has the target's side: the negative of the hunters' reward, and
+    // the target's own gradient steps.
+    let mut t = Trainer::new(&cfg);
+    for _ in 0..3 {
+        let e = t.train_episode(&mut NullSink, false).expect("infallible");
+        let tt = e.target.expect("a learning target's record");
+        assert_eq!(tt.reward_total, -e.reward_total);
+        assert!(tt.gradient_steps > 0 && tt.learn_steps > 0);
+    }
+    // A scripted target's records have no target side, and its hunters train differently.
+    let mut plain = Trainer::new(&training_config(&config(SMALL)));
+    let e = plain
+        .train_episode(&mut NullSink, false)
+        .expect("infallible");
+    assert!(e.target.is_none());
+
+    // Resume from the mid-run checkpoint: the same model and recording bytes.
+    let ckpt = dir.join("a.ckpt/ep0000003.ckpt");
+    let bytes = std::fs::read(&ckpt).expect("the mid-run checkpoint exists");
+    let body = CheckpointBody::from_bytes(&bytes, &ckpt).expect("checkpoint loads");
+    assert!(body.state.target_learner.is_some());
+    let (m3, r3, _) = train(&dir, "c", Start::Resume(Box::new(body)));
+    assert_eq!((m3, r3), (m1.clone(), r1), "resumed with a learning target");
+
+    // record --model with the learning target; replay proves it without the model file.
+    std::fs::write(dir.join("t.uwm"), &m1).expect("write");
+    let rec = |extra: &[&str], out: &str| {
+        let mut a = vec!["record", "--model", "t.uwm", "--episodes", "2", "-o", out];
+        a.extend(["--set", "scenario.max_slots=60"]);
+        a.extend(extra);
+        uwhunt(&a, &dir)
+    };
+    let o = rec(&["--set", "policy.target=dqn"], "t.mcap");
+    ok(&o);
+    let o2 = rec(&[], "flee.mcap");
+    ok(&o2);
+    assert_ne!(
+        std::fs::read(dir.join("t.mcap")).expect("recording"),
+        std::fs::read(dir.join("flee.mcap")).expect("recording"),
+        "the learned target is not the scripted one"
+    );
+    let o = uwhunt(
+        &[
+            "eval",
+            "--model",
+            "t.uwm",
+            "--episodes",
+            "2",
+            "--set",
+            "policy.target=dqn",
+            "--set",
+            "scenario.max_slots=60",
+            "--vs",
+            "pursuit",
+        ],
+        &dir,
+    );
+    ok(&o);
+    std::fs::remove_file(dir.join("t.uwm")).expect("remove the model");
+    ok(&uwhunt(&["replay", "t.mcap"], &dir));
+
+    // A hunters-only model cannot drive a learning target: exit 2, saying why.
+    let (_, _, _) = train(&dir, "h", fresh());
+    let o = uwhunt(
+        &[
+            "eval",
+            "--model",
+            "h.uwm",
+            "--episodes",
+            "2",
+            "--set",
+            "policy.target=dqn",
+        ],
+        &dir,
+    );
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("target network"));
 }
