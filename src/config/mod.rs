@@ -456,6 +456,17 @@ pub struct RewardCfg {
     /// on the tuning seeds: half the failures were escapes).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub escape_penalty: Option<f64>,
+    /// Weight of the separation term of the shaped reward ([`crate::core::payoff::
+    /// separation_shaping`]). 0 (the paper's): off.
+    #[serde(default)]
+    pub w_sep: f64,
+    /// UUVs closer than this are charged by the separation term.
+    #[serde(default = "default_separation_m")]
+    pub separation_m: f64,
+}
+
+fn default_separation_m() -> f64 {
+    12.0
 }
 
 impl Default for RewardCfg {
@@ -469,6 +480,8 @@ impl Default for RewardCfg {
             guard_eps: 1e-3,
             collision_penalty: -30.0,
             escape_penalty: Some(-30.0),
+            w_sep: 0.0,
+            separation_m: default_separation_m(),
         }
     }
 }

@@ -307,6 +307,8 @@ pub fn validate(c: &Config) -> Result<(), ConfigError> {
     if let Some(e) = r.escape_penalty {
         finite("reward.escape_penalty", e)?;
     }
+    finite("reward.w_sep", r.w_sep)?;
+    positive("reward.separation_m", r.separation_m)?;
 
     // payoff
     let p = &c.payoff;

@@ -142,6 +142,34 @@ pub fn slot_reward(
     }
 }
 
+/// The separation term of the shaped reward (a departure from SPEC 10 when on, issue 11):
+/// w_sep (gamma_phi Psi(s_k+1) - Psi(s_k)) with Psi = -sum_{i<j} max(0, 1 - d_ij / d_sep) / M,
+/// d_ij the distance of UUVs i and j, d_sep `reward.separation_m`. It pays the hunters for
+/// moving apart when closer than d_sep and charges them for closing in, a dense signal of the
+/// collision the -30 terminal penalty gives only at the end. 0 when `reward.w_sep` is 0 (the
+/// paper's) or the reward is the paper's.
+pub fn separation_shaping(
+    cfg: &crate::config::Config,
+    uuv_start: &[[f64; 2]],
+    uuv_end: &[[f64; 2]],
+) -> f64 {
+    let r = &cfg.reward;
+    if r.w_sep == 0.0 || r.kind != crate::config::RewardKind::Shaped {
+        return 0.0;
+    }
+    let psi = |pos: &[[f64; 2]]| {
+        let mut sum = 0.0;
+        for i in 0..pos.len() {
+            for j in i + 1..pos.len() {
+                let d = libm::sqrt(dist2(pos[i], pos[j]));
+                sum += (1.0 - d / r.separation_m).max(0.0);
+            }
+        }
+        -sum / pos.len() as f64
+    };
+    r.w_sep * (r.potential_discount * psi(uuv_end) - psi(uuv_start))
+}
+
 /// Running totals of one episode.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct PayoffTotals {
@@ -208,6 +236,27 @@ mod tests {
             &[0.0; 4],
         );
         assert!(sp.g_d[0].is_infinite());
+    }
+
+    /// The separation term pays for moving apart inside separation_m, nothing beyond it, and is
+    /// off at w_sep = 0 (the paper's) and under the paper reward.
+    #[test]
+    fn separation_term() {
+        use crate::config::{Config, RewardKind};
+        let mut cfg = Config::default();
+        let (near, apart, far) = (
+            [[0.0, 0.0], [6.0, 0.0]],
+            [[0.0, 0.0], [9.0, 0.0]],
+            [[0.0, 0.0], [20.0, 0.0]],
+        );
+        assert_eq!(separation_shaping(&cfg, &near, &apart), 0.0);
+        cfg.reward.w_sep = 10.0;
+        // Psi: -(1 - 6/12)/2 = -0.25, then -(1 - 9/12)/2 = -0.125.
+        assert!((separation_shaping(&cfg, &near, &apart) - 1.25).abs() < 1e-12);
+        assert!((separation_shaping(&cfg, &apart, &near) + 1.25).abs() < 1e-12);
+        assert_eq!(separation_shaping(&cfg, &far, &far), 0.0);
+        cfg.reward.kind = RewardKind::Paper;
+        assert_eq!(separation_shaping(&cfg, &near, &apart), 0.0);
     }
 
     #[test]

@@ -959,8 +959,12 @@ impl<'a, 'p> Episode<'a, 'p> {
         );
         self.totals.add(&sp, dt);
         let e_start: Vec<f64> = start_pos.iter().map(|&p| dist(p, tstart)).collect();
-        let (reward, reward_guarded) =
+        let (mut reward, reward_guarded) =
             payoff::slot_reward(&sim.cfg, &e_start, e, sp.running_system, outcome);
+        if sim.cfg.reward.w_sep != 0.0 {
+            let end_pos: Vec<[f64; 2]> = (0..m).map(|i| [truth[i].x_m, truth[i].y_m]).collect();
+            reward += payoff::separation_shaping(&sim.cfg, &start_pos, &end_pos);
+        }
         self.reward_total += reward;
         self.reward_guard_count += u32::from(reward_guarded);
         self.hunters.reward(reward, outcome.is_some());
