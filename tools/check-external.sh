@@ -44,6 +44,13 @@ files+=("$work/m.train.mcap")
 "$bin" record --model "$work/m.uwm" --episodes 2 --set scenario.max_slots=60 -o "$work/dqn-run.mcap" >/dev/null
 files+=("$work/dqn-run.mcap")
 "$venv/bin/python" tools/check_external.py --model "$work/m.uwm"
+# A learning target (policy.target = "dqn"): its training recording (/train/episode with the
+# target's side), a run of both networks, and the model file holding both.
+"$bin" train --episodes 4 "${small[@]}" --set policy.target=dqn -o "$work/t.uwm" >/dev/null
+files+=("$work/t.train.mcap")
+"$bin" record --model "$work/t.uwm" --episodes 2 --set scenario.max_slots=60 --set policy.target=dqn -o "$work/dqn-target-run.mcap" >/dev/null
+files+=("$work/dqn-target-run.mcap")
+"$venv/bin/python" tools/check_external.py --model "$work/t.uwm"
 
 for f in "${files[@]}"; do
   "$bin" info "$f" --json > "$work/info.json"
@@ -59,4 +66,7 @@ done
 # The .rrd of a `uwhunt paper` directory: every cell's curves and paths.
 "$bin" paper --episodes 3 --levels 0,10 --eval-episodes 2 "${small[@]}" --out "$work/paper" >/dev/null
 RERUN_ANALYTICS=0 "$venv/bin/python" tools/check_rrd.py --paper "$venv/bin/rerun" "$bin" "$work/paper" "$work"
+# And against a learning target: the target's reward curves too.
+"$bin" paper --episodes 3 --levels 0 --no-baseline --target dqn --eval-episodes 2 "${small[@]}" --out "$work/paper-target" >/dev/null
+RERUN_ANALYTICS=0 "$venv/bin/python" tools/check_rrd.py --paper "$venv/bin/rerun" "$bin" "$work/paper-target" "$work"
 echo "check-external: ${#files[@]} files, a model file and a paper .rrd read independently, all consistent"

@@ -69,16 +69,23 @@ def model(path: str) -> None:
         m = msgpack.unpackb(f.read(), raw=False)
     assert m["magic"] == "uwhunt-model", m.get("magic")
     assert len(m["hash"]) == 16 and int(m["hash"], 16) >= 0
-    net = m["model"]["net"]["layers"]
     obs = {"delay_aware": 7, "baseline": 4}[m["model"]["observation"]]
-    assert net[0]["inputs"] == 4 + obs * m["model"]["num_uuvs"], net[0]["inputs"]
-    for a, b in zip(net, net[1:]):
-        assert a["outputs"] == b["inputs"]
-    assert net[-1]["outputs"] == 15
-    for layer in net:
-        assert len(layer["w"]) == layer["inputs"] * layer["outputs"] and len(layer["b"]) == layer["outputs"]
-        assert all(math.isfinite(v) for v in layer["w"] + layer["b"])
-    print(f"ok {path}: model {m['hash']}, layers {[l['inputs'] for l in net] + [15]}")
+    # The hunters' network and, when the target learned (policy.target = "dqn"), the target's:
+    # the same shapes (each node observes M others).
+    nets = [m["model"]["net"]["layers"]]
+    if "target_net" in m["model"]:
+        nets.append(m["model"]["target_net"]["layers"])
+    for net in nets:
+        assert net[0]["inputs"] == 4 + obs * m["model"]["num_uuvs"], net[0]["inputs"]
+        for a, b in zip(net, net[1:]):
+            assert a["outputs"] == b["inputs"]
+        assert net[-1]["outputs"] == 15
+        for layer in net:
+            assert len(layer["w"]) == layer["inputs"] * layer["outputs"] and len(layer["b"]) == layer["outputs"]
+            assert all(math.isfinite(v) for v in layer["w"] + layer["b"])
+    net = nets[0]
+    print(f"ok {path}: model {m['hash']}, layers {[l['inputs'] for l in net] + [15]}"
+          f"{', and a target network' if len(nets) > 1 else ''}")
 
 
 if __name__ == "__main__":

@@ -74,17 +74,22 @@ def paper(rerun: str, uwhunt: str, directory: str, work: str) -> None:
     run(rerun, "rrd", "verify", a)
     listing = run(rerun, "rrd", "print", a)
     paths = set(re.findall(r" - (/[^ ]+)", listing))
+    # A learning target (paper --target dqn): report.json's runs have the pursuit team against
+    # each trained target, and the .rrd has the target's reward curve of every run.
+    report = json.loads((Path(directory) / "report.json").read_text())
+    learns = any("pursuit_vs_target" in r for r in report["runs"])
+    curves = ("reward", "kappa", "kappa_window", "capture_rate") + (("target_reward",) if learns else ())
     for c in cells:
         delay, cell = c.split("-", 1)
-        for what in ("reward", "kappa", "kappa_window", "capture_rate"):
+        for what in curves:
             assert f"/fig3/{what}/{delay}/{cell}" in paths, f"{a}: no /fig3/{what}/{delay}/{cell}"
         assert f"/fig3/paths/{delay}/{cell}/target" in paths, f"{a}: no paths of {c}"
         base = re.sub(r"-s[0-9]+$", "", cell)
-        for what in ("reward", "kappa"):
+        for what in ("reward", "kappa") + (("capture_rate", "target_reward") if learns else ()):
             for band in ("mean", "min", "max"):
                 assert f"/fig3/{what}/{delay}/{base}/{band}" in paths, f"{a}: no /fig3/{what}/{delay}/{base}/{band}"
     run(rerun, "rrd", "compare", a, b)
-    print(f"ok {directory}: paper rrd verified, {len(cells)} cells, two exports compare equal")
+    print(f"ok {directory}: paper rrd verified, {len(cells)} cells{' (with a learning target)' if learns else ''}, two exports compare equal")
 
 
 if __name__ == "__main__":

@@ -15,7 +15,7 @@ use clap::Args;
 use serde::Serialize;
 
 use super::{ScenarioArgs, episode_bar};
-use crate::config::{Config, DelayModel, HunterPolicyKind, ObservationKind};
+use crate::config::{Config, DelayModel, HunterPolicyKind, ObservationKind, TargetPolicyKind};
 use crate::core::world::{NullSink, Sim};
 use crate::learn::dqn::{Model, initial_network};
 use crate::learn::paper::plots::{Series, panel_svg};
@@ -50,6 +50,11 @@ pub struct PaperArgs {
     /// Leave out the baseline DQN ("without considering delay").
     #[arg(long)]
     pub no_baseline: bool,
+    /// The target's policy (same as --set policy.target=NAME): `dqn` trains a learning target
+    /// beside the hunters in every run (its network in the run's model file), and the report
+    /// gains both sides' curves and the pursuit team against each trained target.
+    #[arg(long, value_name = "flee|random|game|dqn")]
+    pub target: Option<String>,
     /// Reuse the runs already trained in --out (same config digest and program version:
     /// their curves are read back from their recordings) and train only the missing ones.
     #[arg(long)]
@@ -153,11 +158,14 @@ fn eval_config(cfg: &Config, episodes: u32, hunters: HunterPolicyKind) -> Config
     c
 }
 
-/// A run's curve: its summary and the plotted series (smoothed reward and cumulative kappa).
+/// A run's curve: its summary and the plotted series (smoothed reward, cumulative kappa,
+/// capture rate and, with a learning target, the target's reward).
 struct Curve {
     summary: CurveSummary,
     reward: Vec<f64>,
     kappa: Vec<f64>,
+    capture: Vec<f64>,
+    target_reward: Option<Vec<f64>>,
 }
 
 fn curve(episodes: &[TrainEpisode], window: usize) -> Curve {
@@ -174,10 +182,24 @@ fn curve(episodes: &[TrainEpisode], window: usize) -> Curve {
             .collect::<Vec<_>>(),
         paper::SMOOTH_WINDOW,
     );
+    let capture = paper::smooth(
+        &episodes
+            .iter()
+            .map(|e| f64::from(u8::from(e.outcome == crate::msg::Outcome::Capture)))
+            .collect::<Vec<_>>(),
+        paper::SMOOTH_WINDOW,
+    );
+    let target_reward = episodes
+        .iter()
+        .map(|e| e.target.as_ref().map(|t| t.reward_total))
+        .collect::<Option<Vec<f64>>>()
+        .map(|v| pick(paper::smooth(&v, paper::SMOOTH_WINDOW)));
     Curve {
         summary: paper::summarize_curve(episodes, window),
         reward: pick(reward),
         kappa: pick(kappa),
+        capture: pick(capture),
+        target_reward,
     }
 }
 
@@ -281,11 +303,26 @@ fn run_unit(
     let window = cfg.dqn.kappa_window as usize;
     let c = curve(&episodes, window);
     let hash = model.hash();
+    // With a learning target, the untrained hunters and the pursuit team face the run's
+    // trained target, as the trained hunters do.
+    let untrained = Model::from_training_with_target(
+        &cfg,
+        &initial_network(&cfg),
+        model.target_net.as_ref(),
+        0,
+    );
+    let pursuit_vs_target = if cfg.policy.target == TargetPolicyKind::Dqn {
+        Some(paper::team_eval(&run_team(
+            &eval_config(&cfg, eval_n, HunterPolicyKind::Pursuit),
+            Some(model.clone()),
+        )?))
+    } else {
+        None
+    };
     let eval = paper::team_eval(&run_team(
         &eval_config(&cfg, eval_n, HunterPolicyKind::Dqn),
         Some(model),
     )?);
-    let untrained = Model::from_training(&cfg, &initial_network(&cfg), 0);
     let u = paper::team_eval(&run_team(
         &eval_config(&cfg, eval_n, HunterPolicyKind::Dqn),
         Some(untrained),
@@ -302,16 +339,23 @@ fn run_unit(
             no_learning: paper::summarize_curve(&nl, window),
             eval,
             untrained: u,
+            pursuit_vs_target,
         },
         c,
     ))
 }
 
 /// The reference teams of one condition and seed: pursuit (whose episodes also measure the
-/// conditions, against the same episodes without disturbance) and random turns.
+/// conditions, against the same episodes without disturbance) and random turns. With a
+/// learning target these face the scripted `flee` target (a condition's references are shared
+/// by its runs, each of which trained its own target); each run's row has the pursuit team
+/// against its trained target.
 fn run_reference(cell: &Cell, seed: u64, eval_n: u32) -> Result<ReferenceResult> {
     let mut cfg = cell.cfg.clone();
     cfg.run.seed = seed;
+    if cfg.policy.target == TargetPolicyKind::Dqn {
+        cfg.policy.target = TargetPolicyKind::Flee;
+    }
     let pursuit = eval_config(&cfg, eval_n, HunterPolicyKind::Pursuit);
     let measure = |c: &Config| -> Result<ConditionsSink> {
         let sim = Sim::new(c);
@@ -415,6 +459,9 @@ fn measure_speed(cfg: &Config) -> SpeedProbe {
 pub fn run(mut args: PaperArgs) -> Result<()> {
     if let Some(e) = args.scenario.episodes.take() {
         args.scenario.set.push(format!("dqn.episodes={e}"));
+    }
+    if let Some(t) = &args.target {
+        args.scenario.set.push(format!("policy.target={t}"));
     }
     if args.levels.is_empty() || args.levels.iter().any(|l| !(l.is_finite() && *l >= 0.0)) {
         anyhow::bail!("--levels: every level must be a finite number >= 0 (N)");
@@ -564,7 +611,51 @@ pub fn run(mut args: PaperArgs) -> Result<()> {
         base.dqn.kappa_window,
         paper::CONVERGENCE_MIN_BLOCKS,
     );
-    let md = paper::report_markdown(&header, &rows, &cond_rows, &claims, &plots);
+    let tuning = crate::config::TUNING_SEEDS;
+    let overlap: Vec<String> = seeds
+        .iter()
+        .filter(|s| tuning.contains(*s))
+        .map(|s| s.to_string())
+        .collect();
+    let settings = match base.dqn.preset {
+        crate::config::DqnPreset::Tuned => format!(
+            "Learner settings: dqn.preset = \"tuned\", chosen on the tuning seeds {}-{} \
+             (departures from Algorithm 1: see the README); report seeds: {}.{}",
+            tuning.start(),
+            tuning.end(),
+            join(&seeds),
+            if overlap.is_empty() {
+                " No report seed is a tuning seed.".to_string()
+            } else {
+                format!(
+                    " **Warning: seeds {} are tuning seeds, so these numbers are not an \
+                     out-of-sample report.**",
+                    overlap.join(", ")
+                )
+            }
+        ),
+        crate::config::DqnPreset::Paper => format!(
+            "Learner settings: dqn.preset = \"paper\" (SPEC 10's Algorithm 1); report seeds: {}.",
+            join(&seeds)
+        ),
+    };
+    let target = if base.policy.target == TargetPolicyKind::Dqn {
+        " The target learns (policy.target = \"dqn\"): every run trains its own target network \
+         beside the hunters; the untrained network and pursuit are evaluated against each run's \
+         trained target (section \"The learning target\"), while the per-condition reference \
+         rows (pursuit, random turns) and the conditions face the scripted flee target."
+    } else {
+        ""
+    };
+    let header = format!("{header}\n{settings}{target}\n");
+    let md = paper::report_markdown(
+        &header,
+        &rows,
+        &cond_rows,
+        &claims,
+        &plots,
+        &[paper::target_section(&units)],
+    );
     let po = PaperOutput {
         episodes,
         seeds: seeds.clone(),
@@ -596,8 +687,9 @@ pub fn run(mut args: PaperArgs) -> Result<()> {
     Ok(())
 }
 
-/// The four Fig. 3 curve panels (reward and kappa, per delay model) as SVGs beside the report;
-/// returns (title, file name) of each written.
+/// The four Fig. 3 curve panels (reward and kappa, per delay model) as SVGs beside the report,
+/// with the training capture rate per delay model and, when the target learned, the target's
+/// reward; returns (title, file name) of each written.
 fn write_plots(
     dir: &Path,
     grid: &[Cell],
@@ -608,8 +700,14 @@ fn write_plots(
     let mut levels: Vec<f64> = grid.iter().map(|c| c.tau_max_n).collect();
     levels.sort_by(f64::total_cmp);
     levels.dedup();
-    for (delay, panels) in [("none", ["b", "c"]), ("acoustic", ["e", "f"])] {
-        for (what, panel) in ["reward", "kappa"].into_iter().zip(panels) {
+    for (delay, panels) in [
+        ("none", ["b", "c", "", ""]),
+        ("acoustic", ["e", "f", "", ""]),
+    ] {
+        for (what, panel) in ["reward", "kappa", "capture", "target-reward"]
+            .into_iter()
+            .zip(panels)
+        {
             let mut series = Vec::new();
             for cell in grid.iter().filter(|c| c.delay == delay) {
                 let runs: Vec<&Curve> = units
@@ -619,6 +717,17 @@ fn write_plots(
                     .map(|(_, c)| c)
                     .collect();
                 let Some(first) = runs.first() else { continue };
+                let pick = |c: &Curve| -> Option<Vec<f64>> {
+                    match what {
+                        "reward" => Some(c.reward.clone()),
+                        "kappa" => Some(c.kappa.clone()),
+                        "capture" => Some(c.capture.clone()),
+                        _ => c.target_reward.clone(),
+                    }
+                };
+                let Some(seeds) = runs.iter().map(|c| pick(c)).collect::<Option<Vec<_>>>() else {
+                    continue;
+                };
                 let n = first.reward.len();
                 let step = (units[0].training.episodes as usize)
                     .div_ceil(PLOT_POINTS)
@@ -631,32 +740,27 @@ fn write_plots(
                         .unwrap_or(0),
                     light: cell.variant == "baseline",
                     episodes: (0..n).map(|k| (k * step) as u32).collect(),
-                    seeds: runs
-                        .iter()
-                        .map(|c| {
-                            if what == "reward" {
-                                c.reward.clone()
-                            } else {
-                                c.kappa.clone()
-                            }
-                        })
-                        .collect(),
+                    seeds,
                 });
             }
-            let (title, y) = if what == "reward" {
-                (
-                    format!(
-                        "Fig. 3 ({panel}): episode reward, delay {delay} (mean over seeds, band: their range)"
-                    ),
+            let band = "mean over seeds, band: their range";
+            let (title, y) = match what {
+                "reward" => (
+                    format!("Fig. 3 ({panel}): episode reward, delay {delay} ({band})"),
                     "reward (moving average of 100)",
-                )
-            } else {
-                (
-                    format!(
-                        "Fig. 3 ({panel}): consistency kappa, delay {delay} (mean over seeds, band: their range)"
-                    ),
+                ),
+                "kappa" => (
+                    format!("Fig. 3 ({panel}): consistency kappa, delay {delay} ({band})"),
                     "cumulative kappa, tau-a (moving average of 100)",
-                )
+                ),
+                "capture" => (
+                    format!("Training capture rate, delay {delay} ({band})"),
+                    "capture rate, exploring (moving average of 100)",
+                ),
+                _ => (
+                    format!("The learning target's episode reward, delay {delay} ({band})"),
+                    "target reward (moving average of 100)",
+                ),
             };
             if let Some(svg) = panel_svg(&title, y, &series) {
                 let file = format!("fig3-{what}-{delay}.svg");
@@ -666,6 +770,14 @@ fn write_plots(
         }
     }
     Ok(out)
+}
+
+fn join(seeds: &[u64]) -> String {
+    seeds
+        .iter()
+        .map(|s| s.to_string())
+        .collect::<Vec<_>>()
+        .join(", ")
 }
 
 fn write(path: &Path, bytes: &[u8]) -> Result<()> {

@@ -592,6 +592,11 @@ pub enum LossKind {
     Huber,
 }
 
+/// The seeds the tuned preset's settings were chosen on (issue 11's tuning discipline): a
+/// report on the tuned preset should use other seeds, and `uwhunt paper` says so when it does
+/// not.
+pub const TUNING_SEEDS: std::ops::RangeInclusive<u64> = 1000..=1003;
+
 /// A named set of the learner's settings (`dqn.preset`, issue 11). A preset gives the keys of
 /// [`DqnPreset::KEYS`] their values; keys the config sets itself win over the preset's.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]

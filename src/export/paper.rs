@@ -7,9 +7,10 @@
 //! | `fig3/kappa/{delay}/{cell}` | cumulative Kendall kappa (tau-a), smoothed — panels (c), (f) |
 //! | `fig3/kappa_window/{delay}/{cell}` | windowed kappa (tau-a), smoothed |
 //! | `fig3/capture_rate/{delay}/{cell}` | capture indicator, moving average of 100 |
+//! | `fig3/target_reward/{delay}/{cell}` | a learning target's episode reward (the negative of the hunters'), moving average of 100; only when the target learned (`policy.target = "dqn"`) |
 //! | `fig3/paths/{delay}/{cell}/uuv/{i}`, `.../target` | the last recorded training episode's paths — panels (a), (d) |
 //!
-//! | `fig3/{reward,kappa,kappa_window,capture_rate}/{delay}/{cell}/{mean,min,max}` | the same curve's mean over the cell's seeds and their range (the band) |
+//! | `fig3/{reward,kappa,kappa_window,capture_rate,target_reward}/{delay}/{cell}/{mean,min,max}` | the same curve's mean over the cell's seeds and their range (the band) |
 //!
 //! A run's `{cell}` is `tau{N}-{modified|baseline}-s{seed}` (the file name without its delay);
 //! the across-seed entities drop the `-s{seed}`. The recording id is `uwhunt-paper-` plus the
@@ -109,6 +110,11 @@ fn read_cell(path: &Path) -> Result<CellData, ExportError> {
     })
 }
 
+/// Whether a run's target learned (every `/train/episode` has the target's side).
+fn learns(c: &CellData) -> bool {
+    !c.episodes.is_empty() && c.episodes.iter().all(|e| e.target.is_some())
+}
+
 /// A run's cell name without its `-s{seed}` suffix.
 fn seedless(cell: &str) -> &str {
     match cell.rsplit_once("-s") {
@@ -147,6 +153,18 @@ fn blueprint(delays: &[String], cells: &[CellData]) -> Blueprint {
                 .with_origin(format!("/fig3/kappa/{d}"))
                 .into(),
         );
+        if cells.iter().any(|c| &c.delay == d && learns(c)) {
+            views.push(
+                TimeSeriesView::new(format!("training capture rate (smoothed), delay {d}"))
+                    .with_origin(format!("/fig3/capture_rate/{d}"))
+                    .into(),
+            );
+            views.push(
+                TimeSeriesView::new(format!("learning target's reward (smoothed), delay {d}"))
+                    .with_origin(format!("/fig3/target_reward/{d}"))
+                    .into(),
+            );
+        }
     }
     Blueprint::new(Grid::new(views).with_grid_columns(3))
 }
@@ -186,6 +204,8 @@ pub fn export_paper(dir: &Path, out: &Path) -> Result<u32, ExportError> {
             let kappa = series(&|e| e.kappa_a.unwrap_or(0.0));
             let window = series(&|e| e.kappa_window_a.unwrap_or(0.0));
             let capture = series(&|e| f64::from(u8::from(e.outcome == Outcome::Capture)));
+            let target =
+                learns(c).then(|| series(&|e| e.target.as_ref().map_or(0.0, |t| t.reward_total)));
             let base = |what: &str| format!("fig3/{what}/{}/{}", c.delay, c.cell);
             for (k, e) in c.episodes.iter().enumerate() {
                 rec.set_time_sequence("episode", i64::from(e.episode));
@@ -193,6 +213,9 @@ pub fn export_paper(dir: &Path, out: &Path) -> Result<u32, ExportError> {
                 rr(rec.log(base("kappa"), &Scalars::single(kappa[k])))?;
                 rr(rec.log(base("kappa_window"), &Scalars::single(window[k])))?;
                 rr(rec.log(base("capture_rate"), &Scalars::single(capture[k])))?;
+                if let Some(t) = &target {
+                    rr(rec.log(base("target_reward"), &Scalars::single(t[k])))?;
+                }
             }
             let m = c.paths.len().saturating_sub(1);
             for (node, p) in c.paths.iter().enumerate() {
@@ -225,7 +248,7 @@ pub fn export_paper(dir: &Path, out: &Path) -> Result<u32, ExportError> {
                     .map(|c| smooth(&c.episodes.iter().map(f).collect::<Vec<_>>(), SMOOTH_WINDOW))
                     .collect()
             };
-            let what: [(&str, Vec<Vec<f64>>); 4] = [
+            let mut what: Vec<(&str, Vec<Vec<f64>>)> = vec![
                 ("reward", curves(&|e| e.reward_total)),
                 ("kappa", curves(&|e| e.kappa_a.unwrap_or(0.0))),
                 ("kappa_window", curves(&|e| e.kappa_window_a.unwrap_or(0.0))),
@@ -234,6 +257,12 @@ pub fn export_paper(dir: &Path, out: &Path) -> Result<u32, ExportError> {
                     curves(&|e| f64::from(u8::from(e.outcome == Outcome::Capture))),
                 ),
             ];
+            if runs.iter().all(|c| learns(c)) {
+                what.push((
+                    "target_reward",
+                    curves(&|e| e.target.as_ref().map_or(0.0, |t| t.reward_total)),
+                ));
+            }
             for k in 0..n {
                 rec.set_time_sequence("episode", i64::from(runs[0].episodes[k].episode));
                 for (name, series) in &what {

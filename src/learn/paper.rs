@@ -199,6 +199,10 @@ pub struct CurveSummary {
     /// Over the last `tail` episodes (exploring).
     pub tail: u32,
     pub tail_capture_rate: f64,
+    /// A learning target's episode reward (the negative of the hunters'), moving average of
+    /// [`SMOOTH_WINDOW`], at the end (absent when the target is scripted).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub final_target_reward_smoothed: Option<f64>,
 }
 
 pub fn summarize_curve(curve: &[TrainEpisode], kappa_window: usize) -> CurveSummary {
@@ -221,6 +225,11 @@ pub fn summarize_curve(curve: &[TrainEpisode], kappa_window: usize) -> CurveSumm
             .unwrap_or(0.0),
         tail: tail as u32,
         tail_capture_rate: caps as f64 / tail.max(1) as f64,
+        final_target_reward_smoothed: curve
+            .iter()
+            .map(|e| e.target.as_ref().map(|t| t.reward_total))
+            .collect::<Option<Vec<f64>>>()
+            .and_then(|v| smooth(&v, SMOOTH_WINDOW).last().copied()),
     }
 }
 
@@ -361,6 +370,79 @@ pub struct UnitResult {
     /// Greedy evaluation of the trained network and of the untrained one.
     pub eval: TeamEval,
     pub untrained: TeamEval,
+    /// With a learning target (`policy.target = "dqn"`): the pursuit team against this run's
+    /// trained target, on the same evaluation episodes.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pursuit_vs_target: Option<TeamEval>,
+}
+
+/// The learning target's section of the report (empty when every target was scripted): per
+/// cell and DQN variant, over seeds, the end of training for both sides and how the trained
+/// target holds against the trained hunters and against pursuit.
+pub fn target_section(units: &[UnitResult]) -> String {
+    let with: Vec<&UnitResult> = units
+        .iter()
+        .filter(|u| u.training.final_target_reward_smoothed.is_some())
+        .collect();
+    if with.is_empty() {
+        return String::new();
+    }
+    let mut s = String::from(
+        "\n## The learning target (policy.target = \"dqn\")\n\nThe target trained its own Q-network in the same run as the hunters (simultaneous training, its reward the negative of theirs). Training columns: the end of training (moving average of 100 episodes; capture rate over the last 500, exploring). Eval columns: greedy trained hunters against the greedy trained target, and the pursuit team against the same target, on the same evaluation episodes. Mean over seeds [95 % t interval]. The curves (hunter reward, target reward, capture rate) are in the plots below and in paper.rrd.\n\n| delay | tau_max (N) | DQN | seeds | hunter reward (smoothed) | target reward (smoothed) | training capture rate | eval capture rate | eval capture time (slots) | pursuit vs the target: capture rate | capture time (slots) |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
+    );
+    let mut keys: Vec<(String, f64, String)> = with
+        .iter()
+        .map(|u| (u.delay.clone(), u.tau_max_n, u.variant.clone()))
+        .collect();
+    keys.sort_by(|a, b| {
+        delay_rank(&a.0)
+            .cmp(&delay_rank(&b.0))
+            .then(a.1.total_cmp(&b.1))
+            .then(a.2.cmp(&b.2).reverse())
+    });
+    keys.dedup();
+    let f = fmt_interval;
+    for (d, t, v) in keys {
+        let g: Vec<&&UnitResult> = with
+            .iter()
+            .filter(|u| u.delay == d && u.tau_max_n == t && u.variant == v)
+            .collect();
+        let p: Vec<&TeamEval> = g
+            .iter()
+            .filter_map(|u| u.pursuit_vs_target.as_ref())
+            .collect();
+        s.push_str(&format!(
+            "| {d} | {t} | {v} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
+            g.len(),
+            f(
+                interval(g.iter().map(|u| u.training.final_reward_smoothed)).as_ref(),
+                2
+            ),
+            f(
+                interval(
+                    g.iter()
+                        .filter_map(|u| u.training.final_target_reward_smoothed)
+                )
+                .as_ref(),
+                2
+            ),
+            f(
+                interval(g.iter().map(|u| u.training.tail_capture_rate)).as_ref(),
+                3
+            ),
+            f(interval(g.iter().map(|u| u.eval.capture_rate)).as_ref(), 3),
+            f(
+                interval(g.iter().filter_map(|u| u.eval.mean_capture_slots)).as_ref(),
+                1
+            ),
+            f(interval(p.iter().map(|e| e.capture_rate)).as_ref(), 3),
+            f(
+                interval(p.iter().filter_map(|e| e.mean_capture_slots)).as_ref(),
+                1
+            ),
+        ));
+    }
+    s
 }
 
 /// The reference teams of one condition (delay model, disturbance level) and seed.
@@ -802,6 +884,7 @@ pub fn report_markdown(
     conditions: &[ConditionRow],
     claims: &[Claim],
     plots: &[(String, String)],
+    sections: &[String],
 ) -> String {
     let mut s = String::new();
     s.push_str("# uwhunt paper: Fig. 3 reproduced\n\n");
@@ -888,6 +971,9 @@ pub fn report_markdown(
                 f(c.rms_displacement_m.as_ref(), 2),
             ));
         }
+    }
+    for extra in sections {
+        s.push_str(extra);
     }
     s.push_str("\n## The paper's claims (SPEC 12)\n\nEach claim: one value per seed from the modified-DQN runs of that seed (paired across cells), the exact sign-flip test of mean 0 (two-sided), Holm's correction across the four claims at a family-wise 5 %. Supported or contradicted only when the corrected p is under 0.05, by the sign of the mean; inconclusive otherwise. The rules were fixed, and calibrated on null data (at most 5 % false verdicts per claim; a planted effect of 1.5 seed-SDs found at least 80 % of the time with 10 seeds), before any result was seen.\n\n");
     for c in claims {

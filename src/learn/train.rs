@@ -374,7 +374,10 @@ mod tests {
         }
         // The separation term (UUVs spawn 17 m apart, inside 30 m) changes the rewards.
         let (t, eps) = trained(&small_with(&["reward.w_sep=100", "reward.separation_m=30"]));
-        assert!(t.learner.state.net != base.learner.state.net, "reward.w_sep is ignored");
+        assert!(
+            t.learner.state.net != base.learner.state.net,
+            "reward.w_sep is ignored"
+        );
         assert_ne!(eps[0].reward_total, base_eps[0].reward_total);
         // The schedule: episode 0 explores more and says so in its record.
         let (_, eps) = trained(&small_with(&[

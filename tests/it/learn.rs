@@ -543,3 +543,76 @@ fn a_learning_target_trains_beside_the_hunters_and_replays() {
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("target network"));
 }
+
+/// `paper --target dqn`: every run trains a learning target; the report has both sides'
+/// curves (the target-reward and capture-rate figures) and the learning target's section, and
+/// report.json has the pursuit team against each run's trained target; the same bytes at any
+/// --jobs.
+#[test]
+fn paper_against_a_learning_target() {
+    let dir = scratch("learn-paper-target");
+    let run = |jobs: &str, out: &str| {
+        let mut args = vec![
+            "paper",
+            "--target",
+            "dqn",
+            "--seeds",
+            "2",
+            "--episodes",
+            "3",
+            "--levels",
+            "0",
+            "--no-baseline",
+            "--eval-episodes",
+            "3",
+            "--jobs",
+            jobs,
+            "--out",
+            out,
+        ];
+        for s in SMALL.iter().filter(|s| !s.starts_with("dqn.episodes")) {
+            args.extend(["--set", s]);
+        }
+        ok(&uwhunt(&args, &dir));
+    };
+    run("1", "a");
+    run("2", "b");
+    for f in [
+        "report.md",
+        "report.json",
+        "fig3-target-reward-none.svg",
+        "fig3-target-reward-acoustic.svg",
+        "fig3-capture-acoustic.svg",
+    ] {
+        let a = std::fs::read(dir.join("a").join(f)).expect("written at --jobs 1");
+        assert_eq!(
+            a,
+            std::fs::read(dir.join("b").join(f)).expect("--jobs 2"),
+            "{f}"
+        );
+    }
+    let md = std::fs::read_to_string(dir.join("a/report.md")).expect("report.md");
+    assert!(
+        md.contains("## The learning target (policy.target = \"dqn\")"),
+        "{md}"
+    );
+    assert!(md.contains("The target learns"), "{md}");
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("a/report.json")).expect("json"))
+            .expect("JSON");
+    let runs = v["runs"].as_array().expect("runs");
+    assert_eq!(runs.len(), 4);
+    for r in runs {
+        assert!(r["pursuit_vs_target"]["capture_rate"].is_number(), "{r}");
+        assert!(
+            r["training"]["final_target_reward_smoothed"].is_number(),
+            "{r}"
+        );
+    }
+    // The models hold both networks.
+    let m = Model::from_bytes(
+        &std::fs::read(dir.join("a/cells/acoustic-tau0-modified-s1.uwm")).expect("model"),
+    )
+    .expect("loads");
+    assert!(m.target_net.is_some());
+}
