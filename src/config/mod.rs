@@ -463,6 +463,12 @@ pub struct RewardCfg {
     /// UUVs closer than this are charged by the separation term.
     #[serde(default = "default_separation_m")]
     pub separation_m: f64,
+    /// Each UUV learns from its own progress term instead of the team's
+    /// ([`crate::core::payoff::individual_progress`]; shaped reward only). false (the
+    /// paper's): every UUV's transitions carry the team's reward. The recorded reward is the
+    /// team's either way.
+    #[serde(default)]
+    pub individual_progress: bool,
 }
 
 fn default_separation_m() -> f64 {
@@ -482,6 +488,7 @@ impl Default for RewardCfg {
             escape_penalty: Some(-30.0),
             w_sep: 0.0,
             separation_m: default_separation_m(),
+            individual_progress: false,
         }
     }
 }

@@ -170,6 +170,25 @@ pub fn separation_shaping(
     r.w_sep * (r.potential_discount * psi(uuv_end) - psi(uuv_start))
 }
 
+/// With `reward.individual_progress` (a departure from SPEC 10, issue 11): what UUV `i`'s
+/// reward adds to the team's, w_d (gamma_phi phi_i(s_k+1) - phi_i(s_k)) - w_d (gamma_phi
+/// Phi(s_k+1) - Phi(s_k)) with phi_i = -||e_i|| / R1 and Phi their mean: the team's progress
+/// term replaced by the UUV's own, so each UUV is paid for its own closing in (the team's
+/// reward stays the mean of the UUVs'). Every other term is shared.
+pub fn individual_progress(
+    cfg: &crate::config::Config,
+    e_start: &[f64],
+    e_end: &[f64],
+    i: usize,
+) -> f64 {
+    let r = &cfg.reward;
+    let r1 = cfg.scenario.sensing_radius_m;
+    let phi = |e: &[f64]| -(e.iter().sum::<f64>() / e.len() as f64) / r1;
+    let team = r.potential_discount * phi(e_end) - phi(e_start);
+    let own = r.potential_discount * (-e_end[i] / r1) - (-e_start[i] / r1);
+    r.w_d * own - r.w_d * team
+}
+
 /// Running totals of one episode.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct PayoffTotals {
@@ -257,6 +276,25 @@ mod tests {
         assert_eq!(separation_shaping(&cfg, &far, &far), 0.0);
         cfg.reward.kind = RewardKind::Paper;
         assert_eq!(separation_shaping(&cfg, &near, &apart), 0.0);
+    }
+
+    /// Each UUV's own progress term replaces the team's: UUV 0 closed 10 m, the others none.
+    #[test]
+    fn individual_progress_pays_each_uuv_its_own_closing_in() {
+        let cfg = crate::config::Config::default();
+        let wd = cfg.reward.w_d;
+        let (start, end) = ([40.0, 40.0, 40.0], [30.0, 40.0, 40.0]);
+        let d: Vec<f64> = (0..3)
+            .map(|i| individual_progress(&cfg, &start, &end, i))
+            .collect();
+        let team = wd * (10.0 / 3.0) / 80.0;
+        assert!((d[0] - (wd * 10.0 / 80.0 - team)).abs() < 1e-12, "{d:?}");
+        assert!(
+            (d[1] + team).abs() < 1e-12 && (d[2] + team).abs() < 1e-12,
+            "{d:?}"
+        );
+        // The team's reward is the mean of the UUVs'.
+        assert!(d.iter().sum::<f64>().abs() < 1e-12);
     }
 
     #[test]

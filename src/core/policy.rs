@@ -56,6 +56,13 @@ pub trait Policy: Send {
     /// `terminal` when the episode ends with that slot. Learners use it; others ignore it.
     fn reward(&mut self, _reward: f64, _terminal: bool) {}
 
+    /// The slot's reward with each UUV's own (`reward.individual_progress`): `team` as in
+    /// [`Policy::reward`], `uuv[i]` UUV i's. A learner of the hunters uses `uuv`; the default
+    /// hands on the team's.
+    fn reward_uuvs(&mut self, team: f64, _uuv: &[f64], terminal: bool) {
+        self.reward(team, terminal);
+    }
+
     /// Called once per slot after every node has decided (a learner's gradient steps).
     fn after_decisions(&mut self) {}
 }

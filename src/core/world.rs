@@ -23,7 +23,7 @@ use super::policy::{self, NodeView, Observation, Policy};
 use super::rng::{STREAM_DERIVATION_VERSION, Stream};
 use super::sched::{Kind, Scheduler};
 use super::vehicle::{Command, Environment, Vehicle, VehicleParams, VehicleState, ground_velocity};
-use crate::config::{Config, DelayModel, Mac};
+use crate::config::{Config, DelayModel, Mac, RewardKind};
 use crate::msg::{
     BeliefMsg, EpisodeEnd, EpisodeStart, FORMAT_VERSION, GameDecision, Outcome, PROGRAM,
     PROGRAM_VERSION, Packet, PacketEvent, RunEnd, RunStart, SimStep, SubStep, VehicleMsg,
@@ -967,7 +967,14 @@ impl<'a, 'p> Episode<'a, 'p> {
         }
         self.reward_total += reward;
         self.reward_guard_count += u32::from(reward_guarded);
-        self.hunters.reward(reward, outcome.is_some());
+        if sim.cfg.reward.individual_progress && sim.cfg.reward.kind == RewardKind::Shaped {
+            let per: Vec<f64> = (0..m)
+                .map(|i| reward + payoff::individual_progress(&sim.cfg, &e_start, e, i))
+                .collect();
+            self.hunters.reward_uuvs(reward, &per, outcome.is_some());
+        } else {
+            self.hunters.reward(reward, outcome.is_some());
+        }
         self.target.reward(reward, outcome.is_some());
         if collided {
             self.collision_slots += 1;

@@ -684,6 +684,20 @@ impl Policy for Learner {
         }
     }
 
+    fn reward_uuvs(&mut self, team: f64, uuv: &[f64], terminal: bool) {
+        if self.role == Role::Target {
+            return self.reward(team, terminal);
+        }
+        for node in 0..self.pending.len() {
+            self.pending[node].reward(uuv.get(node).copied().unwrap_or(team));
+            if terminal {
+                for (s, a, r) in self.pending[node].flush(self.gamma) {
+                    self.store(&s, a, r, None);
+                }
+            }
+        }
+    }
+
     fn after_decisions(&mut self) {
         let start = (self.cfg.batch as usize)
             .max((self.cfg.learning_starts as usize).min(self.state.memory.capacity));

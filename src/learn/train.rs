@@ -365,6 +365,7 @@ mod tests {
             "dqn.grad_clip_norm=0.01",
             "dqn.learning_starts=60",
             "dqn.uuv_position_scale_m=20",
+            "reward.individual_progress=true",
         ] {
             let (t, _) = trained(&small_with(&[opt]));
             assert_ne!(
