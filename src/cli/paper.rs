@@ -654,7 +654,10 @@ pub fn run(mut args: PaperArgs) -> Result<()> {
         &cond_rows,
         &claims,
         &plots,
-        &[paper::target_section(&units)],
+        &[
+            paper::pursuit_section(&units, &refs),
+            paper::target_section(&units),
+        ],
     );
     let po = PaperOutput {
         episodes,

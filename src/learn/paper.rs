@@ -376,6 +376,99 @@ pub struct UnitResult {
     pub pursuit_vs_target: Option<TeamEval>,
 }
 
+/// Issue 11's reliability target: greedy capture rate at least this ...
+pub const TARGET_CAPTURE_RATE: f64 = 0.9;
+/// ... with at most this fraction of the evaluation episodes ending in a collision ...
+pub const TARGET_COLLISION_RATE: f64 = 0.05;
+/// ... and a mean capture time at most this many times pursuit's on the same episodes.
+pub const TARGET_CAPTURE_TIME_RATIO: f64 = 1.3;
+
+/// The DQN teams against pursuit, seed by seed (issue 11's reliability target): per cell and
+/// variant, how many seeds reach a greedy capture rate of at least [`TARGET_CAPTURE_RATE`] with
+/// at most [`TARGET_COLLISION_RATE`] collisions, the collision and escape rates, and the mean
+/// capture time over pursuit's on the same evaluation episodes (paired by seed; against the
+/// scripted target the pursuit team of the condition's references, against a learning target
+/// the pursuit team facing the run's trained target). Empty without reference teams.
+pub fn pursuit_section(units: &[UnitResult], refs: &[ReferenceResult]) -> String {
+    let mut keys: Vec<(String, f64, String)> = units
+        .iter()
+        .map(|u| (u.delay.clone(), u.tau_max_n, u.variant.clone()))
+        .collect();
+    keys.sort_by(|a, b| {
+        delay_rank(&a.0)
+            .cmp(&delay_rank(&b.0))
+            .then(a.1.total_cmp(&b.1))
+            .then(a.2.cmp(&b.2).reverse())
+    });
+    keys.dedup();
+    let mut body = String::new();
+    let f = fmt_interval;
+    for (d, t, v) in keys {
+        let g: Vec<&UnitResult> = units
+            .iter()
+            .filter(|u| u.delay == d && u.tau_max_n == t && u.variant == v)
+            .collect();
+        let pursuit = |u: &UnitResult| -> Option<TeamEval> {
+            u.pursuit_vs_target.clone().or_else(|| {
+                refs.iter()
+                    .find(|r| r.delay == u.delay && r.tau_max_n == u.tau_max_n && r.seed == u.seed)
+                    .map(|r| r.pursuit.clone())
+            })
+        };
+        let rate = |e: &TeamEval, k: u32| f64::from(k) / f64::from(e.episodes.max(1));
+        let ok = g
+            .iter()
+            .filter(|u| {
+                u.eval.capture_rate >= TARGET_CAPTURE_RATE
+                    && rate(&u.eval, u.eval.collisions) <= TARGET_COLLISION_RATE
+            })
+            .count();
+        let ratios: Vec<f64> = g
+            .iter()
+            .filter_map(|u| Some(u.eval.mean_capture_slots? / pursuit(u)?.mean_capture_slots?))
+            .collect();
+        let within = ratios
+            .iter()
+            .filter(|r| **r <= TARGET_CAPTURE_TIME_RATIO)
+            .count();
+        let per_seed: Vec<String> = g
+            .iter()
+            .map(|u| {
+                format!(
+                    "s{} {:.2}/{:.2}",
+                    u.seed,
+                    u.eval.capture_rate,
+                    rate(&u.eval, u.eval.collisions)
+                )
+            })
+            .collect();
+        body.push_str(&format!(
+            "| {d} | {t} | {v} | {} | {ok}/{} | {} | {} | {} | {} | {within}/{} | {} |\n",
+            g.len(),
+            g.len(),
+            f(interval(g.iter().map(|u| u.eval.capture_rate)).as_ref(), 3),
+            f(
+                interval(g.iter().map(|u| rate(&u.eval, u.eval.collisions))).as_ref(),
+                3
+            ),
+            f(
+                interval(g.iter().map(|u| rate(&u.eval, u.eval.escapes))).as_ref(),
+                3
+            ),
+            f(stats::t_interval(&ratios, LEVEL).as_ref(), 2),
+            ratios.len(),
+            per_seed.join(", "),
+        ));
+    }
+    if body.is_empty() || (refs.is_empty() && units.iter().all(|u| u.pursuit_vs_target.is_none())) {
+        return String::new();
+    }
+    format!(
+        "\n## The DQN against pursuit, seed by seed\n\nIssue 11's reliability target: a greedy capture rate of at least {TARGET_CAPTURE_RATE} with at most {} % of the evaluation episodes ending in a collision, on each seed, and a mean capture time within {TARGET_CAPTURE_TIME_RATIO}x pursuit's on the same evaluation episodes (the ratio is per seed, paired). Rates: mean over seeds [95 % t interval]; per seed: capture rate / collision rate.\n\n| delay | tau_max (N) | DQN | seeds | seeds meeting capture and collisions | capture rate | collision rate | escape rate | capture time / pursuit's | seeds within {TARGET_CAPTURE_TIME_RATIO}x | per seed |\n|---|---|---|---|---|---|---|---|---|---|---|\n{body}",
+        TARGET_COLLISION_RATE * 100.0
+    )
+}
+
 /// The learning target's section of the report (empty when every target was scripted): per
 /// cell and DQN variant, over seeds, the end of training for both sides and how the trained
 /// target holds against the trained hunters and against pursuit.
