@@ -597,6 +597,12 @@ fn paper_against_a_learning_target() {
         "{md}"
     );
     assert!(md.contains("The target learns"), "{md}");
+    // Seed by seed against pursuit (facing each run's trained target): one row per cell.
+    let row = md
+        .lines()
+        .find(|l| l.starts_with("| acoustic | 0 | modified | 2 |") && l.contains(" s1 "))
+        .expect("the against-pursuit row");
+    assert!(row.contains("/2 |"), "{row}");
     let v: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("a/report.json")).expect("json"))
             .expect("JSON");
