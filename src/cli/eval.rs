@@ -18,7 +18,8 @@ pub struct EvalArgs {
     /// random.
     #[arg(long)]
     pub hunters: Option<String>,
-    /// Target's policy (same as --set policy.target=Q): flee, random or game.
+    /// Target's policy (same as --set policy.target=Q): flee, random, game or dqn (the learning
+    /// target of the --model file, trained with policy.target = "dqn").
     #[arg(long)]
     pub target: Option<String>,
     #[command(flatten)]

@@ -486,9 +486,9 @@ impl Default for RewardCfg {
             guard_eps: 1e-3,
             collision_penalty: -30.0,
             escape_penalty: Some(-30.0),
-            w_sep: 0.0,
-            separation_m: default_separation_m(),
-            individual_progress: false,
+            w_sep: 50.0,
+            separation_m: 15.0,
+            individual_progress: true,
         }
     }
 }
@@ -602,7 +602,7 @@ pub enum LossKind {
 /// The seeds the tuned preset's settings were chosen on (issue 11's tuning discipline): a
 /// report on the tuned preset should use other seeds, and `uwhunt paper` says so when it does
 /// not.
-pub const TUNING_SEEDS: std::ops::RangeInclusive<u64> = 1000..=1003;
+pub const TUNING_SEEDS: std::ops::RangeInclusive<u64> = 1000..=1009;
 
 /// A named set of the learner's settings (`dqn.preset`, issue 11). A preset gives the keys of
 /// [`DqnPreset::KEYS`] their values; keys the config sets itself win over the preset's.
@@ -612,17 +612,19 @@ pub enum DqnPreset {
     /// SPEC 10's Algorithm 1 exactly: every issue-11 option off, memory 10 000, greedy 0.9
     /// from the first episode, an escape worth payoff.a.
     Paper,
-    /// The default: chosen on the tuning seeds 1000-1003 (see the README and the issue-11
-    /// note), never on the report seeds 1-10. Departures from Algorithm 1: a replay memory of
+    /// The default: chosen on the tuning seeds 1000-1003 and checked on 1004-1009 (see the
+    /// README and the issue-11 note), never on the report seeds 1-10. Departures from Algorithm 1: a replay memory of
     /// 100 000 transitions, learning from 1 000, Double DQN targets, gradient-norm clipping at
-    /// 10, a greedy probability ramped from 0.1 to 0.95 over the first 1 000 episodes, and an
-    /// escape penalised like a collision (-30).
+    /// 10, a greedy probability ramped from 0.1 to 0.95 over the first 1 000 episodes; and in
+    /// the reward an escape penalised like a collision (-30), each UUV paid its own progress
+    /// (`reward.individual_progress`) and a separation term (`reward.w_sep = 50` inside
+    /// `reward.separation_m = 15`).
     Tuned,
 }
 
 impl DqnPreset {
     /// The keys a preset sets (section, key).
-    pub const KEYS: [(&'static str, &'static str); 9] = [
+    pub const KEYS: [(&'static str, &'static str); 11] = [
         ("dqn", "memory"),
         ("dqn", "learning_starts"),
         ("dqn", "double_dqn"),
@@ -630,12 +632,14 @@ impl DqnPreset {
         ("dqn", "greedy_start"),
         ("dqn", "greedy_ramp_episodes"),
         ("dqn", "greedy_probability"),
-        ("dqn", "uuv_position_scale_m"),
         ("reward", "escape_penalty"),
+        ("reward", "individual_progress"),
+        ("reward", "w_sep"),
+        ("reward", "separation_m"),
     ];
 
     /// The preset's value of each of [`DqnPreset::KEYS`], in order (None: the key is absent).
-    pub fn values(self) -> [Option<toml::Value>; 9] {
+    pub fn values(self) -> [Option<toml::Value>; 11] {
         use toml::Value::{Boolean as B, Float as F, Integer as I};
         match self {
             DqnPreset::Paper => [
@@ -646,8 +650,10 @@ impl DqnPreset {
                 Some(F(0.9)),
                 Some(I(0)),
                 Some(F(0.9)),
-                Some(F(0.0)),
                 None,
+                Some(B(false)),
+                Some(F(0.0)),
+                Some(F(12.0)),
             ],
             DqnPreset::Tuned => [
                 Some(I(100_000)),
@@ -657,8 +663,10 @@ impl DqnPreset {
                 Some(F(0.1)),
                 Some(I(1000)),
                 Some(F(0.95)),
-                Some(F(0.0)),
                 Some(F(-30.0)),
+                Some(B(true)),
+                Some(F(50.0)),
+                Some(F(15.0)),
             ],
         }
     }
@@ -947,6 +955,9 @@ mod tests {
             ..want.dqn
         };
         want.reward.escape_penalty = None;
+        want.reward.individual_progress = false;
+        want.reward.w_sep = 0.0;
+        want.reward.separation_m = 12.0;
         assert_eq!(paper, want);
         assert_eq!(
             (

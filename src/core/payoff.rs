@@ -263,6 +263,8 @@ mod tests {
     fn separation_term() {
         use crate::config::{Config, RewardKind};
         let mut cfg = Config::default();
+        cfg.reward.w_sep = 0.0;
+        cfg.reward.separation_m = 12.0;
         let (near, apart, far) = (
             [[0.0, 0.0], [6.0, 0.0]],
             [[0.0, 0.0], [9.0, 0.0]],
