@@ -376,6 +376,22 @@ pub struct UnitResult {
     pub pursuit_vs_target: Option<TeamEval>,
 }
 
+/// The (delay, level, variant) groups of `units`, in report order: delay none first, levels
+/// ascending, the modified DQN before the baseline.
+fn run_groups<'a>(units: impl Iterator<Item = &'a UnitResult>) -> Vec<(String, f64, String)> {
+    let mut keys: Vec<(String, f64, String)> = units
+        .map(|u| (u.delay.clone(), u.tau_max_n, u.variant.clone()))
+        .collect();
+    keys.sort_by(|a, b| {
+        delay_rank(&a.0)
+            .cmp(&delay_rank(&b.0))
+            .then(a.1.total_cmp(&b.1))
+            .then(a.2.cmp(&b.2).reverse())
+    });
+    keys.dedup();
+    keys
+}
+
 /// Issue 11's reliability target: greedy capture rate at least this ...
 pub const TARGET_CAPTURE_RATE: f64 = 0.9;
 /// ... with at most this fraction of the evaluation episodes ending in a collision ...
@@ -390,17 +406,7 @@ pub const TARGET_CAPTURE_TIME_RATIO: f64 = 1.3;
 /// scripted target the pursuit team of the condition's references, against a learning target
 /// the pursuit team facing the run's trained target). Empty without reference teams.
 pub fn pursuit_section(units: &[UnitResult], refs: &[ReferenceResult]) -> String {
-    let mut keys: Vec<(String, f64, String)> = units
-        .iter()
-        .map(|u| (u.delay.clone(), u.tau_max_n, u.variant.clone()))
-        .collect();
-    keys.sort_by(|a, b| {
-        delay_rank(&a.0)
-            .cmp(&delay_rank(&b.0))
-            .then(a.1.total_cmp(&b.1))
-            .then(a.2.cmp(&b.2).reverse())
-    });
-    keys.dedup();
+    let keys = run_groups(units.iter());
     let mut body = String::new();
     let f = fmt_interval;
     for (d, t, v) in keys {
@@ -483,17 +489,7 @@ pub fn target_section(units: &[UnitResult]) -> String {
     let mut s = String::from(
         "\n## The learning target (policy.target = \"dqn\")\n\nThe target trained its own Q-network in the same run as the hunters (simultaneous training, its reward the negative of theirs). Training columns: the end of training (moving average of 100 episodes; capture rate over the last 500, exploring). Eval columns: greedy trained hunters against the greedy trained target, and the pursuit team against the same target, on the same evaluation episodes. Mean over seeds [95 % t interval]. The curves (hunter reward, target reward, capture rate) are in the plots below and in paper.rrd.\n\n| delay | tau_max (N) | DQN | seeds | hunter reward (smoothed) | target reward (smoothed) | training capture rate | eval capture rate | eval capture time (slots) | pursuit vs the target: capture rate | capture time (slots) |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
-    let mut keys: Vec<(String, f64, String)> = with
-        .iter()
-        .map(|u| (u.delay.clone(), u.tau_max_n, u.variant.clone()))
-        .collect();
-    keys.sort_by(|a, b| {
-        delay_rank(&a.0)
-            .cmp(&delay_rank(&b.0))
-            .then(a.1.total_cmp(&b.1))
-            .then(a.2.cmp(&b.2).reverse())
-    });
-    keys.dedup();
+    let keys = run_groups(with.iter().copied());
     let f = fmt_interval;
     for (d, t, v) in keys {
         let g: Vec<&&UnitResult> = with
