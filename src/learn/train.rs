@@ -411,6 +411,12 @@ mod tests {
             "dqn.n_step=3",
             "dqn.grad_clip_norm=0.5",
             "dqn.learning_starts=30",
+            "dqn.uuv_position_scale_m=20",
+            "reward.escape_penalty=-30",
+            "reward.w_sep=50",
+            "reward.separation_m=30",
+            "reward.individual_progress=true",
+            "policy.target=dqn",
         ]);
         let (whole, whole_eps) = trained(&cfg);
         let mut first = Trainer::new(&cfg);
@@ -432,5 +438,8 @@ mod tests {
         }
         assert_eq!(eps, whole_eps);
         assert_eq!(resumed.learner.state, whole.learner.state);
+        // The learning target's learner too.
+        assert!(whole.state().target_learner.is_some());
+        assert_eq!(resumed.state(), whole.state());
     }
 }

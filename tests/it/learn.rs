@@ -106,6 +106,12 @@ fn resume_is_seamless_with_every_training_option_on() {
         "dqn.n_step=3",
         "dqn.grad_clip_norm=1.0",
         "dqn.learning_starts=40",
+        "dqn.uuv_position_scale_m=20",
+        "reward.escape_penalty=-30",
+        "reward.w_sep=50",
+        "reward.separation_m=30",
+        "reward.individual_progress=true",
+        "policy.target=dqn",
     ];
     let cfg = training_config(&config(&[SMALL, options].concat()));
     let start = || Start::Fresh {
