@@ -619,8 +619,9 @@ pub fn run(mut args: PaperArgs) -> Result<()> {
         .collect();
     let settings = match base.dqn.preset {
         crate::config::DqnPreset::Tuned => format!(
-            "Learner settings: dqn.preset = \"tuned\", chosen on the tuning seeds {}-{} \
-             (departures from Algorithm 1: see the README); report seeds: {}.{}",
+            "Learner settings: dqn.preset = \"tuned\", whose values were chosen on the tuning \
+             seeds {}-{} (selected on 1000-1003, checked on 1004-1009; departures from \
+             Algorithm 1: see the README); report seeds: {}.{}",
             tuning.start(),
             tuning.end(),
             join(&seeds),
