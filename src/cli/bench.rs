@@ -95,7 +95,8 @@ struct SimFigures {
 }
 
 fn sim_figures(cfg: &crate::config::Config, repeat: u32) -> Result<SimFigures> {
-    let sim = Sim::new(cfg);
+    // Scripted teams only: a dqn team needs a model, which bench does not take.
+    let sim = Sim::with_model(cfg, None).context("uwhunt bench runs scripted policies")?;
     // A warm-up run, which also counts the slots.
     let slots = sim
         .run(&mut NullSink, |_| {})

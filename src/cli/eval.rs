@@ -31,8 +31,9 @@ pub struct EvalArgs {
     #[arg(short = 'o', long = "output", value_name = "FILE")]
     pub output: Option<PathBuf>,
     /// DQN hunters with an untrained network (the `net-init` weights of the config's seed
-    /// and `[dqn]` settings): the baseline a trained model is compared with.
-    #[arg(long, conflicts_with = "model")]
+    /// and `[dqn]` settings): the baseline a trained model is compared with. With --model and
+    /// --target dqn, they face the model's trained target (the model's hunters are not used).
+    #[arg(long)]
     pub untrained: bool,
     /// Also run these hunters (pursuit, game or random) against the same target on the same
     /// seed and episodes, and print them beside the first: the reference a model is read
@@ -201,7 +202,14 @@ pub fn run(args: EvalArgs) -> Result<()> {
         scenario.set.insert(0, "policy.hunters=dqn".into());
         let cfg = scenario.load()?;
         let net = crate::learn::dqn::initial_network(&cfg);
-        let model = crate::learn::dqn::Model::from_training(&cfg, &net, 0);
+        // Against a learning target (policy.target = "dqn"), the untrained hunters face the
+        // --model file's trained target, as its trained hunters do.
+        let target_net = match &scenario.model {
+            Some(p) => super::load_model(p)?.target_net,
+            None => None,
+        };
+        let model =
+            crate::learn::dqn::Model::from_training_with_target(&cfg, &net, target_net.as_ref(), 0);
         Sim::with_model(&cfg, Some(std::sync::Arc::new(model)))?
     } else {
         scenario.load_sim()?

@@ -450,11 +450,11 @@ pub struct RewardCfg {
     /// collision costs what a capture run earns; at -1 and -10 the learner collided in about
     /// 40 % of its episodes (measured).
     pub collision_penalty: f64,
-    /// Reward on an escape (shaped reward). Absent (the paper's): payoff.a (-1). A departure
-    /// from SPEC 10 when set (issue 11): with an escape worth -1 against -30 for a collision,
-    /// a learner that keeps its distance from the other UUVs lets the target get away (measured
-    /// on the tuning seeds: half the failures were escapes).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    /// Reward on an escape (shaped reward). None, written `"payoff.a"` (the paper's): payoff.a
+    /// (-1). A departure from SPEC 10 when set (issue 11): with an escape worth -1 against -30
+    /// for a collision, a learner that keeps its distance from the other UUVs lets the target
+    /// get away (measured on the tuning seeds: half the failures were escapes).
+    #[serde(default, with = "escape_penalty_toml")]
     pub escape_penalty: Option<f64>,
     /// Weight of the separation term of the shaped reward ([`crate::core::payoff::
     /// separation_shaping`]). 0 (the paper's): off.
@@ -473,6 +473,39 @@ pub struct RewardCfg {
 
 fn default_separation_m() -> f64 {
     12.0
+}
+
+/// `reward.escape_penalty` in TOML: a number, or the string "payoff.a" for None (TOML has no
+/// null, and the canonical form must name the value, so that it reads back whatever the
+/// preset).
+mod escape_penalty_toml {
+    use serde::{Deserialize, Deserializer, Serializer, de::Error};
+
+    pub const PAYOFF_A: &str = "payoff.a";
+
+    pub fn serialize<S: Serializer>(v: &Option<f64>, s: S) -> Result<S::Ok, S::Error> {
+        match v {
+            Some(x) => s.serialize_f64(*x),
+            None => s.serialize_str(PAYOFF_A),
+        }
+    }
+
+    #[derive(Deserialize)]
+    #[serde(untagged)]
+    enum Raw {
+        Number(f64),
+        Text(String),
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Option<f64>, D::Error> {
+        match Raw::deserialize(d)? {
+            Raw::Number(x) => Ok(Some(x)),
+            Raw::Text(t) if t == PAYOFF_A => Ok(None),
+            Raw::Text(t) => Err(D::Error::custom(format!(
+                "{t:?}: expected a number or \"{PAYOFF_A}\""
+            ))),
+        }
+    }
 }
 
 impl Default for RewardCfg {
@@ -650,7 +683,7 @@ impl DqnPreset {
                 Some(F(0.9)),
                 Some(I(0)),
                 Some(F(0.9)),
-                None,
+                Some(toml::Value::String(escape_penalty_toml::PAYOFF_A.into())),
                 Some(B(false)),
                 Some(F(0.0)),
                 Some(F(12.0)),
@@ -996,6 +1029,21 @@ mod tests {
             Config::from_recorded_toml(&tuned).unwrap(),
             Config::default()
         );
+        // The paper's escape reward under the tuned preset reads back as it was written.
+        let mut odd = Config::default();
+        odd.reward.escape_penalty = None;
+        let text = odd.to_canonical_toml();
+        assert!(text.contains("escape_penalty = \"payoff.a\""), "{text}");
+        assert_eq!(Config::from_recorded_toml(&text).unwrap(), odd);
+        let err =
+            Config::from_toml_with_overrides("", &["reward.escape_penalty=a".into()]).unwrap_err();
+        assert_eq!(err.path(), Some("reward.escape_penalty"), "{err}");
+        // --set under a value (not a table) is refused with the key's path.
+        let err = Config::from_toml_with_overrides("", &["run.seed.x=1".into()]).unwrap_err();
+        assert_eq!(err.path(), Some("run.seed"), "{err}");
+        let err = Config::from_toml_with_overrides("[run]\nseed = 3\n", &["run.seed.x=1".into()])
+            .unwrap_err();
+        assert_eq!(err.path(), Some("run.seed"), "{err}");
     }
 
     #[test]
@@ -1016,13 +1064,27 @@ mod tests {
                 "section {section}"
             );
             for key in t.keys() {
+                // A key a preset sets is commented out (else it would override the preset of a
+                // config written from the template); every other key is set.
+                let preset = DqnPreset::KEYS.contains(&(section.as_str(), key.as_str()));
+                let line = if preset {
+                    format!("\n# {key} =")
+                } else {
+                    format!("\n{key} =")
+                };
                 assert!(
-                    DEFAULT_TOML.contains(&format!("\n{key} =")),
-                    "key {section}.{key} missing from default.toml"
+                    DEFAULT_TOML.contains(&line),
+                    "key {section}.{key} missing from default.toml (as {line:?})"
                 );
             }
         }
         assert!(DEFAULT_TOML.contains("# tdma_guard_s ="));
+        // The template with its preset switched is the paper preset, whole.
+        let paper = DEFAULT_TOML.replace("preset = \"tuned\"", "preset = \"paper\"");
+        assert_eq!(
+            Config::from_toml(&paper).unwrap(),
+            Config::from_toml_with_overrides("", &["dqn.preset=paper".into()]).unwrap()
+        );
     }
 
     #[test]

@@ -164,9 +164,13 @@ pub fn layer_sizes(cfg: &Config) -> Vec<usize> {
 
 /// Who a learner drives: the hunters (the shared network of every UUV, learning the hunters'
 /// reward) or a learning target (`policy.target = "dqn"`: its own network, learning the
-/// negative of the hunters' reward, so the game is zero-sum). Each role has its own random
-/// streams (`net-init` / `target-net-init`, `replay-memory` / `target-replay-memory`), so
-/// adding a learning target changes nothing the hunters draw.
+/// negative of the hunters' reward, so the game is zero-sum). Each role has its own
+/// initial-weight and minibatch streams (`net-init` / `target-net-init`, `replay-memory` /
+/// `target-replay-memory`), so the hunters' initial network and minibatch draws do not depend on
+/// the target. Exploration draws come from the episode's `policy` stream in node order, as for
+/// every policy: a learning target draws from it (the scripted `flee` does not), so it shifts
+/// the hunters' later exploration draws, and a run with a learning target is not paired
+/// draw for draw with one against `flee`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Role {

@@ -214,6 +214,17 @@ impl CheckpointBody {
                 body.program_version
             )));
         }
+        // A learning target's learner is there exactly when the config's target learns.
+        let cfg = Config::from_recorded_toml(&body.config_toml)
+            .map_err(|e| bad(format!("its config is refused: {e}")))?;
+        let learns = cfg.policy.target == crate::config::TargetPolicyKind::Dqn;
+        if learns != body.state.target_learner.is_some() {
+            return Err(bad(format!(
+                "its config has policy.target = {:?} but the state {} a target learner",
+                cfg.policy.target,
+                if learns { "lacks" } else { "holds" }
+            )));
+        }
         Ok(body)
     }
 }

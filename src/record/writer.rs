@@ -26,6 +26,10 @@ pub enum RecordError {
         path: String,
         source: std::io::Error,
     },
+    /// The config needs a trained model (dqn hunters or a dqn target); record a `Sim` made
+    /// with [`Sim::with_model`] instead.
+    #[error(transparent)]
+    Model(#[from] crate::learn::dqn::ModelError),
 }
 
 /// zstd level of the chunks (part of the format: it changes the bytes). zstd is used
@@ -200,7 +204,7 @@ pub fn record_run_to_vec(
     substeps: bool,
     on_episode: impl FnMut(&EpisodeEnd),
 ) -> Result<(Vec<u8>, RunEnd), RecordError> {
-    record_sim_to_vec(&Sim::new(cfg), substeps, on_episode)
+    record_sim_to_vec(&Sim::with_model(cfg, None)?, substeps, on_episode)
 }
 
 /// Records a whole run of `sim` (a config with its model, if any) into memory.
@@ -222,7 +226,7 @@ pub fn record_run_to_path(
     substeps: bool,
     on_episode: impl FnMut(&EpisodeEnd),
 ) -> Result<RunEnd, RecordError> {
-    record_sim_to_path(&Sim::new(cfg), path, substeps, on_episode)
+    record_sim_to_path(&Sim::with_model(cfg, None)?, path, substeps, on_episode)
 }
 
 /// [`record_run_to_path`] for a `sim` (a config with its model, if any).

@@ -532,7 +532,15 @@ fn a_learning_target_trains_beside_the_hunters_and_replays() {
     std::fs::remove_file(dir.join("t.uwm")).expect("remove the model");
     ok(&uwhunt(&["replay", "t.mcap"], &dir));
 
-    // A hunters-only model cannot drive a learning target: exit 2, saying why.
+    // A learning target without a model, or with a hunters-only one: exit 2, saying why.
+    let o = uwhunt(
+        &["record", "--set", "policy.target=dqn", "-o", "x.mcap"],
+        &dir,
+    );
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("target network"));
+    let o = uwhunt(&["eval", "--episodes", "2", "--target", "dqn"], &dir);
+    assert_eq!(o.status.code(), Some(2));
     let (_, _, _) = train(&dir, "h", fresh());
     let o = uwhunt(
         &[
