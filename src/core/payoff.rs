@@ -170,8 +170,8 @@ pub fn separation_shaping(
     r.w_sep * (r.potential_discount * psi(uuv_end) - psi(uuv_start))
 }
 
-/// With `reward.individual_progress` (a departure from SPEC 10, issue 11): what UUV `i`'s
-/// reward adds to the team's, w_d (gamma_phi phi_i(s_k+1) - phi_i(s_k)) - w_d (gamma_phi
+/// With `reward.individual_progress` (a departure from SPEC 10, issue 11): what each UUV's
+/// reward adds to the team's, by UUV index, w_d (gamma_phi phi_i(s_k+1) - phi_i(s_k)) - w_d (gamma_phi
 /// Phi(s_k+1) - Phi(s_k)) with phi_i = -||e_i|| / R1 and Phi their mean: the team's progress
 /// term replaced by the UUV's own, so each UUV is paid for its own closing in (the team's
 /// reward stays the mean of the UUVs'). Every other term is shared.
@@ -179,14 +179,18 @@ pub fn individual_progress(
     cfg: &crate::config::Config,
     e_start: &[f64],
     e_end: &[f64],
-    i: usize,
-) -> f64 {
+) -> Vec<f64> {
     let r = &cfg.reward;
     let r1 = cfg.scenario.sensing_radius_m;
     let phi = |e: &[f64]| -(e.iter().sum::<f64>() / e.len() as f64) / r1;
+    // The team's term once; each UUV's own beside it.
     let team = r.potential_discount * phi(e_end) - phi(e_start);
-    let own = r.potential_discount * (-e_end[i] / r1) - (-e_start[i] / r1);
-    r.w_d * own - r.w_d * team
+    (0..e_end.len())
+        .map(|i| {
+            let own = r.potential_discount * (-e_end[i] / r1) - (-e_start[i] / r1);
+            r.w_d * own - r.w_d * team
+        })
+        .collect()
 }
 
 /// Running totals of one episode.
@@ -286,9 +290,7 @@ mod tests {
         let cfg = crate::config::Config::default();
         let wd = cfg.reward.w_d;
         let (start, end) = ([40.0, 40.0, 40.0], [30.0, 40.0, 40.0]);
-        let d: Vec<f64> = (0..3)
-            .map(|i| individual_progress(&cfg, &start, &end, i))
-            .collect();
+        let d = individual_progress(&cfg, &start, &end);
         let team = wd * (10.0 / 3.0) / 80.0;
         assert!((d[0] - (wd * 10.0 / 80.0 - team)).abs() < 1e-12, "{d:?}");
         assert!(

@@ -968,8 +968,9 @@ impl<'a, 'p> Episode<'a, 'p> {
         self.reward_total += reward;
         self.reward_guard_count += u32::from(reward_guarded);
         if sim.cfg.reward.individual_progress && sim.cfg.reward.kind == RewardKind::Shaped {
-            let per: Vec<f64> = (0..m)
-                .map(|i| reward + payoff::individual_progress(&sim.cfg, &e_start, e, i))
+            let per: Vec<f64> = payoff::individual_progress(&sim.cfg, &e_start, e)
+                .into_iter()
+                .map(|d| reward + d)
                 .collect();
             self.hunters.reward_uuvs(reward, &per, outcome.is_some());
         } else {

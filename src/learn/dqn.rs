@@ -548,6 +548,19 @@ impl Learner {
         self.greedy
     }
 
+    /// Gives each node's newest decision its reward (`of(node)`); at an episode's end, stores
+    /// every queued decision as a terminal transition.
+    fn hand_out(&mut self, of: impl Fn(usize) -> f64, terminal: bool) {
+        for node in 0..self.pending.len() {
+            self.pending[node].reward(of(node));
+            if terminal {
+                for (s, a, r) in self.pending[node].flush(self.gamma) {
+                    self.store(&s, a, r, None);
+                }
+            }
+        }
+    }
+
     /// Stores one transition (the target cache of its slot goes stale).
     fn store(&mut self, s: &[f32], a: usize, r: f64, next: Option<&[f32]>) {
         self.work.target_gen[self.state.memory.head] = 0;
@@ -678,28 +691,14 @@ impl Policy for Learner {
 
     fn reward(&mut self, reward: f64, terminal: bool) {
         let reward = self.role.reward_sign() * reward;
-        for node in 0..self.pending.len() {
-            self.pending[node].reward(reward);
-            if terminal {
-                for (s, a, r) in self.pending[node].flush(self.gamma) {
-                    self.store(&s, a, r, None);
-                }
-            }
-        }
+        self.hand_out(|_| reward, terminal);
     }
 
     fn reward_uuvs(&mut self, team: f64, uuv: &[f64], terminal: bool) {
         if self.role == Role::Target {
             return self.reward(team, terminal);
         }
-        for node in 0..self.pending.len() {
-            self.pending[node].reward(uuv.get(node).copied().unwrap_or(team));
-            if terminal {
-                for (s, a, r) in self.pending[node].flush(self.gamma) {
-                    self.store(&s, a, r, None);
-                }
-            }
-        }
+        self.hand_out(|node| uuv.get(node).copied().unwrap_or(team), terminal);
     }
 
     fn after_decisions(&mut self) {
