@@ -10,6 +10,7 @@ import json
 import re
 import subprocess
 import sys
+import zlib
 from pathlib import Path
 
 REQUIRED = [
@@ -65,8 +66,20 @@ def main(rerun: str, uwhunt: str, mcap: str, work: str, info_path: str) -> None:
 def paper(rerun: str, uwhunt: str, directory: str, work: str) -> None:
     """The .rrd of a paper directory: verified, every cell's four curves and its paths, and two
     exports compare equal."""
-    cells = sorted(p.name[: -len(".train.mcap")] for p in (Path(directory) / "cells").glob("*.train.mcap"))
+    plan = json.loads((Path(directory) / "plan.json").read_text())
+    # Every unit's manifest checked independently: each file's size and CRC-32 (zlib's).
+    for u in plan["units"]:
+        unit = Path(directory) / "units" / u["name"]
+        manifest = json.loads((unit / "unit.json").read_text())
+        assert manifest["unit_digest"] == u["unit_digest"], f"{unit}: not the plan's unit"
+        for f in manifest["files"]:
+            data = (unit / f["name"]).read_bytes()
+            assert len(data) == f["bytes"], f"{unit / f['name']}: {len(data)} bytes, manifest {f['bytes']}"
+            assert f"{zlib.crc32(data):08x}" == f["crc32"], f"{unit / f['name']}: CRC-32 differs"
+    cells = sorted(u["name"] for u in plan["units"] if u["kind"] == "run")
     assert cells, f"{directory}: no cells"
+    for c in cells:
+        assert (Path(directory) / "units" / c / f"{c}.train.mcap").is_file(), f"{directory}: no recording of {c}"
     a = str(Path(work) / "paper.a.rrd")
     b = str(Path(work) / "paper.b.rrd")
     run(uwhunt, "export", directory, "-o", a)
@@ -89,7 +102,7 @@ def paper(rerun: str, uwhunt: str, directory: str, work: str) -> None:
             for band in ("mean", "min", "max"):
                 assert f"/fig3/{what}/{delay}/{base}/{band}" in paths, f"{a}: no /fig3/{what}/{delay}/{base}/{band}"
     run(rerun, "rrd", "compare", a, b)
-    print(f"ok {directory}: paper rrd verified, {len(cells)} cells{' (with a learning target)' if learns else ''}, two exports compare equal")
+    print(f"ok {directory}: {len(plan['units'])} unit manifests (sizes, zlib CRC-32) hold; paper rrd verified, {len(cells)} cells{' (with a learning target)' if learns else ''}, two exports compare equal")
 
 
 if __name__ == "__main__":

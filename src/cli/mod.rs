@@ -32,6 +32,8 @@ pub struct Cli {
     pub command: Command,
 }
 
+// Parsed once per process, so the size of its largest variant (`paper`) costs nothing.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Subcommand)]
 pub enum Command {
     /// Simulate a run and record every decision slot to an MCAP file.
@@ -105,7 +107,8 @@ pub enum Command {
     /// variant) with every seed in parallel, run the reference teams, judge the claims with
     /// tests across seeds, and write report.md, report.json, the figures and paper.rrd.
     #[command(
-        after_help = "Examples:\n  uwhunt paper                               # one seed, 5000 episodes per cell, like the paper\n  uwhunt paper --seeds 10                    # seeds 1..=10: enough for the claims' tests to decide\n  uwhunt paper --seeds 1,4,9 --levels 0,20   # a list of seeds, two disturbance levels\n  uwhunt paper --episodes 200 --out out/quick --jobs 2\n  uwhunt paper --seeds 12 --reuse            # add seeds 11 and 12 to a 10-seed directory\n  uwhunt export out/paper                    # paper.rrd again, from the runs' recordings"
+        after_help = "Examples:\n  uwhunt paper                               # one seed, 5000 episodes per cell, like the paper\n  uwhunt paper --seeds 10                    # seeds 1..=10: enough for the claims' tests to decide\n  uwhunt paper --seeds 1,4,9 --levels 0,20   # a list of seeds, two disturbance levels\n  uwhunt paper --episodes 200 --out out/quick --jobs 2\n  uwhunt paper --seeds 12                    # a 10-seed directory: only seeds 11 and 12 run\n  uwhunt export out/paper                    # paper.rrd again, from the runs' recordings\n\nOn a cluster (tools/slurm/submit.sh does all three):\n  uwhunt paper plan --out grid --seeds 10    # prints the number of units N\n  uwhunt paper run --out grid --index K      # K = 0..N-1, or $SLURM_ARRAY_TASK_ID\n  uwhunt paper report --out grid",
+        args_conflicts_with_subcommands = true
     )]
     Paper(paper::PaperArgs),
     /// Print or check scenario configurations.

@@ -1,18 +1,23 @@
-//! `uwhunt paper`: the Fig. 3 grid of SPEC 12 over seeds, from one command. Every cell (delay
-//! model x disturbance level x DQN variant) trains once per seed; seeds are shared across
-//! cells, so comparisons pair. Each run also gets a team that never learns (the same training
-//! with no gradient step), a greedy evaluation of its network and of the untrained one; each
-//! condition and seed gets the pursuit and random-turn teams and the measured conditions. The
-//! units run on a pool of `--jobs` threads and are gathered by index, so the report and its
-//! figures are the same bytes at any J.
+//! `uwhunt paper`: the Fig. 3 grid of SPEC 12 over seeds. Every cell (delay model x
+//! disturbance level x DQN variant) trains once per seed; seeds are shared across cells, so
+//! comparisons pair. Each run also gets a team that never learns (the same training with no
+//! gradient step), a greedy evaluation of its network and of the untrained one; each condition
+//! and seed gets the pursuit and random-turn teams and the measured conditions.
+//!
+//! The grid is a plan of independent units (`paper plan`), each run by `paper run --index K`
+//! anywhere (a thread here, a Slurm array task, a Kubernetes Indexed Job pod) into its own
+//! directory, and merged by `paper report`, which reads only the units' files. The plain
+//! `paper` is the same three steps in one process (the units on `--jobs` threads), so the
+//! report is the same bytes whichever way the units ran. The directory's layout:
+//! [`crate::record::grid`].
 
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 use anyhow::{Context, Result};
-use clap::Args;
-use serde::Serialize;
+use clap::{Args, Subcommand};
+use serde::{Deserialize, Serialize};
 
 use super::{ScenarioArgs, episode_bar};
 use crate::config::{Config, DelayModel, HunterPolicyKind, ObservationKind, TargetPolicyKind};
@@ -20,23 +25,44 @@ use crate::core::world::{NullSink, Sim};
 use crate::learn::dqn::{Model, initial_network};
 use crate::learn::paper::plots::{Series, panel_svg};
 use crate::learn::paper::{
-    self, ConditionsSink, CurveSummary, ReferenceResult, SeedMetrics, UnitResult,
+    self, ConditionsSink, Curve, PLOT_POINTS, ReferenceResult, SeedMetrics, UnitResult,
 };
 use crate::learn::train::{Trainer, training_config};
-use crate::msg::{EpisodeEnd, TrainEpisode};
+use crate::msg::EpisodeEnd;
+use crate::record::grid::{self, Plan, PlanUnit, Staging, UnitKind, UnitState};
 use crate::record::train::{Start, TrainPaths, train_to_files};
 
 #[derive(Debug, Args)]
 pub struct PaperArgs {
+    #[command(subcommand)]
+    pub command: Option<PaperCommand>,
     #[command(flatten)]
-    pub scenario: ScenarioArgs,
-    /// Output directory: cells/<cell>-s<seed>.uwm and .train.mcap, report.md, report.json, the
-    /// figures (fig3-*.svg) and paper.rrd.
-    #[arg(long, value_name = "DIR", default_value = "out/paper")]
-    pub out: PathBuf,
+    pub grid: GridArgs,
+    #[command(flatten)]
+    pub out: OutArg,
     /// Worker threads (default: every core). The numbers do not depend on it.
     #[arg(long)]
     pub jobs: Option<usize>,
+    /// Print the results as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// The paper directory.
+#[derive(Debug, Clone, Args)]
+pub struct OutArg {
+    /// Output directory: plan.json, units/<unit>/ (a training unit's model file .uwm and
+    /// training recording .train.mcap, every unit's result and manifest), report.md,
+    /// report.json, the figures (fig3-*.svg) and paper.rrd.
+    #[arg(long = "out", value_name = "DIR", default_value = "out/paper")]
+    pub dir: PathBuf,
+}
+
+/// What the grid is: the flags of `paper` and `paper plan`.
+#[derive(Debug, Clone, Args)]
+pub struct GridArgs {
+    #[command(flatten)]
+    pub scenario: ScenarioArgs,
     /// Seeds: a count N (the config's seed and the N - 1 after it), a list (1,2,5) or a range
     /// (1..=10 or 1..11). Every cell trains with each; the claims are tested across them.
     #[arg(long, value_name = "N|LIST|RANGE", default_value = "1")]
@@ -55,13 +81,66 @@ pub struct PaperArgs {
     /// gains both sides' curves and the pursuit team against each trained target.
     #[arg(long, value_name = "flee|random|game|dqn")]
     pub target: Option<String>,
-    /// Reuse the runs already trained in --out (same config digest and program version:
-    /// their curves are read back from their recordings) and train only the missing ones.
-    #[arg(long)]
-    pub reuse: bool,
-    /// Print the results as JSON.
-    #[arg(long)]
-    pub json: bool,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum PaperCommand {
+    /// Write DIR/plan.json (every unit: cell x seed and the reference teams of each condition
+    /// and seed, with its index and digest) and print the number of units.
+    #[command(
+        after_help = "Examples:\n  uwhunt paper plan --out grid --seeds 1..=10\n  uwhunt paper plan --out grid --seeds 3 --levels 0,20 --json"
+    )]
+    Plan {
+        #[command(flatten)]
+        grid: GridArgs,
+        #[command(flatten)]
+        out: OutArg,
+        /// Print the plan's summary as JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Run one unit of DIR/plan.json and write its directory atomically; a unit already
+    /// complete is left as it is.
+    #[command(
+        after_help = "The index is --index, else $SLURM_ARRAY_TASK_ID (a Slurm job array), else \
+                      $JOB_COMPLETION_INDEX (a Kubernetes Indexed Job).\n\nExamples:\n  uwhunt paper run --out grid --index 3\n  SLURM_ARRAY_TASK_ID=3 uwhunt paper run --out grid"
+    )]
+    Run {
+        #[command(flatten)]
+        out: OutArg,
+        /// The unit's index in the plan (0 to units - 1).
+        #[arg(long)]
+        index: Option<u32>,
+        /// Print what was done as JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Check that every unit of DIR/plan.json is present, complete, of this plan and intact,
+    /// then write report.md, report.json, the figures and paper.rrd. A missing or bad unit is
+    /// named with its index and file (exit 2).
+    #[command(
+        after_help = "Exit codes: 0 written, 2 a unit is missing or bad (or bad input).\n\nExamples:\n  uwhunt paper report --out grid\n  uwhunt paper report --out grid --json"
+    )]
+    Report {
+        #[command(flatten)]
+        out: OutArg,
+        /// Print the results as JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Show each unit of DIR/plan.json: complete, missing or bad.
+    #[command(
+        after_help = "Examples:\n  uwhunt paper status --out grid\n  uwhunt paper status --out grid --pending   # the units to (re)run, as a Slurm --array spec"
+    )]
+    Status {
+        #[command(flatten)]
+        out: OutArg,
+        /// Print only the indices of the units not complete, as a Slurm array spec (0-3,7).
+        #[arg(long)]
+        pending: bool,
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 /// One cell (its config is the training config with the base seed).
@@ -76,9 +155,6 @@ struct Cell {
 
 /// The evaluation seed is the training seed plus this, so evaluation spawns are unseen ones.
 pub const EVAL_SEED_OFFSET: u64 = 1_000_003;
-
-/// Plot every k-th episode, k chosen so a curve has at most this many points.
-const PLOT_POINTS: usize = 500;
 
 fn cells(base: &Config, levels: &[f64], baseline: bool) -> Result<Vec<Cell>> {
     let mut out = Vec::new();
@@ -158,136 +234,32 @@ fn eval_config(cfg: &Config, episodes: u32, hunters: HunterPolicyKind) -> Config
     c
 }
 
-/// A run's curve: its summary and the plotted series (smoothed reward, cumulative kappa,
-/// capture rate and, with a learning target, the target's reward).
-struct Curve {
-    summary: CurveSummary,
-    reward: Vec<f64>,
-    kappa: Vec<f64>,
-    capture: Vec<f64>,
-    target_reward: Option<Vec<f64>>,
-}
-
-fn curve(episodes: &[TrainEpisode], window: usize) -> Curve {
-    let step = episodes.len().div_ceil(PLOT_POINTS).max(1);
-    let pick = |v: Vec<f64>| -> Vec<f64> { v.into_iter().step_by(step).collect() };
-    let reward = paper::smooth(
-        &episodes.iter().map(|e| e.reward_total).collect::<Vec<_>>(),
-        paper::SMOOTH_WINDOW,
-    );
-    let kappa = paper::smooth(
-        &episodes
-            .iter()
-            .map(|e| e.kappa_a.unwrap_or(0.0))
-            .collect::<Vec<_>>(),
-        paper::SMOOTH_WINDOW,
-    );
-    let capture = paper::smooth(
-        &episodes
-            .iter()
-            .map(|e| f64::from(u8::from(e.outcome == crate::msg::Outcome::Capture)))
-            .collect::<Vec<_>>(),
-        paper::SMOOTH_WINDOW,
-    );
-    let target_reward = episodes
-        .iter()
-        .map(|e| e.target.as_ref().map(|t| t.reward_total))
-        .collect::<Option<Vec<f64>>>()
-        .map(|v| pick(paper::smooth(&v, paper::SMOOTH_WINDOW)));
-    Curve {
-        summary: paper::summarize_curve(episodes, window),
-        reward: pick(reward),
-        kappa: pick(kappa),
-        capture: pick(capture),
-        target_reward,
-    }
-}
-
-/// One unit of work.
-enum Job {
-    Run { cell: usize, seed: u64 },
-    Reference { cell: usize, seed: u64 },
-}
-
-enum Done {
-    Run(Box<UnitResult>, Curve),
-    Reference(Box<ReferenceResult>),
-}
-
-/// A run trained before: its curve and model, if both are there and were made from this
-/// config by this program version.
-fn trained_before(cfg: &Config, paths: &TrainPaths) -> Result<Option<(Vec<TrainEpisode>, Model)>> {
-    if !(paths.model.is_file() && paths.recording.is_file()) {
-        return Ok(None);
-    }
-    let model = super::load_model(&paths.model)?;
-    let f = std::fs::File::open(&paths.recording)
-        .with_context(|| format!("cannot open {}", paths.recording.display()))?;
-    let rec = crate::record::Recording::open(std::io::BufReader::new(f))
-        .with_context(|| format!("cannot read {}", paths.recording.display()))?;
-    if rec.run_start.config_digest != cfg.digest()
-        || rec.run_start.program_version != crate::msg::PROGRAM_VERSION
-    {
-        return Ok(None);
-    }
-    let mut curve = Vec::new();
-    for m in rec {
-        let m = m.with_context(|| format!("cannot read {}", paths.recording.display()))?;
-        if m.channel == crate::msg::Channel::TrainEpisode {
-            curve.push(rmp_serde::from_slice(&m.data).with_context(|| {
-                format!(
-                    "{}: a /train/episode does not decode",
-                    paths.recording.display()
-                )
-            })?);
-        }
-    }
-    if curve.len() != cfg.dqn.episodes as usize {
-        return Ok(None);
-    }
-    Ok(Some((curve, model)))
-}
-
-/// Trains (or reuses) one cell with one seed, runs its never-learning twin and evaluates both
-/// networks.
+/// Trains one cell with one seed into `dir` (its model file and training recording), runs its
+/// never-learning twin and evaluates both networks.
 fn run_unit(
     cell: &Cell,
-    seed: u64,
+    unit: &PlanUnit,
     dir: &Path,
     eval_n: u32,
-    reuse: bool,
     bar: &indicatif::ProgressBar,
 ) -> Result<(UnitResult, Curve)> {
+    let seed = unit.seed;
     let mut cfg = cell.cfg.clone();
     cfg.run.seed = seed;
-    let paths = TrainPaths::beside(&dir.join(format!("{}-s{seed}.uwm", cell.name)));
-    let before = if reuse {
-        trained_before(&cfg, &paths)?
-    } else {
-        None
-    };
-    let (episodes, model) = match before {
-        Some((episodes, model)) => {
-            bar.inc(episodes.len() as u64);
-            (episodes, model)
-        }
-        None => {
-            let mut episodes = Vec::new();
-            let (_, model) = train_to_files(
-                Start::Fresh {
-                    cfg: cfg.clone(),
-                    record_all_slots: false,
-                },
-                &paths,
-                |m| {
-                    episodes.push(m.clone());
-                    bar.inc(1);
-                },
-            )
-            .with_context(|| format!("cannot train {} with seed {seed}", cell.name))?;
-            (episodes, model)
-        }
-    };
+    let paths = TrainPaths::beside(&dir.join(format!("{}.uwm", unit.name)));
+    let mut episodes = Vec::new();
+    let (_, model) = train_to_files(
+        Start::Fresh {
+            cfg: cfg.clone(),
+            record_all_slots: false,
+        },
+        &paths,
+        |m| {
+            episodes.push(m.clone());
+            bar.inc(1);
+        },
+    )
+    .with_context(|| format!("cannot train {} with seed {seed}", cell.name))?;
     // The twin that never learns: the same run, no gradient step.
     let mut nl_cfg = cfg.clone();
     nl_cfg.dqn.steps_per_slot = 0;
@@ -301,7 +273,7 @@ fn run_unit(
         bar.inc(1);
     }
     let window = cfg.dqn.kappa_window as usize;
-    let c = curve(&episodes, window);
+    let c = paper::curve(&episodes, window);
     let hash = model.hash();
     // With a learning target, the untrained hunters and the pursuit team face the run's
     // trained target, as the trained hunters do.
@@ -456,127 +428,621 @@ fn measure_speed(cfg: &Config) -> SpeedProbe {
     }
 }
 
-pub fn run(mut args: PaperArgs) -> Result<()> {
-    if let Some(e) = args.scenario.episodes.take() {
-        args.scenario.set.push(format!("dqn.episodes={e}"));
+/// The grid: its plan and the cells the plan's units run.
+struct Grid {
+    plan: Plan,
+    base: Config,
+    cells: Vec<Cell>,
+}
+
+impl GridArgs {
+    /// The base config of the grid: the scenario with `--episodes` as the training length and
+    /// `--target` as the target's policy.
+    fn load(&self) -> Result<Config> {
+        let mut scenario = self.scenario.clone();
+        if let Some(e) = scenario.episodes.take() {
+            scenario.set.push(format!("dqn.episodes={e}"));
+        }
+        if let Some(t) = &self.target {
+            scenario.set.push(format!("policy.target={t}"));
+        }
+        if self.levels.is_empty() || self.levels.iter().any(|l| !(l.is_finite() && *l >= 0.0)) {
+            anyhow::bail!("--levels: every level must be a finite number >= 0 (N)");
+        }
+        if self.eval_episodes == 0 {
+            anyhow::bail!("--eval-episodes: must be >= 1");
+        }
+        scenario.load()
     }
-    if let Some(t) = &args.target {
-        args.scenario.set.push(format!("policy.target={t}"));
+
+    /// The plan of this grid.
+    fn plan(&self) -> Result<Grid> {
+        let base = self.load()?;
+        let seeds = parse_seeds(&self.seeds, base.run.seed)?;
+        let cells = cells(&base, &self.levels, !self.no_baseline)?;
+        let plan = Plan {
+            format: grid::PLAN_FORMAT.into(),
+            program_version: crate::msg::PROGRAM_VERSION.into(),
+            config_digest: base.digest(),
+            config_toml: base.to_canonical_toml(),
+            seeds: seeds.clone(),
+            levels: self.levels.clone(),
+            baseline: !self.no_baseline,
+            eval_episodes: self.eval_episodes,
+            units: units(&cells, &seeds, self.eval_episodes),
+            plan_digest: String::new(),
+        }
+        .seal();
+        Ok(Grid { plan, base, cells })
     }
-    if args.levels.is_empty() || args.levels.iter().any(|l| !(l.is_finite() && *l >= 0.0)) {
-        anyhow::bail!("--levels: every level must be a finite number >= 0 (N)");
-    }
-    if args.eval_episodes == 0 {
-        anyhow::bail!("--eval-episodes: must be >= 1");
-    }
-    let base = args.scenario.load()?;
-    let seeds = parse_seeds(&args.seeds, base.run.seed)?;
-    let grid = cells(&base, &args.levels, !args.no_baseline)?;
-    // One reference set per condition: the first cell of each (delay, level).
-    let conditions: Vec<usize> = (0..grid.len())
+}
+
+/// One reference set per condition: the first cell of each (delay, level).
+fn conditions(cells: &[Cell]) -> Vec<usize> {
+    (0..cells.len())
         .filter(|&i| {
-            !grid[..i]
+            !cells[..i]
                 .iter()
-                .any(|c| c.delay == grid[i].delay && c.tau_max_n == grid[i].tau_max_n)
+                .any(|c| c.delay == cells[i].delay && c.tau_max_n == cells[i].tau_max_n)
         })
-        .collect();
-    let mut jobs = Vec::new();
-    for &seed in &seeds {
-        for cell in 0..grid.len() {
-            jobs.push(Job::Run { cell, seed });
-        }
-        for &cell in &conditions {
-            jobs.push(Job::Reference { cell, seed });
+        .collect()
+}
+
+/// The units in index order: per seed, every cell's run, then every condition's references.
+fn units(cells: &[Cell], seeds: &[u64], eval_episodes: u32) -> Vec<PlanUnit> {
+    let mut out = Vec::new();
+    let conds = conditions(cells);
+    for &seed in seeds {
+        let jobs = (0..cells.len())
+            .map(|c| (UnitKind::Run, c))
+            .chain(conds.iter().map(|&c| (UnitKind::Reference, c)));
+        for (kind, c) in jobs {
+            let cell = &cells[c];
+            let mut cfg = cell.cfg.clone();
+            cfg.run.seed = seed;
+            let digest = cfg.digest();
+            let name = match kind {
+                UnitKind::Run => format!("{}-s{seed}", cell.name),
+                UnitKind::Reference => format!("ref-{}-tau{}-s{seed}", cell.delay, cell.tau_max_n),
+            };
+            out.push(PlanUnit {
+                index: out.len() as u32,
+                kind,
+                name,
+                cell: cell.name.clone(),
+                seed,
+                unit_digest: grid::unit_digest(
+                    kind,
+                    &digest,
+                    eval_episodes,
+                    crate::msg::PROGRAM_VERSION,
+                ),
+                config_digest: digest,
+            });
         }
     }
-    let threads = args
-        .jobs
-        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
-        .clamp(1, jobs.len());
-    let episodes = base.dqn.episodes;
-    let runs = grid.len() * seeds.len();
-    let probe = measure_speed(&grid[0].cfg);
-    // Per run: the training, its never-learning twin (acting only) and two greedy evaluations;
-    // the reference sets are acting-only episodes too (pursuit twice, random once).
-    let train_s = f64::from(episodes) * probe.slots_per_episode * LEARNED_EPISODE_FACTOR
-        / probe.train_slots_per_s;
-    let act_episodes = runs as f64 * f64::from(episodes + 2 * args.eval_episodes)
-        + (conditions.len() * seeds.len()) as f64 * 3.0 * f64::from(args.eval_episodes);
-    let core_h = (runs as f64 * train_s
-        + act_episodes * probe.slots_per_episode / probe.act_slots_per_s)
-        / 3600.0;
-    eprintln!(
-        "paper: {runs} trainings ({} cells x {} seeds) of {episodes} episodes, each with a \
-         never-learning twin and greedy evaluations, plus {} reference sets; estimated {core_h:.2} \
-         core-hours, about {:.2} h wall on {threads} threads (probe here: {:.0} slots/s training \
-         with a full replay memory, {:.0} slots/s acting only, {:.0} slots per episode, and training \
-         episodes taken {LEARNED_EPISODE_FACTOR}x longer as on the paper scenario; learned \
-         policies change episode lengths, so read it as a rough figure)",
-        grid.len(),
-        seeds.len(),
-        conditions.len() * seeds.len(),
-        core_h / threads as f64,
-        probe.train_slots_per_s,
-        probe.act_slots_per_s,
-        probe.slots_per_episode,
-    );
-    let dir = &args.out;
-    let cells_dir = dir.join("cells");
-    std::fs::create_dir_all(&cells_dir)
-        .with_context(|| format!("cannot create output directory {}", cells_dir.display()))?;
-    let total = 2 * runs as u64 * u64::from(episodes);
+    out
+}
+
+impl Grid {
+    /// The grid of a plan read back: its cells rebuilt from the base config, and every unit
+    /// checked against them (the same config digests, the same units in the same order).
+    fn of_plan(plan: Plan, path: &Path) -> Result<Grid> {
+        let base = Config::from_recorded_toml(&plan.config_toml)
+            .with_context(|| format!("{}: the plan's config is refused", path.display()))?;
+        if base.digest() != plan.config_digest {
+            anyhow::bail!(
+                "{}: the plan's config has digest {}, it says {}",
+                path.display(),
+                base.digest(),
+                plan.config_digest
+            );
+        }
+        let cells = cells(&base, &plan.levels, plan.baseline)?;
+        if units(&cells, &plan.seeds, plan.eval_episodes) != plan.units {
+            anyhow::bail!(
+                "{}: its units are not the ones this program makes of its config, seeds and \
+                 levels: plan again with this version",
+                path.display()
+            );
+        }
+        Ok(Grid { plan, base, cells })
+    }
+
+    fn read(dir: &Path) -> Result<Grid> {
+        let plan = grid::read_plan(dir).with_context(|| {
+            format!(
+                "{} is not a planned paper directory (`uwhunt paper plan --out {}`)",
+                dir.display(),
+                dir.display()
+            )
+        })?;
+        Grid::of_plan(plan, &dir.join(grid::PLAN_FILE))
+    }
+
+    fn cell(&self, unit: &PlanUnit) -> &Cell {
+        self.cells
+            .iter()
+            .find(|c| c.name == unit.cell)
+            .expect("Grid::of_plan checked every unit's cell")
+    }
+
+    fn runs(&self) -> usize {
+        self.plan
+            .units
+            .iter()
+            .filter(|u| u.kind == UnitKind::Run)
+            .count()
+    }
+
+    /// Episodes a progress bar counts for a unit: a training and its never-learning twin.
+    fn unit_episodes(&self, unit: &PlanUnit) -> u64 {
+        match unit.kind {
+            UnitKind::Run => 2 * u64::from(self.base.dqn.episodes),
+            UnitKind::Reference => 0,
+        }
+    }
+
+    /// Prints the units, the trainings and the cost estimate (stderr).
+    /// With `threads`, also the wall time on that many threads of this machine.
+    fn describe(&self, threads: Option<usize>) {
+        let episodes = self.base.dqn.episodes;
+        let runs = self.runs();
+        let refs = self.plan.units.len() - runs;
+        let probe = measure_speed(&self.cells[0].cfg);
+        // Per run: the training, its never-learning twin (acting only) and two greedy
+        // evaluations; the reference sets are acting-only episodes too (pursuit twice, random
+        // once).
+        let eval = f64::from(self.plan.eval_episodes);
+        let train_s = f64::from(episodes) * probe.slots_per_episode * LEARNED_EPISODE_FACTOR
+            / probe.train_slots_per_s;
+        let act_episodes =
+            runs as f64 * (f64::from(episodes) + 2.0 * eval) + refs as f64 * 3.0 * eval;
+        let core_h = (runs as f64 * train_s
+            + act_episodes * probe.slots_per_episode / probe.act_slots_per_s)
+            / 3600.0;
+        eprintln!(
+            "paper: {} units: {runs} trainings ({} cells x {} seeds) of {episodes} episodes, each \
+             with a never-learning twin and greedy evaluations, plus {refs} reference sets; \
+             estimated {core_h:.2} core-hours (about {:.1} min for one training unit){} (probe here: {:.0} slots/s training with a full replay \
+             memory, {:.0} slots/s acting only, {:.0} slots per episode, and training episodes \
+             taken {LEARNED_EPISODE_FACTOR}x longer as on the paper scenario; learned policies \
+             change episode lengths, so read it as a rough figure)",
+            self.plan.units.len(),
+            self.cells.len(),
+            self.plan.seeds.len(),
+            (train_s
+                + (f64::from(episodes) + 2.0 * eval) * probe.slots_per_episode
+                    / probe.act_slots_per_s)
+                / 60.0,
+            threads.map_or(String::new(), |t| format!(
+                ", about {:.2} h wall on {t} threads",
+                core_h / t as f64
+            )),
+            probe.train_slots_per_s,
+            probe.act_slots_per_s,
+            probe.slots_per_episode,
+        );
+    }
+}
+
+/// What one unit computed: `result.msgpack` (msgpack, named fields; floats as their bits).
+#[derive(Debug, Serialize, Deserialize)]
+enum UnitOutput {
+    Run {
+        result: Box<UnitResult>,
+        curve: Box<Curve>,
+    },
+    Reference(Box<ReferenceResult>),
+}
+
+/// What running a unit did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+enum Ran {
+    Ran,
+    AlreadyComplete,
+}
+
+/// Runs one unit into its directory, unless it is complete.
+fn run_one(dir: &Path, g: &Grid, unit: &PlanUnit, bar: &indicatif::ProgressBar) -> Result<Ran> {
+    let what = format!("unit {} ({})", unit.index, unit.name);
+    match grid::unit_state(dir, unit) {
+        UnitState::Complete(_) => {
+            bar.inc(g.unit_episodes(unit));
+            return Ok(Ran::AlreadyComplete);
+        }
+        UnitState::Missing => {}
+        UnitState::Bad { file, why } => {
+            bar.suspend(|| eprintln!("{what}: {file}: {why}; running it again"));
+        }
+    }
+    let (staging, removed) = Staging::begin(dir, unit).with_context(|| what.clone())?;
+    if removed > 0 {
+        bar.suspend(|| {
+            eprintln!("{what}: removed what {removed} interrupted attempt(s) left behind")
+        });
+    }
+    let cell = g.cell(unit);
+    let out = match unit.kind {
+        UnitKind::Run => {
+            let (result, curve) = run_unit(cell, unit, staging.path(), g.plan.eval_episodes, bar)?;
+            UnitOutput::Run {
+                result: Box::new(result),
+                curve: Box::new(curve),
+            }
+        }
+        UnitKind::Reference => UnitOutput::Reference(Box::new(
+            run_reference(cell, unit.seed, g.plan.eval_episodes)
+                .with_context(|| format!("the reference teams of {what}"))?,
+        )),
+    };
+    let bytes = rmp_serde::to_vec_named(&out).context("cannot encode a unit's result")?;
+    staging
+        .commit(dir, unit, &bytes)
+        .with_context(|| format!("cannot commit {what}"))?;
+    Ok(Ran::Ran)
+}
+
+/// The units not complete.
+fn pending(dir: &Path, g: &Grid) -> Vec<(PlanUnit, UnitState)> {
+    g.plan
+        .units
+        .iter()
+        .map(|u| (u.clone(), grid::unit_state(dir, u)))
+        .filter(|(_, s)| !matches!(s, UnitState::Complete(_)))
+        .collect()
+}
+
+/// Runs `units` on `threads` threads; the first error (in unit order) is returned.
+fn run_units(dir: &Path, g: &Grid, units: &[PlanUnit], threads: usize) -> Result<usize> {
+    let total: u64 = units.iter().map(|u| g.unit_episodes(u)).sum();
     let bar = episode_bar(total);
-    bar.set_message(format!("{} units on {threads} threads", jobs.len()));
-    let wall = std::time::Instant::now();
+    bar.set_message(format!("{} units on {threads} threads", units.len()));
     let next = AtomicUsize::new(0);
-    let results: Mutex<Vec<Option<Result<Done>>>> =
-        Mutex::new((0..jobs.len()).map(|_| None).collect());
+    let results: Mutex<Vec<Option<Result<Ran>>>> =
+        Mutex::new((0..units.len()).map(|_| None).collect());
     std::thread::scope(|s| {
         for _ in 0..threads {
             s.spawn(|| {
                 loop {
                     let i = next.fetch_add(1, Ordering::SeqCst);
-                    let Some(job) = jobs.get(i) else { break };
-                    let r = match *job {
-                        Job::Run { cell, seed } => run_unit(
-                            &grid[cell],
-                            seed,
-                            &cells_dir,
-                            args.eval_episodes,
-                            args.reuse,
-                            &bar,
-                        )
-                        .map(|(u, c)| Done::Run(Box::new(u), c)),
-                        Job::Reference { cell, seed } => {
-                            run_reference(&grid[cell], seed, args.eval_episodes)
-                                .map(|r| Done::Reference(Box::new(r)))
-                                .with_context(|| {
-                                    format!(
-                                        "the reference teams of {} with seed {seed}",
-                                        grid[cell].name
-                                    )
-                                })
-                        }
-                    };
+                    let Some(unit) = units.get(i) else { break };
+                    let r = run_one(dir, g, unit, &bar);
                     results.lock().expect("no thread panics holding the lock")[i] = Some(r);
                 }
             });
         }
     });
     bar.finish_and_clear();
+    let mut ran = 0;
+    for r in results.into_inner().expect("the workers are done") {
+        if r.expect("every unit ran")? == Ran::Ran {
+            ran += 1;
+        }
+    }
+    Ok(ran)
+}
+
+fn threads(jobs: Option<usize>, units: usize) -> usize {
+    jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+        .clamp(1, units.max(1))
+}
+
+pub fn run(args: PaperArgs) -> Result<()> {
+    match args.command {
+        None => cmd_all(&args.grid, &args.out.dir, args.jobs, args.json),
+        Some(PaperCommand::Plan { grid, out, json }) => cmd_plan(&grid, &out.dir, json),
+        Some(PaperCommand::Run { out, index, json }) => cmd_run(&out.dir, index, json),
+        Some(PaperCommand::Report { out, json }) => {
+            let g = Grid::read(&out.dir)?;
+            let r = report(&out.dir, &g)?;
+            r.print(json, None);
+            Ok(())
+        }
+        Some(PaperCommand::Status { out, pending, json }) => cmd_status(&out.dir, pending, json),
+    }
+}
+
+/// Writes the plan, saying whether it replaces another and how many units are complete.
+fn write_plan(dir: &Path, g: &Grid) -> Result<()> {
+    if let Ok(text) = std::fs::read_to_string(dir.join(grid::PLAN_FILE))
+        && let Ok(old) = Plan::from_json(&text, &dir.join(grid::PLAN_FILE))
+        && old.plan_digest != g.plan.plan_digest
+    {
+        eprintln!(
+            "paper: replaces the plan in {} (digest {}) with digest {}; units the two share stay \
+             complete",
+            dir.display(),
+            old.plan_digest,
+            g.plan.plan_digest
+        );
+    }
+    grid::write_plan(dir, &g.plan)
+        .with_context(|| format!("cannot write the plan in {}", dir.display()))?;
+    Ok(())
+}
+
+fn cmd_plan(args: &GridArgs, dir: &Path, json: bool) -> Result<()> {
+    let g = args.plan()?;
+    g.describe(None);
+    write_plan(dir, &g)?;
+    let n = g.plan.units.len();
+    let left: Vec<u32> = pending(dir, &g).iter().map(|(u, _)| u.index).collect();
+    if json {
+        let v = serde_json::json!({
+            "plan": dir.join(grid::PLAN_FILE),
+            "plan_digest": g.plan.plan_digest,
+            "units": n,
+            "runs": g.runs(),
+            "references": n - g.runs(),
+            "array": format!("0-{}", n - 1),
+            "pending": grid::array_spec(&left),
+        });
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&v).context("cannot encode")?
+        );
+    } else {
+        println!("{n}");
+        eprintln!(
+            "paper: wrote {} ({n} units, indices 0-{}; {} of them not complete)",
+            dir.join(grid::PLAN_FILE).display(),
+            n - 1,
+            left.len()
+        );
+    }
+    Ok(())
+}
+
+/// The environment variables an array task's index is read from, in order.
+pub const INDEX_ENV: [&str; 2] = ["SLURM_ARRAY_TASK_ID", "JOB_COMPLETION_INDEX"];
+
+fn cmd_run(dir: &Path, index: Option<u32>, json: bool) -> Result<()> {
+    let g = Grid::read(dir)?;
+    let index = match index {
+        Some(k) => k,
+        None => {
+            let Some((var, value)) = INDEX_ENV
+                .iter()
+                .find_map(|v| std::env::var(v).ok().map(|x| (*v, x)))
+            else {
+                anyhow::bail!(
+                    "which unit? give --index K (0 to {}), or run as a Slurm array task \
+                     (SLURM_ARRAY_TASK_ID) or a Kubernetes Indexed Job (JOB_COMPLETION_INDEX)",
+                    g.plan.units.len() - 1
+                );
+            };
+            value
+                .trim()
+                .parse()
+                .map_err(|_| anyhow::anyhow!("{var}={value:?} is not a unit index"))?
+        }
+    };
+    let Some(unit) = g.plan.units.get(index as usize) else {
+        anyhow::bail!(
+            "--index {index}: the plan in {} has {} units (indices 0 to {})",
+            dir.display(),
+            g.plan.units.len(),
+            g.plan.units.len() - 1
+        );
+    };
+    let bar = episode_bar(g.unit_episodes(unit));
+    let wall = std::time::Instant::now();
+    let ran = run_one(dir, &g, unit, &bar)?;
+    bar.finish_and_clear();
     let wall_s = wall.elapsed().as_secs_f64();
+    if json {
+        let v = serde_json::json!({
+            "index": index,
+            "name": unit.name,
+            "status": ran,
+            "dir": grid::unit_dir(dir, unit),
+        });
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&v).context("cannot encode")?
+        );
+    } else if ran == Ran::Ran {
+        println!(
+            "unit {index} ({}): done in {wall_s:.1} s: {}",
+            unit.name,
+            grid::unit_dir(dir, unit).display()
+        );
+    } else {
+        println!(
+            "unit {index} ({}): already complete in {}, nothing to do",
+            unit.name,
+            grid::unit_dir(dir, unit).display()
+        );
+    }
+    Ok(())
+}
+
+fn cmd_status(dir: &Path, pending_only: bool, json: bool) -> Result<()> {
+    let g = Grid::read(dir)?;
+    let states: Vec<(PlanUnit, UnitState)> = g
+        .plan
+        .units
+        .iter()
+        .map(|u| (u.clone(), grid::unit_state(dir, u)))
+        .collect();
+    let left: Vec<u32> = states
+        .iter()
+        .filter(|(_, s)| !matches!(s, UnitState::Complete(_)))
+        .map(|(u, _)| u.index)
+        .collect();
+    if pending_only {
+        println!("{}", grid::array_spec(&left));
+        return Ok(());
+    }
+    if json {
+        let v: Vec<serde_json::Value> = states
+            .iter()
+            .map(|(u, s)| {
+                serde_json::json!({
+                    "index": u.index,
+                    "name": u.name,
+                    "kind": u.kind,
+                    "state": match s {
+                        UnitState::Complete(_) => "complete",
+                        UnitState::Missing => "missing",
+                        UnitState::Bad { .. } => "bad",
+                    },
+                    "problem": match s {
+                        UnitState::Bad { file, why } => Some(format!("{file}: {why}")),
+                        _ => None,
+                    },
+                })
+            })
+            .collect();
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&v).context("cannot encode")?
+        );
+    } else {
+        for (u, s) in &states {
+            println!("{:>5} {:<40} {s}", u.index, u.name);
+        }
+        println!(
+            "{} of {} units complete; pending: {}",
+            states.len() - left.len(),
+            states.len(),
+            if left.is_empty() {
+                "none".to_string()
+            } else {
+                grid::array_spec(&left)
+            }
+        );
+    }
+    Ok(())
+}
+
+/// `uwhunt paper`: plan, run every unit not complete on `--jobs` threads, report.
+fn cmd_all(args: &GridArgs, dir: &Path, jobs: Option<usize>, json: bool) -> Result<()> {
+    let g = args.plan()?;
+    let threads = threads(jobs, g.plan.units.len());
+    g.describe(Some(threads));
+    write_plan(dir, &g)?;
+    let todo: Vec<PlanUnit> = pending(dir, &g).into_iter().map(|(u, _)| u).collect();
+    if todo.len() < g.plan.units.len() {
+        eprintln!(
+            "paper: {} of {} units already complete in {}; running the other {}",
+            g.plan.units.len() - todo.len(),
+            g.plan.units.len(),
+            dir.display(),
+            todo.len()
+        );
+    }
+    let wall = std::time::Instant::now();
+    run_units(dir, &g, &todo, threads)?;
+    let wall_s = wall.elapsed().as_secs_f64();
+    let r = report(dir, &g)?;
+    r.print(json, Some((wall_s, threads)));
+    Ok(())
+}
+
+/// A written report.
+struct Report {
+    md: String,
+    json: String,
+    dir: PathBuf,
+    rrd: Option<PathBuf>,
+    runs: usize,
+    cells: usize,
+    seeds: usize,
+    episodes: u32,
+}
+
+impl Report {
+    fn print(&self, json: bool, wall: Option<(f64, usize)>) {
+        if json {
+            println!("{}", self.json);
+            return;
+        }
+        print!("{}", self.md);
+        println!(
+            "\n{} trainings ({} cells x {} seeds), {} episodes each{}; wrote {}{}",
+            self.runs,
+            self.cells,
+            self.seeds,
+            self.episodes,
+            wall.map_or(String::new(), |(s, t)| format!(
+                ", in {s:.1} s wall on {t} threads"
+            )),
+            self.dir.join("report.md").display(),
+            self.rrd
+                .as_ref()
+                .map_or(String::new(), |p| format!(" and {}", p.display()))
+        );
+    }
+}
+
+/// Reads every unit of the plan (each verified: present, complete, of this plan, intact) and
+/// writes report.md, report.json, the figures and paper.rrd. A missing or bad unit is named
+/// with its index and file, and nothing is written (exit 2).
+fn report(dir: &Path, g: &Grid) -> Result<Report> {
+    let mut problems = Vec::new();
     let mut units = Vec::new();
     let mut curves = Vec::new();
     let mut refs = Vec::new();
-    for r in results.into_inner().expect("the workers are done") {
-        match r.expect("every job ran")? {
-            Done::Run(u, c) => {
-                units.push(*u);
-                curves.push(c);
+    for u in &g.plan.units {
+        let what = format!("unit {} ({})", u.index, u.name);
+        match grid::unit_state(dir, u) {
+            UnitState::Complete(_) => {}
+            UnitState::Missing => {
+                problems.push(format!(
+                    "{what}: missing: {} does not exist",
+                    grid::unit_dir(dir, u).display()
+                ));
+                continue;
             }
-            Done::Reference(r) => refs.push(*r),
+            UnitState::Bad { file, why } => {
+                problems.push(format!("{what}: bad: {file}: {why}"));
+                continue;
+            }
+        }
+        let bytes = grid::read_result(dir, u)?;
+        let file = grid::unit_dir(dir, u).join(grid::RESULT_FILE);
+        match rmp_serde::from_slice::<UnitOutput>(&bytes) {
+            Ok(UnitOutput::Run { result, curve })
+                if u.kind == UnitKind::Run && result.cell == u.cell && result.seed == u.seed =>
+            {
+                units.push(*result);
+                curves.push(*curve);
+            }
+            Ok(UnitOutput::Reference(r)) if u.kind == UnitKind::Reference && r.seed == u.seed => {
+                refs.push(*r)
+            }
+            Ok(_) => problems.push(format!(
+                "{what}: bad: {}: the result is not of this unit",
+                file.display()
+            )),
+            Err(e) => problems.push(format!(
+                "{what}: bad: {}: the result does not decode: {e}",
+                file.display()
+            )),
         }
     }
+    if !problems.is_empty() {
+        for p in &problems {
+            eprintln!("{p}");
+        }
+        anyhow::bail!(
+            "{} of {} units in {} are missing or bad (listed above), so no report; run them \
+             (again): `uwhunt paper run --out {} --index K`, or tools/slurm/submit.sh {} \
+             resubmits exactly those",
+            problems.len(),
+            g.plan.units.len(),
+            dir.display(),
+            dir.display(),
+            dir.display()
+        );
+    }
+    let base = &g.base;
+    let episodes = base.dqn.episodes;
+    let seeds = &g.plan.seeds;
+    let eval_episodes = g.plan.eval_episodes;
     let modified: Vec<SeedMetrics> = units
         .iter()
         .filter(|u| u.variant == "modified")
@@ -585,7 +1051,7 @@ pub fn run(mut args: PaperArgs) -> Result<()> {
     let claims = paper::judge(&modified);
     let rows = paper::rows(&units, &refs);
     let cond_rows = paper::condition_rows(&refs);
-    let plots = write_plots(dir, &grid, &units, &curves)?;
+    let plots = write_plots(dir, &g.cells, &units, &curves)?;
     let header = format!(
         "Each cell trains the DQN for {episodes} episodes on the paper scenario (base config {}) \
          with each of {} seed(s) ({}); seeds are shared across cells, so every comparison is \
@@ -598,7 +1064,7 @@ pub fn run(mut args: PaperArgs) -> Result<()> {
          ends) shows a change that a hinge fit finds significant (sup-F above its 95 % quantile \
          for i.i.d. blocks); runs without one count as not converged, and runs of fewer than \
          {} windows are too short to test. `uwhunt paper` writes this file; the numbers are the \
-         same at any --jobs.\n",
+         same at any --jobs, and from units run anywhere (`paper run`, merged by `paper report`).\n",
         base.digest(),
         seeds.len(),
         seeds
@@ -606,7 +1072,7 @@ pub fn run(mut args: PaperArgs) -> Result<()> {
             .map(|s| s.to_string())
             .collect::<Vec<_>>()
             .join(", "),
-        args.eval_episodes,
+        eval_episodes,
         paper::SMOOTH_WINDOW,
         base.dqn.kappa_window,
         paper::CONVERGENCE_MIN_BLOCKS,
@@ -624,7 +1090,7 @@ pub fn run(mut args: PaperArgs) -> Result<()> {
              Algorithm 1: see the README); report seeds: {}.{}",
             tuning.start(),
             tuning.end(),
-            join(&seeds),
+            join(seeds),
             if overlap.is_empty() {
                 " No report seed is a tuning seed.".to_string()
             } else {
@@ -637,7 +1103,7 @@ pub fn run(mut args: PaperArgs) -> Result<()> {
         ),
         crate::config::DqnPreset::Paper => format!(
             "Learner settings: dqn.preset = \"paper\" (SPEC 10's Algorithm 1); report seeds: {}.",
-            join(&seeds)
+            join(seeds)
         ),
     };
     let target = if base.policy.target == TargetPolicyKind::Dqn {
@@ -663,7 +1129,7 @@ pub fn run(mut args: PaperArgs) -> Result<()> {
     let po = PaperOutput {
         episodes,
         seeds: seeds.clone(),
-        eval_episodes: args.eval_episodes,
+        eval_episodes,
         config_digest: base.digest(),
         rows,
         conditions: cond_rows,
@@ -675,20 +1141,16 @@ pub fn run(mut args: PaperArgs) -> Result<()> {
     write(&dir.join("report.md"), md.as_bytes())?;
     write(&dir.join("report.json"), json.as_bytes())?;
     let rrd = write_rrd(dir)?;
-    if args.json {
-        println!("{json}");
-    } else {
-        print!("{md}");
-        println!(
-            "\n{runs} trainings ({} cells x {} seeds), {episodes} episodes each, in {wall_s:.1} s \
-             wall on {threads} threads; wrote {}{}",
-            grid.len(),
-            seeds.len(),
-            dir.join("report.md").display(),
-            rrd.map_or(String::new(), |p| format!(" and {}", p.display()))
-        );
-    }
-    Ok(())
+    Ok(Report {
+        md,
+        json,
+        dir: dir.to_path_buf(),
+        rrd,
+        runs: g.runs(),
+        cells: g.cells.len(),
+        seeds: seeds.len(),
+        episodes,
+    })
 }
 
 /// The four Fig. 3 curve panels (reward and kappa, per delay model) as SVGs beside the report,

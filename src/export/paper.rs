@@ -28,8 +28,35 @@ use crate::learn::paper::{SMOOTH_WINDOW, smooth};
 use crate::msg::{Channel, EpisodeStart, Outcome, SimStep, TrainEpisode};
 use crate::record::Recording;
 
-/// The cells' training recordings in `dir/cells`, sorted by name.
+/// The runs' training recordings of a paper directory, sorted by file name: the training units
+/// of its `plan.json` (`units/<name>/<name>.train.mcap`), or, in a directory written before
+/// plans existed, every `cells/*.train.mcap`.
 pub fn cell_files(dir: &Path) -> Result<Vec<PathBuf>, ExportError> {
+    use crate::record::grid;
+    let plan_path = dir.join(grid::PLAN_FILE);
+    if plan_path.is_file() {
+        let text = std::fs::read_to_string(&plan_path).map_err(|source| ExportError::Io {
+            what: "cannot read",
+            path: plan_path.display().to_string(),
+            source,
+        })?;
+        let plan = grid::Plan::from_json(&text, &plan_path)
+            .map_err(|e| ExportError::Rerun(e.to_string()))?;
+        let mut v: Vec<PathBuf> = plan
+            .units
+            .iter()
+            .filter(|u| u.kind == grid::UnitKind::Run)
+            .map(|u| grid::unit_dir(dir, u).join(format!("{}.train.mcap", u.name)))
+            .collect();
+        v.sort_by(|a, b| a.file_name().cmp(&b.file_name()));
+        if v.is_empty() {
+            return Err(ExportError::Rerun(format!(
+                "{} plans no training unit",
+                plan_path.display()
+            )));
+        }
+        return Ok(v);
+    }
     let cells = dir.join("cells");
     let io = |source| ExportError::Io {
         what: "cannot list",

@@ -233,6 +233,45 @@ pub fn summarize_curve(curve: &[TrainEpisode], kappa_window: usize) -> CurveSumm
     }
 }
 
+/// Plot every k-th episode, k chosen so a curve has at most this many points.
+pub const PLOT_POINTS: usize = 500;
+
+/// A run's curves as the report plots them: its summary and the smoothed series (reward,
+/// cumulative kappa, capture rate and, with a learning target, the target's reward), every
+/// k-th episode (k = episodes / [`PLOT_POINTS`], rounded up). A unit of `paper` stores it, so
+/// the report needs no recording to draw its figures.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Curve {
+    pub summary: CurveSummary,
+    pub reward: Vec<f64>,
+    pub kappa: Vec<f64>,
+    pub capture: Vec<f64>,
+    pub target_reward: Option<Vec<f64>>,
+}
+
+pub fn curve(episodes: &[TrainEpisode], window: usize) -> Curve {
+    let step = episodes.len().div_ceil(PLOT_POINTS).max(1);
+    let pick = |v: Vec<f64>| -> Vec<f64> { v.into_iter().step_by(step).collect() };
+    let series = |f: &dyn Fn(&TrainEpisode) -> f64| {
+        pick(smooth(
+            &episodes.iter().map(f).collect::<Vec<_>>(),
+            SMOOTH_WINDOW,
+        ))
+    };
+    let target_reward = episodes
+        .iter()
+        .map(|e| e.target.as_ref().map(|t| t.reward_total))
+        .collect::<Option<Vec<f64>>>()
+        .map(|v| pick(smooth(&v, SMOOTH_WINDOW)));
+    Curve {
+        summary: summarize_curve(episodes, window),
+        reward: series(&|e| e.reward_total),
+        kappa: series(&|e| e.kappa_a.unwrap_or(0.0)),
+        capture: series(&|e| f64::from(u8::from(e.outcome == Outcome::Capture))),
+        target_reward,
+    }
+}
+
 /// The conditions a team ran under, measured from its own records.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Conditions {

@@ -327,11 +327,11 @@ fn paper_report_is_the_same_at_any_jobs() {
     // Two seeds cannot pass the Holm level, and the report says so.
     assert!(md.contains("no verdict can pass the Holm level"), "{md}");
     for f in ["none-tau0-modified-s1", "acoustic-tau10-baseline-s2"] {
-        let a = std::fs::read(dir.join(format!("p1/cells/{f}.uwm"))).expect("run model");
-        let b = std::fs::read(dir.join(format!("p2/cells/{f}.uwm"))).expect("run model");
+        let a = std::fs::read(dir.join(format!("p1/units/{f}/{f}.uwm"))).expect("run model");
+        let b = std::fs::read(dir.join(format!("p2/units/{f}/{f}.uwm"))).expect("run model");
         assert_eq!(a, b, "{f}");
     }
-    // --reuse reads the runs back and writes the same report.
+    // Run again into the same directory: every unit is complete, none runs, the same report.
     let mut args = vec![
         "paper",
         "--seeds",
@@ -344,16 +344,21 @@ fn paper_report_is_the_same_at_any_jobs() {
         "4",
         "--out",
         "p1",
-        "--reuse",
     ];
     for s in SMALL.iter().filter(|s| !s.starts_with("dqn.episodes")) {
         args.extend(["--set", s]);
     }
-    ok(&uwhunt(&args, &dir));
+    let o = uwhunt(&args, &dir);
+    ok(&o);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("24 of 24 units already complete") && err.contains("running the other 0"),
+        "{err}"
+    );
     assert_eq!(
         std::fs::read_to_string(dir.join("p1/report.md")).expect("report.md"),
         md,
-        "report after --reuse"
+        "report after running again"
     );
     let o = uwhunt(&["paper", "--seeds", "1,1", "--out", "bad"], &dir);
     assert_eq!(o.status.code(), Some(2));
@@ -631,7 +636,8 @@ fn paper_against_a_learning_target() {
     }
     // The models hold both networks.
     let m = Model::from_bytes(
-        &std::fs::read(dir.join("a/cells/acoustic-tau0-modified-s1.uwm")).expect("model"),
+        &std::fs::read(dir.join("a/units/acoustic-tau0-modified-s1/acoustic-tau0-modified-s1.uwm"))
+            .expect("model"),
     )
     .expect("loads");
     assert!(m.target_net.is_some());

@@ -1,6 +1,7 @@
 //! The integration test binary: one module per feature.
 
 mod cli;
+mod cluster;
 mod determinism;
 mod export;
 mod fuzz;

@@ -1,0 +1,667 @@
+//! The directory of a `uwhunt paper` grid, split into units that run anywhere (one process, a
+//! Slurm job array, a Kubernetes Indexed Job) and merge into one report.
+//!
+//! ```text
+//! DIR/plan.json                      the plan: every unit with its index and digest
+//! DIR/units/<name>/unit.json         a complete unit's manifest (written last)
+//! DIR/units/<name>/result.msgpack    its result (what the report reads)
+//! DIR/units/<name>/<name>.uwm        a training unit's model file ...
+//! DIR/units/<name>/<name>.train.mcap ... and its training recording
+//! DIR/units/.partial-<name>.<id>/    a unit being written (or one that was killed)
+//! ```
+//!
+//! A unit is written into its `.partial-` directory and appears under its final name by one
+//! rename of the whole directory, after its manifest (every file's size and CRC-32, and the
+//! manifest's own CRC-32) is written and every file synced. A unit killed half-way therefore
+//! leaves nothing under its final name; the next attempt removes the leftovers and runs again.
+//! A unit is *complete* when its directory verifies: the manifest reads back as written, it was
+//! made by this program version for the plan's unit digest (what the unit computes: its
+//! config, the evaluation episodes, the program version), and every file has its size and CRC.
+//!
+//! The unit directories are named by what they compute, not by their index, so a plan with
+//! more seeds finds the units of the smaller one complete; the index is the unit's position in
+//! the plan (the Slurm array index).
+
+use std::fmt;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::config::fnv1a64;
+
+pub const PLAN_FILE: &str = "plan.json";
+pub const UNITS_DIR: &str = "units";
+pub const MANIFEST_FILE: &str = "unit.json";
+pub const RESULT_FILE: &str = "result.msgpack";
+pub const PLAN_FORMAT: &str = "uwhunt-paper-plan/1";
+pub const UNIT_FORMAT: &str = "uwhunt-paper-unit/1";
+const PARTIAL_PREFIX: &str = ".partial-";
+
+/// What a unit computes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum UnitKind {
+    /// One cell trained with one seed, its never-learning twin and the greedy evaluations.
+    Run,
+    /// The reference teams (pursuit, random turns) and the measured conditions of one
+    /// condition (delay model x disturbance level) and seed.
+    Reference,
+}
+
+/// One unit of the plan.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlanUnit {
+    /// The unit's position in the plan: its Slurm array index and Kubernetes completion index.
+    pub index: u32,
+    pub kind: UnitKind,
+    /// The directory name under `units/`.
+    pub name: String,
+    /// The cell (for a reference unit: the first cell of its condition).
+    pub cell: String,
+    pub seed: u64,
+    /// The digest of the unit's config (the cell's training config with this seed).
+    pub config_digest: String,
+    /// What the unit computes: see [`unit_digest`].
+    pub unit_digest: String,
+}
+
+/// `plan.json`: everything a unit needs to run, with no other flag.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Plan {
+    pub format: String,
+    pub program_version: String,
+    /// The base config (before the grid sets delay, disturbance and observation per cell),
+    /// canonical TOML, and its digest.
+    pub config_digest: String,
+    pub config_toml: String,
+    pub seeds: Vec<u64>,
+    pub levels: Vec<f64>,
+    pub baseline: bool,
+    pub eval_episodes: u32,
+    pub units: Vec<PlanUnit>,
+    /// FNV-1a of this JSON with this field empty: a plan edited by hand is refused.
+    pub plan_digest: String,
+}
+
+/// One file of a unit, as its manifest lists it.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FileEntry {
+    pub name: String,
+    pub bytes: u64,
+    /// CRC-32 (IEEE), 8 hex digits.
+    pub crc32: String,
+}
+
+/// `unit.json`: a complete unit's manifest.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Manifest {
+    pub format: String,
+    pub program_version: String,
+    /// The index the unit had in the plan that ran it.
+    pub index: u32,
+    pub kind: UnitKind,
+    pub name: String,
+    pub seed: u64,
+    pub unit_digest: String,
+    /// Every other file of the unit directory, sorted by name.
+    pub files: Vec<FileEntry>,
+    /// CRC-32 of this JSON with this field empty.
+    pub manifest_crc32: String,
+}
+
+/// Why a paper directory cannot be used.
+#[derive(Debug, thiserror::Error)]
+pub enum GridError {
+    #[error("{what} {path}: {source}")]
+    Io {
+        what: &'static str,
+        path: String,
+        source: std::io::Error,
+    },
+    #[error("{path}: not a plan: {why}")]
+    BadPlan { path: String, why: String },
+    #[error("unit {index} ({name}): {why}")]
+    Unit {
+        index: u32,
+        name: String,
+        why: String,
+    },
+}
+
+fn io_err(what: &'static str, p: &Path) -> impl FnOnce(std::io::Error) -> GridError {
+    let path = p.display().to_string();
+    move |source| GridError::Io { what, path, source }
+}
+
+/// What a unit computes, hashed: its kind, its config digest, the evaluation episodes and the
+/// program version. Two plans with the same unit digest share the unit.
+pub fn unit_digest(
+    kind: UnitKind,
+    config_digest: &str,
+    eval_episodes: u32,
+    version: &str,
+) -> String {
+    let kind = match kind {
+        UnitKind::Run => "run",
+        UnitKind::Reference => "reference",
+    };
+    let text = format!("{kind}\n{config_digest}\n{eval_episodes}\n{version}\n");
+    format!("{:016x}", fnv1a64(text.as_bytes()))
+}
+
+fn crc_hex(bytes: &[u8]) -> String {
+    format!("{:08x}", crc32fast::hash(bytes))
+}
+
+impl Plan {
+    /// Fills in `plan_digest`.
+    pub fn seal(mut self) -> Plan {
+        self.plan_digest = String::new();
+        let body = serde_json::to_string(&self).expect("a plan encodes");
+        self.plan_digest = format!("{:016x}", fnv1a64(body.as_bytes()));
+        self
+    }
+
+    /// The JSON written to `plan.json`.
+    pub fn to_json(&self) -> String {
+        let mut s = serde_json::to_string_pretty(self).expect("a plan encodes");
+        s.push('\n');
+        s
+    }
+
+    /// Reads a plan from its JSON, checking its format and digest (not the program version:
+    /// see [`Plan::check_version`]).
+    pub fn from_json(text: &str, path: &Path) -> Result<Plan, GridError> {
+        let bad = |why: String| GridError::BadPlan {
+            path: path.display().to_string(),
+            why,
+        };
+        let plan: Plan =
+            serde_json::from_str(text).map_err(|e| bad(format!("it does not parse: {e}")))?;
+        if plan.format != PLAN_FORMAT {
+            return Err(bad(format!(
+                "format {:?}, this program reads {PLAN_FORMAT:?}",
+                plan.format
+            )));
+        }
+        let sealed = plan.clone().seal();
+        if sealed.plan_digest != plan.plan_digest {
+            return Err(bad(format!(
+                "its digest is {} but its content hashes to {}: it was changed after \
+                 `uwhunt paper plan` wrote it",
+                plan.plan_digest, sealed.plan_digest
+            )));
+        }
+        for (k, u) in plan.units.iter().enumerate() {
+            if u.index as usize != k {
+                return Err(bad(format!("unit {k} has index {}", u.index)));
+            }
+        }
+        Ok(plan)
+    }
+
+    /// Refuses a plan made by another program version: its units would compute other numbers.
+    pub fn check_version(&self, path: &Path) -> Result<(), GridError> {
+        if self.program_version != crate::msg::PROGRAM_VERSION {
+            return Err(GridError::BadPlan {
+                path: path.display().to_string(),
+                why: format!(
+                    "made by uwhunt {}, this is uwhunt {}: plan again with this version",
+                    self.program_version,
+                    crate::msg::PROGRAM_VERSION
+                ),
+            });
+        }
+        Ok(())
+    }
+}
+
+/// Writes `dir/plan.json` atomically.
+pub fn write_plan(dir: &Path, plan: &Plan) -> Result<PathBuf, GridError> {
+    std::fs::create_dir_all(dir.join(UNITS_DIR)).map_err(io_err("cannot create", dir))?;
+    let path = dir.join(PLAN_FILE);
+    write_synced(&path, plan.to_json().as_bytes())?;
+    Ok(path)
+}
+
+/// Reads `dir/plan.json` (format, digest and program version checked).
+pub fn read_plan(dir: &Path) -> Result<Plan, GridError> {
+    let path = dir.join(PLAN_FILE);
+    let text = std::fs::read_to_string(&path).map_err(io_err("cannot read the plan", &path))?;
+    let plan = Plan::from_json(&text, &path)?;
+    plan.check_version(&path)?;
+    Ok(plan)
+}
+
+/// A unit's final directory.
+pub fn unit_dir(dir: &Path, unit: &PlanUnit) -> PathBuf {
+    dir.join(UNITS_DIR).join(&unit.name)
+}
+
+fn write_synced(path: &Path, bytes: &[u8]) -> Result<(), GridError> {
+    let mut a = crate::record::AtomicFile::create(path).map_err(io_err("cannot create", path))?;
+    a.file()
+        .write_all(bytes)
+        .map_err(io_err("cannot write", path))?;
+    let f = a.take();
+    a.commit_file(f).map_err(io_err("cannot finish", path))
+}
+
+fn sync_dir(path: &Path) -> Result<(), GridError> {
+    std::fs::File::open(path)
+        .and_then(|f| f.sync_all())
+        .map_err(io_err("cannot sync", path))
+}
+
+/// The state of one unit on disk.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum UnitState {
+    Complete(Manifest),
+    /// No directory under the final name (never run, running, or killed).
+    Missing,
+    /// A directory that does not verify: the file and what is wrong with it.
+    Bad {
+        file: String,
+        why: String,
+    },
+}
+
+impl fmt::Display for UnitState {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            UnitState::Complete(_) => write!(f, "complete"),
+            UnitState::Missing => write!(f, "missing"),
+            UnitState::Bad { file, why } => write!(f, "bad: {file}: {why}"),
+        }
+    }
+}
+
+/// Checks a manifest's bytes: it must read back as written, with its own CRC.
+pub fn parse_manifest(bytes: &[u8]) -> Result<Manifest, String> {
+    let text = std::str::from_utf8(bytes).map_err(|e| format!("not UTF-8 text: {e}"))?;
+    let m: Manifest = serde_json::from_str(text).map_err(|e| format!("does not parse: {e}"))?;
+    if manifest_json(&m) != text {
+        return Err("does not read back as written (altered?)".into());
+    }
+    let want = manifest_crc(&m);
+    if m.manifest_crc32 != want {
+        return Err(format!(
+            "CRC-32 of its content is {want}, it says {}",
+            m.manifest_crc32
+        ));
+    }
+    if m.format != UNIT_FORMAT {
+        return Err(format!(
+            "format {:?}, this program reads {UNIT_FORMAT:?}",
+            m.format
+        ));
+    }
+    Ok(m)
+}
+
+fn manifest_json(m: &Manifest) -> String {
+    let mut s = serde_json::to_string_pretty(m).expect("a manifest encodes");
+    s.push('\n');
+    s
+}
+
+fn manifest_crc(m: &Manifest) -> String {
+    let mut blank = m.clone();
+    blank.manifest_crc32 = String::new();
+    crc_hex(manifest_json(&blank).as_bytes())
+}
+
+/// Verifies one unit of `plan` in `dir`.
+pub fn unit_state(dir: &Path, unit: &PlanUnit) -> UnitState {
+    let udir = unit_dir(dir, unit);
+    if !udir.is_dir() {
+        return UnitState::Missing;
+    }
+    let bad = |file: &Path, why: String| UnitState::Bad {
+        file: file.display().to_string(),
+        why,
+    };
+    let mpath = udir.join(MANIFEST_FILE);
+    let bytes = match std::fs::read(&mpath) {
+        Ok(b) => b,
+        Err(e) => return bad(&mpath, format!("cannot read: {e}")),
+    };
+    let m = match parse_manifest(&bytes) {
+        Ok(m) => m,
+        Err(why) => return bad(&mpath, why),
+    };
+    if m.unit_digest != unit.unit_digest
+        || m.name != unit.name
+        || m.kind != unit.kind
+        || m.seed != unit.seed
+    {
+        return bad(
+            &mpath,
+            format!(
+                "made for another unit (digest {}, the plan's is {}): another config, \
+                 --eval-episodes or program version",
+                m.unit_digest, unit.unit_digest
+            ),
+        );
+    }
+    if m.program_version != crate::msg::PROGRAM_VERSION {
+        return bad(
+            &mpath,
+            format!(
+                "made by uwhunt {}, this is uwhunt {}",
+                m.program_version,
+                crate::msg::PROGRAM_VERSION
+            ),
+        );
+    }
+    if !m.files.iter().any(|f| f.name == RESULT_FILE) {
+        return bad(&mpath, format!("lists no {RESULT_FILE}"));
+    }
+    for f in &m.files {
+        let path = udir.join(&f.name);
+        if f.name.contains('/') || f.name.contains('\\') || f.name.starts_with('.') {
+            return bad(
+                &mpath,
+                format!("lists a file outside the unit: {:?}", f.name),
+            );
+        }
+        let data = match std::fs::read(&path) {
+            Ok(d) => d,
+            Err(e) => return bad(&path, format!("cannot read: {e}")),
+        };
+        if data.len() as u64 != f.bytes {
+            return bad(
+                &path,
+                format!(
+                    "{} bytes, the manifest says {} (truncated or appended to)",
+                    data.len(),
+                    f.bytes
+                ),
+            );
+        }
+        let crc = crc_hex(&data);
+        if crc != f.crc32 {
+            return bad(
+                &path,
+                format!(
+                    "CRC-32 {crc}, the manifest says {} (the bytes changed)",
+                    f.crc32
+                ),
+            );
+        }
+    }
+    UnitState::Complete(m)
+}
+
+/// Reads a complete unit's result bytes (after [`unit_state`] said complete).
+pub fn read_result(dir: &Path, unit: &PlanUnit) -> Result<Vec<u8>, GridError> {
+    let p = unit_dir(dir, unit).join(RESULT_FILE);
+    std::fs::read(&p).map_err(io_err("cannot read", &p))
+}
+
+/// A unit being written: files go into [`Staging::path`]; [`Staging::commit`] writes the
+/// result and the manifest and renames the directory to its final name. Dropped without a
+/// commit, it removes its directory; killed outright, it leaves only the `.partial-` name.
+#[derive(Debug)]
+pub struct Staging {
+    path: PathBuf,
+    committed: bool,
+}
+
+impl Staging {
+    /// Starts writing `unit`: removes the leftovers of earlier, interrupted attempts at the same
+    /// unit (returns how many) and creates a fresh `.partial-` directory.
+    pub fn begin(dir: &Path, unit: &PlanUnit) -> Result<(Staging, usize), GridError> {
+        let units = dir.join(UNITS_DIR);
+        std::fs::create_dir_all(&units).map_err(io_err("cannot create", &units))?;
+        let prefix = format!("{PARTIAL_PREFIX}{}.", unit.name);
+        let mut removed = 0;
+        for e in std::fs::read_dir(&units).map_err(io_err("cannot list", &units))? {
+            let e = e.map_err(io_err("cannot list", &units))?;
+            if e.file_name().to_string_lossy().starts_with(&prefix) {
+                std::fs::remove_dir_all(e.path()).map_err(io_err("cannot remove", &e.path()))?;
+                removed += 1;
+            }
+        }
+        // A name no other attempt uses: the process id and the clock (never recorded).
+        let nanos = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_nanos());
+        let path = units.join(format!("{prefix}{}-{nanos}", std::process::id()));
+        std::fs::create_dir(&path).map_err(io_err("cannot create", &path))?;
+        Ok((
+            Staging {
+                path,
+                committed: false,
+            },
+            removed,
+        ))
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Writes `result` and the manifest, syncs every file, and renames the directory to the
+    /// unit's final name (replacing a bad or stale unit directory there).
+    pub fn commit(
+        mut self,
+        dir: &Path,
+        unit: &PlanUnit,
+        result: &[u8],
+    ) -> Result<PathBuf, GridError> {
+        let rpath = self.path.join(RESULT_FILE);
+        std::fs::write(&rpath, result).map_err(io_err("cannot write", &rpath))?;
+        let mut names: Vec<String> = Vec::new();
+        for e in std::fs::read_dir(&self.path).map_err(io_err("cannot list", &self.path))? {
+            let e = e.map_err(io_err("cannot list", &self.path))?;
+            let name = e.file_name().to_string_lossy().into_owned();
+            if e.path().is_file() && !name.starts_with('.') {
+                names.push(name);
+            }
+        }
+        names.sort();
+        let mut files = Vec::with_capacity(names.len());
+        for name in names {
+            let p = self.path.join(&name);
+            let data = std::fs::read(&p).map_err(io_err("cannot read", &p))?;
+            std::fs::File::open(&p)
+                .and_then(|f| f.sync_all())
+                .map_err(io_err("cannot sync", &p))?;
+            files.push(FileEntry {
+                name,
+                bytes: data.len() as u64,
+                crc32: crc_hex(&data),
+            });
+        }
+        let mut m = Manifest {
+            format: UNIT_FORMAT.into(),
+            program_version: crate::msg::PROGRAM_VERSION.into(),
+            index: unit.index,
+            kind: unit.kind,
+            name: unit.name.clone(),
+            seed: unit.seed,
+            unit_digest: unit.unit_digest.clone(),
+            files,
+            manifest_crc32: String::new(),
+        };
+        m.manifest_crc32 = manifest_crc(&m);
+        let mpath = self.path.join(MANIFEST_FILE);
+        let mut f = std::fs::File::create(&mpath).map_err(io_err("cannot create", &mpath))?;
+        f.write_all(manifest_json(&m).as_bytes())
+            .and_then(|()| f.sync_all())
+            .map_err(io_err("cannot write", &mpath))?;
+        drop(f);
+        sync_dir(&self.path)?;
+        let target = unit_dir(dir, unit);
+        let units = dir.join(UNITS_DIR);
+        if target.exists() {
+            // A bad or stale directory: move it aside, put the new one in, remove the old.
+            let aside = units.join(format!(
+                "{PARTIAL_PREFIX}{}.replaced-{}",
+                unit.name,
+                std::process::id()
+            ));
+            std::fs::rename(&target, &aside).map_err(io_err("cannot move aside", &target))?;
+            std::fs::rename(&self.path, &target).map_err(io_err("cannot rename", &self.path))?;
+            std::fs::remove_dir_all(&aside).map_err(io_err("cannot remove", &aside))?;
+        } else {
+            std::fs::rename(&self.path, &target).map_err(io_err("cannot rename", &self.path))?;
+        }
+        self.committed = true;
+        sync_dir(&units)?;
+        Ok(target)
+    }
+}
+
+impl Drop for Staging {
+    fn drop(&mut self) {
+        if !self.committed {
+            let _ = std::fs::remove_dir_all(&self.path);
+        }
+    }
+}
+
+/// Units given as a Slurm array spec: `0-3,5,7-8` (empty for none).
+pub fn array_spec(indices: &[u32]) -> String {
+    let mut parts: Vec<String> = Vec::new();
+    let mut k = 0;
+    while k < indices.len() {
+        let start = indices[k];
+        let mut end = start;
+        while k + 1 < indices.len() && indices[k + 1] == end + 1 {
+            k += 1;
+            end = indices[k];
+        }
+        parts.push(if start == end {
+            start.to_string()
+        } else {
+            format!("{start}-{end}")
+        });
+        k += 1;
+    }
+    parts.join(",")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn unit() -> PlanUnit {
+        PlanUnit {
+            index: 0,
+            kind: UnitKind::Reference,
+            name: "ref-none-tau0-s1".into(),
+            cell: "none-tau0-modified".into(),
+            seed: 1,
+            config_digest: "00".into(),
+            unit_digest: unit_digest(UnitKind::Reference, "00", 4, crate::msg::PROGRAM_VERSION),
+        }
+    }
+
+    #[test]
+    fn array_specs() {
+        assert_eq!(array_spec(&[]), "");
+        assert_eq!(array_spec(&[3]), "3");
+        assert_eq!(array_spec(&[0, 1, 2, 3, 5, 7, 8]), "0-3,5,7-8");
+    }
+
+    #[test]
+    fn unit_digest_depends_on_what_the_unit_computes() {
+        let a = unit_digest(UnitKind::Run, "ab", 200, "1");
+        assert_ne!(a, unit_digest(UnitKind::Reference, "ab", 200, "1"));
+        assert_ne!(a, unit_digest(UnitKind::Run, "ac", 200, "1"));
+        assert_ne!(a, unit_digest(UnitKind::Run, "ab", 201, "1"));
+        assert_ne!(a, unit_digest(UnitKind::Run, "ab", 200, "2"));
+    }
+
+    /// Every single-bit flip of a manifest is refused; so is a plan edited after sealing.
+    #[test]
+    fn every_bit_flip_of_a_manifest_is_refused() {
+        let dir = std::env::temp_dir().join(format!("uwhunt-grid-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let u = unit();
+        let (st, removed) = Staging::begin(&dir, &u).expect("staging");
+        assert_eq!(removed, 0);
+        std::fs::write(st.path().join("extra.bin"), b"abc").expect("write");
+        st.commit(&dir, &u, b"result").expect("commit");
+        assert!(matches!(unit_state(&dir, &u), UnitState::Complete(_)));
+        let mpath = unit_dir(&dir, &u).join(MANIFEST_FILE);
+        let bytes = std::fs::read(&mpath).expect("manifest");
+        assert!(parse_manifest(&bytes).is_ok());
+        for bit in 0..bytes.len() * 8 {
+            let mut b = bytes.clone();
+            b[bit / 8] ^= 1 << (bit % 8);
+            assert!(parse_manifest(&b).is_err(), "bit {bit} flipped passes");
+        }
+        // A file truncated or flipped is named.
+        let extra = unit_dir(&dir, &u).join("extra.bin");
+        std::fs::write(&extra, b"ab").expect("truncate");
+        match unit_state(&dir, &u) {
+            UnitState::Bad { file, why } => {
+                assert!(
+                    file.ends_with("extra.bin") && why.contains("2 bytes"),
+                    "{file}: {why}"
+                )
+            }
+            s => panic!("{s:?}"),
+        }
+        std::fs::write(&extra, b"abd").expect("flip");
+        match unit_state(&dir, &u) {
+            UnitState::Bad { file, why } => {
+                assert!(
+                    file.ends_with("extra.bin") && why.contains("CRC"),
+                    "{file}: {why}"
+                )
+            }
+            s => panic!("{s:?}"),
+        }
+        // A unit made for another digest is not this plan's.
+        let mut other = u.clone();
+        std::fs::write(&extra, b"abc").expect("restore");
+        other.unit_digest = "ffff".into();
+        assert!(matches!(unit_state(&dir, &other), UnitState::Bad { .. }));
+        // Leftovers of a killed attempt are removed by the next one; an uncommitted staging
+        // directory is removed when dropped.
+        std::fs::create_dir(
+            dir.join(UNITS_DIR)
+                .join(format!("{PARTIAL_PREFIX}{}.9-9", u.name)),
+        )
+        .expect("leftover");
+        let (st, removed) = Staging::begin(&dir, &u).expect("staging");
+        assert_eq!(removed, 1);
+        let p = st.path().to_path_buf();
+        drop(st);
+        assert!(!p.exists());
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_plan_edited_after_sealing_is_refused() {
+        let plan = Plan {
+            format: PLAN_FORMAT.into(),
+            program_version: crate::msg::PROGRAM_VERSION.into(),
+            config_digest: "00".into(),
+            config_toml: String::new(),
+            seeds: vec![1],
+            levels: vec![0.0],
+            baseline: true,
+            eval_episodes: 4,
+            units: vec![unit()],
+            plan_digest: String::new(),
+        }
+        .seal();
+        let p = Path::new("plan.json");
+        let json = plan.to_json();
+        assert_eq!(Plan::from_json(&json, p).expect("reads"), plan);
+        let edited = json.replace("\"eval_episodes\": 4", "\"eval_episodes\": 5");
+        assert_ne!(edited, json);
+        let e = Plan::from_json(&edited, p).expect_err("edited").to_string();
+        assert!(e.contains("changed after"), "{e}");
+    }
+}
