@@ -10,10 +10,24 @@ conf_dir=/etc/slurm
 state=/var/spool/slurm
 host="$(hostname -s)"
 
+# Pinned: Debian bookworm's (and its security archive's) versions, the ones tested here.
+SLURM_VERSION="${SLURM_VERSION:-22.05.8-4+deb12u3}"
+MUNGE_VERSION="${MUNGE_VERSION:-0.5.15-2+deb12u1}"
+packages=(
+  "slurm-wlm=$SLURM_VERSION" "slurmctld=$SLURM_VERSION" "slurmd=$SLURM_VERSION"
+  "slurm-client=$SLURM_VERSION" "munge=$MUNGE_VERSION"
+)
+
 install_packages() {
   if ! command -v slurmctld >/dev/null || ! command -v munged >/dev/null; then
-    DEBIAN_FRONTEND=noninteractive apt-get install -y -q slurm-wlm munge >/dev/null
+    export DEBIAN_FRONTEND=noninteractive
+    # A fresh machine may have no package lists yet.
+    apt-get install -y -q "${packages[@]}" >/dev/null 2>&1 || {
+      apt-get update -q >/dev/null
+      apt-get install -y -q "${packages[@]}" >/dev/null
+    }
   fi
+  echo "local-cluster: $(slurmctld -V), munge $(dpkg-query -W -f='${Version}' munge)"
 }
 
 write_conf() {
@@ -40,6 +54,9 @@ SchedulerType=sched/backfill
 SelectType=select/cons_tres
 SelectTypeParameters=CR_CPU
 MaxArraySize=100001
+# A job whose dependency can never be met (afterok on a cancelled task) is cancelled, not left
+# pending forever.
+DependencyParameters=kill_invalid_depend
 NodeName=$host CPUs=$(nproc) State=UNKNOWN
 PartitionName=local Nodes=$host Default=YES MaxTime=INFINITE State=UP
 CONF

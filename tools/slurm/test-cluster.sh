@@ -1,0 +1,147 @@
+#!/usr/bin/env bash
+# CI's test of the cluster path (issue 12), on a single-node Slurm started here
+# (tools/slurm/local-cluster.sh; run as root):
+#   1. a small grid submitted with tools/slurm/submit.sh gives the same report.json (and
+#      report.md and figures) as the one-process `uwhunt paper` of the same flags;
+#   2. one array task cancelled while it runs (scancel) leaves nothing under its unit's final
+#      name, `paper report` names that unit (exit 2), submit.sh resubmits exactly that index,
+#      and the report is then the same bytes again.
+# Every wait is a bounded poll.
+#
+# Usage: tools/slurm/test-cluster.sh path/to/uwhunt
+set -euo pipefail
+here="$(cd "$(dirname "$0")" && pwd)"
+bin="$(cd "$(dirname "$1")" && pwd)/$(basename "$1")"
+work="$(mktemp -d /tmp/uwhunt-slurm.XXXXXX)"
+cleanup() {
+  scancel --user=root >/dev/null 2>&1 || true
+  "$here/local-cluster.sh" stop || true
+  rm -rf "$work"
+}
+trap cleanup EXIT
+# Long enough (a few seconds per training unit) that a task can be caught running.
+flags=(--episodes 300 --levels 0,10 --seeds 2 --eval-episodes 20)
+
+"$here/local-cluster.sh" start
+
+start=$SECONDS
+"$bin" paper "${flags[@]}" --jobs 2 --out "$work/one" >/dev/null 2>"$work/one.err"
+echo "test-cluster: one-process paper in $((SECONDS - start)) s"
+
+# Waits (at most $2 s) until job $1 has left the queue.
+wait_gone() {
+  local deadline=$((SECONDS + $2))
+  while [ -n "$(squeue -h -j "$1" -o %i 2>/dev/null)" ]; do
+    if [ "$SECONDS" -ge "$deadline" ]; then
+      echo "test-cluster: job $1 still queued after $2 s" >&2
+      squeue >&2
+      exit 1
+    fi
+    sleep 0.5
+  done
+}
+# The state of job $1 (the controller keeps finished jobs for MinJobAge, 300 s by default).
+job_state() {
+  scontrol show job "$1" -o 2>/dev/null | sed -n 's/.*JobState=\([A-Z_]*\).*/\1/p'
+}
+
+start=$SECONDS
+out="$(UWHUNT="$bin" "$here/submit.sh" "$work/grid" "${flags[@]}")"
+echo "$out"
+units_job="$(sed -n 's/^units: job \([0-9]*\).*/\1/p' <<< "$out")"
+report_job="$(sed -n 's/^report: job \([0-9]*\).*/\1/p' <<< "$out")"
+[ -n "$units_job" ] && [ -n "$report_job" ]
+
+# The training units' indices (the ones that run for seconds), from the plan.
+runs="$(python3 -c 'import json, sys
+print(" ".join(str(u["index"]) for u in json.load(open(sys.argv[1]))["units"] if u["kind"] == "run"))' \
+  "$work/grid/plan.json")"
+
+# Cancel the first training task seen running, once its unit is half-written: its partial
+# directory holds files (bounded: 120 s).
+victim=""
+deadline=$((SECONDS + 120))
+while [ -z "$victim" ] && [ "$SECONDS" -lt "$deadline" ]; do
+  for k in $(squeue -h -r -j "$units_job" -t RUNNING -o %K 2>/dev/null); do
+    if [[ " $runs " == *" $k "* ]]; then
+      victim="$k"
+      break
+    fi
+  done
+  [ -n "$victim" ] || sleep 0.05
+done
+if [ -z "$victim" ]; then
+  echo "test-cluster: no training task was seen running" >&2
+  exit 1
+fi
+name="$(python3 -c 'import json, sys; print(json.load(open(sys.argv[1]))["units"][int(sys.argv[2])]["name"])' \
+  "$work/grid/plan.json" "$victim")"
+half=""
+while [ -z "$half" ] && [ "$SECONDS" -lt "$deadline" ]; do
+  half="$(find "$work/grid/units" -mindepth 2 -maxdepth 2 -path "*/.partial-$name.*/*" -print -quit)"
+  [ -n "$half" ] || sleep 0.02
+done
+if [ -z "$half" ] || [ -e "$work/grid/units/$name" ]; then
+  echo "test-cluster: unit $victim ($name) was not caught half-written" >&2
+  exit 1
+fi
+scancel "${units_job}_${victim}"
+echo "test-cluster: cancelled task ${units_job}_${victim} (unit $victim, $name) while it ran, with $(basename "$half") half-written"
+wait_gone "$units_job" 600
+# The report job's afterok can no longer be met (kill_invalid_depend cancels it).
+scancel "$report_job" >/dev/null 2>&1 || true
+wait_gone "$report_job" 60
+if [ -e "$work/grid/report.json" ]; then
+  echo "test-cluster: a report was written although a unit was cancelled" >&2
+  exit 1
+fi
+if [ -e "$work/grid/units/$name" ]; then
+  echo "test-cluster: the cancelled unit left $work/grid/units/$name" >&2
+  exit 1
+fi
+left="$(find "$work/grid/units" -maxdepth 1 -name ".partial-$name.*" | wc -l)"
+if [ "$left" -ne 1 ]; then
+  echo "test-cluster: the killed task left $left partial directories, not 1" >&2
+  exit 1
+fi
+echo "test-cluster: nothing under units/$name, only the killed task's partial directory"
+
+set +e
+"$bin" paper report --out "$work/grid" >/dev/null 2>"$work/report.err"
+code=$?
+set -e
+cat "$work/report.err"
+if [ "$code" -ne 2 ] || ! grep -q "^unit $victim ($name): missing" "$work/report.err"; then
+  echo "test-cluster: paper report gave exit $code and did not name unit $victim as missing" >&2
+  exit 1
+fi
+if [ "$(grep -c '^unit ' "$work/report.err")" -ne 1 ]; then
+  echo "test-cluster: paper report named other units than $victim" >&2
+  exit 1
+fi
+echo "test-cluster: paper report names the cancelled unit $victim and exits 2"
+
+out="$(UWHUNT="$bin" "$here/submit.sh" "$work/grid")"
+echo "$out"
+grep -qx "units: job [0-9]* (indices $victim)" <<< "$out" || {
+  echo "test-cluster: the resubmission is not exactly index $victim" >&2
+  exit 1
+}
+report_job="$(sed -n 's/^report: job \([0-9]*\).*/\1/p' <<< "$out")"
+wait_gone "$report_job" 600
+state="$(job_state "$report_job")"
+if [ "$state" != COMPLETED ]; then
+  echo "test-cluster: the report job ended $state" >&2
+  cat "$work/grid/slurm/report.out" >&2 || true
+  exit 1
+fi
+echo "test-cluster: cluster path (with one resubmission) in $((SECONDS - start)) s"
+for f in report.json report.md fig3-reward-none.svg fig3-kappa-acoustic.svg; do
+  cmp "$work/one/$f" "$work/grid/$f"
+done
+echo "test-cluster: report.json, report.md and the figures from the Slurm array equal the one-process paper's"
+if [ -n "$(find "$work/grid/units" -maxdepth 1 -name '.partial-*' -print -quit)" ]; then
+  echo "test-cluster: partial directories are left after the resubmission" >&2
+  exit 1
+fi
+echo "test-cluster: the resubmitted task removed the killed one's partial directory"
