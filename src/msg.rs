@@ -16,6 +16,9 @@ pub const PROGRAM: &str = "uwhunt";
 
 /// The program version recorded in every file.
 pub const PROGRAM_VERSION: &str = env!("CARGO_PKG_VERSION");
+/// FNV-1a of the source files this program was built from (`build.rs`): it tells builds of the
+/// same version apart where that matters (a paper unit's digest). Never written to a recording.
+pub const SOURCE_DIGEST: &str = env!("UWHUNT_SOURCE_DIGEST");
 
 /// The channels, in the order they are registered in a file.
 pub const CHANNELS: &[ChannelSpec] = &[

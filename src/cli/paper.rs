@@ -58,6 +58,38 @@ pub struct OutArg {
     pub dir: PathBuf,
 }
 
+/// The plan a job was submitted for.
+#[derive(Debug, Clone, Args)]
+pub struct ExpectPlan {
+    /// Refuse to run unless DIR/plan.json has this digest (also $UWHUNT_PLAN_DIGEST; submit.sh
+    /// sets it), so a task queued before the plan was replaced does not run another unit.
+    #[arg(long = "plan-digest", value_name = "DIGEST")]
+    pub digest: Option<String>,
+}
+
+/// The environment variable of [`ExpectPlan`].
+pub const PLAN_DIGEST_ENV: &str = "UWHUNT_PLAN_DIGEST";
+
+impl ExpectPlan {
+    fn check(&self, dir: &Path, g: &Grid) -> Result<()> {
+        let want = match &self.digest {
+            Some(d) => Some(d.clone()),
+            None => std::env::var(PLAN_DIGEST_ENV)
+                .ok()
+                .filter(|d| !d.is_empty()),
+        };
+        match want {
+            Some(d) if d != g.plan.plan_digest => anyhow::bail!(
+                "{} has plan digest {}, this job was submitted for plan {d}: the plan was replaced \
+                 after the job was submitted",
+                dir.join(grid::PLAN_FILE).display(),
+                g.plan.plan_digest
+            ),
+            _ => Ok(()),
+        }
+    }
+}
+
 /// What the grid is: the flags of `paper` and `paper plan`.
 #[derive(Debug, Clone, Args)]
 pub struct GridArgs {
@@ -111,6 +143,8 @@ pub enum PaperCommand {
         /// The unit's index in the plan (0 to units - 1).
         #[arg(long)]
         index: Option<u32>,
+        #[command(flatten)]
+        expect: ExpectPlan,
         /// Print what was done as JSON.
         #[arg(long)]
         json: bool,
@@ -124,6 +158,8 @@ pub enum PaperCommand {
     Report {
         #[command(flatten)]
         out: OutArg,
+        #[command(flatten)]
+        expect: ExpectPlan,
         /// Print the results as JSON.
         #[arg(long)]
         json: bool,
@@ -449,6 +485,11 @@ impl GridArgs {
         if self.levels.is_empty() || self.levels.iter().any(|l| !(l.is_finite() && *l >= 0.0)) {
             anyhow::bail!("--levels: every level must be a finite number >= 0 (N)");
         }
+        for (k, l) in self.levels.iter().enumerate() {
+            if self.levels[..k].contains(l) {
+                anyhow::bail!("--levels: {l} is given twice (every level once)");
+            }
+        }
         if self.eval_episodes == 0 {
             anyhow::bail!("--eval-episodes: must be >= 1");
         }
@@ -459,14 +500,17 @@ impl GridArgs {
     fn plan(&self) -> Result<Grid> {
         let base = self.load()?;
         let seeds = parse_seeds(&self.seeds, base.run.seed)?;
-        let cells = cells(&base, &self.levels, !self.no_baseline)?;
+        // -0 is 0 (one name, one config).
+        let levels: Vec<f64> = self.levels.iter().map(|l| *l + 0.0).collect();
+        let cells = cells(&base, &levels, !self.no_baseline)?;
         let plan = Plan {
             format: grid::PLAN_FORMAT.into(),
             program_version: crate::msg::PROGRAM_VERSION.into(),
+            source_digest: crate::msg::SOURCE_DIGEST.into(),
             config_digest: base.digest(),
             config_toml: base.to_canonical_toml(),
             seeds: seeds.clone(),
-            levels: self.levels.clone(),
+            levels,
             baseline: !self.no_baseline,
             eval_episodes: self.eval_episodes,
             units: units(&cells, &seeds, self.eval_episodes),
@@ -511,12 +555,7 @@ fn units(cells: &[Cell], seeds: &[u64], eval_episodes: u32) -> Vec<PlanUnit> {
                 name,
                 cell: cell.name.clone(),
                 seed,
-                unit_digest: grid::unit_digest(
-                    kind,
-                    &digest,
-                    eval_episodes,
-                    crate::msg::PROGRAM_VERSION,
-                ),
+                unit_digest: grid::unit_digest(kind, &digest, eval_episodes, &grid::build()),
                 config_digest: digest,
             });
         }
@@ -657,10 +696,22 @@ fn run_one(dir: &Path, g: &Grid, unit: &PlanUnit, bar: &indicatif::ProgressBar) 
             bar.suspend(|| eprintln!("{what}: {file}: {why}; running it again"));
         }
     }
-    let (staging, removed) = Staging::begin(dir, unit).with_context(|| what.clone())?;
-    if removed > 0 {
+    let (staging, left) = Staging::begin(dir, unit).with_context(|| what.clone())?;
+    if left.removed > 0 {
         bar.suspend(|| {
-            eprintln!("{what}: removed what {removed} interrupted attempt(s) left behind")
+            eprintln!(
+                "{what}: removed what {} interrupted attempt(s) left behind",
+                left.removed
+            )
+        });
+    }
+    if left.others > 0 {
+        bar.suspend(|| {
+            eprintln!(
+                "{what}: {} other attempt(s) may be running it (partial directories of another \
+                 host or a live process); whichever finishes first is kept",
+                left.others
+            )
         });
     }
     let cell = g.cell(unit);
@@ -678,10 +729,13 @@ fn run_one(dir: &Path, g: &Grid, unit: &PlanUnit, bar: &indicatif::ProgressBar) 
         )),
     };
     let bytes = rmp_serde::to_vec_named(&out).context("cannot encode a unit's result")?;
-    staging
+    match staging
         .commit(dir, unit, &bytes)
-        .with_context(|| format!("cannot commit {what}"))?;
-    Ok(Ran::Ran)
+        .with_context(|| format!("cannot commit {what}"))?
+    {
+        grid::Committed::Written(_) => Ok(Ran::Ran),
+        grid::Committed::AlreadyComplete(_) => Ok(Ran::AlreadyComplete),
+    }
 }
 
 /// The units not complete.
@@ -733,9 +787,15 @@ pub fn run(args: PaperArgs) -> Result<()> {
     match args.command {
         None => cmd_all(&args.grid, &args.out.dir, args.jobs, args.json),
         Some(PaperCommand::Plan { grid, out, json }) => cmd_plan(&grid, &out.dir, json),
-        Some(PaperCommand::Run { out, index, json }) => cmd_run(&out.dir, index, json),
-        Some(PaperCommand::Report { out, json }) => {
+        Some(PaperCommand::Run {
+            out,
+            index,
+            expect,
+            json,
+        }) => cmd_run(&out.dir, index, &expect, json),
+        Some(PaperCommand::Report { out, expect, json }) => {
             let g = Grid::read(&out.dir)?;
+            expect.check(&out.dir, &g)?;
             let r = report(&out.dir, &g)?;
             r.print(json, None);
             Ok(())
@@ -746,17 +806,48 @@ pub fn run(args: PaperArgs) -> Result<()> {
 
 /// Writes the plan, saying whether it replaces another and how many units are complete.
 fn write_plan(dir: &Path, g: &Grid) -> Result<()> {
-    if let Ok(text) = std::fs::read_to_string(dir.join(grid::PLAN_FILE))
-        && let Ok(old) = Plan::from_json(&text, &dir.join(grid::PLAN_FILE))
-        && old.plan_digest != g.plan.plan_digest
-    {
-        eprintln!(
-            "paper: replaces the plan in {} (digest {}) with digest {}; units the two share stay \
-             complete",
-            dir.display(),
-            old.plan_digest,
-            g.plan.plan_digest
-        );
+    let path = dir.join(grid::PLAN_FILE);
+    let old = std::fs::read_to_string(&path)
+        .ok()
+        .map(|text| Plan::from_json(&text, &path).map(|p| p.plan_digest));
+    if old.as_ref().and_then(|o| o.as_ref().ok()) != Some(&g.plan.plan_digest) {
+        if let Some(o) = &old {
+            eprintln!(
+                "paper: replaces the plan in {} ({}) with digest {}; units the two share stay \
+                 complete",
+                dir.display(),
+                match o {
+                    Ok(d) => format!("digest {d}"),
+                    Err(e) => format!("unreadable: {e}"),
+                },
+                g.plan.plan_digest
+            );
+        }
+        // A report of another plan (or of a directory from before plans) would look current
+        // until this plan's report replaces it: remove it (the units it came from stay).
+        let mut stale = Vec::new();
+        if let Ok(entries) = std::fs::read_dir(dir) {
+            for e in entries.flatten() {
+                let name = e.file_name().to_string_lossy().into_owned();
+                if ["report.md", "report.json", "paper.rrd"].contains(&name.as_str())
+                    || (name.starts_with("fig3-") && name.ends_with(".svg"))
+                {
+                    stale.push(e.path());
+                }
+            }
+        }
+        stale.sort();
+        for p in &stale {
+            std::fs::remove_file(p)
+                .with_context(|| format!("cannot remove the stale report file {}", p.display()))?;
+        }
+        if !stale.is_empty() {
+            eprintln!(
+                "paper: removed {} report file(s) of another plan from {}",
+                stale.len(),
+                dir.display()
+            );
+        }
     }
     grid::write_plan(dir, &g.plan)
         .with_context(|| format!("cannot write the plan in {}", dir.display()))?;
@@ -798,8 +889,9 @@ fn cmd_plan(args: &GridArgs, dir: &Path, json: bool) -> Result<()> {
 /// The environment variables an array task's index is read from, in order.
 pub const INDEX_ENV: [&str; 2] = ["SLURM_ARRAY_TASK_ID", "JOB_COMPLETION_INDEX"];
 
-fn cmd_run(dir: &Path, index: Option<u32>, json: bool) -> Result<()> {
+fn cmd_run(dir: &Path, index: Option<u32>, expect: &ExpectPlan, json: bool) -> Result<()> {
     let g = Grid::read(dir)?;
+    expect.check(dir, &g)?;
     let index = match index {
         Some(k) => k,
         None => {
@@ -904,6 +996,20 @@ fn cmd_status(dir: &Path, pending_only: bool, json: bool) -> Result<()> {
         for (u, s) in &states {
             println!("{:>5} {:<40} {s}", u.index, u.name);
         }
+        let partial = std::fs::read_dir(dir.join(grid::UNITS_DIR))
+            .map(|r| {
+                r.flatten()
+                    .filter(|e| e.file_name().to_string_lossy().starts_with(".partial-"))
+                    .count()
+            })
+            .unwrap_or(0);
+        if partial > 0 {
+            println!(
+                "{partial} partial unit directories in {} (attempts running, or killed: a unit's \
+                 next attempt on the same host removes those of dead processes)",
+                dir.join(grid::UNITS_DIR).display()
+            );
+        }
         println!(
             "{} of {} units complete; pending: {}",
             states.len() - left.len(),
@@ -920,10 +1026,12 @@ fn cmd_status(dir: &Path, pending_only: bool, json: bool) -> Result<()> {
 
 /// `uwhunt paper`: plan, run every unit not complete on `--jobs` threads, report.
 fn cmd_all(args: &GridArgs, dir: &Path, jobs: Option<usize>, json: bool) -> Result<()> {
-    let g = args.plan()?;
-    let threads = threads(jobs, g.plan.units.len());
-    g.describe(Some(threads));
-    write_plan(dir, &g)?;
+    let planned = args.plan()?;
+    let threads = threads(jobs, planned.plan.units.len());
+    planned.describe(Some(threads));
+    write_plan(dir, &planned)?;
+    // From here on, as `paper run` and `paper report`: the grid of the plan read back.
+    let g = Grid::read(dir)?;
     let todo: Vec<PlanUnit> = pending(dir, &g).into_iter().map(|(u, _)| u).collect();
     if todo.len() < g.plan.units.len() {
         eprintln!(

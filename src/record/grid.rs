@@ -73,6 +73,8 @@ pub struct PlanUnit {
 pub struct Plan {
     pub format: String,
     pub program_version: String,
+    /// The build's source digest ([`crate::msg::SOURCE_DIGEST`]).
+    pub source_digest: String,
     /// The base config (before the grid sets delay, disturbance and observation per cell),
     /// canonical TOML, and its digest.
     pub config_digest: String,
@@ -102,6 +104,7 @@ pub struct FileEntry {
 pub struct Manifest {
     pub format: String,
     pub program_version: String,
+    pub source_digest: String,
     /// The index the unit had in the plan that ran it.
     pub index: u32,
     pub kind: UnitKind,
@@ -152,6 +155,15 @@ pub fn unit_digest(
     };
     let text = format!("{kind}\n{config_digest}\n{eval_episodes}\n{version}\n");
     format!("{:016x}", fnv1a64(text.as_bytes()))
+}
+
+/// This build: the program version and the source digest, `0.1.0+src.0123456789abcdef`.
+pub fn build() -> String {
+    format!(
+        "{}+src.{}",
+        crate::msg::PROGRAM_VERSION,
+        crate::msg::SOURCE_DIGEST
+    )
 }
 
 fn crc_hex(bytes: &[u8]) -> String {
@@ -205,15 +217,19 @@ impl Plan {
         Ok(plan)
     }
 
-    /// Refuses a plan made by another program version: its units would compute other numbers.
+    /// Refuses a plan made by another build (program version or source): its units would
+    /// compute other numbers.
     pub fn check_version(&self, path: &Path) -> Result<(), GridError> {
-        if self.program_version != crate::msg::PROGRAM_VERSION {
+        if self.program_version != crate::msg::PROGRAM_VERSION
+            || self.source_digest != crate::msg::SOURCE_DIGEST
+        {
             return Err(GridError::BadPlan {
                 path: path.display().to_string(),
                 why: format!(
-                    "made by uwhunt {}, this is uwhunt {}: plan again with this version",
+                    "made by uwhunt {}+src.{}, this is uwhunt {}: plan again with this build",
                     self.program_version,
-                    crate::msg::PROGRAM_VERSION
+                    self.source_digest,
+                    build()
                 ),
             });
         }
@@ -349,13 +365,16 @@ pub fn unit_state(dir: &Path, unit: &PlanUnit) -> UnitState {
             ),
         );
     }
-    if m.program_version != crate::msg::PROGRAM_VERSION {
+    if m.program_version != crate::msg::PROGRAM_VERSION
+        || m.source_digest != crate::msg::SOURCE_DIGEST
+    {
         return bad(
             &mpath,
             format!(
-                "made by uwhunt {}, this is uwhunt {}",
+                "made by uwhunt {}+src.{}, this is uwhunt {}",
                 m.program_version,
-                crate::msg::PROGRAM_VERSION
+                m.source_digest,
+                build()
             ),
         );
     }
@@ -413,33 +432,102 @@ pub struct Staging {
     committed: bool,
 }
 
-impl Staging {
-    /// Starts writing `unit`: removes the leftovers of earlier, interrupted attempts at the same
-    /// unit (returns how many) and creates a fresh `.partial-` directory.
-    pub fn begin(dir: &Path, unit: &PlanUnit) -> Result<(Staging, usize), GridError> {
-        let units = dir.join(UNITS_DIR);
-        std::fs::create_dir_all(&units).map_err(io_err("cannot create", &units))?;
-        let prefix = format!("{PARTIAL_PREFIX}{}.", unit.name);
-        let mut removed = 0;
-        for e in std::fs::read_dir(&units).map_err(io_err("cannot list", &units))? {
-            let e = e.map_err(io_err("cannot list", &units))?;
-            if e.file_name().to_string_lossy().starts_with(&prefix) {
-                std::fs::remove_dir_all(e.path()).map_err(io_err("cannot remove", &e.path()))?;
-                removed += 1;
+/// This host's name for attempt names: `/proc/sys/kernel/hostname` (Linux), else `$HOSTNAME`,
+/// with anything but letters, digits and `_` made `_`.
+fn host() -> String {
+    let raw = std::fs::read_to_string("/proc/sys/kernel/hostname")
+        .ok()
+        .or_else(|| std::env::var("HOSTNAME").ok())
+        .unwrap_or_default();
+    let h: String = raw
+        .trim()
+        .chars()
+        .map(|c| if c.is_ascii_alphanumeric() { c } else { '_' })
+        .collect();
+    if h.is_empty() { "host".into() } else { h }
+}
+
+/// A name no other attempt uses: host, process id and the clock (never recorded).
+fn attempt_id() -> String {
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos());
+    format!("{}-{}-{nanos}", host(), std::process::id())
+}
+
+/// Whether the attempt that made `.partial-<name>.<id>` is gone: it ran on this host, and its
+/// process is this one (one process never runs a unit twice at once) or no longer exists.
+/// Attempts on other hosts are never judged gone: they may still be running.
+fn attempt_gone(id: &str) -> bool {
+    let mut parts = id.rsplitn(3, '-');
+    let (Some(_nanos), Some(pid), Some(h)) = (parts.next(), parts.next(), parts.next()) else {
+        return false;
+    };
+    let Ok(pid) = pid.parse::<u32>() else {
+        return false;
+    };
+    h == host() && (pid == std::process::id() || !Path::new(&format!("/proc/{pid}")).exists())
+}
+
+/// The partial directories of `unit` under `dir/units`: (gone attempts, others).
+fn partials(dir: &Path, unit: &PlanUnit) -> Result<(Vec<PathBuf>, Vec<PathBuf>), GridError> {
+    let units = dir.join(UNITS_DIR);
+    let prefix = format!("{PARTIAL_PREFIX}{}.", unit.name);
+    let (mut gone, mut other) = (Vec::new(), Vec::new());
+    for e in std::fs::read_dir(&units).map_err(io_err("cannot list", &units))? {
+        let e = e.map_err(io_err("cannot list", &units))?;
+        let name = e.file_name().to_string_lossy().into_owned();
+        if let Some(id) = name.strip_prefix(&prefix) {
+            if attempt_gone(id) {
+                gone.push(e.path());
+            } else {
+                other.push(e.path());
             }
         }
-        // A name no other attempt uses: the process id and the clock (never recorded).
-        let nanos = std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map_or(0, |d| d.as_nanos());
-        let path = units.join(format!("{prefix}{}-{nanos}", std::process::id()));
+    }
+    Ok((gone, other))
+}
+
+/// How a commit ended.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Committed {
+    /// This attempt's directory is the unit's now.
+    Written(PathBuf),
+    /// Another attempt completed the unit first; this one's copy was dropped.
+    AlreadyComplete(PathBuf),
+}
+
+/// What [`Staging::begin`] found of earlier attempts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Leftovers {
+    /// Partial directories of killed attempts on this host, removed.
+    pub removed: usize,
+    /// Partial directories of attempts that may still run (elsewhere), left alone.
+    pub others: usize,
+}
+
+impl Staging {
+    /// Starts writing `unit`: removes the partial directories of earlier attempts on this host
+    /// whose process is gone (killed half-way), leaves any other attempt's alone, and creates a
+    /// fresh `.partial-` directory.
+    pub fn begin(dir: &Path, unit: &PlanUnit) -> Result<(Staging, Leftovers), GridError> {
+        let units = dir.join(UNITS_DIR);
+        std::fs::create_dir_all(&units).map_err(io_err("cannot create", &units))?;
+        let (gone, other) = partials(dir, unit)?;
+        for p in &gone {
+            std::fs::remove_dir_all(p).map_err(io_err("cannot remove", p))?;
+        }
+        let path = units.join(format!("{PARTIAL_PREFIX}{}.{}", unit.name, attempt_id()));
         std::fs::create_dir(&path).map_err(io_err("cannot create", &path))?;
         Ok((
             Staging {
                 path,
                 committed: false,
             },
-            removed,
+            Leftovers {
+                removed: gone.len(),
+                others: other.len(),
+            },
         ))
     }
 
@@ -448,13 +536,14 @@ impl Staging {
     }
 
     /// Writes `result` and the manifest, syncs every file, and renames the directory to the
-    /// unit's final name (replacing a bad or stale unit directory there).
+    /// unit's final name (replacing a bad or stale unit directory there; a complete one, which
+    /// another attempt wrote meanwhile, is kept and this copy dropped).
     pub fn commit(
         mut self,
         dir: &Path,
         unit: &PlanUnit,
         result: &[u8],
-    ) -> Result<PathBuf, GridError> {
+    ) -> Result<Committed, GridError> {
         let rpath = self.path.join(RESULT_FILE);
         std::fs::write(&rpath, result).map_err(io_err("cannot write", &rpath))?;
         let mut names: Vec<String> = Vec::new();
@@ -482,6 +571,7 @@ impl Staging {
         let mut m = Manifest {
             format: UNIT_FORMAT.into(),
             program_version: crate::msg::PROGRAM_VERSION.into(),
+            source_digest: crate::msg::SOURCE_DIGEST.into(),
             index: unit.index,
             kind: unit.kind,
             name: unit.name.clone(),
@@ -500,22 +590,34 @@ impl Staging {
         sync_dir(&self.path)?;
         let target = unit_dir(dir, unit);
         let units = dir.join(UNITS_DIR);
+        let complete = |t: &Path| {
+            matches!(unit_state(dir, unit), UnitState::Complete(_)).then(|| t.to_path_buf())
+        };
         if target.exists() {
+            if let Some(t) = complete(&target) {
+                // Another attempt finished first: keep its directory (the same bytes).
+                return Ok(Committed::AlreadyComplete(t));
+            }
             // A bad or stale directory: move it aside, put the new one in, remove the old.
-            let aside = units.join(format!(
-                "{PARTIAL_PREFIX}{}.replaced-{}",
-                unit.name,
-                std::process::id()
-            ));
+            let aside = units.join(format!(".replaced-{}.{}", unit.name, attempt_id()));
             std::fs::rename(&target, &aside).map_err(io_err("cannot move aside", &target))?;
             std::fs::rename(&self.path, &target).map_err(io_err("cannot rename", &self.path))?;
-            std::fs::remove_dir_all(&aside).map_err(io_err("cannot remove", &aside))?;
+            self.committed = true;
+            // Best effort from here: the unit is complete whatever happens to the old copy.
+            let _ = std::fs::remove_dir_all(&aside);
         } else {
-            std::fs::rename(&self.path, &target).map_err(io_err("cannot rename", &self.path))?;
+            match std::fs::rename(&self.path, &target) {
+                Ok(()) => self.committed = true,
+                // Another attempt renamed its directory into place in between.
+                Err(e) => {
+                    return complete(&target)
+                        .map(Committed::AlreadyComplete)
+                        .ok_or_else(|| io_err("cannot rename", &self.path)(e));
+                }
+            }
         }
-        self.committed = true;
-        sync_dir(&units)?;
-        Ok(target)
+        let _ = sync_dir(&units);
+        Ok(Committed::Written(target))
     }
 }
 
@@ -560,7 +662,7 @@ mod tests {
             cell: "none-tau0-modified".into(),
             seed: 1,
             config_digest: "00".into(),
-            unit_digest: unit_digest(UnitKind::Reference, "00", 4, crate::msg::PROGRAM_VERSION),
+            unit_digest: unit_digest(UnitKind::Reference, "00", 4, &build()),
         }
     }
 
@@ -586,8 +688,8 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("uwhunt-grid-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
         let u = unit();
-        let (st, removed) = Staging::begin(&dir, &u).expect("staging");
-        assert_eq!(removed, 0);
+        let (st, left) = Staging::begin(&dir, &u).expect("staging");
+        assert_eq!(left, Leftovers::default());
         std::fs::write(st.path().join("extra.bin"), b"abc").expect("write");
         st.commit(&dir, &u, b"result").expect("commit");
         assert!(matches!(unit_state(&dir, &u), UnitState::Complete(_)));
@@ -626,15 +728,37 @@ mod tests {
         std::fs::write(&extra, b"abc").expect("restore");
         other.unit_digest = "ffff".into();
         assert!(matches!(unit_state(&dir, &other), UnitState::Bad { .. }));
-        // Leftovers of a killed attempt are removed by the next one; an uncommitted staging
-        // directory is removed when dropped.
-        std::fs::create_dir(
-            dir.join(UNITS_DIR)
-                .join(format!("{PARTIAL_PREFIX}{}.9-9", u.name)),
-        )
-        .expect("leftover");
-        let (st, removed) = Staging::begin(&dir, &u).expect("staging");
-        assert_eq!(removed, 1);
+        // A second attempt that finishes after the first keeps the first's directory.
+        let (st, _) = Staging::begin(&dir, &u).expect("staging");
+        std::fs::write(st.path().join("extra.bin"), b"abc").expect("write");
+        let p = st.path().to_path_buf();
+        assert!(matches!(
+            st.commit(&dir, &u, b"result").expect("commit"),
+            Committed::AlreadyComplete(_)
+        ));
+        assert!(!p.exists());
+        // Leftovers of a killed attempt on this host are removed by the next one; another
+        // host's (maybe running) are left alone; an uncommitted staging directory is removed
+        // when dropped.
+        let units = dir.join(UNITS_DIR);
+        let dead = units.join(format!(
+            "{PARTIAL_PREFIX}{}.{}-{}-1",
+            u.name,
+            host(),
+            u32::MAX
+        ));
+        let elsewhere = units.join(format!("{PARTIAL_PREFIX}{}.otherhost-1-1", u.name));
+        std::fs::create_dir(&dead).expect("leftover");
+        std::fs::create_dir(&elsewhere).expect("leftover");
+        let (st, left) = Staging::begin(&dir, &u).expect("staging");
+        assert_eq!(
+            left,
+            Leftovers {
+                removed: 1,
+                others: 1
+            }
+        );
+        assert!(!dead.exists() && elsewhere.exists());
         let p = st.path().to_path_buf();
         drop(st);
         assert!(!p.exists());
@@ -646,6 +770,7 @@ mod tests {
         let plan = Plan {
             format: PLAN_FORMAT.into(),
             program_version: crate::msg::PROGRAM_VERSION.into(),
+            source_digest: crate::msg::SOURCE_DIGEST.into(),
             config_digest: "00".into(),
             config_toml: String::new(),
             seeds: vec![1],

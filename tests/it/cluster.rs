@@ -145,6 +145,26 @@ fn units_run_anywhere_merge_into_the_same_report() {
         .output()
         .expect("runs");
     assert_eq!(o.status.code(), Some(2), "no index anywhere");
+    // A task submitted for another plan (the plan replaced after submission) is refused.
+    let o = uwhunt(
+        &[
+            "paper",
+            "run",
+            "--out",
+            "grid",
+            "--index",
+            "0",
+            "--plan-digest",
+            "0123",
+        ],
+        &dir,
+    );
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("the plan was replaced"));
+    // Duplicate levels would be two units of one name.
+    let o = uwhunt(&["paper", "plan", "--out", "dup", "--levels", "0,-0"], &dir);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("given twice"));
     // A plan edited by hand is refused.
     let plan = std::fs::read_to_string(dir.join("grid/plan.json")).expect("plan");
     std::fs::write(

@@ -36,6 +36,11 @@ spec:
           # An image with the uwhunt binary on PATH (build it from this repository).
           image: uwhunt:latest
           command: ["uwhunt", "paper", "run", "--out", "/data/grid"]
+          env:
+            # The digest `uwhunt paper plan --json` prints: a pod refuses to run a unit of a
+            # plan replaced after the Job was created. Empty: no check.
+            - name: UWHUNT_PLAN_DIGEST
+              value: ""
           resources:
             requests:
               cpu: "1"

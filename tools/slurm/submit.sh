@@ -12,7 +12,8 @@
 # Environment: UWHUNT (the binary, default uwhunt on PATH; give an absolute path or one valid
 # on every node), SBATCH_ARGS (extra sbatch options for every job, e.g. "--partition=long
 # --time=04:00:00").
-# Prints the job ids: "units: job JOB (indices SPEC)" and "report: job JOB".
+# Prints the job ids: "units: job JOB (indices SPEC)" and "report: job JOB (plan DIGEST)"; keeps
+# them in DIR/slurm/jobs.
 set -euo pipefail
 if [ $# -lt 1 ]; then
   echo "usage: $0 DIR [paper flags...]" >&2
@@ -24,34 +25,71 @@ if ! uwhunt="$(command -v "$uwhunt")"; then
   echo "submit.sh: no uwhunt binary (set UWHUNT)" >&2
   exit 2
 fi
+case "$uwhunt" in
+  /*) ;;
+  *) uwhunt="$PWD/$uwhunt" ;;
+esac
 mkdir -p "$1"
 dir="$(cd "$1" && pwd)"
 shift
 read -r -a extra <<< "${SBATCH_ARGS:-}"
+mkdir -p "$dir/slurm"
+jobs="$dir/slurm/jobs"
+
+# Earlier submissions to this DIR: refuse while any of their unit tasks is queued or running
+# (resubmitting those would run a unit twice), and cancel their report jobs (a report job
+# whose array lost a task would wait forever on a cluster without kill_invalid_depend).
+if [ -f "$jobs" ]; then
+  while read -r what id; do
+    case "$what" in
+      units)
+        active="$(squeue -h -r -j "$id" -o %K 2>/dev/null | paste -sd, -)" || active=""
+        if [ -n "$active" ]; then
+          echo "submit.sh: tasks $active of job $id are still queued or running: wait for them, or scancel $id, then run this again" >&2
+          exit 2
+        fi
+        ;;
+      report)
+        if [ -n "$(squeue -h -j "$id" -o %i 2>/dev/null)" ]; then
+          scancel "$id"
+          echo "report: cancelled the earlier report job $id"
+        fi
+        ;;
+    esac
+  done < "$jobs"
+fi
+
 if [ $# -gt 0 ] || [ ! -f "$dir/plan.json" ]; then
   "$uwhunt" paper plan --out "$dir" "$@" >/dev/null
 fi
+digest="$(sed -n 's/.*"plan_digest": "\([0-9a-f]*\)".*/\1/p' "$dir/plan.json")"
 pending="$("$uwhunt" paper status --out "$dir" --pending)"
-mkdir -p "$dir/slurm"
+# Every job runs for this plan only: `paper run` and `paper report` refuse another.
+export UWHUNT="$uwhunt" UWHUNT_PLAN_DIGEST="$digest"
+: > "$jobs.new"
 dependency=()
 if [ -n "$pending" ]; then
   # The largest index must be below the cluster's MaxArraySize.
-  max_array="$(scontrol show config | awk '$1 == "MaxArraySize" {print $3}')"
+  max_array="$(scontrol show config 2>/dev/null | awk '$1 == "MaxArraySize" {print $3}')" || max_array=""
   last="${pending##*[,-]}"
   if [ -n "$max_array" ] && [ "$last" -ge "$max_array" ]; then
     echo "submit.sh: unit $last is beyond this cluster's MaxArraySize ($max_array)" >&2
     exit 2
   fi
-  units="$(sbatch --parsable "${extra[@]}" --array="$pending" \
-    --output="$dir/slurm/unit-%a.out" --export=ALL,UWHUNT="$uwhunt" \
-    "$here/paper.sbatch" "$dir")"
+  units="$(sbatch --parsable ${extra[@]+"${extra[@]}"} --array="$pending" \
+    --output="$dir/slurm/unit-%A_%a.out" --export=ALL "$here/paper.sbatch" "$dir")"
   units="${units%%;*}"
+  echo "units $units" >> "$jobs.new"
   dependency=(--dependency="afterok:$units")
   echo "units: job $units (indices $pending)"
 else
   echo "units: every unit is complete"
 fi
-report="$(sbatch --parsable "${extra[@]}" "${dependency[@]}" --job-name=uwhunt-report \
-  --ntasks=1 --cpus-per-task=1 --output="$dir/slurm/report.out" \
+report="$(sbatch --parsable ${extra[@]+"${extra[@]}"} ${dependency[@]+"${dependency[@]}"} \
+  --job-name=uwhunt-report --ntasks=1 --cpus-per-task=1 --export=ALL \
+  --output="$dir/slurm/report-%j.out" \
   --wrap="$(printf '%q paper report --out %q' "$uwhunt" "$dir")")"
-echo "report: job ${report%%;*}"
+report="${report%%;*}"
+echo "report $report" >> "$jobs.new"
+mv "$jobs.new" "$jobs"
+echo "report: job $report (plan $digest)"

@@ -132,7 +132,7 @@ wait_gone "$report_job" 600
 state="$(job_state "$report_job")"
 if [ "$state" != COMPLETED ]; then
   echo "test-cluster: the report job ended $state" >&2
-  cat "$work/grid/slurm/report.out" >&2 || true
+  cat "$work/grid/slurm/report-$report_job.out" >&2 || true
   exit 1
 fi
 echo "test-cluster: cluster path (with one resubmission) in $((SECONDS - start)) s"
