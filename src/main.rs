@@ -8,6 +8,8 @@ fn main() -> ExitCode {
     let cli = uwhunt::cli::Cli::parse();
     match uwhunt::cli::run(cli) {
         Ok(()) => ExitCode::SUCCESS,
+        // The reader of stdout has gone (`uwhunt diff a b | head -1`): nothing more to say.
+        Err(e) if uwhunt::cli::is_broken_pipe(&e) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e:#}");
             ExitCode::from(uwhunt::cli::exit_code(&e))

@@ -66,15 +66,15 @@ pub fn run(args: BenchArgs) -> Result<()> {
         if let (Some(o), serde_json::Value::Object(n)) = (v.as_object_mut(), nn.json()) {
             o.extend(n);
         }
-        println!(
+        outln!(
             "{}",
             serde_json::to_string_pretty(&v).context("cannot encode")?
-        );
+        )?;
     } else {
         if let Some(s) = &sim {
-            s.print(&cfg, repeat);
+            s.print(&cfg, repeat)?;
         }
-        nn.print();
+        nn.print()?;
     }
     Ok(())
 }
@@ -220,30 +220,33 @@ impl SimFigures {
         })
     }
 
-    fn print(&self, cfg: &crate::config::Config, repeat: u32) {
-        println!(
+    fn print(&self, cfg: &crate::config::Config, repeat: u32) -> Result<()> {
+        outln!(
             "{} episodes, {} decision slots (medians of {repeat} alternating runs)",
-            self.episodes, self.slots
-        );
-        println!("without recording: {:>12.0} slots/s", self.bare_rate);
-        println!(
+            self.episodes,
+            self.slots
+        )?;
+        outln!("without recording: {:>12.0} slots/s", self.bare_rate)?;
+        outln!(
             "with recording:    {:>12.0} slots/s ({} bytes)",
-            self.rec_rate, self.bytes
-        );
-        println!("recording costs {:.1} %", self.overhead * 100.0);
-        println!("replay verifies: {:>12.0} slots/s", self.replay_rate);
-        println!(
+            self.rec_rate,
+            self.bytes
+        )?;
+        outln!("recording costs {:.1} %", self.overhead * 100.0)?;
+        outln!("replay verifies: {:>12.0} slots/s", self.replay_rate)?;
+        outln!(
             "Riccati solve (M = 3, H = {} s): exact {:.2} us, RK4 step {} s {:.2} ms",
             cfg.game.horizon_s,
             self.exact_s * 1e6,
             cfg.game.rk4_step_s,
             self.rk4_s * 1e3
-        );
-        println!(
+        )?;
+        outln!(
             "game vs game:      {:>12.0} slots/s ({:.2}x the cost of pursuit vs flee per slot)",
             self.game_rate,
             self.bare_rate / self.game_rate
-        );
+        )?;
+        Ok(())
     }
 }
 
@@ -382,38 +385,38 @@ impl NnFigures {
         })
     }
 
-    fn print(&self) {
+    fn print(&self) -> Result<()> {
         use crate::learn::nn::isa::Isa;
         let forced = Self::forced()
             .map(|v| format!("{}={v}", super::ISA_ENV))
             .unwrap_or_else(|| "auto".into());
         let avail: Vec<&str> = Isa::available().iter().map(|p| p.name()).collect();
-        println!(
+        outln!(
             "network kernels: {} ({forced}; this CPU runs {})",
             self.active,
             avail.join(", ")
-        );
-        println!(
+        )?;
+        outln!(
             "DQN gradient step (30-64-64-15, batch 128, f32): {:.3} ms ({:.0} steps/s, {:.2} Mmac, {:.1} Gmac/s)",
             self.step_s * 1e3,
             1.0 / self.step_s,
             self.macs as f64 / 1e6,
             self.macs as f64 / self.step_s / 1e9
-        );
+        )?;
         let by: Vec<String> = self
             .per_path
             .iter()
             .map(|(p, t)| format!("{p} {:.3} ms", t * 1e3))
             .collect();
-        println!(
+        outln!(
             "  the same step on every path (same bits): {}",
             by.join(", ")
-        );
-        println!(
+        )?;
+        outln!(
             "acting (one 25-64-64-15 forward pass): {:.2} us",
             self.act_s * 1e6
-        );
-        println!(
+        )?;
+        outln!(
             "DQN training (25-64-64-15, batch 128, one step per slot): {:>8.0} slots/s ({} slots, {} gradient steps, {} episodes after {} warm-up episodes, memory {} at the start)",
             self.train_rate,
             self.train_slots,
@@ -421,6 +424,7 @@ impl NnFigures {
             self.train_episodes,
             self.warm_episodes,
             self.memory_len
-        );
+        )?;
+        Ok(())
     }
 }

@@ -241,22 +241,22 @@ pub fn run(args: EvalArgs) -> Result<()> {
     });
     if args.json {
         let out = EvalOutput { stats: s, vs };
-        println!(
+        outln!(
             "{}",
             serde_json::to_string_pretty(&out).context("cannot encode")?
-        );
+        )?;
     } else {
-        println!("{}", line(&s));
+        outln!("{}", line(&s))?;
         if let Some(v) = &vs {
-            println!("{}", line(&v.stats));
-            println!(
+            outln!("{}", line(&v.stats))?;
+            outln!(
                 "{} against {} on the same seed and episodes: capture rate {:+.3}, capture time {}",
                 s.hunters,
                 v.stats.hunters,
                 v.capture_rate_difference,
                 v.capture_time_ratio
                     .map_or("- (no captures on one side)".into(), |r| format!("{r:.2}x"))
-            );
+            )?;
         }
     }
     Ok(())

@@ -2,6 +2,23 @@
 //! the library. Errors carry context for every file operation; [`Failure`] maps them to exit
 //! codes (1: a check failed, 2: bad input or usage).
 
+/// `println!` that returns the write's error instead of panicking: a reader that has gone (a
+/// broken pipe, `uwhunt diff a b | head -1`) ends the program quietly (see [`is_broken_pipe`]).
+macro_rules! outln {
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        writeln!(std::io::stdout().lock(), $($t)*).map_err(anyhow::Error::from)
+    }};
+}
+
+/// `print!` as [`outln!`].
+macro_rules! out {
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        write!(std::io::stdout().lock(), $($t)*).map_err(anyhow::Error::from)
+    }};
+}
+
 mod bench;
 pub mod eval;
 mod paper;
@@ -278,6 +295,15 @@ pub fn run(cli: Cli) -> Result<()> {
     }
 }
 
+/// Whether `e` is stdout's reader having gone away (EPIPE): the program then ends quietly with
+/// exit 0, as ripgrep does.
+pub fn is_broken_pipe(e: &anyhow::Error) -> bool {
+    e.chain().any(|c| {
+        c.downcast_ref::<std::io::Error>()
+            .is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe)
+    })
+}
+
 /// The exit code for an error: 1 for a failed check, 2 for anything else (bad input).
 pub fn exit_code(e: &anyhow::Error) -> u8 {
     if e.downcast_ref::<CheckFailed>().is_some() {
@@ -324,13 +350,13 @@ fn cmd_record(args: RecordArgs) -> Result<()> {
         let mut v = serde_json::to_value(&end).context("cannot encode the summary")?;
         v["file"] = serde_json::Value::String(path.display().to_string());
         v["config_digest"] = serde_json::Value::String(cfg.digest());
-        println!(
+        outln!(
             "{}",
             serde_json::to_string_pretty(&v).context("cannot encode the summary")?
-        );
+        )?;
     } else {
-        print_run_summary(&end, &cfg);
-        println!("wrote {}", path.display());
+        print_run_summary(&end, &cfg)?;
+        outln!("wrote {}", path.display())?;
     }
     if let Some(rrd) = &args.rrd {
         export_to(&path, rrd, None)?;
@@ -338,8 +364,8 @@ fn cmd_record(args: RecordArgs) -> Result<()> {
     Ok(())
 }
 
-fn print_run_summary(e: &RunEnd, cfg: &Config) {
-    println!(
+fn print_run_summary(e: &RunEnd, cfg: &Config) -> Result<()> {
+    outln!(
         "{} episodes, seed {}, config {}: capture {}, escape {}, collision {}, timeout {}",
         e.episodes,
         cfg.run.seed,
@@ -348,22 +374,26 @@ fn print_run_summary(e: &RunEnd, cfg: &Config) {
         e.escapes,
         e.collisions,
         e.timeouts
-    );
+    )?;
     let mean = e
         .mean_capture_slots
         .map_or("-".to_string(), |m| format!("{m:.1}"));
-    println!(
+    outln!(
         "capture rate {:.3}, mean capture time {} slots, {} slots, {:.1} s simulated, mean P_E {:.6}",
         e.capture_rate,
         mean,
         e.total_slots,
         e.sim_duration_ns as f64 / 1e9,
         e.mean_payoff_system
-    );
-    println!(
+    )?;
+    outln!(
         "packets: {} emitted, {} decoded, {} lost ({} in collisions)",
-        e.packets_emitted, e.packets_decoded, e.packets_lost, e.packets_collided
-    );
+        e.packets_emitted,
+        e.packets_decoded,
+        e.packets_lost,
+        e.packets_collided
+    )?;
+    Ok(())
 }
 
 /// Prints `report` as pretty JSON, or as its text.
@@ -373,12 +403,12 @@ fn print_report(
     text: impl FnOnce() -> String,
 ) -> Result<()> {
     if json {
-        println!(
+        outln!(
             "{}",
             serde_json::to_string_pretty(report).context("cannot encode the report")?
-        );
+        )?;
     } else {
-        print!("{}", text());
+        out!("{}", text())?;
     }
     Ok(())
 }
@@ -429,7 +459,7 @@ fn cmd_replay(file: &Path, episodes: Option<&str>, json: bool) -> Result<()> {
                     "episode": m.at.episode, "slot": m.at.slot, "field": m.field,
                     "recorded": m.recorded, "replayed": m.replayed,
                 });
-                println!("{v}");
+                outln!("{v}")?;
             }
             return Err(CheckFailed(format!("{}: replay differs at {m}", file.display())).into());
         }
@@ -440,15 +470,16 @@ fn cmd_replay(file: &Path, episodes: Option<&str>, json: bool) -> Result<()> {
             "identical": true, "messages": done.messages, "slots": done.slots,
             "episodes": [done.episodes.start, done.episodes.end], "partial": done.partial,
         });
-        println!("{v}");
+        outln!("{v}")?;
     } else {
-        println!("{} messages identical", done.messages);
+        outln!("{} messages identical", done.messages)?;
         if done.partial {
-            println!(
+            outln!(
                 "replayed episodes {}..{} only: each episode's state derives from (seed, episode) \
                  and it starts at its recorded /episode/start time",
-                done.episodes.start, done.episodes.end
-            );
+                done.episodes.start,
+                done.episodes.end
+            )?;
         }
     }
     Ok(())
@@ -464,7 +495,7 @@ fn cmd_export(file: &Path, output: Option<PathBuf>, episodes: Option<&str>) -> R
         let out = output.unwrap_or_else(|| file.join("paper.rrd"));
         let n = crate::export::paper::export_paper(file, &out)
             .with_context(|| format!("cannot export {} to {}", file.display(), out.display()))?;
-        println!("exported {n} training runs to {}", out.display());
+        outln!("exported {n} training runs to {}", out.display())?;
         return Ok(());
     }
     let range = episodes.map(parse_episode_range).transpose()?;
@@ -480,14 +511,14 @@ fn export_to(file: &Path, out: &Path, range: Option<std::ops::Range<u32>>) -> Re
     })
     .with_context(|| format!("cannot export {} to {}", file.display(), out.display()))?;
     bar.finish_and_clear();
-    println!(
+    outln!(
         "exported {} episodes ({} slots, {} messages) to {} (recording id {})",
         done.episodes,
         done.slots,
         done.messages,
         out.display(),
         done.recording_id
-    );
+    )?;
     Ok(())
 }
 
@@ -521,7 +552,7 @@ fn cmd_diff(a: &Path, b: &Path, tolerance: f64, channels: &[String], json: bool)
 
 fn cmd_config(print_default: bool, check: Option<PathBuf>, set: Vec<String>) -> Result<()> {
     if print_default {
-        print!("{DEFAULT_TOML}");
+        out!("{DEFAULT_TOML}")?;
         return Ok(());
     }
     let args = ScenarioArgs {
@@ -535,6 +566,6 @@ fn cmd_config(print_default: bool, check: Option<PathBuf>, set: Vec<String>) -> 
         anyhow::bail!("nothing to do: give --print-default or --check FILE (see --help)");
     }
     let cfg = args.load()?;
-    print!("{}", cfg.to_canonical_toml());
+    out!("{}", cfg.to_canonical_toml())?;
     Ok(())
 }

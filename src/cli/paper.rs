@@ -797,7 +797,7 @@ pub fn run(args: PaperArgs) -> Result<()> {
             let g = Grid::read(&out.dir)?;
             expect.check(&out.dir, &g)?;
             let r = report(&out.dir, &g)?;
-            r.print(json, None);
+            r.print(json, None)?;
             Ok(())
         }
         Some(PaperCommand::Status { out, pending, json }) => cmd_status(&out.dir, pending, json),
@@ -870,12 +870,12 @@ fn cmd_plan(args: &GridArgs, dir: &Path, json: bool) -> Result<()> {
             "array": format!("0-{}", n - 1),
             "pending": grid::array_spec(&left),
         });
-        println!(
+        outln!(
             "{}",
             serde_json::to_string_pretty(&v).context("cannot encode")?
-        );
+        )?;
     } else {
-        println!("{n}");
+        outln!("{n}")?;
         eprintln!(
             "paper: wrote {} ({n} units, indices 0-{}; {} of them not complete)",
             dir.join(grid::PLAN_FILE).display(),
@@ -931,22 +931,22 @@ fn cmd_run(dir: &Path, index: Option<u32>, expect: &ExpectPlan, json: bool) -> R
             "status": ran,
             "dir": grid::unit_dir(dir, unit),
         });
-        println!(
+        outln!(
             "{}",
             serde_json::to_string_pretty(&v).context("cannot encode")?
-        );
+        )?;
     } else if ran == Ran::Ran {
-        println!(
+        outln!(
             "unit {index} ({}): done in {wall_s:.1} s: {}",
             unit.name,
             grid::unit_dir(dir, unit).display()
-        );
+        )?;
     } else {
-        println!(
+        outln!(
             "unit {index} ({}): already complete in {}, nothing to do",
             unit.name,
             grid::unit_dir(dir, unit).display()
-        );
+        )?;
     }
     Ok(())
 }
@@ -965,7 +965,7 @@ fn cmd_status(dir: &Path, pending_only: bool, json: bool) -> Result<()> {
         .map(|(u, _)| u.index)
         .collect();
     if pending_only {
-        println!("{}", grid::array_spec(&left));
+        outln!("{}", grid::array_spec(&left))?;
         return Ok(());
     }
     if json {
@@ -988,13 +988,13 @@ fn cmd_status(dir: &Path, pending_only: bool, json: bool) -> Result<()> {
                 })
             })
             .collect();
-        println!(
+        outln!(
             "{}",
             serde_json::to_string_pretty(&v).context("cannot encode")?
-        );
+        )?;
     } else {
         for (u, s) in &states {
-            println!("{:>5} {:<40} {s}", u.index, u.name);
+            outln!("{:>5} {:<40} {s}", u.index, u.name)?;
         }
         let partial = std::fs::read_dir(dir.join(grid::UNITS_DIR))
             .map(|r| {
@@ -1004,13 +1004,13 @@ fn cmd_status(dir: &Path, pending_only: bool, json: bool) -> Result<()> {
             })
             .unwrap_or(0);
         if partial > 0 {
-            println!(
+            outln!(
                 "{partial} partial unit directories in {} (attempts running, or killed: a unit's \
                  next attempt on the same host removes those of dead processes)",
                 dir.join(grid::UNITS_DIR).display()
-            );
+            )?;
         }
-        println!(
+        outln!(
             "{} of {} units complete; pending: {}",
             states.len() - left.len(),
             states.len(),
@@ -1019,7 +1019,7 @@ fn cmd_status(dir: &Path, pending_only: bool, json: bool) -> Result<()> {
             } else {
                 grid::array_spec(&left)
             }
-        );
+        )?;
     }
     Ok(())
 }
@@ -1046,7 +1046,7 @@ fn cmd_all(args: &GridArgs, dir: &Path, jobs: Option<usize>, json: bool) -> Resu
     run_units(dir, &g, &todo, threads)?;
     let wall_s = wall.elapsed().as_secs_f64();
     let r = report(dir, &g)?;
-    r.print(json, Some((wall_s, threads)));
+    r.print(json, Some((wall_s, threads)))?;
     Ok(())
 }
 
@@ -1063,13 +1063,13 @@ struct Report {
 }
 
 impl Report {
-    fn print(&self, json: bool, wall: Option<(f64, usize)>) {
+    fn print(&self, json: bool, wall: Option<(f64, usize)>) -> Result<()> {
         if json {
-            println!("{}", self.json);
-            return;
+            outln!("{}", self.json)?;
+            return Ok(());
         }
-        print!("{}", self.md);
-        println!(
+        out!("{}", self.md)?;
+        outln!(
             "\n{} trainings ({} cells x {} seeds), {} episodes each{}; wrote {}{}",
             self.runs,
             self.cells,
@@ -1082,7 +1082,8 @@ impl Report {
             self.rrd
                 .as_ref()
                 .map_or(String::new(), |p| format!(" and {}", p.display()))
-        );
+        )?;
+        Ok(())
     }
 }
 

@@ -127,13 +127,13 @@ pub fn run(mut args: TrainArgs) -> Result<()> {
         v["model"] = paths.model.display().to_string().into();
         v["recording"] = paths.recording.display().to_string().into();
         v["wall_s"] = wall_s.into();
-        println!(
+        outln!(
             "{}",
             serde_json::to_string_pretty(&v).context("cannot encode the summary")?
-        );
+        )?;
     } else {
         let r = &summary.run;
-        println!(
+        outln!(
             "trained {} episodes{}: capture {}, escape {}, collision {}, timeout {} ({} slots, {:.1} s wall, {:.0} slots/s)",
             summary.episodes,
             summary
@@ -146,16 +146,16 @@ pub fn run(mut args: TrainArgs) -> Result<()> {
             r.total_slots,
             wall_s,
             r.total_slots as f64 / wall_s.max(1e-9)
-        );
+        )?;
         let f = |x: Option<f64>| x.map_or("-".into(), |v| format!("{v:.4}"));
-        println!(
+        outln!(
             "last episode {}: kappa (tau-a) {} cumulative, {} windowed; learning steps {}",
             summary.last.episode,
             f(summary.last.kappa_a),
             f(summary.last.kappa_window_a),
             summary.last.learn_steps
-        );
-        println!(
+        )?;
+        outln!(
             "wrote {} (hash {}), {}{}",
             paths.model.display(),
             summary.model_hash,
@@ -169,7 +169,7 @@ pub fn run(mut args: TrainArgs) -> Result<()> {
             } else {
                 String::new()
             }
-        );
+        )?;
     }
     Ok(())
 }

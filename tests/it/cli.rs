@@ -304,3 +304,48 @@ fn flipped_bytes_never_panic_info() {
         );
     }
 }
+
+/// A reader that has gone (`uwhunt diff a b | head -1`): the program ends quietly with exit 0,
+/// as ripgrep does, instead of panicking on "failed printing to stdout". The pipe's read end is
+/// closed before the program starts, so its first write fails with EPIPE.
+#[test]
+fn a_broken_pipe_ends_quietly() {
+    let dir = crate::scratch("cli-pipe");
+    let none = crate::repo().join("recordings/none.mcap");
+    let game = crate::repo().join("recordings/game.mcap");
+    let (none, game) = (none.to_string_lossy(), game.to_string_lossy());
+    for args in [
+        vec!["diff", &*none, &*game],
+        vec!["config", "--print-default"],
+        vec!["info", &*none],
+    ] {
+        let (reader, writer) = std::io::pipe().expect("a pipe");
+        drop(reader);
+        let o = Command::new(env!("CARGO_BIN_EXE_uwhunt"))
+            .args(&args)
+            .current_dir(&dir)
+            .stdout(writer)
+            .output()
+            .expect("the binary runs");
+        assert_eq!(o.status.code(), Some(0), "{args:?}: {}", stderr(&o));
+        assert_eq!(stderr(&o), "", "{args:?}");
+    }
+}
+
+/// `bench` with a learning team and no model is refused with a clear error (exit 2), not an
+/// `expect` (exit 101).
+#[test]
+fn bench_refuses_a_dqn_team_without_a_model() {
+    let dir = crate::scratch("cli-bench-dqn");
+    let o = uwhunt(
+        &["bench", "--set", "policy.hunters=dqn", "--episodes", "1"],
+        &dir,
+    );
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("needs a trained model"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(!stderr(&o).contains("panicked"));
+}
