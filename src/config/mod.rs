@@ -438,8 +438,8 @@ pub struct RewardCfg {
     /// Phi(s_k)).
     ///
     /// Departure from SPEC 10, documented: SPEC writes chi (0.9) here; the default is 1, a plain
-    /// progress reward. With gamma_phi = chi and Phi < 0 every slot pays -(1 - chi) Phi(s_k+1)
-    /// > 0, most when the hunters are farthest, and the per-slot signal of closing in is about
+    /// progress reward. With gamma_phi = chi and Phi < 0 every slot pays -(1 - chi) Phi(s_k+1),
+    /// a positive amount, most when the hunters are farthest, and the per-slot signal of closing in is about
     /// 0.01; trained that way the DQN learned to linger and never captured (measured: 2 captures
     /// in 2000 episodes). `reward.potential_discount = 0.9` restores SPEC's formula.
     pub potential_discount: f64,

@@ -658,15 +658,16 @@ impl<'a, 'p> Episode<'a, 'p> {
         // Two draws per reception, always, so a collision never shifts later draws.
         let u_snr = self.rng_acoustic.unit();
         let u_drop = self.rng_acoustic.unit();
-        let reason = self.air[r.receiver].interference(&r.interval).or_else(|| {
-            if u_snr < r.per {
-                Some(LossReason::Snr)
-            } else if u_drop < self.sim.cfg.acoustics.drop_probability {
-                Some(LossReason::Drop)
-            } else {
-                None
-            }
-        });
+        let channel_loss = if u_snr < r.per {
+            Some(LossReason::Snr)
+        } else if u_drop < self.sim.cfg.acoustics.drop_probability {
+            Some(LossReason::Drop)
+        } else {
+            None
+        };
+        let reason = self.air[r.receiver]
+            .interference(&r.interval)
+            .or(channel_loss);
         match reason {
             None => {
                 self.packets_decoded += 1;
@@ -916,6 +917,8 @@ impl<'a, 'p> Episode<'a, 'p> {
     }
 
     /// Closes slot `slot` at time `t`: payoff terms and the `/sim/step` record.
+    // Eight arguments until the world is split into stages (issue 13).
+    #[allow(clippy::too_many_arguments)]
     fn close_slot<S: Sink>(
         &mut self,
         t: u64,

@@ -202,6 +202,8 @@ pub fn saddle_point(
 }
 
 /// The game's value at the decision, 1/2 e' P e (both axes).
+// The axis indexes the inner arrays, in a closure; an iterator would not read better.
+#[allow(clippy::needless_range_loop)]
 pub fn value(p: &DMatrix<f64>, e: &[[f64; 2]]) -> f64 {
     let m = e.len();
     let mut v = 0.0;

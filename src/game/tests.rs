@@ -128,6 +128,7 @@ fn halving_the_step_shrinks_the_error_sixteenfold() {
 
 /// J of the closed loop on [0, T]: hunters play `p(t, e)`, the target `q(t, e)`; RK4 with step h
 /// on e and the running cost.
+#[allow(clippy::type_complexity)]
 fn cost(
     w: &GameWeights,
     e0: &[[f64; 2]],
@@ -177,6 +178,7 @@ fn cost(
 }
 
 /// The feedback saddle point at time t of a game with horizon T (exact P at τ = T - t).
+#[allow(clippy::type_complexity)]
 fn feedback(
     w: &GameWeights,
     horizon: f64,

@@ -656,7 +656,10 @@ impl Learner {
         }
         st.adam.step(&mut st.net, &w.bp.grads);
         st.learn_steps += 1;
-        if st.learn_steps % u64::from(self.cfg.target_update_steps) == 0 {
+        if st
+            .learn_steps
+            .is_multiple_of(u64::from(self.cfg.target_update_steps))
+        {
             st.target.clone_from(&st.net);
         }
         let e = &mut self.episode;

@@ -166,7 +166,7 @@ impl Trainer {
     /// Whether episode `e`'s slots are recorded: every `record_every`-th (from 0), or all.
     pub fn records_slots(&self, e: u32, all: bool) -> bool {
         let k = self.sim.cfg.dqn.record_every;
-        all || (k > 0 && e % k == 0)
+        all || (k > 0 && e.is_multiple_of(k))
     }
 
     /// The training recording's `/run/start`.

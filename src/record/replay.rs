@@ -166,17 +166,15 @@ fn compare_frames(
         index += 1;
         Ok(())
     })?;
-    if check_end {
-        if let Some(extra) = recorded.next() {
-            let m = extra?;
-            return Err(mismatch(
-                index,
-                &m,
-                "message",
-                "a message".into(),
-                "<end of replay>".into(),
-            ));
-        }
+    if check_end && let Some(extra) = recorded.next() {
+        let m = extra?;
+        return Err(mismatch(
+            index,
+            &m,
+            "message",
+            "a message".into(),
+            "<end of replay>".into(),
+        ));
     }
     Ok(index - first)
 }

@@ -342,7 +342,8 @@ pub struct TrainSummary {
     pub checkpoints_written: u32,
 }
 
-/// How a training run starts.
+/// How a training run starts (made once per run, so the size of `Fresh` costs nothing).
+#[allow(clippy::large_enum_variant)]
 pub enum Start {
     /// From scratch with this (already training) config.
     Fresh { cfg: Config, record_all_slots: bool },

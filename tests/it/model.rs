@@ -151,6 +151,7 @@ fn kinematic_and_current_runs_complete() {
 }
 
 #[test]
+#[allow(clippy::needless_range_loop)] // three parallel arrays, indexed by UUV
 fn payoff_totals_add_up() {
     let bytes = crate::record(&config(&["run.episodes=2"]), false);
     let (_, msgs) = uwhunt::record::read_messages(&bytes).unwrap();

@@ -1,6 +1,5 @@
 //! `uwhunt replay`: recordings prove themselves by re-simulation; a changed byte is named.
 
-use std::path::Path;
 use std::process::Output;
 
 use crate::cli::uwhunt;

@@ -48,25 +48,25 @@ fn validate(schema: &J, v: &Value, path: &str) -> Result<(), String> {
             return err(format!("{v} is not of type {t}"));
         }
     }
-    if let Some(c) = schema.get("const") {
-        if &to_json(v) != c {
-            return err(format!("{v} != const {c}"));
-        }
+    if let Some(c) = schema.get("const")
+        && &to_json(v) != c
+    {
+        return err(format!("{v} != const {c}"));
     }
-    if let Some(J::Array(options)) = schema.get("enum") {
-        if !options.contains(&to_json(v)) {
-            return err(format!("{v} not in enum"));
-        }
+    if let Some(J::Array(options)) = schema.get("enum")
+        && !options.contains(&to_json(v))
+    {
+        return err(format!("{v} not in enum"));
     }
-    if let Some(min) = schema.get("minimum").and_then(J::as_f64) {
-        if as_f64(v).is_some_and(|x| x < min) {
-            return err(format!("{v} < minimum {min}"));
-        }
+    if let Some(min) = schema.get("minimum").and_then(J::as_f64)
+        && as_f64(v).is_some_and(|x| x < min)
+    {
+        return err(format!("{v} < minimum {min}"));
     }
-    if let Some(max) = schema.get("maximum").and_then(J::as_f64) {
-        if as_f64(v).is_some_and(|x| x > max) {
-            return err(format!("{v} > maximum {max}"));
-        }
+    if let Some(max) = schema.get("maximum").and_then(J::as_f64)
+        && as_f64(v).is_some_and(|x| x > max)
+    {
+        return err(format!("{v} > maximum {max}"));
     }
     if let Value::Map(entries) = v {
         let props = schema.get("properties").and_then(J::as_object);
@@ -92,15 +92,15 @@ fn validate(schema: &J, v: &Value, path: &str) -> Result<(), String> {
         }
     }
     if let Value::Array(items) = v {
-        if let Some(min) = schema.get("minItems").and_then(J::as_u64) {
-            if (items.len() as u64) < min {
-                return err(format!("fewer than {min} items"));
-            }
+        if let Some(min) = schema.get("minItems").and_then(J::as_u64)
+            && (items.len() as u64) < min
+        {
+            return err(format!("fewer than {min} items"));
         }
-        if let Some(max) = schema.get("maxItems").and_then(J::as_u64) {
-            if (items.len() as u64) > max {
-                return err(format!("more than {max} items"));
-            }
+        if let Some(max) = schema.get("maxItems").and_then(J::as_u64)
+            && (items.len() as u64) > max
+        {
+            return err(format!("more than {max} items"));
         }
         if let Some(s) = schema.get("items") {
             for (i, it) in items.iter().enumerate() {

@@ -163,7 +163,7 @@ fn adam_step_matches_a_hand_computation() {
     let want1 = 0.5 - 0.01 * 2.0 / (2.0 + 1e-8);
     assert!((net.layers[0].w[0] - want1).abs() < 1e-15);
     adam.step(&mut net, &grads(-1.0));
-    let m = 0.9 * (0.1 * 2.0) + 0.1 * -1.0;
+    let m = 0.9 * (0.1 * 2.0) - 0.1;
     let v = 0.999 * (0.001 * 4.0) + 0.001 * 1.0;
     let mh = m / (1.0 - 0.81);
     let vh = v / (1.0 - 0.999 * 0.999);
