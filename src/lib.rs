@@ -16,6 +16,8 @@ pub mod core;
 #[cfg(feature = "rerun")]
 pub mod export;
 pub mod game;
+pub mod hash;
 pub mod learn;
 pub mod msg;
+pub mod policies;
 pub mod record;

@@ -5,8 +5,83 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::core::disturbance::Current;
-use crate::core::vehicle::Command;
+use crate::config::ObservationKind;
+
+/// One message handed to a sink (`core::world::Sink`), by value (a sink may keep it, e.g. to
+/// encode it on another thread): one variant per recorded channel.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Message {
+    RunStart(RunStart),
+    EpisodeStart(EpisodeStart),
+    SimStep(SimStep),
+    SubStep(SubStep),
+    Packet(Packet),
+    EpisodeEnd(EpisodeEnd),
+    RunEnd(RunEnd),
+    GameDecision(GameDecision),
+    /// Written by the trainer, never by the world.
+    TrainEpisode(TrainEpisode),
+}
+
+/// A decision for one slot: acceleration of the reference speed and heading change.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+pub struct Command {
+    pub accel_mps2: f64,
+    pub dpsi_rad: f64,
+}
+
+/// The current's state: speed and direction (earth frame, direction the water flows to).
+/// `core::disturbance` gives it its methods.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+pub struct Current {
+    pub speed_mps: f64,
+    pub direction_rad: f64,
+}
+
+/// One dense layer's parameters, stored input-major (the row of input k holds its weights to
+/// every output), the layout the batch-major kernels read. `learn::nn` gives it its methods.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Dense<T> {
+    pub inputs: usize,
+    pub outputs: usize,
+    pub w: Vec<T>,
+    pub b: Vec<T>,
+}
+
+/// A network's parameters: dense layers with ReLU after every layer but the last
+/// (`learn::nn` gives it its methods).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Mlp<T> {
+    pub layers: Vec<Dense<T>>,
+}
+
+/// A trained model: the network, the observation it expects and the config it was trained
+/// under, as a plain value (embedded in `/run/start`; `learn::dqn` gives it its methods and
+/// the model file). Its content hash is the FNV-1a 64 of its msgpack encoding.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Model {
+    pub format_version: u32,
+    pub program_version: String,
+    pub observation: ObservationKind,
+    pub num_uuvs: u32,
+    pub age_scale_s: f64,
+    /// `dqn.uuv_position_scale_m` of the training (0: R1); absent from the file when 0.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub uuv_position_scale_m: f64,
+    pub episodes_trained: u32,
+    /// The full config of the training run (canonical TOML).
+    pub config_toml: String,
+    pub net: Mlp<f32>,
+    /// The learning target's network (`policy.target = "dqn"`), trained in the same run; the
+    /// same observation kind and actions as the hunters'. Absent from a hunters-only model's
+    /// file, so such a model's bytes and hash are what they were before targets learned.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub target_net: Option<Mlp<f32>>,
+}
+
+fn is_zero(x: &f64) -> bool {
+    *x == 0.0
+}
 
 /// Version of the message layout; recorded in `/run/start`.
 pub const FORMAT_VERSION: u32 = 3;
@@ -145,7 +220,7 @@ pub struct RunStart {
     pub substeps: bool,
     /// The trained model `dqn` hunters used (absent otherwise), so a replay needs no file.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub model: Option<crate::learn::dqn::Model>,
+    pub model: Option<Model>,
     /// A training recording (`uwhunt train`): its episodes were driven by a learner, so it
     /// cannot be replayed by re-simulation. Absent (false) for runs.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]

@@ -9,7 +9,7 @@ use anyhow::{Context, Result};
 use clap::Args;
 
 use super::ScenarioArgs;
-use crate::core::world::{NullSink, Sim};
+use crate::core::world::NullSink;
 use crate::record::McapSink;
 
 #[derive(Debug, Args)]
@@ -96,7 +96,8 @@ struct SimFigures {
 
 fn sim_figures(cfg: &crate::config::Config, repeat: u32) -> Result<SimFigures> {
     // Scripted teams only: a dqn team needs a model, which bench does not take.
-    let sim = Sim::with_model(cfg, None).context("uwhunt bench runs scripted policies")?;
+    let sim =
+        crate::policies::World::new(cfg, None).context("uwhunt bench runs scripted policies")?;
     // A warm-up run, which also counts the slots.
     let slots = sim
         .run(&mut NullSink, |_| {})
@@ -173,7 +174,7 @@ fn sim_figures(cfg: &crate::config::Config, repeat: u32) -> Result<SimFigures> {
     let mut game_cfg = cfg.clone();
     game_cfg.policy.hunters = crate::config::HunterPolicyKind::Game;
     game_cfg.policy.target = crate::config::TargetPolicyKind::Game;
-    let game_sim = Sim::new(&game_cfg);
+    let game_sim = crate::policies::World::new(&game_cfg, None)?;
     let game_slots = game_sim
         .run(&mut NullSink, |_| {})
         .expect("NullSink never fails")

@@ -9,8 +9,9 @@ use clap::Args;
 use serde::Serialize;
 
 use super::ScenarioArgs;
-use crate::core::world::{NullSink, Sim};
+use crate::core::world::NullSink;
 use crate::msg::{EpisodeEnd, Outcome};
+use crate::policies::World;
 
 #[derive(Debug, Args)]
 pub struct EvalArgs {
@@ -86,7 +87,7 @@ pub struct EvalStats {
 }
 
 /// Runs every episode of `sim` on `threads` threads; the ends come back in episode order.
-pub fn run_episodes(sim: &Sim, threads: usize) -> Vec<EpisodeEnd> {
+pub fn run_episodes(sim: &World, threads: usize) -> Vec<EpisodeEnd> {
     let n = sim.cfg.run.episodes as usize;
     let threads = threads.clamp(1, n.max(1));
     let mut ends: Vec<Option<EpisodeEnd>> = vec![None; n];
@@ -111,7 +112,7 @@ pub fn run_episodes(sim: &Sim, threads: usize) -> Vec<EpisodeEnd> {
 }
 
 /// Statistics over episode ends (in episode order).
-pub fn stats(sim: &Sim, ends: &[EpisodeEnd]) -> EvalStats {
+pub fn stats(sim: &World, ends: &[EpisodeEnd]) -> EvalStats {
     let mut capture_slots: Vec<f64> = ends
         .iter()
         .filter(|e| e.outcome == Outcome::Capture)
@@ -210,7 +211,7 @@ pub fn run(args: EvalArgs) -> Result<()> {
         };
         let model =
             crate::learn::dqn::Model::from_training_with_target(&cfg, &net, target_net.as_ref(), 0);
-        Sim::with_model(&cfg, Some(std::sync::Arc::new(model)))?
+        crate::policies::World::new(&cfg, Some(std::sync::Arc::new(model)))?
     } else {
         scenario.load_sim()?
     };

@@ -198,14 +198,15 @@ impl ScenarioArgs {
     }
 
     /// Loads the config and the model (if any) into a [`Sim`](crate::core::world::Sim).
-    pub fn load_sim(&self) -> Result<crate::core::world::Sim> {
+    pub fn load_sim(&self) -> Result<crate::policies::World> {
         let cfg = self.load()?;
         let model = self.model.as_deref().map(load_model).transpose()?;
-        let sim = crate::core::world::Sim::with_model(&cfg, model.map(std::sync::Arc::new))
-            .with_context(|| match &self.model {
+        let sim = crate::policies::World::new(&cfg, model.map(std::sync::Arc::new)).with_context(
+            || match &self.model {
                 Some(p) => format!("model {}", p.display()),
                 None => "policy".to_string(),
-            })?;
+            },
+        )?;
         Ok(sim)
     }
 }

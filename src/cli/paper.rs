@@ -21,7 +21,7 @@ use serde::{Deserialize, Serialize};
 
 use super::{ScenarioArgs, episode_bar};
 use crate::config::{Config, DelayModel, HunterPolicyKind, ObservationKind, TargetPolicyKind};
-use crate::core::world::{NullSink, Sim};
+use crate::core::world::NullSink;
 use crate::learn::dqn::{Model, initial_network};
 use crate::learn::paper::plots::{Series, panel_svg};
 use crate::learn::paper::{
@@ -257,7 +257,7 @@ pub fn parse_seeds(spec: &str, base: u64) -> Result<Vec<u64>> {
 
 /// Runs every episode of `cfg` with the given hunters (and model) and returns the ends.
 fn run_team(cfg: &Config, model: Option<Model>) -> Result<Vec<EpisodeEnd>> {
-    let sim = Sim::with_model(cfg, model.map(std::sync::Arc::new))?;
+    let sim = crate::policies::World::new(cfg, model.map(std::sync::Arc::new))?;
     Ok(super::eval::run_episodes(&sim, 1))
 }
 
@@ -366,7 +366,7 @@ fn run_reference(cell: &Cell, seed: u64, eval_n: u32) -> Result<ReferenceResult>
     }
     let pursuit = eval_config(&cfg, eval_n, HunterPolicyKind::Pursuit);
     let measure = |c: &Config| -> Result<ConditionsSink> {
-        let sim = Sim::new(c);
+        let sim = crate::policies::World::new(c, None)?;
         let mut sink = ConditionsSink::new(c.scenario.num_uuvs as usize, c.time.slot_s);
         match sim.run(&mut sink, |_| {}) {
             Ok(_) => Ok(sink),

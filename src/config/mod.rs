@@ -903,15 +903,8 @@ impl Config {
     }
 }
 
-/// FNV-1a, 64 bit: a tiny, fully specified hash used for config digests and stream ids.
-pub fn fnv1a64(bytes: &[u8]) -> u64 {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for &b in bytes {
-        h ^= u64::from(b);
-        h = h.wrapping_mul(0x0000_0100_0000_01b3);
-    }
-    h
-}
+/// FNV-1a, 64 bit (defined at the bottom of the crate, in [`crate::hash`]).
+pub use crate::hash::fnv1a64;
 
 /// Lays `over` onto `base`: tables merge key by key, any other value replaces.
 fn merge_tables(base: &mut toml::Table, over: toml::Table) {

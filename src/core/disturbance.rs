@@ -3,17 +3,11 @@
 //! `disturbance` stream, in a fixed order: per slot, the current first (when on), then every
 //! node's force in node order (when tau_max > 0).
 
-use serde::{Deserialize, Serialize};
-
 use super::rng::Stream;
 use crate::config::DisturbanceCfg;
 
-/// The current's state: speed and direction (earth frame, direction the water flows to).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
-pub struct Current {
-    pub speed_mps: f64,
-    pub direction_rad: f64,
-}
+/// The current's state (a plain value of [`crate::msg`]; its methods are here).
+pub use crate::msg::Current;
 
 impl Current {
     /// The current as an earth-frame velocity vector.

@@ -1,7 +1,9 @@
 //! Policies (SPEC 9) behind one interface: a policy sees one node's [`Observation`] (its own
 //! true state and its beliefs of the others) and returns that node's [`Command`] for the slot.
 //! Policies never see the true state of other nodes, except under `delay = none` where the
-//! beliefs are the truth. Later issues add `game` and `dqn` implementations.
+//! beliefs are the truth. Core builds only its baselines (pursuit, flee, random); the registry
+//! above it (`crate::policies`) builds every kind, the game's and the learned ones included,
+//! and hands them to the world through [`PolicySource`].
 
 use super::rng::Stream;
 use super::vehicle::{Command, VehicleParams, VehicleState, wrap_angle};
@@ -42,13 +44,38 @@ impl Observation<'_> {
     }
 }
 
+/// What one game decision used, for the record (`/game/decision`): a policy that solves a
+/// game reports it through [`Policy::take_diagnostics`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Diagnostics {
+    /// The horizon the saddle point is for (shorter than the configured one after a fallback).
+    pub horizon_s: f64,
+    /// The conjugate point that forced the fallback, if any.
+    pub conjugate_tau_s: Option<f64>,
+    /// Frobenius norm of the feedback gain matrix R^-1 P (hunters' rows).
+    pub gain_norm: f64,
+    /// The game's value 1/2 e' P e.
+    pub value: f64,
+}
+
+/// Where an episode's policies come from: the configured hunters and target, built fresh for
+/// every episode (the registry, `crate::policies::Registry`, implements it).
+pub trait PolicySource: Send + Sync {
+    fn hunters(&self) -> Box<dyn Policy>;
+    fn target(&self) -> Box<dyn Policy>;
+    /// The trained model the policies use, recorded in `/run/start` (none for scripted ones).
+    fn model(&self) -> Option<&crate::msg::Model> {
+        None
+    }
+}
+
 /// The policy interface.
 pub trait Policy: Send {
     /// The command of `obs.node` for this slot; `rng` is the episode's `policy` stream.
     fn decide(&mut self, obs: &Observation, params: &VehicleParams, rng: &mut Stream) -> Command;
 
     /// What the last decision of a game policy used (recorded on `/game/decision`).
-    fn take_diagnostics(&mut self) -> Option<crate::game::policy::GameDiagnostics> {
+    fn take_diagnostics(&mut self) -> Option<Diagnostics> {
         None
     }
 
@@ -156,39 +183,56 @@ impl Policy for RandomWalk {
     }
 }
 
-/// The configured hunters' policy. `dqn` hunters need the model the shell loaded.
-pub fn hunter_policy(
-    cfg: &Config,
-    model: Option<&std::sync::Arc<crate::learn::dqn::Model>>,
-) -> Box<dyn Policy> {
-    match cfg.policy.hunters {
-        HunterPolicyKind::Dqn => Box::new(crate::learn::dqn::DqnPolicy::new(
-            cfg,
-            model.expect("Sim::with_model checked that dqn hunters have a model"),
-        )),
-        HunterPolicyKind::Pursuit => Box::new(Pursuit {
-            separation_m: cfg.policy.pursuit_separation_m,
-            safe_radius_m: cfg.scenario.safe_radius_m,
-        }),
-        HunterPolicyKind::Game => Box::new(crate::game::policy::GamePolicy::new(cfg)),
-        HunterPolicyKind::Random => Box::new(RandomWalk),
+/// The hunters' baselines core builds itself.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BaselineHunters {
+    Pursuit,
+    Random,
+}
+
+impl BaselineHunters {
+    /// The baseline of a configured kind (none for `game` and `dqn`, which core does not build).
+    pub fn of(kind: HunterPolicyKind) -> Option<BaselineHunters> {
+        match kind {
+            HunterPolicyKind::Pursuit => Some(BaselineHunters::Pursuit),
+            HunterPolicyKind::Random => Some(BaselineHunters::Random),
+            HunterPolicyKind::Game | HunterPolicyKind::Dqn => None,
+        }
+    }
+
+    pub fn build(self, cfg: &Config) -> Box<dyn Policy> {
+        match self {
+            BaselineHunters::Pursuit => Box::new(Pursuit {
+                separation_m: cfg.policy.pursuit_separation_m,
+                safe_radius_m: cfg.scenario.safe_radius_m,
+            }),
+            BaselineHunters::Random => Box::new(RandomWalk),
+        }
     }
 }
 
-/// The configured target's policy (a `dqn` target drives the model's target network).
-pub fn target_policy(
-    cfg: &Config,
-    model: Option<&std::sync::Arc<crate::learn::dqn::Model>>,
-) -> Box<dyn Policy> {
-    match cfg.policy.target {
-        TargetPolicyKind::Flee => Box::new(Flee),
-        TargetPolicyKind::Random => Box::new(RandomWalk),
-        TargetPolicyKind::Game => Box::new(crate::game::policy::GamePolicy::new(cfg)),
-        TargetPolicyKind::Dqn => Box::new(
-            model
-                .and_then(|m| crate::learn::dqn::DqnPolicy::target(cfg, m))
-                .expect("Sim::with_model checked that a dqn target has a target network"),
-        ),
+/// The target's baselines core builds itself.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BaselineTarget {
+    Flee,
+    Random,
+}
+
+impl BaselineTarget {
+    /// The baseline of a configured kind (none for `game` and `dqn`).
+    pub fn of(kind: TargetPolicyKind) -> Option<BaselineTarget> {
+        match kind {
+            TargetPolicyKind::Flee => Some(BaselineTarget::Flee),
+            TargetPolicyKind::Random => Some(BaselineTarget::Random),
+            TargetPolicyKind::Game | TargetPolicyKind::Dqn => None,
+        }
+    }
+
+    pub fn build(self) -> Box<dyn Policy> {
+        match self {
+            BaselineTarget::Flee => Box::new(Flee),
+            BaselineTarget::Random => Box::new(RandomWalk),
+        }
     }
 }
 

@@ -19,7 +19,7 @@
 use rand_chacha::ChaCha20Rng;
 use rand_core::{Rng, SeedableRng};
 
-use crate::config::fnv1a64;
+use crate::hash::fnv1a64;
 
 /// Version of the stream derivation above; recorded in every file.
 pub const STREAM_DERIVATION_VERSION: u32 = 1;

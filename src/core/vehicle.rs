@@ -78,12 +78,8 @@ pub struct VehicleState {
     pub r_radps: f64,
 }
 
-/// A decision for one slot: acceleration of the reference speed and heading change.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
-pub struct Command {
-    pub accel_mps2: f64,
-    pub dpsi_rad: f64,
-}
+/// A decision for one slot (a plain value of [`crate::msg`]).
+pub use crate::msg::Command;
 
 /// Control forces (surge force, yaw torque) held over one sub-step.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]

@@ -19,31 +19,15 @@
 use super::acoustics::{self, Interval, LinkBudget, LossReason, MacTiming, NodeAir};
 use super::disturbance::Disturbances;
 use super::payoff::{self, PayoffTotals};
-use super::policy::{self, NodeView, Observation, Policy};
+use super::policy::{NodeView, Observation, Policy, PolicySource};
 use super::rng::{STREAM_DERIVATION_VERSION, Stream};
 use super::sched::{Kind, Scheduler};
 use super::vehicle::{Command, Environment, Vehicle, VehicleParams, VehicleState, ground_velocity};
 use crate::config::{Config, DelayModel, Mac, RewardKind};
 use crate::msg::{
-    BeliefMsg, EpisodeEnd, EpisodeStart, FORMAT_VERSION, GameDecision, Outcome, PROGRAM,
+    BeliefMsg, EpisodeEnd, EpisodeStart, FORMAT_VERSION, GameDecision, Message, Outcome, PROGRAM,
     PROGRAM_VERSION, Packet, PacketEvent, RunEnd, RunStart, SimStep, SubStep, VehicleMsg,
 };
-
-/// One record handed to a [`Sink`], by value (a sink may keep it, e.g. to encode it on
-/// another thread).
-#[derive(Debug, Clone, PartialEq)]
-pub enum Record {
-    RunStart(RunStart),
-    EpisodeStart(EpisodeStart),
-    SimStep(SimStep),
-    SubStep(SubStep),
-    Packet(Packet),
-    EpisodeEnd(EpisodeEnd),
-    RunEnd(RunEnd),
-    GameDecision(GameDecision),
-    /// Written by the trainer, never by the world.
-    TrainEpisode(crate::msg::TrainEpisode),
-}
 
 /// Where records go. `log_time_ns` is the run's global simulated clock.
 pub trait Sink {
@@ -56,7 +40,7 @@ pub trait Sink {
     fn substeps(&self) -> bool {
         false
     }
-    fn record(&mut self, log_time_ns: u64, rec: Record) -> Result<(), Self::Error>;
+    fn record(&mut self, log_time_ns: u64, rec: Message) -> Result<(), Self::Error>;
 }
 
 /// A sink that wants nothing (benchmarks, evaluation).
@@ -68,7 +52,7 @@ impl Sink for NullSink {
     fn enabled(&self) -> bool {
         false
     }
-    fn record(&mut self, _: u64, _: Record) -> Result<(), Self::Error> {
+    fn record(&mut self, _: u64, _: Message) -> Result<(), Self::Error> {
         Ok(())
     }
 }
@@ -95,8 +79,6 @@ pub struct Sim {
     pub target: VehicleParams,
     pub num_uuvs: usize,
     pub num_nodes: usize,
-    /// The trained model `dqn` hunters use (none for other policies).
-    pub model: Option<std::sync::Arc<crate::learn::dqn::Model>>,
 }
 
 impl Sim {
@@ -121,35 +103,12 @@ impl Sim {
             target: VehicleParams::from(&cfg.target),
             num_uuvs,
             num_nodes,
-            model: None,
             cfg: cfg.clone(),
         }
     }
 
-    /// The run's constants with the trained model `dqn` hunters load. Refuses a model that
-    /// does not fit the config, and a `dqn` config without a model.
-    pub fn with_model(
-        cfg: &Config,
-        model: Option<std::sync::Arc<crate::learn::dqn::Model>>,
-    ) -> Result<Sim, crate::learn::dqn::ModelError> {
-        use crate::config::{HunterPolicyKind, TargetPolicyKind};
-        if let Some(m) = &model {
-            m.check_compatible(cfg)?;
-        } else if cfg.policy.hunters == HunterPolicyKind::Dqn {
-            return Err(crate::learn::dqn::ModelError::Missing);
-        }
-        if cfg.policy.target == TargetPolicyKind::Dqn
-            && model.as_ref().is_none_or(|m| m.target_net.is_none())
-        {
-            return Err(crate::learn::dqn::ModelError::MissingTarget);
-        }
-        let mut sim = Sim::new(cfg);
-        sim.model = model;
-        Ok(sim)
-    }
-
-    /// The `/run/start` record of a run of this config.
-    pub fn run_start(&self, substeps: bool) -> RunStart {
+    /// The `/run/start` record of a run of this config (with the model its policies use).
+    pub fn run_start(&self, substeps: bool, model: Option<&crate::msg::Model>) -> RunStart {
         RunStart {
             program: PROGRAM.to_string(),
             program_version: PROGRAM_VERSION.to_string(),
@@ -161,7 +120,7 @@ impl Sim {
             config_digest: self.cfg.digest(),
             config_toml: self.cfg.to_canonical_toml(),
             substeps,
-            model: self.model.as_deref().cloned(),
+            model: model.cloned(),
             training: false,
         }
     }
@@ -169,24 +128,14 @@ impl Sim {
     /// Runs one episode starting at global time `t0_ns`.
     pub fn run_episode<S: Sink>(
         &self,
+        policies: &dyn PolicySource,
         episode: u32,
         t0_ns: u64,
         sink: &mut S,
     ) -> Result<EpisodeSummary, S::Error> {
-        let mut hunters = policy::hunter_policy(&self.cfg, self.model.as_ref());
-        self.run_episode_with(episode, t0_ns, sink, hunters.as_mut())
-    }
-
-    /// Runs one episode with the caller's hunters' policy (a learner that outlives episodes).
-    pub fn run_episode_with<S: Sink>(
-        &self,
-        episode: u32,
-        t0_ns: u64,
-        sink: &mut S,
-        hunters: &mut dyn Policy,
-    ) -> Result<EpisodeSummary, S::Error> {
-        let mut target = policy::target_policy(&self.cfg, self.model.as_ref());
-        self.run_episode_with_target(episode, t0_ns, sink, hunters, target.as_mut())
+        let mut hunters = policies.hunters();
+        let mut target = policies.target();
+        self.run_episode_with_target(episode, t0_ns, sink, hunters.as_mut(), target.as_mut())
     }
 
     /// Runs one episode with the caller's hunters' and target's policies (a learning target).
@@ -215,23 +164,25 @@ impl Sim {
     /// `on_episode` is called after each episode (for progress reporting).
     pub fn run<S: Sink>(
         &self,
+        policies: &dyn PolicySource,
         sink: &mut S,
         mut on_episode: impl FnMut(&EpisodeEnd),
     ) -> Result<RunEnd, S::Error> {
         if sink.enabled() {
-            sink.record(0, Record::RunStart(self.run_start(sink.substeps())))?;
+            let start = self.run_start(sink.substeps(), policies.model());
+            sink.record(0, Message::RunStart(start))?;
         }
         let mut acc = RunAccumulator::default();
         let mut t0_ns = 0u64;
         for e in 0..self.cfg.run.episodes {
-            let summary = self.run_episode(e, t0_ns, sink)?;
+            let summary = self.run_episode(policies, e, t0_ns, sink)?;
             t0_ns += summary.end.t_ns;
             acc.add(&summary.end);
             on_episode(&summary.end);
         }
         let end = acc.finish(t0_ns);
         if sink.enabled() {
-            sink.record(t0_ns, Record::RunEnd(end.clone()))?;
+            sink.record(t0_ns, Message::RunEnd(end.clone()))?;
         }
         Ok(end)
     }
@@ -526,7 +477,7 @@ impl<'a, 'p> Episode<'a, 'p> {
                 mac_slot_ns: sim.mac.slot_ns,
                 mac_frame_ns: sim.mac.frame_ns,
             };
-            sink.record(self.t0_ns, Record::EpisodeStart(start))?;
+            sink.record(self.t0_ns, Message::EpisodeStart(start))?;
         }
         self.sched.push(0, Kind::Decision, 0);
         self.sched.push(0, Kind::Substep, 0);
@@ -605,7 +556,7 @@ impl<'a, 'p> Episode<'a, 'p> {
                 per: None,
                 reason: None,
             };
-            sink.record(self.t0_ns + t, Record::Packet(msg))?;
+            sink.record(self.t0_ns + t, Message::Packet(msg))?;
         }
         for receiver in 0..sim.num_nodes {
             if receiver == sender {
@@ -707,7 +658,7 @@ impl<'a, 'p> Episode<'a, 'p> {
                 per: Some(r.per),
                 reason: reason.map(|w| w.as_str().to_string()),
             };
-            sink.record(self.t0_ns + t, Record::Packet(msg))?;
+            sink.record(self.t0_ns + t, Message::Packet(msg))?;
         }
         Ok(())
     }
@@ -746,7 +697,7 @@ impl<'a, 'p> Episode<'a, 'p> {
             t_ns: t,
             vehicles: self.vehicle_msgs(),
         };
-        sink.record(self.t0_ns + t, Record::SubStep(msg))
+        sink.record(self.t0_ns + t, Message::SubStep(msg))
     }
 
     /// The views node `node` decides from at slot `slot`.
@@ -825,7 +776,7 @@ impl<'a, 'p> Episode<'a, 'p> {
             }
             let end = self.finish(t, slot, outcome, &e);
             if self.recording {
-                sink.record(self.t0_ns + t, Record::EpisodeEnd(end.clone()))?;
+                sink.record(self.t0_ns + t, Message::EpisodeEnd(end.clone()))?;
             }
             return Ok(Some(end));
         }
@@ -877,7 +828,7 @@ impl<'a, 'p> Episode<'a, 'p> {
                         gain_norm: d.gain_norm,
                         value: d.value,
                     };
-                    sink.record(self.t0_ns + t, Record::GameDecision(msg))?;
+                    sink.record(self.t0_ns + t, Message::GameDecision(msg))?;
                 }
             }
             if self.recording {
@@ -1018,7 +969,7 @@ impl<'a, 'p> Episode<'a, 'p> {
                 reward,
                 reward_guarded,
             };
-            sink.record(self.t0_ns + t, Record::SimStep(msg))?;
+            sink.record(self.t0_ns + t, Message::SimStep(msg))?;
         }
         Ok(())
     }

@@ -285,10 +285,10 @@ impl State {
             .with_colors([color])
             .with_labels([label]);
         rr(self.rec.log(format!("map/packets/{link}"), &line))?;
-        if p.event == PacketEvent::Decode {
-            if let Some(d) = p.delay_s {
-                self.scalar(format!("plots/delay/{link}"), d)?;
-            }
+        if p.event == PacketEvent::Decode
+            && let Some(d) = p.delay_s
+        {
+            self.scalar(format!("plots/delay/{link}"), d)?;
         }
         Ok(())
     }

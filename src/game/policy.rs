@@ -7,18 +7,8 @@ use crate::core::policy::{NodeView, Observation, Policy};
 use crate::core::rng::Stream;
 use crate::core::vehicle::{Command, VehicleParams, wrap_angle};
 
-/// What one game decision used, for the record.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct GameDiagnostics {
-    /// The horizon the saddle point is for (shorter than the configured one after a fallback).
-    pub horizon_s: f64,
-    /// The conjugate point that forced the fallback, if any.
-    pub conjugate_tau_s: Option<f64>,
-    /// Frobenius norm of the feedback gain matrix R^-1 P (hunters' rows).
-    pub gain_norm: f64,
-    /// The game's value 1/2 e' P e.
-    pub value: f64,
-}
+/// What one game decision used, for the record (core's diagnostics value).
+pub use crate::core::policy::Diagnostics as GameDiagnostics;
 
 /// R_i of every believed hunter: alpha g_i^d + beta g_i^c (SPEC 8), capped so a hunter inside
 /// another's safe radius (g^d = +inf) still gives a finite, very expensive control.

@@ -135,10 +135,6 @@ pub fn observe(obs: &Observation, sc: &ObsScale, out: &mut Vec<f32>) {
     }
 }
 
-fn is_zero(x: &f64) -> bool {
-    *x == 0.0
-}
-
 /// Index of the largest value; the first one on ties (a fixed rule, so greedy choices are
 /// reproducible).
 pub fn argmax(q: &[f32]) -> usize {
@@ -715,28 +711,8 @@ impl Policy for Learner {
     }
 }
 
-/// A trained model: the network, the observation it expects and the config it was trained
-/// under. Its content hash is the FNV-1a 64 of its msgpack encoding.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Model {
-    pub format_version: u32,
-    pub program_version: String,
-    pub observation: ObservationKind,
-    pub num_uuvs: u32,
-    pub age_scale_s: f64,
-    /// `dqn.uuv_position_scale_m` of the training (0: R1); absent from the file when 0.
-    #[serde(default, skip_serializing_if = "is_zero")]
-    pub uuv_position_scale_m: f64,
-    pub episodes_trained: u32,
-    /// The full config of the training run (canonical TOML).
-    pub config_toml: String,
-    pub net: Mlp<f32>,
-    /// The learning target's network (`policy.target = "dqn"`), trained in the same run; the
-    /// same observation kind and actions as the hunters'. Absent from a hunters-only model's
-    /// file, so such a model's bytes and hash are what they were before targets learned.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub target_net: Option<Mlp<f32>>,
-}
+/// A trained model (a plain value of [`crate::msg`]; its methods and the model file are here).
+pub use crate::msg::Model;
 
 /// The model file: a msgpack map of the magic, the hash and the model.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

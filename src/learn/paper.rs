@@ -32,7 +32,8 @@ use serde::{Deserialize, Serialize};
 use super::kendall::consistency;
 use super::stats::{self, Interval};
 use crate::core::rng::{RUN_SCOPE, Stream};
-use crate::core::world::{Record, Sink};
+use crate::core::world::Sink;
+use crate::msg::Message;
 use crate::msg::{EpisodeEnd, Outcome, TrainEpisode};
 
 /// SPEC 12's smoothing window (moving average) for the reported curves and final rewards.
@@ -353,9 +354,9 @@ impl ConditionsSink {
 
 impl Sink for ConditionsSink {
     type Error = std::convert::Infallible;
-    fn record(&mut self, _t: u64, rec: Record) -> Result<(), Self::Error> {
+    fn record(&mut self, _t: u64, rec: Message) -> Result<(), Self::Error> {
         match rec {
-            Record::SimStep(s) => {
+            Message::SimStep(s) => {
                 for b in s
                     .beliefs
                     .iter()
@@ -374,7 +375,7 @@ impl Sink for ConditionsSink {
                     .collect();
                 self.positions.insert((s.episode, s.slot), p);
             }
-            Record::Packet(p) => match p.event {
+            Message::Packet(p) => match p.event {
                 crate::msg::PacketEvent::Emit => self.emitted += 1,
                 crate::msg::PacketEvent::Decode => self.decoded += 1,
                 crate::msg::PacketEvent::Loss => {
@@ -384,7 +385,7 @@ impl Sink for ConditionsSink {
                         .or_insert(0) += 1;
                 }
             },
-            Record::EpisodeEnd(e) => self.ends.push(e),
+            Message::EpisodeEnd(e) => self.ends.push(e),
             _ => {}
         }
         Ok(())

@@ -13,7 +13,8 @@ use serde::{Deserialize, Serialize};
 use super::dqn::{Learner, LearnerState, Model, Role};
 use super::kendall::{Tau, consistency};
 use crate::config::{Config, HunterPolicyKind, TargetPolicyKind};
-use crate::core::world::{NullSink, Record, RunAccumulator, Sim, Sink};
+use crate::core::world::{NullSink, RunAccumulator, Sim, Sink};
+use crate::msg::Message;
 use crate::msg::{RunEnd, RunStart, TrainEpisode, TrainTarget};
 
 /// Everything a training run carries between episodes.
@@ -97,6 +98,15 @@ fn split(t: Option<Tau>) -> (Option<f64>, Option<f64>) {
     }
 }
 
+/// The scripted target a training faces (a `dqn` target learns instead: the trainer's
+/// target learner, which a training config with `policy.target = "dqn"` always has).
+fn scripted_target(cfg: &Config) -> Box<dyn crate::core::policy::Policy> {
+    match crate::core::policy::BaselineTarget::of(cfg.policy.target) {
+        Some(b) => b.build(),
+        None => Box::new(crate::game::policy::GamePolicy::new(cfg)),
+    }
+}
+
 impl Trainer {
     /// A fresh run of `cfg` (already a [`training_config`]).
     pub fn new(cfg: &Config) -> Trainer {
@@ -173,7 +183,7 @@ impl Trainer {
     pub fn run_start(&self) -> RunStart {
         RunStart {
             training: true,
-            ..self.sim.run_start(false)
+            ..self.sim.run_start(false, None)
         }
     }
 
@@ -192,9 +202,7 @@ impl Trainer {
         let mut scripted = None;
         let target: &mut dyn crate::core::policy::Policy = match &mut self.target_learner {
             Some(t) => t,
-            None => scripted
-                .insert(crate::core::policy::target_policy(&self.sim.cfg, None))
-                .as_mut(),
+            None => scripted.insert(scripted_target(&self.sim.cfg)).as_mut(),
         };
         let summary = if record_slots && sink.enabled() {
             self.sim
@@ -258,7 +266,7 @@ impl Trainer {
         self.totals.add(&end);
         self.next_episode += 1;
         if sink.enabled() {
-            sink.record(self.t0_ns, Record::TrainEpisode(msg.clone()))?;
+            sink.record(self.t0_ns, Message::TrainEpisode(msg.clone()))?;
         }
         Ok(msg)
     }

@@ -5,8 +5,8 @@
 
 use crate::core::disturbance::Current;
 use crate::core::vehicle::Command;
-use crate::core::world::Record;
 use crate::msg::Channel;
+use crate::msg::Message;
 use crate::msg::{BeliefMsg, Packet, PacketEvent, SimStep, VehicleMsg};
 
 /// A map key (every key is under 32 bytes) as msgpack: fixstr header and bytes, made at
@@ -301,24 +301,24 @@ pub fn packet(out: &mut Vec<u8>, m: &Packet) {
 
 /// Encodes any record exactly as a recording holds it (the hand encoders for the two
 /// high-volume channels, rmp-serde's named maps for the rest); returns its channel.
-pub fn encode(out: &mut Vec<u8>, rec: &Record) -> Result<Channel, rmp_serde::encode::Error> {
+pub fn encode(out: &mut Vec<u8>, rec: &Message) -> Result<Channel, rmp_serde::encode::Error> {
     use rmp_serde::encode::write_named as named;
     Ok(match rec {
-        Record::RunStart(m) => named(out, m).map(|_| Channel::RunStart)?,
-        Record::EpisodeStart(m) => named(out, m).map(|_| Channel::EpisodeStart)?,
-        Record::SimStep(m) => {
+        Message::RunStart(m) => named(out, m).map(|_| Channel::RunStart)?,
+        Message::EpisodeStart(m) => named(out, m).map(|_| Channel::EpisodeStart)?,
+        Message::SimStep(m) => {
             sim_step(out, m);
             Channel::SimStep
         }
-        Record::SubStep(m) => named(out, m).map(|_| Channel::SubStep)?,
-        Record::Packet(m) => {
+        Message::SubStep(m) => named(out, m).map(|_| Channel::SubStep)?,
+        Message::Packet(m) => {
             packet(out, m);
             Channel::Packet
         }
-        Record::EpisodeEnd(m) => named(out, m).map(|_| Channel::EpisodeEnd)?,
-        Record::RunEnd(m) => named(out, m).map(|_| Channel::RunEnd)?,
-        Record::GameDecision(m) => named(out, m).map(|_| Channel::GameDecision)?,
-        Record::TrainEpisode(m) => named(out, m).map(|_| Channel::TrainEpisode)?,
+        Message::EpisodeEnd(m) => named(out, m).map(|_| Channel::EpisodeEnd)?,
+        Message::RunEnd(m) => named(out, m).map(|_| Channel::RunEnd)?,
+        Message::GameDecision(m) => named(out, m).map(|_| Channel::GameDecision)?,
+        Message::TrainEpisode(m) => named(out, m).map(|_| Channel::TrainEpisode)?,
     })
 }
 

@@ -7,8 +7,8 @@
 use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
 
 use super::{RawMessage, fastenc};
-use crate::core::world::Record;
 use crate::msg::Channel;
+use crate::msg::Message;
 
 /// Bytes of frames per batch.
 const BATCH_BYTES: usize = 256 * 1024;
@@ -55,7 +55,7 @@ impl FrameSender {
     pub fn push(
         &mut self,
         log_time_ns: u64,
-        rec: &Record,
+        rec: &Message,
     ) -> Result<Result<(), Closed>, rmp_serde::encode::Error> {
         let at = self.batch.len();
         self.batch.extend_from_slice(&[0; FRAME_HEADER]);

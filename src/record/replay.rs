@@ -16,7 +16,8 @@ use super::pipe::{Closed, FrameReceiver, FrameSender, pipe};
 use super::{RawMessage, ReadError, Recording};
 use crate::config::{Config, ConfigError};
 use crate::core::rng::STREAM_DERIVATION_VERSION;
-use crate::core::world::{Record, Sim, Sink};
+use crate::core::world::Sink;
+use crate::msg::Message;
 use crate::msg::{Channel, EpisodeEnd, EpisodeStart, FORMAT_VERSION, PROGRAM_VERSION};
 
 /// The first message that did not replay identically.
@@ -87,7 +88,7 @@ impl Sink for ReplaySink {
         self.substeps
     }
 
-    fn record(&mut self, t: u64, rec: Record) -> Result<(), ReplayError> {
+    fn record(&mut self, t: u64, rec: Message) -> Result<(), ReplayError> {
         self.pipe
             .push(t, &rec)
             .map_err(|e| {
@@ -235,7 +236,7 @@ pub fn replay<R: Read + Send>(
     }
     let cfg = Config::from_recorded_toml(&rs.config_toml)?;
     let model = rs.model.clone().map(std::sync::Arc::new);
-    let sim = Sim::with_model(&cfg, model)
+    let sim = crate::policies::World::new(&cfg, model)
         .map_err(|e| ReplayError::Incompatible(format!("the embedded model is refused: {e}")))?;
     // A partial replay first reads, on this thread, up to the asked episode's recorded start.
     let (start, first_index, t0_ns) = match &episodes {

@@ -19,10 +19,11 @@ use super::atomic::AtomicFile;
 use super::writer::{AtomicRecording, RecordError};
 use super::{RawMessage, fastenc};
 use crate::config::Config;
-use crate::core::world::{Record, Sink};
+use crate::core::world::Sink;
 use crate::learn::dqn::Model;
 use crate::learn::train::TrainStateRef;
 use crate::learn::train::{TrainState, Trainer};
+use crate::msg::Message;
 use crate::msg::{ALL_CHANNELS, PROGRAM_VERSION, RunEnd, TrainEpisode};
 
 /// The magic string of a checkpoint file.
@@ -287,7 +288,7 @@ struct TeeSink {
 
 impl Sink for TeeSink {
     type Error = RecordError;
-    fn record(&mut self, log_time_ns: u64, rec: Record) -> Result<(), RecordError> {
+    fn record(&mut self, log_time_ns: u64, rec: Message) -> Result<(), RecordError> {
         let mut data = Vec::new();
         let channel = fastenc::encode(&mut data, &rec)?;
         if self.keep {
@@ -402,7 +403,7 @@ pub fn train_to_files(
     };
     let mut blobs = log;
     if resumed_from.is_none() {
-        sink.record(0, Record::RunStart(trainer.run_start()))?;
+        sink.record(0, Message::RunStart(trainer.run_start()))?;
     } else {
         for blob in &blobs {
             let frames =
@@ -455,7 +456,7 @@ pub fn train_to_files(
         }
     }
     let run = trainer.run_end();
-    sink.record(run.sim_duration_ns, Record::RunEnd(run.clone()))?;
+    sink.record(run.sim_duration_ns, Message::RunEnd(run.clone()))?;
     sink.out.commit()?;
     let model = trainer.model();
     write_atomic(&paths.model, &model.to_bytes())?;

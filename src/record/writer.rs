@@ -10,8 +10,10 @@ use super::pipe::{Closed, FrameReceiver, FrameSender, pipe};
 use super::{AtomicFile, PROFILE};
 use crate::config::Config;
 use crate::core::rng::STREAM_DERIVATION_VERSION;
-use crate::core::world::{Record, Sim, Sink};
+use crate::core::world::Sink;
+use crate::msg::Message;
 use crate::msg::{CHANNELS, EpisodeEnd, FORMAT_VERSION, PROGRAM_VERSION, RunEnd, SCHEMAS};
+use crate::policies::World;
 
 /// Why a recording could not be written.
 #[derive(Debug, thiserror::Error)]
@@ -171,7 +173,7 @@ impl<W: Write + Seek + Send + 'static> Sink for McapSink<W> {
         self.substeps
     }
 
-    fn record(&mut self, t: u64, rec: Record) -> Result<(), RecordError> {
+    fn record(&mut self, t: u64, rec: Message) -> Result<(), RecordError> {
         self.pipe
             .push(t, &rec)?
             .map_err(|Closed| self.writer_error())
@@ -204,12 +206,16 @@ pub fn record_run_to_vec(
     substeps: bool,
     on_episode: impl FnMut(&EpisodeEnd),
 ) -> Result<(Vec<u8>, RunEnd), RecordError> {
-    record_sim_to_vec(&Sim::with_model(cfg, None)?, substeps, on_episode)
+    record_sim_to_vec(
+        &crate::policies::World::new(cfg, None)?,
+        substeps,
+        on_episode,
+    )
 }
 
 /// Records a whole run of `sim` (a config with its model, if any) into memory.
 pub fn record_sim_to_vec(
-    sim: &Sim,
+    sim: &World,
     substeps: bool,
     on_episode: impl FnMut(&EpisodeEnd),
 ) -> Result<(Vec<u8>, RunEnd), RecordError> {
@@ -226,12 +232,17 @@ pub fn record_run_to_path(
     substeps: bool,
     on_episode: impl FnMut(&EpisodeEnd),
 ) -> Result<RunEnd, RecordError> {
-    record_sim_to_path(&Sim::with_model(cfg, None)?, path, substeps, on_episode)
+    record_sim_to_path(
+        &crate::policies::World::new(cfg, None)?,
+        path,
+        substeps,
+        on_episode,
+    )
 }
 
 /// [`record_run_to_path`] for a `sim` (a config with its model, if any).
 pub fn record_sim_to_path(
-    sim: &Sim,
+    sim: &World,
     path: &Path,
     substeps: bool,
     on_episode: impl FnMut(&EpisodeEnd),

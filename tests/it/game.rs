@@ -1,8 +1,8 @@
 //! The game policies and `uwhunt eval`.
 
 use uwhunt::cli::eval::{run_episodes, stats};
-use uwhunt::core::world::Sim;
 use uwhunt::msg::{Channel, GameDecision};
+use uwhunt::policies::World;
 
 use crate::cli::uwhunt;
 use crate::{config, record, scratch};
@@ -10,11 +10,15 @@ use crate::{config, record, scratch};
 #[test]
 fn eval_is_the_same_on_one_and_two_threads() {
     for (h, t) in [("game", "game"), ("pursuit", "flee"), ("game", "random")] {
-        let sim = Sim::new(&config(&[
-            "run.episodes=7",
-            &format!("policy.hunters={h}"),
-            &format!("policy.target={t}"),
-        ]));
+        let sim = World::new(
+            &config(&[
+                "run.episodes=7",
+                &format!("policy.hunters={h}"),
+                &format!("policy.target={t}"),
+            ]),
+            None,
+        )
+        .expect("scripted policies");
         let one = run_episodes(&sim, 1);
         let two = run_episodes(&sim, 2);
         assert_eq!(one, two, "{h} vs {t}");

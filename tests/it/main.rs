@@ -1,5 +1,6 @@
 //! The integration test binary: one module per feature.
 
+mod architecture;
 mod cli;
 mod cluster;
 mod determinism;

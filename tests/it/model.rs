@@ -1,6 +1,6 @@
 //! Whole-run checks that would catch a wrong model.
 
-use uwhunt::core::world::{NullSink, Sim};
+use uwhunt::core::world::NullSink;
 use uwhunt::msg::{Channel, SimStep};
 
 use crate::config;
@@ -15,7 +15,8 @@ fn steps(bytes: &[u8]) -> Vec<SimStep> {
 }
 
 fn run(sets: &[&str]) -> uwhunt::msg::RunEnd {
-    Sim::new(&config(sets))
+    uwhunt::policies::World::new(&config(sets), None)
+        .expect("scripted policies")
         .run(&mut NullSink, |_| {})
         .expect("NullSink never fails")
 }

@@ -185,8 +185,7 @@ fn every_message_validates_against_its_schema() {
     files.push(std::fs::read(&paths.recording).unwrap());
     let mut run_cfg = train_cfg;
     run_cfg.run.episodes = 1;
-    let sim =
-        uwhunt::core::world::Sim::with_model(&run_cfg, Some(std::sync::Arc::new(model))).unwrap();
+    let sim = uwhunt::policies::World::new(&run_cfg, Some(std::sync::Arc::new(model))).unwrap();
     files.push(
         uwhunt::record::record_sim_to_vec(&sim, false, |_| {})
             .unwrap()

@@ -102,13 +102,7 @@ impl Real for f64 {
 /// One dense layer: `y[o] = b[o] + sum over k of x[k] w[k * outputs + o]`. The weights are
 /// stored input-major (the row of input k holds its weights to every output), the layout the
 /// batch-major kernels read.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Dense<T> {
-    pub inputs: usize,
-    pub outputs: usize,
-    pub w: Vec<T>,
-    pub b: Vec<T>,
-}
+pub use crate::msg::Dense;
 
 impl<T: Real> Dense<T> {
     /// The weight from input `k` to output `o`.
@@ -117,11 +111,9 @@ impl<T: Real> Dense<T> {
     }
 }
 
-/// A network: dense layers with ReLU after every layer but the last.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Mlp<T> {
-    pub layers: Vec<Dense<T>>,
-}
+/// A network: dense layers with ReLU after every layer but the last (a plain value of
+/// [`crate::msg`]; its methods are here).
+pub use crate::msg::Mlp;
 
 /// What a forward pass keeps for the backward pass: every hidden layer's output (batch ×
 /// outputs, after the ReLU) and the network's output. Reused between passes, so a training

@@ -1,0 +1,147 @@
+//! The registry: the policies of a config, of every kind. It sits above `core` (the world and
+//! its baselines), `game` (the LQ game's policy) and `learn` (the greedy DQN), so `core`
+//! constructs no game or learning policy. A `dqn` team's model is part of its variant: a
+//! registry exists only once the model is checked against the config.
+
+use std::sync::Arc;
+
+use crate::config::{Config, HunterPolicyKind, TargetPolicyKind};
+use crate::core::policy::{BaselineHunters, BaselineTarget, Policy, PolicySource};
+use crate::core::world::{EpisodeSummary, Sim, Sink};
+use crate::game::policy::GamePolicy;
+use crate::learn::dqn::{DqnPolicy, Model, ModelError};
+use crate::msg::{EpisodeEnd, RunEnd, RunStart};
+
+#[derive(Debug, Clone)]
+enum Hunters {
+    Baseline(BaselineHunters),
+    Game,
+    /// The greedy policy of the model, cloned for every episode.
+    Dqn(DqnPolicy),
+}
+
+#[derive(Debug, Clone)]
+enum Target {
+    Baseline(BaselineTarget),
+    Game,
+    /// The model's target network, greedy, cloned for every episode.
+    Dqn(DqnPolicy),
+}
+
+/// The configured hunters and target, ready to be built for each episode.
+#[derive(Debug, Clone)]
+pub struct Registry {
+    cfg: Config,
+    hunters: Hunters,
+    target: Target,
+    model: Option<Arc<Model>>,
+}
+
+impl Registry {
+    /// The policies of `cfg`. Refuses a model that does not fit the config, a `dqn` team
+    /// without a model, and a `dqn` target without a target network in the model.
+    pub fn new(cfg: &Config, model: Option<Arc<Model>>) -> Result<Registry, ModelError> {
+        if let Some(m) = &model {
+            m.check_compatible(cfg)?;
+        }
+        let hunters = match (cfg.policy.hunters, &model) {
+            (HunterPolicyKind::Game, _) => Hunters::Game,
+            (HunterPolicyKind::Dqn, Some(m)) => Hunters::Dqn(DqnPolicy::new(cfg, m)),
+            (HunterPolicyKind::Dqn, None) => return Err(ModelError::Missing),
+            (kind, _) => match BaselineHunters::of(kind) {
+                Some(b) => Hunters::Baseline(b),
+                None => return Err(ModelError::Missing),
+            },
+        };
+        let target = match cfg.policy.target {
+            TargetPolicyKind::Game => Target::Game,
+            TargetPolicyKind::Dqn => Target::Dqn(
+                model
+                    .as_ref()
+                    .and_then(|m| DqnPolicy::target(cfg, m))
+                    .ok_or(ModelError::MissingTarget)?,
+            ),
+            kind => match BaselineTarget::of(kind) {
+                Some(b) => Target::Baseline(b),
+                None => return Err(ModelError::MissingTarget),
+            },
+        };
+        Ok(Registry {
+            cfg: cfg.clone(),
+            hunters,
+            target,
+            model,
+        })
+    }
+}
+
+impl PolicySource for Registry {
+    fn hunters(&self) -> Box<dyn Policy> {
+        match &self.hunters {
+            Hunters::Baseline(b) => b.build(&self.cfg),
+            Hunters::Game => Box::new(GamePolicy::new(&self.cfg)),
+            Hunters::Dqn(p) => Box::new(p.clone()),
+        }
+    }
+
+    fn target(&self) -> Box<dyn Policy> {
+        match &self.target {
+            Target::Baseline(b) => b.build(),
+            Target::Game => Box::new(GamePolicy::new(&self.cfg)),
+            Target::Dqn(p) => Box::new(p.clone()),
+        }
+    }
+
+    fn model(&self) -> Option<&crate::msg::Model> {
+        self.model.as_deref()
+    }
+}
+
+/// A run's constants and its policies: what record, replay, eval and bench drive. It derefs
+/// to the [`Sim`] (its config and constants).
+#[derive(Debug, Clone)]
+pub struct World {
+    pub sim: Sim,
+    pub policies: Registry,
+}
+
+impl std::ops::Deref for World {
+    type Target = Sim;
+    fn deref(&self) -> &Sim {
+        &self.sim
+    }
+}
+
+impl World {
+    /// The world of `cfg` with the model a `dqn` team needs (see [`Registry::new`]).
+    pub fn new(cfg: &Config, model: Option<Arc<Model>>) -> Result<World, ModelError> {
+        Ok(World {
+            policies: Registry::new(cfg, model)?,
+            sim: Sim::new(cfg),
+        })
+    }
+
+    /// The `/run/start` record of a run of this world.
+    pub fn run_start(&self, substeps: bool) -> RunStart {
+        self.sim.run_start(substeps, self.policies.model())
+    }
+
+    /// Runs one episode starting at global time `t0_ns`.
+    pub fn run_episode<S: Sink>(
+        &self,
+        episode: u32,
+        t0_ns: u64,
+        sink: &mut S,
+    ) -> Result<EpisodeSummary, S::Error> {
+        self.sim.run_episode(&self.policies, episode, t0_ns, sink)
+    }
+
+    /// Runs the configured number of episodes, recording `/run/start` ... `/run/end`.
+    pub fn run<S: Sink>(
+        &self,
+        sink: &mut S,
+        on_episode: impl FnMut(&EpisodeEnd),
+    ) -> Result<RunEnd, S::Error> {
+        self.sim.run(&self.policies, sink, on_episode)
+    }
+}
