@@ -57,12 +57,8 @@ pub enum ExportError {
     },
     #[error("rerun: {0}")]
     Rerun(String),
-    #[error("{what} {path}: {source}")]
-    Io {
-        what: &'static str,
-        path: String,
-        source: std::io::Error,
-    },
+    #[error(transparent)]
+    Io(#[from] crate::record::IoError),
 }
 
 /// What an export wrote.
@@ -154,10 +150,12 @@ pub fn blueprint() -> Blueprint {
 
 /// Streams the file once to hash it.
 fn content_hash(src: &Path) -> Result<u64, ExportError> {
-    let io = |source| ExportError::Io {
-        what: "cannot read",
-        path: src.display().to_string(),
-        source,
+    let io = |source| {
+        ExportError::Io(crate::record::IoError {
+            what: "cannot read",
+            path: src.to_path_buf(),
+            source,
+        })
     };
     let mut f = BufReader::new(std::fs::File::open(src).map_err(io)?);
     let mut h: u64 = 0xcbf2_9ce4_8422_2325;
@@ -352,8 +350,8 @@ pub fn export(
     mut on_episode: impl FnMut(u32),
 ) -> Result<Exported, ExportError> {
     let io = |what: &'static str, p: &Path| {
-        let path = p.display().to_string();
-        move |source| ExportError::Io { what, path, source }
+        let f = crate::record::IoError::at(what, p);
+        move |source| ExportError::Io(f(source))
     };
     let file = std::fs::File::open(src).map_err(io("cannot open", src))?;
     let recording = Recording::open(BufReader::new(file))?;

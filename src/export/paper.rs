@@ -35,10 +35,12 @@ pub fn cell_files(dir: &Path) -> Result<Vec<PathBuf>, ExportError> {
     use crate::record::grid;
     let plan_path = dir.join(grid::PLAN_FILE);
     if plan_path.is_file() {
-        let text = std::fs::read_to_string(&plan_path).map_err(|source| ExportError::Io {
-            what: "cannot read",
-            path: plan_path.display().to_string(),
-            source,
+        let text = std::fs::read_to_string(&plan_path).map_err(|source| {
+            ExportError::Io(crate::record::IoError {
+                what: "cannot read",
+                path: plan_path.to_path_buf(),
+                source,
+            })
         })?;
         let plan = grid::Plan::from_json(&text, &plan_path)
             .map_err(|e| ExportError::Rerun(e.to_string()))?;
@@ -58,10 +60,12 @@ pub fn cell_files(dir: &Path) -> Result<Vec<PathBuf>, ExportError> {
         return Ok(v);
     }
     let cells = dir.join("cells");
-    let io = |source| ExportError::Io {
-        what: "cannot list",
-        path: cells.display().to_string(),
-        source,
+    let io = |source| {
+        ExportError::Io(crate::record::IoError {
+            what: "cannot list",
+            path: cells.to_path_buf(),
+            source,
+        })
     };
     let mut v: Vec<PathBuf> = std::fs::read_dir(&cells)
         .map_err(io)?
@@ -86,10 +90,12 @@ struct CellData {
 }
 
 fn read_cell(path: &Path) -> Result<CellData, ExportError> {
-    let file = std::fs::File::open(path).map_err(|source| ExportError::Io {
-        what: "cannot open",
-        path: path.display().to_string(),
-        source,
+    let file = std::fs::File::open(path).map_err(|source| {
+        ExportError::Io(crate::record::IoError {
+            what: "cannot open",
+            path: path.to_path_buf(),
+            source,
+        })
     })?;
     let rec = Recording::open(BufReader::new(file))?;
     let cfg = crate::config::Config::from_recorded_toml(&rec.run_start.config_toml)
@@ -313,10 +319,12 @@ pub fn export_paper(dir: &Path, out: &Path) -> Result<u32, ExportError> {
         let _ = std::fs::remove_file(&tmp);
         return Err(e);
     }
-    std::fs::rename(&tmp, out).map_err(|source| ExportError::Io {
-        what: "cannot finish",
-        path: out.display().to_string(),
-        source,
+    std::fs::rename(&tmp, out).map_err(|source| {
+        ExportError::Io(crate::record::IoError {
+            what: "cannot finish",
+            path: out.to_path_buf(),
+            source,
+        })
     })?;
     Ok(cells.len() as u32)
 }

@@ -4,6 +4,24 @@ use std::fs::File;
 use std::io;
 use std::path::{Path, PathBuf};
 
+/// A file operation that failed: what was done, on which path, and the OS's error. The one IO
+/// error of the crate: every error enum that touches files wraps it (`Io(IoError)`).
+#[derive(Debug, thiserror::Error)]
+#[error("{what} {}: {source}", path.display())]
+pub struct IoError {
+    pub what: &'static str,
+    pub path: PathBuf,
+    pub source: io::Error,
+}
+
+impl IoError {
+    /// `map_err(IoError::at("cannot open", path))`.
+    pub fn at(what: &'static str, path: &Path) -> impl FnOnce(io::Error) -> IoError {
+        let path = path.to_path_buf();
+        move |source| IoError { what, path, source }
+    }
+}
+
 /// Writes to a temporary file beside the target (`.<name>.<pid>.tmp`) and renames it over the
 /// target on [`AtomicFile::commit`]. Dropped without a commit (an error, a panic), it removes
 /// the temporary file; killed outright, it leaves only the temporary name behind. Either way

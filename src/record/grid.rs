@@ -120,12 +120,8 @@ pub struct Manifest {
 /// Why a paper directory cannot be used.
 #[derive(Debug, thiserror::Error)]
 pub enum GridError {
-    #[error("{what} {path}: {source}")]
-    Io {
-        what: &'static str,
-        path: String,
-        source: std::io::Error,
-    },
+    #[error(transparent)]
+    Io(#[from] crate::record::IoError),
     #[error("{path}: not a plan: {why}")]
     BadPlan { path: String, why: String },
     #[error("unit {index} ({name}): {why}")]
@@ -137,8 +133,8 @@ pub enum GridError {
 }
 
 fn io_err(what: &'static str, p: &Path) -> impl FnOnce(std::io::Error) -> GridError {
-    let path = p.display().to_string();
-    move |source| GridError::Io { what, path, source }
+    let f = crate::record::IoError::at(what, p);
+    move |source| GridError::Io(f(source))
 }
 
 /// What a unit computes, hashed: its kind, its config digest, the evaluation episodes and the

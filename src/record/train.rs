@@ -37,19 +37,21 @@ pub const CHECKPOINT_VERSION: u32 = 2;
 pub enum TrainError {
     #[error(transparent)]
     Record(#[from] RecordError),
-    #[error("{what} {path}: {source}")]
-    Io {
-        what: &'static str,
-        path: String,
-        source: std::io::Error,
+    #[error(transparent)]
+    Io(#[from] crate::record::IoError),
+    #[error("checkpoint {}: {why}", path.display())]
+    Checkpoint {
+        path: std::path::PathBuf,
+        why: String,
     },
-    #[error("checkpoint {path}: {why}")]
-    Checkpoint { path: String, why: String },
+    /// A checkpoint's content is refused (the caller knows the file).
+    #[error("checkpoint: {why}")]
+    CheckpointContent { why: String },
 }
 
 fn io_err(what: &'static str, p: &Path) -> impl FnOnce(std::io::Error) -> TrainError {
-    let path = p.display().to_string();
-    move |source| TrainError::Io { what, path, source }
+    let f = crate::record::IoError::at(what, p);
+    move |source| TrainError::Io(f(source))
 }
 
 /// The checkpoint's body, hashed.
@@ -160,8 +162,7 @@ mod serde_bytes_compat {
 impl CheckpointBody {
     /// The config of the checkpointed run.
     pub fn config(&self) -> Result<Config, TrainError> {
-        Config::from_recorded_toml(&self.config_toml).map_err(|e| TrainError::Checkpoint {
-            path: String::new(),
+        Config::from_recorded_toml(&self.config_toml).map_err(|e| TrainError::CheckpointContent {
             why: format!("its config is refused: {e}"),
         })
     }
@@ -183,7 +184,7 @@ impl CheckpointBody {
     /// Parses and checks a checkpoint (magic, version, hash, program version).
     pub fn from_bytes(bytes: &[u8], path: &Path) -> Result<CheckpointBody, TrainError> {
         let bad = |why: String| TrainError::Checkpoint {
-            path: path.display().to_string(),
+            path: path.to_path_buf(),
             why,
         };
         let f: CheckpointFile = rmp_serde::from_slice(bytes)
@@ -368,8 +369,7 @@ pub fn train_to_files(
             let cfg = body.config()?;
             let from = body.state.next_episode;
             if from >= cfg.dqn.episodes {
-                return Err(TrainError::Checkpoint {
-                    path: String::new(),
+                return Err(TrainError::CheckpointContent {
                     why: "the checkpoint is of a finished run: nothing left to train".into(),
                 });
             }
@@ -407,14 +407,13 @@ pub fn train_to_files(
     } else {
         for blob in &blobs {
             let frames =
-                zstd::stream::decode_all(&blob[..]).map_err(|e| TrainError::Checkpoint {
-                    path: String::new(),
+                zstd::stream::decode_all(&blob[..]).map_err(|e| TrainError::CheckpointContent {
                     why: format!("its recording log does not decompress: {e}"),
                 })?;
-            let msgs = frames_to_messages(&frames).map_err(|why| TrainError::Checkpoint {
-                path: String::new(),
-                why: format!("its recording log is damaged: {why}"),
-            })?;
+            let msgs =
+                frames_to_messages(&frames).map_err(|why| TrainError::CheckpointContent {
+                    why: format!("its recording log is damaged: {why}"),
+                })?;
             for m in msgs {
                 sink.out.sink.write_raw(&m)?;
             }

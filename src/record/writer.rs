@@ -22,10 +22,12 @@ pub enum RecordError {
     Write(#[from] std::io::Error),
     #[error("msgpack encoding failed: {0}")]
     Encode(#[from] rmp_serde::encode::Error),
-    #[error("{what} {path}: {source}")]
-    Io {
+    #[error(transparent)]
+    Io(#[from] crate::record::IoError),
+    /// The writer thread (not a file) failed.
+    #[error("{what}: {source}")]
+    Thread {
         what: &'static str,
-        path: String,
         source: std::io::Error,
     },
     /// The config needs a trained model (dqn hunters or a dqn target); record a `Sim` made
@@ -106,9 +108,8 @@ impl<W: Write + Seek + Send + 'static> McapSink<W> {
         let worker = std::thread::Builder::new()
             .name("uwhunt-mcap-writer".into())
             .spawn(move || encoder.run(frames))
-            .map_err(|source| RecordError::Io {
+            .map_err(|source| RecordError::Thread {
                 what: "cannot start the writer thread",
-                path: String::new(),
                 source,
             })?;
         Ok(McapSink {
@@ -122,9 +123,8 @@ impl<W: Write + Seek + Send + 'static> McapSink<W> {
     fn writer_error(&mut self) -> RecordError {
         match self.join() {
             Err(e) => e,
-            Ok(_) => RecordError::Io {
+            Ok(_) => RecordError::Thread {
                 what: "the writer thread stopped early",
-                path: String::new(),
                 source: std::io::Error::other("writer thread ended"),
             },
         }
@@ -263,10 +263,12 @@ pub struct AtomicRecording {
 
 impl AtomicRecording {
     pub fn create(path: &Path, cfg: &Config, substeps: bool) -> Result<Self, RecordError> {
-        let mut atomic = AtomicFile::create(path).map_err(|source| RecordError::Io {
-            what: "cannot create",
-            path: path.display().to_string(),
-            source,
+        let mut atomic = AtomicFile::create(path).map_err(|source| {
+            RecordError::Io(crate::record::IoError {
+                what: "cannot create",
+                path: path.to_path_buf(),
+                source,
+            })
         })?;
         let file = atomic.take();
         Ok(AtomicRecording {
@@ -278,22 +280,20 @@ impl AtomicRecording {
 
     /// Writes the summary, syncs and renames the file to its final name.
     pub fn commit(self) -> Result<(), RecordError> {
-        let tmp = self.atomic.temp_path().display().to_string();
-        let file = self
-            .sink
-            .finish()?
-            .into_inner()
-            .map_err(|e| RecordError::Io {
+        let tmp = self.atomic.temp_path().to_path_buf();
+        let file = self.sink.finish()?.into_inner().map_err(|e| {
+            RecordError::Io(crate::record::IoError {
                 what: "cannot write",
                 path: tmp,
                 source: e.into_error(),
-            })?;
-        self.atomic
-            .commit_file(file)
-            .map_err(|source| RecordError::Io {
+            })
+        })?;
+        self.atomic.commit_file(file).map_err(|source| {
+            RecordError::Io(crate::record::IoError {
                 what: "cannot finish",
-                path: self.path.display().to_string(),
+                path: self.path.to_path_buf(),
                 source,
             })
+        })
     }
 }
