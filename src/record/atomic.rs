@@ -16,7 +16,7 @@ pub struct IoError {
 
 impl IoError {
     /// `map_err(IoError::at("cannot open", path))`.
-    pub fn at(what: &'static str, path: &Path) -> impl FnOnce(io::Error) -> IoError {
+    pub fn at(what: &'static str, path: &Path) -> impl FnOnce(io::Error) -> IoError + use<> {
         let path = path.to_path_buf();
         move |source| IoError { what, path, source }
     }
