@@ -16,6 +16,7 @@ mod atomic;
 pub mod compare;
 pub mod diff;
 pub mod fastenc;
+pub mod frame;
 pub mod grid;
 pub mod info;
 mod mcapw;

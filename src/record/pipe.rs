@@ -6,15 +6,12 @@
 
 use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
 
-use super::{RawMessage, fastenc};
+use super::{RawMessage, fastenc, frame};
 use crate::msg::Channel;
 use crate::msg::Message;
 
 /// Bytes of frames per batch.
 const BATCH_BYTES: usize = 256 * 1024;
-
-/// A frame: channel index (u8), log time (u64 LE), length (u32 LE), then the msgpack bytes.
-const FRAME_HEADER: usize = 1 + 8 + 4;
 
 /// The simulation's end.
 pub(crate) struct FrameSender {
@@ -57,28 +54,16 @@ impl FrameSender {
         log_time_ns: u64,
         rec: &Message,
     ) -> Result<Result<(), Closed>, rmp_serde::encode::Error> {
-        let at = self.batch.len();
-        self.batch.extend_from_slice(&[0; FRAME_HEADER]);
+        let at = frame::open(&mut self.batch);
         let ch = fastenc::encode(&mut self.batch, rec)?;
-        self.seal(at, ch, log_time_ns);
+        frame::seal(&mut self.batch, at, ch, log_time_ns);
         Ok(self.flush_if_full())
     }
 
     /// Sends an already-encoded message as it is.
     pub fn push_raw(&mut self, m: &RawMessage) -> Result<(), Closed> {
-        let at = self.batch.len();
-        self.batch.extend_from_slice(&[0; FRAME_HEADER]);
-        self.batch.extend_from_slice(&m.data);
-        self.seal(at, m.channel, m.log_time_ns);
+        frame::push(&mut self.batch, m.channel, m.log_time_ns, &m.data);
         self.flush_if_full()
-    }
-
-    fn seal(&mut self, at: usize, ch: Channel, log_time_ns: u64) {
-        let len =
-            u32::try_from(self.batch.len() - at - FRAME_HEADER).expect("a message is under 4 GiB");
-        self.batch[at] = ch as u8;
-        self.batch[at + 1..at + 9].copy_from_slice(&log_time_ns.to_le_bytes());
-        self.batch[at + 9..at + FRAME_HEADER].copy_from_slice(&len.to_le_bytes());
     }
 
     fn flush_if_full(&mut self) -> Result<(), Closed> {
@@ -120,18 +105,10 @@ impl FrameReceiver {
         mut f: impl FnMut(Channel, u64, &[u8]) -> Result<(), E>,
     ) -> Result<(), E> {
         for mut batch in self.rx {
-            let mut at = 0;
-            while at < batch.len() {
-                let h = &batch[at..at + FRAME_HEADER];
-                let ch = crate::msg::ALL_CHANNELS[usize::from(h[0])];
-                let log_time = u64::from_le_bytes(h[1..9].try_into().expect("8 bytes"));
-                let len = u32::from_le_bytes(h[9..13].try_into().expect("4 bytes")) as usize;
-                f(
-                    ch,
-                    log_time,
-                    &batch[at + FRAME_HEADER..at + FRAME_HEADER + len],
-                )?;
-                at += FRAME_HEADER + len;
+            for fr in frame::frames(&batch) {
+                // The sender wrote every frame of the batch whole, in this program.
+                let (ch, log_time, data) = fr.expect("the pipe's frames are whole");
+                f(ch, log_time, data)?;
             }
             batch.clear();
             // The sender may have stopped taking spares; then the buffer is just freed.

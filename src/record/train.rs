@@ -24,7 +24,7 @@ use crate::learn::dqn::Model;
 use crate::learn::train::TrainStateRef;
 use crate::learn::train::{TrainState, Trainer};
 use crate::msg::Message;
-use crate::msg::{ALL_CHANNELS, PROGRAM_VERSION, RunEnd, TrainEpisode};
+use crate::msg::{PROGRAM_VERSION, RunEnd, TrainEpisode};
 
 /// The magic string of a checkpoint file.
 pub const CHECKPOINT_MAGIC: &str = "uwhunt-checkpoint";
@@ -293,11 +293,7 @@ impl Sink for TeeSink {
         let mut data = Vec::new();
         let channel = fastenc::encode(&mut data, &rec)?;
         if self.keep {
-            self.frames.push(channel as u8);
-            self.frames.extend_from_slice(&log_time_ns.to_le_bytes());
-            let len = u32::try_from(data.len()).expect("a message is under 4 GiB");
-            self.frames.extend_from_slice(&len.to_le_bytes());
-            self.frames.extend_from_slice(&data);
+            super::frame::push(&mut self.frames, channel, log_time_ns, &data);
         }
         self.out.sink.write_raw(&RawMessage {
             channel,
@@ -309,28 +305,15 @@ impl Sink for TeeSink {
 
 /// Parses a blob of frames back into messages.
 fn frames_to_messages(frames: &[u8]) -> Result<Vec<RawMessage>, String> {
-    let mut out = Vec::new();
-    let mut at = 0;
-    while at < frames.len() {
-        let h = frames
-            .get(at..at + 13)
-            .ok_or_else(|| format!("frame header cut at byte {at}"))?;
-        let ch = *ALL_CHANNELS
-            .get(usize::from(h[0]))
-            .ok_or_else(|| format!("unknown channel {} at byte {at}", h[0]))?;
-        let t = u64::from_le_bytes(h[1..9].try_into().expect("8 bytes"));
-        let len = u32::from_le_bytes(h[9..13].try_into().expect("4 bytes")) as usize;
-        let data = frames
-            .get(at + 13..at + 13 + len)
-            .ok_or_else(|| format!("frame cut at byte {at}"))?;
-        out.push(RawMessage {
-            channel: ch,
-            log_time_ns: t,
-            data: data.to_vec(),
-        });
-        at += 13 + len;
-    }
-    Ok(out)
+    super::frame::frames(frames)
+        .map(|f| {
+            f.map(|(channel, log_time_ns, data)| RawMessage {
+                channel,
+                log_time_ns,
+                data: data.to_vec(),
+            })
+        })
+        .collect()
 }
 
 /// What a finished training run reports.
