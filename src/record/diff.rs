@@ -9,7 +9,7 @@ use std::collections::BTreeMap;
 
 use serde::Serialize;
 
-use super::compare::{decode, show};
+use super::compare::{compare_values, decode};
 use super::{ReadError, read_messages};
 use crate::msg::{CHANNELS, Channel};
 
@@ -100,89 +100,6 @@ pub fn config_differences(a_toml: &str, b_toml: &str) -> Vec<ConfigDifference> {
         .collect()
 }
 
-fn number(v: &rmpv::Value) -> Option<f64> {
-    v.as_f64()
-        .or_else(|| v.as_u64().map(|x| x as f64))
-        .or_else(|| v.as_i64().map(|x| x as f64))
-}
-
-/// Walks two messages; records the largest numeric differences per folded path and returns the
-/// first field that differs beyond the tolerance.
-fn compare_values(
-    a: &rmpv::Value,
-    b: &rmpv::Value,
-    tol: f64,
-    path: &mut String,
-    folded: &mut String,
-    max_abs: &mut BTreeMap<String, f64>,
-    first: &mut Option<(String, String, String)>,
-) {
-    use rmpv::Value::{Array, Map};
-    match (a, b) {
-        (Map(x), Map(y)) => {
-            for (k, va) in x {
-                let key = k.as_str().unwrap_or("?");
-                let (pl, fl) = (path.len(), folded.len());
-                for p in [&mut *path, &mut *folded] {
-                    if !p.is_empty() {
-                        p.push('.');
-                    }
-                    p.push_str(key);
-                }
-                match y.iter().find(|(kb, _)| kb == k) {
-                    Some((_, vb)) => compare_values(va, vb, tol, path, folded, max_abs, first),
-                    None => {
-                        first.get_or_insert_with(|| (path.clone(), show(va), "<absent>".into()));
-                    }
-                }
-                path.truncate(pl);
-                folded.truncate(fl);
-            }
-        }
-        (Array(x), Array(y)) => {
-            for (i, (va, vb)) in x.iter().zip(y).enumerate() {
-                let (pl, fl) = (path.len(), folded.len());
-                path.push_str(&format!("[{i}]"));
-                folded.push_str("[]");
-                compare_values(va, vb, tol, path, folded, max_abs, first);
-                path.truncate(pl);
-                folded.truncate(fl);
-            }
-            if x.len() != y.len() {
-                first.get_or_insert_with(|| {
-                    (
-                        format!("{path}.len"),
-                        x.len().to_string(),
-                        y.len().to_string(),
-                    )
-                });
-            }
-        }
-        _ => match (number(a), number(b)) {
-            (Some(x), Some(y)) => {
-                let d = (x - y).abs();
-                let differs = if x.is_finite() && y.is_finite() {
-                    d > tol
-                } else {
-                    x.to_bits() != y.to_bits()
-                };
-                if d > 0.0 && d.is_finite() {
-                    let e = max_abs.entry(folded.clone()).or_insert(0.0);
-                    *e = e.max(d);
-                }
-                if differs {
-                    first.get_or_insert_with(|| (path.clone(), show(a), show(b)));
-                }
-            }
-            _ => {
-                if a != b {
-                    first.get_or_insert_with(|| (path.clone(), show(a), show(b)));
-                }
-            }
-        },
-    }
-}
-
 type Groups = BTreeMap<(usize, Option<u32>), Vec<rmpv::Value>>;
 
 fn group(bytes: &[u8], channels: &[String]) -> Result<(String, Groups), ReadError> {
@@ -250,17 +167,7 @@ pub fn diff(
         let xb = gb.get(key).unwrap_or(&empty);
         for (pos, (va, vb)) in xa.iter().zip(xb).enumerate() {
             cd.compared += 1;
-            let mut first = None;
-            compare_values(
-                va,
-                vb,
-                tolerance,
-                &mut String::new(),
-                &mut String::new(),
-                &mut cd.max_abs_diff,
-                &mut first,
-            );
-            if let Some((f, sa, sb)) = first {
+            if let Some((f, sa, sb)) = compare_values(va, vb, tolerance, &mut cd.max_abs_diff) {
                 cd.differing += 1;
                 cd.first.get_or_insert_with(|| FirstDivergence {
                     episode,
