@@ -13,6 +13,7 @@
 pub mod cli;
 pub mod config;
 pub mod core;
+pub mod experiment;
 #[cfg(feature = "rerun")]
 pub mod export;
 pub mod game;

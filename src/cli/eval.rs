@@ -9,9 +9,7 @@ use clap::Args;
 use serde::Serialize;
 
 use super::ScenarioArgs;
-use crate::core::world::NullSink;
-use crate::msg::{EpisodeEnd, Outcome};
-use crate::policies::World;
+use crate::experiment::eval::{EvalStats, VsStats, run_episodes, stats};
 
 #[derive(Debug, Args)]
 pub struct EvalArgs {
@@ -47,18 +45,6 @@ pub struct EvalArgs {
     pub json: bool,
 }
 
-/// `eval --vs`: the reference run and how the evaluated team compares.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct VsStats {
-    #[serde(flatten)]
-    pub stats: EvalStats,
-    /// Mean capture time of the evaluated hunters over the reference's (absent when either
-    /// captured nothing).
-    pub capture_time_ratio: Option<f64>,
-    /// Capture rate of the evaluated hunters minus the reference's.
-    pub capture_rate_difference: f64,
-}
-
 /// What `eval --json` prints: the statistics and, with `--vs`, the reference's.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 struct EvalOutput {
@@ -68,96 +54,15 @@ struct EvalOutput {
     vs: Option<VsStats>,
 }
 
-/// The statistics `eval` reports.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct EvalStats {
-    pub hunters: String,
-    pub target: String,
-    pub delay_model: String,
-    pub episodes: u32,
-    pub captures: u32,
-    pub capture_rate: f64,
-    pub mean_capture_slots: Option<f64>,
-    pub median_capture_slots: Option<f64>,
-    pub escapes: u32,
-    pub collisions: u32,
-    pub timeouts: u32,
-    pub mean_payoff_system: f64,
-    pub mean_belief_age_s: f64,
-}
-
-/// Runs every episode of `sim` on `threads` threads; the ends come back in episode order.
-pub fn run_episodes(sim: &World, threads: usize) -> Vec<EpisodeEnd> {
-    let n = sim.cfg.run.episodes as usize;
-    let threads = threads.clamp(1, n.max(1));
-    let mut ends: Vec<Option<EpisodeEnd>> = vec![None; n];
-    std::thread::scope(|s| {
-        let chunks: Vec<_> = ends.chunks_mut(n.div_ceil(threads)).enumerate().collect();
-        let size = n.div_ceil(threads);
-        for (k, chunk) in chunks {
-            s.spawn(move || {
-                for (j, slot) in chunk.iter_mut().enumerate() {
-                    let e = (k * size + j) as u32;
-                    let summary = sim
-                        .run_episode(e, 0, &mut NullSink)
-                        .expect("NullSink never fails");
-                    *slot = Some(summary.end);
-                }
-            });
-        }
-    });
-    ends.into_iter()
-        .map(|e| e.expect("every episode ran"))
-        .collect()
-}
-
-/// Statistics over episode ends (in episode order).
-pub fn stats(sim: &World, ends: &[EpisodeEnd]) -> EvalStats {
-    let mut capture_slots: Vec<f64> = ends
-        .iter()
-        .filter(|e| e.outcome == Outcome::Capture)
-        .map(|e| f64::from(e.slots))
-        .collect();
-    let count = |o: Outcome| ends.iter().filter(|e| e.outcome == o).count() as u32;
-    let n = ends.len().max(1) as f64;
-    let captures = capture_slots.len() as u32;
-    let mean = (!capture_slots.is_empty())
-        .then(|| capture_slots.iter().sum::<f64>() / capture_slots.len() as f64);
-    capture_slots.sort_by(f64::total_cmp);
-    let median = (!capture_slots.is_empty()).then(|| {
-        let k = capture_slots.len();
-        if k % 2 == 1 {
-            capture_slots[k / 2]
-        } else {
-            0.5 * (capture_slots[k / 2 - 1] + capture_slots[k / 2])
-        }
-    });
-    let cfg = &sim.cfg;
-    EvalStats {
-        hunters: format!("{:?}", cfg.policy.hunters).to_lowercase(),
-        target: format!("{:?}", cfg.policy.target).to_lowercase(),
-        delay_model: format!("{:?}", cfg.delay.model).to_lowercase(),
-        episodes: ends.len() as u32,
-        captures,
-        capture_rate: f64::from(captures) / n,
-        mean_capture_slots: mean,
-        median_capture_slots: median,
-        escapes: count(Outcome::Escape),
-        collisions: count(Outcome::Collision),
-        timeouts: count(Outcome::Timeout),
-        mean_payoff_system: ends.iter().map(|e| e.payoff_system).sum::<f64>() / n,
-        mean_belief_age_s: ends.iter().map(|e| e.mean_belief_age_s).sum::<f64>() / n,
-    }
-}
-
-fn line(s: &EvalStats) -> String {
+fn line(e: &EvalStats) -> String {
     let f = |x: Option<f64>| x.map_or("-".into(), |v| format!("{v:.1}"));
+    let s = &e.outcomes;
     format!(
         "{} vs {} ({} delay), {} episodes: capture rate {:.3}, capture time mean {} median {} slots; \
          escape {}, collision {}, timeout {}; mean P_E {:.4}, mean belief age {:.3} s",
-        s.hunters,
-        s.target,
-        s.delay_model,
+        e.hunters,
+        e.target,
+        e.delay_model,
         s.episodes,
         s.capture_rate,
         f(s.mean_capture_slots),
@@ -229,17 +134,7 @@ pub fn run(args: EvalArgs) -> Result<()> {
         None => run_episodes(&sim, threads),
     };
     let s = stats(&sim, &ends);
-    let vs = reference.map(|r| {
-        let v = stats(&r, &run_episodes(&r, threads));
-        VsStats {
-            capture_time_ratio: match (s.mean_capture_slots, v.mean_capture_slots) {
-                (Some(a), Some(b)) if b > 0.0 => Some(a / b),
-                _ => None,
-            },
-            capture_rate_difference: s.capture_rate - v.capture_rate,
-            stats: v,
-        }
-    });
+    let vs = reference.map(|r| VsStats::of(&s, stats(&r, &run_episodes(&r, threads))));
     if args.json {
         let out = EvalOutput { stats: s, vs };
         outln!(

@@ -258,7 +258,7 @@ pub fn parse_seeds(spec: &str, base: u64) -> Result<Vec<u64>> {
 /// Runs every episode of `cfg` with the given hunters (and model) and returns the ends.
 fn run_team(cfg: &Config, model: Option<Model>) -> Result<Vec<EpisodeEnd>> {
     let sim = crate::policies::World::new(cfg, model.map(std::sync::Arc::new))?;
-    Ok(super::eval::run_episodes(&sim, 1))
+    Ok(crate::experiment::eval::run_episodes(&sim, 1))
 }
 
 /// `cfg`'s evaluation config: the evaluation seed, `episodes` episodes, these hunters.
@@ -320,18 +320,18 @@ fn run_unit(
         0,
     );
     let pursuit_vs_target = if cfg.policy.target == TargetPolicyKind::Dqn {
-        Some(paper::team_eval(&run_team(
+        Some(paper::OutcomeStats::of(&run_team(
             &eval_config(&cfg, eval_n, HunterPolicyKind::Pursuit),
             Some(model.clone()),
         )?))
     } else {
         None
     };
-    let eval = paper::team_eval(&run_team(
+    let eval = paper::OutcomeStats::of(&run_team(
         &eval_config(&cfg, eval_n, HunterPolicyKind::Dqn),
         Some(model),
     )?);
-    let u = paper::team_eval(&run_team(
+    let u = paper::OutcomeStats::of(&run_team(
         &eval_config(&cfg, eval_n, HunterPolicyKind::Dqn),
         Some(untrained),
     )?);
@@ -386,8 +386,8 @@ fn run_reference(cell: &Cell, seed: u64, eval_n: u32) -> Result<ReferenceResult>
         delay: cell.delay.into(),
         tau_max_n: cell.tau_max_n,
         seed,
-        pursuit: paper::team_eval(&with.ends),
-        random: paper::team_eval(&random),
+        pursuit: paper::OutcomeStats::of(&with.ends),
+        random: paper::OutcomeStats::of(&random),
         conditions: with.finish(calm.as_ref()),
     })
 }

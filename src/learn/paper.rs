@@ -29,7 +29,6 @@ use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 
-use super::kendall::consistency;
 use super::stats::{self, Interval};
 use crate::core::rng::{RUN_SCOPE, Stream};
 use crate::core::world::Sink;
@@ -145,48 +144,7 @@ pub fn convergence_episode(windowed: &[Option<f64>], window: usize) -> Option<u3
     (f > hinge_critical_value(blocks.len())).then(|| ((c + 1) * w) as u32)
 }
 
-/// A team's greedy evaluation: outcomes, reward and consistency over its episodes.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct TeamEval {
-    pub episodes: u32,
-    pub capture_rate: f64,
-    pub mean_capture_slots: Option<f64>,
-    pub collisions: u32,
-    pub escapes: u32,
-    /// Mean over the episodes of the summed slot rewards.
-    pub mean_reward: f64,
-    /// Kendall consistency (tau-a, mean over UUV pairs) of the episodes' P_i.
-    pub kappa_a: Option<f64>,
-}
-
-/// The evaluation summary of `ends` (in episode order).
-pub fn team_eval(ends: &[EpisodeEnd]) -> TeamEval {
-    let n = ends.len().max(1) as f64;
-    let caps: Vec<f64> = ends
-        .iter()
-        .filter(|e| e.outcome == Outcome::Capture)
-        .map(|e| f64::from(e.slots))
-        .collect();
-    let m = ends.first().map_or(0, |e| e.payoff_uuv.len());
-    let payoffs: Vec<Vec<f64>> = (0..m)
-        .map(|i| ends.iter().map(|e| e.payoff_uuv[i]).collect())
-        .collect();
-    let kappa = (ends.len() >= 2 && m >= 2)
-        .then(|| consistency(&payoffs).a)
-        .filter(|k| k.is_finite());
-    TeamEval {
-        episodes: ends.len() as u32,
-        capture_rate: caps.len() as f64 / n,
-        mean_capture_slots: stats::mean(&caps),
-        collisions: ends
-            .iter()
-            .filter(|e| e.outcome == Outcome::Collision)
-            .count() as u32,
-        escapes: ends.iter().filter(|e| e.outcome == Outcome::Escape).count() as u32,
-        mean_reward: ends.iter().map(|e| e.reward_total).sum::<f64>() / n,
-        kappa_a: kappa,
-    }
-}
+pub use super::stats::OutcomeStats;
 
 /// What a training curve (one `/train/episode` per episode) comes to.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -408,12 +366,12 @@ pub struct UnitResult {
     /// never learns, exploring as the trained one did.
     pub no_learning: CurveSummary,
     /// Greedy evaluation of the trained network and of the untrained one.
-    pub eval: TeamEval,
-    pub untrained: TeamEval,
+    pub eval: OutcomeStats,
+    pub untrained: OutcomeStats,
     /// With a learning target (`policy.target = "dqn"`): the pursuit team against this run's
     /// trained target, on the same evaluation episodes.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub pursuit_vs_target: Option<TeamEval>,
+    pub pursuit_vs_target: Option<OutcomeStats>,
 }
 
 /// The (delay, level, variant) groups of `units`, in report order: delay none first, levels
@@ -454,14 +412,14 @@ pub fn pursuit_section(units: &[UnitResult], refs: &[ReferenceResult]) -> String
             .iter()
             .filter(|u| u.delay == d && u.tau_max_n == t && u.variant == v)
             .collect();
-        let pursuit = |u: &UnitResult| -> Option<TeamEval> {
+        let pursuit = |u: &UnitResult| -> Option<OutcomeStats> {
             u.pursuit_vs_target.clone().or_else(|| {
                 refs.iter()
                     .find(|r| r.delay == u.delay && r.tau_max_n == u.tau_max_n && r.seed == u.seed)
                     .map(|r| r.pursuit.clone())
             })
         };
-        let rate = |e: &TeamEval, k: u32| f64::from(k) / f64::from(e.episodes.max(1));
+        let rate = |e: &OutcomeStats, k: u32| f64::from(k) / f64::from(e.episodes.max(1));
         let ok = g
             .iter()
             .filter(|u| {
@@ -536,7 +494,7 @@ pub fn target_section(units: &[UnitResult]) -> String {
             .iter()
             .filter(|u| u.delay == d && u.tau_max_n == t && u.variant == v)
             .collect();
-        let p: Vec<&TeamEval> = g
+        let p: Vec<&OutcomeStats> = g
             .iter()
             .filter_map(|u| u.pursuit_vs_target.as_ref())
             .collect();
@@ -580,9 +538,9 @@ pub struct ReferenceResult {
     pub delay: String,
     pub tau_max_n: f64,
     pub seed: u64,
-    pub pursuit: TeamEval,
+    pub pursuit: OutcomeStats,
     /// Uniformly random commands (accelerations and turns).
-    pub random: TeamEval,
+    pub random: OutcomeStats,
     /// Measured from the pursuit team's episodes.
     pub conditions: Conditions,
 }
@@ -848,7 +806,7 @@ fn curve_row(
     tau: f64,
     team: &str,
     runs: &[&CurveSummary],
-    evals: &[&TeamEval],
+    evals: &[&OutcomeStats],
 ) -> Row {
     let conv: Vec<f64> = runs
         .iter()
@@ -864,7 +822,7 @@ fn curve_row(
     r
 }
 
-fn eval_row(delay: &str, tau: f64, team: &str, evals: &[&TeamEval]) -> Row {
+fn eval_row(delay: &str, tau: f64, team: &str, evals: &[&OutcomeStats]) -> Row {
     Row {
         delay: delay.into(),
         tau_max_n: tau,
@@ -911,7 +869,7 @@ pub fn rows(units: &[UnitResult], refs: &[ReferenceResult]) -> Vec<Row> {
                 continue;
             }
             let runs: Vec<&CurveSummary> = v.iter().map(|u| &u.training).collect();
-            let evals: Vec<&TeamEval> = v.iter().map(|u| &u.eval).collect();
+            let evals: Vec<&OutcomeStats> = v.iter().map(|u| &u.eval).collect();
             out.push(curve_row(&d, t, variant, &runs, &evals));
         }
         let m: Vec<&UnitResult> = here
@@ -920,7 +878,7 @@ pub fn rows(units: &[UnitResult], refs: &[ReferenceResult]) -> Vec<Row> {
             .filter(|u| u.variant == "modified")
             .collect();
         let base = if m.is_empty() { here.clone() } else { m };
-        let untrained: Vec<&TeamEval> = base.iter().map(|u| &u.untrained).collect();
+        let untrained: Vec<&OutcomeStats> = base.iter().map(|u| &u.untrained).collect();
         out.push(eval_row(&d, t, "untrained network", &untrained));
         let nl: Vec<&CurveSummary> = base.iter().map(|u| &u.no_learning).collect();
         out.push(curve_row(&d, t, "never learns (training curve)", &nl, &[]));
@@ -929,9 +887,9 @@ pub fn rows(units: &[UnitResult], refs: &[ReferenceResult]) -> Vec<Row> {
             .filter(|r| r.delay == d && r.tau_max_n == t)
             .collect();
         if !r.is_empty() {
-            let p: Vec<&TeamEval> = r.iter().map(|r| &r.pursuit).collect();
+            let p: Vec<&OutcomeStats> = r.iter().map(|r| &r.pursuit).collect();
             out.push(eval_row(&d, t, "pursuit", &p));
-            let q: Vec<&TeamEval> = r.iter().map(|r| &r.random).collect();
+            let q: Vec<&OutcomeStats> = r.iter().map(|r| &r.random).collect();
             out.push(eval_row(&d, t, "random turns", &q));
         }
     }

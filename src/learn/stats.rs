@@ -3,7 +3,77 @@
 //! deterministic: every sum runs in a fixed order, and the only randomness (the Monte Carlo
 //! sign-flip test past 20 seeds) draws from a stream the caller names.
 
+use serde::{Deserialize, Serialize};
+
 use crate::core::rng::Stream;
+use crate::msg::{EpisodeEnd, Outcome};
+
+/// What a team's episodes came to: the one outcome-statistics type of `eval`, the paper's
+/// evaluations and its reference teams.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct OutcomeStats {
+    pub episodes: u32,
+    pub captures: u32,
+    pub capture_rate: f64,
+    /// Over the captures (none without one).
+    pub mean_capture_slots: Option<f64>,
+    pub median_capture_slots: Option<f64>,
+    pub escapes: u32,
+    pub collisions: u32,
+    pub timeouts: u32,
+    /// Mean over the episodes of the summed slot rewards.
+    pub mean_reward: f64,
+    /// Mean over the episodes of the system payoff P_E.
+    pub mean_payoff_system: f64,
+    pub mean_belief_age_s: f64,
+    /// Kendall consistency (tau-a, mean over UUV pairs) of the episodes' P_i (none under two
+    /// episodes or two UUVs, or when undefined).
+    pub kappa_a: Option<f64>,
+}
+
+impl OutcomeStats {
+    /// The statistics of `ends` (in episode order).
+    pub fn of(ends: &[EpisodeEnd]) -> OutcomeStats {
+        let n = ends.len().max(1) as f64;
+        let mut caps: Vec<f64> = ends
+            .iter()
+            .filter(|e| e.outcome == Outcome::Capture)
+            .map(|e| f64::from(e.slots))
+            .collect();
+        let count = |o: Outcome| ends.iter().filter(|e| e.outcome == o).count() as u32;
+        let m = ends.first().map_or(0, |e| e.payoff_uuv.len());
+        let payoffs: Vec<Vec<f64>> = (0..m)
+            .map(|i| ends.iter().map(|e| e.payoff_uuv[i]).collect())
+            .collect();
+        let kappa_a = (ends.len() >= 2 && m >= 2)
+            .then(|| super::kendall::consistency(&payoffs).a)
+            .filter(|k| k.is_finite());
+        let mean_capture_slots = mean(&caps);
+        caps.sort_by(f64::total_cmp);
+        let median_capture_slots = (!caps.is_empty()).then(|| {
+            let k = caps.len();
+            if k % 2 == 1 {
+                caps[k / 2]
+            } else {
+                0.5 * (caps[k / 2 - 1] + caps[k / 2])
+            }
+        });
+        OutcomeStats {
+            episodes: ends.len() as u32,
+            captures: caps.len() as u32,
+            capture_rate: caps.len() as f64 / n,
+            mean_capture_slots,
+            median_capture_slots,
+            escapes: count(Outcome::Escape),
+            collisions: count(Outcome::Collision),
+            timeouts: count(Outcome::Timeout),
+            mean_reward: ends.iter().map(|e| e.reward_total).sum::<f64>() / n,
+            mean_payoff_system: ends.iter().map(|e| e.payoff_system).sum::<f64>() / n,
+            mean_belief_age_s: ends.iter().map(|e| e.mean_belief_age_s).sum::<f64>() / n,
+            kappa_a,
+        }
+    }
+}
 
 /// The arithmetic mean; None when empty.
 pub fn mean(x: &[f64]) -> Option<f64> {

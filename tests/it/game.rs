@@ -1,6 +1,6 @@
 //! The game policies and `uwhunt eval`.
 
-use uwhunt::cli::eval::{run_episodes, stats};
+use uwhunt::experiment::eval::{run_episodes, stats};
 use uwhunt::msg::{Channel, GameDecision};
 use uwhunt::policies::World;
 

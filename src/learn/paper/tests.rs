@@ -1,6 +1,7 @@
 use std::io::Write;
 
 use super::*;
+use crate::learn::kendall::consistency;
 
 /// Writes past the test harness's capture: the calibration figures are meant to be read.
 fn say(line: &str) {
