@@ -1,4 +1,5 @@
-//! Experiments as a library: evaluation of a matchup over seeded episodes (`eval`). The CLI
-//! parses and prints around it.
+//! Experiments as a library: evaluation of a matchup over seeded episodes (`eval`) and the
+//! paper's grid of units (`paper`). The CLI parses and prints around them.
 
 pub mod eval;
+pub mod paper;
