@@ -7,22 +7,6 @@ use serde::{Deserialize, Serialize};
 
 use crate::config::ObservationKind;
 
-/// One message handed to a sink (`core::world::Sink`), by value (a sink may keep it, e.g. to
-/// encode it on another thread): one variant per recorded channel.
-#[derive(Debug, Clone, PartialEq)]
-pub enum Message {
-    RunStart(RunStart),
-    EpisodeStart(EpisodeStart),
-    SimStep(SimStep),
-    SubStep(SubStep),
-    Packet(Packet),
-    EpisodeEnd(EpisodeEnd),
-    RunEnd(RunEnd),
-    GameDecision(GameDecision),
-    /// Written by the trainer, never by the world.
-    TrainEpisode(TrainEpisode),
-}
-
 /// A decision for one slot: acceleration of the reference speed and heading change.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
 pub struct Command {
@@ -95,54 +79,71 @@ pub const PROGRAM_VERSION: &str = env!("CARGO_PKG_VERSION");
 /// same version apart where that matters (a paper unit's digest). Never written to a recording.
 pub const SOURCE_DIGEST: &str = env!("UWHUNT_SOURCE_DIGEST");
 
-/// The channels, in the order they are registered in a file.
-pub const CHANNELS: &[ChannelSpec] = &[
-    ChannelSpec {
-        topic: "/run/start",
-        schema: "uwhunt.RunStart",
-        file: "run_start.json",
-    },
-    ChannelSpec {
-        topic: "/episode/start",
-        schema: "uwhunt.EpisodeStart",
-        file: "episode_start.json",
-    },
-    ChannelSpec {
-        topic: "/sim/step",
-        schema: "uwhunt.SimStep",
-        file: "sim_step.json",
-    },
-    ChannelSpec {
-        topic: "/sim/substep",
-        schema: "uwhunt.SubStep",
-        file: "sim_substep.json",
-    },
-    ChannelSpec {
-        topic: "/acoustic/packet",
-        schema: "uwhunt.Packet",
-        file: "acoustic_packet.json",
-    },
-    ChannelSpec {
-        topic: "/episode/end",
-        schema: "uwhunt.EpisodeEnd",
-        file: "episode_end.json",
-    },
-    ChannelSpec {
-        topic: "/run/end",
-        schema: "uwhunt.RunEnd",
-        file: "run_end.json",
-    },
-    ChannelSpec {
-        topic: "/game/decision",
-        schema: "uwhunt.GameDecision",
-        file: "game_decision.json",
-    },
-    ChannelSpec {
-        topic: "/train/episode",
-        schema: "uwhunt.TrainEpisode",
-        file: "train_episode.json",
-    },
-];
+/// One declaration per channel: its variant (in [`Channel`] and [`Message`]) with the
+/// message struct, its index (the order channels are registered in a file), topic, schema
+/// name and schema file in `schemas/`. The macro yields [`Channel`], [`ALL_CHANNELS`],
+/// [`CHANNELS`], [`SCHEMAS`] (embedded at build time), [`Message`] and its
+/// [`Message::channel`] and [`Message::write_named`] (rmp-serde's named map, the encoding every
+/// channel has; `record::fastenc` writes the same bytes faster for the high-volume ones).
+macro_rules! channels {
+    ($( $(#[$doc:meta])* $variant:ident($ty:ty) = $idx:literal, $topic:literal, $schema:literal, $file:literal; )*) => {
+        /// Index of each channel in [`CHANNELS`].
+        #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+        pub enum Channel {
+            $($variant = $idx,)*
+        }
+
+        /// How many channels there are.
+        pub const NUM_CHANNELS: usize = [$(stringify!($variant)),*].len();
+
+        /// Every channel, in [`CHANNELS`] order (index = `Channel as usize`).
+        pub const ALL_CHANNELS: [Channel; NUM_CHANNELS] = [$(Channel::$variant,)*];
+
+        /// The channels, in the order they are registered in a file.
+        pub const CHANNELS: &[ChannelSpec] = &[
+            $(ChannelSpec { topic: $topic, schema: $schema, file: $file },)*
+        ];
+
+        /// The JSON Schema text of each channel, in [`CHANNELS`] order, embedded at build time.
+        pub const SCHEMAS: &[&str] = &[$(include_str!(concat!("../schemas/", $file)),)*];
+
+        /// One message handed to a sink (`core::world::Sink`), by value (a sink may keep it,
+        /// e.g. to encode it on another thread): one variant per recorded channel.
+        #[derive(Debug, Clone, PartialEq)]
+        pub enum Message {
+            $($(#[$doc])* $variant($ty),)*
+        }
+
+        impl Message {
+            /// The channel the message goes to.
+            pub fn channel(&self) -> Channel {
+                match self {
+                    $(Message::$variant(_) => Channel::$variant,)*
+                }
+            }
+
+            /// Appends the message as rmp-serde's named map (what every recording holds).
+            pub fn write_named(&self, out: &mut Vec<u8>) -> Result<(), rmp_serde::encode::Error> {
+                match self {
+                    $(Message::$variant(m) => rmp_serde::encode::write_named(out, m),)*
+                }
+            }
+        }
+    };
+}
+
+channels! {
+    RunStart(RunStart) = 0, "/run/start", "uwhunt.RunStart", "run_start.json";
+    EpisodeStart(EpisodeStart) = 1, "/episode/start", "uwhunt.EpisodeStart", "episode_start.json";
+    SimStep(SimStep) = 2, "/sim/step", "uwhunt.SimStep", "sim_step.json";
+    SubStep(SubStep) = 3, "/sim/substep", "uwhunt.SubStep", "sim_substep.json";
+    Packet(Packet) = 4, "/acoustic/packet", "uwhunt.Packet", "acoustic_packet.json";
+    EpisodeEnd(EpisodeEnd) = 5, "/episode/end", "uwhunt.EpisodeEnd", "episode_end.json";
+    RunEnd(RunEnd) = 6, "/run/end", "uwhunt.RunEnd", "run_end.json";
+    GameDecision(GameDecision) = 7, "/game/decision", "uwhunt.GameDecision", "game_decision.json";
+    /// Written by the trainer, never by the world.
+    TrainEpisode(TrainEpisode) = 8, "/train/episode", "uwhunt.TrainEpisode", "train_episode.json";
+}
 
 /// One channel: topic, schema name and the schema's file in `schemas/`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -151,46 +152,6 @@ pub struct ChannelSpec {
     pub schema: &'static str,
     pub file: &'static str,
 }
-
-/// The JSON Schema text of each channel, in [`CHANNELS`] order, embedded at build time.
-pub const SCHEMAS: &[&str] = &[
-    include_str!("../schemas/run_start.json"),
-    include_str!("../schemas/episode_start.json"),
-    include_str!("../schemas/sim_step.json"),
-    include_str!("../schemas/sim_substep.json"),
-    include_str!("../schemas/acoustic_packet.json"),
-    include_str!("../schemas/episode_end.json"),
-    include_str!("../schemas/run_end.json"),
-    include_str!("../schemas/game_decision.json"),
-    include_str!("../schemas/train_episode.json"),
-];
-
-/// Index of each channel in [`CHANNELS`].
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
-pub enum Channel {
-    RunStart = 0,
-    EpisodeStart = 1,
-    SimStep = 2,
-    SubStep = 3,
-    Packet = 4,
-    EpisodeEnd = 5,
-    RunEnd = 6,
-    GameDecision = 7,
-    TrainEpisode = 8,
-}
-
-/// Every channel, in [`CHANNELS`] order (index = `Channel as usize`).
-pub const ALL_CHANNELS: [Channel; 9] = [
-    Channel::RunStart,
-    Channel::EpisodeStart,
-    Channel::SimStep,
-    Channel::SubStep,
-    Channel::Packet,
-    Channel::EpisodeEnd,
-    Channel::RunEnd,
-    Channel::GameDecision,
-    Channel::TrainEpisode,
-];
 
 impl Channel {
     pub fn spec(self) -> &'static ChannelSpec {

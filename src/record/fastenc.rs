@@ -302,24 +302,12 @@ pub fn packet(out: &mut Vec<u8>, m: &Packet) {
 /// Encodes any record exactly as a recording holds it (the hand encoders for the two
 /// high-volume channels, rmp-serde's named maps for the rest); returns its channel.
 pub fn encode(out: &mut Vec<u8>, rec: &Message) -> Result<Channel, rmp_serde::encode::Error> {
-    use rmp_serde::encode::write_named as named;
-    Ok(match rec {
-        Message::RunStart(m) => named(out, m).map(|_| Channel::RunStart)?,
-        Message::EpisodeStart(m) => named(out, m).map(|_| Channel::EpisodeStart)?,
-        Message::SimStep(m) => {
-            sim_step(out, m);
-            Channel::SimStep
-        }
-        Message::SubStep(m) => named(out, m).map(|_| Channel::SubStep)?,
-        Message::Packet(m) => {
-            packet(out, m);
-            Channel::Packet
-        }
-        Message::EpisodeEnd(m) => named(out, m).map(|_| Channel::EpisodeEnd)?,
-        Message::RunEnd(m) => named(out, m).map(|_| Channel::RunEnd)?,
-        Message::GameDecision(m) => named(out, m).map(|_| Channel::GameDecision)?,
-        Message::TrainEpisode(m) => named(out, m).map(|_| Channel::TrainEpisode)?,
-    })
+    match rec {
+        Message::SimStep(m) => sim_step(out, m),
+        Message::Packet(m) => packet(out, m),
+        other => other.write_named(out)?,
+    }
+    Ok(rec.channel())
 }
 
 #[cfg(test)]
