@@ -272,45 +272,41 @@ impl GridArgs {
 /// Prints the units, the trainings and the cost estimate (stderr), from a speed probe of this
 /// machine. With `threads`, also the wall time on that many threads.
 fn describe(g: &Grid, threads: Option<usize>) {
-    {
-        let episodes = g.base.dqn.episodes;
-        let runs = g.runs();
-        let refs = g.plan.units.len() - runs;
-        let probe = measure_speed(&g.cells[0].cfg);
-        // Per run: the training, its never-learning twin (acting only) and two greedy
-        // evaluations; the reference sets are acting-only episodes too (pursuit twice, random
-        // once).
-        let eval = f64::from(g.plan.eval_episodes);
-        let train_s = f64::from(episodes) * probe.slots_per_episode * LEARNED_EPISODE_FACTOR
-            / probe.train_slots_per_s;
-        let act_episodes =
-            runs as f64 * (f64::from(episodes) + 2.0 * eval) + refs as f64 * 3.0 * eval;
-        let core_h = (runs as f64 * train_s
-            + act_episodes * probe.slots_per_episode / probe.act_slots_per_s)
-            / 3600.0;
-        eprintln!(
-            "paper: {} units: {runs} trainings ({} cells x {} seeds) of {episodes} episodes, each \
-             with a never-learning twin and greedy evaluations, plus {refs} reference sets; \
-             estimated {core_h:.2} core-hours (about {:.1} min for one training unit){} (probe here: {:.0} slots/s training with a full replay \
-             memory, {:.0} slots/s acting only, {:.0} slots per episode, and training episodes \
-             taken {LEARNED_EPISODE_FACTOR}x longer as on the paper scenario; learned policies \
-             change episode lengths, so read it as a rough figure)",
-            g.plan.units.len(),
-            g.cells.len(),
-            g.plan.seeds.len(),
-            (train_s
-                + (f64::from(episodes) + 2.0 * eval) * probe.slots_per_episode
-                    / probe.act_slots_per_s)
-                / 60.0,
-            threads.map_or(String::new(), |t| format!(
-                ", about {:.2} h wall on {t} threads",
-                core_h / t as f64
-            )),
-            probe.train_slots_per_s,
-            probe.act_slots_per_s,
-            probe.slots_per_episode,
-        );
-    }
+    let episodes = g.base.dqn.episodes;
+    let runs = g.runs();
+    let refs = g.plan.units.len() - runs;
+    let probe = measure_speed(&g.cells[0].cfg);
+    // Per run: the training, its never-learning twin (acting only) and two greedy
+    // evaluations; the reference sets are acting-only episodes too (pursuit twice, random
+    // once).
+    let eval = f64::from(g.plan.eval_episodes);
+    let train_s = f64::from(episodes) * probe.slots_per_episode * LEARNED_EPISODE_FACTOR
+        / probe.train_slots_per_s;
+    let act_episodes = runs as f64 * (f64::from(episodes) + 2.0 * eval) + refs as f64 * 3.0 * eval;
+    let core_h = (runs as f64 * train_s
+        + act_episodes * probe.slots_per_episode / probe.act_slots_per_s)
+        / 3600.0;
+    eprintln!(
+        "paper: {} units: {runs} trainings ({} cells x {} seeds) of {episodes} episodes, each \
+         with a never-learning twin and greedy evaluations, plus {refs} reference sets; \
+         estimated {core_h:.2} core-hours (about {:.1} min for one training unit){} (probe here: {:.0} slots/s training with a full replay \
+         memory, {:.0} slots/s acting only, {:.0} slots per episode, and training episodes \
+         taken {LEARNED_EPISODE_FACTOR}x longer as on the paper scenario; learned policies \
+         change episode lengths, so read it as a rough figure)",
+        g.plan.units.len(),
+        g.cells.len(),
+        g.plan.seeds.len(),
+        (train_s
+            + (f64::from(episodes) + 2.0 * eval) * probe.slots_per_episode / probe.act_slots_per_s)
+            / 60.0,
+        threads.map_or(String::new(), |t| format!(
+            ", about {:.2} h wall on {t} threads",
+            core_h / t as f64
+        )),
+        probe.train_slots_per_s,
+        probe.act_slots_per_s,
+        probe.slots_per_episode,
+    );
 }
 
 fn threads(jobs: Option<usize>, units: usize) -> usize {
@@ -541,6 +537,7 @@ fn cmd_all(args: &GridArgs, dir: &Path, jobs: Option<usize>, json: bool) -> Resu
     print_report(&r, json, Some((wall_s, threads)))
 }
 
+/// Prints a written report: its markdown (or its JSON) and where it went.
 fn print_report(r: &Report, json: bool, wall: Option<(f64, usize)>) -> Result<()> {
     if r.rrd.is_none() {
         eprintln!(
@@ -549,26 +546,24 @@ fn print_report(r: &Report, json: bool, wall: Option<(f64, usize)>) -> Result<()
             r.dir.display()
         );
     }
-    {
-        if json {
-            outln!("{}", r.json)?;
-            return Ok(());
-        }
-        out!("{}", r.md)?;
-        outln!(
-            "\n{} trainings ({} cells x {} seeds), {} episodes each{}; wrote {}{}",
-            r.runs,
-            r.cells,
-            r.seeds,
-            r.episodes,
-            wall.map_or(String::new(), |(s, t)| format!(
-                ", in {s:.1} s wall on {t} threads"
-            )),
-            r.dir.join("report.md").display(),
-            r.rrd
-                .as_ref()
-                .map_or(String::new(), |p| format!(" and {}", p.display()))
-        )?;
-        Ok(())
+    if json {
+        outln!("{}", r.json)?;
+        return Ok(());
     }
+    out!("{}", r.md)?;
+    outln!(
+        "\n{} trainings ({} cells x {} seeds), {} episodes each{}; wrote {}{}",
+        r.runs,
+        r.cells,
+        r.seeds,
+        r.episodes,
+        wall.map_or(String::new(), |(s, t)| format!(
+            ", in {s:.1} s wall on {t} threads"
+        )),
+        r.dir.join("report.md").display(),
+        r.rrd
+            .as_ref()
+            .map_or(String::new(), |p| format!(" and {}", p.display()))
+    )?;
+    Ok(())
 }
