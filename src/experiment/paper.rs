@@ -920,7 +920,7 @@ fn join(seeds: &[u64]) -> String {
 }
 
 fn write(path: &Path, bytes: &[u8]) -> Result<(), PaperError> {
-    crate::record::train::write_atomic(path, bytes)
+    crate::record::write_atomic(path, bytes)
         .with_step(|| format!("cannot write {}", path.display()))
 }
 

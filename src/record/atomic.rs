@@ -22,6 +22,18 @@ impl IoError {
     }
 }
 
+/// Writes `bytes` to `path` through an [`AtomicFile`]: the final name holds either the old file
+/// or all of the new one.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), IoError> {
+    use std::io::Write as _;
+    let mut a = AtomicFile::create(path).map_err(IoError::at("cannot create", path))?;
+    a.file()
+        .write_all(bytes)
+        .map_err(IoError::at("cannot write", path))?;
+    let f = a.take();
+    a.commit_file(f).map_err(IoError::at("cannot finish", path))
+}
+
 /// Writes to a temporary file beside the target (`.<name>.<pid>.tmp`) and renames it over the
 /// target on [`AtomicFile::commit`]. Dropped without a commit (an error, a panic), it removes
 /// the temporary file; killed outright, it leaves only the temporary name behind. Either way

@@ -237,7 +237,7 @@ impl Plan {
 pub fn write_plan(dir: &Path, plan: &Plan) -> Result<PathBuf, GridError> {
     std::fs::create_dir_all(dir.join(UNITS_DIR)).map_err(io_err("cannot create", dir))?;
     let path = dir.join(PLAN_FILE);
-    write_synced(&path, plan.to_json().as_bytes())?;
+    crate::record::write_atomic(&path, plan.to_json().as_bytes())?;
     Ok(path)
 }
 
@@ -253,15 +253,6 @@ pub fn read_plan(dir: &Path) -> Result<Plan, GridError> {
 /// A unit's final directory.
 pub fn unit_dir(dir: &Path, unit: &PlanUnit) -> PathBuf {
     dir.join(UNITS_DIR).join(&unit.name)
-}
-
-fn write_synced(path: &Path, bytes: &[u8]) -> Result<(), GridError> {
-    let mut a = crate::record::AtomicFile::create(path).map_err(io_err("cannot create", path))?;
-    a.file()
-        .write_all(bytes)
-        .map_err(io_err("cannot write", path))?;
-    let f = a.take();
-    a.commit_file(f).map_err(io_err("cannot finish", path))
 }
 
 fn sync_dir(path: &Path) -> Result<(), GridError> {

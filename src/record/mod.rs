@@ -25,7 +25,7 @@ pub mod replay;
 pub mod train;
 mod writer;
 
-pub use atomic::{AtomicFile, IoError};
+pub use atomic::{AtomicFile, IoError, write_atomic};
 pub use writer::{
     AtomicRecording, McapSink, RecordError, record_run_to_path, record_run_to_vec,
     record_sim_to_path, record_sim_to_vec, write_raw_recording,

@@ -458,10 +458,5 @@ pub fn train_to_files(
 
 /// Writes `bytes` to `path` atomically.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), TrainError> {
-    let mut a = AtomicFile::create(path).map_err(io_err("cannot create", path))?;
-    a.file()
-        .write_all(bytes)
-        .map_err(io_err("cannot write", path))?;
-    let f = a.take();
-    a.commit_file(f).map_err(io_err("cannot finish", path))
+    Ok(super::write_atomic(path, bytes)?)
 }

@@ -9,32 +9,25 @@ use crate::cli::uwhunt;
 use crate::{repo, scratch};
 
 /// A tiny grid: 2 delay models x 1 level x 2 variants = 4 runs and 2 reference sets per seed.
-const GRID: &[&str] = &[
-    "--seeds",
-    "2",
-    "--episodes",
-    "3",
-    "--levels",
-    "0",
-    "--eval-episodes",
-    "3",
-    "--set",
-    "dqn.preset=paper",
-    "--set",
-    "dqn.batch=16",
-    "--set",
-    "dqn.memory=64",
-    "--set",
-    "dqn.hidden=[16, 16]",
-    "--set",
-    "dqn.target_update_steps=10",
-    "--set",
-    "scenario.max_slots=60",
-];
+fn grid() -> Vec<&'static str> {
+    crate::with_sets(
+        vec![
+            "--seeds",
+            "2",
+            "--episodes",
+            "3",
+            "--levels",
+            "0",
+            "--eval-episodes",
+            "3",
+        ],
+        crate::SMALL_NET_SETS,
+    )
+}
 
 fn with(head: &[&'static str], out: &'static str) -> Vec<&'static str> {
     let mut v = head.to_vec();
-    v.extend_from_slice(GRID);
+    v.extend(grid());
     v.extend(["--out", out]);
     v
 }
@@ -263,7 +256,7 @@ fn a_unit_killed_half_way_leaves_nothing_under_its_final_name() {
         "0",
         "--no-baseline",
     ];
-    long.extend_from_slice(&GRID[6..]);
+    long.extend_from_slice(&grid()[6..]);
     long.extend(["--episodes", "400"]);
     ok(&uwhunt(&long, &dir));
     let units = plan_units(&dir.join("k"));

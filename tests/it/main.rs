@@ -48,6 +48,25 @@ pub fn record(cfg: &Config, substeps: bool) -> Vec<u8> {
         .0
 }
 
+/// `--set`s of a tiny paper grid: the paper preset on a small network and short episodes
+/// (the cluster, snapshot and paper tests share them).
+pub const SMALL_NET_SETS: &[&str] = &[
+    "dqn.preset=paper",
+    "dqn.batch=16",
+    "dqn.memory=64",
+    "dqn.hidden=[16, 16]",
+    "dqn.target_update_steps=10",
+    "scenario.max_slots=60",
+];
+
+/// `--set K=V` for each of `sets`, appended to `args`.
+pub fn with_sets<'a>(mut args: Vec<&'a str>, sets: &[&'a str]) -> Vec<&'a str> {
+    for s in sets {
+        args.extend(["--set", s]);
+    }
+    args
+}
+
 /// A fresh scratch directory under the target dir.
 pub fn scratch(name: &str) -> PathBuf {
     let p = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(name);

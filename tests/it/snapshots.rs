@@ -64,29 +64,22 @@ fn eval_text() {
 #[test]
 fn paper_report_text() {
     let dir = scratch("snap-paper");
-    let mut args = vec![
-        "paper",
-        "--seeds",
-        "2",
-        "--episodes",
-        "3",
-        "--levels",
-        "0",
-        "--eval-episodes",
-        "3",
-        "--out",
-        "p",
-    ];
-    for s in [
-        "dqn.preset=paper",
-        "dqn.batch=16",
-        "dqn.memory=64",
-        "dqn.hidden=[16, 16]",
-        "dqn.target_update_steps=10",
-        "scenario.max_slots=60",
-    ] {
-        args.extend(["--set", s]);
-    }
+    let args = crate::with_sets(
+        vec![
+            "paper",
+            "--seeds",
+            "2",
+            "--episodes",
+            "3",
+            "--levels",
+            "0",
+            "--eval-episodes",
+            "3",
+            "--out",
+            "p",
+        ],
+        crate::SMALL_NET_SETS,
+    );
     let o = uwhunt(&args, &dir);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let md = std::fs::read_to_string(dir.join("p/report.md")).expect("report.md");
