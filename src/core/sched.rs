@@ -1,7 +1,7 @@
 //! The event-time scheduler (SPEC 6): a priority queue ordered by
 //! (time in ns, kind rank, insertion sequence number). No float ever orders events.
 
-use std::cmp::Reverse;
+use std::cmp::{Ordering, Reverse};
 use std::collections::BinaryHeap;
 
 /// Event kinds in rank order: at equal times, a lower rank runs first.
@@ -25,47 +25,96 @@ pub enum Kind {
     Substep = 4,
 }
 
-/// An event: when, what kind, and a payload index the owner interprets.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Event {
-    pub t_ns: u64,
-    pub kind: Kind,
-    pub seq: u64,
-    /// Owner-defined: a node index, a reception index, ...
-    pub payload: u64,
+/// A typed event the queue can order: its kind gives its rank at equal times. The event's
+/// own data (a node, a reception) never takes part in the order.
+pub trait Ranked: Copy {
+    fn kind(&self) -> Kind;
 }
 
-/// The queue. Sequence numbers increase with every push, so equal (time, kind) pairs run in
-/// insertion order.
-#[derive(Debug, Default)]
-pub struct Scheduler {
-    heap: BinaryHeap<Reverse<(u64, Kind, u64, u64)>>,
+/// A popped event: when, its sequence number, and the event itself.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Scheduled<E> {
+    pub t_ns: u64,
+    pub seq: u64,
+    pub event: E,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Entry<E> {
+    t_ns: u64,
+    kind: Kind,
+    seq: u64,
+    event: E,
+}
+
+impl<E> Entry<E> {
+    fn key(&self) -> (u64, Kind, u64) {
+        (self.t_ns, self.kind, self.seq)
+    }
+}
+
+impl<E> PartialEq for Entry<E> {
+    fn eq(&self, other: &Self) -> bool {
+        self.key() == other.key()
+    }
+}
+
+impl<E> Eq for Entry<E> {}
+
+impl<E> PartialOrd for Entry<E> {
+    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
+        Some(self.cmp(other))
+    }
+}
+
+impl<E> Ord for Entry<E> {
+    fn cmp(&self, other: &Self) -> Ordering {
+        self.key().cmp(&other.key())
+    }
+}
+
+/// The queue. Sequence numbers increase with every push (they are unique), so equal
+/// (time, kind) pairs run in insertion order.
+#[derive(Debug)]
+pub struct Scheduler<E> {
+    heap: BinaryHeap<Reverse<Entry<E>>>,
     next_seq: u64,
 }
 
-impl Scheduler {
-    pub fn new() -> Scheduler {
+impl<E> Default for Scheduler<E> {
+    fn default() -> Self {
+        Scheduler {
+            heap: BinaryHeap::new(),
+            next_seq: 0,
+        }
+    }
+}
+
+impl<E: Ranked> Scheduler<E> {
+    pub fn new() -> Self {
         Scheduler::default()
     }
 
     /// Enqueues an event and returns its sequence number.
-    pub fn push(&mut self, t_ns: u64, kind: Kind, payload: u64) -> u64 {
+    pub fn push(&mut self, t_ns: u64, event: E) -> u64 {
         let seq = self.next_seq;
         self.next_seq += 1;
-        self.heap.push(Reverse((t_ns, kind, seq, payload)));
+        self.heap.push(Reverse(Entry {
+            t_ns,
+            kind: event.kind(),
+            seq,
+            event,
+        }));
         seq
     }
 
     /// Removes and returns the earliest event.
-    pub fn pop(&mut self) -> Option<Event> {
-        self.heap
-            .pop()
-            .map(|Reverse((t_ns, kind, seq, payload))| Event {
-                t_ns,
-                kind,
-                seq,
-                payload,
-            })
+    pub fn pop(&mut self) -> Option<Scheduled<E>> {
+        self.heap.pop().map(|Reverse(e)| Scheduled {
+            t_ns: e.t_ns,
+            seq: e.seq,
+            event: e.event,
+        })
     }
 
     pub fn len(&self) -> usize {
@@ -86,18 +135,38 @@ impl Scheduler {
 mod tests {
     use super::*;
 
+    /// A test event: a kind and a tag that must not affect the order.
+    #[derive(Debug, Clone, Copy, PartialEq)]
+    struct Tagged(Kind, u64);
+
+    impl Ranked for Tagged {
+        fn kind(&self) -> Kind {
+            self.0
+        }
+    }
+
     #[test]
     fn orders_by_time_then_rank_then_sequence() {
         let mut s = Scheduler::new();
-        s.push(10, Kind::Substep, 0);
-        s.push(10, Kind::Decision, 1);
-        s.push(5, Kind::Substep, 2);
-        s.push(10, Kind::Decode, 3);
-        s.push(10, Kind::Decision, 4);
-        s.push(10, Kind::Emission, 5);
-        s.push(10, Kind::Decode, 6);
-        let order: Vec<u64> = std::iter::from_fn(|| s.pop()).map(|e| e.payload).collect();
+        s.push(10, Tagged(Kind::Substep, 0));
+        s.push(10, Tagged(Kind::Decision, 1));
+        s.push(5, Tagged(Kind::Substep, 2));
+        s.push(10, Tagged(Kind::Decode, 3));
+        s.push(10, Tagged(Kind::Decision, 4));
+        s.push(10, Tagged(Kind::Emission, 5));
+        s.push(10, Tagged(Kind::Decode, 6));
+        let order: Vec<u64> = std::iter::from_fn(|| s.pop()).map(|e| e.event.1).collect();
         assert_eq!(order, vec![2, 3, 6, 1, 4, 5, 0]);
+    }
+
+    #[test]
+    fn the_payload_never_orders_events() {
+        // A larger tag pushed first still runs first at equal (time, kind).
+        let mut s = Scheduler::new();
+        s.push(7, Tagged(Kind::Decode, 99));
+        s.push(7, Tagged(Kind::Decode, 1));
+        let order: Vec<u64> = std::iter::from_fn(|| s.pop()).map(|e| e.event.1).collect();
+        assert_eq!(order, vec![99, 1]);
     }
 
     #[test]

@@ -1,0 +1,521 @@
+//! One episode as a pull-style state machine over the event-time world.
+//!
+//! [`Episode::step`] runs the episode's events up to the next slot boundary and returns a
+//! [`SlotResult`]: the slot just closed (its reward) and, while the episode goes on, every
+//! node's observation. [`Episode::act`] takes the slot's commands, one per node. Whoever
+//! chooses the commands drives the episode: [`Team`] (the configured policies, what record,
+//! replay, train, eval and bench run) or a caller outside Rust.
+//!
+//! The order of the stages at one instant follows the event kinds' ranks
+//! ([`crate::core::sched::Kind`]); at a boundary: close the slot (payoff terms, reward,
+//! `/sim/step`), check the outcome, then, if the episode goes on, queue the disturbance
+//! resample at the same instant, compute the views, and wait for the commands.
+
+use super::fleet::Fleet;
+use super::network::Network;
+use super::outcome;
+use super::recorder::Recorder;
+use super::score::{Closed, OpenSlot, Score};
+use super::{Sim, Sink};
+use crate::config::DelayModel;
+use crate::core::acoustics;
+use crate::core::policy::{Diagnostics, NodeView, Observation, Policy};
+use crate::core::rng::Stream;
+use crate::core::sched::{Kind, Ranked, Scheduler};
+use crate::core::vehicle::VehicleState;
+use crate::msg::{BeliefMsg, Command, EpisodeEnd};
+
+/// The events of an episode, with what each acts on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Event {
+    /// A reception (an index into the network's receptions) ends.
+    Decode { reception: usize },
+    /// A slot boundary.
+    Decision,
+    /// The held disturbance is resampled.
+    Disturbance,
+    /// A node emits its state.
+    Emission { node: usize },
+    /// Physics advances one sub-step.
+    Substep,
+}
+
+impl Ranked for Event {
+    fn kind(&self) -> Kind {
+        match self {
+            Event::Decode { .. } => Kind::Decode,
+            Event::Decision => Kind::Decision,
+            Event::Disturbance => Kind::Disturbance,
+            Event::Emission { .. } => Kind::Emission,
+            Event::Substep => Kind::Substep,
+        }
+    }
+}
+
+/// What one slot boundary gives back.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SlotResult {
+    /// The slot that starts here (or would have: the number of slots when the episode ends).
+    pub slot: u32,
+    /// The boundary's episode time.
+    pub t_ns: u64,
+    /// The slot that ends here, with its reward (none at slot 0).
+    pub closed: Option<Closed>,
+    /// The episode ended at this boundary.
+    pub end: Option<EpisodeEnd>,
+    num_uuvs: usize,
+    /// Every node's own true state (empty once the episode has ended).
+    own: Vec<VehicleState>,
+    /// views[node * n + j]: what `node` knows of node j (its own entry the truth).
+    views: Vec<NodeView>,
+}
+
+impl SlotResult {
+    /// Nodes that decide at this boundary (0 once the episode has ended).
+    pub fn num_nodes(&self) -> usize {
+        self.own.len()
+    }
+
+    /// What `node` (UUVs 0..M, the target M) decides from.
+    pub fn observation(&self, node: usize) -> Observation<'_> {
+        let n = self.own.len();
+        Observation {
+            node,
+            num_uuvs: self.num_uuvs,
+            own: &self.own[node],
+            views: &self.views[node * n..(node + 1) * n],
+        }
+    }
+}
+
+/// One episode of the world. Built by [`Episode::begin`], then `step`, `act`, `step`, ...
+/// until a [`SlotResult`] carries the end.
+pub struct Episode<'a> {
+    sim: &'a Sim,
+    episode: u32,
+    recorder: Recorder,
+    fleet: Fleet,
+    network: Network,
+    score: Score,
+    sched: Scheduler<Event>,
+    open: OpenSlot,
+    /// The boundary waiting for its commands: (time, slot, the paper's delta, the beliefs).
+    pending: Option<Pending>,
+    ended: bool,
+}
+
+#[derive(Debug)]
+struct Pending {
+    t_ns: u64,
+    slot: u32,
+    delta_paper_s: f64,
+    beliefs: Vec<BeliefMsg>,
+}
+
+impl<'a> Episode<'a> {
+    /// Spawns episode `episode`, starting at global time `t0_ns`, and records its
+    /// `/episode/start` when `sink` wants records.
+    pub fn begin<S: Sink>(
+        sim: &'a Sim,
+        episode: u32,
+        t0_ns: u64,
+        sink: &mut S,
+    ) -> Result<Episode<'a>, S::Error> {
+        let fleet = Fleet::spawn(sim, episode);
+        let network = Network::new(sim, episode, &fleet.true_views());
+        let mut ep = Episode {
+            sim,
+            episode,
+            recorder: Recorder::new(sink.enabled(), sink.substeps(), episode, t0_ns),
+            fleet,
+            network,
+            score: Score::new(sim.num_uuvs),
+            sched: Scheduler::new(),
+            open: OpenSlot::default(),
+            pending: None,
+            ended: false,
+        };
+        ep.recorder.episode_start(sink, sim, &ep.fleet)?;
+        ep.sched.push(0, Event::Decision);
+        ep.sched.push(0, Event::Substep);
+        if sim.cfg.delay.model == DelayModel::Acoustic {
+            for node in 0..sim.num_nodes {
+                let t = ep.network.first_emission_ns(sim, node);
+                ep.sched.push(t, Event::Emission { node });
+            }
+        }
+        Ok(ep)
+    }
+
+    /// Whether records are built (then policies' diagnostics are worth taking).
+    pub fn recording(&self) -> bool {
+        self.recorder.on
+    }
+
+    /// Runs the events up to the next slot boundary.
+    ///
+    /// # Panics
+    /// When called again before [`Episode::act`] answered a boundary, or after the end: the
+    /// protocol is step, act, step, ... and nothing after an end.
+    pub fn step<S: Sink>(&mut self, sink: &mut S) -> Result<SlotResult, S::Error> {
+        assert!(
+            self.pending.is_none(),
+            "Episode::step before act answered the last slot"
+        );
+        assert!(!self.ended, "Episode::step after the episode ended");
+        let sim = self.sim;
+        loop {
+            let ev = self
+                .sched
+                .pop()
+                .expect("the decision chain keeps the queue non-empty");
+            let t = ev.t_ns;
+            match ev.event {
+                Event::Decode { reception } => {
+                    let reason = self.network.decode(sim, t, reception);
+                    let r = self.network.reception(reception);
+                    self.recorder.received(sink, t, r, reason)?;
+                }
+                Event::Decision => return self.boundary(t, sink),
+                Event::Disturbance => self.fleet.resample(sim),
+                Event::Emission { node } => {
+                    let e = self.network.emit(sim, t, node, &self.fleet.true_views());
+                    self.recorder.emitted(sink, t, e.packet_id, node)?;
+                    for idx in e.receptions {
+                        let end_ns = self.network.reception(idx).interval.end_ns;
+                        self.sched.push(end_ns, Event::Decode { reception: idx });
+                    }
+                    self.sched
+                        .push(e.next_emission_ns, Event::Emission { node });
+                }
+                Event::Substep => {
+                    if t > 0 {
+                        self.recorder.substep(sink, sim, t, &self.fleet)?;
+                    }
+                    self.fleet.substep(sim);
+                    self.sched.push(t + sim.substep_ns, Event::Substep);
+                }
+            }
+        }
+    }
+
+    /// The slot boundary at `t`: closes the slot that ends here, checks the outcome, and
+    /// (if the episode goes on) prepares the views the nodes decide from.
+    fn boundary<S: Sink>(&mut self, t: u64, sink: &mut S) -> Result<SlotResult, S::Error> {
+        let sim = self.sim;
+        let (m, n) = (sim.num_uuvs, sim.num_nodes);
+        let slot = (t / sim.slot_ns) as u32;
+        // The true views at t serve both the closed slot's record and this slot's decision
+        // (the disturbance resample at t runs after the decision, so the current is the same).
+        let truth = self.fleet.true_views();
+        let check = outcome::check(&sim.cfg.scenario, &self.fleet.positions(), slot);
+        let mut closed = None;
+        if slot > 0 {
+            let c = self
+                .score
+                .close(sim, &self.open, &self.fleet.states(), &check);
+            let at = (t, slot - 1);
+            self.recorder
+                .step(sink, at, &self.fleet, &mut self.open, &c, &check)?;
+            closed = Some(c);
+        }
+        if let Some(outcome) = check.outcome {
+            if t > 0 {
+                // The last sub-step's state: no Substep event at t runs after the end.
+                self.recorder.substep(sink, sim, t, &self.fleet)?;
+            }
+            let counts = self.network.counts();
+            let end = (self.score).finish(sim, self.episode, (t, slot), outcome, &check.e, counts);
+            self.recorder.episode_end(sink, t, &end)?;
+            self.ended = true;
+            return Ok(SlotResult {
+                slot,
+                t_ns: t,
+                closed,
+                end: Some(end),
+                num_uuvs: m,
+                own: Vec::new(),
+                views: Vec::new(),
+            });
+        }
+        // The slot goes on: resample the disturbance at this instant, after the decision.
+        self.sched.push(t, Event::Disturbance);
+        self.network.boundary(&truth);
+        let mut views = Vec::with_capacity(n * n);
+        let mut beliefs = Vec::with_capacity(if self.recording() { n * (n - 1) } else { 0 });
+        for node in 0..n {
+            let first = views.len();
+            self.network
+                .views_for(sim, node, slot, t, &truth, &mut views);
+            for (j, v) in views[first..].iter().enumerate() {
+                if j != node {
+                    self.score.belief_age(v.age_ns);
+                    if self.recording() {
+                        beliefs.push(belief_msg(node, j, v));
+                    }
+                }
+            }
+        }
+        let uuv_pos: Vec<[f64; 2]> = truth[..m].iter().map(|v| [v.x_m, v.y_m]).collect();
+        let uuv_vel: Vec<[f64; 2]> = truth[..m].iter().map(|v| [v.vx_mps, v.vy_mps]).collect();
+        let delta_paper_s = acoustics::delta_paper_s(
+            &uuv_pos,
+            &uuv_vel,
+            [truth[m].x_m, truth[m].y_m],
+            [truth[m].vx_mps, truth[m].vy_mps],
+            sim.sound_speed_mps,
+        );
+        self.pending = Some(Pending {
+            t_ns: t,
+            slot,
+            delta_paper_s,
+            beliefs,
+        });
+        Ok(SlotResult {
+            slot,
+            t_ns: t,
+            closed,
+            end: None,
+            num_uuvs: m,
+            own: self.fleet.states(),
+            views,
+        })
+    }
+
+    /// Records what a game policy's decision for `node` at the pending boundary used.
+    pub fn record_diagnostics<S: Sink>(
+        &self,
+        node: usize,
+        d: &Diagnostics,
+        sink: &mut S,
+    ) -> Result<(), S::Error> {
+        let p = self
+            .pending
+            .as_ref()
+            .expect("diagnostics belong to a pending boundary");
+        self.recorder.decision(sink, (p.t_ns, p.slot), node, d)
+    }
+
+    /// The pending boundary's commands, one per node (UUVs 0..M, the target M), before
+    /// clamping; returns them as applied (clamped to each vehicle's limits).
+    ///
+    /// # Panics
+    /// Without a pending boundary, or with a number of commands other than the nodes'.
+    pub fn act(&mut self, raw: &[Command]) -> Vec<Command> {
+        let p = self
+            .pending
+            .take()
+            .expect("Episode::act without a pending boundary");
+        let sim = self.sim;
+        assert_eq!(raw.len(), sim.num_nodes, "one command per node");
+        let commands: Vec<Command> = raw
+            .iter()
+            .enumerate()
+            .map(|(node, c)| self.fleet.command(sim.params(node), node, *c))
+            .collect();
+        self.open = OpenSlot {
+            start: self.fleet.states(),
+            commands: commands.clone(),
+            beliefs: p.beliefs,
+            delta_paper_s: p.delta_paper_s,
+        };
+        self.sched.push(p.t_ns + sim.slot_ns, Event::Decision);
+        commands
+    }
+}
+
+fn belief_msg(observer: usize, subject: usize, v: &NodeView) -> BeliefMsg {
+    BeliefMsg {
+        observer: observer as u32,
+        subject: subject as u32,
+        x_m: v.x_m,
+        y_m: v.y_m,
+        psi_rad: v.psi_rad,
+        vx_mps: v.vx_mps,
+        vy_mps: v.vy_mps,
+        age_ns: v.age_ns,
+    }
+}
+
+/// The configured policies of one episode with its `policy` stream: the driver that answers
+/// every boundary of an [`Episode`] (record, replay, train, eval and bench all play this way).
+pub struct Team<'p> {
+    hunters: &'p mut dyn Policy,
+    target: &'p mut dyn Policy,
+    rng: Stream,
+}
+
+impl<'p> Team<'p> {
+    pub fn new(
+        sim: &Sim,
+        episode: u32,
+        hunters: &'p mut dyn Policy,
+        target: &'p mut dyn Policy,
+    ) -> Team<'p> {
+        Team {
+            hunters,
+            target,
+            rng: Stream::new(sim.cfg.run.seed, u64::from(episode), "policy"),
+        }
+    }
+
+    /// Plays `ep` to its end.
+    pub fn play<S: Sink>(
+        &mut self,
+        ep: &mut Episode,
+        sink: &mut S,
+    ) -> Result<EpisodeEnd, S::Error> {
+        loop {
+            let r = ep.step(sink)?;
+            if let Some(c) = &r.closed {
+                self.reward(c, r.end.is_some());
+            }
+            if let Some(end) = r.end {
+                return Ok(end);
+            }
+            let raw = self.decide(ep, &r, sink)?;
+            ep.act(&raw);
+        }
+    }
+
+    /// Hands the closed slot's reward to both teams' policies (the target's is handed the
+    /// hunters' reward, as the hunters' is).
+    fn reward(&mut self, c: &Closed, terminal: bool) {
+        match &c.uuv_rewards {
+            Some(per) => self.hunters.reward_uuvs(c.reward, per, terminal),
+            None => self.hunters.reward(c.reward, terminal),
+        }
+        self.target.reward(c.reward, terminal);
+    }
+
+    /// Every node's command for the boundary `r`, in node order from the one `policy` stream;
+    /// a game policy's diagnostics are recorded as each decides.
+    fn decide<S: Sink>(
+        &mut self,
+        ep: &Episode,
+        r: &SlotResult,
+        sink: &mut S,
+    ) -> Result<Vec<Command>, S::Error> {
+        let sim = ep.sim;
+        let mut raw = Vec::with_capacity(r.num_nodes());
+        for node in 0..r.num_nodes() {
+            let policy: &mut dyn Policy = if node < sim.num_uuvs {
+                self.hunters
+            } else {
+                self.target
+            };
+            raw.push(policy.decide(&r.observation(node), sim.params(node), &mut self.rng));
+            if ep.recording()
+                && let Some(d) = policy.take_diagnostics()
+            {
+                ep.record_diagnostics(node, &d, sink)?;
+            }
+        }
+        self.hunters.after_decisions();
+        self.target.after_decisions();
+        Ok(raw)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::Config;
+    use crate::core::world::NullSink;
+    use crate::msg::Outcome;
+
+    fn sim() -> Sim {
+        let mut cfg = Config::default();
+        cfg.scenario.max_slots = 30;
+        Sim::new(&cfg)
+    }
+
+    fn no_sink() -> NullSink {
+        NullSink
+    }
+
+    #[test]
+    fn boundaries_come_a_slot_apart_with_every_node_observing() {
+        let sim = sim();
+        let mut sink = no_sink();
+        let mut ep = Episode::begin(&sim, 0, 0, &mut sink).unwrap();
+        let first = ep.step(&mut sink).unwrap();
+        assert_eq!(
+            (first.slot, first.t_ns, first.closed.is_none()),
+            (0, 0, true)
+        );
+        assert_eq!(first.num_nodes(), sim.num_nodes);
+        let obs = first.observation(sim.num_uuvs);
+        assert_eq!(obs.views.len(), sim.num_nodes);
+        assert_eq!(obs.views[obs.node].age_ns, 0);
+        ep.act(&vec![Command::default(); sim.num_nodes]);
+        let second = ep.step(&mut sink).unwrap();
+        assert_eq!((second.slot, second.t_ns), (1, sim.slot_ns));
+        assert!(second.closed.is_some());
+    }
+
+    #[test]
+    fn commands_held_at_zero_run_to_the_timeout_and_act_clamps() {
+        let mut cfg = Config::default();
+        cfg.scenario.max_slots = 5;
+        cfg.scenario.target_distance_m = 40.0;
+        cfg.delay.model = DelayModel::None;
+        let sim = Sim::new(&cfg);
+        let mut sink = no_sink();
+        let mut ep = Episode::begin(&sim, 1, 0, &mut sink).unwrap();
+        let mut slots = 0;
+        let end = loop {
+            let r = ep.step(&mut sink).unwrap();
+            if let Some(end) = r.end {
+                break end;
+            }
+            let hard = Command {
+                accel_mps2: 0.0,
+                dpsi_rad: 1e3,
+            };
+            let applied = ep.act(&vec![hard; sim.num_nodes]);
+            assert!(applied.iter().all(|c| c.dpsi_rad < 1e3));
+            slots += 1;
+        };
+        assert_eq!(end.slots, slots);
+        assert!(matches!(
+            end.outcome,
+            Outcome::Timeout | Outcome::Escape | Outcome::Collision
+        ));
+    }
+
+    #[test]
+    #[should_panic(expected = "before act")]
+    fn stepping_twice_without_acting_is_refused() {
+        let sim = sim();
+        let mut sink = no_sink();
+        let mut ep = Episode::begin(&sim, 0, 0, &mut sink).unwrap();
+        let _ = ep.step(&mut sink);
+        let _ = ep.step(&mut sink);
+    }
+
+    #[test]
+    fn the_same_commands_give_the_same_episode() {
+        let sim = sim();
+        let run = || {
+            let mut sink = no_sink();
+            let mut ep = Episode::begin(&sim, 4, 0, &mut sink).unwrap();
+            let mut seen = Vec::new();
+            loop {
+                let r = ep.step(&mut sink).unwrap();
+                let done = r.end.is_some();
+                seen.push(r);
+                if done {
+                    return seen;
+                }
+                let k = seen.len() as f64;
+                let c = Command {
+                    accel_mps2: 0.1,
+                    dpsi_rad: 0.01 * k,
+                };
+                ep.act(&vec![c; sim.num_nodes]);
+            }
+        };
+        assert_eq!(run(), run());
+    }
+}

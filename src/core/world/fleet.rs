@@ -1,0 +1,233 @@
+//! The vehicles and the disturbances that act on them: spawn, sub-steps, resamples, and the
+//! true state as the other stages read it.
+
+use super::Sim;
+use crate::core::disturbance::Disturbances;
+use crate::core::policy::NodeView;
+use crate::core::rng::Stream;
+use crate::core::vehicle::{Environment, Vehicle, VehicleParams, VehicleState, ground_velocity};
+use crate::msg::VehicleMsg;
+
+/// Every vehicle (UUVs 0..M, the target M) and the disturbance model with its stream.
+#[derive(Debug, Clone)]
+pub(super) struct Fleet {
+    pub vehicles: Vec<Vehicle>,
+    pub dist: Disturbances,
+    rng_dist: Stream,
+}
+
+impl Fleet {
+    /// Spawn (SPEC 2): UUVs on a ring around O from a seeded angle, the target at a seeded
+    /// bearing, UUVs heading at the target, the target at a seeded heading; then the
+    /// disturbances' initial state. Draws from the episode's `spawn` and `disturbance` streams.
+    pub fn spawn(sim: &Sim, episode: u32) -> Fleet {
+        use std::f64::consts::{PI, TAU};
+        let cfg = &sim.cfg;
+        let seed = cfg.run.seed;
+        let scope = u64::from(episode);
+        let mut rng_spawn = Stream::new(seed, scope, "spawn");
+        let mut rng_dist = Stream::new(seed, scope, "disturbance");
+        let m = sim.num_uuvs;
+        let sc = &cfg.scenario;
+        let theta0 = rng_spawn.uniform(-PI, PI);
+        let bearing = rng_spawn.uniform(-PI, PI);
+        let target_heading = rng_spawn.uniform(-PI, PI);
+        let (bs, bc) = libm::sincos(bearing);
+        let tx = sc.center_x_m + sc.target_distance_m * bc;
+        let ty = sc.center_y_m + sc.target_distance_m * bs;
+        let mut vehicles = Vec::with_capacity(sim.num_nodes);
+        for i in 0..m {
+            let a = theta0 + TAU * i as f64 / m as f64;
+            let (s, c) = libm::sincos(a);
+            let x = sc.center_x_m + sc.uuv_ring_radius_m * c;
+            let y = sc.center_y_m + sc.uuv_ring_radius_m * s;
+            vehicles.push(Vehicle::new(VehicleState {
+                x_m: x,
+                y_m: y,
+                psi_rad: libm::atan2(ty - y, tx - x),
+                u_mps: cfg.uuv.initial_speed_mps(),
+                ..Default::default()
+            }));
+        }
+        vehicles.push(Vehicle::new(VehicleState {
+            x_m: tx,
+            y_m: ty,
+            psi_rad: target_heading,
+            u_mps: cfg.target.initial_speed_mps(),
+            ..Default::default()
+        }));
+        let dist = Disturbances::new(&cfg.disturbance, sim.num_nodes, &mut rng_dist);
+        Fleet {
+            vehicles,
+            dist,
+            rng_dist,
+        }
+    }
+
+    pub fn current_mps(&self) -> [f64; 2] {
+        self.dist.current.velocity_mps()
+    }
+
+    pub fn pos(&self, node: usize) -> [f64; 2] {
+        let s = &self.vehicles[node].state;
+        [s.x_m, s.y_m]
+    }
+
+    pub fn positions(&self) -> Vec<[f64; 2]> {
+        (0..self.vehicles.len()).map(|i| self.pos(i)).collect()
+    }
+
+    pub fn states(&self) -> Vec<VehicleState> {
+        self.vehicles.iter().map(|v| v.state).collect()
+    }
+
+    /// The truth about `node` as a view of age 0 (its ground velocity under the current).
+    pub fn true_view(&self, node: usize) -> NodeView {
+        let s = &self.vehicles[node].state;
+        let v = ground_velocity(s, self.current_mps());
+        NodeView {
+            x_m: s.x_m,
+            y_m: s.y_m,
+            psi_rad: s.psi_rad,
+            vx_mps: v[0],
+            vy_mps: v[1],
+            age_ns: 0,
+        }
+    }
+
+    pub fn true_views(&self) -> Vec<NodeView> {
+        (0..self.vehicles.len())
+            .map(|i| self.true_view(i))
+            .collect()
+    }
+
+    /// Every vehicle as recorded (state and ground velocity).
+    pub fn vehicle_msgs(&self) -> Vec<VehicleMsg> {
+        let c = self.current_mps();
+        self.vehicles
+            .iter()
+            .map(|v| vehicle_msg(&v.state, c))
+            .collect()
+    }
+
+    /// Integrates every vehicle over one sub-step under the held disturbance.
+    pub fn substep(&mut self, sim: &Sim) {
+        let current = self.current_mps();
+        for (i, vehicle) in self.vehicles.iter_mut().enumerate() {
+            let env = Environment {
+                tau_d: self.dist.forces[i],
+                current_mps: current,
+            };
+            vehicle.substep(sim.params(i), &env, sim.substep_s, sim.slot_s);
+        }
+    }
+
+    /// Draws the next slot's disturbance.
+    pub fn resample(&mut self, sim: &Sim) {
+        self.dist.resample(sim.slot_s, &mut self.rng_dist);
+    }
+
+    /// Sets `node`'s command for the slot (clamped to its limits); returns what was applied.
+    pub fn command(
+        &mut self,
+        params: &VehicleParams,
+        node: usize,
+        raw: crate::msg::Command,
+    ) -> crate::msg::Command {
+        self.vehicles[node].set_command(params, raw)
+    }
+}
+
+/// A vehicle's state as recorded, with its ground velocity under `current`.
+pub(super) fn vehicle_msg(s: &VehicleState, current: [f64; 2]) -> VehicleMsg {
+    let v = ground_velocity(s, current);
+    VehicleMsg {
+        x_m: s.x_m,
+        y_m: s.y_m,
+        psi_rad: s.psi_rad,
+        u_mps: s.u_mps,
+        v_mps: s.v_mps,
+        r_radps: s.r_radps,
+        vx_mps: v[0],
+        vy_mps: v[1],
+    }
+}
+
+/// Euclidean distance in the plane.
+pub(super) fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
+    let dx = a[0] - b[0];
+    let dy = a[1] - b[1];
+    libm::sqrt(dx * dx + dy * dy)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::Config;
+
+    fn sim() -> Sim {
+        Sim::new(&Config::default())
+    }
+
+    #[test]
+    fn spawn_puts_the_uuvs_on_the_ring_heading_at_the_target() {
+        let sim = sim();
+        let sc = &sim.cfg.scenario;
+        let fleet = Fleet::spawn(&sim, 3);
+        let m = sim.num_uuvs;
+        assert_eq!(fleet.vehicles.len(), m + 1);
+        let centre = [sc.center_x_m, sc.center_y_m];
+        let target = fleet.pos(m);
+        assert!((dist(target, centre) - sc.target_distance_m).abs() < 1e-9);
+        for i in 0..m {
+            let p = fleet.pos(i);
+            assert!((dist(p, centre) - sc.uuv_ring_radius_m).abs() < 1e-9);
+            let want = libm::atan2(target[1] - p[1], target[0] - p[0]);
+            assert_eq!(fleet.vehicles[i].state.psi_rad, want);
+        }
+    }
+
+    #[test]
+    fn spawn_is_a_function_of_seed_and_episode() {
+        let sim = sim();
+        let a = Fleet::spawn(&sim, 0).states();
+        assert_eq!(a, Fleet::spawn(&sim, 0).states());
+        assert_ne!(a, Fleet::spawn(&sim, 1).states());
+        let mut other = sim.cfg.clone();
+        other.run.seed += 1;
+        assert_ne!(a, Fleet::spawn(&Sim::new(&other), 0).states());
+    }
+
+    #[test]
+    fn a_substep_moves_every_vehicle_and_a_resample_draws_new_forces() {
+        let mut cfg = Config::default();
+        cfg.disturbance.tau_max_n = 10.0;
+        let sim = Sim::new(&cfg);
+        let mut fleet = Fleet::spawn(&sim, 0);
+        let before = fleet.positions();
+        fleet.substep(&sim);
+        for (a, b) in before.iter().zip(fleet.positions()) {
+            assert!(dist(*a, b) > 0.0, "a vehicle at speed did not move");
+        }
+        let forces = fleet.dist.forces.clone();
+        fleet.resample(&sim);
+        assert_ne!(forces, fleet.dist.forces);
+    }
+
+    #[test]
+    fn a_command_is_clamped_to_the_vehicle_limits() {
+        let sim = sim();
+        let mut fleet = Fleet::spawn(&sim, 0);
+        let p = sim.params(0);
+        let applied = fleet.command(
+            p,
+            0,
+            crate::msg::Command {
+                accel_mps2: 1e9,
+                dpsi_rad: -1e9,
+            },
+        );
+        assert_eq!(applied.accel_mps2, p.max_accel_mps2);
+        assert_eq!(applied.dpsi_rad, -p.turn_range_rad);
+    }
+}
