@@ -1,0 +1,268 @@
+//! The commands that run, inspect, replay, export and diff recordings, and check configs.
+
+use super::*;
+
+pub(super) fn cmd_record(args: RecordArgs) -> Result<()> {
+    let sim = args.scenario.load_sim()?;
+    let cfg = sim.cfg.clone();
+    let path = args
+        .output
+        .clone()
+        .unwrap_or_else(|| PathBuf::from(DEFAULT_RECORDING));
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("cannot create output directory {}", dir.display()))?;
+    }
+    let bar = episode_bar(u64::from(cfg.run.episodes));
+    let mut captures = 0u32;
+    let end = record::record_sim_to_path(&sim, &path, args.substeps, |e| {
+        captures += u32::from(e.outcome == crate::msg::Outcome::Capture);
+        bar.inc(1);
+        bar.set_message(format!(
+            "capture rate {:.2}",
+            f64::from(captures) / bar.position() as f64
+        ));
+    })
+    .with_context(|| format!("cannot record to {}", path.display()))?;
+    bar.finish_and_clear();
+    if args.json {
+        let mut v = serde_json::to_value(&end).context("cannot encode the summary")?;
+        v["file"] = serde_json::Value::String(path.display().to_string());
+        v["config_digest"] = serde_json::Value::String(cfg.digest());
+        outln!(
+            "{}",
+            serde_json::to_string_pretty(&v).context("cannot encode the summary")?
+        )?;
+    } else {
+        print_run_summary(&end, &cfg)?;
+        outln!("wrote {}", path.display())?;
+    }
+    if let Some(rrd) = &args.rrd {
+        export_to(&path, rrd, None)?;
+    }
+    Ok(())
+}
+
+pub(super) fn print_run_summary(e: &RunEnd, cfg: &Config) -> Result<()> {
+    outln!(
+        "{} episodes, seed {}, config {}: capture {}, escape {}, collision {}, timeout {}",
+        e.episodes,
+        cfg.run.seed,
+        cfg.digest(),
+        e.captures,
+        e.escapes,
+        e.collisions,
+        e.timeouts
+    )?;
+    let mean = e
+        .mean_capture_slots
+        .map_or("-".to_string(), |m| format!("{m:.1}"));
+    outln!(
+        "capture rate {:.3}, mean capture time {} slots, {} slots, {:.1} s simulated, mean P_E {:.6}",
+        e.capture_rate,
+        mean,
+        e.total_slots,
+        e.sim_duration_ns as f64 / 1e9,
+        e.mean_payoff_system
+    )?;
+    outln!(
+        "packets: {} emitted, {} decoded, {} lost ({} in collisions)",
+        e.packets_emitted,
+        e.packets_decoded,
+        e.packets_lost,
+        e.packets_collided
+    )?;
+    Ok(())
+}
+
+/// Prints `report` as pretty JSON, or as its text.
+pub(super) fn print_report(
+    json: bool,
+    report: &impl serde::Serialize,
+    text: impl FnOnce() -> String,
+) -> Result<()> {
+    if json {
+        outln!(
+            "{}",
+            serde_json::to_string_pretty(report).context("cannot encode the report")?
+        )?;
+    } else {
+        out!("{}", text())?;
+    }
+    Ok(())
+}
+
+pub(super) fn cmd_info(file: &Path, json: bool) -> Result<()> {
+    let bytes = std::fs::read(file).with_context(|| format!("cannot read {}", file.display()))?;
+    let report = record::info::describe(&bytes).with_context(|| format!("{}", file.display()))?;
+    print_report(json, &report, || report.to_text())?;
+    Ok(())
+}
+
+/// Parses `A..B`, `A..=B` or `A` into a half-open range.
+pub fn parse_episode_range(s: &str) -> Result<std::ops::Range<u32>> {
+    let num = |x: &str| {
+        x.trim().parse::<u32>().with_context(|| {
+            format!("--episodes {s}: `{x}` is not an episode number (expected A..B, A..=B or A)")
+        })
+    };
+    if let Some((a, b)) = s.split_once("..=") {
+        Ok(num(a)?..num(b)?.saturating_add(1))
+    } else if let Some((a, b)) = s.split_once("..") {
+        Ok(num(a)?..num(b)?)
+    } else {
+        let a = num(s)?;
+        Ok(a..a.saturating_add(1))
+    }
+}
+
+pub(super) fn cmd_replay(file: &Path, episodes: Option<&str>, json: bool) -> Result<()> {
+    use crate::record::replay::{ReplayError, replay};
+    let range = episodes.map(parse_episode_range).transpose()?;
+    let f = std::fs::File::open(file).with_context(|| format!("cannot open {}", file.display()))?;
+    let recording = crate::record::Recording::open(std::io::BufReader::new(f))
+        .with_context(|| format!("cannot replay {}", file.display()))?;
+    let planned = match &range {
+        Some(r) => u64::from(r.end.saturating_sub(r.start)),
+        None => u64::from(recording.run_start.episodes),
+    };
+    let bar = episode_bar(planned);
+    let result = replay(recording, range, |_| bar.inc(1));
+    bar.finish_and_clear();
+    let done = match result {
+        Ok(r) => r,
+        Err(ReplayError::Mismatch(m)) => {
+            if json {
+                let v = serde_json::json!({
+                    "identical": false, "topic": m.at.topic, "message": m.at.index,
+                    "episode": m.at.episode, "slot": m.at.slot, "field": m.field,
+                    "recorded": m.recorded, "replayed": m.replayed,
+                });
+                outln!("{v}")?;
+            }
+            return Err(CheckFailed(format!("{}: replay differs at {m}", file.display())).into());
+        }
+        Err(e) => return Err(anyhow::Error::new(e).context(format!("{}", file.display()))),
+    };
+    if json {
+        let v = serde_json::json!({
+            "identical": true, "messages": done.messages, "slots": done.slots,
+            "episodes": [done.episodes.start, done.episodes.end], "partial": done.partial,
+        });
+        outln!("{v}")?;
+    } else {
+        outln!("{} messages identical", done.messages)?;
+        if done.partial {
+            outln!(
+                "replayed episodes {}..{} only: each episode's state derives from (seed, episode) \
+                 and it starts at its recorded /episode/start time",
+                done.episodes.start,
+                done.episodes.end
+            )?;
+        }
+    }
+    Ok(())
+}
+
+#[cfg(feature = "rerun")]
+pub(super) fn cmd_export(
+    file: &Path,
+    output: Option<PathBuf>,
+    episodes: Option<&str>,
+) -> Result<()> {
+    if file.is_dir() {
+        // A `uwhunt paper` directory: all its cells in one .rrd.
+        if episodes.is_some() {
+            anyhow::bail!("--episodes applies to a recording, not to a paper directory");
+        }
+        let out = output.unwrap_or_else(|| file.join("paper.rrd"));
+        let n = crate::export::paper::export_paper(file, &out)
+            .with_context(|| format!("cannot export {} to {}", file.display(), out.display()))?;
+        outln!("exported {n} training runs to {}", out.display())?;
+        return Ok(());
+    }
+    let range = episodes.map(parse_episode_range).transpose()?;
+    let out = output.unwrap_or_else(|| file.with_extension("rrd"));
+    export_to(file, &out, range)
+}
+
+#[cfg(feature = "rerun")]
+pub(super) fn export_to(
+    file: &Path,
+    out: &Path,
+    range: Option<std::ops::Range<u32>>,
+) -> Result<()> {
+    let bar = indicatif::ProgressBar::new_spinner();
+    let done = crate::export::export(file, out, range, |e| {
+        bar.set_message(format!("episode {e}"))
+    })
+    .with_context(|| format!("cannot export {} to {}", file.display(), out.display()))?;
+    bar.finish_and_clear();
+    outln!(
+        "exported {} episodes ({} slots, {} messages) to {} (recording id {})",
+        done.episodes,
+        done.slots,
+        done.messages,
+        out.display(),
+        done.recording_id
+    )?;
+    Ok(())
+}
+
+#[cfg(not(feature = "rerun"))]
+pub(super) fn cmd_export(_: &Path, _: Option<PathBuf>, _: Option<&str>) -> Result<()> {
+    anyhow::bail!(
+        "this uwhunt was built without the `rerun` feature: rebuild with default features to export"
+    )
+}
+
+#[cfg(not(feature = "rerun"))]
+pub(super) fn export_to(_: &Path, _: &Path, _: Option<std::ops::Range<u32>>) -> Result<()> {
+    anyhow::bail!("this uwhunt was built without the `rerun` feature: --rrd needs it")
+}
+
+pub(super) fn cmd_diff(
+    a: &Path,
+    b: &Path,
+    tolerance: f64,
+    channels: &[String],
+    json: bool,
+) -> Result<()> {
+    if !(tolerance.is_finite() && tolerance >= 0.0) {
+        anyhow::bail!("--tolerance {tolerance}: must be a finite number >= 0");
+    }
+    let read = |p: &Path| std::fs::read(p).with_context(|| format!("cannot read {}", p.display()));
+    let (ba, bb) = (read(a)?, read(b)?);
+    let report = crate::record::diff::diff(&ba, &bb, tolerance, channels)
+        .with_context(|| format!("cannot diff {} and {}", a.display(), b.display()))?;
+    print_report(json, &report, || report.to_text())?;
+    if report.same {
+        Ok(())
+    } else {
+        Err(CheckFailed(format!("{} and {} differ", a.display(), b.display())).into())
+    }
+}
+
+pub(super) fn cmd_config(
+    print_default: bool,
+    check: Option<PathBuf>,
+    set: Vec<String>,
+) -> Result<()> {
+    if print_default {
+        out!("{DEFAULT_TOML}")?;
+        return Ok(());
+    }
+    let args = ScenarioArgs {
+        config: check,
+        set,
+        seed: None,
+        episodes: None,
+        model: None,
+    };
+    if args.config.is_none() && args.set.is_empty() {
+        anyhow::bail!("nothing to do: give --print-default or --check FILE (see --help)");
+    }
+    let cfg = args.load()?;
+    out!("{}", cfg.to_canonical_toml())?;
+    Ok(())
+}

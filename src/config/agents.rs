@@ -1,0 +1,448 @@
+//! The agents' sections of the config: payoffs, the reward, the game, the policies and the
+//! DQN (SPEC 7-10).
+
+use serde::{Deserialize, Serialize};
+
+/// Payoff constants (SPEC 2, 7).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PayoffCfg {
+    /// Terminal constant a (escape).
+    pub a: f64,
+    /// Terminal constant b (capture).
+    pub b: f64,
+    /// Collision exponent c of g_i^d.
+    pub c: f64,
+    /// Weight alpha_i^d of g_i^d.
+    pub alpha_d: f64,
+    /// Weight beta_i^c of g_i^c.
+    pub beta_c: f64,
+}
+
+impl Default for PayoffCfg {
+    fn default() -> Self {
+        PayoffCfg {
+            a: -1.0,
+            b: 10.0,
+            c: 0.5,
+            alpha_d: 1.0,
+            beta_c: 1e-3,
+        }
+    }
+}
+
+/// Which reward (SPEC 10).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum RewardKind {
+    /// Eq. 27 as written: 1 / max(P_E,k, eps) inside the ring, b on capture, a on escape.
+    Paper,
+    /// -w_c P_E,k + w_d (chi Phi(s_k+1) - Phi(s_k)), Phi = -mean_i ||e_i|| / R1, plus the
+    /// terminal rewards (the default).
+    Shaped,
+}
+
+/// The per-slot reward the learner sees (SPEC 10), computed and recorded every slot.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RewardCfg {
+    pub kind: RewardKind,
+    /// Weight w_c of the running payoff in the shaped reward.
+    pub w_c: f64,
+    /// Weight w_d of the shaping term. Departure from SPEC 10's default of 10, documented: with
+    /// Phi normalised by R1 and averaged over the UUVs, closing in at the hunters' speeds moves
+    /// Phi by about 0.005 a slot, and at w_d = 10 that signal drowns in the Q-network's error;
+    /// 100 is the smallest round value with which the DQN learned to capture (measured).
+    pub w_d: f64,
+    /// Discount chi (the DQN's discount).
+    pub discount: f64,
+    /// The discount applied to the potential in the shaping term: w_d (gamma_phi Phi(s_k+1) -
+    /// Phi(s_k)).
+    ///
+    /// Departure from SPEC 10, documented: SPEC writes chi (0.9) here; the default is 1, a plain
+    /// progress reward. With gamma_phi = chi and Phi < 0 every slot pays -(1 - chi) Phi(s_k+1),
+    /// a positive amount, most when the hunters are farthest, and the per-slot signal of closing in is about
+    /// 0.01; trained that way the DQN learned to linger and never captured (measured: 2 captures
+    /// in 2000 episodes). `reward.potential_discount = 0.9` restores SPEC's formula.
+    pub potential_discount: f64,
+    /// The paper reward's guard: 1 / max(P_E,k, eps).
+    pub guard_eps: f64,
+    /// Reward on a collision that ends the episode (shaped reward). SPEC 10 leaves it open; the
+    /// default -30 is about the progress reward of a whole approach (w_d x 25 m / 80 m), so a
+    /// collision costs what a capture run earns; at -1 and -10 the learner collided in about
+    /// 40 % of its episodes (measured).
+    pub collision_penalty: f64,
+    /// Reward on an escape (shaped reward). None, written `"payoff.a"` (the paper's): payoff.a
+    /// (-1). A departure from SPEC 10 when set (issue 11): with an escape worth -1 against -30
+    /// for a collision, a learner that keeps its distance from the other UUVs lets the target
+    /// get away (measured on the tuning seeds: half the failures were escapes).
+    #[serde(default, with = "escape_penalty_toml")]
+    pub escape_penalty: Option<f64>,
+    /// Weight of the separation term of the shaped reward ([`crate::core::payoff::
+    /// separation_shaping`]). 0 (the paper's): off.
+    #[serde(default)]
+    pub w_sep: f64,
+    /// UUVs closer than this are charged by the separation term.
+    #[serde(default = "default_separation_m")]
+    pub separation_m: f64,
+    /// Each UUV learns from its own progress term instead of the team's
+    /// ([`crate::core::payoff::individual_progress`]; shaped reward only). false (the
+    /// paper's): every UUV's transitions carry the team's reward. The recorded reward is the
+    /// team's either way.
+    #[serde(default)]
+    pub individual_progress: bool,
+}
+
+fn default_separation_m() -> f64 {
+    12.0
+}
+
+/// `reward.escape_penalty` in TOML: a number, or the string "payoff.a" for None (TOML has no
+/// null, and the canonical form must name the value, so that it reads back whatever the
+/// preset).
+mod escape_penalty_toml {
+    use serde::{Deserialize, Deserializer, Serializer, de::Error};
+
+    pub const PAYOFF_A: &str = "payoff.a";
+
+    pub fn serialize<S: Serializer>(v: &Option<f64>, s: S) -> Result<S::Ok, S::Error> {
+        match v {
+            Some(x) => s.serialize_f64(*x),
+            None => s.serialize_str(PAYOFF_A),
+        }
+    }
+
+    #[derive(Deserialize)]
+    #[serde(untagged)]
+    enum Raw {
+        Number(f64),
+        Text(String),
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Option<f64>, D::Error> {
+        match Raw::deserialize(d)? {
+            Raw::Number(x) => Ok(Some(x)),
+            Raw::Text(t) if t == PAYOFF_A => Ok(None),
+            Raw::Text(t) => Err(D::Error::custom(format!(
+                "{t:?}: expected a number or \"{PAYOFF_A}\""
+            ))),
+        }
+    }
+}
+
+impl Default for RewardCfg {
+    fn default() -> Self {
+        RewardCfg {
+            kind: RewardKind::Shaped,
+            w_c: 1.0,
+            w_d: 100.0,
+            discount: 0.9,
+            potential_discount: 1.0,
+            guard_eps: 1e-3,
+            collision_penalty: -30.0,
+            escape_penalty: Some(-30.0),
+            w_sep: 50.0,
+            separation_m: 15.0,
+            individual_progress: true,
+        }
+    }
+}
+
+/// How the game policies solve the Riccati equation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum GameSolver {
+    /// P(τ) = (Qf^-1 + τ S)^-1, exact for the frozen weights of SPEC 8.
+    Exact,
+    /// Classical RK4 in time-to-go with `rk4_step_s`.
+    Rk4,
+}
+
+/// The differential game and its feedback policies (SPEC 8).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GameCfg {
+    /// Receding horizon H.
+    pub horizon_s: f64,
+    /// Qf = w_f I.
+    pub w_f: f64,
+    /// R_T = w_T sum_i ||U_i - T||^-2.
+    pub w_t: f64,
+    pub solver: GameSolver,
+    pub rk4_step_s: f64,
+    /// P entries beyond this count as a blow-up (RK4 solver).
+    pub blowup: f64,
+    /// Past a conjugate point tau_c the policies use this fraction of tau_c as the horizon.
+    pub fallback_fraction: f64,
+}
+
+impl Default for GameCfg {
+    fn default() -> Self {
+        GameCfg {
+            horizon_s: 30.0,
+            w_f: 1.0,
+            w_t: 1e4,
+            solver: GameSolver::Exact,
+            rk4_step_s: 0.01,
+            blowup: 1e9,
+            fallback_fraction: 0.9,
+        }
+    }
+}
+
+/// Hunter policies (SPEC 9).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum HunterPolicyKind {
+    Pursuit,
+    Game,
+    /// A trained model (SPEC 10), greedy. The model is not a config value: the shell loads the
+    /// file given with `--model` and the recording embeds it, so a replay needs no path.
+    Dqn,
+    /// Random commands (acceleration and turn uniform in their ranges, from the `policy`
+    /// stream): the reference team that does not coordinate at all (not in SPEC 9).
+    Random,
+}
+
+/// Target policies (SPEC 9).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum TargetPolicyKind {
+    Flee,
+    Random,
+    Game,
+    /// A learning target (beyond SPEC 9, issue 11): `uwhunt train` trains its own Q-network
+    /// beside the hunters' (simultaneously, on the negative of the hunters' reward); `eval`,
+    /// `record` and `replay` drive it from the model file's target network.
+    Dqn,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PolicyCfg {
+    pub hunters: HunterPolicyKind,
+    pub target: TargetPolicyKind,
+    /// `pursuit` steers away from other UUVs believed closer than this (0: pure pursuit).
+    pub pursuit_separation_m: f64,
+}
+
+impl Default for PolicyCfg {
+    fn default() -> Self {
+        PolicyCfg {
+            hunters: HunterPolicyKind::Pursuit,
+            target: TargetPolicyKind::Flee,
+            pursuit_separation_m: 12.0,
+        }
+    }
+}
+
+/// What a DQN hunter observes (SPEC 10).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ObservationKind {
+    /// The modified DQN of Algorithm 1: every belief's age and its dead-reckoned position.
+    DelayAware,
+    /// "DQN without considering delay": beliefs as if they were current.
+    Baseline,
+}
+
+/// The DQN's loss.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum LossKind {
+    Mse,
+    Huber,
+}
+
+/// The seeds the tuned preset's settings were chosen on (issue 11's tuning discipline): a
+/// report on the tuned preset should use other seeds, and `uwhunt paper` says so when it does
+/// not.
+pub const TUNING_SEEDS: std::ops::RangeInclusive<u64> = 1000..=1009;
+
+/// A named set of the learner's settings (`dqn.preset`, issue 11). A preset gives the keys of
+/// [`DqnPreset::KEYS`] their values; keys the config sets itself win over the preset's.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum DqnPreset {
+    /// SPEC 10's Algorithm 1 exactly: every issue-11 option off, memory 10 000, greedy 0.9
+    /// from the first episode, an escape worth payoff.a.
+    Paper,
+    /// The default: chosen on the tuning seeds 1000-1003 and checked on 1004-1009 (see the
+    /// README and the issue-11 note), never on the report seeds 1-10. Departures from Algorithm 1: a replay memory of
+    /// 100 000 transitions, learning from 1 000, Double DQN targets, gradient-norm clipping at
+    /// 10, a greedy probability ramped from 0.1 to 0.95 over the first 1 000 episodes; and in
+    /// the reward an escape penalised like a collision (-30), each UUV paid its own progress
+    /// (`reward.individual_progress`) and a separation term (`reward.w_sep = 50` inside
+    /// `reward.separation_m = 15`).
+    Tuned,
+}
+
+impl DqnPreset {
+    /// The keys a preset sets (section, key).
+    pub const KEYS: [(&'static str, &'static str); 11] = [
+        ("dqn", "memory"),
+        ("dqn", "learning_starts"),
+        ("dqn", "double_dqn"),
+        ("dqn", "grad_clip_norm"),
+        ("dqn", "greedy_start"),
+        ("dqn", "greedy_ramp_episodes"),
+        ("dqn", "greedy_probability"),
+        ("reward", "escape_penalty"),
+        ("reward", "individual_progress"),
+        ("reward", "w_sep"),
+        ("reward", "separation_m"),
+    ];
+
+    /// The preset's value of each of [`DqnPreset::KEYS`], in order (None: the key is absent).
+    pub fn values(self) -> [Option<toml::Value>; 11] {
+        use toml::Value::{Boolean as B, Float as F, Integer as I};
+        match self {
+            DqnPreset::Paper => [
+                Some(I(10_000)),
+                Some(I(0)),
+                Some(B(false)),
+                Some(F(0.0)),
+                Some(F(0.9)),
+                Some(I(0)),
+                Some(F(0.9)),
+                Some(toml::Value::String(escape_penalty_toml::PAYOFF_A.into())),
+                Some(B(false)),
+                Some(F(0.0)),
+                Some(F(12.0)),
+            ],
+            DqnPreset::Tuned => [
+                Some(I(100_000)),
+                Some(I(1000)),
+                Some(B(true)),
+                Some(F(10.0)),
+                Some(F(0.1)),
+                Some(I(1000)),
+                Some(F(0.95)),
+                Some(F(-30.0)),
+                Some(B(true)),
+                Some(F(50.0)),
+                Some(F(15.0)),
+            ],
+        }
+    }
+
+    /// Lays the preset's values onto a config table.
+    pub(super) fn apply(self, table: &mut toml::Table) {
+        for ((section, key), value) in Self::KEYS.iter().zip(self.values()) {
+            if let Some(toml::Value::Table(t)) = table.get_mut(*section) {
+                match value {
+                    Some(v) => t.insert((*key).to_string(), v),
+                    None => t.remove(*key),
+                };
+            }
+        }
+    }
+}
+
+/// The modified DQN of SPEC 10 and its training run (`uwhunt train`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DqnCfg {
+    /// The preset the learner's settings start from ([`DqnPreset`]): "tuned" (the default) or
+    /// "paper" (SPEC 10's Algorithm 1 exactly). Keys set explicitly win over the preset.
+    #[serde(default = "default_preset")]
+    pub preset: DqnPreset,
+    pub observation: ObservationKind,
+    /// Hidden layer widths (ReLU between layers).
+    pub hidden: Vec<u32>,
+    pub learning_rate: f64,
+    pub batch: u32,
+    /// Replay memory capacity in transitions (a ring buffer).
+    pub memory: u32,
+    /// Probability of the greedy action while training (the paper's epsilon-greedy 0.9).
+    pub greedy_probability: f64,
+    /// Exploration schedule (a departure from Algorithm 1 when on): the greedy probability is
+    /// `greedy_start` at episode 0 and rises linearly to `greedy_probability` at episode
+    /// `greedy_ramp_episodes`, then stays there. 0 episodes (the paper's): `greedy_probability`
+    /// throughout.
+    #[serde(default = "default_greedy_start")]
+    pub greedy_start: f64,
+    #[serde(default)]
+    pub greedy_ramp_episodes: u32,
+    /// Double DQN targets (van Hasselt et al., 2016; a departure from Algorithm 1 when on): the
+    /// online network picks the next action and the target network values it. false (the
+    /// paper's): the target network's max.
+    #[serde(default)]
+    pub double_dqn: bool,
+    /// n-step returns (a departure from Algorithm 1 when above 1): a transition's target is
+    /// sum_{k<n} gamma^k r_k + gamma^n Q(s_n), shorter and without bootstrap at an episode's
+    /// end. 1 (the paper's): one-step.
+    #[serde(default = "default_n_step")]
+    pub n_step: u32,
+    /// The gradient is scaled down so its global L2 norm (over every weight and bias) is at most
+    /// this (a departure from Algorithm 1 when on). 0 (the paper's): no clipping.
+    #[serde(default)]
+    pub grad_clip_norm: f64,
+    /// Gradient steps start once the memory holds this many transitions (never fewer than one
+    /// batch, never more than `memory`: a larger value is capped at it). 0 (the paper's): as
+    /// soon as it holds one batch.
+    #[serde(default)]
+    pub learning_starts: u32,
+    /// The target network is copied from the online one every this many learning steps.
+    pub target_update_steps: u32,
+    pub loss: LossKind,
+    /// Gradient steps per decision slot once the memory holds one batch.
+    pub steps_per_slot: u32,
+    /// Belief ages are divided by this in the delay-aware observation.
+    pub age_scale_s: f64,
+    /// Observation scaling (a departure from SPEC 10 when on): a UUV's observation divides the
+    /// other UUVs' relative (and dead-reckoned) positions by this length instead of R1, so the
+    /// few metres that separate a safe distance from a collision span a larger part of the
+    /// input. 0 (the paper's): R1, like the target's. A target's observation always uses R1.
+    #[serde(default)]
+    pub uuv_position_scale_m: f64,
+    /// Training episodes.
+    pub episodes: u32,
+    /// Every slot of every this-many-th training episode is recorded (0: none).
+    pub record_every: u32,
+    /// A checkpoint every this many episodes (0: none).
+    pub checkpoint_every: u32,
+    /// Sliding window of the windowed consistency curve (SPEC 11).
+    pub kappa_window: u32,
+}
+
+fn default_greedy_start() -> f64 {
+    0.9
+}
+
+fn default_preset() -> DqnPreset {
+    DqnPreset::Paper
+}
+
+fn default_n_step() -> u32 {
+    1
+}
+
+impl Default for DqnCfg {
+    fn default() -> Self {
+        DqnCfg {
+            preset: DqnPreset::Tuned,
+            observation: ObservationKind::DelayAware,
+            hidden: vec![64, 64],
+            learning_rate: 2e-4,
+            batch: 128,
+            memory: 100_000,
+            greedy_probability: 0.95,
+            greedy_start: 0.1,
+            greedy_ramp_episodes: 1000,
+            double_dqn: true,
+            n_step: default_n_step(),
+            grad_clip_norm: 10.0,
+            learning_starts: 1000,
+            target_update_steps: 100,
+            loss: LossKind::Mse,
+            steps_per_slot: 1,
+            age_scale_s: 10.0,
+            uuv_position_scale_m: 0.0,
+            episodes: 5000,
+            record_every: 100,
+            checkpoint_every: 500,
+            kappa_window: 200,
+        }
+    }
+}

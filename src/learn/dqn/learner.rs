@@ -1,0 +1,339 @@
+//! The learner: the hunters' (or target's) epsilon-greedy policy that fills the replay memory
+//! and takes one gradient step per slot, with its whole state as a value.
+
+use super::*;
+
+/// Per-episode learning statistics.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct EpisodeLearning {
+    pub gradient_steps: u32,
+    pub loss_sum: f64,
+    pub abs_q_sum: f64,
+    pub q_count: u64,
+}
+
+impl EpisodeLearning {
+    pub fn mean_loss(&self) -> Option<f64> {
+        (self.gradient_steps > 0).then(|| self.loss_sum / f64::from(self.gradient_steps))
+    }
+    pub fn mean_abs_q(&self) -> Option<f64> {
+        (self.q_count > 0).then(|| self.abs_q_sum / self.q_count as f64)
+    }
+}
+
+/// Everything a learner carries from one episode to the next: what a checkpoint holds.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LearnerState {
+    pub net: Mlp<f32>,
+    pub target: Mlp<f32>,
+    pub adam: Adam<f32>,
+    pub memory: ReplayMemory,
+    /// Gradient steps taken so far (the target copy counts these).
+    pub learn_steps: u64,
+    /// Transitions stored so far.
+    pub transitions: u64,
+}
+
+impl LearnerState {
+    pub fn new(cfg: &Config) -> LearnerState {
+        LearnerState::new_for(cfg, Role::Hunters)
+    }
+
+    /// A fresh learner of `role`.
+    pub fn new_for(cfg: &Config, role: Role) -> LearnerState {
+        let net = initial_network_for(cfg, role);
+        let d = observation_len(cfg.dqn.observation, cfg.scenario.num_uuvs as usize);
+        LearnerState {
+            target: net.clone(),
+            adam: Adam::new(&net, cfg.dqn.learning_rate as f32),
+            net,
+            memory: ReplayMemory::new(cfg.dqn.memory as usize, d),
+            learn_steps: 0,
+            transitions: 0,
+        }
+    }
+}
+
+/// The buffers of a gradient step and of acting, reused so a slot allocates nothing. Not part
+/// of the learner's state: every value in them is recomputed before it is read.
+#[derive(Debug, Clone)]
+pub(super) struct Scratch {
+    s: Vec<f32>,
+    s2: Vec<f32>,
+    idx: Vec<usize>,
+    target: Vec<f32>,
+    selected: Vec<usize>,
+    grad: Vec<f32>,
+    trace: Trace<f32>,
+    target_trace: Trace<f32>,
+    act: Trace<f32>,
+    bp: Backprop<f32>,
+    /// The memory slots of this step whose target value is computed now.
+    missing: Vec<usize>,
+    /// Per memory slot: max over actions of the target network's Q of its next state, valid
+    /// while `target_gen` holds the target network's generation + 1 (the number of target
+    /// copies so far + 1; 0: stale, set when the slot is overwritten). A row's Q-values have
+    /// the same bits alone or in any batch (see `nn`), so a cached value is exactly the one a
+    /// fresh forward pass would give, and a learner resumed with an empty cache trains on
+    /// bit for bit.
+    target_max: Vec<f32>,
+    target_gen: Vec<u64>,
+    /// Double DQN: the online network's Q of the batch's next states.
+    online_next: Trace<f32>,
+    /// Double DQN: per batch row, its row among the next states (terminal rows: none).
+    next_row: Vec<Option<usize>>,
+}
+
+/// The training-time hunters' policy: epsilon-greedy on the shared network, storing every
+/// UUV's transitions and learning once per slot.
+#[derive(Debug, Clone)]
+pub struct Learner {
+    pub state: LearnerState,
+    role: Role,
+    cfg: DqnCfg,
+    scale: ObsScale,
+    /// gamma, and gamma^n (the bootstrap discount of an n-step transition; gamma for n = 1).
+    gamma: f64,
+    discount_n: f32,
+    /// The greedy probability of the current episode.
+    greedy: f64,
+    seed: u64,
+    rng_memory: Stream,
+    pending: Vec<NStepQueue>,
+    pub episode: EpisodeLearning,
+    work: Scratch,
+}
+
+impl Learner {
+    /// The hunters' learner.
+    pub fn new(cfg: &Config, state: LearnerState) -> Learner {
+        Learner::new_for(cfg, state, Role::Hunters)
+    }
+
+    /// A learner of `role`.
+    pub fn new_for(cfg: &Config, state: LearnerState, role: Role) -> Learner {
+        Learner {
+            role,
+            work: Scratch {
+                s: Vec::new(),
+                s2: Vec::new(),
+                idx: Vec::new(),
+                target: Vec::new(),
+                selected: Vec::new(),
+                grad: Vec::new(),
+                trace: Trace::default(),
+                target_trace: Trace::default(),
+                act: Trace::default(),
+                bp: Backprop::new(&state.net),
+                missing: Vec::new(),
+                target_max: vec![0.0; state.memory.capacity],
+                target_gen: vec![0; state.memory.capacity],
+                online_next: Trace::default(),
+                next_row: Vec::new(),
+            },
+            state,
+            cfg: cfg.dqn.clone(),
+            scale: ObsScale::new(cfg),
+            gamma: cfg.reward.discount,
+            discount_n: {
+                let mut g = 1.0f64;
+                for _ in 0..cfg.dqn.n_step {
+                    g *= cfg.reward.discount;
+                }
+                g as f32
+            },
+            greedy: cfg.dqn.greedy_probability,
+            seed: cfg.run.seed,
+            rng_memory: Stream::new(cfg.run.seed, 0, &role.stream("replay-memory")),
+            // Indexed by node: the hunters' use 0..M, a target's node M.
+            pending: vec![NStepQueue::default(); cfg.scenario.num_uuvs as usize + 1],
+            episode: EpisodeLearning::default(),
+        }
+    }
+
+    /// Prepares episode `episode`: its replay-memory stream and fresh statistics.
+    pub fn begin_episode(&mut self, episode: u32) {
+        self.rng_memory = Stream::new(
+            self.seed,
+            u64::from(episode),
+            &self.role.stream("replay-memory"),
+        );
+        self.episode = EpisodeLearning::default();
+        self.greedy = greedy_probability_at(&self.cfg, episode);
+        self.pending.iter_mut().for_each(NStepQueue::clear);
+    }
+
+    /// The greedy probability of the current episode (see [`greedy_probability_at`]).
+    pub fn greedy_probability(&self) -> f64 {
+        self.greedy
+    }
+
+    /// Gives each node's newest decision its reward (`of(node)`); at an episode's end, stores
+    /// every queued decision as a terminal transition.
+    fn hand_out(&mut self, of: impl Fn(usize) -> f64, terminal: bool) {
+        for node in 0..self.pending.len() {
+            self.pending[node].reward(of(node));
+            if terminal {
+                for (s, a, r) in self.pending[node].flush(self.gamma) {
+                    self.store(&s, a, r, None);
+                }
+            }
+        }
+    }
+
+    /// Stores one transition (the target cache of its slot goes stale).
+    fn store(&mut self, s: &[f32], a: usize, r: f64, next: Option<&[f32]>) {
+        self.work.target_gen[self.state.memory.head] = 0;
+        self.state.memory.push(s, a, r as f32, next);
+        self.state.transitions += 1;
+    }
+
+    /// One gradient step on a minibatch sampled uniformly (with replacement).
+    fn learn(&mut self) {
+        let st = &mut self.state;
+        let w = &mut self.work;
+        let b = self.cfg.batch as usize;
+        let d = st.memory.obs_len;
+        w.s.clear();
+        w.s2.clear();
+        w.idx.clear();
+        w.missing.clear();
+        let generation = st.learn_steps / u64::from(self.cfg.target_update_steps) + 1;
+        let double = self.cfg.double_dqn;
+        w.next_row.clear();
+        for _ in 0..b {
+            let i = self.rng_memory.below(st.memory.len as u64) as usize;
+            w.s.extend_from_slice(&st.memory.states[i * d..(i + 1) * d]);
+            if double {
+                // Every step's online network differs, so nothing is cached.
+                if st.memory.terminal[i] {
+                    w.next_row.push(None);
+                } else {
+                    w.next_row.push(Some(w.missing.len()));
+                    w.s2.extend_from_slice(&st.memory.next_states[i * d..(i + 1) * d]);
+                    w.missing.push(i);
+                }
+            } else if !st.memory.terminal[i] && w.target_gen[i] != generation {
+                w.target_gen[i] = generation;
+                w.s2.extend_from_slice(&st.memory.next_states[i * d..(i + 1) * d]);
+                w.missing.push(i);
+            }
+            w.idx.push(i);
+        }
+        if !w.missing.is_empty() {
+            st.target
+                .forward_into(&w.s2, w.missing.len(), &mut w.target_trace);
+            if double {
+                st.net
+                    .forward_into(&w.s2, w.missing.len(), &mut w.online_next);
+            } else {
+                let next_q = &w.target_trace.output;
+                for (n, &i) in w.missing.iter().enumerate() {
+                    let row = &next_q[n * NUM_ACTIONS..(n + 1) * NUM_ACTIONS];
+                    w.target_max[i] = bootstrap_value(row, None);
+                }
+            }
+        }
+        let discount = self.discount_n;
+        w.target.clear();
+        for (k, &i) in w.idx.iter().enumerate() {
+            let r = st.memory.rewards[i];
+            let y = if st.memory.terminal[i] {
+                r
+            } else if double {
+                let n = w.next_row[k].expect("a non-terminal row has a next state");
+                let row = n * NUM_ACTIONS..(n + 1) * NUM_ACTIONS;
+                let v = bootstrap_value(
+                    &w.target_trace.output[row.clone()],
+                    Some(&w.online_next.output[row]),
+                );
+                r + discount * v
+            } else {
+                r + discount * w.target_max[i]
+            };
+            w.target.push(y);
+        }
+        w.selected.clear();
+        w.selected
+            .extend(w.idx.iter().map(|&i| st.memory.actions[i] as usize));
+        st.net.forward_into(&w.s, b, &mut w.trace);
+        let loss = match self.cfg.loss {
+            LossKind::Mse => Loss::Mse,
+            LossKind::Huber => Loss::Huber,
+        };
+        let l = loss_and_grad_into(
+            loss,
+            &w.trace.output,
+            NUM_ACTIONS,
+            &w.selected,
+            &w.target,
+            &mut w.grad,
+        );
+        st.net
+            .backward_into(&w.s, &w.trace, &w.selected, &w.grad, &mut w.bp);
+        if self.cfg.grad_clip_norm > 0.0 {
+            clip_global_norm(&mut w.bp.grads, self.cfg.grad_clip_norm);
+        }
+        st.adam.step(&mut st.net, &w.bp.grads);
+        st.learn_steps += 1;
+        if st
+            .learn_steps
+            .is_multiple_of(u64::from(self.cfg.target_update_steps))
+        {
+            st.target.clone_from(&st.net);
+        }
+        let e = &mut self.episode;
+        e.gradient_steps += 1;
+        e.loss_sum += f64::from(l);
+        for (n, &a) in w.selected.iter().enumerate() {
+            e.abs_q_sum += f64::from(w.trace.output[n * NUM_ACTIONS + a].abs());
+        }
+        e.q_count += b as u64;
+    }
+}
+
+impl Policy for Learner {
+    fn decide(&mut self, obs: &Observation, p: &VehicleParams, rng: &mut Stream) -> Command {
+        let mut cur = Vec::with_capacity(self.state.memory.obs_len);
+        observe(obs, &self.scale, &mut cur);
+        // With n decisions queued (all rewarded), the oldest becomes an n-step transition
+        // whose next state is this one. For n = 1: the previous decision's transition.
+        let n = self.cfg.n_step as usize;
+        if let Some((s, a, r)) = self.pending[obs.node].pop_ready(n, self.gamma) {
+            self.store(&s, a, r, Some(&cur));
+        }
+        let action = if rng.unit() < self.greedy {
+            self.state.net.forward_into(&cur, 1, &mut self.work.act);
+            argmax(&self.work.act.output)
+        } else {
+            rng.below(NUM_ACTIONS as u64) as usize
+        };
+        self.pending[obs.node].push(cur, action);
+        action_command(action, p)
+    }
+
+    fn reward(&mut self, reward: f64, terminal: bool) {
+        let reward = self.role.reward_sign() * reward;
+        self.hand_out(|_| reward, terminal);
+    }
+
+    fn reward_uuvs(&mut self, team: f64, uuv: &[f64], terminal: bool) {
+        if self.role == Role::Target {
+            return self.reward(team, terminal);
+        }
+        self.hand_out(|node| uuv.get(node).copied().unwrap_or(team), terminal);
+    }
+
+    fn after_decisions(&mut self) {
+        let start = (self.cfg.batch as usize)
+            .max((self.cfg.learning_starts as usize).min(self.state.memory.capacity));
+        if self.state.memory.len >= start {
+            for _ in 0..self.cfg.steps_per_slot {
+                self.learn();
+            }
+        }
+    }
+}
+
+/// A trained model (a plain value of [`crate::msg`]; its methods and the model file are here).
+pub use crate::msg::Model;
