@@ -127,7 +127,26 @@ fn sim_figures(cfg: &crate::config::Config, repeat: u32) -> Result<SimFigures> {
     let bare = median(bare_s);
     let recorded = median(rec_s);
     let overhead = median(ratios);
-    // Replay: re-simulate a recording from memory and compare every message.
+    let replay_rate = replay_rate(cfg, slots, repeat)?;
+    let (exact_s, rk4_s, game_rate) = game_figures(cfg, repeat)?;
+    Ok(SimFigures {
+        episodes: cfg.run.episodes,
+        slots,
+        bare_rate: slots as f64 / bare,
+        rec_rate: slots as f64 / recorded,
+        overhead,
+        bytes,
+        replay_rate,
+        exact_s,
+        rk4_s,
+        game_rate,
+        delay_model: format!("{:?}", cfg.delay.model).to_lowercase(),
+    })
+}
+
+/// Slots per second of a replay: a recording of `cfg` re-simulated from memory, every message
+/// compared.
+fn replay_rate(cfg: &crate::config::Config, slots: u64, repeat: u32) -> Result<f64> {
     let file = crate::record::record_run_to_vec(cfg, false, |_| {})
         .context("recording failed")?
         .0;
@@ -139,7 +158,12 @@ fn sim_figures(cfg: &crate::config::Config, repeat: u32) -> Result<SimFigures> {
             Ok(())
         })?);
     }
-    let replay_rate = slots as f64 / median(replay_s);
+    Ok(slots as f64 / median(replay_s))
+}
+
+/// The game: one Riccati solve in closed form and by RK4 (seconds each), and slots per second
+/// with game policies on both sides.
+fn game_figures(cfg: &crate::config::Config, repeat: u32) -> Result<(f64, f64, f64)> {
     // The game: one Riccati solve (M = 3, H = 30 s, the default spawn's weights) and whole
     // slots with game policies on both sides, against the same scenario's pursuit vs flee.
     use crate::game::{GameWeights, solve_exact, solve_rk4};
@@ -188,19 +212,7 @@ fn sim_figures(cfg: &crate::config::Config, repeat: u32) -> Result<SimFigures> {
             Ok(())
         })?);
     }
-    Ok(SimFigures {
-        episodes: cfg.run.episodes,
-        slots,
-        bare_rate: slots as f64 / bare,
-        rec_rate: slots as f64 / recorded,
-        overhead,
-        bytes,
-        replay_rate,
-        exact_s,
-        rk4_s,
-        game_rate: game_slots as f64 / median(game_s),
-        delay_model: format!("{:?}", cfg.delay.model).to_lowercase(),
-    })
+    Ok((exact_s, rk4_s, game_slots as f64 / median(game_s)))
 }
 
 impl SimFigures {
@@ -317,10 +329,37 @@ fn nn_figures(cfg: &crate::config::Config, repeat: u32) -> Result<NnFigures> {
             Ok(())
         })? / f64::from(n)
     };
-    // DQN training (SPEC 10 defaults, the paper scenario): slots per second with one gradient
-    // step per slot, timed over `train_episodes` episodes after `warm_episodes` untimed ones
-    // that fill most of the replay memory, as in the bulk of a long training.
-    let (warm_episodes, train_episodes) = (40u32, 30u32);
+    let (train_s, train_slots, train_steps, memory_len) =
+        train_figures(cfg, WARM_EPISODES, TRAIN_EPISODES)?;
+    let (warm_episodes, train_episodes) = (WARM_EPISODES, TRAIN_EPISODES);
+    Ok(NnFigures {
+        active,
+        step_s,
+        macs: StepFixture::macs_per_step(),
+        per_path,
+        act_s,
+        train_rate: train_slots as f64 / train_s,
+        train_slots,
+        train_steps,
+        train_episodes,
+        warm_episodes,
+        memory_len,
+    })
+}
+
+/// Episodes of the training figure: timed ones after untimed ones that fill most of the
+/// replay memory, as in the bulk of a long training.
+const WARM_EPISODES: u32 = 40;
+const TRAIN_EPISODES: u32 = 30;
+
+/// DQN training (SPEC 10 defaults, the paper scenario) with one gradient step per slot:
+/// (seconds, slots, gradient steps) of `train_episodes` episodes after `warm_episodes`
+/// untimed ones, and the memory's length when the timing starts.
+fn train_figures(
+    cfg: &crate::config::Config,
+    warm_episodes: u32,
+    train_episodes: u32,
+) -> Result<(f64, u64, u64, usize)> {
     let mut train_cfg = cfg.clone();
     train_cfg.dqn.episodes = warm_episodes + train_episodes;
     let train_cfg = crate::learn::train::training_config(&train_cfg);
@@ -342,19 +381,7 @@ fn nn_figures(cfg: &crate::config::Config, repeat: u32) -> Result<NnFigures> {
         }
         Ok(())
     })?;
-    Ok(NnFigures {
-        active,
-        step_s,
-        macs: StepFixture::macs_per_step(),
-        per_path,
-        act_s,
-        train_rate: train_slots as f64 / train_s,
-        train_slots,
-        train_steps,
-        train_episodes,
-        warm_episodes,
-        memory_len,
-    })
+    Ok((train_s, train_slots, train_steps, memory_len))
 }
 
 impl NnFigures {

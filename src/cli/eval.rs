@@ -80,46 +80,11 @@ pub fn run(args: EvalArgs) -> Result<()> {
     if let Some(t) = &args.target {
         scenario.set.push(format!("policy.target={t}"));
     }
-    // The reference: the same config, seed and episodes with other hunters (parsed before the
-    // evaluated hunters are set, so `--vs` overrides nothing but the hunters).
-    let reference = match &args.vs {
-        Some(h) => {
-            let mut r = scenario.clone();
-            r.set.push(format!("policy.hunters={h}"));
-            let cfg = r.load()?;
-            if cfg.policy.hunters == crate::config::HunterPolicyKind::Dqn {
-                anyhow::bail!(
-                    "--vs {h}: the reference must be a scripted team (pursuit, game or random)"
-                );
-            }
-            // A learning target (policy.target = "dqn") is the model's in both runs, so the
-            // reference keeps the model for its target network; otherwise it needs none.
-            if cfg.policy.target != crate::config::TargetPolicyKind::Dqn {
-                r.model = None;
-            }
-            Some(r.load_sim()?)
-        }
-        None => None,
-    };
+    let reference = reference_world(&scenario, args.vs.as_deref())?;
     if let Some(h) = &args.hunters {
         scenario.set.push(format!("policy.hunters={h}"));
     }
-    let sim = if args.untrained {
-        scenario.set.insert(0, "policy.hunters=dqn".into());
-        let cfg = scenario.load()?;
-        let net = crate::learn::dqn::initial_network(&cfg);
-        // Against a learning target (policy.target = "dqn"), the untrained hunters face the
-        // --model file's trained target, as its trained hunters do.
-        let target_net = match &scenario.model {
-            Some(p) => super::load_model(p)?.target_net,
-            None => None,
-        };
-        let model =
-            crate::learn::dqn::Model::from_training_with_target(&cfg, &net, target_net.as_ref(), 0);
-        crate::policies::World::new(&cfg, Some(std::sync::Arc::new(model)))?
-    } else {
-        scenario.load_sim()?
-    };
+    let sim = evaluated_world(&mut scenario, args.untrained)?;
     let threads = args
         .threads
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
@@ -156,4 +121,55 @@ pub fn run(args: EvalArgs) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// The `--vs` reference: the same config, seed and episodes with other (scripted) hunters,
+/// parsed before the evaluated hunters are set, so `--vs` overrides nothing but the hunters.
+fn reference_world(
+    scenario: &super::ScenarioArgs,
+    vs: Option<&str>,
+) -> Result<Option<crate::policies::World>> {
+    Ok(match vs {
+        Some(h) => {
+            let mut r = scenario.clone();
+            r.set.push(format!("policy.hunters={h}"));
+            let cfg = r.load()?;
+            if cfg.policy.hunters == crate::config::HunterPolicyKind::Dqn {
+                anyhow::bail!(
+                    "--vs {h}: the reference must be a scripted team (pursuit, game or random)"
+                );
+            }
+            // A learning target (policy.target = "dqn") is the model's in both runs, so the
+            // reference keeps the model for its target network; otherwise it needs none.
+            if cfg.policy.target != crate::config::TargetPolicyKind::Dqn {
+                r.model = None;
+            }
+            Some(r.load_sim()?)
+        }
+        None => None,
+    })
+}
+
+/// The evaluated team: the configured one, or with `--untrained` the DQN hunters with the
+/// initial network.
+fn evaluated_world(
+    scenario: &mut super::ScenarioArgs,
+    untrained: bool,
+) -> Result<crate::policies::World> {
+    Ok(if untrained {
+        scenario.set.insert(0, "policy.hunters=dqn".into());
+        let cfg = scenario.load()?;
+        let net = crate::learn::dqn::initial_network(&cfg);
+        // Against a learning target (policy.target = "dqn"), the untrained hunters face the
+        // --model file's trained target, as its trained hunters do.
+        let target_net = match &scenario.model {
+            Some(p) => super::load_model(p)?.target_net,
+            None => None,
+        };
+        let model =
+            crate::learn::dqn::Model::from_training_with_target(&cfg, &net, target_net.as_ref(), 0);
+        crate::policies::World::new(&cfg, Some(std::sync::Arc::new(model)))?
+    } else {
+        scenario.load_sim()?
+    })
 }

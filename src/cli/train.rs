@@ -73,7 +73,31 @@ pub fn run(mut args: TrainArgs) -> Result<()> {
     if let Some(r) = &args.recording {
         paths.recording = r.clone();
     }
-    let start = match &args.resume {
+    let start = start(&mut args)?;
+    let total = match &start {
+        Start::Fresh { cfg, .. } => cfg.dqn.episodes,
+        Start::Resume(b) => b.config()?.dqn.episodes,
+    };
+    let bar = episode_bar(u64::from(total));
+    if let Start::Resume(b) = &start {
+        bar.set_position(u64::from(b.state.next_episode));
+    }
+    let mut progress = Progress::new();
+    let wall = std::time::Instant::now();
+    let (summary, _model) = train_to_files(start, &paths, |m| {
+        bar.inc(1);
+        bar.set_message(progress.message(m));
+    })
+    .with_context(|| format!("cannot train to {}", paths.model.display()))?;
+    bar.finish_and_clear();
+    let wall_s = wall.elapsed().as_secs_f64();
+    print_summary(&summary, &paths, wall_s, args.json)
+}
+
+/// Where the training starts: the checkpoint of `--resume` (whose config it keeps: the
+/// flags that would change it are refused), or a fresh run of the config and flags.
+fn start(args: &mut TrainArgs) -> Result<Start> {
+    Ok(match &args.resume {
         Some(ckpt) => {
             let s = &args.scenario;
             if s.config.is_some() || !s.set.is_empty() || s.seed.is_some() || s.episodes.is_some() {
@@ -104,26 +128,18 @@ pub fn run(mut args: TrainArgs) -> Result<()> {
                 record_all_slots: args.record_slots,
             }
         }
-    };
-    let total = match &start {
-        Start::Fresh { cfg, .. } => cfg.dqn.episodes,
-        Start::Resume(b) => b.config()?.dqn.episodes,
-    };
-    let bar = episode_bar(u64::from(total));
-    if let Start::Resume(b) = &start {
-        bar.set_position(u64::from(b.state.next_episode));
-    }
-    let mut progress = Progress::new();
-    let wall = std::time::Instant::now();
-    let (summary, _model) = train_to_files(start, &paths, |m| {
-        bar.inc(1);
-        bar.set_message(progress.message(m));
     })
-    .with_context(|| format!("cannot train to {}", paths.model.display()))?;
-    bar.finish_and_clear();
-    let wall_s = wall.elapsed().as_secs_f64();
-    if args.json {
-        let mut v = serde_json::to_value(&summary).context("cannot encode the summary")?;
+}
+
+/// Prints the training summary: `--json`, or three lines of text.
+fn print_summary(
+    summary: &crate::record::train::TrainSummary,
+    paths: &TrainPaths,
+    wall_s: f64,
+    json: bool,
+) -> Result<()> {
+    if json {
+        let mut v = serde_json::to_value(summary).context("cannot encode the summary")?;
         v["model"] = paths.model.display().to_string().into();
         v["recording"] = paths.recording.display().to_string().into();
         v["wall_s"] = wall_s.into();

@@ -104,6 +104,15 @@ fn vehicle(prefix: &str, v: &VehicleCfg) -> Result<(), ConfigError> {
 
 /// Checks every value of `c`; returns the first violation.
 pub fn validate(c: &Config) -> Result<(), ConfigError> {
+    // The sections in the order their errors are reported: the first failing key wins.
+    run_scenario_time(c)?;
+    environment(c)?;
+    game_and_dqn(c)?;
+    reward_and_payoff(c)
+}
+
+/// `run`, `scenario`, `time` and both vehicles.
+fn run_scenario_time(c: &Config) -> Result<(), ConfigError> {
     // run
     if c.run.episodes == 0 || c.run.episodes > 10_000_000 {
         return Err(range_err("run.episodes", c.run.episodes, "1 to 10000000"));
@@ -152,7 +161,11 @@ pub fn validate(c: &Config) -> Result<(), ConfigError> {
 
     vehicle("uuv", &c.uuv)?;
     vehicle("target", &c.target)?;
+    Ok(())
+}
 
+/// `disturbance`, `acoustics`, `delay` and the pursuit baseline.
+fn environment(c: &Config) -> Result<(), ConfigError> {
     // disturbance
     let d = &c.disturbance;
     non_negative("disturbance.tau_max_n", d.tau_max_n)?;
@@ -213,6 +226,7 @@ pub fn validate(c: &Config) -> Result<(), ConfigError> {
     within("acoustics.drop_probability", a.drop_probability, 0.0, 1.0)?;
 
     // delay
+    let s = &c.scenario;
     if c.delay.model == DelayModel::Fixed && c.delay.fixed_slots > s.max_slots {
         return Err(range_err(
             "delay.fixed_slots",
@@ -222,7 +236,11 @@ pub fn validate(c: &Config) -> Result<(), ConfigError> {
     }
 
     non_negative("policy.pursuit_separation_m", c.policy.pursuit_separation_m)?;
+    Ok(())
+}
 
+/// `game` and `dqn`.
+fn game_and_dqn(c: &Config) -> Result<(), ConfigError> {
     let g = &c.game;
     within("game.horizon_s", g.horizon_s, 1e-3, 1e6)?;
     positive("game.w_f", g.w_f)?;
@@ -296,7 +314,11 @@ pub fn validate(c: &Config) -> Result<(), ConfigError> {
     if d.kappa_window < 2 {
         return Err(range_err("dqn.kappa_window", d.kappa_window, ">= 2"));
     }
+    Ok(())
+}
 
+/// `reward` and `payoff`.
+fn reward_and_payoff(c: &Config) -> Result<(), ConfigError> {
     let r = &c.reward;
     finite("reward.w_c", r.w_c)?;
     finite("reward.w_d", r.w_d)?;

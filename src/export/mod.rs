@@ -42,7 +42,7 @@ use rerun::{Color, LineStrips2D, Points2D, RecordingStream, Scalars, TextDocumen
 use crate::msg::{
     Channel, EpisodeEnd, EpisodeStart, Packet, PacketEvent, RunEnd, SimStep, SubStep, VehicleMsg,
 };
-use crate::record::{ReadError, Recording};
+use crate::record::{AtomicFile, ReadError, Recording};
 
 /// Why an export failed.
 #[derive(Debug, thiserror::Error)]
@@ -358,11 +358,7 @@ pub fn export(
     let recording_id = format!("uwhunt-{:016x}", content_hash(src)?);
     let cfg = crate::config::Config::from_recorded_toml(&recording.run_start.config_toml)
         .map_err(|e| ExportError::Rerun(format!("the recorded config is refused: {e}")))?;
-    let name = out
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let tmp = out.with_file_name(format!(".{name}.{}.tmp", std::process::id()));
+    let mut atomic = AtomicFile::create(out).map_err(io("cannot create", out))?;
     // Chunks are cut only where the export says so (at every episode's end, see `episode_end`),
     // never by a wall-clock tick or by the batcher's own timing, so the same input gives the
     // same chunks.
@@ -374,7 +370,7 @@ pub fn export(
             "seed {} ({})",
             recording.run_start.seed, recording.run_start.config_digest
         ))
-        .save(&tmp))?;
+        .save(atomic.release()))?;
     rec.set_log_time_enabled(false);
     rec.set_log_tick_enabled(false);
     rr(blueprint().send(&rec, BlueprintActivation::default()))?;
@@ -396,76 +392,80 @@ pub fn export(
         r2: cfg.scenario.attack_radius_m,
     };
     let wanted = |e: u32| episodes.as_ref().is_none_or(|r| r.contains(&e));
-    let (mut messages, mut exported_episodes) = (0u64, 0u32);
-    let mut in_episode = false;
-    let result = (|| -> Result<(), ExportError> {
-        for (index, m) in recording.enumerate() {
-            let m = m?;
-            let index = index as u64;
-            match m.channel {
-                Channel::EpisodeStart => {
-                    let s: EpisodeStart = decode(index, m.channel, &m.data)?;
-                    in_episode = wanted(s.episode);
-                    if !in_episode {
-                        continue;
-                    }
-                    st.episode = s.episode;
-                    st.t0_ns = s.t0_ns;
-                    st.paths.iter_mut().for_each(Vec::clear);
-                    st.set_times(m.log_time_ns, st.slot_base);
-                    st.vehicles(&s.vehicles)?;
-                }
-                Channel::SimStep if in_episode => {
-                    st.step(m.log_time_ns, &decode(index, m.channel, &m.data)?)?
-                }
-                Channel::SubStep if in_episode => {
-                    let s: SubStep = decode(index, m.channel, &m.data)?;
-                    for (node, v) in s.vehicles.iter().enumerate() {
-                        st.positions[node] = (v.x_m as f32, v.y_m as f32);
-                    }
-                }
-                Channel::Packet if in_episode => {
-                    st.packet(m.log_time_ns, &decode(index, m.channel, &m.data)?)?
-                }
-                Channel::EpisodeEnd if in_episode => {
-                    let e: EpisodeEnd = decode(index, m.channel, &m.data)?;
-                    st.episode_end(m.log_time_ns, &e)?;
-                    exported_episodes += 1;
-                    on_episode(e.episode);
-                    in_episode = false;
-                }
-                Channel::RunEnd => {
-                    let r: RunEnd = decode(index, m.channel, &m.data)?;
-                    rr(st.rec.log_static(
-                        "run/summary",
-                        &TextDocument::new(format!(
-                            "{} episodes: capture {}, escape {}, collision {}, timeout {}; capture rate {:.3}; {} slots",
-                            r.episodes, r.captures, r.escapes, r.collisions, r.timeouts, r.capture_rate, r.total_slots
-                        )),
-                    ))?;
-                }
-                _ => continue,
-            }
-            messages += 1;
-        }
-        Ok(())
-    })();
+    let result = log_messages(recording, &mut st, wanted, &mut on_episode);
     let flushed = st.rec.flush_blocking();
     let slots = st.slot_base;
     drop(st);
-    if let Err(e) = result {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(e);
-    }
-    if let Err(e) = flushed {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(ExportError::Rerun(e.to_string()));
-    }
-    std::fs::rename(&tmp, out).map_err(io("cannot finish", out))?;
+    // On an error the temporary file goes with `atomic`; the final name is never written.
+    let (messages, exported_episodes) = result?;
+    flushed.map_err(|e| ExportError::Rerun(e.to_string()))?;
+    atomic.commit_path().map_err(io("cannot finish", out))?;
     Ok(Exported {
         messages,
         episodes: exported_episodes,
         slots,
         recording_id,
     })
+}
+
+/// Logs the wanted episodes' messages (and the run's summary) into the stream; returns the
+/// number of messages logged and of episodes exported.
+fn log_messages<R: std::io::Read>(
+    recording: Recording<R>,
+    st: &mut State,
+    wanted: impl Fn(u32) -> bool,
+    on_episode: &mut impl FnMut(u32),
+) -> Result<(u64, u32), ExportError> {
+    let (mut messages, mut exported_episodes) = (0u64, 0u32);
+    let mut in_episode = false;
+    for (index, m) in recording.enumerate() {
+        let m = m?;
+        let index = index as u64;
+        match m.channel {
+            Channel::EpisodeStart => {
+                let s: EpisodeStart = decode(index, m.channel, &m.data)?;
+                in_episode = wanted(s.episode);
+                if !in_episode {
+                    continue;
+                }
+                st.episode = s.episode;
+                st.t0_ns = s.t0_ns;
+                st.paths.iter_mut().for_each(Vec::clear);
+                st.set_times(m.log_time_ns, st.slot_base);
+                st.vehicles(&s.vehicles)?;
+            }
+            Channel::SimStep if in_episode => {
+                st.step(m.log_time_ns, &decode(index, m.channel, &m.data)?)?
+            }
+            Channel::SubStep if in_episode => {
+                let s: SubStep = decode(index, m.channel, &m.data)?;
+                for (node, v) in s.vehicles.iter().enumerate() {
+                    st.positions[node] = (v.x_m as f32, v.y_m as f32);
+                }
+            }
+            Channel::Packet if in_episode => {
+                st.packet(m.log_time_ns, &decode(index, m.channel, &m.data)?)?
+            }
+            Channel::EpisodeEnd if in_episode => {
+                let e: EpisodeEnd = decode(index, m.channel, &m.data)?;
+                st.episode_end(m.log_time_ns, &e)?;
+                exported_episodes += 1;
+                on_episode(e.episode);
+                in_episode = false;
+            }
+            Channel::RunEnd => {
+                let r: RunEnd = decode(index, m.channel, &m.data)?;
+                rr(st.rec.log_static(
+                    "run/summary",
+                    &TextDocument::new(format!(
+                        "{} episodes: capture {}, escape {}, collision {}, timeout {}; capture rate {:.3}; {} slots",
+                        r.episodes, r.captures, r.escapes, r.collisions, r.timeouts, r.capture_rate, r.total_slots
+                    )),
+                ))?;
+            }
+            _ => continue,
+        }
+        messages += 1;
+    }
+    Ok((messages, exported_episodes))
 }

@@ -210,15 +210,15 @@ pub fn export_paper(dir: &Path, out: &Path) -> Result<u32, ExportError> {
         hashes.extend_from_slice(&super::content_hash(f)?.to_le_bytes());
     }
     let h = crate::config::fnv1a64(&hashes);
-    let name = out
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let tmp = out.with_file_name(format!(".{name}.{}.tmp", std::process::id()));
+    let io = |what: &'static str| {
+        let f = crate::record::IoError::at(what, out);
+        move |source| ExportError::Io(f(source))
+    };
+    let mut atomic = crate::record::AtomicFile::create(out).map_err(io("cannot create"))?;
     let rec = rr(rerun::RecordingStreamBuilder::new("uwhunt-paper")
         .recording_id(format!("uwhunt-paper-{h:016x}"))
         .batcher_config(rerun::log::ChunkBatcherConfig::NEVER)
-        .save(&tmp))?;
+        .save(atomic.release()))?;
     rec.set_log_time_enabled(false);
     rec.set_log_tick_enabled(false);
     let cells: Vec<CellData> = files
@@ -230,101 +230,103 @@ pub fn export_paper(dir: &Path, out: &Path) -> Result<u32, ExportError> {
     let result = (|| -> Result<(), ExportError> {
         rr(blueprint(&delays, &cells).send(&rec, BlueprintActivation::default()))?;
         for c in &cells {
-            let series = |f: &dyn Fn(&TrainEpisode) -> f64| {
-                smooth(&c.episodes.iter().map(f).collect::<Vec<_>>(), SMOOTH_WINDOW)
-            };
-            let reward = series(&|e| e.reward_total);
-            let kappa = series(&|e| e.kappa_a.unwrap_or(0.0));
-            let window = series(&|e| e.kappa_window_a.unwrap_or(0.0));
-            let capture = series(&|e| f64::from(u8::from(e.outcome == Outcome::Capture)));
-            let target =
-                learns(c).then(|| series(&|e| e.target.as_ref().map_or(0.0, |t| t.reward_total)));
-            let base = |what: &str| format!("fig3/{what}/{}/{}", c.delay, c.cell);
-            for (k, e) in c.episodes.iter().enumerate() {
-                rec.set_time_sequence("episode", i64::from(e.episode));
-                rr(rec.log(base("reward"), &Scalars::single(reward[k])))?;
-                rr(rec.log(base("kappa"), &Scalars::single(kappa[k])))?;
-                rr(rec.log(base("kappa_window"), &Scalars::single(window[k])))?;
-                rr(rec.log(base("capture_rate"), &Scalars::single(capture[k])))?;
-                if let Some(t) = &target {
-                    rr(rec.log(base("target_reward"), &Scalars::single(t[k])))?;
-                }
-            }
-            let m = c.paths.len().saturating_sub(1);
-            for (node, p) in c.paths.iter().enumerate() {
-                let who = if node < m {
-                    format!("uuv/{node}")
-                } else {
-                    "target".into()
-                };
-                rr(rec.log_static(
-                    format!("fig3/paths/{}/{}/{who}", c.delay, c.cell),
-                    &LineStrips2D::new([p.clone()]).with_colors([color(node, m)]),
-                ))?;
-            }
-            rr(rec.flush_blocking())?;
+            log_cell(&rec, c)?;
         }
-        // Across seeds: every cell's curves' mean and range per episode.
-        let mut groups: Vec<(String, String)> = cells
-            .iter()
-            .map(|c| (c.delay.clone(), seedless(&c.cell).to_string()))
-            .collect();
-        groups.dedup();
-        for (delay, cell) in groups {
-            let runs: Vec<&CellData> = cells
-                .iter()
-                .filter(|c| c.delay == delay && seedless(&c.cell) == cell)
-                .collect();
-            let n = runs.iter().map(|c| c.episodes.len()).min().unwrap_or(0);
-            let curves = |f: &dyn Fn(&TrainEpisode) -> f64| -> Vec<Vec<f64>> {
-                runs.iter()
-                    .map(|c| smooth(&c.episodes.iter().map(f).collect::<Vec<_>>(), SMOOTH_WINDOW))
-                    .collect()
-            };
-            let mut what: Vec<(&str, Vec<Vec<f64>>)> = vec![
-                ("reward", curves(&|e| e.reward_total)),
-                ("kappa", curves(&|e| e.kappa_a.unwrap_or(0.0))),
-                ("kappa_window", curves(&|e| e.kappa_window_a.unwrap_or(0.0))),
-                (
-                    "capture_rate",
-                    curves(&|e| f64::from(u8::from(e.outcome == Outcome::Capture))),
-                ),
-            ];
-            if runs.iter().all(|c| learns(c)) {
-                what.push((
-                    "target_reward",
-                    curves(&|e| e.target.as_ref().map_or(0.0, |t| t.reward_total)),
-                ));
-            }
-            for k in 0..n {
-                rec.set_time_sequence("episode", i64::from(runs[0].episodes[k].episode));
-                for (name, series) in &what {
-                    let v: Vec<f64> = series.iter().map(|s| s[k]).collect();
-                    let mean = v.iter().sum::<f64>() / v.len() as f64;
-                    let lo = v.iter().copied().fold(f64::INFINITY, f64::min);
-                    let hi = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-                    let base = format!("fig3/{name}/{delay}/{cell}");
-                    rr(rec.log(format!("{base}/mean"), &Scalars::single(mean)))?;
-                    rr(rec.log(format!("{base}/min"), &Scalars::single(lo)))?;
-                    rr(rec.log(format!("{base}/max"), &Scalars::single(hi)))?;
-                }
-            }
-            rr(rec.flush_blocking())?;
-        }
+        log_groups(&rec, &cells)?;
         Ok(())
     })();
     let flushed = rec.flush_blocking();
     drop(rec);
-    if let Err(e) = result.and(rr(flushed)) {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(e);
-    }
-    std::fs::rename(&tmp, out).map_err(|source| {
-        ExportError::Io(crate::record::IoError {
-            what: "cannot finish",
-            path: out.to_path_buf(),
-            source,
-        })
-    })?;
+    // On an error the temporary file goes with `atomic`; the final name is never written.
+    result.and(rr(flushed))?;
+    atomic.commit_path().map_err(io("cannot finish"))?;
     Ok(cells.len() as u32)
+}
+
+/// One run's smoothed curves on the episode timeline and its last evaluation's paths.
+fn log_cell(rec: &rerun::RecordingStream, c: &CellData) -> Result<(), ExportError> {
+    let series = |f: &dyn Fn(&TrainEpisode) -> f64| {
+        smooth(&c.episodes.iter().map(f).collect::<Vec<_>>(), SMOOTH_WINDOW)
+    };
+    let reward = series(&|e| e.reward_total);
+    let kappa = series(&|e| e.kappa_a.unwrap_or(0.0));
+    let window = series(&|e| e.kappa_window_a.unwrap_or(0.0));
+    let capture = series(&|e| f64::from(u8::from(e.outcome == Outcome::Capture)));
+    let target = learns(c).then(|| series(&|e| e.target.as_ref().map_or(0.0, |t| t.reward_total)));
+    let base = |what: &str| format!("fig3/{what}/{}/{}", c.delay, c.cell);
+    for (k, e) in c.episodes.iter().enumerate() {
+        rec.set_time_sequence("episode", i64::from(e.episode));
+        rr(rec.log(base("reward"), &Scalars::single(reward[k])))?;
+        rr(rec.log(base("kappa"), &Scalars::single(kappa[k])))?;
+        rr(rec.log(base("kappa_window"), &Scalars::single(window[k])))?;
+        rr(rec.log(base("capture_rate"), &Scalars::single(capture[k])))?;
+        if let Some(t) = &target {
+            rr(rec.log(base("target_reward"), &Scalars::single(t[k])))?;
+        }
+    }
+    let m = c.paths.len().saturating_sub(1);
+    for (node, p) in c.paths.iter().enumerate() {
+        let who = if node < m {
+            format!("uuv/{node}")
+        } else {
+            "target".into()
+        };
+        rr(rec.log_static(
+            format!("fig3/paths/{}/{}/{who}", c.delay, c.cell),
+            &LineStrips2D::new([p.clone()]).with_colors([color(node, m)]),
+        ))?;
+    }
+    rr(rec.flush_blocking())?;
+    Ok(())
+}
+
+/// Across seeds: every cell's curves' mean and range per episode.
+fn log_groups(rec: &rerun::RecordingStream, cells: &[CellData]) -> Result<(), ExportError> {
+    let mut groups: Vec<(String, String)> = cells
+        .iter()
+        .map(|c| (c.delay.clone(), seedless(&c.cell).to_string()))
+        .collect();
+    groups.dedup();
+    for (delay, cell) in groups {
+        let runs: Vec<&CellData> = cells
+            .iter()
+            .filter(|c| c.delay == delay && seedless(&c.cell) == cell)
+            .collect();
+        let n = runs.iter().map(|c| c.episodes.len()).min().unwrap_or(0);
+        let curves = |f: &dyn Fn(&TrainEpisode) -> f64| -> Vec<Vec<f64>> {
+            runs.iter()
+                .map(|c| smooth(&c.episodes.iter().map(f).collect::<Vec<_>>(), SMOOTH_WINDOW))
+                .collect()
+        };
+        let mut what: Vec<(&str, Vec<Vec<f64>>)> = vec![
+            ("reward", curves(&|e| e.reward_total)),
+            ("kappa", curves(&|e| e.kappa_a.unwrap_or(0.0))),
+            ("kappa_window", curves(&|e| e.kappa_window_a.unwrap_or(0.0))),
+            (
+                "capture_rate",
+                curves(&|e| f64::from(u8::from(e.outcome == Outcome::Capture))),
+            ),
+        ];
+        if runs.iter().all(|c| learns(c)) {
+            what.push((
+                "target_reward",
+                curves(&|e| e.target.as_ref().map_or(0.0, |t| t.reward_total)),
+            ));
+        }
+        for k in 0..n {
+            rec.set_time_sequence("episode", i64::from(runs[0].episodes[k].episode));
+            for (name, series) in &what {
+                let v: Vec<f64> = series.iter().map(|s| s[k]).collect();
+                let mean = v.iter().sum::<f64>() / v.len() as f64;
+                let lo = v.iter().copied().fold(f64::INFINITY, f64::min);
+                let hi = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+                let base = format!("fig3/{name}/{delay}/{cell}");
+                rr(rec.log(format!("{base}/mean"), &Scalars::single(mean)))?;
+                rr(rec.log(format!("{base}/min"), &Scalars::single(lo)))?;
+                rr(rec.log(format!("{base}/max"), &Scalars::single(hi)))?;
+            }
+        }
+        rr(rec.flush_blocking())?;
+    }
+    Ok(())
 }

@@ -220,6 +220,24 @@ impl Trainer {
             }
         };
         let end = summary.end;
+        let msg = self.episode_msg(e, &end, record_slots);
+        self.t0_ns += end.t_ns;
+        self.totals.add(&end);
+        self.next_episode += 1;
+        if sink.enabled() {
+            sink.record(self.t0_ns, Message::TrainEpisode(msg.clone()))?;
+        }
+        Ok(msg)
+    }
+
+    /// The `/train/episode` of episode `e` that ended with `end`: its payoffs added to the
+    /// consistency series, kappa cumulative and windowed, and the learners' figures.
+    fn episode_msg(
+        &mut self,
+        e: u32,
+        end: &crate::msg::EpisodeEnd,
+        record_slots: bool,
+    ) -> TrainEpisode {
         for (series, p) in self.payoffs.iter_mut().zip(&end.payoff_uuv) {
             series.push(*p);
         }
@@ -234,7 +252,7 @@ impl Trainer {
         let (kappa_window_a, kappa_window_b) = split(windowed);
         let learning = self.learner.episode;
         let greedy = self.learner.greedy_probability();
-        let msg = TrainEpisode {
+        TrainEpisode {
             episode: e,
             outcome: end.outcome,
             slots: end.slots,
@@ -261,14 +279,7 @@ impl Trainer {
                 learn_steps: t.state.learn_steps,
                 memory_len: t.state.memory.len as u32,
             }),
-        };
-        self.t0_ns += end.t_ns;
-        self.totals.add(&end);
-        self.next_episode += 1;
-        if sink.enabled() {
-            sink.record(self.t0_ns, Message::TrainEpisode(msg.clone()))?;
         }
-        Ok(msg)
     }
 
     /// The run's `/run/end` (after at least one episode).

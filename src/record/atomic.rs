@@ -76,6 +76,21 @@ impl AtomicFile {
         self.file.take().expect("the file is taken once")
     }
 
+    /// For a writer that opens the temporary file by its path itself (the Rerun SDK's file
+    /// sink): closes this handle, so only the writer's remains; call
+    /// [`AtomicFile::commit_path`] once the writer has closed the file.
+    pub fn release(&mut self) -> &Path {
+        self.file.take();
+        &self.tmp
+    }
+
+    /// Syncs the temporary file as the writer left it (see [`AtomicFile::release`]) and
+    /// renames it to the target.
+    pub fn commit_path(self) -> io::Result<()> {
+        let file = File::open(&self.tmp)?;
+        self.commit_file(file)
+    }
+
     /// Syncs `file` (the one taken) and renames the temporary file to the target.
     pub fn commit_file(mut self, file: File) -> io::Result<()> {
         file.sync_all()?;

@@ -233,23 +233,7 @@ fn walk(
             }
         }
         _ => {
-            let (differs, d) = match (number(a), number(b)) {
-                (Some(Number::Int(x)), Some(Number::Int(y))) => (x != y, (x - y).abs() as f64),
-                (Some(x), Some(y)) => {
-                    let f = |n: Number| match n {
-                        Number::Int(i) => i as f64,
-                        Number::Float(v) => v,
-                    };
-                    let (x, y) = (f(x), f(y));
-                    let d = (x - y).abs();
-                    if x.is_finite() && y.is_finite() {
-                        (d > tol, d)
-                    } else {
-                        (x.to_bits() != y.to_bits(), d)
-                    }
-                }
-                _ => (a != b, 0.0),
-            };
+            let (differs, d) = leaf_difference(a, b, tol);
             if d > 0.0 && d.is_finite() {
                 let e = max_abs.entry(folded.clone()).or_insert(0.0);
                 *e = e.max(d);
@@ -258,6 +242,28 @@ fn walk(
                 first.get_or_insert_with(|| (path.clone(), show(a), show(b)));
             }
         }
+    }
+}
+
+/// Whether two leaves differ (beyond `tol` for finite numbers; integers exactly, as integers;
+/// non-finite floats by their bits; anything else by value), and by how much.
+fn leaf_difference(a: &rmpv::Value, b: &rmpv::Value, tol: f64) -> (bool, f64) {
+    match (number(a), number(b)) {
+        (Some(Number::Int(x)), Some(Number::Int(y))) => (x != y, (x - y).abs() as f64),
+        (Some(x), Some(y)) => {
+            let f = |n: Number| match n {
+                Number::Int(i) => i as f64,
+                Number::Float(v) => v,
+            };
+            let (x, y) = (f(x), f(y));
+            let d = (x - y).abs();
+            if x.is_finite() && y.is_finite() {
+                (d > tol, d)
+            } else {
+                (x.to_bits() != y.to_bits(), d)
+            }
+        }
+        _ => (a != b, 0.0),
     }
 }
 

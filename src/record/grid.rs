@@ -342,70 +342,75 @@ pub fn unit_state(dir: &Path, unit: &PlanUnit) -> UnitState {
         Ok(m) => m,
         Err(why) => return bad(&mpath, why),
     };
-    if m.unit_digest != unit.unit_digest
-        || m.name != unit.name
-        || m.kind != unit.kind
-        || m.seed != unit.seed
-    {
-        return bad(
-            &mpath,
-            format!(
-                "made for another unit (digest {}, the plan's is {}): another config, \
-                 --eval-episodes or program version",
-                m.unit_digest, unit.unit_digest
-            ),
-        );
-    }
-    if m.program_version != crate::msg::PROGRAM_VERSION
-        || m.source_digest != crate::msg::SOURCE_DIGEST
-    {
-        return bad(
-            &mpath,
-            format!(
-                "made by uwhunt {}+src.{}, this is uwhunt {}",
-                m.program_version,
-                m.source_digest,
-                build()
-            ),
-        );
-    }
-    if !m.files.iter().any(|f| f.name == RESULT_FILE) {
-        return bad(&mpath, format!("lists no {RESULT_FILE}"));
+    if let Some(why) = manifest_problem(&m, unit) {
+        return bad(&mpath, why);
     }
     for f in &m.files {
-        let path = udir.join(&f.name);
         if f.name.contains('/') || f.name.contains('\\') || f.name.starts_with('.') {
             return bad(
                 &mpath,
                 format!("lists a file outside the unit: {:?}", f.name),
             );
         }
-        let data = match std::fs::read(&path) {
-            Ok(d) => d,
-            Err(e) => return bad(&path, format!("cannot read: {e}")),
-        };
-        if data.len() as u64 != f.bytes {
-            return bad(
-                &path,
-                format!(
-                    "{} bytes, the manifest says {} (truncated or appended to)",
-                    data.len(),
-                    f.bytes
-                ),
-            );
-        }
-        let crc = crc_hex(&data);
-        if crc != f.crc32 {
-            return bad(
-                &path,
-                format!(
-                    "CRC-32 {crc}, the manifest says {} (the bytes changed)",
-                    f.crc32
-                ),
-            );
+        let path = udir.join(&f.name);
+        if let Some(why) = file_problem(&path, f) {
+            return bad(&path, why);
         }
     }
     UnitState::Complete(m)
+}
+
+/// Why a well-formed manifest is not this unit's, of this build, with its result; if it is.
+fn manifest_problem(m: &Manifest, unit: &PlanUnit) -> Option<String> {
+    if m.unit_digest != unit.unit_digest
+        || m.name != unit.name
+        || m.kind != unit.kind
+        || m.seed != unit.seed
+    {
+        return Some(format!(
+            "made for another unit (digest {}, the plan's is {}): another config, \
+             --eval-episodes or program version",
+            m.unit_digest, unit.unit_digest
+        ));
+    }
+    if m.program_version != crate::msg::PROGRAM_VERSION
+        || m.source_digest != crate::msg::SOURCE_DIGEST
+    {
+        return Some(format!(
+            "made by uwhunt {}+src.{}, this is uwhunt {}",
+            m.program_version,
+            m.source_digest,
+            build()
+        ));
+    }
+    if !m.files.iter().any(|f| f.name == RESULT_FILE) {
+        return Some(format!("lists no {RESULT_FILE}"));
+    }
+    None
+}
+
+/// Why the file at `path` is not the one the manifest lists (unreadable, another size, another
+/// CRC-32); if it is.
+fn file_problem(path: &Path, f: &FileEntry) -> Option<String> {
+    let data = match std::fs::read(path) {
+        Ok(d) => d,
+        Err(e) => return Some(format!("cannot read: {e}")),
+    };
+    if data.len() as u64 != f.bytes {
+        return Some(format!(
+            "{} bytes, the manifest says {} (truncated or appended to)",
+            data.len(),
+            f.bytes
+        ));
+    }
+    let crc = crc_hex(&data);
+    if crc != f.crc32 {
+        return Some(format!(
+            "CRC-32 {crc}, the manifest says {} (the bytes changed)",
+            f.crc32
+        ));
+    }
+    None
 }
 
 /// Reads a complete unit's result bytes (after [`unit_state`] said complete).

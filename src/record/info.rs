@@ -90,35 +90,11 @@ pub fn describe(bytes: &[u8]) -> Result<Report, ReadError> {
         run: None,
     };
 
-    // Records pass: header, metadata and attachments (best effort: stops at damage).
-    if let Ok(reader) = mcap::read::LinearReader::new_with_options(
-        bytes,
-        mcap::read::Options::IgnoreEndMagic.into(),
-    ) {
-        for rec in reader {
-            match rec {
-                Ok(mcap::records::Record::Header(h)) => {
-                    report.profile = Some(h.profile);
-                    report.library = Some(h.library);
-                }
-                Ok(mcap::records::Record::Metadata(m)) => report.metadata.push(m.name),
-                Ok(mcap::records::Record::Attachment { .. }) => report.attachments += 1,
-                Ok(mcap::records::Record::DataEnd(_)) => break,
-                Ok(_) => {}
-                Err(_) => break,
-            }
-        }
-    }
+    read_records(bytes, &mut report);
 
     // Messages pass: per-channel counts, and the uwhunt messages decoded.
     let mut channels: BTreeMap<u16, ChannelInfo> = BTreeMap::new();
-    let mut run_start: Option<RunStart> = None;
-    let mut foreign: Option<String> = None;
-    let mut outcomes: BTreeMap<String, u32> = BTreeMap::new();
-    let mut train_outcomes: BTreeMap<String, u32> = BTreeMap::new();
-    let mut episodes_complete = 0u32;
-    let mut episodes_trained = 0u32;
-    let mut run_end = false;
+    let mut tally = Tally::default();
     let (mut first_t, mut last_t) = (None::<u64>, 0u64);
     for m in super::message_reader(bytes) {
         let m = match m {
@@ -152,69 +128,121 @@ pub fn describe(bytes: &[u8]) -> Result<Report, ReadError> {
                 messages: 0,
             })
             .messages += 1;
-        if foreign.is_some() {
-            continue;
+        if tally.foreign.is_none() {
+            tally.message(index, ch, &schema, &m.data);
         }
+    }
+    report.channels = channels.into_values().collect();
+    let sim_duration_s = (last_t - first_t.unwrap_or(0)) as f64 / 1e9;
+    conclude(&mut report, tally, sim_duration_s);
+    Ok(report)
+}
+
+/// The records pass: header, metadata and attachments (best effort: stops at damage).
+fn read_records(bytes: &[u8], report: &mut Report) {
+    if let Ok(reader) = mcap::read::LinearReader::new_with_options(
+        bytes,
+        mcap::read::Options::IgnoreEndMagic.into(),
+    ) {
+        for rec in reader {
+            match rec {
+                Ok(mcap::records::Record::Header(h)) => {
+                    report.profile = Some(h.profile);
+                    report.library = Some(h.library);
+                }
+                Ok(mcap::records::Record::Metadata(m)) => report.metadata.push(m.name),
+                Ok(mcap::records::Record::Attachment { .. }) => report.attachments += 1,
+                Ok(mcap::records::Record::DataEnd(_)) => break,
+                Ok(_) => {}
+                Err(_) => break,
+            }
+        }
+    }
+}
+
+/// What the messages pass gathers of the uwhunt messages; `foreign` says why the file is not
+/// a uwhunt recording, once a message shows it.
+#[derive(Default)]
+struct Tally {
+    run_start: Option<RunStart>,
+    foreign: Option<String>,
+    outcomes: BTreeMap<String, u32>,
+    train_outcomes: BTreeMap<String, u32>,
+    episodes_complete: u32,
+    episodes_trained: u32,
+    run_end: bool,
+}
+
+impl Tally {
+    /// Reads message `index` on channel `ch` (its schema's name `schema`).
+    fn message(&mut self, index: u64, ch: &mcap::Channel, schema: &str, data: &[u8]) {
         let known = Channel::from_topic(&ch.topic)
             .filter(|c| c.spec().schema == schema && ch.message_encoding == "msgpack");
         let Some(channel) = known else {
-            foreign = Some(format!(
+            self.foreign = Some(format!(
                 "channel {} (schema `{schema}`, encoding `{}`) is not a uwhunt channel",
                 ch.topic, ch.message_encoding
             ));
-            continue;
+            return;
         };
         match channel {
-            Channel::RunStart if index == 0 => match rmp_serde::from_slice::<RunStart>(&m.data) {
-                Ok(rs) if rs.program == crate::msg::PROGRAM => run_start = Some(rs),
-                Ok(rs) => foreign = Some(format!("written by `{}`", rs.program)),
-                Err(e) => foreign = Some(format!("/run/start does not decode: {e}")),
+            Channel::RunStart if index == 0 => match rmp_serde::from_slice::<RunStart>(data) {
+                Ok(rs) if rs.program == crate::msg::PROGRAM => self.run_start = Some(rs),
+                Ok(rs) => self.foreign = Some(format!("written by `{}`", rs.program)),
+                Err(e) => self.foreign = Some(format!("/run/start does not decode: {e}")),
             },
             _ if index == 0 => {
-                foreign = Some(format!(
+                self.foreign = Some(format!(
                     "the first message is on {}, not /run/start",
                     ch.topic
                 ))
             }
-            Channel::EpisodeEnd => match rmp_serde::from_slice::<EpisodeEnd>(&m.data) {
+            Channel::EpisodeEnd => match rmp_serde::from_slice::<EpisodeEnd>(data) {
                 Ok(e) => {
-                    episodes_complete += 1;
-                    *outcomes.entry(e.outcome.as_str().to_string()).or_default() += 1;
+                    self.episodes_complete += 1;
+                    *self
+                        .outcomes
+                        .entry(e.outcome.as_str().to_string())
+                        .or_default() += 1;
                 }
                 Err(e) => {
-                    foreign = Some(format!(
+                    self.foreign = Some(format!(
                         "message {index} on /episode/end does not decode: {e}"
                     ))
                 }
             },
             Channel::TrainEpisode => {
-                match rmp_serde::from_slice::<crate::msg::TrainEpisode>(&m.data) {
+                match rmp_serde::from_slice::<crate::msg::TrainEpisode>(data) {
                     Ok(e) => {
-                        episodes_trained += 1;
-                        *train_outcomes
+                        self.episodes_trained += 1;
+                        *self
+                            .train_outcomes
                             .entry(e.outcome.as_str().to_string())
                             .or_default() += 1;
                     }
                     Err(e) => {
-                        foreign = Some(format!(
+                        self.foreign = Some(format!(
                             "message {index} on /train/episode does not decode: {e}"
                         ))
                     }
                 }
             }
-            Channel::RunEnd => run_end = true,
+            Channel::RunEnd => self.run_end = true,
             _ => {}
         }
     }
-    report.channels = channels.into_values().collect();
-    match (run_start, foreign) {
+}
+
+/// The verdict on the file (uwhunt's or not, and why) and its run's description.
+fn conclude(report: &mut Report, t: Tally, sim_duration_s: f64) {
+    match (t.run_start, t.foreign) {
         (Some(rs), None) => {
             report.uwhunt = true;
             let model_hash = rs.model.as_ref().map(|m| m.hash());
             let training = rs.training;
             report.run = Some(RunInfo {
                 training,
-                episodes_trained,
+                episodes_trained: t.episodes_trained,
                 model_hash,
                 program_version: rs.program_version,
                 format_version: rs.format_version,
@@ -223,10 +251,14 @@ pub fn describe(bytes: &[u8]) -> Result<Report, ReadError> {
                 config_digest: rs.config_digest,
                 num_uuvs: rs.num_uuvs,
                 episodes_planned: rs.episodes,
-                episodes_complete,
-                outcomes: if training { train_outcomes } else { outcomes },
-                sim_duration_s: (last_t - first_t.unwrap_or(0)) as f64 / 1e9,
-                complete: run_end,
+                episodes_complete: t.episodes_complete,
+                outcomes: if training {
+                    t.train_outcomes
+                } else {
+                    t.outcomes
+                },
+                sim_duration_s,
+                complete: t.run_end,
             });
         }
         (_, Some(why)) => report.not_uwhunt_because = Some(why),
@@ -238,7 +270,6 @@ pub fn describe(bytes: &[u8]) -> Result<Report, ReadError> {
             })
         }
     }
-    Ok(report)
 }
 
 impl Report {
@@ -270,44 +301,7 @@ impl Report {
             );
         }
         match (&self.run, &self.not_uwhunt_because) {
-            (Some(r), _) => {
-                let _ = writeln!(
-                    s,
-                    "uwhunt recording: program {}, format {}, streams v{}",
-                    r.program_version, r.format_version, r.stream_derivation_version
-                );
-                let _ = writeln!(
-                    s,
-                    "seed {}, config digest {}, {} UUVs",
-                    r.seed, r.config_digest, r.num_uuvs
-                );
-                let outcomes: Vec<String> =
-                    r.outcomes.iter().map(|(k, v)| format!("{k} {v}")).collect();
-                if r.training {
-                    let _ = writeln!(
-                        s,
-                        "training recording: {} of {} episodes trained ({}), slots of {} recorded{}",
-                        r.episodes_trained,
-                        r.episodes_planned,
-                        outcomes.join(", "),
-                        r.episodes_complete,
-                        if r.complete { "" } else { "; no /run/end" }
-                    );
-                } else {
-                    let _ = writeln!(
-                        s,
-                        "episodes: {} of {} complete ({}){}",
-                        r.episodes_complete,
-                        r.episodes_planned,
-                        outcomes.join(", "),
-                        if r.complete { "" } else { "; no /run/end" }
-                    );
-                }
-                if let Some(h) = &r.model_hash {
-                    let _ = writeln!(s, "hunters: dqn, embedded model {h}");
-                }
-                let _ = writeln!(s, "simulated duration: {:.3} s", r.sim_duration_s);
-            }
+            (Some(r), _) => r.write_text(&mut s),
             (None, why) => {
                 let _ = writeln!(
                     s,
@@ -331,5 +325,48 @@ impl Report {
             let _ = writeln!(s, "attachments: {}", self.attachments);
         }
         s
+    }
+}
+
+impl RunInfo {
+    /// The run's lines of [`Report::to_text`].
+    fn write_text(&self, s: &mut String) {
+        use std::fmt::Write;
+        let r = self;
+        let _ = writeln!(
+            s,
+            "uwhunt recording: program {}, format {}, streams v{}",
+            r.program_version, r.format_version, r.stream_derivation_version
+        );
+        let _ = writeln!(
+            s,
+            "seed {}, config digest {}, {} UUVs",
+            r.seed, r.config_digest, r.num_uuvs
+        );
+        let outcomes: Vec<String> = r.outcomes.iter().map(|(k, v)| format!("{k} {v}")).collect();
+        if r.training {
+            let _ = writeln!(
+                s,
+                "training recording: {} of {} episodes trained ({}), slots of {} recorded{}",
+                r.episodes_trained,
+                r.episodes_planned,
+                outcomes.join(", "),
+                r.episodes_complete,
+                if r.complete { "" } else { "; no /run/end" }
+            );
+        } else {
+            let _ = writeln!(
+                s,
+                "episodes: {} of {} complete ({}){}",
+                r.episodes_complete,
+                r.episodes_planned,
+                outcomes.join(", "),
+                if r.complete { "" } else { "; no /run/end" }
+            );
+        }
+        if let Some(h) = &r.model_hash {
+            let _ = writeln!(s, "hunters: dqn, embedded model {h}");
+        }
+        let _ = writeln!(s, "simulated duration: {:.3} s", r.sim_duration_s);
     }
 }

@@ -366,15 +366,7 @@ pub fn train_to_files(
         }
     };
     let every = cfg.dqn.checkpoint_every;
-    for p in [&paths.model, &paths.recording] {
-        if let Some(dir) = p.parent().filter(|d| !d.as_os_str().is_empty()) {
-            std::fs::create_dir_all(dir).map_err(io_err("cannot create directory", dir))?;
-        }
-    }
-    if every > 0 {
-        std::fs::create_dir_all(&paths.checkpoints)
-            .map_err(io_err("cannot create directory", &paths.checkpoints))?;
-    }
+    create_dirs(paths, every > 0)?;
     let mut trainer = match state {
         Some(s) => Trainer::resume(&cfg, s),
         None => Trainer::new(&cfg),
@@ -388,19 +380,7 @@ pub fn train_to_files(
     if resumed_from.is_none() {
         sink.record(0, Message::RunStart(trainer.run_start()))?;
     } else {
-        for blob in &blobs {
-            let frames =
-                zstd::stream::decode_all(&blob[..]).map_err(|e| TrainError::CheckpointContent {
-                    why: format!("its recording log does not decompress: {e}"),
-                })?;
-            let msgs =
-                frames_to_messages(&frames).map_err(|why| TrainError::CheckpointContent {
-                    why: format!("its recording log is damaged: {why}"),
-                })?;
-            for m in msgs {
-                sink.out.sink.write_raw(&m)?;
-            }
-        }
+        replay_log(&blobs, &mut sink)?;
     }
     let mut last = None;
     let mut checkpoints_written = 0;
@@ -412,28 +392,9 @@ pub fn train_to_files(
         last = Some(msg);
         let next = trainer.next_episode();
         if every > 0 && next % every == 0 && !trainer.finished() {
-            let frames = std::mem::take(&mut sink.frames);
-            blobs.push(
-                zstd::bulk::compress(&frames, 3)
-                    .map_err(io_err("cannot compress", &paths.checkpoints))?,
-            );
-            let config_toml = cfg.to_canonical_toml();
-            let body = CheckpointBodyRef {
-                program_version: PROGRAM_VERSION,
-                config_toml: &config_toml,
-                record_all_slots: record_all,
-                state: trainer.state_view(),
-                log: &blobs,
-            };
-            let path = paths.checkpoint(next);
-            let mut a = AtomicFile::create(&path).map_err(io_err("cannot create", &path))?;
-            let mut f = std::io::BufWriter::new(a.take());
-            body.write_to(&mut f)
-                .map_err(io_err("cannot write", &path))?;
-            let f = f
-                .into_inner()
-                .map_err(|e| io_err("cannot write", &path)(e.into_error()))?;
-            a.commit_file(f).map_err(io_err("cannot finish", &path))?;
+            write_checkpoint(
+                &cfg, &trainer, record_all, &mut sink, &mut blobs, paths, next,
+            )?;
             checkpoints_written += 1;
         }
     }
@@ -454,6 +415,72 @@ pub fn train_to_files(
         },
         model,
     ))
+}
+
+/// The directories of the model, the recording and (when checkpointing) the checkpoints.
+fn create_dirs(paths: &TrainPaths, checkpoints: bool) -> Result<(), TrainError> {
+    for p in [&paths.model, &paths.recording] {
+        if let Some(dir) = p.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir).map_err(io_err("cannot create directory", dir))?;
+        }
+    }
+    if checkpoints {
+        std::fs::create_dir_all(&paths.checkpoints)
+            .map_err(io_err("cannot create directory", &paths.checkpoints))?;
+    }
+    Ok(())
+}
+
+/// A resumed run's recording so far (the checkpoint's compressed frames) written again.
+fn replay_log(blobs: &[Vec<u8>], sink: &mut TeeSink) -> Result<(), TrainError> {
+    for blob in blobs {
+        let frames =
+            zstd::stream::decode_all(&blob[..]).map_err(|e| TrainError::CheckpointContent {
+                why: format!("its recording log does not decompress: {e}"),
+            })?;
+        let msgs = frames_to_messages(&frames).map_err(|why| TrainError::CheckpointContent {
+            why: format!("its recording log is damaged: {why}"),
+        })?;
+        for m in msgs {
+            sink.out.sink.write_raw(&m)?;
+        }
+    }
+    Ok(())
+}
+
+/// The checkpoint before episode `next`: the trainer's state and the recording's messages so
+/// far (the frames since the last checkpoint compressed onto `blobs`), written atomically.
+fn write_checkpoint(
+    cfg: &Config,
+    trainer: &Trainer,
+    record_all: bool,
+    sink: &mut TeeSink,
+    blobs: &mut Vec<Vec<u8>>,
+    paths: &TrainPaths,
+    next: u32,
+) -> Result<(), TrainError> {
+    let frames = std::mem::take(&mut sink.frames);
+    blobs.push(
+        zstd::bulk::compress(&frames, 3).map_err(io_err("cannot compress", &paths.checkpoints))?,
+    );
+    let config_toml = cfg.to_canonical_toml();
+    let body = CheckpointBodyRef {
+        program_version: PROGRAM_VERSION,
+        config_toml: &config_toml,
+        record_all_slots: record_all,
+        state: trainer.state_view(),
+        log: blobs,
+    };
+    let path = paths.checkpoint(next);
+    let mut a = AtomicFile::create(&path).map_err(io_err("cannot create", &path))?;
+    let mut f = std::io::BufWriter::new(a.take());
+    body.write_to(&mut f)
+        .map_err(io_err("cannot write", &path))?;
+    let f = f
+        .into_inner()
+        .map_err(|e| io_err("cannot write", &path)(e.into_error()))?;
+    a.commit_file(f).map_err(io_err("cannot finish", &path))?;
+    Ok(())
 }
 
 /// Writes `bytes` to `path` atomically.

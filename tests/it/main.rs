@@ -12,6 +12,7 @@ mod learn;
 mod model;
 mod replay;
 mod schema;
+mod size;
 mod snapshots;
 
 use std::path::PathBuf;

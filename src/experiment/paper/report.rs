@@ -20,6 +20,66 @@ pub struct Report {
 /// writes report.md, report.json, the figures and paper.rrd. A missing or bad unit is named
 /// with its index and file, and nothing is written (exit 2).
 pub fn report(dir: &Path, g: &Grid) -> Result<Report, PaperError> {
+    let (units, curves, refs) = read_units(dir, g)?;
+    let base = &g.base;
+    let episodes = base.dqn.episodes;
+    let seeds = &g.plan.seeds;
+    let eval_episodes = g.plan.eval_episodes;
+    let modified: Vec<SeedMetrics> = units
+        .iter()
+        .filter(|u| u.variant == "modified")
+        .map(SeedMetrics::of)
+        .collect();
+    let claims = paper::judge(&modified);
+    let rows = paper::rows(&units, &refs);
+    let cond_rows = paper::condition_rows(&refs);
+    let plots = write_plots(dir, &g.cells, &units, &curves)?;
+    let header = header(g);
+    let md = paper::report_markdown(
+        &header,
+        &rows,
+        &cond_rows,
+        &claims,
+        &plots,
+        &[
+            paper::pursuit_section(&units, &refs),
+            paper::target_section(&units),
+        ],
+    );
+    let po = PaperOutput {
+        episodes,
+        seeds: seeds.clone(),
+        eval_episodes,
+        config_digest: base.digest(),
+        rows,
+        conditions: cond_rows,
+        claims,
+        runs: units,
+        references: refs,
+    };
+    let json =
+        serde_json::to_string_pretty(&po).with_step(|| "cannot encode the results".to_string())?;
+    write(&dir.join("report.md"), md.as_bytes())?;
+    write(&dir.join("report.json"), json.as_bytes())?;
+    let rrd = write_rrd(dir)?;
+    Ok(Report {
+        md,
+        json,
+        dir: dir.to_path_buf(),
+        rrd,
+        runs: g.runs(),
+        cells: g.cells.len(),
+        seeds: seeds.len(),
+        episodes,
+    })
+}
+
+/// The results of a plan's units, in plan order: training runs, their curves, references.
+type UnitsRead = (Vec<UnitResult>, Vec<Curve>, Vec<ReferenceResult>);
+
+/// Every unit of the plan verified and its result read, in plan order: the training runs with
+/// their curves, and the references. Any missing or bad unit is named, all of them at once.
+fn read_units(dir: &Path, g: &Grid) -> Result<UnitsRead, PaperError> {
     let mut problems = Vec::new();
     let mut units = Vec::new();
     let mut curves = Vec::new();
@@ -69,19 +129,15 @@ pub fn report(dir: &Path, g: &Grid) -> Result<Report, PaperError> {
             dir: dir.to_path_buf(),
         });
     }
+    Ok((units, curves, refs))
+}
+
+/// The report's header: how the grid ran, the learner's settings and seeds, the target.
+fn header(g: &Grid) -> String {
     let base = &g.base;
     let episodes = base.dqn.episodes;
     let seeds = &g.plan.seeds;
     let eval_episodes = g.plan.eval_episodes;
-    let modified: Vec<SeedMetrics> = units
-        .iter()
-        .filter(|u| u.variant == "modified")
-        .map(SeedMetrics::of)
-        .collect();
-    let claims = paper::judge(&modified);
-    let rows = paper::rows(&units, &refs);
-    let cond_rows = paper::condition_rows(&refs);
-    let plots = write_plots(dir, &g.cells, &units, &curves)?;
     let header = format!(
         "Each cell trains the DQN for {episodes} episodes on the paper scenario (base config {}) \
          with each of {} seed(s) ({}); seeds are shared across cells, so every comparison is \
@@ -144,44 +200,7 @@ pub fn report(dir: &Path, g: &Grid) -> Result<Report, PaperError> {
     } else {
         ""
     };
-    let header = format!("{header}\n{settings}{target}\n");
-    let md = paper::report_markdown(
-        &header,
-        &rows,
-        &cond_rows,
-        &claims,
-        &plots,
-        &[
-            paper::pursuit_section(&units, &refs),
-            paper::target_section(&units),
-        ],
-    );
-    let po = PaperOutput {
-        episodes,
-        seeds: seeds.clone(),
-        eval_episodes,
-        config_digest: base.digest(),
-        rows,
-        conditions: cond_rows,
-        claims,
-        runs: units,
-        references: refs,
-    };
-    let json =
-        serde_json::to_string_pretty(&po).with_step(|| "cannot encode the results".to_string())?;
-    write(&dir.join("report.md"), md.as_bytes())?;
-    write(&dir.join("report.json"), json.as_bytes())?;
-    let rrd = write_rrd(dir)?;
-    Ok(Report {
-        md,
-        json,
-        dir: dir.to_path_buf(),
-        rrd,
-        runs: g.runs(),
-        cells: g.cells.len(),
-        seeds: seeds.len(),
-        episodes,
-    })
+    format!("{header}\n{settings}{target}\n")
 }
 
 /// The four Fig. 3 curve panels (reward and kappa, per delay model) as SVGs beside the report,
@@ -240,25 +259,7 @@ pub(super) fn write_plots(
                     seeds,
                 });
             }
-            let band = "mean over seeds, band: their range";
-            let (title, y) = match what {
-                "reward" => (
-                    format!("Fig. 3 ({panel}): episode reward, delay {delay} ({band})"),
-                    "reward (moving average of 100)",
-                ),
-                "kappa" => (
-                    format!("Fig. 3 ({panel}): consistency kappa, delay {delay} ({band})"),
-                    "cumulative kappa, tau-a (moving average of 100)",
-                ),
-                "capture" => (
-                    format!("Training capture rate, delay {delay} ({band})"),
-                    "capture rate, exploring (moving average of 100)",
-                ),
-                _ => (
-                    format!("The learning target's episode reward, delay {delay} ({band})"),
-                    "target reward (moving average of 100)",
-                ),
-            };
+            let (title, y) = panel_title(what, panel, delay);
             if let Some(svg) = panel_svg(&title, y, &series) {
                 let file = format!("fig3-{what}-{delay}.svg");
                 write(&dir.join(&file), svg.as_bytes())?;
@@ -267,6 +268,29 @@ pub(super) fn write_plots(
         }
     }
     Ok(out)
+}
+
+/// A curve panel's title and y-axis label.
+fn panel_title(what: &str, panel: &str, delay: &str) -> (String, &'static str) {
+    let band = "mean over seeds, band: their range";
+    match what {
+        "reward" => (
+            format!("Fig. 3 ({panel}): episode reward, delay {delay} ({band})"),
+            "reward (moving average of 100)",
+        ),
+        "kappa" => (
+            format!("Fig. 3 ({panel}): consistency kappa, delay {delay} ({band})"),
+            "cumulative kappa, tau-a (moving average of 100)",
+        ),
+        "capture" => (
+            format!("Training capture rate, delay {delay} ({band})"),
+            "capture rate, exploring (moving average of 100)",
+        ),
+        _ => (
+            format!("The learning target's episode reward, delay {delay} ({band})"),
+            "target reward (moving average of 100)",
+        ),
+    }
 }
 
 pub(super) fn join(seeds: &[u64]) -> String {

@@ -190,6 +190,49 @@ impl Learner {
 
     /// One gradient step on a minibatch sampled uniformly (with replacement).
     fn learn(&mut self) {
+        self.sample_batch();
+        self.bootstrap_targets();
+        let st = &mut self.state;
+        let w = &mut self.work;
+        let b = self.cfg.batch as usize;
+        st.net.forward_into(&w.s, b, &mut w.trace);
+        let loss = match self.cfg.loss {
+            LossKind::Mse => Loss::Mse,
+            LossKind::Huber => Loss::Huber,
+        };
+        let l = loss_and_grad_into(
+            loss,
+            &w.trace.output,
+            NUM_ACTIONS,
+            &w.selected,
+            &w.target,
+            &mut w.grad,
+        );
+        st.net
+            .backward_into(&w.s, &w.trace, &w.selected, &w.grad, &mut w.bp);
+        if self.cfg.grad_clip_norm > 0.0 {
+            clip_global_norm(&mut w.bp.grads, self.cfg.grad_clip_norm);
+        }
+        st.adam.step(&mut st.net, &w.bp.grads);
+        st.learn_steps += 1;
+        if st
+            .learn_steps
+            .is_multiple_of(u64::from(self.cfg.target_update_steps))
+        {
+            st.target.clone_from(&st.net);
+        }
+        let e = &mut self.episode;
+        e.gradient_steps += 1;
+        e.loss_sum += f64::from(l);
+        for (n, &a) in w.selected.iter().enumerate() {
+            e.abs_q_sum += f64::from(w.trace.output[n * NUM_ACTIONS + a].abs());
+        }
+        e.q_count += b as u64;
+    }
+
+    /// Draws the minibatch from the memory (its states, and the next states whose target
+    /// values are not cached yet) and runs the target network on those next states.
+    fn sample_batch(&mut self) {
         let st = &mut self.state;
         let w = &mut self.work;
         let b = self.cfg.batch as usize;
@@ -234,6 +277,14 @@ impl Learner {
                 }
             }
         }
+    }
+
+    /// The minibatch's regression targets y (reward plus the discounted bootstrap value, the
+    /// reward alone when terminal) and the actions taken.
+    fn bootstrap_targets(&mut self) {
+        let st = &self.state;
+        let w = &mut self.work;
+        let double = self.cfg.double_dqn;
         let discount = self.discount_n;
         w.target.clear();
         for (k, &i) in w.idx.iter().enumerate() {
@@ -256,39 +307,6 @@ impl Learner {
         w.selected.clear();
         w.selected
             .extend(w.idx.iter().map(|&i| st.memory.actions[i] as usize));
-        st.net.forward_into(&w.s, b, &mut w.trace);
-        let loss = match self.cfg.loss {
-            LossKind::Mse => Loss::Mse,
-            LossKind::Huber => Loss::Huber,
-        };
-        let l = loss_and_grad_into(
-            loss,
-            &w.trace.output,
-            NUM_ACTIONS,
-            &w.selected,
-            &w.target,
-            &mut w.grad,
-        );
-        st.net
-            .backward_into(&w.s, &w.trace, &w.selected, &w.grad, &mut w.bp);
-        if self.cfg.grad_clip_norm > 0.0 {
-            clip_global_norm(&mut w.bp.grads, self.cfg.grad_clip_norm);
-        }
-        st.adam.step(&mut st.net, &w.bp.grads);
-        st.learn_steps += 1;
-        if st
-            .learn_steps
-            .is_multiple_of(u64::from(self.cfg.target_update_steps))
-        {
-            st.target.clone_from(&st.net);
-        }
-        let e = &mut self.episode;
-        e.gradient_steps += 1;
-        e.loss_sum += f64::from(l);
-        for (n, &a) in w.selected.iter().enumerate() {
-            e.abs_q_sum += f64::from(w.trace.output[n * NUM_ACTIONS + a].abs());
-        }
-        e.q_count += b as u64;
     }
 }
 

@@ -306,60 +306,65 @@ impl<T: Real> Mlp<T> {
         }
         // The hidden layers: a full output gradient (batch × outputs) in `delta`.
         for li in (0..nl - 1).rev() {
-            let l = &self.layers[li];
-            let (ni, no) = (l.inputs, l.outputs);
-            let xin = input(li);
-            let d = &bp.delta;
+            self.backward_hidden(li, input(li), batch, bp);
+        }
+    }
+
+    /// One hidden layer's gradients from the output gradient in `bp.delta` (its input `xin`),
+    /// and, below the first layer, the next layer down's output gradient in its place.
+    fn backward_hidden(&self, li: usize, xin: &[T], batch: usize, bp: &mut Backprop<T>) {
+        let l = &self.layers[li];
+        let (ni, no) = (l.inputs, l.outputs);
+        let d = &bp.delta;
+        T::gemm(
+            &Gemm {
+                rows: ni,
+                cols: no,
+                depth: batch,
+                a: xin,
+                a_row: 1,
+                a_depth: ni,
+                b: d,
+                ldb: no,
+                init: Init::Zero,
+                epilogue: Epilogue::None,
+            },
+            &mut bp.grads.w[li],
+        );
+        T::gemm(
+            &Gemm {
+                rows: 1,
+                cols: no,
+                depth: batch,
+                a: &[T::one()],
+                a_row: 0,
+                a_depth: 0,
+                b: d,
+                ldb: no,
+                init: Init::Zero,
+                epilogue: Epilogue::None,
+            },
+            &mut bp.grads.b[li],
+        );
+        if li > 0 {
+            transpose(&l.w, ni, no, &mut bp.w_out_major);
+            bp.next_delta.resize(batch * ni, T::zero());
             T::gemm(
                 &Gemm {
-                    rows: ni,
-                    cols: no,
-                    depth: batch,
-                    a: xin,
-                    a_row: 1,
-                    a_depth: ni,
-                    b: d,
-                    ldb: no,
+                    rows: batch,
+                    cols: ni,
+                    depth: no,
+                    a: d,
+                    a_row: no,
+                    a_depth: 1,
+                    b: &bp.w_out_major,
+                    ldb: ni,
                     init: Init::Zero,
-                    epilogue: Epilogue::None,
+                    epilogue: Epilogue::KeepPositive(xin),
                 },
-                &mut bp.grads.w[li],
+                &mut bp.next_delta,
             );
-            T::gemm(
-                &Gemm {
-                    rows: 1,
-                    cols: no,
-                    depth: batch,
-                    a: &[T::one()],
-                    a_row: 0,
-                    a_depth: 0,
-                    b: d,
-                    ldb: no,
-                    init: Init::Zero,
-                    epilogue: Epilogue::None,
-                },
-                &mut bp.grads.b[li],
-            );
-            if li > 0 {
-                transpose(&l.w, ni, no, &mut bp.w_out_major);
-                bp.next_delta.resize(batch * ni, T::zero());
-                T::gemm(
-                    &Gemm {
-                        rows: batch,
-                        cols: ni,
-                        depth: no,
-                        a: d,
-                        a_row: no,
-                        a_depth: 1,
-                        b: &bp.w_out_major,
-                        ldb: ni,
-                        init: Init::Zero,
-                        epilogue: Epilogue::KeepPositive(xin),
-                    },
-                    &mut bp.next_delta,
-                );
-                std::mem::swap(&mut bp.delta, &mut bp.next_delta);
-            }
+            std::mem::swap(&mut bp.delta, &mut bp.next_delta);
         }
     }
 

@@ -15,6 +15,21 @@ pub fn report_markdown(
     s.push_str("# uwhunt paper: Fig. 3 reproduced\n\n");
     s.push_str(header);
     s.push('\n');
+    s.push_str(&delay_tables(rows));
+    s.push_str(&spread_table(rows));
+    s.push_str(&conditions_table(conditions));
+    for extra in sections {
+        s.push_str(extra);
+    }
+    s.push_str(&claims_section(claims));
+    s.push_str(&plots_section(plots));
+
+    s
+}
+
+/// The per-delay tables of the cells and reference teams.
+fn delay_tables(rows: &[Row]) -> String {
+    let mut s = String::new();
     let f = fmt_interval;
     let mut delays: Vec<&str> = rows.iter().map(|r| r.delay.as_str()).collect();
     delays.dedup();
@@ -42,6 +57,12 @@ pub fn report_markdown(
             ));
         }
     }
+    s
+}
+
+/// The seed-to-seed spread of the DQN metrics (with two seeds or more).
+fn spread_table(rows: &[Row]) -> String {
+    let mut s = String::new();
     let spread: Vec<&Row> = rows
         .iter()
         .filter(|r| (r.team == "modified" || r.team == "baseline") && r.seeds >= 2)
@@ -68,6 +89,13 @@ pub fn report_markdown(
             ));
         }
     }
+    s
+}
+
+/// The conditions measured from the pursuit team's evaluation episodes.
+fn conditions_table(conditions: &[ConditionRow]) -> String {
+    let mut s = String::new();
+    let f = fmt_interval;
     if !conditions.is_empty() {
         s.push_str("\n## Conditions (measured from the pursuit team's evaluation episodes)\n\nBelief ages: every UUV's beliefs of every other node at every decision. delta: the paper's average delay (Eq. 7) at the decisions, in s and in whole slots. RMS displacement: distance of the UUVs from where the same episodes (same seed and policy) put them without disturbance, over the slots both runs reach. Mean over seeds [95 % interval]; packet counts summed over seeds.\n\n| delay | tau_max (N) | seeds | belief age mean (s) | p50 (s) | p95 (s) | packets emitted | decoded | lost (by reason) | delta (s) | delta (slots) | RMS displacement (m) |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n");
         for c in conditions {
@@ -97,9 +125,12 @@ pub fn report_markdown(
             ));
         }
     }
-    for extra in sections {
-        s.push_str(extra);
-    }
+    s
+}
+
+/// The paper's claims with their tests and verdicts.
+fn claims_section(claims: &[Claim]) -> String {
+    let mut s = String::new();
     s.push_str("\n## The paper's claims (SPEC 12)\n\nEach claim: one value per seed from the modified-DQN runs of that seed (paired across cells), the exact sign-flip test of mean 0 (two-sided), Holm's correction across the four claims at a family-wise 5 %. Supported or contradicted only when the corrected p is under 0.05, by the sign of the mean; inconclusive otherwise. The rules were fixed, and calibrated on null data (at most 5 % false verdicts per claim; a planted effect of 1.5 seed-SDs found at least 80 % of the time with 10 seeds), before any result was seen.\n\n");
     for c in claims {
         s.push_str(&format!(
@@ -126,6 +157,12 @@ pub fn report_markdown(
             },
         ));
     }
+    s
+}
+
+/// The figures beside the report.
+fn plots_section(plots: &[(String, String)]) -> String {
+    let mut s = String::new();
     if !plots.is_empty() {
         s.push_str("\n## Plots\n\n");
         for (title, file) in plots {

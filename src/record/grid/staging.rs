@@ -118,17 +118,9 @@ impl Staging {
         &self.path
     }
 
-    /// Writes `result` and the manifest, syncs every file, and renames the directory to the
-    /// unit's final name (replacing a bad or stale unit directory there; a complete one, which
-    /// another attempt wrote meanwhile, is kept and this copy dropped).
-    pub fn commit(
-        mut self,
-        dir: &Path,
-        unit: &PlanUnit,
-        result: &[u8],
-    ) -> Result<Committed, GridError> {
-        let rpath = self.path.join(RESULT_FILE);
-        std::fs::write(&rpath, result).map_err(io_err("cannot write", &rpath))?;
+    /// Every file of the staging directory (not the hidden ones), synced, with its size and
+    /// CRC-32, in name order.
+    fn file_entries(&self) -> Result<Vec<FileEntry>, GridError> {
         let mut names: Vec<String> = Vec::new();
         for e in std::fs::read_dir(&self.path).map_err(io_err("cannot list", &self.path))? {
             let e = e.map_err(io_err("cannot list", &self.path))?;
@@ -151,6 +143,21 @@ impl Staging {
                 crc32: crc_hex(&data),
             });
         }
+        Ok(files)
+    }
+
+    /// Writes `result` and the manifest, syncs every file, and renames the directory to the
+    /// unit's final name (replacing a bad or stale unit directory there; a complete one, which
+    /// another attempt wrote meanwhile, is kept and this copy dropped).
+    pub fn commit(
+        mut self,
+        dir: &Path,
+        unit: &PlanUnit,
+        result: &[u8],
+    ) -> Result<Committed, GridError> {
+        let rpath = self.path.join(RESULT_FILE);
+        std::fs::write(&rpath, result).map_err(io_err("cannot write", &rpath))?;
+        let files = self.file_entries()?;
         let mut m = Manifest {
             format: UNIT_FORMAT.into(),
             program_version: crate::msg::PROGRAM_VERSION.into(),
