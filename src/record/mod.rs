@@ -15,7 +15,6 @@
 mod atomic;
 pub mod compare;
 pub mod diff;
-pub mod fastenc;
 pub mod frame;
 pub mod grid;
 pub mod info;

@@ -6,7 +6,7 @@
 
 use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
 
-use super::{RawMessage, fastenc, frame};
+use super::{RawMessage, frame};
 use crate::msg::Channel;
 use crate::msg::Message;
 
@@ -48,16 +48,12 @@ pub(crate) fn pipe() -> (FrameSender, FrameReceiver) {
 pub(crate) struct Closed;
 
 impl FrameSender {
-    /// Encodes `rec` (as [`fastenc::encode`] does) into the batch.
-    pub fn push(
-        &mut self,
-        log_time_ns: u64,
-        rec: &Message,
-    ) -> Result<Result<(), Closed>, rmp_serde::encode::Error> {
+    /// Encodes `rec` ([`Message::encode`]) into the batch.
+    pub fn push(&mut self, log_time_ns: u64, rec: &Message) -> Result<(), Closed> {
         let at = frame::open(&mut self.batch);
-        let ch = fastenc::encode(&mut self.batch, rec)?;
+        let ch = rec.encode(&mut self.batch);
         frame::seal(&mut self.batch, at, ch, log_time_ns);
-        Ok(self.flush_if_full())
+        self.flush_if_full()
     }
 
     /// Sends an already-encoded message as it is.

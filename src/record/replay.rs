@@ -91,9 +91,6 @@ impl Sink for ReplaySink {
     fn record(&mut self, t: u64, rec: Message) -> Result<(), ReplayError> {
         self.pipe
             .push(t, &rec)
-            .map_err(|e| {
-                ReplayError::Incompatible(format!("cannot encode a replayed message: {e}"))
-            })?
             .map_err(|Closed| ReplayError::Stopped)
     }
 }

@@ -15,9 +15,9 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+use super::RawMessage;
 use super::atomic::AtomicFile;
 use super::writer::{AtomicRecording, RecordError};
-use super::{RawMessage, fastenc};
 use crate::config::Config;
 use crate::core::world::Sink;
 use crate::learn::dqn::Model;
@@ -291,7 +291,7 @@ impl Sink for TeeSink {
     type Error = RecordError;
     fn record(&mut self, log_time_ns: u64, rec: Message) -> Result<(), RecordError> {
         let mut data = Vec::new();
-        let channel = fastenc::encode(&mut data, &rec)?;
+        let channel = rec.encode(&mut data);
         if self.keep {
             super::frame::push(&mut self.frames, channel, log_time_ns, &data);
         }

@@ -20,8 +20,6 @@ use crate::policies::World;
 pub enum RecordError {
     #[error("MCAP write failed: {0}")]
     Write(#[from] std::io::Error),
-    #[error("msgpack encoding failed: {0}")]
-    Encode(#[from] rmp_serde::encode::Error),
     #[error(transparent)]
     Io(#[from] crate::record::IoError),
     /// The writer thread (not a file) failed.
@@ -175,7 +173,7 @@ impl<W: Write + Seek + Send + 'static> Sink for McapSink<W> {
 
     fn record(&mut self, t: u64, rec: Message) -> Result<(), RecordError> {
         self.pipe
-            .push(t, &rec)?
+            .push(t, &rec)
             .map_err(|Closed| self.writer_error())
     }
 }

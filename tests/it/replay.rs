@@ -73,7 +73,7 @@ fn a_changed_float_in_a_step_fails_replay_naming_it() {
         let mut s: SimStep = rmp_serde::from_slice(&m.data).ok()?;
         (m.channel == Channel::SimStep && s.episode == 1 && s.slot == 7).then(|| {
             s.vehicles[2].x_m += 1e-9;
-            uwhunt::record::fastenc::sim_step_bytes(&s)
+            uwhunt::msg::wire::Wire::to_wire(&s)
         })
     });
     std::fs::write(dir.join("bad.mcap"), &bad).unwrap();

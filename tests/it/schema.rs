@@ -220,10 +220,13 @@ fn the_validator_rejects_what_it_should() {
     assert!(validate(&schema, &bad, "/run/end").is_err());
 }
 
-#[test]
-fn hand_encoders_write_the_bytes_rmp_serde_writes() {
-    use uwhunt::msg::{Channel, Packet, SimStep};
-    let cfg = crate::config(&[
+/// Recordings with every channel in them: an acoustic run with losses, disturbances, the
+/// current and sub-steps; game policies (`/game/decision`); a training run with a learning
+/// target (`/train/episode` with its target); a run of the trained model (`/run/start` with
+/// the model and the target's network).
+fn recordings_of_every_channel() -> Vec<Vec<u8>> {
+    use uwhunt::record::train::{Start, TrainPaths, train_to_files};
+    let acoustic = crate::config(&[
         "run.episodes=2",
         "acoustics.mac=aloha",
         "scenario.num_uuvs=6",
@@ -232,28 +235,106 @@ fn hand_encoders_write_the_bytes_rmp_serde_writes() {
         "disturbance.tau_max_n=10",
         "disturbance.current=true",
     ]);
-    let bytes = crate::record(&cfg, false);
-    let (_, msgs) = uwhunt::record::read_messages(&bytes).unwrap();
-    let (mut steps, mut packets) = (0, 0);
-    for m in &msgs {
-        let mut mine = Vec::new();
-        let theirs = match m.channel {
-            Channel::SimStep => {
-                let s: SimStep = rmp_serde::from_slice(&m.data).unwrap();
-                uwhunt::record::fastenc::sim_step(&mut mine, &s);
-                steps += 1;
-                rmp_serde::to_vec_named(&s).unwrap()
+    let game = crate::config(&[
+        "run.episodes=1",
+        "policy.hunters=game",
+        "policy.target=game",
+        "scenario.max_slots=40",
+    ]);
+    let mut sets = crate::SMALL_NET_SETS.to_vec();
+    sets.extend([
+        "dqn.episodes=6",
+        "policy.target=dqn",
+        "scenario.max_slots=30",
+    ]);
+    let training = uwhunt::learn::train::training_config(&crate::config(&sets));
+    let dir = crate::scratch("wire-every-channel");
+    let paths = TrainPaths::beside(&dir.join("t.uwm"));
+    let start = Start::Fresh {
+        cfg: training.clone(),
+        record_all_slots: true,
+    };
+    let (_, model) = train_to_files(start, &paths, |_| {}).expect("training succeeds");
+    let mut with_model = training;
+    with_model.run.episodes = 2;
+    let world = uwhunt::policies::World::new(&with_model, Some(std::sync::Arc::new(model)))
+        .expect("the model fits its config");
+    vec![
+        crate::record(&acoustic, true),
+        crate::record(&game, false),
+        std::fs::read(&paths.recording).expect("the training recording"),
+        uwhunt::record::record_sim_to_vec(&world, false, |_| {})
+            .expect("recording succeeds")
+            .0,
+    ]
+}
+
+/// Every message of every channel, decoded and encoded again by its `message!` declaration's
+/// `Wire` encoding, gives the recorded bytes, and so does rmp-serde's named map: the
+/// declaration is the only encoder, and it agrees with serde.
+#[test]
+fn the_wire_encoding_writes_the_bytes_rmp_serde_writes_on_every_channel() {
+    use uwhunt::msg::{ALL_CHANNELS, Message};
+    let mut seen = std::collections::BTreeMap::new();
+    let mut with_target = (false, false);
+    for bytes in recordings_of_every_channel() {
+        let (_, msgs) = uwhunt::record::read_messages(&bytes).unwrap();
+        for m in &msgs {
+            let decoded = Message::decode(m.channel, &m.data).unwrap();
+            let mut mine = Vec::new();
+            assert_eq!(decoded.encode(&mut mine), m.channel);
+            let mut theirs = Vec::new();
+            decoded.write_named(&mut theirs).unwrap();
+            assert_eq!(mine, theirs, "{:?}", m.channel);
+            assert_eq!(mine, m.data, "{:?}", m.channel);
+            *seen.entry(m.channel).or_insert(0u32) += 1;
+            match &decoded {
+                Message::RunStart(r) => {
+                    with_target.0 |= r.model.as_ref().is_some_and(|m| m.target_net.is_some())
+                }
+                Message::TrainEpisode(e) => with_target.1 |= e.target.is_some(),
+                _ => {}
             }
-            Channel::Packet => {
-                let p: Packet = rmp_serde::from_slice(&m.data).unwrap();
-                uwhunt::record::fastenc::packet(&mut mine, &p);
-                packets += 1;
-                rmp_serde::to_vec_named(&p).unwrap()
-            }
-            _ => continue,
-        };
-        assert_eq!(mine, theirs);
-        assert_eq!(mine, m.data);
+        }
     }
-    assert!(steps > 10 && packets > 100, "{steps} {packets}");
+    for c in ALL_CHANNELS {
+        assert!(
+            seen.get(&c).is_some_and(|&n| n > 0),
+            "no message on {c:?}: {seen:?}"
+        );
+    }
+    assert!(seen[&uwhunt::msg::Channel::SimStep] > 10, "{seen:?}");
+    assert!(seen[&uwhunt::msg::Channel::Packet] > 100, "{seen:?}");
+    assert_eq!(with_target, (true, true), "the optional parts were encoded");
+}
+
+/// Each channel's JSON Schema names exactly the fields of its `message!` declaration, and
+/// requires every one but those left out when empty.
+#[test]
+fn every_schema_names_the_declared_fields() {
+    use uwhunt::msg::ALL_CHANNELS;
+    for c in ALL_CHANNELS {
+        let schema: J = serde_json::from_str(SCHEMAS[c as usize]).unwrap();
+        let props: std::collections::BTreeSet<&str> = schema["properties"]
+            .as_object()
+            .expect("properties")
+            .keys()
+            .map(String::as_str)
+            .collect();
+        let fields: std::collections::BTreeSet<&str> = c.fields().iter().copied().collect();
+        assert_eq!(props, fields, "{}", CHANNELS[c as usize].file);
+        let required: std::collections::BTreeSet<&str> = schema["required"]
+            .as_array()
+            .expect("required")
+            .iter()
+            .map(|v| v.as_str().expect("a name"))
+            .collect();
+        let want: std::collections::BTreeSet<&str> = fields
+            .iter()
+            .copied()
+            .filter(|f| !c.omitted_when_empty().contains(f))
+            .collect();
+        assert_eq!(required, want, "{}", CHANNELS[c as usize].file);
+        assert_eq!(schema["additionalProperties"], J::Bool(false));
+    }
 }
