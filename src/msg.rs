@@ -1,6 +1,7 @@
 //! The recorded messages: one struct per MCAP channel, serialised as msgpack maps with field
-//! names (rmp-serde `to_vec_named`). Each has a JSON Schema in `schemas/` (embedded in every
-//! file); a test validates every written message against it. Changing a field here means
+//! names (the bytes rmp-serde's `to_vec_named` writes; [`wire`] writes them). Each has a JSON
+//! Schema in `schemas/` (embedded in every file); a test validates every written message
+//! against it. Changing a field here means
 //! changing the schema and [`FORMAT_VERSION`].
 
 use serde::{Deserialize, Serialize};

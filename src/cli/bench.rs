@@ -331,7 +331,6 @@ fn nn_figures(cfg: &crate::config::Config, repeat: u32) -> Result<NnFigures> {
     };
     let (train_s, train_slots, train_steps, memory_len) =
         train_figures(cfg, WARM_EPISODES, TRAIN_EPISODES)?;
-    let (warm_episodes, train_episodes) = (WARM_EPISODES, TRAIN_EPISODES);
     Ok(NnFigures {
         active,
         step_s,
@@ -341,8 +340,8 @@ fn nn_figures(cfg: &crate::config::Config, repeat: u32) -> Result<NnFigures> {
         train_rate: train_slots as f64 / train_s,
         train_slots,
         train_steps,
-        train_episodes,
-        warm_episodes,
+        train_episodes: TRAIN_EPISODES,
+        warm_episodes: WARM_EPISODES,
         memory_len,
     })
 }

@@ -14,14 +14,12 @@ pub(super) fn cmd_record(args: RecordArgs) -> Result<()> {
             .with_context(|| format!("cannot create output directory {}", dir.display()))?;
     }
     let bar = episode_bar(u64::from(cfg.run.episodes));
-    let mut captures = 0u32;
+    // The progress line counts with the run's own summary, as `/run/end` will.
+    let mut so_far = crate::core::world::RunAccumulator::default();
     let end = record::record_sim_to_path(&sim, &path, args.substeps, |e| {
-        captures += u32::from(e.outcome == crate::msg::Outcome::Capture);
+        so_far.add(e);
         bar.inc(1);
-        bar.set_message(format!(
-            "capture rate {:.2}",
-            f64::from(captures) / bar.position() as f64
-        ));
+        bar.set_message(format!("capture rate {:.2}", so_far.capture_rate()));
     })
     .with_context(|| format!("cannot record to {}", path.display()))?;
     bar.finish_and_clear();

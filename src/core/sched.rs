@@ -27,7 +27,7 @@ pub enum Kind {
 
 /// A typed event the queue can order: its kind gives its rank at equal times. The event's
 /// own data (a node, a reception) never takes part in the order.
-pub trait Ranked: Copy {
+pub trait Ranked {
     fn kind(&self) -> Kind;
 }
 

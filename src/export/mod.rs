@@ -358,6 +358,8 @@ pub fn export(
     let recording_id = format!("uwhunt-{:016x}", content_hash(src)?);
     let cfg = crate::config::Config::from_recorded_toml(&recording.run_start.config_toml)
         .map_err(|e| ExportError::Rerun(format!("the recorded config is refused: {e}")))?;
+    // Declared before the stream, so on every error path the stream (which holds the file)
+    // is dropped first and `atomic` then removes a closed temporary file.
     let mut atomic = AtomicFile::create(out).map_err(io("cannot create", out))?;
     // Chunks are cut only where the export says so (at every episode's end, see `episode_end`),
     // never by a wall-clock tick or by the batcher's own timing, so the same input gives the

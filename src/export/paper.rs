@@ -214,6 +214,8 @@ pub fn export_paper(dir: &Path, out: &Path) -> Result<u32, ExportError> {
         let f = crate::record::IoError::at(what, out);
         move |source| ExportError::Io(f(source))
     };
+    // Declared before the stream, so on every error path the stream (which holds the file)
+    // is dropped first and `atomic` then removes a closed temporary file.
     let mut atomic = crate::record::AtomicFile::create(out).map_err(io("cannot create"))?;
     let rec = rr(rerun::RecordingStreamBuilder::new("uwhunt-paper")
         .recording_id(format!("uwhunt-paper-{h:016x}"))

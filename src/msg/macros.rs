@@ -1,32 +1,37 @@
 //! The two declaration macros of the message layer: `message!` (a message struct with its
 //! encoding) and `channels!` (the channel table and everything derived from it).
 
-/// Declares a message struct (with serde, for reading) and its [`wire::Wire`] encoding: a named
-/// map of its fields in declaration order, the bytes rmp-serde's `write_named` writes. A field
-/// marked `=> omitted_when_empty` is left out of the map when empty (none, false, 0) and
-/// defaults when absent on reading. The struct also lists its fields (`FIELDS`,
-/// `OMITTED_WHEN_EMPTY`), which the schema test checks against its JSON Schema.
+/// Declares a message struct, its serde (for reading, and the reference encoding tests compare
+/// with) and its [`wire::Wire`] encoding: a named map of its fields in declaration order, the
+/// bytes rmp-serde's `write_named` writes. A field marked `=> omitted_when_empty` (an
+/// [`wire::Omittable`]: an `Option`, a `bool`, an `f64`) is left out of the map when none,
+/// false or 0, and defaults when absent on reading. The struct also lists its fields
+/// (`FIELDS`, `OMITTED_WHEN_EMPTY`), which the schema test checks against its JSON Schema.
+///
+/// Only doc comments and one `derive` are accepted on the struct, and only doc comments on
+/// fields: a serde attribute (rename, skip, flatten) would make serde and `Wire` disagree.
 macro_rules! message {
     (@present $v:expr) => { true };
-    (@present $v:expr, $omit:ident) => { !$crate::msg::wire::Wire::is_empty($v) };
-    (@first $e:expr, $omit:ident) => { $e };
+    (@present $v:expr, omitted_when_empty) => { !$crate::msg::wire::Omittable::omitted($v) };
+    (@first $e:expr, omitted_when_empty) => { $e };
     (
-        $(#[$meta:meta])*
+        $(#[doc = $doc:literal])*
+        #[derive($($derive:ident),* $(,)?)]
         pub struct $name:ident {
             $(
-                $(#[$fmeta:meta])*
+                $(#[doc = $fdoc:literal])*
                 pub $field:ident : $fty:ty $(=> $omit:ident)?,
             )*
         }
     ) => {
-        $(#[$meta])*
-        #[derive(Serialize, Deserialize)]
+        $(#[doc = $doc])*
+        #[derive($($derive,)* ::serde::Serialize, ::serde::Deserialize)]
         pub struct $name {
             $(
-                $(#[$fmeta])*
+                $(#[doc = $fdoc])*
                 $(
                     #[doc = concat!("\n\n(`", stringify!($omit), "`)")]
-                    #[serde(default, skip_serializing_if = "crate::msg::wire::Wire::is_empty")]
+                    #[serde(default, skip_serializing_if = "crate::msg::wire::Omittable::omitted")]
                 )?
                 pub $field: $fty,
             )*
@@ -41,6 +46,10 @@ macro_rules! message {
         }
 
         impl $crate::msg::wire::Wire for $name {
+            fn size_hint(&self) -> usize {
+                3 $(+ 1 + stringify!($field).len() + $crate::msg::wire::Wire::size_hint(&self.$field))*
+            }
+
             #[inline]
             fn wire(&self, out: &mut Vec<u8>) {
                 let n = 0usize $(+ usize::from(message!(@present &self.$field $(, $omit)?)))*;
@@ -103,7 +112,11 @@ macro_rules! channels {
             /// channel.
             pub fn encode(&self, out: &mut Vec<u8>) -> Channel {
                 match self {
-                    $(Message::$variant(m) => wire::Wire::wire(m, out),)*
+                    $(Message::$variant(m) => {
+                        // One reservation for the whole message.
+                        out.reserve(wire::Wire::size_hint(m));
+                        wire::Wire::wire(m, out)
+                    })*
                 }
                 self.channel()
             }

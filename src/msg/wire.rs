@@ -12,17 +12,39 @@ pub trait Wire {
     /// Appends the encoding to `out`.
     fn wire(&self, out: &mut Vec<u8>);
 
-    /// Whether a field of this value marked `omitted_when_empty` is left out of its map (and
-    /// defaults on reading): none, false, zero.
-    fn is_empty(&self) -> bool {
-        false
-    }
+    /// About how many bytes the encoding takes (a collection counts its first element for
+    /// each of its elements), so a message is written after one reservation; O(fields).
+    fn size_hint(&self) -> usize;
 
     /// The encoding alone.
     fn to_wire(&self) -> Vec<u8> {
         let mut out = Vec::new();
         self.wire(&mut out);
         out
+    }
+}
+
+/// A value a field marked `omitted_when_empty` may hold: left out of its map (and defaulted
+/// on reading) when none, false or 0. Only these types can be so marked.
+pub trait Omittable {
+    fn omitted(&self) -> bool;
+}
+
+impl<T> Omittable for Option<T> {
+    fn omitted(&self) -> bool {
+        self.is_none()
+    }
+}
+
+impl Omittable for bool {
+    fn omitted(&self) -> bool {
+        !*self
+    }
+}
+
+impl Omittable for f64 {
+    fn omitted(&self) -> bool {
+        *self == 0.0
     }
 }
 
@@ -45,9 +67,12 @@ pub const fn key_bytes<const N: usize>(s: &str) -> [u8; N] {
 pub fn map(out: &mut Vec<u8>, n: usize) {
     if n < 16 {
         out.push(0x80 | n as u8);
-    } else {
+    } else if n <= u16::MAX as usize {
         out.push(0xde);
         out.extend_from_slice(&(n as u16).to_be_bytes());
+    } else {
+        out.push(0xdf);
+        out.extend_from_slice(&(n as u32).to_be_bytes());
     }
 }
 
@@ -107,17 +132,20 @@ pub fn uint(out: &mut Vec<u8>, v: u64) {
 }
 
 impl Wire for f64 {
+    fn size_hint(&self) -> usize {
+        9
+    }
     #[inline]
     fn wire(&self, out: &mut Vec<u8>) {
         let b = self.to_bits().to_be_bytes();
         out.extend_from_slice(&[0xcb, b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7]]);
     }
-    fn is_empty(&self) -> bool {
-        *self == 0.0
-    }
 }
 
 impl Wire for f32 {
+    fn size_hint(&self) -> usize {
+        5
+    }
     #[inline]
     fn wire(&self, out: &mut Vec<u8>) {
         let b = self.to_bits().to_be_bytes();
@@ -126,6 +154,9 @@ impl Wire for f32 {
 }
 
 impl Wire for u64 {
+    fn size_hint(&self) -> usize {
+        9
+    }
     #[inline]
     fn wire(&self, out: &mut Vec<u8>) {
         uint(out, *self);
@@ -133,6 +164,9 @@ impl Wire for u64 {
 }
 
 impl Wire for u32 {
+    fn size_hint(&self) -> usize {
+        5
+    }
     #[inline]
     fn wire(&self, out: &mut Vec<u8>) {
         uint(out, u64::from(*self));
@@ -140,6 +174,9 @@ impl Wire for u32 {
 }
 
 impl Wire for usize {
+    fn size_hint(&self) -> usize {
+        9
+    }
     #[inline]
     fn wire(&self, out: &mut Vec<u8>) {
         uint(out, *self as u64);
@@ -147,16 +184,19 @@ impl Wire for usize {
 }
 
 impl Wire for bool {
+    fn size_hint(&self) -> usize {
+        1
+    }
     #[inline]
     fn wire(&self, out: &mut Vec<u8>) {
         out.push(if *self { 0xc3 } else { 0xc2 });
     }
-    fn is_empty(&self) -> bool {
-        !*self
-    }
 }
 
 impl Wire for String {
+    fn size_hint(&self) -> usize {
+        self.len() + 5
+    }
     #[inline]
     fn wire(&self, out: &mut Vec<u8>) {
         str(out, self);
@@ -164,6 +204,9 @@ impl Wire for String {
 }
 
 impl<T: Wire> Wire for Option<T> {
+    fn size_hint(&self) -> usize {
+        self.as_ref().map_or(1, Wire::size_hint)
+    }
     #[inline]
     fn wire(&self, out: &mut Vec<u8>) {
         match self {
@@ -171,12 +214,12 @@ impl<T: Wire> Wire for Option<T> {
             None => out.push(0xc0),
         }
     }
-    fn is_empty(&self) -> bool {
-        self.is_none()
-    }
 }
 
 impl<T: Wire> Wire for [T] {
+    fn size_hint(&self) -> usize {
+        5 + self.len() * self.first().map_or(0, Wire::size_hint)
+    }
     #[inline]
     fn wire(&self, out: &mut Vec<u8>) {
         array(out, self.len());
@@ -187,6 +230,9 @@ impl<T: Wire> Wire for [T] {
 }
 
 impl<T: Wire> Wire for Vec<T> {
+    fn size_hint(&self) -> usize {
+        self.as_slice().size_hint()
+    }
     #[inline]
     fn wire(&self, out: &mut Vec<u8>) {
         self.as_slice().wire(out);
@@ -194,6 +240,9 @@ impl<T: Wire> Wire for Vec<T> {
 }
 
 impl<T: Wire, const N: usize> Wire for [T; N] {
+    fn size_hint(&self) -> usize {
+        self.as_slice().size_hint()
+    }
     #[inline]
     fn wire(&self, out: &mut Vec<u8>) {
         self.as_slice().wire(out);
@@ -204,6 +253,9 @@ impl<T: Wire, const N: usize> Wire for [T; N] {
 macro_rules! names {
     ($ty:ty { $($variant:ident => $name:literal),* $(,)? }) => {
         impl Wire for $ty {
+            fn size_hint(&self) -> usize {
+                12
+            }
             #[inline]
             fn wire(&self, out: &mut Vec<u8>) {
                 str(out, match self { $(<$ty>::$variant => $name,)* });
@@ -234,6 +286,9 @@ pub(crate) use field;
 // The network's parameters are generic (f32 or f64), so their two structs are written here,
 // field by field in declaration order, as the macro would.
 impl<T: Wire> Wire for Dense<T> {
+    fn size_hint(&self) -> usize {
+        32 + self.w.size_hint() + self.b.size_hint()
+    }
     fn wire(&self, out: &mut Vec<u8>) {
         map(out, 4);
         field!(out, "inputs", &self.inputs);
@@ -244,6 +299,9 @@ impl<T: Wire> Wire for Dense<T> {
 }
 
 impl<T: Wire> Wire for Mlp<T> {
+    fn size_hint(&self) -> usize {
+        8 + self.layers.iter().map(Wire::size_hint).sum::<usize>()
+    }
     fn wire(&self, out: &mut Vec<u8>) {
         map(out, 1);
         field!(out, "layers", &self.layers);
@@ -308,5 +366,8 @@ mod tests {
             layers: vec![layer.clone(), layer],
         };
         assert_eq!(net.to_wire(), rmp_serde::to_vec_named(&net).unwrap());
+        // With elements of one size, the hint bounds the encoding from above.
+        assert!(net.size_hint() >= net.to_wire().len());
+        assert!(net.size_hint() <= 2 * net.to_wire().len());
     }
 }

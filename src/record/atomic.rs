@@ -78,7 +78,13 @@ impl AtomicFile {
 
     /// For a writer that opens the temporary file by its path itself (the Rerun SDK's file
     /// sink): closes this handle, so only the writer's remains; call
-    /// [`AtomicFile::commit_path`] once the writer has closed the file.
+    /// [`AtomicFile::commit_path`] once the writer has closed the file. The writer must be
+    /// dropped before this `AtomicFile` on every path (declare it after), so an error removes
+    /// a closed file.
+    ///
+    /// Limit: the Rerun SDK's file sink finishes the stream when it is dropped and only logs
+    /// a failure there, so a stream whose end could not be written (a full disk) is not seen
+    /// here and would be committed; everything before the end is checked (flushes).
     pub fn release(&mut self) -> &Path {
         self.file.take();
         &self.tmp
@@ -87,7 +93,8 @@ impl AtomicFile {
     /// Syncs the temporary file as the writer left it (see [`AtomicFile::release`]) and
     /// renames it to the target.
     pub fn commit_path(self) -> io::Result<()> {
-        let file = File::open(&self.tmp)?;
+        // Opened for writing: some systems sync only through a handle that may write.
+        let file = std::fs::OpenOptions::new().write(true).open(&self.tmp)?;
         self.commit_file(file)
     }
 

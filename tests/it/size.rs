@@ -1,6 +1,6 @@
 //! The size limits of ARCHITECTURE.md, checked against the code: no file of `src/` over 500
 //! lines and no function over 80, tests left out (a `tests.rs` file, a `#[cfg(test)]` module),
-//! except the items the table "Size exceptions" names with a reason. An exception that is no
+//! except the items the table "Size limits" names with a reason. An exception that is no
 //! longer over its limit fails too, so the table stays true.
 
 use std::collections::BTreeSet;
@@ -154,13 +154,20 @@ fn block_end(code: &[&str], open: usize) -> usize {
 
 /// The name of the function a line declares, if it does.
 fn fn_name(line: &str) -> Option<String> {
-    let words: Vec<&str> = line.split_whitespace().collect();
+    // A visibility first: `pub`, `pub(crate)`, `pub(in some::path)`.
+    let mut rest = line.trim_start();
+    if rest.starts_with("pub(") {
+        rest = rest.split_once(')').map_or("", |(_, r)| r);
+    } else if let Some(r) = rest.strip_prefix("pub ") {
+        rest = r;
+    }
+    let words: Vec<&str> = rest.split_whitespace().collect();
     let k = words.iter().position(|w| *w == "fn")?;
     let before_ok = words[..k].iter().all(|w| {
         matches!(
             *w,
-            "pub" | "const" | "async" | "unsafe" | "extern" | "default"
-        ) || w.starts_with("pub(")
+            "const" | "async" | "unsafe" | "extern" | "\"C\"" | "default"
+        )
     });
     if !before_ok {
         return None;
@@ -276,7 +283,7 @@ fn files_and_functions_keep_their_limits_or_are_named_exceptions() {
 #[test]
 fn the_size_checker_finds_a_planted_long_function() {
     let mut text =
-        String::from("pub(crate) fn long() {\n    let s = \"}}}\"; // }\n    let c = '}';\n");
+        String::from("pub(in crate::x) fn long() {\n    let s = \"}}}\"; // }\n    let c = '}';\n");
     text.push_str(&"    work();\n".repeat(FN_LIMIT));
     text.push_str("}\n\nfn short<'a>(x: &'a str) -> &'a str {\n    x\n}\n");
     let found = oversized("planted.rs", &text);

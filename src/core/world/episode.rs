@@ -7,14 +7,16 @@
 //! replay, train, eval and bench run) or a caller outside Rust.
 //!
 //! The order of the stages at one instant follows the event kinds' ranks
-//! ([`crate::core::sched::Kind`]); at a boundary: close the slot (payoff terms, reward,
-//! `/sim/step`), check the outcome, then, if the episode goes on, queue the disturbance
-//! resample at the same instant, compute the views, and wait for the commands.
+//! ([`crate::core::sched::Kind`]); at a boundary: check the outcome, close the slot with it
+//! (payoff terms, reward, `/sim/step`), then, if the episode goes on, queue the disturbance
+//! resample at the same instant, compute the views, and wait for the commands. [`Team`] hands
+//! the closed slot's reward to the policies after those records are written (the old loop
+//! did it before; nothing a policy does reads the sink, so the bytes are the same).
 
 use super::fleet::Fleet;
 use super::network::Network;
 use super::outcome;
-use super::recorder::Recorder;
+use super::recorder::{At, Recorder};
 use super::score::{Closed, OpenSlot, Score};
 use super::{Sim, Sink};
 use crate::config::DelayModel;
@@ -203,7 +205,7 @@ impl<'a> Episode<'a> {
     /// (if the episode goes on) prepares the views the nodes decide from.
     fn boundary<S: Sink>(&mut self, t: u64, sink: &mut S) -> Result<SlotResult, S::Error> {
         let sim = self.sim;
-        let (m, n) = (sim.num_uuvs, sim.num_nodes);
+        let m = sim.num_uuvs;
         let slot = (t / sim.slot_ns) as u32;
         // The true views at t serve both the closed slot's record and this slot's decision
         // (the disturbance resample at t runs after the decision, so the current is the same).
@@ -214,7 +216,10 @@ impl<'a> Episode<'a> {
             let c = self
                 .score
                 .close(sim, &self.open, &self.fleet.states(), &check);
-            let at = (t, slot - 1);
+            let at = At {
+                t_ns: t,
+                slot: slot - 1,
+            };
             self.recorder
                 .step(sink, at, &self.fleet, &mut self.open, &c, &check)?;
             closed = Some(c);
@@ -225,7 +230,10 @@ impl<'a> Episode<'a> {
                 self.recorder.substep(sink, sim, t, &self.fleet)?;
             }
             let counts = self.network.counts();
-            let end = (self.score).finish(sim, self.episode, (t, slot), outcome, &check.e, counts);
+            let at = At { t_ns: t, slot };
+            let end = self
+                .score
+                .finish(sim, self.episode, at, outcome, &check.e, counts);
             self.recorder.episode_end(sink, t, &end)?;
             self.ended = true;
             return Ok(SlotResult {
@@ -241,30 +249,8 @@ impl<'a> Episode<'a> {
         // The slot goes on: resample the disturbance at this instant, after the decision.
         self.sched.push(t, Event::Disturbance);
         self.network.boundary(&truth);
-        let mut views = Vec::with_capacity(n * n);
-        let mut beliefs = Vec::with_capacity(if self.recording() { n * (n - 1) } else { 0 });
-        for node in 0..n {
-            let first = views.len();
-            self.network
-                .views_for(sim, node, slot, t, &truth, &mut views);
-            for (j, v) in views[first..].iter().enumerate() {
-                if j != node {
-                    self.score.belief_age(v.age_ns);
-                    if self.recording() {
-                        beliefs.push(belief_msg(node, j, v));
-                    }
-                }
-            }
-        }
-        let uuv_pos: Vec<[f64; 2]> = truth[..m].iter().map(|v| [v.x_m, v.y_m]).collect();
-        let uuv_vel: Vec<[f64; 2]> = truth[..m].iter().map(|v| [v.vx_mps, v.vy_mps]).collect();
-        let delta_paper_s = acoustics::delta_paper_s(
-            &uuv_pos,
-            &uuv_vel,
-            [truth[m].x_m, truth[m].y_m],
-            [truth[m].vx_mps, truth[m].vy_mps],
-            sim.sound_speed_mps,
-        );
+        let (views, beliefs) = self.views(slot, t, &truth);
+        let delta_paper_s = delta_paper_s(sim, &truth);
         self.pending = Some(Pending {
             t_ns: t,
             slot,
@@ -282,6 +268,29 @@ impl<'a> Episode<'a> {
         })
     }
 
+    /// Every node's views at the boundary (views[node * n + j]), their ages counted, and
+    /// what each believed of every other for the record (when recording).
+    fn views(&mut self, slot: u32, t: u64, truth: &[NodeView]) -> (Vec<NodeView>, Vec<BeliefMsg>) {
+        let sim = self.sim;
+        let n = sim.num_nodes;
+        let mut views = Vec::with_capacity(n * n);
+        let mut beliefs = Vec::with_capacity(if self.recording() { n * (n - 1) } else { 0 });
+        for node in 0..n {
+            let first = views.len();
+            self.network
+                .views_for(sim, node, slot, t, truth, &mut views);
+            for (j, v) in views[first..].iter().enumerate() {
+                if j != node {
+                    self.score.belief_age(v.age_ns);
+                    if self.recording() {
+                        beliefs.push(belief_msg(node, j, v));
+                    }
+                }
+            }
+        }
+        (views, beliefs)
+    }
+
     /// Records what a game policy's decision for `node` at the pending boundary used.
     pub fn record_diagnostics<S: Sink>(
         &self,
@@ -293,15 +302,20 @@ impl<'a> Episode<'a> {
             .pending
             .as_ref()
             .expect("diagnostics belong to a pending boundary");
-        self.recorder.decision(sink, (p.t_ns, p.slot), node, d)
+        let at = At {
+            t_ns: p.t_ns,
+            slot: p.slot,
+        };
+        self.recorder.decision(sink, at, node, d)
     }
 
     /// The pending boundary's commands, one per node (UUVs 0..M, the target M), before
-    /// clamping; returns them as applied (clamped to each vehicle's limits).
+    /// clamping; returns them as applied (clamped to each vehicle's limits), as the slot's
+    /// `/sim/step` will record them.
     ///
     /// # Panics
     /// Without a pending boundary, or with a number of commands other than the nodes'.
-    pub fn act(&mut self, raw: &[Command]) -> Vec<Command> {
+    pub fn act(&mut self, raw: &[Command]) -> &[Command] {
         let p = self
             .pending
             .take()
@@ -315,13 +329,27 @@ impl<'a> Episode<'a> {
             .collect();
         self.open = OpenSlot {
             start: self.fleet.states(),
-            commands: commands.clone(),
+            commands,
             beliefs: p.beliefs,
             delta_paper_s: p.delta_paper_s,
         };
         self.sched.push(p.t_ns + sim.slot_ns, Event::Decision);
-        commands
+        &self.open.commands
     }
+}
+
+/// The paper's average delay (Eq. 7) for the true views at a boundary.
+fn delta_paper_s(sim: &Sim, truth: &[NodeView]) -> f64 {
+    let m = sim.num_uuvs;
+    let uuv_pos: Vec<[f64; 2]> = truth[..m].iter().map(|v| [v.x_m, v.y_m]).collect();
+    let uuv_vel: Vec<[f64; 2]> = truth[..m].iter().map(|v| [v.vx_mps, v.vy_mps]).collect();
+    acoustics::delta_paper_s(
+        &uuv_pos,
+        &uuv_vel,
+        [truth[m].x_m, truth[m].y_m],
+        [truth[m].vx_mps, truth[m].vy_mps],
+        sim.sound_speed_mps,
+    )
 }
 
 fn belief_msg(observer: usize, subject: usize, v: &NodeView) -> BeliefMsg {

@@ -6,10 +6,11 @@
 //!
 //! # Timeline of one episode (episode clock, integer ns, starting at 0)
 //!
-//! - A `Decision` event at every slot boundary t_k = k * slot. It first closes slot k-1 (its
-//!   `/sim/step` record and payoff terms), then checks the outcome on the true state at t_k,
-//!   and, if the episode goes on, schedules the disturbance resample at t_k and asks every
-//!   node's policy for the slot's command.
+//! - A `Decision` event at every slot boundary t_k = k * slot. It checks the outcome on the
+//!   true state at t_k, closes slot k-1 with it (its payoff terms, reward and `/sim/step`
+//!   record), and, if the episode goes on, schedules the disturbance resample at t_k and
+//!   waits for every node's command for the slot (the `SlotResult` carries their
+//!   observations; the policies get the closed slot's reward from it first).
 //! - A `Substep` event every sub-step integrates all vehicles over [t, t + h].
 //! - Under `delay = acoustic`, `Emission` events follow the MAC schedule and each reception
 //!   ends in a `Decode` event that decodes it or records why it was lost.
@@ -247,6 +248,13 @@ impl RunAccumulator {
         r.packets_lost += e.packets_lost;
         r.packets_collided += e.packets_collided;
         self.payoff_sum += e.payoff_system;
+    }
+
+    /// The capture rate of the episodes added so far (0 before the first).
+    pub fn capture_rate(&self) -> f64 {
+        self.end
+            .as_ref()
+            .map_or(0.0, |r| f64::from(r.captures) / f64::from(r.episodes))
     }
 
     pub fn finish(self, sim_duration_ns: u64) -> RunEnd {

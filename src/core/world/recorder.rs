@@ -13,6 +13,13 @@ use crate::msg::{
     EpisodeEnd, EpisodeStart, GameDecision, Message, Packet, PacketEvent, SimStep, SubStep,
 };
 
+/// An episode time and the slot a message is about.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) struct At {
+    pub t_ns: u64,
+    pub slot: u32,
+}
+
 #[derive(Debug, Clone, Copy)]
 pub(super) struct Recorder {
     /// Records are wanted at all.
@@ -130,14 +137,15 @@ impl Recorder {
         self.put(sink, t, Message::SubStep(msg))
     }
 
-    /// `/game/decision` of `node` at slot `slot`.
+    /// `/game/decision` of `node` at the boundary `at` (the slot it starts).
     pub fn decision<S: Sink>(
         &self,
         sink: &mut S,
-        (t, slot): (u64, u32),
+        at: At,
         node: usize,
         d: &Diagnostics,
     ) -> Result<(), S::Error> {
+        let At { t_ns: t, slot } = at;
         if !self.on {
             return Ok(());
         }
@@ -154,12 +162,12 @@ impl Recorder {
         self.put(sink, t, Message::GameDecision(msg))
     }
 
-    /// `/sim/step` of slot `slot`, closed at `t`; takes the open slot's commands and beliefs.
-    #[allow(clippy::too_many_arguments)]
+    /// `/sim/step` of the slot `closed_at` closes (`slot` is the slot that ends at `t_ns`);
+    /// takes the open slot's commands and beliefs.
     pub fn step<S: Sink>(
         &self,
         sink: &mut S,
-        (t, slot): (u64, u32),
+        closed_at: At,
         fleet: &Fleet,
         open: &mut OpenSlot,
         closed: &Closed,
@@ -168,6 +176,7 @@ impl Recorder {
         if !self.on {
             return Ok(());
         }
+        let At { t_ns: t, slot } = closed_at;
         let sp = &closed.payoff;
         let msg = SimStep {
             episode: self.episode,

@@ -5,6 +5,7 @@ use super::Sim;
 use super::fleet::dist;
 use super::network::PacketCounts;
 use super::outcome::Check;
+use super::recorder::At;
 use crate::config::RewardKind;
 use crate::core::payoff::{self, PayoffTotals, SlotPayoff};
 use crate::core::vehicle::VehicleState;
@@ -24,8 +25,8 @@ pub(super) struct OpenSlot {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Closed {
     pub payoff: SlotPayoff,
-    /// The hunters' team reward; the target's is its negative (the target's policy is handed
-    /// this one, as the hunters' is).
+    /// The hunters' team reward. The target's policy is handed this same value (a learning
+    /// target negates it itself: its reward is the negative of the hunters').
     pub reward: f64,
     /// The reward was clipped by the guard of SPEC 10.
     pub reward_guarded: bool,
@@ -126,16 +127,21 @@ impl Score {
         }
     }
 
-    /// The episode's end at `t` after `slots` slots, with the final distances `e`.
+    /// The episode's end at the boundary `at` (its slot: the number of slots played), with
+    /// the final distances `e`.
     pub fn finish(
         &self,
         sim: &Sim,
         episode: u32,
-        (t, slots): (u64, u32),
+        at: At,
         outcome: Outcome,
         e: &[f64],
         packets: PacketCounts,
     ) -> EpisodeEnd {
+        let At {
+            t_ns: t,
+            slot: slots,
+        } = at;
         let cfg = &sim.cfg.payoff;
         let phi = payoff::phi(cfg, outcome == Outcome::Escape, outcome == Outcome::Capture);
         let terminal: Vec<f64> = e.iter().map(|d| -phi * d * d).collect();
@@ -233,7 +239,8 @@ mod tests {
             emitted: 3,
             ..Default::default()
         };
-        let end = score.finish(&sim, 7, (20, 2), Outcome::Timeout, &[49.0, 39.0], counts);
+        let at = At { t_ns: 20, slot: 2 };
+        let end = score.finish(&sim, 7, at, Outcome::Timeout, &[49.0, 39.0], counts);
         assert_eq!((end.episode, end.slots, end.t_ns), (7, 2, 20));
         assert_eq!(end.reward_total, a.reward + b.reward);
         assert_eq!(end.collision_slots, 1);

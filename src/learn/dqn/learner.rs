@@ -231,7 +231,8 @@ impl Learner {
     }
 
     /// Draws the minibatch from the memory (its states, and the next states whose target
-    /// values are not cached yet) and runs the target network on those next states.
+    /// values are not cached yet) and runs the target network on those next states (and,
+    /// with double DQN, the online network too, which picks the bootstrap action).
     fn sample_batch(&mut self) {
         let st = &mut self.state;
         let w = &mut self.work;

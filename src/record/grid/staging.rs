@@ -134,7 +134,10 @@ impl Staging {
         for name in names {
             let p = self.path.join(&name);
             let data = std::fs::read(&p).map_err(io_err("cannot read", &p))?;
-            std::fs::File::open(&p)
+            // Opened for writing: some systems sync only through a handle that may write.
+            std::fs::OpenOptions::new()
+                .write(true)
+                .open(&p)
                 .and_then(|f| f.sync_all())
                 .map_err(io_err("cannot sync", &p))?;
             files.push(FileEntry {
