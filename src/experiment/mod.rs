@@ -1,5 +1,7 @@
-//! Experiments as a library: evaluation of a matchup over seeded episodes (`eval`) and the
-//! paper's grid of units (`paper`). The CLI parses and prints around them.
+//! Experiments as a library: evaluation of a matchup over seeded episodes (`eval`), the
+//! paper's grid of units (`paper`) and an environment stepped from outside (`env`). The CLI
+//! parses and prints around them.
 
+pub mod env;
 pub mod eval;
 pub mod paper;

@@ -4,6 +4,7 @@ mod architecture;
 mod cli;
 mod cluster;
 mod determinism;
+mod env;
 mod export;
 mod fuzz;
 mod game;

@@ -91,9 +91,10 @@ impl SlotResult {
 }
 
 /// One episode of the world. Built by [`Episode::begin`], then `step`, `act`, `step`, ...
-/// until a [`SlotResult`] carries the end.
-pub struct Episode<'a> {
-    sim: &'a Sim,
+/// until a [`SlotResult`] carries the end. It holds the episode's state only: every call
+/// takes the [`Sim`] (the run's constants) it began with, so an episode is a plain value its
+/// driver can own (an environment stepped from outside Rust).
+pub struct Episode {
     episode: u32,
     recorder: Recorder,
     fleet: Fleet,
@@ -114,19 +115,18 @@ struct Pending {
     beliefs: Vec<BeliefMsg>,
 }
 
-impl<'a> Episode<'a> {
+impl Episode {
     /// Spawns episode `episode`, starting at global time `t0_ns`, and records its
     /// `/episode/start` when `sink` wants records.
     pub fn begin<S: Sink>(
-        sim: &'a Sim,
+        sim: &Sim,
         episode: u32,
         t0_ns: u64,
         sink: &mut S,
-    ) -> Result<Episode<'a>, S::Error> {
+    ) -> Result<Episode, S::Error> {
         let fleet = Fleet::spawn(sim, episode);
         let network = Network::new(sim, episode, &fleet.true_views());
         let mut ep = Episode {
-            sim,
             episode,
             recorder: Recorder::new(sink.enabled(), sink.substeps(), episode, t0_ns),
             fleet,
@@ -159,13 +159,12 @@ impl<'a> Episode<'a> {
     /// # Panics
     /// When called again before [`Episode::act`] answered a boundary, or after the end: the
     /// protocol is step, act, step, ... and nothing after an end.
-    pub fn step<S: Sink>(&mut self, sink: &mut S) -> Result<SlotResult, S::Error> {
+    pub fn step<S: Sink>(&mut self, sim: &Sim, sink: &mut S) -> Result<SlotResult, S::Error> {
         assert!(
             self.pending.is_none(),
             "Episode::step before act answered the last slot"
         );
         assert!(!self.ended, "Episode::step after the episode ended");
-        let sim = self.sim;
         loop {
             let ev = self
                 .sched
@@ -178,7 +177,7 @@ impl<'a> Episode<'a> {
                     let r = self.network.reception(reception);
                     self.recorder.received(sink, t, r, reason)?;
                 }
-                Event::Decision => return self.boundary(t, sink),
+                Event::Decision => return self.boundary(sim, t, sink),
                 Event::Disturbance => self.fleet.resample(sim),
                 Event::Emission { node } => {
                     let e = self.network.emit(sim, t, node, &self.fleet.true_views());
@@ -203,8 +202,12 @@ impl<'a> Episode<'a> {
 
     /// The slot boundary at `t`: closes the slot that ends here, checks the outcome, and
     /// (if the episode goes on) prepares the views the nodes decide from.
-    fn boundary<S: Sink>(&mut self, t: u64, sink: &mut S) -> Result<SlotResult, S::Error> {
-        let sim = self.sim;
+    fn boundary<S: Sink>(
+        &mut self,
+        sim: &Sim,
+        t: u64,
+        sink: &mut S,
+    ) -> Result<SlotResult, S::Error> {
         let m = sim.num_uuvs;
         let slot = (t / sim.slot_ns) as u32;
         // The true views at t serve both the closed slot's record and this slot's decision
@@ -249,7 +252,7 @@ impl<'a> Episode<'a> {
         // The slot goes on: resample the disturbance at this instant, after the decision.
         self.sched.push(t, Event::Disturbance);
         self.network.boundary(&truth);
-        let (views, beliefs) = self.views(slot, t, &truth);
+        let (views, beliefs) = self.views(sim, slot, t, &truth);
         let delta_paper_s = delta_paper_s(sim, &truth);
         self.pending = Some(Pending {
             t_ns: t,
@@ -270,8 +273,13 @@ impl<'a> Episode<'a> {
 
     /// Every node's views at the boundary (views[node * n + j]), their ages counted, and
     /// what each believed of every other for the record (when recording).
-    fn views(&mut self, slot: u32, t: u64, truth: &[NodeView]) -> (Vec<NodeView>, Vec<BeliefMsg>) {
-        let sim = self.sim;
+    fn views(
+        &mut self,
+        sim: &Sim,
+        slot: u32,
+        t: u64,
+        truth: &[NodeView],
+    ) -> (Vec<NodeView>, Vec<BeliefMsg>) {
         let n = sim.num_nodes;
         let mut views = Vec::with_capacity(n * n);
         let mut beliefs = Vec::with_capacity(if self.recording() { n * (n - 1) } else { 0 });
@@ -315,12 +323,11 @@ impl<'a> Episode<'a> {
     ///
     /// # Panics
     /// Without a pending boundary, or with a number of commands other than the nodes'.
-    pub fn act(&mut self, raw: &[Command]) -> &[Command] {
+    pub fn act(&mut self, sim: &Sim, raw: &[Command]) -> &[Command] {
         let p = self
             .pending
             .take()
             .expect("Episode::act without a pending boundary");
-        let sim = self.sim;
         assert_eq!(raw.len(), sim.num_nodes, "one command per node");
         let commands: Vec<Command> = raw
             .iter()
@@ -390,19 +397,20 @@ impl<'p> Team<'p> {
     /// Plays `ep` to its end.
     pub fn play<S: Sink>(
         &mut self,
+        sim: &Sim,
         ep: &mut Episode,
         sink: &mut S,
     ) -> Result<EpisodeEnd, S::Error> {
         loop {
-            let r = ep.step(sink)?;
+            let r = ep.step(sim, sink)?;
             if let Some(c) = &r.closed {
                 self.reward(c, r.end.is_some());
             }
             if let Some(end) = r.end {
                 return Ok(end);
             }
-            let raw = self.decide(ep, &r, sink)?;
-            ep.act(&raw);
+            let raw = self.decide(sim, ep, &r, sink)?;
+            ep.act(sim, &raw);
         }
     }
 
@@ -420,11 +428,11 @@ impl<'p> Team<'p> {
     /// a game policy's diagnostics are recorded as each decides.
     fn decide<S: Sink>(
         &mut self,
+        sim: &Sim,
         ep: &Episode,
         r: &SlotResult,
         sink: &mut S,
     ) -> Result<Vec<Command>, S::Error> {
-        let sim = ep.sim;
         let mut raw = Vec::with_capacity(r.num_nodes());
         for node in 0..r.num_nodes() {
             let policy: &mut dyn Policy = if node < sim.num_uuvs {
@@ -467,7 +475,7 @@ mod tests {
         let sim = sim();
         let mut sink = no_sink();
         let mut ep = Episode::begin(&sim, 0, 0, &mut sink).unwrap();
-        let first = ep.step(&mut sink).unwrap();
+        let first = ep.step(&sim, &mut sink).unwrap();
         assert_eq!(
             (first.slot, first.t_ns, first.closed.is_none()),
             (0, 0, true)
@@ -476,8 +484,8 @@ mod tests {
         let obs = first.observation(sim.num_uuvs);
         assert_eq!(obs.views.len(), sim.num_nodes);
         assert_eq!(obs.views[obs.node].age_ns, 0);
-        ep.act(&vec![Command::default(); sim.num_nodes]);
-        let second = ep.step(&mut sink).unwrap();
+        ep.act(&sim, &vec![Command::default(); sim.num_nodes]);
+        let second = ep.step(&sim, &mut sink).unwrap();
         assert_eq!((second.slot, second.t_ns), (1, sim.slot_ns));
         assert!(second.closed.is_some());
     }
@@ -493,7 +501,7 @@ mod tests {
         let mut ep = Episode::begin(&sim, 1, 0, &mut sink).unwrap();
         let mut slots = 0;
         let end = loop {
-            let r = ep.step(&mut sink).unwrap();
+            let r = ep.step(&sim, &mut sink).unwrap();
             if let Some(end) = r.end {
                 break end;
             }
@@ -501,7 +509,7 @@ mod tests {
                 accel_mps2: 0.0,
                 dpsi_rad: 1e3,
             };
-            let applied = ep.act(&vec![hard; sim.num_nodes]);
+            let applied = ep.act(&sim, &vec![hard; sim.num_nodes]);
             assert!(applied.iter().all(|c| c.dpsi_rad < 1e3));
             slots += 1;
         };
@@ -518,8 +526,8 @@ mod tests {
         let sim = sim();
         let mut sink = no_sink();
         let mut ep = Episode::begin(&sim, 0, 0, &mut sink).unwrap();
-        let _ = ep.step(&mut sink);
-        let _ = ep.step(&mut sink);
+        let _ = ep.step(&sim, &mut sink);
+        let _ = ep.step(&sim, &mut sink);
     }
 
     #[test]
@@ -530,7 +538,7 @@ mod tests {
             let mut ep = Episode::begin(&sim, 4, 0, &mut sink).unwrap();
             let mut seen = Vec::new();
             loop {
-                let r = ep.step(&mut sink).unwrap();
+                let r = ep.step(&sim, &mut sink).unwrap();
                 let done = r.end.is_some();
                 seen.push(r);
                 if done {
@@ -541,7 +549,7 @@ mod tests {
                     accel_mps2: 0.1,
                     dpsi_rad: 0.01 * k,
                 };
-                ep.act(&vec![c; sim.num_nodes]);
+                ep.act(&sim, &vec![c; sim.num_nodes]);
             }
         };
         assert_eq!(run(), run());

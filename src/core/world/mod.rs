@@ -174,7 +174,7 @@ impl Sim {
         target: &mut dyn Policy,
     ) -> Result<EpisodeSummary, S::Error> {
         let mut ep = Episode::begin(self, episode, t0_ns, sink)?;
-        let end = Team::new(self, episode, hunters, target).play(&mut ep, sink)?;
+        let end = Team::new(self, episode, hunters, target).play(self, &mut ep, sink)?;
         Ok(EpisodeSummary { end })
     }
 

@@ -1,0 +1,285 @@
+//! An environment over the event-time world for a learner outside the program (the Python
+//! front of issue 14 builds on it): one step is one decision slot of the same world `record`
+//! runs, acoustic delays, losses, collisions and disturbances included. The hunters' commands
+//! come from the caller as the DQN's actions (15, [`action_command`]); the target's from its
+//! configured policy. Each UUV observes what the DQN observes ([`observe`]: its own state and
+//! its beliefs of the others, with their ages, scaled).
+//!
+//! Seeds: `reset(Some(seed))` starts episode 0 of a run with that master seed, and every
+//! `reset(None)` after it the run's next episode, so the k-th episode after a seeded reset is
+//! episode k of `uwhunt record --seed seed` (the same spawn, disturbance, acoustic and policy
+//! streams).
+//!
+//! Rewards are the shaped per-slot reward the learner gets (SPEC 10; each UUV's own with
+//! `reward.individual_progress`). An episode ends `terminated` by capture, escape or
+//! collision, `truncated` by the slot limit.
+
+use crate::config::Config;
+use crate::core::policy::Policy;
+use crate::core::rng::Stream;
+use crate::core::world::{Episode, NullSink, Sim, SlotResult};
+use crate::learn::dqn::{
+    ModelError, NUM_ACTIONS, ObsScale, action_command, observation_len, observe,
+};
+use crate::msg::{Command, EpisodeEnd, Outcome};
+use crate::policies::Registry;
+
+/// Why a step was refused.
+#[derive(Debug, thiserror::Error)]
+pub enum EnvError {
+    #[error("the target's policy cannot be built: {0}")]
+    Target(#[from] ModelError),
+    #[error("{got} actions for {want} UUVs: one per UUV")]
+    ActionCount { got: usize, want: usize },
+    #[error("action {action} of UUV {uuv} is out of range: 0 to {}", NUM_ACTIONS - 1)]
+    Action { uuv: usize, action: usize },
+    #[error("no episode is running: call reset first (after an episode ends, too)")]
+    NotRunning,
+}
+
+/// One step's outcome for the UUVs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EnvStep {
+    /// Each UUV's observation at the new boundary (empty once the episode has ended).
+    pub observations: Vec<Vec<f32>>,
+    /// Each UUV's reward for the slot just closed.
+    pub rewards: Vec<f64>,
+    /// Ended by capture, escape or collision.
+    pub terminated: bool,
+    /// Ended by the slot limit (`scenario.max_slots`).
+    pub truncated: bool,
+    /// The episode's end, when it ended.
+    pub end: Option<EpisodeEnd>,
+}
+
+/// The running episode: its state, the target's policy and the episode's `policy` stream.
+struct Running {
+    episode: Episode,
+    target: Box<dyn Policy>,
+    rng: Stream,
+    /// The boundary waiting for the actions.
+    at: SlotResult,
+}
+
+/// The environment: a config's world, its target's policy and the episode being stepped.
+pub struct Env {
+    cfg: Config,
+    sim: Sim,
+    target: Registry,
+    scale: ObsScale,
+    next_episode: u32,
+    t0_ns: u64,
+    running: Option<Running>,
+}
+
+impl Env {
+    /// The environment of a validated `cfg`. Its `policy.hunters` is not used (the caller
+    /// drives the UUVs); its target is built as `record` builds it (a `dqn` target needs a
+    /// model, which this environment does not take yet).
+    pub fn new(cfg: &Config) -> Result<Env, EnvError> {
+        let mut scripted = cfg.clone();
+        scripted.policy.hunters = crate::config::HunterPolicyKind::Pursuit;
+        Ok(Env {
+            target: Registry::new(&scripted, None)?,
+            sim: Sim::new(cfg),
+            scale: ObsScale::new(cfg),
+            cfg: cfg.clone(),
+            next_episode: 0,
+            t0_ns: 0,
+            running: None,
+        })
+    }
+
+    /// The number of UUVs (agents).
+    pub fn num_uuvs(&self) -> usize {
+        self.sim.num_uuvs
+    }
+
+    /// The length of each UUV's observation.
+    pub fn observation_len(&self) -> usize {
+        observation_len(self.scale.kind, self.sim.num_uuvs)
+    }
+
+    /// Starts an episode: episode 0 of `seed`'s run, or without a seed the run's next one.
+    /// Returns each UUV's observation at its first boundary.
+    pub fn reset(&mut self, seed: Option<u64>) -> Vec<Vec<f32>> {
+        if let Some(seed) = seed {
+            self.cfg.run.seed = seed;
+            self.sim = Sim::new(&self.cfg);
+            self.next_episode = 0;
+            self.t0_ns = 0;
+        }
+        let e = self.next_episode;
+        self.next_episode += 1;
+        let sim = &self.sim;
+        let mut episode = match Episode::begin(sim, e, self.t0_ns, &mut NullSink) {
+            Ok(ep) => ep,
+            Err(never) => match never {},
+        };
+        let at = match episode.step(sim, &mut NullSink) {
+            Ok(r) => r,
+            Err(never) => match never {},
+        };
+        let observations = self.observations(&at);
+        self.running = Some(Running {
+            episode,
+            target: crate::core::policy::PolicySource::target(&self.target),
+            rng: Stream::new(self.cfg.run.seed, u64::from(e), "policy"),
+            at,
+        });
+        observations
+    }
+
+    /// One decision slot: `actions[i]` is UUV i's action (0 to 14). Returns the observations
+    /// at the next boundary, the slot's rewards and whether the episode ended.
+    pub fn step(&mut self, actions: &[usize]) -> Result<EnvStep, EnvError> {
+        let sim = &self.sim;
+        let m = sim.num_uuvs;
+        if actions.len() != m {
+            return Err(EnvError::ActionCount {
+                got: actions.len(),
+                want: m,
+            });
+        }
+        if let Some((uuv, &action)) = actions.iter().enumerate().find(|(_, a)| **a >= NUM_ACTIONS) {
+            return Err(EnvError::Action { uuv, action });
+        }
+        let run = self.running.as_mut().ok_or(EnvError::NotRunning)?;
+        if run.at.end.is_none() {
+            // The nodes decide in node order from the one policy stream, as in a recorded
+            // run: the UUVs (the caller's actions draw nothing), then the target.
+            let mut raw: Vec<Command> = (0..m)
+                .map(|i| action_command(actions[i], sim.params(i)))
+                .collect();
+            raw.push(
+                run.target
+                    .decide(&run.at.observation(m), sim.params(m), &mut run.rng),
+            );
+            run.target.after_decisions();
+            run.episode.act(sim, &raw);
+            run.at = match run.episode.step(sim, &mut NullSink) {
+                Ok(r) => r,
+                Err(never) => match never {},
+            };
+        }
+        let at = &run.at;
+        let terminal = at.end.is_some();
+        let rewards = match &at.closed {
+            Some(c) => {
+                run.target.reward(c.reward, terminal);
+                c.uuv_rewards.clone().unwrap_or_else(|| vec![c.reward; m])
+            }
+            None => vec![0.0; m],
+        };
+        let end = at.end.clone();
+        let observations = self.observations_of_running();
+        if let Some(e) = &end {
+            self.t0_ns += e.t_ns;
+            self.running = None;
+        }
+        Ok(EnvStep {
+            observations,
+            rewards,
+            terminated: end.as_ref().is_some_and(|e| e.outcome != Outcome::Timeout),
+            truncated: end.as_ref().is_some_and(|e| e.outcome == Outcome::Timeout),
+            end,
+        })
+    }
+
+    fn observations_of_running(&self) -> Vec<Vec<f32>> {
+        self.running
+            .as_ref()
+            .map_or_else(Vec::new, |run| self.observations(&run.at))
+    }
+
+    /// Each UUV's observation at the boundary `at` (none once the episode has ended).
+    fn observations(&self, at: &SlotResult) -> Vec<Vec<f32>> {
+        if at.end.is_some() {
+            return Vec::new();
+        }
+        (0..self.sim.num_uuvs)
+            .map(|i| {
+                let mut v = Vec::with_capacity(self.observation_len());
+                observe(&at.observation(i), &self.scale, &mut v);
+                v
+            })
+            .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn env() -> Env {
+        let mut cfg = Config::default();
+        cfg.scenario.max_slots = 40;
+        Env::new(&cfg).expect("a scripted target")
+    }
+
+    /// Every boundary's observations, every slot's rewards, and the end.
+    type Played = (Vec<Vec<Vec<f32>>>, Vec<Vec<f64>>, EpisodeEnd);
+
+    /// A fixed action sequence (a function of the step and the UUV).
+    fn play(env: &mut Env, seed: Option<u64>) -> Played {
+        let mut obs = vec![env.reset(seed)];
+        let mut rewards = Vec::new();
+        for k in 0.. {
+            let actions: Vec<usize> = (0..env.num_uuvs()).map(|i| (k * 7 + i * 3) % 15).collect();
+            let s = env.step(&actions).expect("valid actions");
+            rewards.push(s.rewards);
+            if let Some(end) = s.end {
+                assert!(s.observations.is_empty());
+                assert_eq!(s.truncated, end.outcome == Outcome::Timeout);
+                return (obs, rewards, end);
+            }
+            obs.push(s.observations);
+        }
+        unreachable!()
+    }
+
+    #[test]
+    fn the_same_seed_and_actions_give_the_same_bits() {
+        let (a, ra, ea) = play(&mut env(), Some(5));
+        let (b, rb, eb) = play(&mut env(), Some(5));
+        let bits = |o: &Vec<Vec<Vec<f32>>>| -> Vec<u32> {
+            o.iter().flatten().flatten().map(|x| x.to_bits()).collect()
+        };
+        assert_eq!(bits(&a), bits(&b));
+        assert_eq!((ra, ea), (rb, eb));
+        let (c, _, _) = play(&mut env(), Some(6));
+        assert_ne!(bits(&a), bits(&c), "another seed, another episode");
+        assert_eq!(a[0].len(), env().num_uuvs());
+        assert_eq!(a[0][0].len(), env().observation_len());
+    }
+
+    #[test]
+    fn resets_without_a_seed_walk_the_run_and_a_seed_starts_it_again() {
+        let mut e = env();
+        let first = play(&mut e, Some(9));
+        let second = play(&mut e, None);
+        assert_ne!(first.2.episode, second.2.episode);
+        assert_eq!(second.2.episode, 1);
+        assert_eq!(play(&mut e, Some(9)), first);
+    }
+
+    #[test]
+    fn bad_actions_and_steps_without_an_episode_are_refused() {
+        let mut e = env();
+        let m = e.num_uuvs();
+        assert!(matches!(e.step(&vec![0; m]), Err(EnvError::NotRunning)));
+        e.reset(Some(1));
+        assert!(matches!(
+            e.step(&vec![0; m - 1]),
+            Err(EnvError::ActionCount { got, want }) if got == m - 1 && want == m
+        ));
+        let mut bad = vec![0; m];
+        bad[1] = 15;
+        assert!(matches!(
+            e.step(&bad),
+            Err(EnvError::Action { uuv: 1, action: 15 })
+        ));
+        bad[1] = 14;
+        assert!(e.step(&bad).is_ok(), "a refused step changed nothing");
+    }
+}
