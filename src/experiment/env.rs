@@ -40,7 +40,7 @@ pub enum EnvError {
 /// One step's outcome for the UUVs.
 #[derive(Debug, Clone, PartialEq)]
 pub struct EnvStep {
-    /// Each UUV's observation at the new boundary (empty once the episode has ended).
+    /// Each UUV's observation at the new boundary (at the end: of the final state).
     pub observations: Vec<Vec<f32>>,
     /// Each UUV's reward for the slot just closed.
     pub rewards: Vec<f64>,
@@ -120,7 +120,7 @@ impl Env {
             Ok(r) => r,
             Err(never) => match never {},
         };
-        let observations = self.observations(&at);
+        let observations = observations(&self.sim, &self.scale, &at);
         self.running = Some(Running {
             episode,
             target: crate::core::policy::PolicySource::target(&self.target),
@@ -172,7 +172,7 @@ impl Env {
             None => vec![0.0; m],
         };
         let end = at.end.clone();
-        let observations = self.observations_of_running();
+        let observations = observations(&self.sim, &self.scale, at);
         if let Some(e) = &end {
             self.t0_ns += e.t_ns;
             self.running = None;
@@ -185,26 +185,17 @@ impl Env {
             end,
         })
     }
+}
 
-    fn observations_of_running(&self) -> Vec<Vec<f32>> {
-        self.running
-            .as_ref()
-            .map_or_else(Vec::new, |run| self.observations(&run.at))
-    }
-
-    /// Each UUV's observation at the boundary `at` (none once the episode has ended).
-    fn observations(&self, at: &SlotResult) -> Vec<Vec<f32>> {
-        if at.end.is_some() {
-            return Vec::new();
-        }
-        (0..self.sim.num_uuvs)
-            .map(|i| {
-                let mut v = Vec::with_capacity(self.observation_len());
-                observe(&at.observation(i), &self.scale, &mut v);
-                v
-            })
-            .collect()
-    }
+/// Each UUV's observation at the boundary `at`.
+fn observations(sim: &Sim, scale: &ObsScale, at: &SlotResult) -> Vec<Vec<f32>> {
+    (0..sim.num_uuvs)
+        .map(|i| {
+            let mut v = Vec::with_capacity(observation_len(scale.kind, sim.num_uuvs));
+            observe(&at.observation(i), scale, &mut v);
+            v
+        })
+        .collect()
 }
 
 #[cfg(test)]
@@ -229,7 +220,11 @@ mod tests {
             let s = env.step(&actions).expect("valid actions");
             rewards.push(s.rewards);
             if let Some(end) = s.end {
-                assert!(s.observations.is_empty());
+                assert_eq!(
+                    s.observations.len(),
+                    env.num_uuvs(),
+                    "terminal observations"
+                );
                 assert_eq!(s.truncated, end.outcome == Outcome::Timeout);
                 return (obs, rewards, end);
             }

@@ -66,14 +66,14 @@ pub struct SlotResult {
     /// The episode ended at this boundary.
     pub end: Option<EpisodeEnd>,
     num_uuvs: usize,
-    /// Every node's own true state (empty once the episode has ended).
+    /// Every node's own true state.
     own: Vec<VehicleState>,
     /// views[node * n + j]: what `node` knows of node j (its own entry the truth).
     views: Vec<NodeView>,
 }
 
 impl SlotResult {
-    /// Nodes that decide at this boundary (0 once the episode has ended).
+    /// Nodes that observe at this boundary (and decide, unless the episode ended here).
     pub fn num_nodes(&self) -> usize {
         self.own.len()
     }
@@ -239,14 +239,18 @@ impl Episode {
                 .finish(sim, self.episode, at, outcome, &check.e, counts);
             self.recorder.episode_end(sink, t, &end)?;
             self.ended = true;
+            // The final state's observations (a terminal observation), after the end is
+            // summed up, so they count in nothing recorded.
+            self.network.boundary(&truth);
+            let (views, _) = self.views(sim, slot, t, &truth);
             return Ok(SlotResult {
                 slot,
                 t_ns: t,
                 closed,
                 end: Some(end),
                 num_uuvs: m,
-                own: Vec::new(),
-                views: Vec::new(),
+                own: self.fleet.states(),
+                views,
             });
         }
         // The slot goes on: resample the disturbance at this instant, after the decision.
