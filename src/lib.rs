@@ -9,6 +9,7 @@
 //! - [`record`]: the IO shell around the core: MCAP writing and reading, `info`.
 //! - `export` (feature `rerun`): recordings to Rerun `.rrd` files.
 //! - [`cli`]: the command-line adapter (clap, anyhow, progress bars).
+//! - `python` (feature `python`): the Python package's native module.
 
 pub mod cli;
 pub mod config;
@@ -21,4 +22,6 @@ pub mod hash;
 pub mod learn;
 pub mod msg;
 pub mod policies;
+#[cfg(feature = "python")]
+pub mod python;
 pub mod record;

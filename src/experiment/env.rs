@@ -248,6 +248,30 @@ mod tests {
         assert_eq!(a[0][0].len(), env().observation_len());
     }
 
+    /// FNV-1a 64 of every observation's f32 bits and every reward's f64 bits (little-endian,
+    /// in step order) of [`play`] with seed 5 on the default config at 40 slots. The Python
+    /// package's test (`tests/python/test_env.py`) computes the same digest from Python: the
+    /// two sides step the same world bit for bit. A change of the world changes it in both.
+    const PINNED_PLAY_DIGEST: u64 = 0x8ba0_7467_d257_89e2;
+
+    #[test]
+    fn a_pinned_action_sequence_gives_pinned_bits() {
+        let (obs, rewards, _) = play(&mut env(), Some(5));
+        let mut bytes = Vec::new();
+        for (k, o) in obs.iter().enumerate() {
+            for x in o.iter().flatten() {
+                bytes.extend_from_slice(&x.to_bits().to_le_bytes());
+            }
+            if let Some(r) = rewards.get(k) {
+                for x in r {
+                    bytes.extend_from_slice(&x.to_bits().to_le_bytes());
+                }
+            }
+        }
+        let digest = crate::hash::fnv1a64(&bytes);
+        assert_eq!(digest, PINNED_PLAY_DIGEST, "digest {digest:#018x}");
+    }
+
     #[test]
     fn resets_without_a_seed_walk_the_run_and_a_seed_starts_it_again() {
         let mut e = env();

@@ -1,0 +1,136 @@
+"""uwhunt: underwater multi-vehicle pursuit on a deterministic event-time world.
+
+``parallel_env()`` is a PettingZoo ``ParallelEnv``: agents ``uuv_0`` .. ``uuv_{M-1}``; each
+``step`` is one decision slot of the same world ``uwhunt record`` runs (acoustic delays,
+losses, collisions and disturbances included); the target follows its configured policy.
+
+- Observations: each UUV's delay-aware observation, the one the DQN of the paper's Algorithm 1
+  sees (its own state and its beliefs of the others with their ages, scaled by the sensing
+  radius, the top speed and the age scale), as float32. The bounds are (-inf, inf): the values
+  are scaled to about [-2, 2] but not clipped, since a belief can be far off.
+- Actions: ``Discrete(15)``, the DQN's (3 accelerations x 5 turns).
+- Rewards: the shaped per-slot reward (SPEC 10), each UUV's own with
+  ``reward.individual_progress``.
+- An episode ends ``terminated`` by capture, escape or collision, ``truncated`` by the slot
+  limit; ``infos[agent]["outcome"]`` names it.
+- ``reset(seed=s)`` starts episode 0 of seed ``s``'s run and ``reset()`` the run's next
+  episode, so the k-th episode after ``reset(seed=s)`` is episode k of
+  ``uwhunt record --seed s``.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Any, Dict, Mapping, Optional, Union
+
+import numpy as np
+from gymnasium import spaces
+from pettingzoo import ParallelEnv
+
+from ._uwhunt import NUM_ACTIONS, PROGRAM_VERSION, Env
+
+__all__ = ["parallel_env", "UwhuntParallelEnv", "Env", "NUM_ACTIONS", "PROGRAM_VERSION"]
+__version__ = PROGRAM_VERSION
+
+
+def _override(key: str, value: Any) -> str:
+    """One ``--set`` override: ``key=value`` with the value written as TOML."""
+    if isinstance(value, bool):
+        text = "true" if value else "false"
+    elif isinstance(value, (int, float)):
+        text = repr(value)
+    elif isinstance(value, str):
+        text = value
+    elif isinstance(value, (list, tuple)):
+        text = "[" + ", ".join(_override("v", v).split("=", 1)[1] for v in value) + "]"
+    else:
+        raise TypeError(f"override {key}: {type(value).__name__} is not a TOML value")
+    return f"{key}={text}"
+
+
+class UwhuntParallelEnv(ParallelEnv):
+    """The PettingZoo environment (see the module's documentation)."""
+
+    metadata = {"name": "uwhunt_v0", "render_modes": [], "is_parallelizable": True}
+
+    def __init__(
+        self,
+        config: Optional[Union[str, os.PathLike]] = None,
+        overrides: Optional[Mapping[str, Any]] = None,
+    ):
+        text = ""
+        if config is not None:
+            with open(config, encoding="utf-8") as f:
+                text = f.read()
+        sets = [_override(k, v) for k, v in (overrides or {}).items()]
+        self._env = Env(text, sets)
+        self.render_mode = None
+        self.possible_agents = [f"uuv_{i}" for i in range(self._env.num_uuvs)]
+        self.agents: list = []
+        n = self._env.observation_len
+        self._observation_space = spaces.Box(-np.inf, np.inf, shape=(n,), dtype=np.float32)
+        self._action_space = spaces.Discrete(NUM_ACTIONS)
+        self._observation_spaces = {a: self._observation_space for a in self.possible_agents}
+        self._action_spaces = {a: self._action_space for a in self.possible_agents}
+
+    @property
+    def observation_spaces(self) -> Dict[str, spaces.Space]:
+        return self._observation_spaces
+
+    @property
+    def action_spaces(self) -> Dict[str, spaces.Space]:
+        return self._action_spaces
+
+    def observation_space(self, agent: str) -> spaces.Space:
+        return self._observation_spaces[agent]
+
+    def action_space(self, agent: str) -> spaces.Space:
+        return self._action_spaces[agent]
+
+    @property
+    def config_toml(self) -> str:
+        """The full config in canonical TOML."""
+        return self._env.config_toml
+
+    def _obs(self, observations) -> Dict[str, np.ndarray]:
+        return {
+            a: np.asarray(o, dtype=np.float32) for a, o in zip(self.possible_agents, observations)
+        }
+
+    def reset(self, seed: Optional[int] = None, options: Optional[dict] = None):
+        observations = self._env.reset(seed)
+        self.agents = list(self.possible_agents)
+        return self._obs(observations), {a: {} for a in self.agents}
+
+    def step(self, actions: Mapping[str, Any]):
+        if not self.agents:
+            raise RuntimeError("step after the episode ended: call reset")
+        missing = [a for a in self.agents if a not in actions]
+        if missing:
+            raise ValueError(f"no action for {', '.join(missing)}")
+        acts = [int(actions[a]) for a in self.agents]
+        observations, rewards, terminated, truncated, outcome = self._env.step(acts)
+        agents = self.agents
+        obs = self._obs(observations)
+        rew = {a: float(r) for a, r in zip(agents, rewards)}
+        terms = {a: bool(terminated) for a in agents}
+        truncs = {a: bool(truncated) for a in agents}
+        infos = {a: ({"outcome": outcome} if outcome is not None else {}) for a in agents}
+        if terminated or truncated:
+            self.agents = []
+        return obs, rew, terms, truncs, infos
+
+    def render(self):
+        return None
+
+    def close(self):
+        pass
+
+
+def parallel_env(
+    config: Optional[Union[str, os.PathLike]] = None,
+    overrides: Optional[Mapping[str, Any]] = None,
+) -> UwhuntParallelEnv:
+    """The PettingZoo environment of a config file (the built-in paper scenario when none)
+    with ``overrides`` such as ``{"delay.model": "fixed", "scenario.num_uuvs": 4}``."""
+    return UwhuntParallelEnv(config=config, overrides=overrides)

@@ -1,0 +1,72 @@
+"""The Python package against the ecosystem's own conformance tests (PettingZoo's
+parallel_api_test and parallel_seed_test) and against the Rust side, bit for bit."""
+
+import struct
+
+import numpy as np
+import pytest
+from pettingzoo.test import parallel_api_test, parallel_seed_test
+
+import uwhunt
+
+# The Rust test `experiment::env::tests::a_pinned_action_sequence_gives_pinned_bits` pins the
+# same digest of the same action sequence: both sides step the same world bit for bit.
+PINNED_PLAY_DIGEST = 0x8BA07467D25789E2
+
+
+def fnv1a64(data: bytes) -> int:
+    h = 0xCBF29CE484222325
+    for b in data:
+        h ^= b
+        h = (h * 0x100000001B3) & 0xFFFFFFFFFFFFFFFF
+    return h
+
+
+def small_env():
+    return uwhunt.parallel_env(overrides={"scenario.max_slots": 40})
+
+
+def test_pettingzoo_parallel_api():
+    parallel_api_test(small_env(), num_cycles=200)
+
+
+def test_pettingzoo_parallel_seed():
+    parallel_seed_test(small_env, num_cycles=200)
+
+
+def test_the_same_actions_give_the_rust_sides_bits():
+    env = small_env()
+    obs, _ = env.reset(seed=5)
+    data = bytearray()
+    for k in range(10_000):
+        for a in env.possible_agents:
+            data += obs[a].astype("<f4").tobytes()
+        actions = {a: (k * 7 + i * 3) % 15 for i, a in enumerate(env.possible_agents)}
+        obs, rewards, terms, truncs, infos = env.step(actions)
+        for a in env.possible_agents:
+            data += struct.pack("<d", rewards[a])
+        if any(terms.values()) or any(truncs.values()):
+            assert infos["uuv_0"]["outcome"] in ("capture", "escape", "collision", "timeout")
+            break
+    assert fnv1a64(bytes(data)) == PINNED_PLAY_DIGEST, hex(fnv1a64(bytes(data)))
+
+
+def test_spaces_and_observations():
+    env = small_env()
+    obs, infos = env.reset(seed=1)
+    assert env.agents == env.possible_agents == ["uuv_0", "uuv_1", "uuv_2"]
+    for a in env.agents:
+        assert obs[a].dtype == np.float32
+        assert env.observation_space(a).contains(obs[a])
+        assert env.action_space(a).n == 15
+
+
+def test_bad_input_is_refused_with_the_reason():
+    with pytest.raises(ValueError, match="scenario.num_uuvs"):
+        uwhunt.parallel_env(overrides={"scenario.num_uuvs": 1})
+    env = small_env()
+    env.reset(seed=1)
+    with pytest.raises(ValueError, match="out of range"):
+        env.step({a: 15 for a in env.agents})
+    with pytest.raises(ValueError, match="no action for uuv_2"):
+        env.step({"uuv_0": 0, "uuv_1": 0})
