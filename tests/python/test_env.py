@@ -5,6 +5,7 @@ import struct
 
 import numpy as np
 import pytest
+from gymnasium.utils.env_checker import check_env
 from pettingzoo.test import parallel_api_test, parallel_seed_test
 
 import uwhunt
@@ -32,6 +33,18 @@ def test_pettingzoo_parallel_api():
 
 def test_pettingzoo_parallel_seed():
     parallel_seed_test(small_env, num_cycles=200)
+
+
+def test_gymnasium_check_env_on_the_shared_policy_wrapper():
+    env = uwhunt.gym_env(overrides={"scenario.max_slots": 40})
+    check_env(env, skip_render_check=True)
+    obs, _ = env.reset(seed=3)
+    assert obs.shape == (3, env.observation_space.shape[1])
+    done = False
+    while not done:
+        obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+        done = terminated or truncated
+    assert info["outcome"] in ("capture", "escape", "collision", "timeout")
 
 
 def test_the_same_actions_give_the_rust_sides_bits():

@@ -23,13 +23,22 @@ from __future__ import annotations
 import os
 from typing import Any, Dict, Mapping, Optional, Union
 
+import gymnasium
 import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
 from ._uwhunt import NUM_ACTIONS, PROGRAM_VERSION, Env
 
-__all__ = ["parallel_env", "UwhuntParallelEnv", "Env", "NUM_ACTIONS", "PROGRAM_VERSION"]
+__all__ = [
+    "parallel_env",
+    "gym_env",
+    "UwhuntParallelEnv",
+    "SharedPolicyEnv",
+    "Env",
+    "NUM_ACTIONS",
+    "PROGRAM_VERSION",
+]
 __version__ = PROGRAM_VERSION
 
 
@@ -125,6 +134,51 @@ class UwhuntParallelEnv(ParallelEnv):
 
     def close(self):
         pass
+
+
+class SharedPolicyEnv(gymnasium.Env):
+    """One policy for every UUV, as a single-agent Gymnasium environment (Stable-Baselines3 and
+    the like): the observation stacks the UUVs' (shape (M, n), float32), the action is one
+    DQN action per UUV (``MultiDiscrete([15] * M)``), the reward the mean of the UUVs' (the
+    team's reward). Seeds as in the ``ParallelEnv``."""
+
+    metadata = {"render_modes": []}
+
+    def __init__(
+        self,
+        config: Optional[Union[str, os.PathLike]] = None,
+        overrides: Optional[Mapping[str, Any]] = None,
+    ):
+        self._par = UwhuntParallelEnv(config=config, overrides=overrides)
+        m = len(self._par.possible_agents)
+        n = self._par._env.observation_len
+        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(m, n), dtype=np.float32)
+        self.action_space = spaces.MultiDiscrete([NUM_ACTIONS] * m)
+        self.render_mode = None
+
+    def _stack(self, obs: Dict[str, np.ndarray]) -> np.ndarray:
+        return np.stack([obs[a] for a in self._par.possible_agents]).astype(np.float32)
+
+    def reset(self, *, seed: Optional[int] = None, options: Optional[dict] = None):
+        super().reset(seed=seed)
+        obs, _ = self._par.reset(seed=seed)
+        return self._stack(obs), {}
+
+    def step(self, action):
+        agents = self._par.possible_agents
+        acts = {a: int(x) for a, x in zip(agents, np.asarray(action).reshape(-1))}
+        obs, rewards, terms, truncs, infos = self._par.step(acts)
+        reward = float(np.mean([rewards[a] for a in agents]))
+        return self._stack(obs), reward, terms[agents[0]], truncs[agents[0]], infos[agents[0]]
+
+
+def gym_env(
+    config: Optional[Union[str, os.PathLike]] = None,
+    overrides: Optional[Mapping[str, Any]] = None,
+) -> SharedPolicyEnv:
+    """The single-agent Gymnasium environment of the shared-policy case (see
+    ``SharedPolicyEnv``)."""
+    return SharedPolicyEnv(config=config, overrides=overrides)
 
 
 def parallel_env(
