@@ -2,17 +2,23 @@
 //! package `uwhunt` (`pyproject.toml`, built by maturin; the package's Python code is in
 //! `src/python/uwhunt/`). It wraps [`crate::experiment::env::Env`]: the same event-time world
 //! `record` runs, stepped one decision slot at a time from Python. The PettingZoo environment
-//! itself is Python (`uwhunt.parallel_env`), on top of this class.
+//! itself is Python (`uwhunt.parallel_env`), on top of this class. `Reader` streams a
+//! recording's messages of one channel for `uwhunt.read` (DataFrames, in Python).
 //!
 //! Values cross as plain lists (observations as lists of floats, exact: every f32 is a
 //! Python float), so the package needs no numpy on the Rust side.
 
-use pyo3::exceptions::{PyRuntimeError, PyValueError};
+use std::fs::File;
+use std::io::BufReader;
+
+use pyo3::exceptions::{PyOSError, PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 
 use crate::config::Config;
 use crate::experiment::env::{Env, EnvError};
 use crate::learn::dqn::NUM_ACTIONS;
+use crate::msg::Channel;
+use crate::record::Recording;
 
 fn value_error(e: impl std::fmt::Display) -> PyErr {
     PyValueError::new_err(e.to_string())
@@ -93,9 +99,107 @@ impl PyEnv {
     }
 }
 
+/// A recording's messages on one channel, streamed: `Reader(path, channel="/sim/step")`
+/// iterates over them as dicts (the msgpack maps as they are), reading the file as it goes
+/// with the checks of the Rust reader (not an MCAP file, not uwhunt's, damaged, a message
+/// that does not decode: `ValueError` naming what and where). `run_start` is the file's
+/// `/run/start` as a dict.
+#[pyclass(name = "Reader", module = "uwhunt._uwhunt", unsendable)]
+struct PyReader {
+    recording: Recording<BufReader<File>>,
+    channel: Channel,
+    path: String,
+}
+
+#[pymethods]
+impl PyReader {
+    #[new]
+    #[pyo3(signature = (path, channel = "/sim/step"))]
+    fn new(path: &str, channel: &str) -> PyResult<PyReader> {
+        let Some(ch) = Channel::from_topic(channel) else {
+            let topics: Vec<&str> = crate::msg::CHANNELS.iter().map(|c| c.topic).collect();
+            return Err(value_error(format!(
+                "{channel} is not a uwhunt channel: one of {}",
+                topics.join(", ")
+            )));
+        };
+        let file =
+            File::open(path).map_err(|e| PyOSError::new_err(format!("cannot open {path}: {e}")))?;
+        let recording = Recording::open(BufReader::new(file))
+            .map_err(|e| value_error(format!("{path}: {e}")))?;
+        Ok(PyReader {
+            recording,
+            channel: ch,
+            path: path.to_string(),
+        })
+    }
+
+    #[getter]
+    fn run_start<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let mut bytes = Vec::new();
+        crate::msg::Message::RunStart(self.recording.run_start.clone()).encode(&mut bytes);
+        decode_value(py, &bytes, &self.path)
+    }
+
+    fn __iter__(slf: PyRef<'_, Self>) -> PyRef<'_, Self> {
+        slf
+    }
+
+    fn __next__<'py>(&mut self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyAny>>> {
+        for m in self.recording.by_ref() {
+            let m = m.map_err(|e| value_error(format!("{}: {e}", self.path)))?;
+            if m.channel == self.channel {
+                return decode_value(py, &m.data, &self.path).map(Some);
+            }
+        }
+        Ok(None)
+    }
+}
+
+/// A msgpack value as Python values (maps as dicts, arrays as lists).
+fn decode_value<'py>(py: Python<'py>, bytes: &[u8], path: &str) -> PyResult<Bound<'py, PyAny>> {
+    let v = rmpv::decode::read_value(&mut &bytes[..])
+        .map_err(|e| value_error(format!("{path}: a message does not decode: {e}")))?;
+    to_python(py, &v)
+}
+
+fn to_python<'py>(py: Python<'py>, v: &rmpv::Value) -> PyResult<Bound<'py, PyAny>> {
+    use pyo3::types::{PyDict, PyList};
+    use rmpv::Value;
+    Ok(match v {
+        Value::Nil => py.None().into_bound(py),
+        Value::Boolean(b) => b.into_pyobject(py)?.to_owned().into_any(),
+        Value::Integer(i) => match (i.as_u64(), i.as_i64()) {
+            (Some(u), _) => u.into_pyobject(py)?.into_any(),
+            (None, Some(x)) => x.into_pyobject(py)?.into_any(),
+            _ => return Err(value_error("an integer out of range")),
+        },
+        Value::F32(x) => f64::from(*x).into_pyobject(py)?.into_any(),
+        Value::F64(x) => x.into_pyobject(py)?.into_any(),
+        Value::String(s) => s.as_str().unwrap_or("").into_pyobject(py)?.into_any(),
+        Value::Binary(b) => pyo3::types::PyBytes::new(py, b).into_any(),
+        Value::Array(items) => {
+            let list = PyList::empty(py);
+            for x in items {
+                list.append(to_python(py, x)?)?;
+            }
+            list.into_any()
+        }
+        Value::Map(entries) => {
+            let dict = PyDict::new(py);
+            for (k, x) in entries {
+                dict.set_item(to_python(py, k)?, to_python(py, x)?)?;
+            }
+            dict.into_any()
+        }
+        Value::Ext(_, b) => pyo3::types::PyBytes::new(py, b).into_any(),
+    })
+}
+
 #[pymodule]
 fn _uwhunt(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyEnv>()?;
+    m.add_class::<PyReader>()?;
     m.add("NUM_ACTIONS", NUM_ACTIONS)?;
     m.add("PROGRAM_VERSION", crate::msg::PROGRAM_VERSION)?;
     Ok(())

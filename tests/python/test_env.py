@@ -83,3 +83,36 @@ def test_bad_input_is_refused_with_the_reason():
         env.step({a: 15 for a in env.agents})
     with pytest.raises(ValueError, match="no action for uuv_2"):
         env.step({"uuv_0": 0, "uuv_1": 0})
+
+
+def golden(name):
+    import pathlib
+
+    return pathlib.Path(__file__).resolve().parents[2] / "recordings" / f"{name}.mcap"
+
+
+def test_read_returns_a_dataframe_of_a_channel():
+    steps = uwhunt.read(golden("acoustic-disturbed"))
+    ends = uwhunt.read(golden("acoustic-disturbed"), "/episode/end")
+    assert len(steps) > 10 and len(ends) >= 1
+    assert {"episode", "slot", "vehicles.0.x_m", "commands.0.dpsi_rad", "reward"} <= set(steps.columns)
+    # Each episode's slots, in order, as the episode ends count them.
+    for _, end in ends.iterrows():
+        slots = steps[steps.episode == end.episode].slot.tolist()
+        assert slots == list(range(end.slots))
+    start = uwhunt.Reader(str(golden("acoustic-disturbed"))).run_start
+    assert start["program"] == "uwhunt" and "config_toml" in start
+
+
+def test_read_refuses_a_foreign_a_truncated_and_an_unknown_channel(tmp_path):
+    foreign = tmp_path / "foreign.mcap"
+    foreign.write_bytes(b"not an mcap file at all")
+    with pytest.raises(ValueError, match="not an MCAP file"):
+        uwhunt.read(foreign)
+    data = golden("none").read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: len(data) // 2])
+    with pytest.raises(ValueError, match="damaged"):
+        uwhunt.read(cut)
+    with pytest.raises(ValueError, match="not a uwhunt channel"):
+        uwhunt.read(golden("none"), "/no/such")

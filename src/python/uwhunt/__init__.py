@@ -13,6 +13,8 @@ losses, collisions and disturbances included); the target follows its configured
   ``reward.individual_progress``.
 - An episode ends ``terminated`` by capture, escape or collision, ``truncated`` by the slot
   limit; ``infos[agent]["outcome"]`` names it.
+- ``read(path, channel="/sim/step")`` and ``read_training(path)`` return a recording's
+  messages as a pandas DataFrame.
 - ``reset(seed=s)`` starts episode 0 of seed ``s``'s run and ``reset()`` the run's next
   episode, so the k-th episode after ``reset(seed=s)`` is episode k of
   ``uwhunt record --seed s``.
@@ -28,7 +30,7 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-from ._uwhunt import NUM_ACTIONS, PROGRAM_VERSION, Env
+from ._uwhunt import NUM_ACTIONS, PROGRAM_VERSION, Env, Reader
 
 __all__ = [
     "parallel_env",
@@ -36,6 +38,9 @@ __all__ = [
     "UwhuntParallelEnv",
     "SharedPolicyEnv",
     "Env",
+    "Reader",
+    "read",
+    "read_training",
     "NUM_ACTIONS",
     "PROGRAM_VERSION",
 ]
@@ -170,6 +175,38 @@ class SharedPolicyEnv(gymnasium.Env):
         obs, rewards, terms, truncs, infos = self._par.step(acts)
         reward = float(np.mean([rewards[a] for a in agents]))
         return self._stack(obs), reward, terms[agents[0]], truncs[agents[0]], infos[agents[0]]
+
+
+def _flatten(value: Any, prefix: str, row: Dict[str, Any]) -> None:
+    """Nested maps and arrays as dotted columns: ``uuvs.0.x_m``."""
+    if isinstance(value, dict):
+        for k, v in value.items():
+            _flatten(v, f"{prefix}{k}.", row)
+    elif isinstance(value, list):
+        for i, v in enumerate(value):
+            _flatten(v, f"{prefix}{i}.", row)
+    else:
+        row[prefix[:-1]] = value
+
+
+def read(path: Union[str, os.PathLike], channel: str = "/sim/step"):
+    """A recording's messages on ``channel`` as a pandas DataFrame, one row per message,
+    nested fields flattened to columns (``vehicles.0.x_m``, ``commands.2.dpsi_rad``). The file
+    is streamed with the Rust reader's checks: a file that is not an MCAP file, not uwhunt's,
+    or damaged raises ``ValueError`` saying what and where."""
+    import pandas as pd
+
+    rows = []
+    for message in Reader(os.fspath(path), channel):
+        row: Dict[str, Any] = {}
+        _flatten(message, "", row)
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def read_training(path: Union[str, os.PathLike]):
+    """A training recording's episodes (``/train/episode``) as a DataFrame (see ``read``)."""
+    return read(path, "/train/episode")
 
 
 def gym_env(
