@@ -11,7 +11,7 @@
 use std::fs::File;
 use std::io::BufReader;
 
-use pyo3::exceptions::{PyOSError, PyRuntimeError, PyValueError};
+use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 
 use crate::config::Config;
@@ -39,7 +39,6 @@ fn step_error(e: EnvError) -> PyErr {
 #[pyclass(name = "Env", module = "uwhunt._uwhunt", unsendable)]
 struct PyEnv {
     env: Env,
-    config_toml: String,
 }
 
 #[pymethods]
@@ -50,7 +49,6 @@ impl PyEnv {
         let cfg = Config::from_toml_with_overrides(config_toml, &overrides).map_err(value_error)?;
         Ok(PyEnv {
             env: Env::new(&cfg).map_err(value_error)?,
-            config_toml: cfg.to_canonical_toml(),
         })
     }
 
@@ -72,10 +70,10 @@ impl PyEnv {
         NUM_ACTIONS
     }
 
-    /// The full config in canonical TOML (every key).
+    /// The full config in canonical TOML (every key), its seed the last reset's.
     #[getter]
-    fn config_toml(&self) -> &str {
-        &self.config_toml
+    fn config_toml(&self) -> String {
+        self.env.config().to_canonical_toml()
     }
 
     #[pyo3(signature = (seed = None))]
@@ -102,11 +100,13 @@ impl PyEnv {
 /// A recording's messages on one channel, streamed: `Reader(path, channel="/sim/step")`
 /// iterates over them as dicts (the msgpack maps as they are), reading the file as it goes
 /// with the checks of the Rust reader (not an MCAP file, not uwhunt's, damaged, a message
-/// that does not decode: `ValueError` naming what and where). `run_start` is the file's
-/// `/run/start` as a dict.
+/// that is not msgpack: `ValueError` naming what and where; a missing file: the OSError of
+/// its cause). `run_start` is the file's `/run/start` as a dict; `close()` or a `with` block
+/// closes the file.
 #[pyclass(name = "Reader", module = "uwhunt._uwhunt", unsendable)]
 struct PyReader {
-    recording: Recording<BufReader<File>>,
+    /// None once closed.
+    recording: Option<Recording<BufReader<File>>>,
     channel: Channel,
     path: String,
 }
@@ -123,22 +123,43 @@ impl PyReader {
                 topics.join(", ")
             )));
         };
-        let file =
-            File::open(path).map_err(|e| PyOSError::new_err(format!("cannot open {path}: {e}")))?;
+        // An io::Error becomes its Python class (FileNotFoundError, PermissionError, ...).
+        let file = File::open(path).map_err(PyErr::from)?;
         let recording = Recording::open(BufReader::new(file))
             .map_err(|e| value_error(format!("{path}: {e}")))?;
         Ok(PyReader {
-            recording,
+            recording: Some(recording),
             channel: ch,
             path: path.to_string(),
         })
     }
 
+    /// The `/run/start` as a dict (encoded again as the file holds it: the same keys).
     #[getter]
     fn run_start<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let rec = self.open()?;
         let mut bytes = Vec::new();
-        crate::msg::Message::RunStart(self.recording.run_start.clone()).encode(&mut bytes);
+        crate::msg::Message::RunStart(rec.run_start.clone()).encode(&mut bytes);
         decode_value(py, &bytes, &self.path)
+    }
+
+    /// Closes the file (also on leaving a `with` block).
+    fn close(&mut self) {
+        self.recording = None;
+    }
+
+    fn __enter__(slf: PyRef<'_, Self>) -> PyRef<'_, Self> {
+        slf
+    }
+
+    fn __exit__(
+        &mut self,
+        _ty: Option<&Bound<'_, PyAny>>,
+        _value: Option<&Bound<'_, PyAny>>,
+        _tb: Option<&Bound<'_, PyAny>>,
+    ) -> bool {
+        self.close();
+        false
     }
 
     fn __iter__(slf: PyRef<'_, Self>) -> PyRef<'_, Self> {
@@ -146,13 +167,25 @@ impl PyReader {
     }
 
     fn __next__<'py>(&mut self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyAny>>> {
-        for m in self.recording.by_ref() {
+        let rec = self
+            .recording
+            .as_mut()
+            .ok_or_else(|| value_error(format!("{}: the reader is closed", self.path)))?;
+        for m in rec.by_ref() {
             let m = m.map_err(|e| value_error(format!("{}: {e}", self.path)))?;
             if m.channel == self.channel {
                 return decode_value(py, &m.data, &self.path).map(Some);
             }
         }
         Ok(None)
+    }
+}
+
+impl PyReader {
+    fn open(&self) -> PyResult<&Recording<BufReader<File>>> {
+        self.recording
+            .as_ref()
+            .ok_or_else(|| value_error(format!("{}: the reader is closed", self.path)))
     }
 }
 
@@ -176,7 +209,9 @@ fn to_python<'py>(py: Python<'py>, v: &rmpv::Value) -> PyResult<Bound<'py, PyAny
         },
         Value::F32(x) => f64::from(*x).into_pyobject(py)?.into_any(),
         Value::F64(x) => x.into_pyobject(py)?.into_any(),
-        Value::String(s) => s.as_str().unwrap_or("").into_pyobject(py)?.into_any(),
+        Value::String(s) => String::from_utf8_lossy(s.as_bytes())
+            .into_pyobject(py)?
+            .into_any(),
         Value::Binary(b) => pyo3::types::PyBytes::new(py, b).into_any(),
         Value::Array(items) => {
             let list = PyList::empty(py);

@@ -8,7 +8,8 @@
 //! Seeds: `reset(Some(seed))` starts episode 0 of a run with that master seed, and every
 //! `reset(None)` after it the run's next episode, so the k-th episode after a seeded reset is
 //! episode k of `uwhunt record --seed seed` (the same spawn, disturbance, acoustic and policy
-//! streams).
+//! streams; the same episode when the recorded hunters draw nothing from the policy stream, as
+//! greedy ones: the target's draws come after theirs). Nothing is drawn from entropy.
 //!
 //! Rewards are the shaped per-slot reward the learner gets (SPEC 10; each UUV's own with
 //! `reward.individual_progress`). An episode ends `terminated` by capture, escape or
@@ -90,6 +91,11 @@ impl Env {
         })
     }
 
+    /// The config, its `run.seed` the last seeded reset's.
+    pub fn config(&self) -> &Config {
+        &self.cfg
+    }
+
     /// The number of UUVs (agents).
     pub fn num_uuvs(&self) -> usize {
         self.sim.num_uuvs
@@ -104,6 +110,8 @@ impl Env {
     /// Returns each UUV's observation at its first boundary.
     pub fn reset(&mut self, seed: Option<u64>) -> Vec<Vec<f32>> {
         if let Some(seed) = seed {
+            // What reads the seed is made again; the target's registry and the observation
+            // scale read only the policy, scenario and dqn sections.
             self.cfg.run.seed = seed;
             self.sim = Sim::new(&self.cfg);
             self.next_episode = 0;

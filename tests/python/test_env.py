@@ -116,3 +116,33 @@ def test_read_refuses_a_foreign_a_truncated_and_an_unknown_channel(tmp_path):
         uwhunt.read(cut)
     with pytest.raises(ValueError, match="not a uwhunt channel"):
         uwhunt.read(golden("none"), "/no/such")
+
+
+def test_overrides_take_numpy_values_nested_keys_and_strings():
+    env = uwhunt.parallel_env(
+        overrides={
+            "scenario": {"max_slots": np.int64(30)},
+            "disturbance.tau_max_n": np.float64(2.5),
+            "disturbance.current": np.bool_(True),
+            "policy.target": "flee",
+        },
+        render_mode=None,
+    )
+    toml = env.config_toml
+    for line in ("max_slots = 30", "tau_max_n = 2.5", "current = true", 'target = "flee"'):
+        assert line in toml, line
+    env.reset(seed=77)
+    assert "seed = 77" in env.config_toml
+    with pytest.raises(ValueError, match="render_mode"):
+        uwhunt.parallel_env(render_mode="human")
+
+
+def test_readers_name_a_missing_file_and_a_run_read_as_training():
+    with pytest.raises(FileNotFoundError):
+        uwhunt.read("/no/such/file.mcap")
+    with pytest.raises(ValueError, match="not of a training"):
+        uwhunt.read_training(golden("none"))
+    with uwhunt.Reader(str(golden("none")), "/episode/end") as r:
+        assert len(list(r)) >= 1
+    with pytest.raises(ValueError, match="closed"):
+        next(r)

@@ -17,11 +17,16 @@ losses, collisions and disturbances included); the target follows its configured
   messages as a pandas DataFrame.
 - ``reset(seed=s)`` starts episode 0 of seed ``s``'s run and ``reset()`` the run's next
   episode, so the k-th episode after ``reset(seed=s)`` is episode k of
-  ``uwhunt record --seed s``.
+  ``uwhunt record --seed s`` (with hunters that draw nothing from the episode's policy stream,
+  as greedy ones; the target's draws are the same). Nothing is drawn from entropy: a fresh
+  environment's first ``reset()`` without a seed is episode 0 of the config's ``run.seed``, so
+  copies of an environment (a vectorised one) need their own seeds.
 """
 
 from __future__ import annotations
 
+import json
+import numbers
 import os
 from typing import Any, Dict, Mapping, Optional, Union
 
@@ -47,19 +52,31 @@ __all__ = [
 __version__ = PROGRAM_VERSION
 
 
-def _override(key: str, value: Any) -> str:
-    """One ``--set`` override: ``key=value`` with the value written as TOML."""
-    if isinstance(value, bool):
-        text = "true" if value else "false"
-    elif isinstance(value, (int, float)):
-        text = repr(value)
-    elif isinstance(value, str):
-        text = value
-    elif isinstance(value, (list, tuple)):
-        text = "[" + ", ".join(_override("v", v).split("=", 1)[1] for v in value) + "]"
-    else:
-        raise TypeError(f"override {key}: {type(value).__name__} is not a TOML value")
-    return f"{key}={text}"
+def _toml(key: str, value: Any) -> str:
+    """A Python value as a TOML value (numpy scalars included; strings quoted)."""
+    if isinstance(value, (bool, np.bool_)):
+        return "true" if value else "false"
+    if isinstance(value, numbers.Integral):
+        return str(int(value))
+    if isinstance(value, numbers.Real):
+        return repr(float(value))
+    if isinstance(value, str):
+        return json.dumps(value)
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_toml(key, v) for v in value) + "]"
+    raise TypeError(f"override {key}: {type(value).__name__} is not a TOML value")
+
+
+def _overrides(values: Mapping[str, Any], prefix: str = "") -> list:
+    """``--set`` overrides (``key=value``) of a mapping; nested mappings give dotted keys."""
+    out = []
+    for k, v in values.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, Mapping):
+            out += _overrides(v, key + ".")
+        else:
+            out.append(f"{key}={_toml(key, v)}")
+    return out
 
 
 class UwhuntParallelEnv(ParallelEnv):
@@ -71,13 +88,15 @@ class UwhuntParallelEnv(ParallelEnv):
         self,
         config: Optional[Union[str, os.PathLike]] = None,
         overrides: Optional[Mapping[str, Any]] = None,
+        render_mode: Optional[str] = None,
     ):
         text = ""
         if config is not None:
             with open(config, encoding="utf-8") as f:
                 text = f.read()
-        sets = [_override(k, v) for k, v in (overrides or {}).items()]
-        self._env = Env(text, sets)
+        if render_mode is not None:
+            raise ValueError(f"render_mode {render_mode!r}: uwhunt renders through Rerun (uwhunt export), not here")
+        self._env = Env(text, _overrides(overrides or {}))
         self.render_mode = None
         self.possible_agents = [f"uuv_{i}" for i in range(self._env.num_uuvs)]
         self.agents: list = []
@@ -153,8 +172,9 @@ class SharedPolicyEnv(gymnasium.Env):
         self,
         config: Optional[Union[str, os.PathLike]] = None,
         overrides: Optional[Mapping[str, Any]] = None,
+        render_mode: Optional[str] = None,
     ):
-        self._par = UwhuntParallelEnv(config=config, overrides=overrides)
+        self._par = UwhuntParallelEnv(config=config, overrides=overrides, render_mode=render_mode)
         m = len(self._par.possible_agents)
         n = self._par._env.observation_len
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=(m, n), dtype=np.float32)
@@ -171,7 +191,10 @@ class SharedPolicyEnv(gymnasium.Env):
 
     def step(self, action):
         agents = self._par.possible_agents
-        acts = {a: int(x) for a, x in zip(agents, np.asarray(action).reshape(-1))}
+        flat = np.asarray(action).reshape(-1)
+        if flat.shape != (len(agents),):
+            raise ValueError(f"{flat.size} actions for {len(agents)} UUVs: one per UUV")
+        acts = {a: int(x) for a, x in zip(agents, flat)}
         obs, rewards, terms, truncs, infos = self._par.step(acts)
         reward = float(np.mean([rewards[a] for a in agents]))
         return self._stack(obs), reward, terms[agents[0]], truncs[agents[0]], infos[agents[0]]
@@ -197,31 +220,38 @@ def read(path: Union[str, os.PathLike], channel: str = "/sim/step"):
     import pandas as pd
 
     rows = []
-    for message in Reader(os.fspath(path), channel):
-        row: Dict[str, Any] = {}
-        _flatten(message, "", row)
-        rows.append(row)
+    with Reader(os.fspath(path), channel) as messages:
+        for message in messages:
+            row: Dict[str, Any] = {}
+            _flatten(message, "", row)
+            rows.append(row)
     return pd.DataFrame(rows)
 
 
 def read_training(path: Union[str, os.PathLike]):
-    """A training recording's episodes (``/train/episode``) as a DataFrame (see ``read``)."""
+    """A training recording's episodes (``/train/episode``) as a DataFrame (see ``read``);
+    a recording of a run (not of a training) raises ``ValueError``."""
+    with Reader(os.fspath(path), "/train/episode") as r:
+        if not r.run_start.get("training", False):
+            raise ValueError(f"{os.fspath(path)}: a recording of a run, not of a training (uwhunt train)")
     return read(path, "/train/episode")
 
 
 def gym_env(
     config: Optional[Union[str, os.PathLike]] = None,
     overrides: Optional[Mapping[str, Any]] = None,
+    render_mode: Optional[str] = None,
 ) -> SharedPolicyEnv:
     """The single-agent Gymnasium environment of the shared-policy case (see
     ``SharedPolicyEnv``)."""
-    return SharedPolicyEnv(config=config, overrides=overrides)
+    return SharedPolicyEnv(config=config, overrides=overrides, render_mode=render_mode)
 
 
 def parallel_env(
     config: Optional[Union[str, os.PathLike]] = None,
     overrides: Optional[Mapping[str, Any]] = None,
+    render_mode: Optional[str] = None,
 ) -> UwhuntParallelEnv:
     """The PettingZoo environment of a config file (the built-in paper scenario when none)
     with ``overrides`` such as ``{"delay.model": "fixed", "scenario.num_uuvs": 4}``."""
-    return UwhuntParallelEnv(config=config, overrides=overrides)
+    return UwhuntParallelEnv(config=config, overrides=overrides, render_mode=render_mode)
