@@ -10,14 +10,55 @@ use crate::core::policy::{BaselineHunters, BaselineTarget, Policy, PolicySource}
 use crate::core::world::{EpisodeSummary, Sim, Sink};
 use crate::game::policy::GamePolicy;
 use crate::learn::dqn::{DqnPolicy, Model, ModelError};
-use crate::msg::{EpisodeEnd, RunEnd, RunStart};
+use crate::msg::{Command, EpisodeEnd, RunEnd, RunStart};
 
-#[derive(Debug, Clone)]
+#[derive(Clone)]
 enum Hunters {
     Baseline(BaselineHunters),
     Game,
     /// The greedy policy of the model, cloned for every episode.
     Dqn(DqnPolicy),
+    /// Commands taken back from a recording of hunters driven from outside.
+    External(Arc<dyn CommandTape>),
+}
+
+impl std::fmt::Debug for Hunters {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Hunters::Baseline(b) => write!(f, "Baseline({b:?})"),
+            Hunters::Game => write!(f, "Game"),
+            Hunters::Dqn(p) => write!(f, "Dqn({p:?})"),
+            Hunters::External(_) => write!(f, "External"),
+        }
+    }
+}
+
+/// The hunters' commands of a run driven from outside, slot by slot in the order they were
+/// applied (a recording's `/sim/step` commands: `record` implements it over a file).
+pub trait CommandTape: Send + Sync {
+    /// The next slot's commands of every UUV; `None` when the tape has run out.
+    fn next_slot(&self) -> Option<Vec<Command>>;
+}
+
+/// Hunters that play a [`CommandTape`] back: at each slot's first UUV the tape's next slot.
+/// A tape that has run out gives zero commands (the replay's comparison then names where).
+struct TapeHunters {
+    tape: Arc<dyn CommandTape>,
+    slot: Vec<Command>,
+}
+
+impl Policy for TapeHunters {
+    fn decide(
+        &mut self,
+        obs: &crate::core::policy::Observation,
+        _p: &crate::core::vehicle::VehicleParams,
+        _rng: &mut crate::core::rng::Stream,
+    ) -> Command {
+        if obs.node == 0 {
+            self.slot = self.tape.next_slot().unwrap_or_default();
+        }
+        self.slot.get(obs.node).copied().unwrap_or_default()
+    }
 }
 
 #[derive(Debug, Clone)]
@@ -41,6 +82,24 @@ impl Registry {
     /// The policies of `cfg`. Refuses a model that does not fit the config, a `dqn` team
     /// without a model, and a `dqn` target without a target network in the model.
     pub fn new(cfg: &Config, model: Option<Arc<Model>>) -> Result<Registry, ModelError> {
+        Registry::build(cfg, model, None)
+    }
+
+    /// The policies of a recorded run whose hunters were driven from outside
+    /// (`policy.hunters = "external"`): they play `tape` back.
+    pub fn with_tape(
+        cfg: &Config,
+        model: Option<Arc<Model>>,
+        tape: Arc<dyn CommandTape>,
+    ) -> Result<Registry, ModelError> {
+        Registry::build(cfg, model, Some(tape))
+    }
+
+    fn build(
+        cfg: &Config,
+        model: Option<Arc<Model>>,
+        tape: Option<Arc<dyn CommandTape>>,
+    ) -> Result<Registry, ModelError> {
         if let Some(m) = &model {
             m.check_compatible(cfg)?;
         }
@@ -48,6 +107,10 @@ impl Registry {
             (HunterPolicyKind::Game, _) => Hunters::Game,
             (HunterPolicyKind::Dqn, Some(m)) => Hunters::Dqn(DqnPolicy::new(cfg, m)),
             (HunterPolicyKind::Dqn, None) => return Err(ModelError::Missing),
+            (HunterPolicyKind::External, _) => match tape {
+                Some(t) => Hunters::External(t),
+                None => return Err(ModelError::External),
+            },
             (kind, _) => match BaselineHunters::of(kind) {
                 Some(b) => Hunters::Baseline(b),
                 None => return Err(ModelError::Missing),
@@ -81,6 +144,10 @@ impl PolicySource for Registry {
             Hunters::Baseline(b) => b.build(&self.cfg),
             Hunters::Game => Box::new(GamePolicy::new(&self.cfg)),
             Hunters::Dqn(p) => Box::new(p.clone()),
+            Hunters::External(tape) => Box::new(TapeHunters {
+                tape: Arc::clone(tape),
+                slot: Vec::new(),
+            }),
         }
     }
 

@@ -26,13 +26,17 @@ fn value_error(e: impl std::fmt::Display) -> PyErr {
 
 fn step_error(e: EnvError) -> PyErr {
     match e {
-        EnvError::NotRunning => PyRuntimeError::new_err(e.to_string()),
+        EnvError::NotRunning | EnvError::RecordingSeed | EnvError::RecordingComplete(_) => {
+            PyRuntimeError::new_err(e.to_string())
+        }
+        EnvError::Record(_) => pyo3::exceptions::PyOSError::new_err(e.to_string()),
         other => value_error(other),
     }
 }
 
-/// The environment: `Env(config_toml="", overrides=[])`, with `overrides` as `--set` takes
-/// them (`"key=value"`). `reset(seed=None)` returns every UUV's observation;
+/// The environment: `Env(config_toml="", overrides=[], record_to=None)`, with `overrides` as
+/// `--set` takes them (`"key=value"`); with `record_to`, the run of `run.episodes` episodes is
+/// recorded there (the file appears when the last one ends). `reset(seed=None)` returns every UUV's observation;
 /// `step(actions)` takes one action (0 to 14) per UUV and returns
 /// `(observations, rewards, terminated, truncated, outcome)`, `outcome` the episode's
 /// (`"capture"`, `"escape"`, `"collision"`, `"timeout"`) or `None` while it goes on.
@@ -44,11 +48,16 @@ struct PyEnv {
 #[pymethods]
 impl PyEnv {
     #[new]
-    #[pyo3(signature = (config_toml = "", overrides = Vec::new()))]
-    fn new(config_toml: &str, overrides: Vec<String>) -> PyResult<PyEnv> {
+    #[pyo3(signature = (config_toml = "", overrides = Vec::new(), record_to = None))]
+    fn new(
+        config_toml: &str,
+        overrides: Vec<String>,
+        record_to: Option<String>,
+    ) -> PyResult<PyEnv> {
         let cfg = Config::from_toml_with_overrides(config_toml, &overrides).map_err(value_error)?;
+        let path = record_to.as_deref().map(std::path::Path::new);
         Ok(PyEnv {
-            env: Env::new(&cfg).map_err(value_error)?,
+            env: Env::create(&cfg, path).map_err(step_error)?,
         })
     }
 
@@ -77,8 +86,8 @@ impl PyEnv {
     }
 
     #[pyo3(signature = (seed = None))]
-    fn reset(&mut self, seed: Option<u64>) -> Vec<Vec<f32>> {
-        self.env.reset(seed)
+    fn reset(&mut self, seed: Option<u64>) -> PyResult<Vec<Vec<f32>>> {
+        self.env.reset(seed).map_err(step_error)
     }
 
     #[allow(clippy::type_complexity)]

@@ -115,7 +115,7 @@ pub fn parse_episode_range(s: &str) -> Result<std::ops::Range<u32>> {
 }
 
 pub(super) fn cmd_replay(file: &Path, episodes: Option<&str>, json: bool) -> Result<()> {
-    use crate::record::replay::{ReplayError, replay};
+    use crate::record::replay::{ReplayError, replay_with_tape};
     let range = episodes.map(parse_episode_range).transpose()?;
     let f = std::fs::File::open(file).with_context(|| format!("cannot open {}", file.display()))?;
     let recording = crate::record::Recording::open(std::io::BufReader::new(f))
@@ -124,8 +124,12 @@ pub(super) fn cmd_replay(file: &Path, episodes: Option<&str>, json: bool) -> Res
         Some(r) => u64::from(r.end.saturating_sub(r.start)),
         None => u64::from(recording.run_start.episodes),
     };
+    // Hunters driven from outside: their commands are read back through a second reader.
+    let tape = std::fs::File::open(file)
+        .map(std::io::BufReader::new)
+        .with_context(|| format!("cannot open {}", file.display()))?;
     let bar = episode_bar(planned);
-    let result = replay(recording, range, |_| bar.inc(1));
+    let result = replay_with_tape(recording, Some(tape), range, |_| bar.inc(1));
     bar.finish_and_clear();
     let done = match result {
         Ok(r) => r,

@@ -202,6 +202,10 @@ pub enum HunterPolicyKind {
     /// Random commands (acceleration and turn uniform in their ranges, from the `policy`
     /// stream): the reference team that does not coordinate at all (not in SPEC 9).
     Random,
+    /// Driven from outside the program (the Python package's environment): a recording of
+    /// such a run holds the hunters' commands in `/sim/step`, and replay takes them back from
+    /// it. `uwhunt record` cannot simulate it.
+    External,
 }
 
 /// Target policies (SPEC 9).

@@ -196,7 +196,7 @@ impl BaselineHunters {
         match kind {
             HunterPolicyKind::Pursuit => Some(BaselineHunters::Pursuit),
             HunterPolicyKind::Random => Some(BaselineHunters::Random),
-            HunterPolicyKind::Game | HunterPolicyKind::Dqn => None,
+            HunterPolicyKind::Game | HunterPolicyKind::Dqn | HunterPolicyKind::External => None,
         }
     }
 

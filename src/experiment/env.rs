@@ -15,19 +15,28 @@
 //! `reward.individual_progress`). An episode ends `terminated` by capture, escape or
 //! collision, `truncated` by the slot limit.
 
-use crate::config::Config;
+use crate::config::{Config, HunterPolicyKind};
 use crate::core::policy::Policy;
 use crate::core::rng::Stream;
-use crate::core::world::{Episode, NullSink, Sim, SlotResult};
+use crate::core::world::{Episode, NullSink, RunAccumulator, Sim, Sink, SlotResult};
 use crate::learn::dqn::{
     ModelError, NUM_ACTIONS, ObsScale, action_command, observation_len, observe,
 };
-use crate::msg::{Command, EpisodeEnd, Outcome};
+use crate::msg::{Command, EpisodeEnd, Message, Outcome};
 use crate::policies::Registry;
+use crate::record::AtomicRecording;
 
 /// Why a step was refused.
 #[derive(Debug, thiserror::Error)]
 pub enum EnvError {
+    #[error("the recording failed: {0}")]
+    Record(#[from] crate::record::RecordError),
+    #[error(
+        "a recording holds one run: its seed is given at the first reset only (record to another file for another seed)"
+    )]
+    RecordingSeed,
+    #[error("the recording is complete: it holds run.episodes = {0} episodes")]
+    RecordingComplete(u32),
     #[error("the target's policy cannot be built: {0}")]
     Target(#[from] ModelError),
     #[error("{got} actions for {want} UUVs: one per UUV")]
@@ -71,6 +80,18 @@ pub struct Env {
     next_episode: u32,
     t0_ns: u64,
     running: Option<Running>,
+    recording: Option<Recording>,
+    /// The recorded run is complete (and its file in place): no more episodes.
+    recording_done: bool,
+}
+
+/// A run being recorded: the file (renamed into place when the run's last episode ends) and
+/// the run's summary so far.
+struct Recording {
+    file: AtomicRecording,
+    started: bool,
+    totals: RunAccumulator,
+    episodes: u32,
 }
 
 impl Env {
@@ -78,16 +99,37 @@ impl Env {
     /// drives the UUVs); its target is built as `record` builds it (a `dqn` target needs a
     /// model, which this environment does not take yet).
     pub fn new(cfg: &Config) -> Result<Env, EnvError> {
+        Env::create(cfg, None)
+    }
+
+    /// [`Env::new`], recording to `record_to`: the run of `run.episodes` episodes the caller
+    /// drives, with `policy.hunters = "external"`, as `record` would write it (the hunters'
+    /// commands in `/sim/step`, which `uwhunt replay` takes back). The file appears under its
+    /// name when the last episode ends; an environment dropped before leaves none.
+    pub fn create(cfg: &Config, record_to: Option<&std::path::Path>) -> Result<Env, EnvError> {
         let mut scripted = cfg.clone();
-        scripted.policy.hunters = crate::config::HunterPolicyKind::Pursuit;
+        scripted.policy.hunters = HunterPolicyKind::Pursuit;
+        let mut cfg = cfg.clone();
+        cfg.policy.hunters = HunterPolicyKind::External;
+        let recording = match record_to {
+            Some(path) => Some(Recording {
+                file: AtomicRecording::create(path, &cfg, false)?,
+                started: false,
+                totals: RunAccumulator::default(),
+                episodes: 0,
+            }),
+            None => None,
+        };
         Ok(Env {
             target: Registry::new(&scripted, None)?,
-            sim: Sim::new(cfg),
-            scale: ObsScale::new(cfg),
-            cfg: cfg.clone(),
+            sim: Sim::new(&cfg),
+            scale: ObsScale::new(&cfg),
+            cfg,
             next_episode: 0,
             t0_ns: 0,
             running: None,
+            recording,
+            recording_done: false,
         })
     }
 
@@ -107,8 +149,20 @@ impl Env {
     }
 
     /// Starts an episode: episode 0 of `seed`'s run, or without a seed the run's next one.
-    /// Returns each UUV's observation at its first boundary.
-    pub fn reset(&mut self, seed: Option<u64>) -> Vec<Vec<f32>> {
+    /// Returns each UUV's observation at its first boundary. When recording, the seed is
+    /// taken at the first reset only, and a run holds `run.episodes` episodes.
+    pub fn reset(&mut self, seed: Option<u64>) -> Result<Vec<Vec<f32>>, EnvError> {
+        if self.recording_done {
+            return Err(EnvError::RecordingComplete(self.cfg.run.episodes));
+        }
+        if let Some(r) = &self.recording {
+            if r.started && seed.is_some() {
+                return Err(EnvError::RecordingSeed);
+            }
+            if r.episodes >= self.cfg.run.episodes {
+                return Err(EnvError::RecordingComplete(self.cfg.run.episodes));
+            }
+        }
         if let Some(seed) = seed {
             // What reads the seed is made again; the target's registry and the observation
             // scale read only the policy, scenario and dqn sections.
@@ -120,13 +174,22 @@ impl Env {
         let e = self.next_episode;
         self.next_episode += 1;
         let sim = &self.sim;
-        let mut episode = match Episode::begin(sim, e, self.t0_ns, &mut NullSink) {
-            Ok(ep) => ep,
-            Err(never) => match never {},
-        };
-        let at = match episode.step(sim, &mut NullSink) {
-            Ok(r) => r,
-            Err(never) => match never {},
+        let (episode, at) = match &mut self.recording {
+            Some(r) => {
+                if !r.started {
+                    r.started = true;
+                    let start = sim.run_start(false, None);
+                    r.file.sink.record(0, Message::RunStart(start))?;
+                }
+                let mut ep = Episode::begin(sim, e, self.t0_ns, &mut r.file.sink)?;
+                let at = ep.step(sim, &mut r.file.sink)?;
+                (ep, at)
+            }
+            None => {
+                let mut ep = infallible(Episode::begin(sim, e, self.t0_ns, &mut NullSink));
+                let at = infallible(ep.step(sim, &mut NullSink));
+                (ep, at)
+            }
         };
         let observations = observations(&self.sim, &self.scale, &at);
         self.running = Some(Running {
@@ -135,7 +198,7 @@ impl Env {
             rng: Stream::new(self.cfg.run.seed, u64::from(e), "policy"),
             at,
         });
-        observations
+        Ok(observations)
     }
 
     /// One decision slot: `actions[i]` is UUV i's action (0 to 14). Returns the observations
@@ -163,11 +226,16 @@ impl Env {
                 run.target
                     .decide(&run.at.observation(m), sim.params(m), &mut run.rng),
             );
+            if let Some(r) = &mut self.recording
+                && let Some(d) = run.target.take_diagnostics()
+            {
+                run.episode.record_diagnostics(m, &d, &mut r.file.sink)?;
+            }
             run.target.after_decisions();
             run.episode.act(sim, &raw);
-            run.at = match run.episode.step(sim, &mut NullSink) {
-                Ok(r) => r,
-                Err(never) => match never {},
+            run.at = match &mut self.recording {
+                Some(r) => run.episode.step(sim, &mut r.file.sink)?,
+                None => infallible(run.episode.step(sim, &mut NullSink)),
             };
         }
         let at = &run.at;
@@ -184,6 +252,7 @@ impl Env {
         if let Some(e) = &end {
             self.t0_ns += e.t_ns;
             self.running = None;
+            self.recorded(e)?;
         }
         Ok(EnvStep {
             observations,
@@ -192,6 +261,37 @@ impl Env {
             truncated: end.as_ref().is_some_and(|e| e.outcome == Outcome::Timeout),
             end,
         })
+    }
+}
+
+impl Env {
+    /// Counts an ended episode into the recording; after the run's last, writes `/run/end`
+    /// and puts the file in place.
+    fn recorded(&mut self, end: &EpisodeEnd) -> Result<(), EnvError> {
+        let Some(r) = &mut self.recording else {
+            return Ok(());
+        };
+        r.totals.add(end);
+        r.episodes += 1;
+        if r.episodes < self.cfg.run.episodes {
+            return Ok(());
+        }
+        let Some(r) = self.recording.take() else {
+            return Ok(());
+        };
+        self.recording_done = true;
+        let run_end = r.totals.finish(self.t0_ns);
+        let mut file = r.file;
+        file.sink.record(self.t0_ns, Message::RunEnd(run_end))?;
+        file.commit()?;
+        Ok(())
+    }
+}
+
+fn infallible<T>(r: Result<T, std::convert::Infallible>) -> T {
+    match r {
+        Ok(v) => v,
+        Err(never) => match never {},
     }
 }
 
@@ -221,7 +321,7 @@ mod tests {
 
     /// A fixed action sequence (a function of the step and the UUV).
     fn play(env: &mut Env, seed: Option<u64>) -> Played {
-        let mut obs = vec![env.reset(seed)];
+        let mut obs = vec![env.reset(seed).expect("not recording")];
         let mut rewards = Vec::new();
         for k in 0.. {
             let actions: Vec<usize> = (0..env.num_uuvs()).map(|i| (k * 7 + i * 3) % 15).collect();
@@ -295,7 +395,7 @@ mod tests {
         let mut e = env();
         let m = e.num_uuvs();
         assert!(matches!(e.step(&vec![0; m]), Err(EnvError::NotRunning)));
-        e.reset(Some(1));
+        e.reset(Some(1)).expect("not recording");
         assert!(matches!(
             e.step(&vec![0; m - 1]),
             Err(EnvError::ActionCount { got, want }) if got == m - 1 && want == m

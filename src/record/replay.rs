@@ -211,14 +211,63 @@ fn check_compatible(rs: &crate::msg::RunStart) -> Result<(), ReplayError> {
     Ok(())
 }
 
+/// The hunters' commands of a recording whose hunters were driven from outside, read back
+/// from its `/sim/step` messages (a second reader of the same file, on the simulating thread)
+/// from episode `first_episode` on.
+pub struct RecordedCommands<R: Read> {
+    inner: std::sync::Mutex<Recording<R>>,
+    num_uuvs: usize,
+    first_episode: u32,
+}
+
+impl<R: Read> RecordedCommands<R> {
+    pub fn new(recording: Recording<R>, first_episode: u32) -> RecordedCommands<R> {
+        RecordedCommands {
+            num_uuvs: recording.run_start.num_uuvs as usize,
+            inner: std::sync::Mutex::new(recording),
+            first_episode,
+        }
+    }
+}
+
+impl<R: Read + Send> crate::policies::CommandTape for RecordedCommands<R> {
+    /// A damaged or undecodable message ends the tape: the comparison names it.
+    fn next_slot(&self) -> Option<Vec<crate::msg::Command>> {
+        let mut rec = self.inner.lock().ok()?;
+        for m in rec.by_ref() {
+            let m = m.ok()?;
+            if m.channel != Channel::SimStep {
+                continue;
+            }
+            let step: crate::msg::SimStep = rmp_serde::from_slice(&m.data).ok()?;
+            if step.episode >= self.first_episode {
+                return Some(step.commands.into_iter().take(self.num_uuvs).collect());
+            }
+        }
+        None
+    }
+}
+
 /// Replays `recording` (all of it, or the episodes in `episodes`); `on_episode` is called after
-/// each replayed episode.
+/// each replayed episode. A recording whose hunters were driven from outside
+/// (`policy.hunters = "external"`) needs [`replay_with_tape`].
+pub fn replay<R: Read + Send>(
+    recording: Recording<R>,
+    episodes: Option<Range<u32>>,
+    on_episode: impl FnMut(&EpisodeEnd),
+) -> Result<Replayed, ReplayError> {
+    replay_with_tape::<R, std::io::Empty>(recording, None, episodes, on_episode)
+}
+
+/// [`replay`], with `tape`, a second reader of the same file, for a recording whose hunters
+/// were driven from outside: their commands are read back from it.
 ///
 /// The simulation runs on this thread and encodes what it produces into a pipe; a second thread
 /// reads and decompresses the recording and compares, message by message, in file order. The
 /// first difference stops both.
-pub fn replay<R: Read + Send>(
+pub fn replay_with_tape<R: Read + Send, T: Read + Send + 'static>(
     mut recording: Recording<R>,
+    tape: Option<T>,
     episodes: Option<Range<u32>>,
     mut on_episode: impl FnMut(&EpisodeEnd),
 ) -> Result<Replayed, ReplayError> {
@@ -231,10 +280,7 @@ pub fn replay<R: Read + Send>(
                 .into(),
         ));
     }
-    let cfg = Config::from_recorded_toml(&rs.config_toml)?;
-    let model = rs.model.clone().map(std::sync::Arc::new);
-    let sim = crate::policies::World::new(&cfg, model)
-        .map_err(|e| ReplayError::Incompatible(format!("the embedded model is refused: {e}")))?;
+    let sim = recorded_world(&rs, tape, episodes.as_ref().map_or(0, |r| r.start))?;
     // A partial replay first reads, on this thread, up to the asked episode's recorded start.
     let (start, first_index, t0_ns) = match &episodes {
         None => (None, 0, 0),
@@ -285,6 +331,35 @@ pub fn replay<R: Read + Send>(
             partial: !full,
             slots,
         })
+    })
+}
+
+/// The world a recording was made in: its config, its embedded model, and for hunters driven
+/// from outside their commands read back from `tape` (from episode `first_episode` on).
+fn recorded_world<T: Read + Send + 'static>(
+    rs: &crate::msg::RunStart,
+    tape: Option<T>,
+    first_episode: u32,
+) -> Result<crate::policies::World, ReplayError> {
+    let cfg = Config::from_recorded_toml(&rs.config_toml)?;
+    let model = rs.model.clone().map(std::sync::Arc::new);
+    let policies = if cfg.policy.hunters == crate::config::HunterPolicyKind::External {
+        let Some(tape) = tape else {
+            return Err(ReplayError::Incompatible(
+                "its hunters were driven from outside (policy.hunters = \"external\"): their \
+                 commands are read back from the file itself (uwhunt replay FILE)"
+                    .into(),
+            ));
+        };
+        let tape = RecordedCommands::new(Recording::open(tape)?, first_episode);
+        crate::policies::Registry::with_tape(&cfg, model, std::sync::Arc::new(tape))
+    } else {
+        crate::policies::Registry::new(&cfg, model)
+    }
+    .map_err(|e| ReplayError::Incompatible(format!("the embedded model is refused: {e}")))?;
+    Ok(crate::policies::World {
+        sim: crate::core::world::Sim::new(&cfg),
+        policies,
     })
 }
 

@@ -37,7 +37,7 @@ fn the_environment_is_the_world_a_dqn_team_plays() {
                 Ok(s) => s.end,
                 Err(never) => match never {},
             };
-            let mut obs = env.reset((e == 0).then_some(31));
+            let mut obs = env.reset((e == 0).then_some(31)).expect("not recording");
             let got = loop {
                 let actions: Vec<usize> = obs
                     .iter()
@@ -55,4 +55,69 @@ fn the_environment_is_the_world_a_dqn_team_plays() {
             assert_eq!(got, want, "{delay}, episode {e}");
         }
     }
+}
+
+/// A run driven from outside and recorded (`Env::create` with a path, as the Python
+/// package's `record_to`) is an ordinary recording: `uwhunt replay` re-simulates it, taking
+/// the hunters' commands back from its `/sim/step`, and finds every message identical, whole
+/// and from episode 1 on; the file appears only when the run's last episode has ended.
+#[test]
+fn a_run_driven_from_outside_replays_bit_for_bit() {
+    let dir = crate::scratch("env-record");
+    let path = dir.join("driven.mcap");
+    let cfg = config(&[
+        "run.episodes=2",
+        "scenario.max_slots=60",
+        "disturbance.tau_max_n=10",
+        "acoustics.drop_probability=0.1",
+    ]);
+    let mut env = Env::create(&cfg, Some(&path)).expect("the file can be created");
+    for e in 0..2u32 {
+        let mut k = 0usize;
+        env.reset((e == 0).then_some(8)).expect("within the run");
+        loop {
+            let actions: Vec<usize> = (0..env.num_uuvs()).map(|i| (k * 5 + i * 7) % 15).collect();
+            k += 1;
+            if env.step(&actions).expect("valid actions").end.is_some() {
+                break;
+            }
+        }
+        assert_eq!(
+            path.exists(),
+            e == 1,
+            "the file appears with the last episode's end"
+        );
+    }
+    assert!(env.reset(None).is_err(), "the recorded run is complete");
+    let o = crate::cli::uwhunt(&["replay", "driven.mcap"], &dir);
+    let t = text(&o);
+    assert_eq!(o.status.code(), Some(0), "{t}");
+    assert!(t.contains("identical"), "{t}");
+    let o = crate::cli::uwhunt(&["replay", "driven.mcap", "--episodes", "1..2"], &dir);
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o));
+    // The hunters' commands come from the file: a changed one is caught.
+    let bytes = std::fs::read(&path).expect("the recording");
+    let (_, mut msgs) = uwhunt::record::read_messages(&bytes).expect("it reads");
+    let i = msgs
+        .iter()
+        .position(|m| m.channel == uwhunt::msg::Channel::SimStep)
+        .expect("a step");
+    let mut s: uwhunt::msg::SimStep = rmp_serde::from_slice(&msgs[i].data).expect("decodes");
+    s.commands[0].dpsi_rad = -s.commands[0].dpsi_rad + 0.01;
+    msgs[i].data = uwhunt::msg::wire::Wire::to_wire(&s);
+    std::fs::write(
+        dir.join("bad.mcap"),
+        uwhunt::record::write_raw_recording(&msgs).unwrap(),
+    )
+    .expect("write");
+    let o = crate::cli::uwhunt(&["replay", "bad.mcap"], &dir);
+    assert_eq!(o.status.code(), Some(1), "{}", text(&o));
+}
+
+fn text(o: &std::process::Output) -> String {
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
 }

@@ -146,3 +146,41 @@ def test_readers_name_a_missing_file_and_a_run_read_as_training():
         assert len(list(r)) >= 1
     with pytest.raises(ValueError, match="closed"):
         next(r)
+
+
+def uwhunt_binary():
+    import os
+    import pathlib
+
+    if os.environ.get("UWHUNT_BIN"):
+        return os.environ["UWHUNT_BIN"]
+    root = pathlib.Path(__file__).resolve().parents[2]
+    for build in ("release", "debug"):
+        b = root / "target" / build / "uwhunt"
+        if b.exists():
+            return str(b)
+    raise AssertionError("no uwhunt binary: build it (cargo build) or set UWHUNT_BIN")
+
+
+def test_a_python_driven_recording_replays_with_exit_0(tmp_path):
+    import subprocess
+
+    path = tmp_path / "driven.mcap"
+    env = uwhunt.parallel_env(
+        overrides={"run.episodes": 2, "scenario.max_slots": 60, "disturbance.tau_max_n": 10.0},
+        record_to=path,
+    )
+    rng = np.random.default_rng(4)
+    for e in range(2):
+        env.reset(seed=21 if e == 0 else None)
+        assert not path.exists(), "the file appears when the last episode ends"
+        while env.agents:
+            env.step({a: int(rng.integers(15)) for a in env.agents})
+    assert path.exists()
+    with pytest.raises(RuntimeError, match="complete"):
+        env.reset()
+    done = subprocess.run([uwhunt_binary(), "replay", str(path)], capture_output=True, text=True)
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert "identical" in done.stdout
+    steps = uwhunt.read(path)
+    assert sorted(set(steps.episode)) == [0, 1]

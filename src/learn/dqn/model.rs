@@ -27,6 +27,10 @@ pub enum ModelError {
     #[error("policy.hunters = \"dqn\" needs a trained model (--model FILE, from `uwhunt train`)")]
     Missing,
     #[error(
+        "policy.hunters = \"external\": the hunters are driven from outside (the Python package's environment); a run of them is replayed from its recording, not simulated"
+    )]
+    External,
+    #[error(
         "policy.target = \"dqn\" needs a model with a target network (--model FILE, from `uwhunt train --set policy.target=dqn`)"
     )]
     MissingTarget,

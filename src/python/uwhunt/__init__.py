@@ -89,6 +89,7 @@ class UwhuntParallelEnv(ParallelEnv):
         config: Optional[Union[str, os.PathLike]] = None,
         overrides: Optional[Mapping[str, Any]] = None,
         render_mode: Optional[str] = None,
+        record_to: Optional[Union[str, os.PathLike]] = None,
     ):
         text = ""
         if config is not None:
@@ -96,7 +97,8 @@ class UwhuntParallelEnv(ParallelEnv):
                 text = f.read()
         if render_mode is not None:
             raise ValueError(f"render_mode {render_mode!r}: uwhunt renders through Rerun (uwhunt export), not here")
-        self._env = Env(text, _overrides(overrides or {}))
+        path = None if record_to is None else os.fspath(record_to)
+        self._env = Env(text, _overrides(overrides or {}), path)
         self.render_mode = None
         self.possible_agents = [f"uuv_{i}" for i in range(self._env.num_uuvs)]
         self.agents: list = []
@@ -251,7 +253,10 @@ def parallel_env(
     config: Optional[Union[str, os.PathLike]] = None,
     overrides: Optional[Mapping[str, Any]] = None,
     render_mode: Optional[str] = None,
+    record_to: Optional[Union[str, os.PathLike]] = None,
 ) -> UwhuntParallelEnv:
     """The PettingZoo environment of a config file (the built-in paper scenario when none)
     with ``overrides`` such as ``{"delay.model": "fixed", "scenario.num_uuvs": 4}``."""
-    return UwhuntParallelEnv(config=config, overrides=overrides, render_mode=render_mode)
+    return UwhuntParallelEnv(
+        config=config, overrides=overrides, render_mode=render_mode, record_to=record_to
+    )
