@@ -33,40 +33,57 @@ impl std::fmt::Debug for Hunters {
     }
 }
 
-/// The hunters' commands of a run driven from outside, slot by slot in the order they were
-/// applied (a recording's `/sim/step` commands: `record` implements it over a file).
+/// The commands of a run driven from outside, slot by slot in the order they were applied (a
+/// recording's `/sim/step` commands: `record` implements it over a file).
 pub trait CommandTape: Send + Sync {
-    /// The next slot's commands of every UUV; `None` when the tape has run out.
-    fn next_slot(&self) -> Option<Vec<Command>>;
+    /// Moves on to the next slot; false when the tape has run out.
+    fn advance(&self) -> bool;
+    /// Node `node`'s command in the current slot (zero when the tape has run out).
+    fn command(&self, node: usize) -> Command;
 }
 
-/// Hunters that play a [`CommandTape`] back: at each slot's first UUV the tape's next slot.
-/// A tape that has run out gives zero commands (the replay's comparison then names where).
-struct TapeHunters {
+/// Hunters or a target that play a [`CommandTape`] back: the slot's first node moves the tape
+/// on (the first UUV, or the target when the hunters are not on the tape). A tape that has run
+/// out gives zero commands (the replay's comparison then names where).
+struct TapePolicy {
     tape: Arc<dyn CommandTape>,
-    slot: Vec<Command>,
+    /// This policy's first node moves the tape on.
+    advances_at: usize,
 }
 
-impl Policy for TapeHunters {
+impl Policy for TapePolicy {
     fn decide(
         &mut self,
         obs: &crate::core::policy::Observation,
         _p: &crate::core::vehicle::VehicleParams,
         _rng: &mut crate::core::rng::Stream,
     ) -> Command {
-        if obs.node == 0 {
-            self.slot = self.tape.next_slot().unwrap_or_default();
+        if obs.node == self.advances_at {
+            self.tape.advance();
         }
-        self.slot.get(obs.node).copied().unwrap_or_default()
+        self.tape.command(obs.node)
     }
 }
 
-#[derive(Debug, Clone)]
+#[derive(Clone)]
 enum Target {
     Baseline(BaselineTarget),
     Game,
     /// The model's target network, greedy, cloned for every episode.
     Dqn(DqnPolicy),
+    /// The target's commands taken back from a recording (after the hunters' of the slot).
+    External(Arc<dyn CommandTape>),
+}
+
+impl std::fmt::Debug for Target {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Target::Baseline(b) => write!(f, "Baseline({b:?})"),
+            Target::Game => write!(f, "Game"),
+            Target::Dqn(p) => write!(f, "Dqn({p:?})"),
+            Target::External(_) => write!(f, "External"),
+        }
+    }
 }
 
 /// The configured hunters and target, ready to be built for each episode.
@@ -107,8 +124,8 @@ impl Registry {
             (HunterPolicyKind::Game, _) => Hunters::Game,
             (HunterPolicyKind::Dqn, Some(m)) => Hunters::Dqn(DqnPolicy::new(cfg, m)),
             (HunterPolicyKind::Dqn, None) => return Err(ModelError::Missing),
-            (HunterPolicyKind::External, _) => match tape {
-                Some(t) => Hunters::External(t),
+            (HunterPolicyKind::External, _) => match &tape {
+                Some(t) => Hunters::External(Arc::clone(t)),
                 None => return Err(ModelError::External),
             },
             (kind, _) => match BaselineHunters::of(kind) {
@@ -118,6 +135,10 @@ impl Registry {
         };
         let target = match cfg.policy.target {
             TargetPolicyKind::Game => Target::Game,
+            TargetPolicyKind::External => match &tape {
+                Some(t) => Target::External(Arc::clone(t)),
+                None => return Err(ModelError::External),
+            },
             TargetPolicyKind::Dqn => Target::Dqn(
                 model
                     .as_ref()
@@ -144,9 +165,9 @@ impl PolicySource for Registry {
             Hunters::Baseline(b) => b.build(&self.cfg),
             Hunters::Game => Box::new(GamePolicy::new(&self.cfg)),
             Hunters::Dqn(p) => Box::new(p.clone()),
-            Hunters::External(tape) => Box::new(TapeHunters {
+            Hunters::External(tape) => Box::new(TapePolicy {
                 tape: Arc::clone(tape),
-                slot: Vec::new(),
+                advances_at: 0,
             }),
         }
     }
@@ -156,6 +177,14 @@ impl PolicySource for Registry {
             Target::Baseline(b) => b.build(),
             Target::Game => Box::new(GamePolicy::new(&self.cfg)),
             Target::Dqn(p) => Box::new(p.clone()),
+            Target::External(tape) => Box::new(TapePolicy {
+                tape: Arc::clone(tape),
+                // With the hunters on the tape too, their first UUV has moved it on.
+                advances_at: match self.hunters {
+                    Hunters::External(_) => usize::MAX,
+                    _ => self.cfg.scenario.num_uuvs as usize,
+                },
+            }),
         }
     }
 

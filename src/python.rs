@@ -67,7 +67,13 @@ impl PyEnv {
         self.env.num_uuvs()
     }
 
-    /// The length of every UUV's observation.
+    /// Whether the target is an agent too (`policy.target = "external"`), after the UUVs.
+    #[getter]
+    fn external_target(&self) -> bool {
+        self.env.external_target()
+    }
+
+    /// The length of every agent's observation.
     #[getter]
     fn observation_len(&self) -> usize {
         self.env.observation_len()

@@ -219,6 +219,9 @@ pub enum TargetPolicyKind {
     /// beside the hunters' (simultaneously, on the negative of the hunters' reward); `eval`,
     /// `record` and `replay` drive it from the model file's target network.
     Dqn,
+    /// Driven from outside the program (an agent of the Python package's environment), with
+    /// the hunters: a recording of such a run holds its commands, which replay takes back.
+    External,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -224,7 +224,7 @@ impl BaselineTarget {
         match kind {
             TargetPolicyKind::Flee => Some(BaselineTarget::Flee),
             TargetPolicyKind::Random => Some(BaselineTarget::Random),
-            TargetPolicyKind::Game | TargetPolicyKind::Dqn => None,
+            TargetPolicyKind::Game | TargetPolicyKind::Dqn | TargetPolicyKind::External => None,
         }
     }
 

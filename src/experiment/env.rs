@@ -15,7 +15,7 @@
 //! `reward.individual_progress`). An episode ends `terminated` by capture, escape or
 //! collision, `truncated` by the slot limit.
 
-use crate::config::{Config, HunterPolicyKind};
+use crate::config::{Config, HunterPolicyKind, TargetPolicyKind};
 use crate::core::policy::Policy;
 use crate::core::rng::Stream;
 use crate::core::world::{Episode, NullSink, RunAccumulator, Sim, Sink, SlotResult};
@@ -50,9 +50,9 @@ pub enum EnvError {
 /// One step's outcome for the UUVs.
 #[derive(Debug, Clone, PartialEq)]
 pub struct EnvStep {
-    /// Each UUV's observation at the new boundary (at the end: of the final state).
+    /// Each agent's observation at the new boundary (at the end: of the final state).
     pub observations: Vec<Vec<f32>>,
-    /// Each UUV's reward for the slot just closed.
+    /// Each agent's reward for the slot just closed.
     pub rewards: Vec<f64>,
     /// Ended by capture, escape or collision.
     pub terminated: bool,
@@ -109,6 +109,10 @@ impl Env {
     pub fn create(cfg: &Config, record_to: Option<&std::path::Path>) -> Result<Env, EnvError> {
         let mut scripted = cfg.clone();
         scripted.policy.hunters = HunterPolicyKind::Pursuit;
+        if scripted.policy.target == TargetPolicyKind::External {
+            // The caller drives the target too; the registry's target is never asked.
+            scripted.policy.target = TargetPolicyKind::Flee;
+        }
         let mut cfg = cfg.clone();
         cfg.policy.hunters = HunterPolicyKind::External;
         let recording = match record_to {
@@ -138,9 +142,20 @@ impl Env {
         &self.cfg
     }
 
-    /// The number of UUVs (agents).
+    /// The number of UUVs.
     pub fn num_uuvs(&self) -> usize {
         self.sim.num_uuvs
+    }
+
+    /// Whether the caller drives the target too (`policy.target = "external"`): then it is
+    /// an agent after the UUVs, with the same actions and observations.
+    pub fn external_target(&self) -> bool {
+        self.cfg.policy.target == TargetPolicyKind::External
+    }
+
+    /// The agents: the UUVs, and the target when it is external.
+    pub fn num_agents(&self) -> usize {
+        self.sim.num_uuvs + usize::from(self.external_target())
     }
 
     /// The length of each UUV's observation.
@@ -191,7 +206,7 @@ impl Env {
                 (ep, at)
             }
         };
-        let observations = observations(&self.sim, &self.scale, &at);
+        let observations = observations(&self.sim, &self.scale, &at, self.num_agents());
         self.running = Some(Running {
             episode,
             target: crate::core::policy::PolicySource::target(&self.target),
@@ -201,15 +216,19 @@ impl Env {
         Ok(observations)
     }
 
-    /// One decision slot: `actions[i]` is UUV i's action (0 to 14). Returns the observations
-    /// at the next boundary, the slot's rewards and whether the episode ended.
+    /// One decision slot: `actions[i]` is agent i's action (0 to 14; the UUVs, then an
+    /// external target). Returns the observations at the next boundary, the slot's rewards
+    /// (an external target's is the negative of the hunters' team reward) and whether the
+    /// episode ended.
     pub fn step(&mut self, actions: &[usize]) -> Result<EnvStep, EnvError> {
         let sim = &self.sim;
         let m = sim.num_uuvs;
-        if actions.len() != m {
+        let external_target = self.cfg.policy.target == TargetPolicyKind::External;
+        let agents = m + usize::from(external_target);
+        if actions.len() != agents {
             return Err(EnvError::ActionCount {
                 got: actions.len(),
-                want: m,
+                want: agents,
             });
         }
         if let Some((uuv, &action)) = actions.iter().enumerate().find(|(_, a)| **a >= NUM_ACTIONS) {
@@ -219,19 +238,21 @@ impl Env {
         if run.at.end.is_none() {
             // The nodes decide in node order from the one policy stream, as in a recorded
             // run: the UUVs (the caller's actions draw nothing), then the target.
-            let mut raw: Vec<Command> = (0..m)
+            let mut raw: Vec<Command> = (0..agents)
                 .map(|i| action_command(actions[i], sim.params(i)))
                 .collect();
-            raw.push(
-                run.target
-                    .decide(&run.at.observation(m), sim.params(m), &mut run.rng),
-            );
-            if let Some(r) = &mut self.recording
-                && let Some(d) = run.target.take_diagnostics()
-            {
-                run.episode.record_diagnostics(m, &d, &mut r.file.sink)?;
+            if !external_target {
+                raw.push(
+                    run.target
+                        .decide(&run.at.observation(m), sim.params(m), &mut run.rng),
+                );
+                if let Some(r) = &mut self.recording
+                    && let Some(d) = run.target.take_diagnostics()
+                {
+                    run.episode.record_diagnostics(m, &d, &mut r.file.sink)?;
+                }
+                run.target.after_decisions();
             }
-            run.target.after_decisions();
             run.episode.act(sim, &raw);
             run.at = match &mut self.recording {
                 Some(r) => run.episode.step(sim, &mut r.file.sink)?,
@@ -240,15 +261,20 @@ impl Env {
         }
         let at = &run.at;
         let terminal = at.end.is_some();
-        let rewards = match &at.closed {
+        let mut rewards = match &at.closed {
             Some(c) => {
-                run.target.reward(c.reward, terminal);
+                if !external_target {
+                    run.target.reward(c.reward, terminal);
+                }
                 c.uuv_rewards.clone().unwrap_or_else(|| vec![c.reward; m])
             }
             None => vec![0.0; m],
         };
+        if external_target {
+            rewards.push(at.closed.as_ref().map_or(0.0, |c| -c.reward));
+        }
         let end = at.end.clone();
-        let observations = observations(&self.sim, &self.scale, at);
+        let observations = observations(&self.sim, &self.scale, at, agents);
         if let Some(e) = &end {
             self.t0_ns += e.t_ns;
             self.running = None;
@@ -295,9 +321,9 @@ fn infallible<T>(r: Result<T, std::convert::Infallible>) -> T {
     }
 }
 
-/// Each UUV's observation at the boundary `at`.
-fn observations(sim: &Sim, scale: &ObsScale, at: &SlotResult) -> Vec<Vec<f32>> {
-    (0..sim.num_uuvs)
+/// Each agent's observation at the boundary `at` (the first `agents` nodes).
+fn observations(sim: &Sim, scale: &ObsScale, at: &SlotResult, agents: usize) -> Vec<Vec<f32>> {
+    (0..agents)
         .map(|i| {
             let mut v = Vec::with_capacity(observation_len(scale.kind, sim.num_uuvs));
             observe(&at.observation(i), scale, &mut v);
@@ -388,6 +414,34 @@ mod tests {
         assert_ne!(first.2.episode, second.2.episode);
         assert_eq!(second.2.episode, 1);
         assert_eq!(play(&mut e, Some(9)), first);
+    }
+
+    #[test]
+    fn an_external_target_is_an_agent_with_the_negative_team_reward() {
+        let mut cfg = Config::default();
+        cfg.scenario.max_slots = 40;
+        cfg.reward.individual_progress = false;
+        cfg.policy.target = TargetPolicyKind::External;
+        let mut e = Env::new(&cfg).expect("a target driven from outside");
+        let m = e.num_uuvs();
+        assert_eq!(e.num_agents(), m + 1);
+        let obs = e.reset(Some(3)).expect("not recording");
+        assert_eq!(obs.len(), m + 1);
+        assert_eq!(obs[m].len(), e.observation_len());
+        assert!(matches!(
+            e.step(&vec![0; m]),
+            Err(EnvError::ActionCount { got, want }) if got == m && want == m + 1
+        ));
+        let s = e.step(&vec![7; m + 1]).expect("one action per agent");
+        assert_eq!(s.rewards.len(), m + 1);
+        assert_eq!(s.rewards[m], -s.rewards[0]);
+        // The target's action moves it: another action, another next observation.
+        let mut other = Env::new(&cfg).expect("a target driven from outside");
+        other.reset(Some(3)).expect("not recording");
+        let mut actions = vec![7; m + 1];
+        actions[m] = 0;
+        let t = other.step(&actions).expect("one action per agent");
+        assert_ne!(s.observations[m], t.observations[m]);
     }
 
     #[test]

@@ -211,20 +211,18 @@ fn check_compatible(rs: &crate::msg::RunStart) -> Result<(), ReplayError> {
     Ok(())
 }
 
-/// The hunters' commands of a recording whose hunters were driven from outside, read back
-/// from its `/sim/step` messages (a second reader of the same file, on the simulating thread)
-/// from episode `first_episode` on.
+/// The commands of a recording driven from outside (hunters, target or both), read back from
+/// its `/sim/step` messages (a second reader of the same file, on the simulating thread) from
+/// episode `first_episode` on.
 pub struct RecordedCommands<R: Read> {
-    inner: std::sync::Mutex<Recording<R>>,
-    num_uuvs: usize,
+    inner: std::sync::Mutex<(Recording<R>, Vec<crate::msg::Command>)>,
     first_episode: u32,
 }
 
 impl<R: Read> RecordedCommands<R> {
     pub fn new(recording: Recording<R>, first_episode: u32) -> RecordedCommands<R> {
         RecordedCommands {
-            num_uuvs: recording.run_start.num_uuvs as usize,
-            inner: std::sync::Mutex::new(recording),
+            inner: std::sync::Mutex::new((recording, Vec::new())),
             first_episode,
         }
     }
@@ -232,19 +230,34 @@ impl<R: Read> RecordedCommands<R> {
 
 impl<R: Read + Send> crate::policies::CommandTape for RecordedCommands<R> {
     /// A damaged or undecodable message ends the tape: the comparison names it.
-    fn next_slot(&self) -> Option<Vec<crate::msg::Command>> {
-        let mut rec = self.inner.lock().ok()?;
+    fn advance(&self) -> bool {
+        let Ok(mut guard) = self.inner.lock() else {
+            return false;
+        };
+        let (rec, slot) = &mut *guard;
+        slot.clear();
         for m in rec.by_ref() {
-            let m = m.ok()?;
+            let Ok(m) = m else { return false };
             if m.channel != Channel::SimStep {
                 continue;
             }
-            let step: crate::msg::SimStep = rmp_serde::from_slice(&m.data).ok()?;
+            let Ok(step) = rmp_serde::from_slice::<crate::msg::SimStep>(&m.data) else {
+                return false;
+            };
             if step.episode >= self.first_episode {
-                return Some(step.commands.into_iter().take(self.num_uuvs).collect());
+                *slot = step.commands;
+                return true;
             }
         }
-        None
+        false
+    }
+
+    fn command(&self, node: usize) -> crate::msg::Command {
+        self.inner
+            .lock()
+            .ok()
+            .and_then(|g| g.1.get(node).copied())
+            .unwrap_or_default()
     }
 }
 
@@ -343,11 +356,13 @@ fn recorded_world<T: Read + Send + 'static>(
 ) -> Result<crate::policies::World, ReplayError> {
     let cfg = Config::from_recorded_toml(&rs.config_toml)?;
     let model = rs.model.clone().map(std::sync::Arc::new);
-    let policies = if cfg.policy.hunters == crate::config::HunterPolicyKind::External {
+    let external = cfg.policy.hunters == crate::config::HunterPolicyKind::External
+        || cfg.policy.target == crate::config::TargetPolicyKind::External;
+    let policies = if external {
         let Some(tape) = tape else {
             return Err(ReplayError::Incompatible(
-                "its hunters were driven from outside (policy.hunters = \"external\"): their \
-                 commands are read back from the file itself (uwhunt replay FILE)"
+                "it was driven from outside (policy.hunters or policy.target = \"external\"): \
+                 the commands are read back from the file itself (uwhunt replay FILE)"
                     .into(),
             ));
         };

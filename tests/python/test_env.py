@@ -35,6 +35,41 @@ def test_pettingzoo_parallel_seed():
     parallel_seed_test(small_env, num_cycles=200)
 
 
+def target_env(**kw):
+    return uwhunt.parallel_env(
+        overrides={"scenario.max_slots": 40, "policy.target": "external"}, **kw
+    )
+
+
+def test_an_external_target_is_an_agent_and_passes_the_conformance_tests(tmp_path):
+    import subprocess
+
+    parallel_api_test(target_env(), num_cycles=200)
+    parallel_seed_test(target_env, num_cycles=200)
+    env = target_env()
+    obs, _ = env.reset(seed=2)
+    assert env.agents == ["uuv_0", "uuv_1", "uuv_2", "target"]
+    assert obs["target"].shape == obs["uuv_0"].shape
+    _, rewards, _, _, _ = env.step({a: 7 for a in env.agents})
+    # The target's reward is the negative of the hunters' team reward, their rewards' mean.
+    team = np.mean([rewards[f"uuv_{i}"] for i in range(3)])
+    assert rewards["target"] == pytest.approx(-team, abs=1e-12)
+    # Recorded and replayed like the hunters.
+    path = tmp_path / "target.mcap"
+    rec = uwhunt.parallel_env(
+        overrides={"scenario.max_slots": 40, "policy.target": "external", "run.episodes": 1},
+        record_to=path,
+    )
+    rng = np.random.default_rng(9)
+    rec.reset(seed=4)
+    while rec.agents:
+        rec.step({a: int(rng.integers(15)) for a in rec.agents})
+    done = subprocess.run([uwhunt_binary(), "replay", str(path)], capture_output=True, text=True)
+    assert done.returncode == 0, done.stdout + done.stderr
+    with pytest.raises(ValueError, match="parallel_env"):
+        uwhunt.gym_env(overrides={"policy.target": "external"})
+
+
 def test_gymnasium_check_env_on_the_shared_policy_wrapper():
     env = uwhunt.gym_env(overrides={"scenario.max_slots": 40})
     check_env(env, skip_render_check=True)

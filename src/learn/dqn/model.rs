@@ -27,7 +27,7 @@ pub enum ModelError {
     #[error("policy.hunters = \"dqn\" needs a trained model (--model FILE, from `uwhunt train`)")]
     Missing,
     #[error(
-        "policy.hunters = \"external\": the hunters are driven from outside (the Python package's environment); a run of them is replayed from its recording, not simulated"
+        "policy.hunters or policy.target = \"external\": driven from outside (the Python package's environment); a run of them is replayed from its recording, not simulated"
     )]
     External,
     #[error(

@@ -1,8 +1,10 @@
 """uwhunt: underwater multi-vehicle pursuit on a deterministic event-time world.
 
-``parallel_env()`` is a PettingZoo ``ParallelEnv``: agents ``uuv_0`` .. ``uuv_{M-1}``; each
-``step`` is one decision slot of the same world ``uwhunt record`` runs (acoustic delays,
-losses, collisions and disturbances included); the target follows its configured policy.
+``parallel_env()`` is a PettingZoo ``ParallelEnv``: agents ``uuv_0`` .. ``uuv_{M-1}`` (and
+``target`` with ``policy.target = "external"``, rewarded with the negative of the hunters'
+team reward); each ``step`` is one decision slot of the same world ``uwhunt record`` runs
+(acoustic delays, losses, collisions and disturbances included); otherwise the target follows
+its configured policy.
 
 - Observations: each UUV's delay-aware observation, the one the DQN of the paper's Algorithm 1
   sees (its own state and its beliefs of the others with their ages, scaled by the sensing
@@ -101,6 +103,8 @@ class UwhuntParallelEnv(ParallelEnv):
         self._env = Env(text, _overrides(overrides or {}), path)
         self.render_mode = None
         self.possible_agents = [f"uuv_{i}" for i in range(self._env.num_uuvs)]
+        if self._env.external_target:
+            self.possible_agents.append("target")
         self.agents: list = []
         n = self._env.observation_len
         self._observation_space = spaces.Box(-np.inf, np.inf, shape=(n,), dtype=np.float32)
@@ -177,6 +181,10 @@ class SharedPolicyEnv(gymnasium.Env):
         render_mode: Optional[str] = None,
     ):
         self._par = UwhuntParallelEnv(config=config, overrides=overrides, render_mode=render_mode)
+        if "target" in self._par.possible_agents:
+            raise ValueError(
+                'policy.target = "external" makes the target an agent of its own: use parallel_env'
+            )
         m = len(self._par.possible_agents)
         n = self._par._env.observation_len
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=(m, n), dtype=np.float32)
