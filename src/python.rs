@@ -37,7 +37,8 @@ fn step_error(e: EnvError) -> PyErr {
 /// The environment: `Env(config_toml="", overrides=[], record_to=None)`, with `overrides` as
 /// `--set` takes them (`"key=value"`); with `record_to`, the run of `run.episodes` episodes is
 /// recorded there (the file appears when the last one ends). `reset(seed=None)` returns every UUV's observation;
-/// `step(actions)` takes one action (0 to 14) per UUV and returns
+/// `step(actions)` takes one action (0 to 14) per agent (`step_continuous`, with
+/// `policy.external_actions = "continuous"`, one (acceleration, turn) pair in [-1, 1]) and returns
 /// `(observations, rewards, terminated, truncated, outcome)`, `outcome` the episode's
 /// (`"capture"`, `"escape"`, `"collision"`, `"timeout"`) or `None` while it goes on.
 #[pyclass(name = "Env", module = "uwhunt._uwhunt", unsendable)]
@@ -96,20 +97,36 @@ impl PyEnv {
         self.env.reset(seed).map_err(step_error)
     }
 
-    #[allow(clippy::type_complexity)]
-    fn step(
-        &mut self,
-        actions: Vec<usize>,
-    ) -> PyResult<(Vec<Vec<f32>>, Vec<f64>, bool, bool, Option<&'static str>)> {
-        let s = self.env.step(&actions).map_err(step_error)?;
-        Ok((
-            s.observations,
-            s.rewards,
-            s.terminated,
-            s.truncated,
-            s.end.map(|e| e.outcome.as_str()),
-        ))
+    /// `"discrete"` or `"continuous"`: the config's `policy.external_actions`, which of
+    /// `step` and `step_continuous` the environment takes.
+    #[getter]
+    fn external_actions(&self) -> &'static str {
+        self.env.external_actions().as_str()
     }
+
+    fn step(&mut self, actions: Vec<usize>) -> PyResult<StepTuple> {
+        step_tuple(self.env.step(&actions))
+    }
+
+    /// `step` with continuous actions: one (acceleration, turn) pair per agent, each in
+    /// [-1, 1] (scaled by the vehicle's limits).
+    fn step_continuous(&mut self, actions: Vec<[f64; 2]>) -> PyResult<StepTuple> {
+        step_tuple(self.env.step_continuous(&actions))
+    }
+}
+
+/// `(observations, rewards, terminated, truncated, outcome)`.
+type StepTuple = (Vec<Vec<f32>>, Vec<f64>, bool, bool, Option<&'static str>);
+
+fn step_tuple(step: Result<crate::experiment::env::EnvStep, EnvError>) -> PyResult<StepTuple> {
+    let s = step.map_err(step_error)?;
+    Ok((
+        s.observations,
+        s.rewards,
+        s.terminated,
+        s.truncated,
+        s.end.map(|e| e.outcome.as_str()),
+    ))
 }
 
 /// A recording's messages on one channel, streamed: `Reader(path, channel="/sim/step")`

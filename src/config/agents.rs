@@ -231,6 +231,39 @@ pub struct PolicyCfg {
     pub target: TargetPolicyKind,
     /// `pursuit` steers away from other UUVs believed closer than this (0: pure pursuit).
     pub pursuit_separation_m: f64,
+    /// The actions an external agent gives (the Python environment's action space). Only the
+    /// environment reads it: a recording holds the commands the actions became, so `record`,
+    /// `replay` and the other policies ignore it.
+    pub external_actions: ExternalActions,
+}
+
+/// The action space of an agent driven from outside (`policy.external_actions`, issue 14).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ExternalActions {
+    /// The DQN's 15 actions (3 accelerations by 5 turns).
+    Discrete,
+    /// (acceleration, turn) in [-1, 1] each, scaled by the vehicle's `max_accel_mps2` and
+    /// `turn_range_rad`: the continuous hull of the discrete actions.
+    Continuous,
+}
+
+impl ExternalActions {
+    /// The config's spelling.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            ExternalActions::Discrete => "discrete",
+            ExternalActions::Continuous => "continuous",
+        }
+    }
+
+    /// The other one.
+    pub fn other(self) -> ExternalActions {
+        match self {
+            ExternalActions::Discrete => ExternalActions::Continuous,
+            ExternalActions::Continuous => ExternalActions::Discrete,
+        }
+    }
 }
 
 impl Default for PolicyCfg {
@@ -239,6 +272,7 @@ impl Default for PolicyCfg {
             hunters: HunterPolicyKind::Pursuit,
             target: TargetPolicyKind::Flee,
             pursuit_separation_m: 12.0,
+            external_actions: ExternalActions::Discrete,
         }
     }
 }

@@ -1,7 +1,9 @@
 //! An environment over the event-time world for a learner outside the program (the Python
 //! front of issue 14 builds on it): one step is one decision slot of the same world `record`
 //! runs, acoustic delays, losses, collisions and disturbances included. The hunters' commands
-//! come from the caller as the DQN's actions (15, [`action_command`]); the target's from its
+//! come from the caller, as the DQN's actions (15, [`action_command`]; [`Env::step`]) or, with
+//! `policy.external_actions = "continuous"`, as (acceleration, turn) in [-1, 1] scaled by the
+//! vehicle's limits ([`continuous_command`]; [`Env::step_continuous`]); the target's from its
 //! configured policy. Each UUV observes what the DQN observes ([`observe`]: its own state and
 //! its beliefs of the others, with their ages, scaled).
 //!
@@ -15,7 +17,7 @@
 //! `reward.individual_progress`). An episode ends `terminated` by capture, escape or
 //! collision, `truncated` by the slot limit.
 
-use crate::config::{Config, HunterPolicyKind, TargetPolicyKind};
+use crate::config::{Config, ExternalActions, HunterPolicyKind, TargetPolicyKind};
 use crate::core::policy::Policy;
 use crate::core::rng::Stream;
 use crate::core::world::{Episode, NullSink, RunAccumulator, Sim, Sink, SlotResult};
@@ -41,8 +43,19 @@ pub enum EnvError {
     Target(#[from] ModelError),
     #[error("{got} actions for {want} UUVs: one per UUV")]
     ActionCount { got: usize, want: usize },
-    #[error("action {action} of UUV {uuv} is out of range: 0 to {}", NUM_ACTIONS - 1)]
+    #[error("action {action} of agent {uuv} is out of range: 0 to {}", NUM_ACTIONS - 1)]
     Action { uuv: usize, action: usize },
+    #[error(
+        "action ({}, {}) of agent {uuv} is outside the action space: acceleration and turn in [-1, 1] (gymnasium.wrappers.ClipAction clips a policy's)",
+        action[0], action[1]
+    )]
+    ContinuousAction { uuv: usize, action: [f64; 2] },
+    #[error(
+        "policy.external_actions = \"{}\": {} actions were given",
+        configured.as_str(),
+        configured.other().as_str()
+    )]
+    ActionSpace { configured: ExternalActions },
     #[error("no episode is running: call reset first (after an episode ends, too)")]
     NotRunning,
 }
@@ -216,31 +229,68 @@ impl Env {
         Ok(observations)
     }
 
-    /// One decision slot: `actions[i]` is agent i's action (0 to 14; the UUVs, then an
-    /// external target). Returns the observations at the next boundary, the slot's rewards
-    /// (an external target's is the negative of the hunters' team reward) and whether the
-    /// episode ended.
+    /// Which actions [`Env::step`] and [`Env::step_continuous`] take: the config's
+    /// `policy.external_actions`.
+    pub fn external_actions(&self) -> ExternalActions {
+        self.cfg.policy.external_actions
+    }
+
+    /// One decision slot with the DQN's actions (`policy.external_actions = "discrete"`):
+    /// `actions[i]` is agent i's action (0 to 14; the UUVs, then an external target). Returns
+    /// the observations at the next boundary, the slot's rewards (an external target's is the
+    /// negative of the hunters' team reward) and whether the episode ended. A refused step
+    /// changes nothing.
     pub fn step(&mut self, actions: &[usize]) -> Result<EnvStep, EnvError> {
+        self.check_actions(ExternalActions::Discrete, actions.len())?;
+        if let Some((uuv, &action)) = actions.iter().enumerate().find(|(_, a)| **a >= NUM_ACTIONS) {
+            return Err(EnvError::Action { uuv, action });
+        }
+        let sim = &self.sim;
+        let raw = (actions.iter().enumerate())
+            .map(|(i, &a)| action_command(a, sim.params(i)))
+            .collect();
+        self.step_commands(raw)
+    }
+
+    /// [`Env::step`] with continuous actions (`policy.external_actions = "continuous"`):
+    /// `actions[i]` is agent i's (acceleration, turn), each in [-1, 1] (refused outside it, and
+    /// when not finite), as [`continuous_command`] maps them.
+    pub fn step_continuous(&mut self, actions: &[[f64; 2]]) -> Result<EnvStep, EnvError> {
+        self.check_actions(ExternalActions::Continuous, actions.len())?;
+        let outside = |a: &[f64; 2]| a.iter().any(|x| !(-1.0..=1.0).contains(x));
+        if let Some((uuv, &action)) = actions.iter().enumerate().find(|(_, a)| outside(a)) {
+            return Err(EnvError::ContinuousAction { uuv, action });
+        }
+        let sim = &self.sim;
+        let raw = (actions.iter().enumerate())
+            .map(|(i, &a)| continuous_command(a, sim.params(i)))
+            .collect();
+        self.step_commands(raw)
+    }
+
+    /// Refuses the other action space's actions and a wrong count of them.
+    fn check_actions(&self, given: ExternalActions, count: usize) -> Result<(), EnvError> {
+        let configured = self.cfg.policy.external_actions;
+        if given != configured {
+            return Err(EnvError::ActionSpace { configured });
+        }
+        let want = self.num_agents();
+        if count != want {
+            return Err(EnvError::ActionCount { got: count, want });
+        }
+        Ok(())
+    }
+
+    /// One decision slot with the agents' commands (the UUVs', then an external target's).
+    fn step_commands(&mut self, mut raw: Vec<Command>) -> Result<EnvStep, EnvError> {
         let sim = &self.sim;
         let m = sim.num_uuvs;
         let external_target = self.cfg.policy.target == TargetPolicyKind::External;
         let agents = m + usize::from(external_target);
-        if actions.len() != agents {
-            return Err(EnvError::ActionCount {
-                got: actions.len(),
-                want: agents,
-            });
-        }
-        if let Some((uuv, &action)) = actions.iter().enumerate().find(|(_, a)| **a >= NUM_ACTIONS) {
-            return Err(EnvError::Action { uuv, action });
-        }
         let run = self.running.as_mut().ok_or(EnvError::NotRunning)?;
         if run.at.end.is_none() {
             // The nodes decide in node order from the one policy stream, as in a recorded
             // run: the UUVs (the caller's actions draw nothing), then the target.
-            let mut raw: Vec<Command> = (0..agents)
-                .map(|i| action_command(actions[i], sim.params(i)))
-                .collect();
             if !external_target {
                 raw.push(
                     run.target
@@ -314,6 +364,16 @@ impl Env {
     }
 }
 
+/// The command of a continuous action: `action[0] * max_accel_mps2` and
+/// `action[1] * turn_range_rad` (each factor in [-1, 1]), so the DQN's 15 actions are 15 of its
+/// points: (-1, 0, 1) by (-1, -0.5, 0, 0.5, 1).
+pub fn continuous_command(action: [f64; 2], p: &crate::core::vehicle::VehicleParams) -> Command {
+    Command {
+        accel_mps2: action[0] * p.max_accel_mps2,
+        dpsi_rad: action[1] * p.turn_range_rad,
+    }
+}
+
 fn infallible<T>(r: Result<T, std::convert::Infallible>) -> T {
     match r {
         Ok(v) => v,
@@ -347,11 +407,39 @@ mod tests {
 
     /// A fixed action sequence (a function of the step and the UUV).
     fn play(env: &mut Env, seed: Option<u64>) -> Played {
+        play_with(env, seed, |env, k| {
+            let actions: Vec<usize> = (0..env.num_uuvs()).map(|i| (k * 7 + i * 3) % 15).collect();
+            env.step(&actions)
+        })
+    }
+
+    /// A continuous action sequence off the grid of the discrete actions (exact in f64, and
+    /// so the same computed in Python, and in f32 as a Box gives them): ((k*3 + i) % 9 / 4 - 1,
+    /// (k*5 + 2i) % 17 / 8 - 1).
+    fn play_continuous(env: &mut Env, seed: Option<u64>) -> Played {
+        play_with(env, seed, |env, k| {
+            let actions: Vec<[f64; 2]> = (0..env.num_uuvs())
+                .map(|i| {
+                    [
+                        ((k * 3 + i) % 9) as f64 / 4.0 - 1.0,
+                        ((k * 5 + 2 * i) % 17) as f64 / 8.0 - 1.0,
+                    ]
+                })
+                .collect();
+            env.step_continuous(&actions)
+        })
+    }
+
+    /// Plays an episode with `step(env, k)` as the k-th step.
+    fn play_with(
+        env: &mut Env,
+        seed: Option<u64>,
+        mut step: impl FnMut(&mut Env, usize) -> Result<EnvStep, EnvError>,
+    ) -> Played {
         let mut obs = vec![env.reset(seed).expect("not recording")];
         let mut rewards = Vec::new();
         for k in 0.. {
-            let actions: Vec<usize> = (0..env.num_uuvs()).map(|i| (k * 7 + i * 3) % 15).collect();
-            let s = env.step(&actions).expect("valid actions");
+            let s = step(env, k).expect("valid actions");
             rewards.push(s.rewards);
             if let Some(end) = s.end {
                 assert_eq!(
@@ -365,6 +453,23 @@ mod tests {
             obs.push(s.observations);
         }
         unreachable!()
+    }
+
+    /// FNV-1a 64 of every observation's f32 bits and every reward's f64 bits (little-endian,
+    /// in step order).
+    fn digest((obs, rewards, _): &Played) -> u64 {
+        let mut bytes = Vec::new();
+        for (k, o) in obs.iter().enumerate() {
+            for x in o.iter().flatten() {
+                bytes.extend_from_slice(&x.to_bits().to_le_bytes());
+            }
+            if let Some(r) = rewards.get(k) {
+                for x in r {
+                    bytes.extend_from_slice(&x.to_bits().to_le_bytes());
+                }
+            }
+        }
+        crate::hash::fnv1a64(&bytes)
     }
 
     #[test]
@@ -382,28 +487,25 @@ mod tests {
         assert_eq!(a[0][0].len(), env().observation_len());
     }
 
-    /// FNV-1a 64 of every observation's f32 bits and every reward's f64 bits (little-endian,
-    /// in step order) of [`play`] with seed 5 on the default config at 40 slots. The Python
+    /// [`digest`] of [`play`] with seed 5 on the default config at 40 slots. The Python
     /// package's test (`tests/python/test_env.py`) computes the same digest from Python: the
     /// two sides step the same world bit for bit. A change of the world changes it in both.
     const PINNED_PLAY_DIGEST: u64 = 0x8ba0_7467_d257_89e2;
 
+    /// [`digest`] of [`play_continuous`] with seed 5 at 40 slots, continuous actions; pinned
+    /// in the Python test too.
+    const PINNED_CONTINUOUS_DIGEST: u64 = 0xa1e8_c7f8_6060_c1e0;
+
     #[test]
     fn a_pinned_action_sequence_gives_pinned_bits() {
-        let (obs, rewards, _) = play(&mut env(), Some(5));
-        let mut bytes = Vec::new();
-        for (k, o) in obs.iter().enumerate() {
-            for x in o.iter().flatten() {
-                bytes.extend_from_slice(&x.to_bits().to_le_bytes());
-            }
-            if let Some(r) = rewards.get(k) {
-                for x in r {
-                    bytes.extend_from_slice(&x.to_bits().to_le_bytes());
-                }
-            }
-        }
-        let digest = crate::hash::fnv1a64(&bytes);
-        assert_eq!(digest, PINNED_PLAY_DIGEST, "digest {digest:#018x}");
+        let d = digest(&play(&mut env(), Some(5)));
+        assert_eq!(d, PINNED_PLAY_DIGEST, "digest {d:#018x}");
+        let mut cfg = Config::default();
+        cfg.scenario.max_slots = 40;
+        cfg.policy.external_actions = ExternalActions::Continuous;
+        let mut c = Env::new(&cfg).expect("a scripted target");
+        let d = digest(&play_continuous(&mut c, Some(5)));
+        assert_eq!(d, PINNED_CONTINUOUS_DIGEST, "continuous digest {d:#018x}");
     }
 
     #[test]
@@ -462,5 +564,88 @@ mod tests {
         ));
         bad[1] = 14;
         assert!(e.step(&bad).is_ok(), "a refused step changed nothing");
+    }
+
+    /// The continuous action of discrete action `a`: (a / 5 - 1, (a % 5 - 2) / 2).
+    fn grid_point(a: usize) -> [f64; 2] {
+        [(a / 5) as f64 - 1.0, ((a % 5) as f64 - 2.0) / 2.0]
+    }
+
+    #[test]
+    fn continuous_actions_at_the_grid_points_play_the_discrete_ones() {
+        let mut cfg = Config::default();
+        cfg.scenario.max_slots = 40;
+        cfg.policy.external_actions = ExternalActions::Continuous;
+        let mut c = Env::new(&cfg).expect("a scripted target");
+        assert_eq!(c.external_actions(), ExternalActions::Continuous);
+        let mut d = env();
+        let first = c.reset(Some(5)).expect("not recording");
+        assert_eq!(first, d.reset(Some(5)).expect("not recording"));
+        for a in 0..NUM_ACTIONS {
+            let p = d.sim.params(0);
+            assert_eq!(continuous_command(grid_point(a), p), action_command(a, p));
+        }
+        for k in 0.. {
+            let actions: Vec<usize> = (0..d.num_uuvs()).map(|i| (k * 7 + i * 3) % 15).collect();
+            let points: Vec<[f64; 2]> = actions.iter().map(|&a| grid_point(a)).collect();
+            let (sd, sc) = (d.step(&actions), c.step_continuous(&points));
+            let (sd, sc) = (sd.expect("valid"), sc.expect("valid"));
+            assert_eq!(sd, sc, "step {k}");
+            if sd.end.is_some() {
+                break;
+            }
+        }
+        // Between the grid points: another command, another episode.
+        c.reset(Some(5)).expect("not recording");
+        d.reset(Some(5)).expect("not recording");
+        let m = c.num_uuvs();
+        let s = c.step_continuous(&vec![[0.3, -0.7]; m]).expect("in range");
+        assert_ne!(
+            s.observations,
+            d.step(&vec![7; m]).expect("valid").observations
+        );
+    }
+
+    #[test]
+    fn continuous_actions_outside_the_box_and_the_other_space_are_refused() {
+        let mut cfg = Config::default();
+        cfg.policy.external_actions = ExternalActions::Continuous;
+        let mut c = Env::new(&cfg).expect("a scripted target");
+        let m = c.num_uuvs();
+        c.reset(Some(1)).expect("not recording");
+        assert!(matches!(
+            c.step(&vec![0; m]),
+            Err(EnvError::ActionSpace {
+                configured: ExternalActions::Continuous
+            })
+        ));
+        assert!(matches!(
+            env().step_continuous(&vec![[0.0; 2]; m]),
+            Err(EnvError::ActionSpace {
+                configured: ExternalActions::Discrete
+            })
+        ));
+        for bad in [
+            [1.01, 0.0],
+            [0.0, -1.5],
+            [f64::NAN, 0.0],
+            [0.0, f64::INFINITY],
+        ] {
+            let mut actions = vec![[1.0, -1.0]; m];
+            actions[2] = bad;
+            let e = c.step_continuous(&actions).expect_err("outside the box");
+            assert!(
+                matches!(e, EnvError::ContinuousAction { uuv: 2, .. }),
+                "{e}"
+            );
+        }
+        assert!(matches!(
+            c.step_continuous(&vec![[0.0; 2]; m + 1]),
+            Err(EnvError::ActionCount { .. })
+        ));
+        assert!(
+            c.step_continuous(&vec![[1.0, -1.0]; m]).is_ok(),
+            "refused steps changed nothing"
+        );
     }
 }

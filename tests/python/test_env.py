@@ -3,6 +3,7 @@ parallel_api_test and parallel_seed_test) and against the Rust side, bit for bit
 
 import struct
 
+import gymnasium
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
@@ -13,6 +14,8 @@ import uwhunt
 # The Rust test `experiment::env::tests::a_pinned_action_sequence_gives_pinned_bits` pins the
 # same digest of the same action sequence: both sides step the same world bit for bit.
 PINNED_PLAY_DIGEST = 0x8BA07467D25789E2
+# ... and of its continuous sequence (`play_continuous`).
+PINNED_CONTINUOUS_DIGEST = 0xA1E8C7F86060C1E0
 
 
 def fnv1a64(data: bytes) -> int:
@@ -82,21 +85,78 @@ def test_gymnasium_check_env_on_the_shared_policy_wrapper():
     assert info["outcome"] in ("capture", "escape", "collision", "timeout")
 
 
-def test_the_same_actions_give_the_rust_sides_bits():
-    env = small_env()
+def play_digest(env, action):
+    """The Rust tests' digest: every observation's f32 bits and every reward's f64 bits."""
     obs, _ = env.reset(seed=5)
     data = bytearray()
     for k in range(10_000):
         for a in env.possible_agents:
             data += obs[a].astype("<f4").tobytes()
-        actions = {a: (k * 7 + i * 3) % 15 for i, a in enumerate(env.possible_agents)}
+        actions = {a: action(k, i) for i, a in enumerate(env.possible_agents)}
         obs, rewards, terms, truncs, infos = env.step(actions)
         for a in env.possible_agents:
             data += struct.pack("<d", rewards[a])
         if any(terms.values()) or any(truncs.values()):
             assert infos["uuv_0"]["outcome"] in ("capture", "escape", "collision", "timeout")
             break
-    assert fnv1a64(bytes(data)) == PINNED_PLAY_DIGEST, hex(fnv1a64(bytes(data)))
+    return fnv1a64(bytes(data))
+
+
+def test_the_same_actions_give_the_rust_sides_bits():
+    digest = play_digest(small_env(), lambda k, i: (k * 7 + i * 3) % 15)
+    assert digest == PINNED_PLAY_DIGEST, hex(digest)
+
+
+def continuous_env(**kw):
+    return uwhunt.parallel_env(
+        overrides={"scenario.max_slots": 40, "policy.external_actions": "continuous"}, **kw
+    )
+
+
+def test_continuous_actions_give_the_rust_sides_bits_and_pass_the_conformance_tests():
+    env = continuous_env()
+    assert env.action_space("uuv_0") == gymnasium.spaces.Box(-1.0, 1.0, (2,), np.float32)
+    parallel_api_test(continuous_env(), num_cycles=200)
+    parallel_seed_test(continuous_env, num_cycles=200)
+    # The Rust side's continuous sequence, as float32 arrays (exact).
+    def action(k, i):
+        return np.array(
+            [((k * 3 + i) % 9) / 4.0 - 1.0, ((k * 5 + 2 * i) % 17) / 8.0 - 1.0], dtype=np.float32
+        )
+
+    digest = play_digest(continuous_env(), action)
+    assert digest == PINNED_CONTINUOUS_DIGEST, hex(digest)
+    # The discrete actions are grid points of the box: the same episode, bit for bit.
+    grid = lambda k, i: [((k * 7 + i * 3) % 15) // 5 - 1.0, (((k * 7 + i * 3) % 15) % 5 - 2) / 2.0]
+    assert play_digest(continuous_env(), grid) == PINNED_PLAY_DIGEST
+    env.reset(seed=1)
+    with pytest.raises(ValueError, match="outside the action space"):
+        env.step({a: [1.5, 0.0] for a in env.agents})
+    with pytest.raises(ValueError, match="not \\(acceleration, turn\\)"):
+        env.step({a: [0.5] for a in env.agents})
+    gym = uwhunt.gym_env(overrides={"scenario.max_slots": 40, "policy.external_actions": "continuous"})
+    assert gym.action_space.shape == (3, 2)
+    check_env(gym, skip_render_check=True)
+
+
+def test_a_continuous_recording_replays_with_exit_0(tmp_path):
+    import subprocess
+
+    path = tmp_path / "continuous.mcap"
+    env = uwhunt.parallel_env(
+        overrides={
+            "scenario.max_slots": 40,
+            "policy.external_actions": "continuous",
+            "run.episodes": 1,
+        },
+        record_to=path,
+    )
+    env.reset(seed=4)
+    while env.agents:
+        env.step({a: env.action_space(a).sample() for a in env.agents})
+    done = subprocess.run([uwhunt_binary(), "replay", str(path)], capture_output=True, text=True)
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert 'external_actions = "continuous"' in uwhunt.Reader(str(path)).run_start["config_toml"]
 
 
 def test_spaces_and_observations():

@@ -10,7 +10,11 @@ its configured policy.
   sees (its own state and its beliefs of the others with their ages, scaled by the sensing
   radius, the top speed and the age scale), as float32. The bounds are (-inf, inf): the values
   are scaled to about [-2, 2] but not clipped, since a belief can be far off.
-- Actions: ``Discrete(15)``, the DQN's (3 accelerations x 5 turns).
+- Actions: ``Discrete(15)``, the DQN's (3 accelerations x 5 turns); with
+  ``policy.external_actions = "continuous"``, ``Box(-1, 1, (2,), float32)``: (acceleration,
+  turn), scaled by the vehicle's ``max_accel_mps2`` and ``turn_range_rad`` (the discrete
+  actions are 15 of its points). An action outside the box is refused (``ValueError``), not
+  clipped: wrap the environment in ``ClipAction`` for a policy whose actions can leave it.
 - Rewards: the shaped per-slot reward (SPEC 10), each UUV's own with
   ``reward.individual_progress``.
 - An episode ends ``terminated`` by capture, escape or collision, ``truncated`` by the slot
@@ -108,7 +112,11 @@ class UwhuntParallelEnv(ParallelEnv):
         self.agents: list = []
         n = self._env.observation_len
         self._observation_space = spaces.Box(-np.inf, np.inf, shape=(n,), dtype=np.float32)
-        self._action_space = spaces.Discrete(NUM_ACTIONS)
+        self._continuous = self._env.external_actions == "continuous"
+        if self._continuous:
+            self._action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+        else:
+            self._action_space = spaces.Discrete(NUM_ACTIONS)
         self._observation_spaces = {a: self._observation_space for a in self.possible_agents}
         self._action_spaces = {a: self._action_space for a in self.possible_agents}
 
@@ -147,8 +155,12 @@ class UwhuntParallelEnv(ParallelEnv):
         missing = [a for a in self.agents if a not in actions]
         if missing:
             raise ValueError(f"no action for {', '.join(missing)}")
-        acts = [int(actions[a]) for a in self.agents]
-        observations, rewards, terminated, truncated, outcome = self._env.step(acts)
+        if self._continuous:
+            pairs = [_pair(a, actions[a]) for a in self.agents]
+            observations, rewards, terminated, truncated, outcome = self._env.step_continuous(pairs)
+        else:
+            acts = [int(actions[a]) for a in self.agents]
+            observations, rewards, terminated, truncated, outcome = self._env.step(acts)
         agents = self.agents
         obs = self._obs(observations)
         rew = {a: float(r) for a, r in zip(agents, rewards)}
@@ -166,11 +178,21 @@ class UwhuntParallelEnv(ParallelEnv):
         pass
 
 
+def _pair(agent: str, action: Any):
+    """A continuous action as the (acceleration, turn) pair of floats the Rust side takes
+    (float32 to float64 is exact)."""
+    v = np.asarray(action, dtype=np.float64).reshape(-1)
+    if v.shape != (2,):
+        raise ValueError(f"action of {agent}: {v.size} values, not (acceleration, turn)")
+    return (float(v[0]), float(v[1]))
+
+
 class SharedPolicyEnv(gymnasium.Env):
     """One policy for every UUV, as a single-agent Gymnasium environment (Stable-Baselines3 and
     the like): the observation stacks the UUVs' (shape (M, n), float32), the action is one
-    DQN action per UUV (``MultiDiscrete([15] * M)``), the reward the mean of the UUVs' (the
-    team's reward). Seeds as in the ``ParallelEnv``."""
+    DQN action per UUV (``MultiDiscrete([15] * M)``; with ``policy.external_actions =
+    "continuous"`` a ``Box(-1, 1, (M, 2), float32)``, a row per UUV), the reward the mean of the
+    UUVs' (the team's reward). Seeds as in the ``ParallelEnv``."""
 
     metadata = {"render_modes": []}
 
@@ -188,7 +210,10 @@ class SharedPolicyEnv(gymnasium.Env):
         m = len(self._par.possible_agents)
         n = self._par._env.observation_len
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=(m, n), dtype=np.float32)
-        self.action_space = spaces.MultiDiscrete([NUM_ACTIONS] * m)
+        if self._par._continuous:
+            self.action_space = spaces.Box(-1.0, 1.0, shape=(m, 2), dtype=np.float32)
+        else:
+            self.action_space = spaces.MultiDiscrete([NUM_ACTIONS] * m)
         self.render_mode = None
 
     def _stack(self, obs: Dict[str, np.ndarray]) -> np.ndarray:
@@ -201,10 +226,16 @@ class SharedPolicyEnv(gymnasium.Env):
 
     def step(self, action):
         agents = self._par.possible_agents
-        flat = np.asarray(action).reshape(-1)
-        if flat.shape != (len(agents),):
-            raise ValueError(f"{flat.size} actions for {len(agents)} UUVs: one per UUV")
-        acts = {a: int(x) for a, x in zip(agents, flat)}
+        if self._par._continuous:
+            rows = np.asarray(action, dtype=np.float64)
+            if rows.shape != (len(agents), 2):
+                raise ValueError(f"actions of shape {rows.shape} for {len(agents)} UUVs: ({len(agents)}, 2)")
+            acts = {a: row for a, row in zip(agents, rows)}
+        else:
+            flat = np.asarray(action).reshape(-1)
+            if flat.shape != (len(agents),):
+                raise ValueError(f"{flat.size} actions for {len(agents)} UUVs: one per UUV")
+            acts = {a: int(x) for a, x in zip(agents, flat)}
         obs, rewards, terms, truncs, infos = self._par.step(acts)
         reward = float(np.mean([rewards[a] for a in agents]))
         return self._stack(obs), reward, terms[agents[0]], truncs[agents[0]], infos[agents[0]]
