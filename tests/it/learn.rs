@@ -169,7 +169,7 @@ fn model_hash_is_pinned_on_every_path() {
     );
 }
 
-const PINNED_MODEL_HASH: &str = "06b961d1817cf320";
+const PINNED_MODEL_HASH: &str = "bf81b2ed72f44c11";
 
 /// The trained weights alone (the model hash also covers the config and program version the
 /// model file embeds, which change when the config gains a key): pinned so that a change of
