@@ -3,7 +3,6 @@
 //! must point one way (a layer uses only layers above it).
 
 use std::collections::BTreeMap;
-use std::path::Path;
 
 use crate::repo;
 
@@ -93,25 +92,6 @@ fn violations(
     bad
 }
 
-fn source_files(dir: &Path, root: &Path, out: &mut Vec<(String, String)>) {
-    for e in std::fs::read_dir(dir).expect("src/ lists") {
-        let p = e.expect("an entry").path();
-        if p.is_dir() {
-            source_files(&p, root, out);
-        } else if p.extension().is_some_and(|x| x == "rs") {
-            let rel = p
-                .strip_prefix(root)
-                .expect("under src/")
-                .to_string_lossy()
-                .replace('\\', "/");
-            // lib.rs declares the modules and main.rs uses the library from outside.
-            if rel != "lib.rs" && rel != "main.rs" {
-                out.push((rel, std::fs::read_to_string(&p).expect("source text")));
-            }
-        }
-    }
-}
-
 #[test]
 fn the_layer_table_points_one_way() {
     let doc = std::fs::read_to_string(repo().join("ARCHITECTURE.md")).expect("ARCHITECTURE.md");
@@ -132,9 +112,11 @@ fn the_layer_table_points_one_way() {
 fn every_import_of_src_follows_the_layers() {
     let doc = std::fs::read_to_string(repo().join("ARCHITECTURE.md")).expect("ARCHITECTURE.md");
     let table = layer_table(&doc);
-    let mut files = Vec::new();
-    let root = repo().join("src");
-    source_files(&root, &root, &mut files);
+    // lib.rs declares the modules and main.rs uses the library from outside.
+    let files: Vec<(String, String)> = crate::source_files()
+        .into_iter()
+        .filter(|(rel, _)| rel != "lib.rs" && rel != "main.rs")
+        .collect();
     assert!(files.len() > 30, "src/ read");
     let e = edges(&files);
     assert!(

@@ -25,6 +25,28 @@ pub fn repo() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
+/// Every `.rs` file under `src/` as (its path relative to `src/`, with `/`, and its text),
+/// sorted by path: what the layer and size checks read.
+pub fn source_files() -> Vec<(String, String)> {
+    fn walk(dir: &std::path::Path, root: &std::path::Path, out: &mut Vec<(String, String)>) {
+        for e in std::fs::read_dir(dir).expect("src/ lists") {
+            let p = e.expect("an entry").path();
+            if p.is_dir() {
+                walk(&p, root, out);
+            } else if p.extension().is_some_and(|x| x == "rs") {
+                let rel = p.strip_prefix(root).expect("under src/");
+                let rel = rel.to_string_lossy().replace('\\', "/");
+                out.push((rel, std::fs::read_to_string(&p).expect("source text")));
+            }
+        }
+    }
+    let root = repo().join("src");
+    let mut files = Vec::new();
+    walk(&root, &root, &mut files);
+    files.sort();
+    files
+}
+
 /// The shared data folder beside the checkout (`../shared/data`). It must exist: CI lays it
 /// there, and a missing folder is a failure, not a skip.
 pub fn shared_data() -> PathBuf {

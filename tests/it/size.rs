@@ -4,7 +4,6 @@
 //! longer over its limit fails too, so the table stays true.
 
 use std::collections::BTreeSet;
-use std::path::Path;
 
 use crate::repo;
 
@@ -228,30 +227,11 @@ fn exceptions(doc: &str) -> BTreeSet<(String, String)> {
         .collect()
 }
 
-fn source_files(dir: &Path, root: &Path, out: &mut Vec<(String, String)>) {
-    for e in std::fs::read_dir(dir).expect("src/ lists") {
-        let p = e.expect("an entry").path();
-        if p.is_dir() {
-            source_files(&p, root, out);
-        } else if p.extension().is_some_and(|x| x == "rs") {
-            let rel = p
-                .strip_prefix(root)
-                .expect("under src/")
-                .to_string_lossy()
-                .replace('\\', "/");
-            out.push((rel, std::fs::read_to_string(&p).expect("source text")));
-        }
-    }
-}
-
 #[test]
 fn files_and_functions_keep_their_limits_or_are_named_exceptions() {
     let doc = std::fs::read_to_string(repo().join("ARCHITECTURE.md")).expect("ARCHITECTURE.md");
     let allowed = exceptions(&doc);
-    let mut files = Vec::new();
-    let root = repo().join("src");
-    source_files(&root, &root, &mut files);
-    files.sort();
+    let files = crate::source_files();
     let mut found = BTreeSet::new();
     let mut bad = Vec::new();
     for (rel, text) in &files {
