@@ -36,8 +36,9 @@ impl std::fmt::Debug for Hunters {
 /// The commands of a run driven from outside, slot by slot in the order they were applied (a
 /// recording's `/sim/step` commands: `record` implements it over a file).
 pub trait CommandTape: Send + Sync {
-    /// Moves on to the next slot; false when the tape has run out.
-    fn advance(&self) -> bool;
+    /// Moves on to the next slot. A tape that has run out (or cannot be read further) holds
+    /// no commands: the caller's own reading of the same source names the cause.
+    fn advance(&self);
     /// Node `node`'s command in the current slot (zero when the tape has run out).
     fn command(&self, node: usize) -> Command;
 }

@@ -230,26 +230,26 @@ impl<R: Read> RecordedCommands<R> {
 
 impl<R: Read + Send> crate::policies::CommandTape for RecordedCommands<R> {
     /// A damaged or undecodable message ends the tape: the comparison names it.
-    fn advance(&self) -> bool {
+    fn advance(&self) {
         let Ok(mut guard) = self.inner.lock() else {
-            return false;
+            return;
         };
         let (rec, slot) = &mut *guard;
         slot.clear();
+        // A damaged file ends the tape here; the comparison's own reader names the damage.
         for m in rec.by_ref() {
-            let Ok(m) = m else { return false };
+            let Ok(m) = m else { return };
             if m.channel != Channel::SimStep {
                 continue;
             }
             let Ok(step) = rmp_serde::from_slice::<crate::msg::SimStep>(&m.data) else {
-                return false;
+                return;
             };
             if step.episode >= self.first_episode {
                 *slot = step.commands;
-                return true;
+                return;
             }
         }
-        false
     }
 
     fn command(&self, node: usize) -> crate::msg::Command {
