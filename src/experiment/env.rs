@@ -20,13 +20,13 @@
 use crate::config::{Config, ExternalActions, HunterPolicyKind, TargetPolicyKind};
 use crate::core::policy::Policy;
 use crate::core::rng::Stream;
-use crate::core::world::{Episode, NullSink, RunAccumulator, Sim, Sink, SlotResult};
+use crate::core::world::{Episode, RunAccumulator, Sim, Sink, SlotResult};
 use crate::learn::dqn::{
     ModelError, NUM_ACTIONS, ObsScale, action_command, observation_len, observe,
 };
 use crate::msg::{Command, EpisodeEnd, Message, Outcome};
 use crate::policies::Registry;
-use crate::record::AtomicRecording;
+use crate::record::{AtomicRecording, McapSink, RecordError};
 
 /// Why a step was refused.
 #[derive(Debug, thiserror::Error)]
@@ -202,23 +202,16 @@ impl Env {
         let e = self.next_episode;
         self.next_episode += 1;
         let sim = &self.sim;
-        let (episode, at) = match &mut self.recording {
-            Some(r) => {
-                if !r.started {
-                    r.started = true;
-                    let start = sim.run_start(false, None);
-                    r.file.sink.record(0, Message::RunStart(start))?;
-                }
-                let mut ep = Episode::begin(sim, e, self.t0_ns, &mut r.file.sink)?;
-                let at = ep.step(sim, &mut r.file.sink)?;
-                (ep, at)
-            }
-            None => {
-                let mut ep = infallible(Episode::begin(sim, e, self.t0_ns, &mut NullSink));
-                let at = infallible(ep.step(sim, &mut NullSink));
-                (ep, at)
-            }
-        };
+        if let Some(r) = &mut self.recording
+            && !r.started
+        {
+            r.started = true;
+            let start = sim.run_start(false, None);
+            r.file.sink.record(0, Message::RunStart(start))?;
+        }
+        let mut sink = EnvSink(self.recording.as_mut().map(|r| &mut r.file.sink));
+        let mut episode = Episode::begin(sim, e, self.t0_ns, &mut sink)?;
+        let at = episode.step(sim, &mut sink)?;
         let observations = observations(&self.sim, &self.scale, &at, self.num_agents());
         self.running = Some(Running {
             episode,
@@ -288,6 +281,7 @@ impl Env {
         let external_target = self.cfg.policy.target == TargetPolicyKind::External;
         let agents = m + usize::from(external_target);
         let run = self.running.as_mut().ok_or(EnvError::NotRunning)?;
+        let mut sink = EnvSink(self.recording.as_mut().map(|r| &mut r.file.sink));
         if run.at.end.is_none() {
             // The nodes decide in node order from the one policy stream, as in a recorded
             // run: the UUVs (the caller's actions draw nothing), then the target.
@@ -296,18 +290,15 @@ impl Env {
                     run.target
                         .decide(&run.at.observation(m), sim.params(m), &mut run.rng),
                 );
-                if let Some(r) = &mut self.recording
+                if sink.enabled()
                     && let Some(d) = run.target.take_diagnostics()
                 {
-                    run.episode.record_diagnostics(m, &d, &mut r.file.sink)?;
+                    run.episode.record_diagnostics(m, &d, &mut sink)?;
                 }
                 run.target.after_decisions();
             }
             run.episode.act(sim, &raw);
-            run.at = match &mut self.recording {
-                Some(r) => run.episode.step(sim, &mut r.file.sink)?,
-                None => infallible(run.episode.step(sim, &mut NullSink)),
-            };
+            run.at = run.episode.step(sim, &mut sink)?;
         }
         let at = &run.at;
         let terminal = at.end.is_some();
@@ -374,10 +365,26 @@ pub fn continuous_command(action: [f64; 2], p: &crate::core::vehicle::VehiclePar
     }
 }
 
-fn infallible<T>(r: Result<T, std::convert::Infallible>) -> T {
-    match r {
-        Ok(v) => v,
-        Err(never) => match never {},
+/// The sink of a step: the recording's when recording, else one that wants nothing (and so
+/// the world builds no records, as with [`crate::core::world::NullSink`]).
+struct EnvSink<'a>(Option<&'a mut McapSink<std::io::BufWriter<std::fs::File>>>);
+
+impl Sink for EnvSink<'_> {
+    type Error = RecordError;
+
+    fn enabled(&self) -> bool {
+        self.0.is_some()
+    }
+
+    fn substeps(&self) -> bool {
+        self.0.as_ref().is_some_and(|s| s.substeps())
+    }
+
+    fn record(&mut self, log_time_ns: u64, rec: Message) -> Result<(), RecordError> {
+        match &mut self.0 {
+            Some(s) => s.record(log_time_ns, rec),
+            None => Ok(()),
+        }
     }
 }
 
