@@ -4,7 +4,9 @@
 #   `uwhunt record` files end to end, check every CRC, decode every message, validate it against
 #   the schema embedded in the file, and compare the per-channel counts with `uwhunt info --json`;
 # - the Rerun CLI of `rerun-sdk` verifies the `.rrd` export of each, checks its entity paths and
-#   timelines, and compares two exports of the same file.
+#   timelines, and compares two exports of the same file;
+# - a copy of a golden with an extra channel, written by the Python `mcap` writer, passes info,
+#   replay and export, and a filtered copy is described and refused with what it lacks.
 #
 # Usage: tools/check-external.sh [UWHUNT_BINARY]
 # Without an argument it builds and uses the debug binary (the profile `cargo test` already
@@ -56,6 +58,10 @@ for f in "${files[@]}"; do
   "$bin" info "$f" --json > "$work/info.json"
   "$venv/bin/python" tools/check_external.py "$f" "$work/info.json"
 done
+
+# Another tool's channel beside a run (the Python mcap writer's copy with notes) and a filtered
+# copy: what info, replay and export make of them.
+"$venv/bin/python" tools/check_channels.py "$bin" recordings/acoustic-disturbed.mcap "$work"
 
 # The Rerun exports, read by the pinned Rerun CLI.
 "$venv/bin/rerun" analytics disable >/dev/null 2>&1 || true

@@ -118,7 +118,7 @@ pub(super) fn cmd_replay(file: &Path, episodes: Option<&str>, json: bool) -> Res
     use crate::record::replay::{ReplayError, replay_with_tape};
     let range = episodes.map(parse_episode_range).transpose()?;
     let f = std::fs::File::open(file).with_context(|| format!("cannot open {}", file.display()))?;
-    let recording = crate::record::Recording::open(std::io::BufReader::new(f))
+    let recording = crate::record::Recording::open_file(f)
         .with_context(|| format!("cannot replay {}", file.display()))?;
     let planned = match &range {
         Some(r) => u64::from(r.end.saturating_sub(r.start)),

@@ -57,6 +57,11 @@ pub enum ExportError {
     },
     #[error("rerun: {0}")]
     Rerun(String),
+    /// The file's summary says it holds nothing to draw (a filtered copy, say).
+    #[error(
+        "nothing to export: the file holds no /sim/step messages (the vehicles' states, slot by slot) and no /train/episode messages (a training's curves); uwhunt info lists what it holds"
+    )]
+    NothingToDraw,
     #[error(transparent)]
     Io(#[from] crate::record::IoError),
 }
@@ -354,7 +359,13 @@ pub fn export(
         move |source| ExportError::Io(f(source))
     };
     let file = std::fs::File::open(src).map_err(io("cannot open", src))?;
-    let recording = Recording::open(BufReader::new(file))?;
+    let recording = Recording::open_file(file)?;
+    if let Some(present) = recording.summary_channels()
+        && !present.contains(&Channel::SimStep)
+        && !present.contains(&Channel::TrainEpisode)
+    {
+        return Err(ExportError::NothingToDraw);
+    }
     let recording_id = format!("uwhunt-{:016x}", content_hash(src)?);
     let cfg = crate::config::Config::from_recorded_toml(&recording.run_start.config_toml)
         .map_err(|e| ExportError::Rerun(format!("the recorded config is refused: {e}")))?;

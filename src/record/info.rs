@@ -65,6 +65,10 @@ pub struct Report {
     pub channels: Vec<ChannelInfo>,
     pub metadata: Vec<String>,
     pub attachments: u64,
+    /// Channels that are not uwhunt's (another tool's, beside a run): replay and export skip
+    /// them.
+    #[serde(default)]
+    pub other_channels: Vec<String>,
     /// Whether this is a uwhunt recording, and if not, why not.
     pub uwhunt: bool,
     pub not_uwhunt_because: Option<String>,
@@ -85,6 +89,7 @@ pub fn describe(bytes: &[u8]) -> Result<Report, ReadError> {
         channels: Vec::new(),
         metadata: Vec::new(),
         attachments: 0,
+        other_channels: Vec::new(),
         uwhunt: false,
         not_uwhunt_because: None,
         run: None,
@@ -108,7 +113,6 @@ pub fn describe(bytes: &[u8]) -> Result<Report, ReadError> {
                 break;
             }
         };
-        let index = report.messages_intact;
         report.messages_intact += 1;
         first_t.get_or_insert(m.log_time);
         last_t = last_t.max(m.log_time);
@@ -129,10 +133,11 @@ pub fn describe(bytes: &[u8]) -> Result<Report, ReadError> {
             })
             .messages += 1;
         if tally.foreign.is_none() {
-            tally.message(index, ch, &schema, &m.data);
+            tally.message(ch, &schema, &m.data);
         }
     }
     report.channels = channels.into_values().collect();
+    report.other_channels = std::mem::take(&mut tally.other).into_iter().collect();
     let sim_duration_s = (last_t - first_t.unwrap_or(0)) as f64 / 1e9;
     conclude(&mut report, tally, sim_duration_s);
     Ok(report)
@@ -171,20 +176,30 @@ struct Tally {
     episodes_complete: u32,
     episodes_trained: u32,
     run_end: bool,
+    /// uwhunt messages read so far.
+    seen: u64,
+    /// Topics that are not uwhunt's.
+    other: std::collections::BTreeSet<String>,
 }
 
 impl Tally {
-    /// Reads message `index` on channel `ch` (its schema's name `schema`).
-    fn message(&mut self, index: u64, ch: &mcap::Channel, schema: &str, data: &[u8]) {
-        let known = Channel::from_topic(&ch.topic)
-            .filter(|c| c.spec().schema == schema && ch.message_encoding == "msgpack");
-        let Some(channel) = known else {
+    /// Reads a message on channel `ch` (its schema's name `schema`). Channels that are not
+    /// uwhunt's are noted and skipped; a uwhunt topic of another schema or encoding makes
+    /// the file foreign.
+    fn message(&mut self, ch: &mcap::Channel, schema: &str, data: &[u8]) {
+        let Some(channel) = Channel::from_topic(&ch.topic) else {
+            self.other.insert(ch.topic.clone());
+            return;
+        };
+        if channel.spec().schema != schema || ch.message_encoding != "msgpack" {
             self.foreign = Some(format!(
-                "channel {} (schema `{schema}`, encoding `{}`) is not a uwhunt channel",
+                "channel {} (schema `{schema}`, encoding `{}`) is not the uwhunt channel of that topic",
                 ch.topic, ch.message_encoding
             ));
             return;
-        };
+        }
+        let index = self.seen;
+        self.seen += 1;
         match channel {
             Channel::RunStart if index == 0 => match rmp_serde::from_slice::<RunStart>(data) {
                 Ok(rs) if rs.program == crate::msg::PROGRAM => self.run_start = Some(rs),
@@ -193,7 +208,7 @@ impl Tally {
             },
             _ if index == 0 => {
                 self.foreign = Some(format!(
-                    "the first message is on {}, not /run/start",
+                    "no /run/start: the first uwhunt message is on {}",
                     ch.topic
                 ))
             }
@@ -265,6 +280,8 @@ fn conclude(report: &mut Report, t: Tally, sim_duration_s: f64) {
         (None, None) => {
             report.not_uwhunt_because = Some(if report.messages_intact == 0 {
                 "the file holds no messages".into()
+            } else if t.seen == 0 {
+                "no uwhunt messages: its channels are another program's".into()
             } else {
                 "no /run/start message".into()
             })
@@ -316,6 +333,13 @@ impl Report {
                 s,
                 "  {:<20} {:>8} messages  schema {:?} ({}), encoding {}",
                 c.topic, c.messages, c.schema, c.schema_encoding, c.message_encoding
+            );
+        }
+        if !self.other_channels.is_empty() {
+            let _ = writeln!(
+                s,
+                "not uwhunt's (replay and export skip them): {}",
+                self.other_channels.join(", ")
             );
         }
         if !self.metadata.is_empty() {

@@ -30,7 +30,8 @@ pub use writer::{
     record_sim_to_path, record_sim_to_vec, write_raw_recording,
 };
 
-use std::io::Read;
+use std::collections::BTreeSet;
+use std::io::{Read, Seek, SeekFrom};
 
 use crate::msg::{Channel, RunStart};
 
@@ -46,6 +47,11 @@ pub enum ReadError {
     Foreign(String),
     #[error("damaged recording after {intact} intact messages: {what}")]
     Damaged { intact: u64, what: String },
+    /// The file's uwhunt messages do not start with a `/run/start` (a filtered copy, say).
+    #[error(
+        "no /run/start: the first uwhunt message is on {first}; the run's config, seed and versions are in /run/start, and replay and export need it (uwhunt info lists what the file holds)"
+    )]
+    NoRunStart { first: String },
     #[error("message {index} on {topic} does not decode as {schema}: {what}")]
     Decode {
         index: u64,
@@ -64,8 +70,9 @@ pub struct RawMessage {
 }
 
 /// Reads every message of a uwhunt recording held in memory, checking that it is one: the first
-/// message must be a `/run/start` from `uwhunt`, every topic must be a uwhunt channel with its
-/// schema and `msgpack` encoding. Returns the decoded `/run/start` and all raw messages.
+/// uwhunt message must be a `/run/start` from `uwhunt`, and every uwhunt topic must have its
+/// schema and `msgpack` encoding. Messages on other channels (an operator's notes written by
+/// another tool) are skipped. Returns the decoded `/run/start` and all uwhunt messages.
 pub fn read_messages(bytes: &[u8]) -> Result<(RunStart, Vec<RawMessage>), ReadError> {
     let rec = Recording::open(bytes)?;
     let run_start = rec.run_start.clone();
@@ -74,7 +81,9 @@ pub fn read_messages(bytes: &[u8]) -> Result<(RunStart, Vec<RawMessage>), ReadEr
 }
 
 /// A uwhunt recording read as a stream: memory stays bounded by one chunk, whatever the file's
-/// size. Yields every message, the `/run/start` first, checked as [`read_messages`] says.
+/// size. Yields every uwhunt message, the `/run/start` first, checked as [`read_messages`]
+/// says; messages on channels that are not uwhunt's are skipped (and counted in
+/// [`Recording::skipped`]), so their indexes count uwhunt's messages only.
 pub struct Recording<R: Read> {
     /// The decoded first message.
     pub run_start: RunStart,
@@ -82,6 +91,8 @@ pub struct Recording<R: Read> {
     inner: mcap::io::MessageReader<std::io::Chain<std::io::Cursor<Vec<u8>>, R>>,
     index: u64,
     done: bool,
+    skipped: std::collections::BTreeMap<String, u64>,
+    summary_channels: Option<BTreeSet<Channel>>,
 }
 
 impl<R: Read> Recording<R> {
@@ -113,15 +124,25 @@ impl<R: Read> Recording<R> {
             inner,
             index: 0,
             done: false,
+            skipped: std::collections::BTreeMap::new(),
+            summary_channels: None,
         };
-        let first = rec
-            .next_checked()
-            .ok_or_else(|| ReadError::Foreign("the file holds no messages".into()))??;
+        let Some(first) = rec.next_checked() else {
+            let topics: Vec<&str> = rec.skipped.keys().map(String::as_str).collect();
+            return Err(ReadError::Foreign(if topics.is_empty() {
+                "the file holds no messages".into()
+            } else {
+                format!(
+                    "no uwhunt messages: its channels are another program's ({})",
+                    topics.join(", ")
+                )
+            }));
+        };
+        let first = first?;
         if first.channel != Channel::RunStart {
-            return Err(ReadError::Foreign(format!(
-                "the first message is on {}, not /run/start",
-                first.channel.spec().topic
-            )));
+            return Err(ReadError::NoRunStart {
+                first: first.channel.spec().topic.into(),
+            });
         }
         let rs: RunStart = rmp_serde::from_slice(&first.data).map_err(|e| ReadError::Decode {
             index: 0,
@@ -137,49 +158,108 @@ impl<R: Read> Recording<R> {
         Ok(rec)
     }
 
-    fn next_checked(&mut self) -> Option<Result<RawMessage, ReadError>> {
-        if self.done {
-            return None;
-        }
-        let index = self.index;
-        let m = match self.inner.next()? {
-            Ok(m) => m,
-            Err(e) => {
-                self.done = true;
-                return Some(Err(ReadError::Damaged {
-                    intact: index,
-                    what: e.to_string(),
-                }));
-            }
-        };
-        self.index += 1;
-        let topic = m.channel.topic.as_str();
-        let Some(channel) = Channel::from_topic(topic) else {
-            self.done = true;
-            return Some(Err(ReadError::Foreign(format!(
-                "message {index} is on channel {topic}, not a uwhunt channel"
-            ))));
-        };
-        let spec = channel.spec();
-        let schema_name = m
-            .channel
-            .schema
-            .as_ref()
-            .map(|s| s.name.as_str())
-            .unwrap_or("");
-        if schema_name != spec.schema || m.channel.message_encoding != "msgpack" {
-            self.done = true;
-            return Some(Err(ReadError::Foreign(format!(
-                "channel {topic} has schema `{schema_name}` and encoding `{}`, expected `{}` and `msgpack`",
-                m.channel.message_encoding, spec.schema
-            ))));
-        }
-        Some(Ok(RawMessage {
-            channel,
-            log_time_ns: m.log_time,
-            data: m.data.into_owned(),
-        }))
+    /// The uwhunt channels that hold messages, as the file's summary section counts them
+    /// (read by [`Recording::open_file`]; `None` from [`Recording::open`], and for a file
+    /// without a readable summary, a truncated one). What replay and export need is checked
+    /// against it, so a filtered copy is named as such.
+    pub fn summary_channels(&self) -> Option<&BTreeSet<Channel>> {
+        self.summary_channels.as_ref()
     }
+
+    /// The messages skipped so far, by topic: those on channels that are not uwhunt's.
+    pub fn skipped(&self) -> &std::collections::BTreeMap<String, u64> {
+        &self.skipped
+    }
+
+    fn next_checked(&mut self) -> Option<Result<RawMessage, ReadError>> {
+        loop {
+            if self.done {
+                return None;
+            }
+            let index = self.index;
+            let m = match self.inner.next()? {
+                Ok(m) => m,
+                Err(e) => {
+                    self.done = true;
+                    return Some(Err(ReadError::Damaged {
+                        intact: index,
+                        what: e.to_string(),
+                    }));
+                }
+            };
+            let topic = m.channel.topic.as_str();
+            let Some(channel) = Channel::from_topic(topic) else {
+                *self.skipped.entry(topic.to_string()).or_default() += 1;
+                continue;
+            };
+            self.index += 1;
+            let spec = channel.spec();
+            let schema_name = m
+                .channel
+                .schema
+                .as_ref()
+                .map(|s| s.name.as_str())
+                .unwrap_or("");
+            if schema_name != spec.schema || m.channel.message_encoding != "msgpack" {
+                self.done = true;
+                return Some(Err(ReadError::Foreign(format!(
+                    "channel {topic} has schema `{schema_name}` and encoding `{}`, expected `{}` and `msgpack`",
+                    m.channel.message_encoding, spec.schema
+                ))));
+            }
+            return Some(Ok(RawMessage {
+                channel,
+                log_time_ns: m.log_time,
+                data: m.data.into_owned(),
+            }));
+        }
+    }
+}
+
+impl Recording<std::io::BufReader<std::fs::File>> {
+    /// Opens a recording file, its summary section read first ([`Recording::summary_channels`]).
+    pub fn open_file(mut file: std::fs::File) -> Result<Self, ReadError> {
+        let channels = channels_with_messages(&mut file);
+        let mut rec = Recording::open(std::io::BufReader::new(file))?;
+        rec.summary_channels = channels;
+        Ok(rec)
+    }
+}
+
+/// The uwhunt channels that hold messages by the summary section's statistics of the file
+/// `r` reads, or `None` when it has no readable summary with statistics. Leaves `r` where it
+/// was.
+pub fn channels_with_messages<R: Read + Seek>(r: &mut R) -> Option<BTreeSet<Channel>> {
+    use mcap::sans_io::summary_reader::{SummaryReadEvent, SummaryReader};
+    let start = r.stream_position().ok()?;
+    let mut reader = SummaryReader::new();
+    let mut read = || -> Option<()> {
+        while let Some(event) = reader.next_event() {
+            match event.ok()? {
+                SummaryReadEvent::ReadRequest(need) => {
+                    let n = r.read(reader.insert(need)).ok()?;
+                    reader.notify_read(n);
+                }
+                SummaryReadEvent::SeekRequest(to) => reader.notify_seeked(r.seek(to).ok()?),
+            }
+        }
+        Some(())
+    };
+    let done = read();
+    r.seek(SeekFrom::Start(start)).ok()?;
+    done?;
+    let summary = reader.finish()?;
+    let stats = summary.stats?;
+    let mut out = BTreeSet::new();
+    for (id, count) in &stats.channel_message_counts {
+        if *count > 0
+            && let Some(c) = summary.channels.get(id)
+            && let Some(ch) = Channel::from_topic(&c.topic)
+        {
+            out.insert(ch);
+        }
+    }
+    Some(out)
 }
 
 impl<R: Read> Iterator for Recording<R> {

@@ -55,6 +55,11 @@ pub enum ReplayError {
     /// The asked episode range is not in the recording (exit 2).
     #[error("cannot replay episodes {range:?}: {why}")]
     Range { range: Range<u32>, why: String },
+    /// The file holds no message of a channel the run writes (a filtered copy; exit 2).
+    #[error(
+        "cannot replay: the file holds no {topic} messages, and the run writes them (replay compares every message of the run: a filtered copy cannot be replayed; uwhunt info lists what the file holds)"
+    )]
+    MissingChannel { topic: &'static str },
     /// A message differs (exit 1).
     #[error("replay differs at {0}")]
     Mismatch(Box<Mismatch>),
@@ -112,15 +117,22 @@ fn mismatch(
 
 /// The comparing thread: each replayed frame against the next recorded message. `index` is
 /// the file index of the first one; with `check_end`, recorded messages left over are a
-/// mismatch too. Returns the number of messages compared.
+/// mismatch too. A replayed message of a channel that `present` (the file's summary) says
+/// the file lacks is [`ReplayError::MissingChannel`]. Returns the number of messages compared.
 fn compare_frames(
     frames: FrameReceiver,
     mut recorded: impl Iterator<Item = Result<RawMessage, ReadError>>,
     mut index: u64,
     check_end: bool,
+    present: Option<&std::collections::BTreeSet<Channel>>,
 ) -> Result<u64, ReplayError> {
     let first = index;
     frames.for_each(|ch, t, data| {
+        if present.is_some_and(|p| !p.contains(&ch)) {
+            return Err(ReplayError::MissingChannel {
+                topic: ch.spec().topic,
+            });
+        }
         let m = match recorded.next() {
             Some(m) => m?,
             None => {
@@ -308,11 +320,13 @@ pub fn replay_with_tape<R: Read + Send, T: Read + Send + 'static>(
             (Some(m), index, t0)
         }
     };
+    let present = recording.summary_channels().cloned();
     let recorded = start.map(Ok).into_iter().chain(recording);
     let (pipe, frames) = pipe();
     let full = episodes.is_none();
     std::thread::scope(|scope| {
-        let checker = scope.spawn(move || compare_frames(frames, recorded, first_index, full));
+        let checker = scope
+            .spawn(move || compare_frames(frames, recorded, first_index, full, present.as_ref()));
         let mut sink = ReplaySink {
             pipe,
             substeps: rs.substeps,

@@ -1,6 +1,7 @@
 //! The integration test binary: one module per feature.
 
 mod architecture;
+mod channels;
 mod cli;
 mod cluster;
 mod determinism;
