@@ -114,23 +114,29 @@ pub fn parse_episode_range(s: &str) -> Result<std::ops::Range<u32>> {
     }
 }
 
-pub(super) fn cmd_replay(file: &Path, episodes: Option<&str>, json: bool) -> Result<()> {
-    use crate::record::replay::{ReplayError, replay_with_tape};
+pub(super) fn cmd_replay(
+    file: &Path,
+    episodes: Option<&str>,
+    checkpoints: Option<&Path>,
+    json: bool,
+) -> Result<()> {
+    use crate::record::replay::ReplayError;
     let range = episodes.map(parse_episode_range).transpose()?;
     let f = std::fs::File::open(file).with_context(|| format!("cannot open {}", file.display()))?;
     let recording = crate::record::Recording::open_file(f)
         .with_context(|| format!("cannot replay {}", file.display()))?;
-    let planned = match &range {
-        Some(r) => u64::from(r.end.saturating_sub(r.start)),
-        None => u64::from(recording.run_start.episodes),
+    let training = recording.run_start.training;
+    let result = if training {
+        replay_training_file(recording, range, checkpoints)?
+    } else {
+        if checkpoints.is_some() {
+            anyhow::bail!(
+                "--checkpoints is for a training recording (uwhunt train); {} is a run's",
+                file.display()
+            );
+        }
+        replay_run_file(file, recording, range)?
     };
-    // Hunters driven from outside: their commands are read back through a second reader.
-    let tape = std::fs::File::open(file)
-        .map(std::io::BufReader::new)
-        .with_context(|| format!("cannot open {}", file.display()))?;
-    let bar = episode_bar(planned);
-    let result = replay_with_tape(recording, Some(tape), range, |_| bar.inc(1));
-    bar.finish_and_clear();
     let done = match result {
         Ok(r) => r,
         Err(ReplayError::Mismatch(m)) => {
@@ -146,6 +152,76 @@ pub(super) fn cmd_replay(file: &Path, episodes: Option<&str>, json: bool) -> Res
         }
         Err(e) => return Err(anyhow::Error::new(e).context(format!("{}", file.display()))),
     };
+    print_replayed(&done, json, training)
+}
+
+type ReplayResult =
+    std::result::Result<crate::record::replay::Replayed, crate::record::replay::ReplayError>;
+
+/// A run's replay: re-simulated, with a second reader of the file for hunters driven from
+/// outside (their commands are read back from it).
+fn replay_run_file(
+    file: &Path,
+    recording: crate::record::Recording<std::io::BufReader<std::fs::File>>,
+    range: Option<std::ops::Range<u32>>,
+) -> Result<ReplayResult> {
+    let planned = match &range {
+        Some(r) => u64::from(r.end.saturating_sub(r.start)),
+        None => u64::from(recording.run_start.episodes),
+    };
+    let tape = std::fs::File::open(file)
+        .map(std::io::BufReader::new)
+        .with_context(|| format!("cannot open {}", file.display()))?;
+    let bar = episode_bar(planned);
+    let result =
+        crate::record::replay::replay_with_tape(recording, Some(tape), range, |_| bar.inc(1));
+    bar.finish_and_clear();
+    Ok(result)
+}
+
+/// A training recording's replay: trained again, from the latest checkpoint at or before the
+/// range's start when `checkpoints` is given.
+fn replay_training_file(
+    recording: crate::record::Recording<std::io::BufReader<std::fs::File>>,
+    range: Option<std::ops::Range<u32>>,
+    checkpoints: Option<&Path>,
+) -> Result<ReplayResult> {
+    use crate::record::train::CheckpointBody;
+    use crate::record::train_replay::checkpoint_at_or_before;
+    let checkpoint = match (&range, checkpoints) {
+        (None, Some(_)) => anyhow::bail!(
+            "--checkpoints needs --episodes A..B: a whole replay trains from episode 0"
+        ),
+        (Some(r), Some(dir)) => match checkpoint_at_or_before(dir, r.start)
+            .with_context(|| format!("cannot read the checkpoints in {}", dir.display()))?
+        {
+            Some(p) => {
+                let bytes =
+                    std::fs::read(&p).with_context(|| format!("cannot read {}", p.display()))?;
+                Some(CheckpointBody::from_bytes(&bytes, &p)?)
+            }
+            None => None,
+        },
+        _ => None,
+    };
+    let from = checkpoint.as_ref().map_or(0, |c| c.state.next_episode);
+    let end = range
+        .as_ref()
+        .map_or(recording.run_start.episodes, |r| r.end);
+    let bar = episode_bar(u64::from(end.saturating_sub(from)));
+    let result = crate::record::train_replay::replay_training(recording, range, checkpoint, |e| {
+        bar.set_message(format!("episode {}", e.episode));
+        bar.inc(1)
+    });
+    bar.finish_and_clear();
+    Ok(result)
+}
+
+fn print_replayed(
+    done: &crate::record::replay::Replayed,
+    json: bool,
+    training: bool,
+) -> Result<()> {
     if json {
         let v = serde_json::json!({
             "identical": true, "messages": done.messages, "slots": done.slots,
@@ -154,7 +230,14 @@ pub(super) fn cmd_replay(file: &Path, episodes: Option<&str>, json: bool) -> Res
         outln!("{v}")?;
     } else {
         outln!("{} messages identical", done.messages)?;
-        if done.partial {
+        if done.partial && training {
+            outln!(
+                "compared episodes {}..{} of the training only (trained again from episode {})",
+                done.episodes.start,
+                done.episodes.end,
+                done.episodes.start
+            )?;
+        } else if done.partial {
             outln!(
                 "replayed episodes {}..{} only: each episode's state derives from (seed, episode) \
                  and it starts at its recorded /episode/start time",

@@ -72,13 +72,18 @@ pub enum Command {
     },
     /// Re-simulate a recording from what it holds and prove it bit-identical.
     #[command(
-        after_help = "Exit codes: 0 identical, 1 a message differs, 2 not replayable.\n\nExamples:\n  uwhunt replay run.mcap\n  uwhunt replay run.mcap --episodes 3..5    # episodes 3 and 4 only\n  uwhunt replay run.mcap --json"
+        after_help = "A training recording (uwhunt train's .train.mcap) is replayed by training again from its config and seed: every /train/episode and every recorded slot is compared.\n\nExit codes: 0 identical, 1 a message differs, 2 not replayable.\n\nExamples:\n  uwhunt replay run.mcap\n  uwhunt replay run.mcap --episodes 3..5    # episodes 3 and 4 only\n  uwhunt replay run.mcap --json\n  uwhunt replay m.train.mcap                # trains again, compares everything\n  uwhunt replay m.train.mcap --episodes 300..400 --checkpoints m.ckpt"
     )]
     Replay {
         file: PathBuf,
         /// Replay only these episodes: `A..B` (B excluded), `A..=B` or `A`.
         #[arg(long, value_name = "RANGE")]
         episodes: Option<String>,
+        /// A training's checkpoint directory (`uwhunt train`'s `<stem>.ckpt/`): a range replay
+        /// of its training recording goes on from the latest checkpoint at or before the
+        /// range's start instead of training from episode 0.
+        #[arg(long, value_name = "DIR")]
+        checkpoints: Option<PathBuf>,
         /// Print the result as JSON.
         #[arg(long)]
         json: bool,
@@ -279,8 +284,9 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Replay {
             file,
             episodes,
+            checkpoints,
             json,
-        } => cmd_replay(&file, episodes.as_deref(), json),
+        } => cmd_replay(&file, episodes.as_deref(), checkpoints.as_deref(), json),
         Command::Diff {
             a,
             b,

@@ -22,6 +22,7 @@ mod mcapw;
 mod pipe;
 pub mod replay;
 pub mod train;
+pub mod train_replay;
 mod writer;
 
 pub use atomic::{AtomicFile, IoError, write_atomic};

@@ -100,7 +100,7 @@ impl Sink for ReplaySink {
     }
 }
 
-fn mismatch(
+pub(super) fn mismatch(
     index: u64,
     m: &RawMessage,
     field: &str,
@@ -128,53 +128,9 @@ fn compare_frames(
 ) -> Result<u64, ReplayError> {
     let first = index;
     frames.for_each(|ch, t, data| {
-        if present.is_some_and(|p| !p.contains(&ch)) {
-            return Err(ReplayError::MissingChannel {
-                topic: ch.spec().topic,
-            });
-        }
-        let m = match recorded.next() {
-            Some(m) => m?,
-            None => {
-                let replayed = RawMessage {
-                    channel: ch,
-                    log_time_ns: t,
-                    data: data.to_vec(),
-                };
-                return Err(mismatch(
-                    index,
-                    &replayed,
-                    "message",
-                    "<end of recording>".into(),
-                    "a message".into(),
-                ));
-            }
-        };
-        if m.channel != ch {
-            return Err(mismatch(
-                index,
-                &m,
-                "channel",
-                m.channel.spec().topic.into(),
-                ch.spec().topic.into(),
-            ));
-        }
-        if m.log_time_ns != t {
-            return Err(mismatch(
-                index,
-                &m,
-                "log_time",
-                m.log_time_ns.to_string(),
-                t.to_string(),
-            ));
-        }
-        if m.data != data {
-            let (field, a, b) = first_field_difference(&decode(&m.data), &decode(data))
-                .unwrap_or_else(|| ("message".into(), "other bytes".into(), "other bytes".into()));
-            return Err(mismatch(index, &m, &field, a, b));
-        }
+        compare_one(index, recorded.next(), ch, t, data, present)?;
         index += 1;
-        Ok(())
+        Ok::<(), ReplayError>(())
     })?;
     if check_end && let Some(extra) = recorded.next() {
         let m = extra?;
@@ -189,8 +145,67 @@ fn compare_frames(
     Ok(index - first)
 }
 
+/// Compares the replayed message `(ch, t, data)`, message `index`, with the next recorded one
+/// (`None` at the recording's end). A channel that `present` (the file's summary) says the
+/// file lacks is [`ReplayError::MissingChannel`].
+pub(super) fn compare_one(
+    index: u64,
+    recorded: Option<Result<RawMessage, ReadError>>,
+    ch: Channel,
+    t: u64,
+    data: &[u8],
+    present: Option<&std::collections::BTreeSet<Channel>>,
+) -> Result<(), ReplayError> {
+    if present.is_some_and(|p| !p.contains(&ch)) {
+        return Err(ReplayError::MissingChannel {
+            topic: ch.spec().topic,
+        });
+    }
+    let m = match recorded {
+        Some(m) => m?,
+        None => {
+            let replayed = RawMessage {
+                channel: ch,
+                log_time_ns: t,
+                data: data.to_vec(),
+            };
+            return Err(mismatch(
+                index,
+                &replayed,
+                "message",
+                "<end of recording>".into(),
+                "a message".into(),
+            ));
+        }
+    };
+    if m.channel != ch {
+        return Err(mismatch(
+            index,
+            &m,
+            "channel",
+            m.channel.spec().topic.into(),
+            ch.spec().topic.into(),
+        ));
+    }
+    if m.log_time_ns != t {
+        return Err(mismatch(
+            index,
+            &m,
+            "log_time",
+            m.log_time_ns.to_string(),
+            t.to_string(),
+        ));
+    }
+    if m.data != data {
+        let (field, a, b) = first_field_difference(&decode(&m.data), &decode(data))
+            .unwrap_or_else(|| ("message".into(), "other bytes".into(), "other bytes".into()));
+        return Err(mismatch(index, &m, &field, a, b));
+    }
+    Ok(())
+}
+
 /// Checks that this program can replay the recording bit for bit.
-fn check_compatible(rs: &crate::msg::RunStart) -> Result<(), ReplayError> {
+pub(super) fn check_compatible(rs: &crate::msg::RunStart) -> Result<(), ReplayError> {
     if rs.format_version != FORMAT_VERSION {
         return Err(ReplayError::Incompatible(format!(
             "the file has format version {}, this uwhunt writes {FORMAT_VERSION}",
@@ -301,7 +316,7 @@ pub fn replay_with_tape<R: Read + Send, T: Read + Send + 'static>(
     if rs.training {
         return Err(ReplayError::Incompatible(
             "this is a training recording (uwhunt train): its hunters learned while it ran, so \
-             it is reproduced by training again (same config and seed), not by replay"
+             it is replayed by training again (record::train_replay::replay_training)"
                 .into(),
         ));
     }

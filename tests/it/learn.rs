@@ -193,7 +193,7 @@ fn cli_train_eval_record_replay_and_refusals() {
     assert_eq!(v["episodes"], 6);
     assert!(dir.join("m.train.mcap").is_file() && dir.join("m.ckpt").is_dir());
 
-    // The training recording is described, and refused by replay (exit 2) with the reason.
+    // The training recording is described, and replayed by training again.
     let o = uwhunt(&["info", "m.train.mcap"], &dir);
     ok(&o);
     let text = String::from_utf8_lossy(&o.stdout);
@@ -202,8 +202,7 @@ fn cli_train_eval_record_replay_and_refusals() {
         "{text}"
     );
     let o = uwhunt(&["replay", "m.train.mcap"], &dir);
-    assert_eq!(o.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("training recording"));
+    ok(&o);
 
     // A run with the model embeds it: replay needs no model file.
     let o = uwhunt(

@@ -16,6 +16,7 @@ mod replay;
 mod schema;
 mod size;
 mod snapshots;
+mod train_replay;
 
 use std::path::PathBuf;
 
