@@ -22,6 +22,26 @@ REQUIRED = [
     r"/episode/payoff/uuv0", r"/episode/payoff/system", r"/run/config",
 ]
 WITH_PACKETS = [r"/map/packets/.+_to_.+", r"/plots/delay/.+_to_.+"]
+# A training recording's curves (issue 15), and the target's when it learns.
+TRAINING = [
+    r"/train/reward/hunters", r"/train/capture_rate", r"/train/loss/hunters",
+    r"/train/mean_abs_q/hunters", r"/train/epsilon/hunters", r"/train/kappa/cumulative_tau_a",
+    r"/train/kappa/cumulative_tau_b", r"/train/kappa/window_tau_a", r"/train/kappa/window_tau_b",
+]
+TRAINING_TARGET = [r"/train/reward/target", r"/train/loss/target", r"/train/epsilon/target"]
+
+
+def target_learns(mcap_path: str) -> bool:
+    """Whether the recording's config has a learning target (its /run/start, read with the
+    Python mcap reader and msgpack)."""
+    import msgpack
+    from mcap.reader import make_reader
+
+    with open(mcap_path, "rb") as f:
+        for _, channel, message in make_reader(f).iter_messages(topics=["/run/start"]):
+            toml = msgpack.unpackb(message.data)["config_toml"]
+            return re.search(r'^target = "dqn"$', toml, re.M) is not None
+    return False
 TIMELINES = ["sim_time", "slot", "episode"]
 
 
@@ -37,6 +57,8 @@ def main(rerun: str, uwhunt: str, mcap: str, work: str, info_path: str) -> None:
         info = json.load(f)
     decoded = sum(c["messages"] for c in info["channels"] if c["topic"] == "/acoustic/packet")
     required = REQUIRED + (WITH_PACKETS if decoded else [])
+    if info["run"]["training"]:
+        required += TRAINING + (TRAINING_TARGET if target_learns(mcap) else [])
     stem = Path(mcap).stem
     a = str(Path(work) / f"{stem}.a.rrd")
     b = str(Path(work) / f"{stem}.b.rrd")

@@ -283,8 +283,13 @@ pub(super) fn export_to(
     })
     .with_context(|| format!("cannot export {} to {}", file.display(), out.display()))?;
     bar.finish_and_clear();
+    let curves = if done.trained > 0 {
+        format!(" and the curves of {} trained episodes", done.trained)
+    } else {
+        String::new()
+    };
     outln!(
-        "exported {} episodes ({} slots, {} messages) to {} (recording id {})",
+        "exported {} episodes ({} slots, {} messages){curves} to {} (recording id {})",
         done.episodes,
         done.slots,
         done.messages,

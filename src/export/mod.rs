@@ -23,10 +23,13 @@
 //! | `episode/outcome` | each episode's outcome (text log) |
 //! | `episode/payoff/{uuv{i},system}`, `episode/reward`, `episode/slots` | per-episode totals P_i, P_E, reward and length |
 //! | `run/config`, `run/summary` | the config (TOML) and the run summary (text documents) |
+//! | `train/...` | a training recording's curves, episode by episode (see [`train`]) |
 //!
-//! A blueprint made here lays the map out beside the plots.
+//! A blueprint made here lays the map out beside the plots (a training recording's: beside its
+//! curves, on the `episode` timeline).
 
 pub mod paper;
+pub mod train;
 
 use std::io::{BufReader, Read};
 use std::ops::Range;
@@ -34,8 +37,8 @@ use std::path::Path;
 use std::time::Duration;
 
 use rerun::blueprint::{
-    Blueprint, BlueprintActivation, Grid, Horizontal, Spatial2DView, TextLogView, TimeSeriesView,
-    Vertical,
+    Blueprint, BlueprintActivation, Grid, Horizontal, Spatial2DView, TextLogView, TimePanel,
+    TimeSeriesView, Vertical,
 };
 use rerun::{Color, LineStrips2D, Points2D, RecordingStream, Scalars, TextDocument, TextLog};
 
@@ -72,6 +75,8 @@ pub struct Exported {
     pub messages: u64,
     pub episodes: u32,
     pub slots: u64,
+    /// Trained episodes whose curves were exported (a training recording's).
+    pub trained: u32,
     pub recording_id: String,
 }
 
@@ -124,6 +129,20 @@ fn circle(cx: f64, cy: f64, r: f64) -> Vec<(f32, f32)> {
 
 fn rr<T>(r: Result<T, impl std::fmt::Display>) -> Result<T, ExportError> {
     r.map_err(|e| ExportError::Rerun(e.to_string()))
+}
+
+/// The layout of a training recording: the map beside the curves, on the `episode` timeline.
+pub fn training_blueprint() -> Blueprint {
+    Blueprint::new(Horizontal::new([
+        Spatial2DView::new("map").with_origin("/map").into(),
+        Vertical::new([
+            train::views().into(),
+            TextLogView::new("outcomes").with_origin("/episode").into(),
+        ])
+        .with_row_shares([4.0, 1.0])
+        .into(),
+    ]))
+    .with_time_panel(TimePanel::new().with_timeline("episode"))
 }
 
 /// The layout: the map beside a grid of plots.
@@ -188,6 +207,8 @@ struct State {
     paths: Vec<Vec<(f32, f32)>>,
     r1: f64,
     r2: f64,
+    curves: Option<train::Curves>,
+    trained: u32,
 }
 
 impl State {
@@ -386,7 +407,17 @@ pub fn export(
         .save(atomic.release()))?;
     rec.set_log_time_enabled(false);
     rec.set_log_tick_enabled(false);
-    rr(blueprint().send(&rec, BlueprintActivation::default()))?;
+    let training = recording.run_start.training;
+    let layout = if training {
+        training_blueprint()
+    } else {
+        blueprint()
+    };
+    rr(layout.send(&rec, BlueprintActivation::default()))?;
+    let target_learns = cfg.policy.target == crate::config::TargetPolicyKind::Dqn;
+    let curves = training
+        .then(|| train::Curves::new(&rec, target_learns))
+        .transpose()?;
     rr(rec.log_static(
         "run/config",
         &TextDocument::new(recording.run_start.config_toml.clone())
@@ -403,11 +434,13 @@ pub fn export(
         paths: vec![Vec::new(); n],
         r1: cfg.scenario.sensing_radius_m,
         r2: cfg.scenario.attack_radius_m,
+        curves,
+        trained: 0,
     };
     let wanted = |e: u32| episodes.as_ref().is_none_or(|r| r.contains(&e));
     let result = log_messages(recording, &mut st, wanted, &mut on_episode);
     let flushed = st.rec.flush_blocking();
-    let slots = st.slot_base;
+    let (slots, trained) = (st.slot_base, st.trained);
     drop(st);
     // On an error the temporary file goes with `atomic`; the final name is never written.
     let (messages, exported_episodes) = result?;
@@ -417,6 +450,7 @@ pub fn export(
         messages,
         episodes: exported_episodes,
         slots,
+        trained,
         recording_id,
     })
 }
@@ -465,6 +499,14 @@ fn log_messages<R: std::io::Read>(
                 exported_episodes += 1;
                 on_episode(e.episode);
                 in_episode = false;
+            }
+            Channel::TrainEpisode => {
+                let e: crate::msg::TrainEpisode = decode(index, m.channel, &m.data)?;
+                let Some(curves) = st.curves.as_mut().filter(|_| wanted(e.episode)) else {
+                    continue;
+                };
+                curves.episode(&st.rec, m.log_time_ns, &e)?;
+                st.trained += 1;
             }
             Channel::RunEnd => {
                 let r: RunEnd = decode(index, m.channel, &m.data)?;

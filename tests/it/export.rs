@@ -74,3 +74,56 @@ fn record_with_rrd_does_both() {
     );
     assert!(dir.join("r.mcap").is_file() && dir.join("r.rrd").is_file());
 }
+
+/// A training recording exports its curves beside the recorded episodes' maps (their entities
+/// are checked by the Rerun CLI in tools/check_rrd.py).
+#[test]
+fn a_training_recording_exports_its_curves() {
+    let dir = scratch("export-train");
+    let mut args = vec!["train", "-o", "m.uwm"];
+    for s in [
+        "dqn.episodes=6",
+        "dqn.batch=16",
+        "dqn.memory=64",
+        "dqn.hidden=[16, 16]",
+        "dqn.record_every=3",
+        "scenario.max_slots=40",
+    ] {
+        args.extend(["--set", s]);
+    }
+    let o = uwhunt(&args, &dir);
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let o = uwhunt(&["export", "m.train.mcap", "-o", "m.rrd"], &dir);
+    let out = String::from_utf8_lossy(&o.stdout).into_owned();
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{out}{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(
+        out.contains("exported 2 episodes") && out.contains("the curves of 6 trained episodes"),
+        "{out}"
+    );
+    let o = uwhunt(
+        &[
+            "export",
+            "m.train.mcap",
+            "-o",
+            "late.rrd",
+            "--episodes",
+            "3..6",
+        ],
+        &dir,
+    );
+    let out = String::from_utf8_lossy(&o.stdout).into_owned();
+    assert!(
+        out.contains("exported 1 episodes") && out.contains("the curves of 3 trained episodes"),
+        "{out}"
+    );
+}
