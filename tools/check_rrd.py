@@ -15,13 +15,12 @@ from pathlib import Path
 
 REQUIRED = [
     r"/map/uuv/0", r"/map/target", r"/map/target/r1", r"/map/target/r2",
-    r"/map/paths/uuv/0", r"/map/paths/target", r"/plots/belief_age/uuv0", r"/plots/delta_paper",
-    r"/plots/disturbance/uuv0/u", r"/plots/command/uuv0/accel", r"/plots/payoff/uuv0",
-    r"/plots/payoff/target0", r"/plots/payoff/system", r"/plots/reward", r"/episode/outcome",
-    r"/episode/reward",
-    r"/episode/payoff/uuv0", r"/episode/payoff/system", r"/run/config",
+    r"/map/paths/uuv0/0", r"/map/paths/target/0", r"/plots/belief_age", r"/plots/delta_paper",
+    r"/plots/disturbance/uuv0", r"/plots/command/uuv0", r"/plots/payoff/uuv",
+    r"/plots/payoff/target", r"/plots/payoff/system", r"/plots/reward", r"/episode/outcome",
+    r"/episode/reward", r"/episode/payoff", r"/run/config",
 ]
-WITH_PACKETS = [r"/map/packets/.+_to_.+", r"/plots/delay/.+_to_.+"]
+WITH_PACKETS = [r"/map/packets/(uuv[0-9]+|target)", r"/plots/delay/(uuv[0-9]+|target)"]
 # A training recording's curves (issue 15), and the target's when it learns.
 TRAINING = [
     r"/train/reward/hunters", r"/train/capture_rate", r"/train/loss/hunters",
@@ -81,6 +80,12 @@ def main(rerun: str, uwhunt: str, mcap: str, work: str, info_path: str) -> None:
     assert steps, f"{a}: no /map/uuv/0 chunk"
     for t in TIMELINES:
         assert re.search(rf"\b{t}\b", steps[0]), f"{a}: no timeline {t}"
+    # Paths are revealed slot by slot (issue 15): a path segment has a row per slot, never one
+    # whole path logged ahead of time.
+    path_blocks = [blk for blk in data_blocks if " - /map/paths/uuv0/0 " in blk]
+    assert path_blocks, f"{a}: no /map/paths/uuv0/0 chunk"
+    rows = [int(re.match(r"Chunk\(\S+\) with (\d+) rows", blk).group(1)) for blk in path_blocks]
+    assert max(rows) > 1, f"{a}: /map/paths/uuv0/0 has one row per chunk: a path logged at once"
     run(rerun, "rrd", "compare", a, b)
     print(f"ok {mcap}: rrd verified, {len(paths)} entity paths, two exports compare equal")
 

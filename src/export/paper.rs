@@ -13,7 +13,8 @@
 //! | `fig3/{reward,kappa,kappa_window,capture_rate,target_reward}/{delay}/{cell}/{mean,min,max}` | the same curve's mean over the cell's seeds and their range (the band) |
 //!
 //! A run's `{cell}` is `tau{N}-{modified|baseline}-s{seed}` (the file name without its delay);
-//! the across-seed entities drop the `-s{seed}`. The recording id is `uwhunt-paper-` plus the
+//! the across-seed entities drop the `-s{seed}`. Every curve's legend names its delay model and
+//! cell (`acoustic tau10-modified-s1`, `acoustic tau10-modified mean`). The recording id is `uwhunt-paper-` plus the
 //! FNV-1a of the runs' file hashes in name order, and chunks are cut once per run and per
 //! cell, so the same directory gives the same file.
 
@@ -256,6 +257,16 @@ fn log_cell(rec: &rerun::RecordingStream, c: &CellData) -> Result<(), ExportErro
     let capture = series(&|e| f64::from(u8::from(e.outcome == Outcome::Capture)));
     let target = learns(c).then(|| series(&|e| e.target.as_ref().map_or(0.0, |t| t.reward_total)));
     let base = |what: &str| format!("fig3/{what}/{}/{}", c.delay, c.cell);
+    // Legends that name the cell (and its delay model), once per entity.
+    let mut curves = vec!["reward", "kappa", "kappa_window", "capture_rate"];
+    if target.is_some() {
+        curves.push("target_reward");
+    }
+    for what in curves {
+        legend(rec, base(what), format!("{} {}", c.delay, c.cell))?;
+    }
+    // The legends in chunks of their own: one chunk per entity and flush keeps the order.
+    rr(rec.flush_blocking())?;
     for (k, e) in c.episodes.iter().enumerate() {
         rec.set_time_sequence("episode", i64::from(e.episode));
         rr(rec.log(base("reward"), &Scalars::single(reward[k])))?;
@@ -280,6 +291,11 @@ fn log_cell(rec: &rerun::RecordingStream, c: &CellData) -> Result<(), ExportErro
     }
     rr(rec.flush_blocking())?;
     Ok(())
+}
+
+/// A series' legend: `name`, logged statically on `entity`.
+fn legend(rec: &rerun::RecordingStream, entity: String, name: String) -> Result<(), ExportError> {
+    rr(rec.log_static(entity, &rerun::SeriesLines::new().with_names([name])))
 }
 
 /// Across seeds: every cell's curves' mean and range per episode.
@@ -315,6 +331,13 @@ fn log_groups(rec: &rerun::RecordingStream, cells: &[CellData]) -> Result<(), Ex
                 curves(&|e| e.target.as_ref().map_or(0.0, |t| t.reward_total)),
             ));
         }
+        for (name, _) in &what {
+            for stat in ["mean", "min", "max"] {
+                let entity = format!("fig3/{name}/{delay}/{cell}/{stat}");
+                legend(rec, entity, format!("{delay} {cell} {stat}"))?;
+            }
+        }
+        rr(rec.flush_blocking())?;
         for k in 0..n {
             rec.set_time_sequence("episode", i64::from(runs[0].episodes[k].episode));
             for (name, series) in &what {

@@ -1,0 +1,366 @@
+//! A run's entities in the `.rrd`: the map and the plots, slot by slot, with nothing shown before
+//! it happens (issue 15).
+//!
+//! - Paths are revealed as time goes: `map/paths/{node}/{k}` holds the episode's path through
+//!   slots `k * PATH_SEGMENT_SLOTS ..= (k + 1) * PATH_SEGMENT_SLOTS`, logged again each slot
+//!   with its new point, so at any time the viewer shows the path so far (latest-at queries,
+//!   data linear in the run's length). Every episode's start clears `map/paths`.
+//! - Packet lines (`map/packets/{sender}`: the outcomes so far of the sender's latest emission,
+//!   green decoded, red lost) are cleared at every episode's end.
+//! - Scalars are grouped: one entity per quantity (and per node where the quantity is the
+//!   node's), each value a series whose name and colour are logged once, statically (Rerun's
+//!   `SeriesLines` / `SeriesPoints`), so the entity count grows linearly in the number of UUVs.
+
+use std::time::Duration;
+
+use rerun::{
+    Clear, Color, LineStrips2D, Points2D, RecordingStream, Scalars, SeriesLines, SeriesPoints,
+    TextLog,
+};
+
+use super::{ExportError, rr};
+use crate::msg::{EpisodeEnd, Packet, PacketEvent, SimStep, VehicleMsg};
+
+/// Slots per path segment entity.
+pub const PATH_SEGMENT_SLOTS: usize = 32;
+
+const UUV_COLORS: [[u8; 3]; 6] = [
+    [66, 135, 245],
+    [46, 204, 113],
+    [155, 89, 182],
+    [241, 196, 15],
+    [26, 188, 156],
+    [230, 126, 34],
+];
+const TARGET_COLOR: [u8; 3] = [231, 76, 60];
+
+/// A node's entity name: `uuv/{i}` or `target`.
+pub fn node_name(node: usize, m: usize) -> String {
+    if node < m {
+        format!("uuv/{node}")
+    } else {
+        "target".to_string()
+    }
+}
+
+/// A node's name in a series or an entity's last part: `uuv{i}` or `target`.
+pub fn flat_name(node: usize, m: usize) -> String {
+    if node < m {
+        format!("uuv{node}")
+    } else {
+        "target".to_string()
+    }
+}
+
+/// A node's colour.
+pub fn color(node: usize, m: usize) -> Color {
+    let [r, g, b] = if node < m {
+        UUV_COLORS[node % UUV_COLORS.len()]
+    } else {
+        TARGET_COLOR
+    };
+    Color::from_rgb(r, g, b)
+}
+
+fn circle(cx: f64, cy: f64, r: f64) -> Vec<(f32, f32)> {
+    (0..=64)
+        .map(|k| {
+            let a = std::f64::consts::TAU * f64::from(k) / 64.0;
+            (
+                (cx + r * libm::cos(a)) as f32,
+                (cy + r * libm::sin(a)) as f32,
+            )
+        })
+        .collect()
+}
+
+/// A sender's latest emission and its outcomes' lines so far (with their colours and labels).
+#[derive(Debug, Clone, Default)]
+struct Emission {
+    packet_id: Option<u64>,
+    lines: Vec<Vec<(f32, f32)>>,
+    colors: Vec<Color>,
+    labels: Vec<String>,
+}
+
+/// The run's view: what is on screen and the timelines' position.
+pub struct RunView {
+    pub rec: RecordingStream,
+    pub m: usize,
+    pub episode: u32,
+    pub slot_base: u64,
+    positions: Vec<(f32, f32)>,
+    /// Each node's current path segment and its index.
+    segments: Vec<(usize, Vec<(f32, f32)>)>,
+    /// Each sender's latest emission and the lines of its outcomes so far.
+    emissions: Vec<Emission>,
+    r1: f64,
+    r2: f64,
+}
+
+impl RunView {
+    /// The view of a run of `m` UUVs (and one target), its series declared.
+    pub fn new(rec: RecordingStream, m: usize, r1: f64, r2: f64) -> Result<RunView, ExportError> {
+        let n = m + 1;
+        let view = RunView {
+            rec,
+            m,
+            episode: 0,
+            slot_base: 0,
+            positions: vec![(0.0, 0.0); n],
+            segments: vec![(0, Vec::new()); n],
+            emissions: vec![Emission::default(); n],
+            r1,
+            r2,
+        };
+        view.declare_series()?;
+        Ok(view)
+    }
+
+    /// The series' names and colours, static.
+    fn declare_series(&self) -> Result<(), ExportError> {
+        let (m, n) = (self.m, self.m + 1);
+        let uuvs: Vec<String> = (0..m).map(|i| flat_name(i, m)).collect();
+        let uuv_colors: Vec<Color> = (0..m).map(|i| color(i, m)).collect();
+        let lines = |entity: String, names: Vec<String>, colors: Vec<Color>| {
+            rr(self.rec.log_static(
+                entity,
+                &SeriesLines::new().with_names(names).with_colors(colors),
+            ))
+        };
+        let grey = Color::from_rgb(90, 90, 90);
+        lines("plots/belief_age".into(), uuvs.clone(), uuv_colors.clone())?;
+        lines(
+            "plots/delta_paper".into(),
+            vec!["delta (Eq. 7)".into()],
+            vec![grey],
+        )?;
+        lines("plots/reward".into(), vec!["reward".into()], vec![grey])?;
+        let names = |prefix: &str| (0..m).map(|i| format!("{prefix}{i}")).collect::<Vec<_>>();
+        lines("plots/payoff/uuv".into(), names("L_"), uuv_colors.clone())?;
+        lines(
+            "plots/payoff/target".into(),
+            names("L_T^"),
+            uuv_colors.clone(),
+        )?;
+        lines(
+            "plots/payoff/system".into(),
+            vec!["P_E,k".into()],
+            vec![grey],
+        )?;
+        let mut payoff_names = names("P_");
+        payoff_names.push("P_E".into());
+        let mut payoff_colors = uuv_colors;
+        payoff_colors.push(grey);
+        lines("episode/payoff".into(), payoff_names, payoff_colors)?;
+        lines(
+            "episode/reward".into(),
+            vec!["episode reward".into()],
+            vec![grey],
+        )?;
+        lines("episode/slots".into(), vec!["slots".into()], vec![grey])?;
+        for node in 0..n {
+            let name = flat_name(node, m);
+            let c = color(node, m);
+            let shades = vec![
+                c,
+                Color::from_rgb(120, 120, 120),
+                Color::from_rgb(30, 30, 30),
+            ];
+            let uvr = ["u (N)", "v (N)", "r (N m)"]
+                .map(|k| format!("{name} {k}"))
+                .to_vec();
+            lines(format!("plots/disturbance/{name}"), uvr, shades.clone())?;
+            let cmd = ["accel (m/s^2)", "turn (rad)"]
+                .map(|k| format!("{name} {k}"))
+                .to_vec();
+            lines(format!("plots/command/{name}"), cmd, shades[..2].to_vec())?;
+            rr(self.rec.log_static(
+                format!("plots/delay/{name}"),
+                &SeriesPoints::new()
+                    .with_names([format!("packets from {name}")])
+                    .with_colors([c]),
+            ))?;
+        }
+        Ok(())
+    }
+
+    pub fn set_times(&self, log_time_ns: u64, slot: u64) {
+        self.rec
+            .set_time("sim_time", Duration::from_nanos(log_time_ns));
+        self.rec.set_time_sequence("slot", slot as i64);
+        self.rec
+            .set_time_sequence("episode", i64::from(self.episode));
+    }
+
+    /// An episode starts: the paths so far are cleared.
+    pub fn episode_start(
+        &mut self,
+        log_time_ns: u64,
+        episode: u32,
+        vs: &[VehicleMsg],
+    ) -> Result<(), ExportError> {
+        self.episode = episode;
+        self.set_times(log_time_ns, self.slot_base);
+        rr(self.rec.log("map/paths", &Clear::recursive()))?;
+        for s in &mut self.segments {
+            *s = (0, Vec::new());
+        }
+        self.vehicles(vs)
+    }
+
+    fn vehicles(&mut self, vs: &[VehicleMsg]) -> Result<(), ExportError> {
+        for (node, v) in vs.iter().enumerate() {
+            let p = (v.x_m as f32, v.y_m as f32);
+            self.positions[node] = p;
+            let name = node_name(node, self.m);
+            rr(self.rec.log(
+                format!("map/{name}"),
+                &Points2D::new([p])
+                    .with_radii([1.0])
+                    .with_colors([color(node, self.m)])
+                    .with_labels([name.replace('/', " ")]),
+            ))?;
+            self.extend_path(node, p)?;
+        }
+        let t = vs[self.m];
+        rr(self.rec.log(
+            "map/target/r1",
+            &LineStrips2D::new([circle(t.x_m, t.y_m, self.r1)])
+                .with_colors([Color::from_rgb(120, 120, 120)]),
+        ))?;
+        rr(self.rec.log(
+            "map/target/r2",
+            &LineStrips2D::new([circle(t.x_m, t.y_m, self.r2)])
+                .with_colors([color(self.m, self.m)]),
+        ))?;
+        Ok(())
+    }
+
+    /// Adds `p` to `node`'s path and logs its current segment (a full one starts the next,
+    /// from its last point, so the segments join).
+    fn extend_path(&mut self, node: usize, p: (f32, f32)) -> Result<(), ExportError> {
+        let (k, seg) = &mut self.segments[node];
+        if seg.len() > PATH_SEGMENT_SLOTS {
+            let last = seg[seg.len() - 1];
+            *k += 1;
+            seg.clear();
+            seg.push(last);
+        }
+        seg.push(p);
+        rr(self.rec.log(
+            format!("map/paths/{}/{k}", flat_name(node, self.m)),
+            &LineStrips2D::new([seg.clone()]).with_colors([color(node, self.m)]),
+        ))
+    }
+
+    pub fn step(&mut self, log_time_ns: u64, s: &SimStep) -> Result<(), ExportError> {
+        self.set_times(log_time_ns, self.slot_base + u64::from(s.slot) + 1);
+        self.vehicles(&s.vehicles)?;
+        let m = self.m;
+        let mut ages = vec![f64::NAN; m];
+        for b in &s.beliefs {
+            if b.subject as usize == m && (b.observer as usize) < m {
+                ages[b.observer as usize] = b.age_ns as f64 / 1e9;
+            }
+        }
+        self.scalars("plots/belief_age".into(), ages)?;
+        self.scalars("plots/delta_paper".into(), vec![s.delta_paper_s])?;
+        for (node, d) in s.disturbance.iter().enumerate() {
+            let name = flat_name(node, m);
+            self.scalars(format!("plots/disturbance/{name}"), d.to_vec())?;
+        }
+        for (node, c) in s.commands.iter().enumerate() {
+            let name = flat_name(node, m);
+            let v = vec![c.accel_mps2, c.dpsi_rad];
+            self.scalars(format!("plots/command/{name}"), v)?;
+        }
+        self.scalars("plots/payoff/uuv".into(), s.running_uuv.clone())?;
+        self.scalars("plots/payoff/target".into(), s.running_target.clone())?;
+        self.scalars("plots/payoff/system".into(), vec![s.running_system])?;
+        self.scalars("plots/reward".into(), vec![s.reward])
+    }
+
+    fn scalars(&self, entity: String, values: Vec<f64>) -> Result<(), ExportError> {
+        rr(self.rec.log(entity, &Scalars::new(values)))
+    }
+
+    pub fn substep(&mut self, vs: &[VehicleMsg]) {
+        for (node, v) in vs.iter().enumerate() {
+            self.positions[node] = (v.x_m as f32, v.y_m as f32);
+        }
+    }
+
+    /// A packet's decode or loss: a line from sender to receiver among its emission's others.
+    pub fn packet(&mut self, log_time_ns: u64, p: &Packet) -> Result<(), ExportError> {
+        let Some(r) = p.receiver else { return Ok(()) };
+        let (s, r) = (p.sender as usize, r as usize);
+        if s >= self.positions.len() || r >= self.positions.len() {
+            return Ok(());
+        }
+        self.rec
+            .set_time("sim_time", Duration::from_nanos(log_time_ns));
+        let (color, label) = match p.event {
+            PacketEvent::Decode => (Color::from_rgb(46, 204, 113), String::new()),
+            _ => (
+                Color::from_rgb(231, 76, 60),
+                format!("lost: {}", p.reason.as_deref().unwrap_or("?")),
+            ),
+        };
+        let line = vec![self.positions[s], self.positions[r]];
+        let e = &mut self.emissions[s];
+        if e.packet_id != Some(p.packet_id) {
+            *e = Emission {
+                packet_id: Some(p.packet_id),
+                ..Emission::default()
+            };
+        }
+        e.lines.push(line);
+        e.colors.push(color);
+        e.labels.push(label);
+        let name = flat_name(s, self.m);
+        rr(self.rec.log(
+            format!("map/packets/{name}"),
+            &LineStrips2D::new(e.lines.clone())
+                .with_colors(e.colors.clone())
+                .with_labels(e.labels.clone()),
+        ))?;
+        if p.event == PacketEvent::Decode
+            && let Some(d) = p.delay_s
+        {
+            self.scalars(format!("plots/delay/{name}"), vec![d])?;
+        }
+        Ok(())
+    }
+
+    /// An episode ends: its outcome and totals; the packet lines are cleared.
+    pub fn episode_end(&mut self, log_time_ns: u64, e: &EpisodeEnd) -> Result<(), ExportError> {
+        self.set_times(log_time_ns, self.slot_base + u64::from(e.slots));
+        let level = if e.outcome == crate::msg::Outcome::Capture {
+            "INFO"
+        } else {
+            "WARN"
+        };
+        rr(self.rec.log(
+            "episode/outcome",
+            &TextLog::new(format!(
+                "episode {}: {} after {} slots, P_E = {:.6}",
+                e.episode,
+                e.outcome.as_str(),
+                e.slots,
+                e.payoff_system
+            ))
+            .with_level(level),
+        ))?;
+        let mut payoffs = e.payoff_uuv.clone();
+        payoffs.push(e.payoff_system);
+        self.scalars("episode/payoff".into(), payoffs)?;
+        self.scalars("episode/reward".into(), vec![e.reward_total])?;
+        self.scalars("episode/slots".into(), vec![f64::from(e.slots)])?;
+        rr(self.rec.log("map/packets", &Clear::recursive()))?;
+        self.emissions.fill(Emission::default());
+        self.slot_base += u64::from(e.slots);
+        // A deterministic chunk boundary, and memory bounded by one episode.
+        rr(self.rec.flush_blocking())
+    }
+}
