@@ -15,7 +15,6 @@ pub mod cli;
 pub mod config;
 pub mod core;
 pub mod experiment;
-#[cfg(feature = "rerun")]
 pub mod export;
 pub mod game;
 pub mod hash;

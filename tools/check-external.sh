@@ -5,6 +5,8 @@
 #   the schema embedded in the file, and compare the per-channel counts with `uwhunt info --json`;
 # - the Rerun CLI of `rerun-sdk` verifies the `.rrd` export of each, checks its entity paths and
 #   timelines, and compares two exports of the same file;
+# - every Foxglove export (json messages) validates against Foxglove's published schemas,
+#   pinned in schemas/foxglove/, and decodes with the Python mcap reader;
 # - a copy of a golden with an extra channel, written by the Python `mcap` writer, passes info,
 #   replay and export, and a filtered copy is described and refused with what it lacks.
 #
@@ -62,6 +64,15 @@ done
 # Another tool's channel beside a run (the Python mcap writer's copy with notes) and a filtered
 # copy: what info, replay and export make of them.
 "$venv/bin/python" tools/check_channels.py "$bin" recordings/acoustic-disturbed.mcap "$work"
+
+# The Foxglove exports: every json message validated against Foxglove's pinned schemas (and
+# ours), read by the official Python mcap reader.
+for f in "${files[@]}"; do
+  "$bin" export --format foxglove "$f" -o "$work/fox.mcap" >/dev/null
+  training=()
+  if "$bin" info "$f" | grep -q "^training recording"; then training=(--training); fi
+  "$venv/bin/python" tools/check_foxglove.py "$work/fox.mcap" "${training[@]}"
+done
 
 # The Rerun exports, read by the pinned Rerun CLI.
 "$venv/bin/rerun" analytics disable >/dev/null 2>&1 || true

@@ -249,12 +249,48 @@ fn print_replayed(
     Ok(())
 }
 
-#[cfg(feature = "rerun")]
 pub(super) fn cmd_export(
     file: &Path,
     output: Option<PathBuf>,
     episodes: Option<&str>,
+    format: super::ExportFormat,
 ) -> Result<()> {
+    match format {
+        super::ExportFormat::Rrd => cmd_export_rrd(file, output, episodes),
+        super::ExportFormat::Foxglove => cmd_export_foxglove(file, output, episodes),
+    }
+}
+
+/// `export --format foxglove`: json messages with Foxglove's schemas, beside the source as
+/// `<stem>.foxglove.mcap` by default.
+fn cmd_export_foxglove(file: &Path, output: Option<PathBuf>, episodes: Option<&str>) -> Result<()> {
+    if file.is_dir() {
+        anyhow::bail!("--format foxglove exports a recording, not a paper directory");
+    }
+    let range = episodes.map(parse_episode_range).transpose()?;
+    let out = output.unwrap_or_else(|| file.with_extension("foxglove.mcap"));
+    if out == file {
+        anyhow::bail!("the output {} is the input: give another -o", out.display());
+    }
+    let bar = indicatif::ProgressBar::new_spinner();
+    let done = crate::export::foxglove::export_foxglove(file, &out, range, |e| {
+        bar.set_message(format!("episode {e}"))
+    })
+    .with_context(|| format!("cannot export {} to {}", file.display(), out.display()))?;
+    bar.finish_and_clear();
+    let total: u64 = done.messages.values().sum();
+    outln!(
+        "exported {} episodes and {} trained episodes as {total} json messages on {} channels to {} (Foxglove; tools/foxglove-layout.json lays it out)",
+        done.episodes,
+        done.trained,
+        done.messages.len(),
+        out.display()
+    )?;
+    Ok(())
+}
+
+#[cfg(feature = "rerun")]
+fn cmd_export_rrd(file: &Path, output: Option<PathBuf>, episodes: Option<&str>) -> Result<()> {
     if file.is_dir() {
         // A `uwhunt paper` directory: all its cells in one .rrd.
         if episodes.is_some() {
@@ -300,9 +336,9 @@ pub(super) fn export_to(
 }
 
 #[cfg(not(feature = "rerun"))]
-pub(super) fn cmd_export(_: &Path, _: Option<PathBuf>, _: Option<&str>) -> Result<()> {
+fn cmd_export_rrd(_: &Path, _: Option<PathBuf>, _: Option<&str>) -> Result<()> {
     anyhow::bail!(
-        "this uwhunt was built without the `rerun` feature: rebuild with default features to export"
+        "this uwhunt was built without the `rerun` feature: rebuild with default features to export an .rrd (--format foxglove needs no feature)"
     )
 }
 

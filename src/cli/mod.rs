@@ -105,18 +105,22 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
-    /// Export a recording (or a `uwhunt paper` directory) to a Rerun .rrd file.
+    /// Export a recording (or a `uwhunt paper` directory) to a Rerun .rrd file, or a recording
+    /// to a Foxglove MCAP file (json messages, Foxglove's schemas).
     #[command(
-        after_help = "Examples:\n  uwhunt export run.mcap              # writes run.rrd\n  uwhunt export run.mcap -o ep3.rrd --episodes 3\n  rerun run.rrd"
+        after_help = "Examples:\n  uwhunt export run.mcap              # writes run.rrd\n  uwhunt export run.mcap -o ep3.rrd --episodes 3\n  uwhunt export m.train.mcap          # a training's curves beside its recorded episodes\n  rerun run.rrd\n  uwhunt export --format foxglove run.mcap -o run.foxglove.mcap   # open in Foxglove with tools/foxglove-layout.json"
     )]
     Export {
         file: PathBuf,
-        /// Output file (default: the input with .rrd).
+        /// Output file (default: the input with .rrd, or .foxglove.mcap).
         #[arg(short = 'o', long = "output", value_name = "FILE")]
         output: Option<PathBuf>,
         /// Export only these episodes: `A..B` (B excluded), `A..=B` or `A`.
         #[arg(long, value_name = "RANGE")]
         episodes: Option<String>,
+        /// The viewer: `rrd` (Rerun) or `foxglove`.
+        #[arg(long, value_enum, default_value_t = ExportFormat::Rrd)]
+        format: ExportFormat,
     },
     /// Evaluate a hunters-vs-target matchup over N seeded episodes (in parallel).
     #[command(
@@ -270,6 +274,15 @@ pub fn select_kernels() -> Result<crate::learn::nn::isa::Isa> {
     isa::set_default(choice).with_context(|| format!("{ISA_ENV}={value:?}"))
 }
 
+/// The viewer an export is for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum ExportFormat {
+    /// A Rerun `.rrd` (feature `rerun`).
+    Rrd,
+    /// A Foxglove MCAP file: json messages with Foxglove's published schemas.
+    Foxglove,
+}
+
 /// Runs a parsed command line. The returned error's exit code is [`exit_code`].
 pub fn run(cli: Cli) -> Result<()> {
     select_kernels()?;
@@ -280,7 +293,8 @@ pub fn run(cli: Cli) -> Result<()> {
             file,
             output,
             episodes,
-        } => cmd_export(&file, output, episodes.as_deref()),
+            format,
+        } => cmd_export(&file, output, episodes.as_deref(), format),
         Command::Replay {
             file,
             episodes,

@@ -18,21 +18,11 @@ use rerun::{
     TextLog,
 };
 
-use super::{ExportError, rr};
+use super::{ExportError, flat_name, rr};
 use crate::msg::{EpisodeEnd, Packet, PacketEvent, SimStep, VehicleMsg};
 
 /// Slots per path segment entity.
 pub const PATH_SEGMENT_SLOTS: usize = 32;
-
-const UUV_COLORS: [[u8; 3]; 6] = [
-    [66, 135, 245],
-    [46, 204, 113],
-    [155, 89, 182],
-    [241, 196, 15],
-    [26, 188, 156],
-    [230, 126, 34],
-];
-const TARGET_COLOR: [u8; 3] = [231, 76, 60];
 
 /// A node's entity name: `uuv/{i}` or `target`.
 pub fn node_name(node: usize, m: usize) -> String {
@@ -43,22 +33,9 @@ pub fn node_name(node: usize, m: usize) -> String {
     }
 }
 
-/// A node's name in a series or an entity's last part: `uuv{i}` or `target`.
-pub fn flat_name(node: usize, m: usize) -> String {
-    if node < m {
-        format!("uuv{node}")
-    } else {
-        "target".to_string()
-    }
-}
-
 /// A node's colour.
 pub fn color(node: usize, m: usize) -> Color {
-    let [r, g, b] = if node < m {
-        UUV_COLORS[node % UUV_COLORS.len()]
-    } else {
-        TARGET_COLOR
-    };
+    let [r, g, b] = super::node_rgb(node, m);
     Color::from_rgb(r, g, b)
 }
 

@@ -7,6 +7,7 @@ mod cluster;
 mod determinism;
 mod env;
 mod export;
+mod foxglove;
 mod fuzz;
 mod game;
 mod golden;

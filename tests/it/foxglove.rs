@@ -1,0 +1,153 @@
+//! `uwhunt export --format foxglove` (issue 15): json messages with Foxglove's schemas, the same
+//! bytes from the same recording. Every message is validated against Foxglove's pinned schema
+//! files independently, in tools/check_foxglove.py (check-external).
+
+use std::collections::BTreeMap;
+
+use crate::cli::uwhunt;
+use crate::{repo, scratch, shared_data};
+
+fn text(o: &std::process::Output) -> String {
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
+
+/// Every message of a Foxglove export as (topic, schema name, json value), in file order.
+fn messages(bytes: &[u8]) -> Vec<(String, String, serde_json::Value)> {
+    mcap::MessageStream::new(bytes)
+        .expect("an MCAP file")
+        .map(|m| {
+            let m = m.expect("an intact message");
+            assert_eq!(m.channel.message_encoding, "json", "{}", m.channel.topic);
+            let schema = m.channel.schema.as_ref().expect("a schema");
+            assert_eq!(schema.encoding, "jsonschema");
+            let v = serde_json::from_slice(&m.data).expect("json");
+            (m.channel.topic.clone(), schema.name.clone(), v)
+        })
+        .collect()
+}
+
+#[test]
+fn a_foxglove_export_is_json_with_foxglove_schemas_and_the_same_bytes() {
+    let dir = scratch("foxglove");
+    let golden = repo().join("recordings/acoustic-disturbed.mcap");
+    let g = golden.to_str().unwrap();
+    let o = uwhunt(&["export", "--format", "foxglove", g, "-o", "a.mcap"], &dir);
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o));
+    let o = uwhunt(&["export", "--format", "foxglove", g, "-o", "b.mcap"], &dir);
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o));
+    let a = std::fs::read(dir.join("a.mcap")).unwrap();
+    assert_eq!(
+        a,
+        std::fs::read(dir.join("b.mcap")).unwrap(),
+        "the same bytes"
+    );
+    let msgs = messages(&a);
+    let mut schemas: BTreeMap<String, String> = BTreeMap::new();
+    for (topic, schema, _) in &msgs {
+        schemas.insert(topic.clone(), schema.clone());
+    }
+    assert_eq!(schemas["/tf"], "foxglove.FrameTransforms");
+    assert_eq!(schemas["/scene"], "foxglove.SceneUpdate");
+    assert_eq!(schemas["/scene/packets"], "foxglove.SceneUpdate");
+    assert_eq!(schemas["/log"], "foxglove.Log");
+    // Every episode's first scene deletes the last one's; a packet line has a lifetime.
+    let scenes: Vec<&serde_json::Value> = msgs
+        .iter()
+        .filter(|(t, _, _)| t == "/scene")
+        .map(|(_, _, v)| v)
+        .collect();
+    assert_eq!(scenes[0]["deletions"][0]["type"], 1);
+    let packet = msgs
+        .iter()
+        .find(|(t, _, _)| t == "/scene/packets")
+        .expect("packet lines");
+    assert_eq!(packet.2["entities"][0]["lifetime"]["sec"], 1, "one slot");
+    // The path so far grows slot by slot: its first segment's points in successive scenes.
+    let path_len = |v: &serde_json::Value| {
+        v["entities"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|e| e["id"] == "path/uuv0/0")
+            .map(|e| e["lines"][0]["points"].as_array().unwrap().len())
+    };
+    assert_eq!(
+        (path_len(scenes[0]), path_len(scenes[1])),
+        (Some(1), Some(2))
+    );
+    // A range narrows it; the input as output and a foreign file are refused.
+    let o = uwhunt(
+        &[
+            "export",
+            "--format",
+            "foxglove",
+            g,
+            "-o",
+            "one.mcap",
+            "--episodes",
+            "1",
+        ],
+        &dir,
+    );
+    assert!(text(&o).contains("exported 1 episodes"), "{}", text(&o));
+    std::fs::copy(&golden, dir.join("g.mcap")).unwrap();
+    let o = uwhunt(
+        &["export", "--format", "foxglove", "g.mcap", "-o", "g.mcap"],
+        &dir,
+    );
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    let foreign = std::fs::read_dir(shared_data().join("foreign-mcap"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .find(|p| p.extension().is_some_and(|x| x == "mcap"))
+        .expect("a foreign MCAP file");
+    let o = uwhunt(
+        &[
+            "export",
+            "--format",
+            "foxglove",
+            foreign.to_str().unwrap(),
+            "-o",
+            "f.mcap",
+        ],
+        &dir,
+    );
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert!(
+        !dir.join("f.mcap").exists(),
+        "a refused export leaves no file"
+    );
+}
+
+#[test]
+fn a_training_recording_exports_its_curves_to_foxglove() {
+    let dir = scratch("foxglove-train");
+    let mut args = vec!["train", "-o", "m.uwm"];
+    for s in [
+        "dqn.episodes=4",
+        "dqn.batch=16",
+        "dqn.memory=64",
+        "dqn.hidden=[16, 16]",
+        "dqn.record_every=2",
+        "scenario.max_slots=40",
+    ] {
+        args.extend(["--set", s]);
+    }
+    let o = uwhunt(&args, &dir);
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o));
+    let o = uwhunt(&["export", "--format", "foxglove", "m.train.mcap"], &dir);
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o));
+    let msgs = messages(&std::fs::read(dir.join("m.train.foxglove.mcap")).unwrap());
+    let train: Vec<&serde_json::Value> = msgs
+        .iter()
+        .filter(|(t, _, _)| t == "/plots/train")
+        .map(|(_, _, v)| v)
+        .collect();
+    assert_eq!(train.len(), 4);
+    assert_eq!(train[3]["episode"], 3);
+    assert!(train[3]["capture_rate"].is_number());
+}
