@@ -86,6 +86,8 @@ def main(rerun: str, uwhunt: str, mcap: str, work: str, info_path: str) -> None:
     assert path_blocks, f"{a}: no /map/paths/uuv0/0 chunk"
     rows = [int(re.match(r"Chunk\(\S+\) with (\d+) rows", blk).group(1)) for blk in path_blocks]
     assert max(rows) > 1, f"{a}: /map/paths/uuv0/0 has one row per chunk: a path logged at once"
+    # The recording is named (after its source file) for the viewer's list.
+    assert "RecordingInfo:name" in headers, f"{a}: the recording has no name"
     run(rerun, "rrd", "compare", a, b)
     print(f"ok {mcap}: rrd verified, {len(paths)} entity paths, two exports compare equal")
 

@@ -1,10 +1,11 @@
 #!/usr/bin/env bash
 # Photographs an .rrd file in the Rerun web viewer 0.36.3, as a user sees it.
 #
-# Usage: tools/screenshot-rrd.sh FILE.rrd OUT.png [WAIT_SECONDS] [WHEN]
+# Usage: tools/screenshot-rrd.sh FILE.rrd OUT.png [WAIT_SECONDS] [TIME]
 #
-# WHEN puts the time cursor at a chosen time, as the viewer URL's `#when=` fragment takes it:
-# `slot@60` (slot 60 of the run), `episode@40`.
+# TIME puts the time cursor at a chosen time of the blueprint's timeline (a run's: `slot`, so
+# `60` is slot 60 of the run; a training recording's: `episode`), typed into the time panel's
+# time box (uwhunt's blueprints open paused) before the photograph.
 #
 # Serves FILE.rrd with `rerun --bind 127.0.0.1 --serve-web` (the pinned rerun-sdk's CLI), opens
 # the viewer in Debian's headless chromium (WebGL on SwiftShader: `&renderer=webgl`) driven by
@@ -15,7 +16,7 @@ cd "$(dirname "$0")/.."
 rrd="$(realpath "$1")"
 out="$2"
 wait_s="${3:-20}"
-when="${4:-}"
+at_time="${4:-}"
 
 venv=".venv-external"
 if [ ! -x "$venv/bin/python" ]; then
@@ -37,11 +38,6 @@ for _ in $(seq 1 100); do
   if (echo > /dev/tcp/127.0.0.1/$web_port) 2>/dev/null; then break; fi
   sleep 0.2
 done
-fragment=""
-if [ -n "$when" ]; then
-  # The fragment belongs to the viewer URL (the url parameter), so it is encoded within it.
-  fragment="%23when%3D${when/@/%40}"
-fi
-url="http://127.0.0.1:${web_port}/?url=rerun%2Bhttp://127.0.0.1:${grpc_port}/proxy${fragment}&renderer=webgl"
-"$venv/bin/python" tools/screenshot_rrd.py "$url" "$out" "$wait_s"
+url="http://127.0.0.1:${web_port}/?url=rerun%2Bhttp://127.0.0.1:${grpc_port}/proxy&renderer=webgl"
+"$venv/bin/python" tools/screenshot_rrd.py "$url" "$out" "$wait_s" $at_time
 echo "wrote $out"

@@ -1,9 +1,18 @@
 //! The blueprints of an export: a run's (the map beside a grid of plots) and a training
 //! recording's (the map beside its curves, the time panel on `episode`).
 
+use rerun::blueprint::components::PlayState;
 use rerun::blueprint::{
     Blueprint, Grid, Horizontal, Spatial2DView, TextLogView, TimePanel, TimeSeriesView, Vertical,
 };
+
+/// The time panel on `timeline`, paused: a recorded file opens still, where the viewer puts
+/// the cursor, and plays when asked.
+fn time_panel(timeline: &str) -> TimePanel {
+    TimePanel::new()
+        .with_timeline(timeline)
+        .with_play_state(PlayState::Paused)
+}
 
 /// The layout of a training recording: the map beside the curves, on the `episode` timeline.
 pub fn training_blueprint() -> Blueprint {
@@ -16,7 +25,7 @@ pub fn training_blueprint() -> Blueprint {
         .with_row_shares([4.0, 1.0])
         .into(),
     ]))
-    .with_time_panel(TimePanel::new().with_timeline("episode"))
+    .with_time_panel(time_panel("episode"))
 }
 
 /// The layout of a run: the map beside a grid of plots, the outcomes below them.
@@ -44,5 +53,5 @@ pub fn blueprint() -> Blueprint {
         .with_row_shares([4.0, 1.0])
         .into(),
     ]))
-    .with_time_panel(TimePanel::new().with_timeline("slot"))
+    .with_time_panel(time_panel("slot"))
 }

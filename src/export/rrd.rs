@@ -163,6 +163,10 @@ fn open_stream(
     let rec = rr(rerun::RecordingStreamBuilder::new("uwhunt")
         .recording_id(recording_id.to_string())
         .batcher_config(batcher)
+        // The properties (the name the viewer shows) are sent, with a fixed start time (the
+        // Unix epoch) in place of the SDK's wall clock: the file holds no clock reading.
+        .send_properties(true)
+        .recording_started(rerun::components::Timestamp::from(0i64))
         .recording_name(format!("{file_name} (seed {})", rs.seed))
         .save(atomic.release()))?;
     rec.set_log_time_enabled(false);

@@ -4,7 +4,10 @@
 //! - Paths are revealed as time goes: `map/paths/{node}/{k}` holds the episode's path through
 //!   slots `k * PATH_SEGMENT_SLOTS ..= (k + 1) * PATH_SEGMENT_SLOTS`, logged again each slot
 //!   with its new point, so at any time the viewer shows the path so far (latest-at queries,
-//!   data linear in the run's length). Every episode's start clears `map/paths`.
+//!   data linear in the run's length). Every episode's start clears `map/paths`. Departure from
+//!   the sketch (one point per slot, trails by a visible time range in the blueprint):
+//!   the Rust SDK's blueprint builder sets no visible time range, and a Clear does not end a
+//!   range query, so such a trail would reach back into the previous episode.
 //! - Packet lines (`map/packets/{sender}`: the outcomes so far of the sender's latest emission,
 //!   green decoded, red lost) are cleared at every episode's end.
 //! - Scalars are grouped: one entity per quantity (and per node where the quantity is the
