@@ -27,19 +27,24 @@ TRAINING = [
     r"/train/mean_abs_q/hunters", r"/train/epsilon/hunters", r"/train/kappa/cumulative_tau_a",
     r"/train/kappa/cumulative_tau_b", r"/train/kappa/window_tau_a", r"/train/kappa/window_tau_b",
 ]
-TRAINING_TARGET = [r"/train/reward/target", r"/train/loss/target", r"/train/epsilon/target"]
+TRAINING_TARGET = [
+    r"/train/reward/target", r"/train/loss/target", r"/train/mean_abs_q/target",
+    r"/train/epsilon/target",
+]
 
 
 def target_learns(mcap_path: str) -> bool:
     """Whether the recording's config has a learning target (its /run/start, read with the
     Python mcap reader and msgpack)."""
+    import tomllib
+
     import msgpack
     from mcap.reader import make_reader
 
     with open(mcap_path, "rb") as f:
         for _, channel, message in make_reader(f).iter_messages(topics=["/run/start"]):
-            toml = msgpack.unpackb(message.data)["config_toml"]
-            return re.search(r'^target = "dqn"$', toml, re.M) is not None
+            config = tomllib.loads(msgpack.unpackb(message.data)["config_toml"])
+            return config["policy"]["target"] == "dqn"
     return False
 TIMELINES = ["sim_time", "slot", "episode"]
 

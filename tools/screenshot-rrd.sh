@@ -39,5 +39,5 @@ for _ in $(seq 1 100); do
   sleep 0.2
 done
 url="http://127.0.0.1:${web_port}/?url=rerun%2Bhttp://127.0.0.1:${grpc_port}/proxy&renderer=webgl"
-"$venv/bin/python" tools/screenshot_rrd.py "$url" "$out" "$wait_s" $at_time
+"$venv/bin/python" tools/screenshot_rrd.py "$url" "$out" "$wait_s" ${at_time:+"$at_time"}
 echo "wrote $out"

@@ -200,7 +200,14 @@ fn replay_training_file(
                     std::fs::read(&p).with_context(|| format!("cannot read {}", p.display()))?;
                 Some(CheckpointBody::from_bytes(&bytes, &p)?)
             }
-            None => None,
+            None => {
+                eprintln!(
+                    "no checkpoint in {} goes on from episode {} or earlier: training again from episode 0",
+                    dir.display(),
+                    r.start
+                );
+                None
+            }
         },
         _ => None,
     };
@@ -261,6 +268,18 @@ pub(super) fn cmd_export(
     }
 }
 
+/// An export never replaces its own input (its final rename would).
+fn refuse_the_input_as_output(file: &Path, out: &Path) -> Result<()> {
+    let same = match (file.canonicalize(), out.canonicalize()) {
+        (Ok(a), Ok(b)) => a == b,
+        _ => file == out,
+    };
+    if same {
+        anyhow::bail!("the output {} is the input: give another -o", out.display());
+    }
+    Ok(())
+}
+
 /// `export --format foxglove`: json messages with Foxglove's schemas, beside the source as
 /// `<stem>.foxglove.mcap` by default.
 fn cmd_export_foxglove(file: &Path, output: Option<PathBuf>, episodes: Option<&str>) -> Result<()> {
@@ -269,9 +288,7 @@ fn cmd_export_foxglove(file: &Path, output: Option<PathBuf>, episodes: Option<&s
     }
     let range = episodes.map(parse_episode_range).transpose()?;
     let out = output.unwrap_or_else(|| file.with_extension("foxglove.mcap"));
-    if out == file {
-        anyhow::bail!("the output {} is the input: give another -o", out.display());
-    }
+    refuse_the_input_as_output(file, &out)?;
     let bar = indicatif::ProgressBar::new_spinner();
     let done = crate::export::foxglove::export_foxglove(file, &out, range, |e| {
         bar.set_message(format!("episode {e}"))
@@ -304,6 +321,7 @@ fn cmd_export_rrd(file: &Path, output: Option<PathBuf>, episodes: Option<&str>) 
     }
     let range = episodes.map(parse_episode_range).transpose()?;
     let out = output.unwrap_or_else(|| file.with_extension("rrd"));
+    refuse_the_input_as_output(file, &out)?;
     export_to(file, &out, range)
 }
 

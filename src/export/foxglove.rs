@@ -18,7 +18,7 @@
 //! crate's writer, zstd chunks), written under a temporary name and renamed when complete.
 //! `tools/foxglove-layout.json` opens it with a 3D panel and plots.
 
-use std::collections::{BTreeMap, VecDeque};
+use std::collections::BTreeMap;
 use std::io::{BufWriter, Seek, Write};
 use std::ops::Range;
 use std::path::Path;
@@ -154,12 +154,12 @@ struct Fox<W: Write + Seek> {
     slot_ns: u64,
     positions: Vec<(f64, f64)>,
     segments: Vec<(usize, Vec<(f64, f64)>)>,
-    captures: VecDeque<bool>,
+    captures: super::CaptureWindow,
 }
 
 impl<W: Write + Seek> Fox<W> {
     fn send(&mut self, topic: &'static str, t_ns: u64, v: &Value) -> Result<(), ExportError> {
-        let data = serde_json::to_vec(v).map_err(|e| ExportError::Rerun(e.to_string()))?;
+        let data = serde_json::to_vec(v).map_err(|e| ExportError::Foxglove(e.to_string()))?;
         let count = self.counts.entry(topic.to_string()).or_default();
         let header = mcap::records::MessageHeader {
             channel_id: self.ids[topic],
@@ -170,7 +170,7 @@ impl<W: Write + Seek> Fox<W> {
         *count += 1;
         self.w
             .write_to_known_channel(&header, &data)
-            .map_err(|e| ExportError::Rerun(format!("foxglove: {e}")))
+            .map_err(|e| ExportError::Foxglove(e.to_string()))
     }
 
     fn log(&mut self, t_ns: u64, level: u8, message: String) -> Result<(), ExportError> {
@@ -185,6 +185,8 @@ impl<W: Write + Seek> Fox<W> {
     /// episode's start, the last episode's scene deleted first.
     fn vehicles(&mut self, t_ns: u64, vs: &[VehicleMsg], start: bool) -> Result<(), ExportError> {
         let m = self.m;
+        let topic = if start { "/episode/start" } else { "/sim/step" };
+        super::check_vehicles(topic, vs, m + 1)?;
         let transforms: Vec<Value> = (vs.iter().enumerate())
             .map(|(i, v)| {
                 json!({
@@ -327,12 +329,8 @@ impl<W: Write + Seek> Fox<W> {
         self.send("/plots/episode", t_ns, &v)
     }
 
-    fn trained(&mut self, t_ns: u64, e: &TrainEpisode) -> Result<(), ExportError> {
-        if self.captures.len() == crate::learn::paper::SMOOTH_WINDOW {
-            self.captures.pop_front();
-        }
-        self.captures.push_back(e.outcome == Outcome::Capture);
-        let rate = self.captures.iter().filter(|c| **c).count() as f64 / self.captures.len() as f64;
+    /// Trained episode `e`, the capture rate up to it `rate`.
+    fn trained(&mut self, t_ns: u64, e: &TrainEpisode, rate: f64) -> Result<(), ExportError> {
         let v = json!({"episode": e.episode, "outcome": e.outcome.as_str(),
             "reward_total": e.reward_total, "capture_rate": rate, "mean_loss": e.mean_loss,
             "mean_abs_q": e.mean_abs_q, "epsilon": e.epsilon, "kappa_a": e.kappa_a,
@@ -363,10 +361,14 @@ pub fn export_foxglove(
     let io = super::io_err;
     let recording = super::open_recording(src)?;
     let cfg = crate::config::Config::from_recorded_toml(&recording.run_start.config_toml)
-        .map_err(|e| ExportError::Rerun(format!("the recorded config is refused: {e}")))?;
+        .map_err(|e| ExportError::Config(e.to_string()))?;
     let mut atomic = AtomicFile::create(out).map_err(io("cannot create", out))?;
-    let fe = |e: mcap::McapError| ExportError::Rerun(format!("foxglove: {e}"));
+    let fe = |e: mcap::McapError| ExportError::Foxglove(e.to_string());
+    // One compressing thread: the default (one per physical core) must not be able to change
+    // the bytes.
     let opts = mcap::WriteOptions::new()
+        .compression(Some(mcap::Compression::Zstd))
+        .compression_threads(0)
         .profile("")
         .library(format!("uwhunt {}", crate::msg::PROGRAM_VERSION));
     let mut w = opts.create(BufWriter::new(atomic.take())).map_err(fe)?;
@@ -396,7 +398,7 @@ pub fn export_foxglove(
         slot_ns: (cfg.time.slot_s * 1e9) as u64,
         positions: vec![(0.0, 0.0); m + 1],
         segments: vec![(0, Vec::new()); m + 1],
-        captures: VecDeque::new(),
+        captures: super::CaptureWindow::default(),
     };
     let wanted = |e: u32| episodes.as_ref().is_none_or(|r| r.contains(&e));
     let (done, trained) = write_all(recording, &mut fox, wanted, &mut on_episode)?;
@@ -452,8 +454,9 @@ fn write_all<R: std::io::Read, W: Write + Seek>(
             }
             Channel::TrainEpisode => {
                 let e: TrainEpisode = super::decode(index, channel, &data)?;
+                let rate = fox.captures.push(e.outcome == Outcome::Capture);
                 if wanted(e.episode) {
-                    fox.trained(t, &e)?;
+                    fox.trained(t, &e, rate)?;
                     trained += 1;
                 }
             }

@@ -57,6 +57,42 @@ pub fn flat_name(node: usize, m: usize) -> String {
     }
 }
 
+/// Refuses vehicles that are not the run's `want` (the UUVs and the target).
+pub(crate) fn check_vehicles(
+    topic: &'static str,
+    vs: &[crate::msg::VehicleMsg],
+    want: usize,
+) -> Result<(), ExportError> {
+    if vs.len() == want {
+        Ok(())
+    } else {
+        Err(ExportError::Vehicles {
+            topic,
+            got: vs.len(),
+            want,
+        })
+    }
+}
+
+/// The capture rate over a training's last [`CAPTURE_WINDOW`] episodes (fewer at the start),
+/// fed with every trained episode, exported or not, so a range's curve is the whole one's.
+#[derive(Debug, Default)]
+pub(crate) struct CaptureWindow(std::collections::VecDeque<bool>);
+
+/// The capture rate's window: the paper figures' smoothing.
+pub const CAPTURE_WINDOW: usize = crate::learn::paper::SMOOTH_WINDOW;
+
+impl CaptureWindow {
+    /// Adds an episode; returns the rate over the window.
+    pub(crate) fn push(&mut self, captured: bool) -> f64 {
+        if self.0.len() == CAPTURE_WINDOW {
+            self.0.pop_front();
+        }
+        self.0.push_back(captured);
+        self.0.iter().filter(|c| **c).count() as f64 / self.0.len() as f64
+    }
+}
+
 /// An IO error's mapping: what was done to which file.
 pub(crate) fn io_err(what: &'static str, p: &Path) -> impl FnOnce(std::io::Error) -> ExportError {
     let f = crate::record::IoError::at(what, p);
@@ -116,6 +152,17 @@ pub enum ExportError {
     },
     #[error("rerun: {0}")]
     Rerun(String),
+    #[error("foxglove: {0}")]
+    Foxglove(String),
+    #[error("the recorded config is refused: {0}")]
+    Config(String),
+    /// A message's vehicles are not the run's (a damaged or edited file).
+    #[error("a message on {topic} holds {got} vehicles, the run has {want}")]
+    Vehicles {
+        topic: &'static str,
+        got: usize,
+        want: usize,
+    },
     /// The file's summary says it holds nothing to draw (a filtered copy, say).
     #[error(
         "nothing to export: the file holds no /episode/start or /sim/step messages (the vehicles' states) and no /train/episode messages (a training's curves); uwhunt info lists what it holds"

@@ -100,7 +100,7 @@ fn read_cell(path: &Path) -> Result<CellData, ExportError> {
     })?;
     let rec = Recording::open(BufReader::new(file))?;
     let cfg = crate::config::Config::from_recorded_toml(&rec.run_start.config_toml)
-        .map_err(|e| ExportError::Rerun(format!("the recorded config is refused: {e}")))?;
+        .map_err(|e| ExportError::Config(e.to_string()))?;
     let n = cfg.num_nodes();
     let name = path
         .file_name()

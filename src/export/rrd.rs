@@ -3,7 +3,8 @@
 //!
 //! # What the `.rrd` holds
 //! Timelines: `sim_time` (duration, the recording's log time), `slot` (sequence: the decision
-//! slot counted over the whole run, so episodes do not overlap) and `episode` (sequence).
+//! slot counted over the whole run, one slot left between episodes so that an episode's last
+//! slot shows before the next one's start clears its paths) and `episode` (sequence).
 //! `log_time` and `log_tick` are off, and the recording id is `uwhunt-` plus the FNV-1a-64 of
 //! the source file's bytes, so exporting the same file twice gives the same content.
 //!
@@ -98,7 +99,7 @@ pub fn export(
     let recording = super::open_recording(src)?;
     let recording_id = format!("uwhunt-{:016x}", content_hash(src)?);
     let cfg = crate::config::Config::from_recorded_toml(&recording.run_start.config_toml)
-        .map_err(|e| ExportError::Rerun(format!("the recorded config is refused: {e}")))?;
+        .map_err(|e| ExportError::Config(e.to_string()))?;
     // Declared before the stream, so on every error path the stream (which holds the file)
     // is dropped first and `atomic` then removes a closed temporary file.
     let mut atomic = AtomicFile::create(out).map_err(io("cannot create", out))?;
@@ -112,6 +113,7 @@ pub fn export(
     let mut st = State {
         view: RunView::new(rec, m, r1, r2)?,
         curves,
+        captures: super::CaptureWindow::default(),
         trained: 0,
     };
     // The static declarations in a chunk of their own: every flush then holds at most one
@@ -121,7 +123,7 @@ pub fn export(
     let wanted = |e: u32| episodes.as_ref().is_none_or(|r| r.contains(&e));
     let result = log_messages(recording, &mut st, wanted, &mut on_episode);
     let flushed = st.view.rec.flush_blocking();
-    let (slots, trained) = (st.view.slot_base, st.trained);
+    let (slots, trained) = (st.view.slots, st.trained);
     drop(st);
     // On an error the temporary file goes with `atomic`; the final name is never written.
     let (messages, exported_episodes) = result?;
@@ -140,6 +142,7 @@ pub fn export(
 struct State {
     view: RunView,
     curves: Option<train::Curves>,
+    captures: super::CaptureWindow,
     trained: u32,
 }
 
@@ -212,7 +215,7 @@ fn log_messages<R: std::io::Read>(
                 .step(m.log_time_ns, &decode(index, m.channel, &m.data)?)?,
             Channel::SubStep if in_episode => {
                 let s: SubStep = decode(index, m.channel, &m.data)?;
-                st.view.substep(&s.vehicles);
+                st.view.substep(&s.vehicles)?;
             }
             Channel::Packet if in_episode => st
                 .view
@@ -226,10 +229,11 @@ fn log_messages<R: std::io::Read>(
             }
             Channel::TrainEpisode => {
                 let e: crate::msg::TrainEpisode = decode(index, m.channel, &m.data)?;
+                let rate = st.captures.push(e.outcome == crate::msg::Outcome::Capture);
                 let Some(curves) = st.curves.as_mut().filter(|_| wanted(e.episode)) else {
                     continue;
                 };
-                curves.episode(&st.view.rec, m.log_time_ns, &e)?;
+                curves.episode(&st.view.rec, m.log_time_ns, &e, rate)?;
                 st.trained += 1;
             }
             Channel::RunEnd => {

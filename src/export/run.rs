@@ -68,7 +68,10 @@ pub struct RunView {
     pub rec: RecordingStream,
     pub m: usize,
     pub episode: u32,
+    /// The `slot` timeline's value at the current episode's start.
     pub slot_base: u64,
+    /// Slots exported so far.
+    pub slots: u64,
     positions: Vec<(f32, f32)>,
     /// Each node's current path segment and its index.
     segments: Vec<(usize, Vec<(f32, f32)>)>,
@@ -87,6 +90,7 @@ impl RunView {
             m,
             episode: 0,
             slot_base: 0,
+            slots: 0,
             positions: vec![(0.0, 0.0); n],
             segments: vec![(0, Vec::new()); n],
             emissions: vec![Emission::default(); n],
@@ -190,6 +194,7 @@ impl RunView {
     }
 
     fn vehicles(&mut self, vs: &[VehicleMsg]) -> Result<(), ExportError> {
+        super::check_vehicles("/sim/step", vs, self.m + 1)?;
         for (node, v) in vs.iter().enumerate() {
             let p = (v.x_m as f32, v.y_m as f32);
             self.positions[node] = p;
@@ -265,10 +270,12 @@ impl RunView {
         rr(self.rec.log(entity, &Scalars::new(values)))
     }
 
-    pub fn substep(&mut self, vs: &[VehicleMsg]) {
+    pub fn substep(&mut self, vs: &[VehicleMsg]) -> Result<(), ExportError> {
+        super::check_vehicles("/sim/substep", vs, self.m + 1)?;
         for (node, v) in vs.iter().enumerate() {
             self.positions[node] = (v.x_m as f32, v.y_m as f32);
         }
+        Ok(())
     }
 
     /// A packet's decode or loss: a line from sender to receiver among its emission's others.
@@ -339,7 +346,10 @@ impl RunView {
         self.scalars("episode/slots".into(), vec![f64::from(e.slots)])?;
         rr(self.rec.log("map/packets", &Clear::recursive()))?;
         self.emissions.fill(Emission::default());
-        self.slot_base += u64::from(e.slots);
+        // The next episode starts a slot later: its start (which clears the paths) does not
+        // hide this episode's last slot.
+        self.slot_base += u64::from(e.slots) + 1;
+        self.slots += u64::from(e.slots);
         // A deterministic chunk boundary, and memory bounded by one episode.
         rr(self.rec.flush_blocking())
     }

@@ -4,7 +4,7 @@
 //! | entity | what |
 //! |---|---|
 //! | `train/reward/hunters`, `train/reward/target` | the episode's reward (the target's: the negative, when it learns) |
-//! | `train/capture_rate` | the capture indicator's trailing mean over the last [`CAPTURE_WINDOW`] episodes (fewer at the start) |
+//! | `train/capture_rate` | the capture indicator's trailing mean over the last [`super::CAPTURE_WINDOW`] episodes (fewer at the start; of the whole training, also in a range's export) |
 //! | `train/loss/{hunters,target}` | the episode's mean loss (from the first gradient step on) |
 //! | `train/mean_abs_q/{hunters,target}` | the episode's mean \|Q\| of the actions taken |
 //! | `train/epsilon/{hunters,target}` | the exploration probability, 1 - greedy |
@@ -13,17 +13,15 @@
 //! Each entity is one named series with a static colour (`SeriesLines`), so the legends say
 //! what each line is; the `target` series exist only when the target learns.
 
-use std::collections::VecDeque;
 use std::time::Duration;
 
 use rerun::blueprint::{Grid, TimeSeriesView};
 use rerun::{Color, RecordingStream, Scalars, SeriesLines};
 
 use super::{ExportError, rr};
-use crate::msg::{Outcome, TrainEpisode};
+use crate::msg::TrainEpisode;
 
-/// The window of the capture-rate curve: the paper figures' smoothing.
-pub const CAPTURE_WINDOW: usize = crate::learn::paper::SMOOTH_WINDOW;
+use super::CAPTURE_WINDOW;
 
 const HUNTERS: [u8; 3] = [66, 135, 245];
 const TARGET: [u8; 3] = [231, 76, 60];
@@ -88,9 +86,7 @@ pub fn views() -> Grid {
 }
 
 /// The curves of one training recording, logged episode by episode.
-pub struct Curves {
-    captures: VecDeque<bool>,
-}
+pub struct Curves;
 
 impl Curves {
     /// Declares the series (names and colours, static); `target` when the target learns.
@@ -106,27 +102,21 @@ impl Curves {
                     .with_colors([Color::from_rgb(*r, *g, *b)]),
             ))?;
         }
-        Ok(Curves {
-            captures: VecDeque::with_capacity(CAPTURE_WINDOW),
-        })
+        Ok(Curves)
     }
 
-    /// Logs episode `e`'s points at its end (`log_time_ns`).
+    /// Logs episode `e`'s points at its end (`log_time_ns`), the capture rate up to it
+    /// `rate`.
     pub fn episode(
         &mut self,
         rec: &RecordingStream,
         log_time_ns: u64,
         e: &TrainEpisode,
+        rate: f64,
     ) -> Result<(), ExportError> {
         rec.reset_time();
         rec.set_time("sim_time", Duration::from_nanos(log_time_ns));
         rec.set_time_sequence("episode", i64::from(e.episode));
-        if self.captures.len() == CAPTURE_WINDOW {
-            self.captures.pop_front();
-        }
-        self.captures.push_back(e.outcome == Outcome::Capture);
-        let captured = self.captures.iter().filter(|c| **c).count();
-        let rate = captured as f64 / self.captures.len() as f64;
         let mut points: Vec<(&str, Option<f64>)> = vec![
             ("train/reward/hunters", Some(e.reward_total)),
             ("train/capture_rate", Some(rate)),

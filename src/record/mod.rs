@@ -251,6 +251,10 @@ pub fn channels_with_messages<R: Read + Seek>(r: &mut R) -> Option<BTreeSet<Chan
     done?;
     let summary = reader.finish()?;
     let stats = summary.stats?;
+    if stats.channel_message_counts.is_empty() && stats.message_count > 0 {
+        // An empty map is "not available" (the MCAP spec), not "no messages".
+        return None;
+    }
     let mut out = BTreeSet::new();
     for (id, count) in &stats.channel_message_counts {
         if *count > 0

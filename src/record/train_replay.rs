@@ -11,7 +11,8 @@
 //!
 //! A range (`episodes = Some(a..b)`) trains episodes 0..b and compares them all, or, given the
 //! checkpoint the training wrote before episode n <= a, goes on from its state and compares
-//! episodes n..b only; the recording's messages before episode n are read past, unchecked.
+//! episodes n..b only; the recording's messages before episode n are read past, unchecked. A
+//! range to the training's end compares its `/run/end` too, and that nothing follows.
 //! The comparison runs on the training's thread: training, not reading, is what costs.
 
 use std::collections::BTreeSet;
@@ -104,7 +105,8 @@ pub fn replay_training<R: Read>(
         on_episode(&msg);
     }
     let whole = from == 0 && end == total;
-    if whole {
+    // To the training's end (from episode 0 or a checkpoint): its /run/end and nothing after.
+    if end == total {
         let run = trainer.run_end();
         sink.record(run.sim_duration_ns, Message::RunEnd(run))?;
         if let Some(extra) = sink.recorded.next() {

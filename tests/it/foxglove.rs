@@ -150,4 +150,78 @@ fn a_training_recording_exports_its_curves_to_foxglove() {
     assert_eq!(train.len(), 4);
     assert_eq!(train[3]["episode"], 3);
     assert!(train[3]["capture_rate"].is_number());
+    // A range's capture rate is the whole training's (its window holds the earlier episodes):
+    // with episode 0 made a capture, episode 3's rate is 1/4 in the whole and in a range.
+    let (_, mut msgs) =
+        uwhunt::record::read_messages(&std::fs::read(dir.join("m.train.mcap")).unwrap()).unwrap();
+    let first = msgs
+        .iter_mut()
+        .find(|m| m.channel == uwhunt::msg::Channel::TrainEpisode)
+        .unwrap();
+    let mut e: uwhunt::msg::TrainEpisode = rmp_serde::from_slice(&first.data).unwrap();
+    e.outcome = uwhunt::msg::Outcome::Capture;
+    first.data = rmp_serde::to_vec_named(&e).unwrap();
+    std::fs::write(
+        dir.join("c.train.mcap"),
+        uwhunt::record::write_raw_recording(&msgs).unwrap(),
+    )
+    .unwrap();
+    let rate_at_3 = |args: &[&str]| {
+        let mut all = vec![
+            "export",
+            "--format",
+            "foxglove",
+            "c.train.mcap",
+            "-o",
+            "c.mcap",
+        ];
+        all.extend(args);
+        let o = uwhunt(&all, &dir);
+        assert_eq!(o.status.code(), Some(0), "{}", text(&o));
+        let msgs = messages(&std::fs::read(dir.join("c.mcap")).unwrap());
+        msgs.iter()
+            .find(|(t, _, v)| t == "/plots/train" && v["episode"] == 3)
+            .map(|(_, _, v)| v["capture_rate"].clone())
+            .expect("episode 3")
+    };
+    assert_eq!(rate_at_3(&[]), serde_json::json!(0.25));
+    assert_eq!(rate_at_3(&["--episodes", "3"]), serde_json::json!(0.25));
+}
+
+/// A step whose vehicles are not the run's (an edited file) is refused, not a panic.
+#[test]
+fn a_step_with_the_wrong_vehicles_is_refused() {
+    use uwhunt::msg::{Channel, SimStep};
+    let dir = scratch("foxglove-vehicles");
+    let golden = std::fs::read(repo().join("recordings/none.mcap")).unwrap();
+    let (_, mut msgs) = uwhunt::record::read_messages(&golden).unwrap();
+    let k = msgs
+        .iter()
+        .position(|m| m.channel == Channel::SimStep)
+        .unwrap();
+    let mut step: SimStep = rmp_serde::from_slice(&msgs[k].data).unwrap();
+    step.vehicles.pop();
+    msgs[k].data = rmp_serde::to_vec_named(&step).unwrap();
+    std::fs::write(
+        dir.join("v.mcap"),
+        uwhunt::record::write_raw_recording(&msgs).unwrap(),
+    )
+    .unwrap();
+    let mut formats = vec!["foxglove"];
+    if cfg!(feature = "rerun") {
+        formats.push("rrd");
+    }
+    for format in formats {
+        let o = uwhunt(
+            &["export", "--format", format, "v.mcap", "-o", "v.out"],
+            &dir,
+        );
+        assert_eq!(o.status.code(), Some(2), "{format}: {}", text(&o));
+        assert!(
+            text(&o).contains("holds 3 vehicles, the run has 4"),
+            "{}",
+            text(&o)
+        );
+        assert!(!dir.join("v.out").exists());
+    }
 }

@@ -101,13 +101,9 @@ fn a_training_recording_replays_and_a_flipped_bit_is_named() {
     assert_eq!(range["partial"], true);
     let (code, head, t) = replay_json(&dir, &["m.train.mcap", "--episodes", "0..20"]);
     assert_eq!(code, Some(0), "{t}");
-    // The two ranges are the whole, but for /run/start and /run/end.
+    // The two ranges make up the whole: 0..20 compares /run/start, 20..40 (to the end) /run/end.
     let n = |v: &serde_json::Value| v["messages"].as_u64().expect("a count");
-    assert_eq!(
-        n(&head) + n(&range) + 1,
-        n(&whole),
-        "{head} {range} {whole}"
-    );
+    assert_eq!(n(&head) + n(&range), n(&whole), "{head} {range} {whole}");
     assert_eq!(
         head["slots"].as_u64().unwrap() + range["slots"].as_u64().unwrap(),
         whole["slots"].as_u64().unwrap()
@@ -138,6 +134,34 @@ fn a_training_recording_replays_and_a_flipped_bit_is_named() {
             text(&o)
         );
     }
+    // A changed /run/end is caught from a checkpoint too, when the range goes to the end.
+    let (_, mut msgs) = read_messages(&bytes).expect("reads");
+    let last = msgs.last_mut().expect("a /run/end");
+    assert_eq!(last.channel, Channel::RunEnd);
+    let mut end: uwhunt::msg::RunEnd = rmp_serde::from_slice(&last.data).expect("decodes");
+    end.total_slots += 1;
+    last.data = rmp_serde::to_vec_named(&end).expect("encodes");
+    std::fs::write(
+        dir.join("end.train.mcap"),
+        write_raw_recording(&msgs).expect("rewritten"),
+    )
+    .expect("written");
+    let (code, v, t) = replay_json(
+        &dir,
+        &[
+            "end.train.mcap",
+            "--episodes",
+            "30..40",
+            "--checkpoints",
+            "m.ckpt",
+        ],
+    );
+    assert_eq!(code, Some(1), "{t}");
+    assert_eq!(
+        (v["topic"].as_str(), v["field"].as_str()),
+        (Some("/run/end"), Some("total_slots")),
+        "{v}"
+    );
     // A checkpoint of another training, and --checkpoints without a range: exit 2.
     let other = scratch("train-replay-other");
     train(&other, &["--seed", "9"]);
