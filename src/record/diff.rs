@@ -53,6 +53,9 @@ pub struct DiffReport {
     pub tolerance: f64,
     pub config: Vec<ConfigDifference>,
     pub channels: Vec<ChannelDiff>,
+    /// Per episode: where the runs' `/sim/step`s part and how far they drift
+    /// ([`super::divergence`]; empty when `--channel` leaves `/sim/step` out).
+    pub divergence: Vec<super::divergence::EpisodeDivergence>,
     /// No config difference and every channel the same (within the tolerance).
     pub same: bool,
 }
@@ -187,10 +190,21 @@ pub fn diff(
         && channels
             .iter()
             .all(|c| c.differing == 0 && c.only_in_a == 0 && c.only_in_b == 0);
+    // The steps were compared (either run has them, and --channel kept them).
+    let divergence = if channels.iter().any(|c| c.topic == "/sim/step") {
+        super::divergence::divergence(
+            super::Recording::open(a)?,
+            super::Recording::open(b)?,
+            |_, _, _| {},
+        )?
+    } else {
+        Vec::new()
+    };
     Ok(DiffReport {
         tolerance,
         config,
         channels,
+        divergence,
         same,
     })
 }
@@ -245,6 +259,9 @@ impl DiffReport {
             for (k, v) in largest.iter().take(8) {
                 let _ = writeln!(s, "  max |diff| {k}: {v:e}");
             }
+        }
+        for d in &self.divergence {
+            let _ = writeln!(s, "{}", d.to_text());
         }
         let _ = writeln!(s, "{}", if self.same { "same" } else { "different" });
         s

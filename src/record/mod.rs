@@ -15,6 +15,7 @@
 mod atomic;
 pub mod compare;
 pub mod diff;
+pub mod divergence;
 pub mod frame;
 pub mod grid;
 pub mod info;

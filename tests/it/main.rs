@@ -5,6 +5,7 @@ mod channels;
 mod cli;
 mod cluster;
 mod determinism;
+mod divergence;
 mod env;
 mod export;
 mod foxglove;

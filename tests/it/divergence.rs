@@ -1,0 +1,92 @@
+//! Where two runs part (issue 16): `diff` streams both side by side and names, per episode,
+//! the first divergent slot and field, the largest and the final position gap, the outcomes.
+
+use uwhunt::record::Recording;
+use uwhunt::record::divergence::divergence;
+
+use crate::cli::uwhunt;
+use crate::{config, record, repo, scratch};
+
+fn diff_json(dir: &std::path::Path, a: &str, b: &str) -> serde_json::Value {
+    let o = uwhunt(&["diff", a, b, "--json"], dir);
+    serde_json::from_slice(&o.stdout).expect("diff --json is JSON")
+}
+
+#[test]
+fn a_recording_with_itself_has_no_divergence_and_zero_gaps() {
+    let dir = scratch("divergence-self");
+    let g = repo().join("recordings/acoustic-disturbed.mcap");
+    let g = g.to_str().unwrap();
+    let v = diff_json(&dir, g, g);
+    let eps = v["divergence"].as_array().expect("per episode");
+    assert!(!eps.is_empty());
+    for e in eps {
+        assert!(e["first_divergent_slot"].is_null(), "{e}");
+        assert_eq!(e["max_position_gap_m"], 0.0, "{e}");
+        assert_eq!(e["outcome_changed"], false, "{e}");
+        assert!(e["aligned_slots"].as_u64().unwrap() > 0);
+    }
+    // Every slot's gaps exactly zero.
+    let bytes = std::fs::read(g).unwrap();
+    let mut slots = 0;
+    divergence(
+        Recording::open(&bytes[..]).unwrap(),
+        Recording::open(&bytes[..]).unwrap(),
+        |gap, _, _| {
+            slots += 1;
+            assert!(gap.identical);
+            assert!(
+                gap.position_gap_m
+                    .iter()
+                    .chain(&gap.heading_gap_rad)
+                    .all(|x| *x == 0.0)
+            );
+            assert!(gap.belief_age_gap_s.iter().all(|(_, _, x)| *x == 0.0));
+            assert_eq!((gap.payoff_gap, gap.reward_gap), (0.0, 0.0));
+        },
+    )
+    .unwrap();
+    assert!(slots > 10);
+}
+
+#[test]
+fn two_seeds_diverge_at_slot_0_and_a_disturbance_drifts_from_zero() {
+    let dir = scratch("divergence-seeds");
+    let a = record(&config(&["run.episodes=2", "run.seed=1"]), false);
+    let b = record(&config(&["run.episodes=2", "run.seed=2"]), false);
+    std::fs::write(dir.join("a.mcap"), &a).unwrap();
+    std::fs::write(dir.join("b.mcap"), &b).unwrap();
+    let v = diff_json(&dir, "a.mcap", "b.mcap");
+    assert_eq!(
+        v["divergence"][0]["first_divergent_slot"], 0,
+        "{}",
+        v["divergence"]
+    );
+    assert!(v["divergence"][0]["first_field"].is_string());
+    let o = uwhunt(&["diff", "a.mcap", "b.mcap"], &dir);
+    assert!(String::from_utf8_lossy(&o.stdout).contains("episode 0: diverges at slot 0"));
+    // A what-if: the same seed with a disturbance. The gaps start near 0 and grow.
+    let calm = record(
+        &config(&["run.episodes=1", "disturbance.tau_max_n=0"]),
+        false,
+    );
+    let pushed = record(
+        &config(&["run.episodes=1", "disturbance.tau_max_n=20"]),
+        false,
+    );
+    let mut worst: Vec<f64> = Vec::new();
+    let eps = divergence(
+        Recording::open(&calm[..]).unwrap(),
+        Recording::open(&pushed[..]).unwrap(),
+        |gap, _, _| worst.push(gap.position_gap_m.iter().copied().fold(0.0, f64::max)),
+    )
+    .unwrap();
+    assert_eq!(eps[0].first_divergent_slot, Some(0));
+    assert!(worst[0] < 1.0, "the first slot's gap {}", worst[0]);
+    let later = worst[worst.len().min(20) - 1];
+    assert!(later > worst[0], "the gap grows: {} then {later}", worst[0]);
+    assert_eq!(
+        eps[0].max_position_gap_m,
+        worst.iter().copied().fold(0.0, f64::max)
+    );
+}
