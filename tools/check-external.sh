@@ -80,6 +80,11 @@ for f in "${files[@]}"; do
   "$bin" info "$f" --json > "$work/info.json"
   RERUN_ANALYTICS=0 "$venv/bin/python" tools/check_rrd.py "$venv/bin/rerun" "$bin" "$f" "$work" "$work/info.json"
 done
+# diff --rrd: a recording against itself (every gap exactly zero, nothing marked) and against
+# another seed (marked where the JSON says the runs part).
+"$bin" record --episodes 3 --seed 2 --set disturbance.tau_max_n=5 -o "$work/fresh-seed2.mcap" >/dev/null
+RERUN_ANALYTICS=0 "$venv/bin/python" tools/check_rrd.py --diff "$venv/bin/rerun" "$bin" "$work/fresh.mcap" "$work/fresh.mcap" "$work" same
+RERUN_ANALYTICS=0 "$venv/bin/python" tools/check_rrd.py --diff "$venv/bin/rerun" "$bin" "$work/fresh.mcap" "$work/fresh-seed2.mcap" "$work" different
 # The .rrd of a `uwhunt paper` directory: every cell's curves and paths.
 "$bin" paper --episodes 3 --levels 0,10 --eval-episodes 2 "${small[@]}" --out "$work/paper" >/dev/null
 RERUN_ANALYTICS=0 "$venv/bin/python" tools/check_rrd.py --paper "$venv/bin/rerun" "$bin" "$work/paper" "$work"

@@ -3,6 +3,8 @@ Rust code): `rerun rrd verify` passes, `rerun rrd print` shows the entity paths 
 promises, and two exports of the same recording compare equal with `rerun rrd compare`.
 
 Usage: check_rrd.py RERUN_BIN UWHUNT_BIN RECORDING.mcap WORKDIR INFO.json
+       check_rrd.py --paper RERUN_BIN UWHUNT_BIN PAPER_DIR WORKDIR
+       check_rrd.py --diff RERUN_BIN UWHUNT_BIN A.mcap B.mcap WORKDIR same|different
 (INFO.json is `uwhunt info --json` of the recording: packet entities are required only when
 the recording has packets.)
 """
@@ -139,8 +141,67 @@ def paper(rerun: str, uwhunt: str, directory: str, work: str) -> None:
     print(f"ok {directory}: {len(plan['units'])} unit manifests (sizes, zlib CRC-32) hold; paper rrd verified, {len(cells)} cells{' (with a learning target)' if learns else ''}, two exports compare equal")
 
 
+
+
+def divergence_rows(rerun: str, rrd: str) -> dict:
+    """Every /divergence/* entity's rows of an .rrd as (slot, values or text), read from
+    `rerun rrd print -vvv` (a long cell ends cut short, with an ellipsis)."""
+    listing = run(rerun, "rrd", "print", "-vvv", rrd)
+    rows = {}
+    for blk in re.split(r"(?=Chunk\(chunk_)", listing):
+        head = re.match(r"Chunk\(\S+\) with \d+ rows \([^)]*\) - (/divergence/\S+) ", blk)
+        if not head:
+            continue
+        entity = head.group(1)
+        for line in blk.splitlines():
+            if "│ │ row_" not in line:
+                continue
+            cells = [c.strip() for c in line.split("┆")]
+            if len(cells) < 3 or not cells[2].isdigit():
+                continue  # a static row (names, colours)
+            slot = int(cells[2])
+            value = cells[-1].rstrip("│ ").strip()
+            rows.setdefault(entity, []).append((slot, value))
+    return rows
+
+
+def diff_check(rerun: str, uwhunt: str, a: str, b: str, work: str, same: bool) -> None:
+    """`uwhunt diff A B --rrd`: verified, two exports compare equal; a recording with itself
+    has every gap exactly zero and no divergence mark; different runs are marked where the
+    JSON says they part."""
+    out_a = str(Path(work) / "diff.a.rrd")
+    out_b = str(Path(work) / "diff.b.rrd")
+    done = subprocess.run([uwhunt, "diff", a, b, "--json", "--rrd", out_a], capture_output=True, text=True)
+    assert done.returncode == (0 if same else 1), done.stderr
+    report = json.loads(done.stdout)
+    subprocess.run([uwhunt, "diff", a, b, "--rrd", out_b], capture_output=True, check=False)
+    run(rerun, "rrd", "verify", out_a)
+    run(rerun, "rrd", "compare", out_a, out_b)
+    rows = divergence_rows(rerun, out_a)
+    aligned = sum(e["aligned_slots"] for e in report["divergence"])
+    gaps = ["/divergence/position_gap_m", "/divergence/heading_gap_rad", "/divergence/belief_age_gap_s",
+            "/divergence/payoff_gap", "/divergence/reward_gap"]
+    for g in gaps:
+        assert len(rows.get(g, [])) == aligned, f"{out_a}: {g} has {len(rows.get(g, []))} rows, {aligned} slots aligned"
+    if same:
+        for g in gaps:
+            for slot, value in rows[g]:
+                assert "…" not in value, f"{out_a}: {g} at slot {slot} is cut short: {value}"
+                values = [float(x) for x in value.strip("[]").split(",")]
+                assert all(v == 0.0 for v in values), f"{out_a}: {g} at slot {slot}: {value}"
+        assert "/divergence/first" not in rows, f"{out_a}: a divergence marked in a run against itself"
+    else:
+        marks = rows.get("/divergence/first", [])
+        want = [e for e in report["divergence"] if e["first_divergent_slot"] is not None]
+        assert len(marks) == len(want), f"{out_a}: {len(marks)} marks, {len(want)} divergent episodes"
+    print(f"ok diff {a} {b}: rrd verified, {aligned} aligned slots of gaps, two exports compare equal")
+
+
 if __name__ == "__main__":
     if sys.argv[1] == "--paper":
         paper(*sys.argv[2:6])
+    elif sys.argv[1] == "--diff":
+        # --diff RERUN UWHUNT A B WORK same|different
+        diff_check(*sys.argv[2:7], sys.argv[7] == "same")
     else:
         main(*sys.argv[1:6])

@@ -371,20 +371,49 @@ pub(super) fn cmd_diff(
     tolerance: f64,
     channels: &[String],
     json: bool,
+    rrd: Option<&Path>,
 ) -> Result<()> {
     if !(tolerance.is_finite() && tolerance >= 0.0) {
         anyhow::bail!("--tolerance {tolerance}: must be a finite number >= 0");
+    }
+    if let Some(out) = rrd {
+        refuse_the_input_as_output(a, out)?;
+        refuse_the_input_as_output(b, out)?;
     }
     let read = |p: &Path| std::fs::read(p).with_context(|| format!("cannot read {}", p.display()));
     let (ba, bb) = (read(a)?, read(b)?);
     let report = crate::record::diff::diff(&ba, &bb, tolerance, channels)
         .with_context(|| format!("cannot diff {} and {}", a.display(), b.display()))?;
+    drop((ba, bb));
+    if let Some(out) = rrd {
+        diff_rrd(a, b, out, json)?;
+    }
     print_report(json, &report, || report.to_text())?;
     if report.same {
         Ok(())
     } else {
         Err(CheckFailed(format!("{} and {} differ", a.display(), b.display())).into())
     }
+}
+
+#[cfg(feature = "rerun")]
+fn diff_rrd(a: &Path, b: &Path, out: &Path, json: bool) -> Result<()> {
+    let done = crate::export::diff::export_diff(a, b, out)
+        .with_context(|| format!("cannot write {}", out.display()))?;
+    if !json {
+        outln!(
+            "wrote both runs and their gaps over {} episodes to {} (recording id {})",
+            done.episodes.len(),
+            out.display(),
+            done.recording_id
+        )?;
+    }
+    Ok(())
+}
+
+#[cfg(not(feature = "rerun"))]
+fn diff_rrd(_: &Path, _: &Path, _: &Path, _: bool) -> Result<()> {
+    anyhow::bail!("this uwhunt was built without the `rerun` feature: --rrd needs it")
 }
 
 pub(super) fn cmd_config(

@@ -104,6 +104,10 @@ pub enum Command {
         /// Print the report as JSON.
         #[arg(long)]
         json: bool,
+        /// Also write both runs, aligned by episode and slot, and their gaps (position,
+        /// heading, belief ages, payoff, reward) to this Rerun .rrd (feature `rerun`).
+        #[arg(long, value_name = "OUT.rrd")]
+        rrd: Option<PathBuf>,
     },
     /// Export a recording (or a `uwhunt paper` directory) to a Rerun .rrd file, or a recording
     /// to a Foxglove MCAP file (json messages, Foxglove's schemas).
@@ -307,7 +311,8 @@ pub fn run(cli: Cli) -> Result<()> {
             tolerance,
             channels,
             json,
-        } => cmd_diff(&a, &b, tolerance, &channels, json),
+            rrd,
+        } => cmd_diff(&a, &b, tolerance, &channels, json, rrd.as_deref()),
         Command::Config {
             print_default,
             check,

@@ -8,7 +8,7 @@ use rerun::blueprint::{
 
 /// The time panel on `timeline`, paused: a recorded file opens still, where the viewer puts
 /// the cursor, and plays when asked.
-fn time_panel(timeline: &str) -> TimePanel {
+pub(crate) fn time_panel(timeline: &str) -> TimePanel {
     TimePanel::new()
         .with_timeline(timeline)
         .with_play_state(PlayState::Paused)

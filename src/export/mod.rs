@@ -2,6 +2,8 @@
 //! layout, a run's entities, a training's curves, a paper directory's figures) and a Foxglove
 //! MCAP file of json messages with Foxglove's published schemas ([`foxglove`], always built).
 
+#[cfg(feature = "rerun")]
+pub mod diff;
 pub mod foxglove;
 #[cfg(feature = "rerun")]
 pub mod layout;

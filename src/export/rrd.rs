@@ -139,11 +139,11 @@ pub fn export(
 }
 
 /// The export's state: the run's view and a training recording's curves.
-struct State {
-    view: RunView,
-    curves: Option<train::Curves>,
-    captures: super::CaptureWindow,
-    trained: u32,
+pub(super) struct State {
+    pub(super) view: RunView,
+    pub(super) curves: Option<train::Curves>,
+    pub(super) captures: super::CaptureWindow,
+    pub(super) trained: u32,
 }
 
 /// The `.rrd` stream into `atomic`'s file: its id, its name (the source file's), its blueprint
@@ -189,7 +189,7 @@ fn open_stream(
 
 /// Logs the wanted episodes' messages (and the run's summary) into the stream; returns the
 /// number of messages logged and of episodes exported.
-fn log_messages<R: std::io::Read>(
+pub(super) fn log_messages<R: std::io::Read>(
     recording: Recording<R>,
     st: &mut State,
     wanted: impl Fn(u32) -> bool,
@@ -238,12 +238,9 @@ fn log_messages<R: std::io::Read>(
             }
             Channel::RunEnd => {
                 let r: RunEnd = decode(index, m.channel, &m.data)?;
-                rr(st.view.rec.log_static(
-                    "run/summary",
-                    &TextDocument::new(format!(
-                        "{} episodes: capture {}, escape {}, collision {}, timeout {}; capture rate {:.3}; {} slots",
-                        r.episodes, r.captures, r.escapes, r.collisions, r.timeouts, r.capture_rate, r.total_slots
-                    )),
+                st.view.run_summary(format!(
+                    "{} episodes: capture {}, escape {}, collision {}, timeout {}; capture rate {:.3}; {} slots",
+                    r.episodes, r.captures, r.escapes, r.collisions, r.timeouts, r.capture_rate, r.total_slots
                 ))?;
             }
             _ => continue,

@@ -79,11 +79,42 @@ pub struct RunView {
     emissions: Vec<Emission>,
     r1: f64,
     r2: f64,
+    /// Prepended to every entity path (`a/`, `b/` in a diff's export; empty otherwise).
+    prefix: &'static str,
+    /// The `slot` timeline's value at each episode's start, when it is given (a diff's export
+    /// aligns both runs' episodes); otherwise each episode starts a slot after the last ends.
+    bases: Option<Vec<u64>>,
+    /// Paler colours (the second run of a diff).
+    pale: bool,
 }
 
 impl RunView {
     /// The view of a run of `m` UUVs (and one target), its series declared.
     pub fn new(rec: RecordingStream, m: usize, r1: f64, r2: f64) -> Result<RunView, ExportError> {
+        RunView::build(rec, m, (r1, r2), "", None, false)
+    }
+
+    /// [`RunView::new`] for one run of a diff's export: its entities under `prefix`, each
+    /// episode starting at `bases[episode]` on the `slot` timeline, paler colours with `pale`.
+    pub fn for_diff(
+        rec: RecordingStream,
+        m: usize,
+        radii: (f64, f64),
+        prefix: &'static str,
+        bases: Vec<u64>,
+        pale: bool,
+    ) -> Result<RunView, ExportError> {
+        RunView::build(rec, m, radii, prefix, Some(bases), pale)
+    }
+
+    fn build(
+        rec: RecordingStream,
+        m: usize,
+        (r1, r2): (f64, f64),
+        prefix: &'static str,
+        bases: Option<Vec<u64>>,
+        pale: bool,
+    ) -> Result<RunView, ExportError> {
         let n = m + 1;
         let view = RunView {
             rec,
@@ -96,19 +127,45 @@ impl RunView {
             emissions: vec![Emission::default(); n],
             r1,
             r2,
+            prefix,
+            bases,
+            pale,
         };
         view.declare_series()?;
         Ok(view)
+    }
+
+    /// The run's summary (a text document, static).
+    pub fn run_summary(&self, text: String) -> Result<(), ExportError> {
+        rr(self
+            .rec
+            .log_static(self.at("run/summary"), &rerun::TextDocument::new(text)))
+    }
+
+    /// An entity path under the prefix.
+    fn at(&self, path: impl AsRef<str>) -> String {
+        format!("{}{}", self.prefix, path.as_ref())
+    }
+
+    /// A node's colour, paler for a diff's second run.
+    fn color(&self, node: usize) -> Color {
+        let [r, g, b] = super::node_rgb(node, self.m);
+        if self.pale {
+            let mix = |c: u8| ((u16::from(c) + 255) / 2) as u8;
+            Color::from_rgb(mix(r), mix(g), mix(b))
+        } else {
+            Color::from_rgb(r, g, b)
+        }
     }
 
     /// The series' names and colours, static.
     fn declare_series(&self) -> Result<(), ExportError> {
         let (m, n) = (self.m, self.m + 1);
         let uuvs: Vec<String> = (0..m).map(|i| flat_name(i, m)).collect();
-        let uuv_colors: Vec<Color> = (0..m).map(|i| color(i, m)).collect();
+        let uuv_colors: Vec<Color> = (0..m).map(|i| self.color(i)).collect();
         let lines = |entity: String, names: Vec<String>, colors: Vec<Color>| {
             rr(self.rec.log_static(
-                entity,
+                self.at(entity),
                 &SeriesLines::new().with_names(names).with_colors(colors),
             ))
         };
@@ -145,7 +202,7 @@ impl RunView {
         lines("episode/slots".into(), vec!["slots".into()], vec![grey])?;
         for node in 0..n {
             let name = flat_name(node, m);
-            let c = color(node, m);
+            let c = self.color(node);
             let shades = vec![
                 c,
                 Color::from_rgb(120, 120, 120),
@@ -160,7 +217,7 @@ impl RunView {
                 .to_vec();
             lines(format!("plots/command/{name}"), cmd, shades[..2].to_vec())?;
             rr(self.rec.log_static(
-                format!("plots/delay/{name}"),
+                self.at(format!("plots/delay/{name}")),
                 &SeriesPoints::new()
                     .with_names([format!("packets from {name}")])
                     .with_colors([c]),
@@ -185,8 +242,11 @@ impl RunView {
         vs: &[VehicleMsg],
     ) -> Result<(), ExportError> {
         self.episode = episode;
+        if let Some(base) = self.bases.as_ref().and_then(|b| b.get(episode as usize)) {
+            self.slot_base = *base;
+        }
         self.set_times(log_time_ns, self.slot_base);
-        rr(self.rec.log("map/paths", &Clear::recursive()))?;
+        rr(self.rec.log(self.at("map/paths"), &Clear::recursive()))?;
         for s in &mut self.segments {
             *s = (0, Vec::new());
         }
@@ -200,24 +260,23 @@ impl RunView {
             self.positions[node] = p;
             let name = node_name(node, self.m);
             rr(self.rec.log(
-                format!("map/{name}"),
+                self.at(format!("map/{name}")),
                 &Points2D::new([p])
                     .with_radii([1.0])
-                    .with_colors([color(node, self.m)])
+                    .with_colors([self.color(node)])
                     .with_labels([name.replace('/', " ")]),
             ))?;
             self.extend_path(node, p)?;
         }
         let t = vs[self.m];
         rr(self.rec.log(
-            "map/target/r1",
+            self.at("map/target/r1"),
             &LineStrips2D::new([circle(t.x_m, t.y_m, self.r1)])
                 .with_colors([Color::from_rgb(120, 120, 120)]),
         ))?;
         rr(self.rec.log(
-            "map/target/r2",
-            &LineStrips2D::new([circle(t.x_m, t.y_m, self.r2)])
-                .with_colors([color(self.m, self.m)]),
+            self.at("map/target/r2"),
+            &LineStrips2D::new([circle(t.x_m, t.y_m, self.r2)]).with_colors([self.color(self.m)]),
         ))?;
         Ok(())
     }
@@ -225,6 +284,7 @@ impl RunView {
     /// Adds `p` to `node`'s path and logs its current segment (a full one starts the next,
     /// from its last point, so the segments join).
     fn extend_path(&mut self, node: usize, p: (f32, f32)) -> Result<(), ExportError> {
+        let (entity, color) = (self.at("map/paths/"), self.color(node));
         let (k, seg) = &mut self.segments[node];
         if seg.len() > PATH_SEGMENT_SLOTS {
             let last = seg[seg.len() - 1];
@@ -234,8 +294,8 @@ impl RunView {
         }
         seg.push(p);
         rr(self.rec.log(
-            format!("map/paths/{}/{k}", flat_name(node, self.m)),
-            &LineStrips2D::new([seg.clone()]).with_colors([color(node, self.m)]),
+            format!("{entity}{}/{k}", flat_name(node, self.m)),
+            &LineStrips2D::new([seg.clone()]).with_colors([color]),
         ))
     }
 
@@ -267,7 +327,7 @@ impl RunView {
     }
 
     fn scalars(&self, entity: String, values: Vec<f64>) -> Result<(), ExportError> {
-        rr(self.rec.log(entity, &Scalars::new(values)))
+        rr(self.rec.log(self.at(entity), &Scalars::new(values)))
     }
 
     pub fn substep(&mut self, vs: &[VehicleMsg]) -> Result<(), ExportError> {
@@ -295,6 +355,8 @@ impl RunView {
             ),
         };
         let line = vec![self.positions[s], self.positions[r]];
+        let name = flat_name(s, self.m);
+        let entity = self.at(format!("map/packets/{name}"));
         let e = &mut self.emissions[s];
         if e.packet_id != Some(p.packet_id) {
             *e = Emission {
@@ -305,9 +367,8 @@ impl RunView {
         e.lines.push(line);
         e.colors.push(color);
         e.labels.push(label);
-        let name = flat_name(s, self.m);
         rr(self.rec.log(
-            format!("map/packets/{name}"),
+            entity,
             &LineStrips2D::new(e.lines.clone())
                 .with_colors(e.colors.clone())
                 .with_labels(e.labels.clone()),
@@ -329,7 +390,7 @@ impl RunView {
             "WARN"
         };
         rr(self.rec.log(
-            "episode/outcome",
+            self.at("episode/outcome"),
             &TextLog::new(format!(
                 "episode {}: {} after {} slots, P_E = {:.6}",
                 e.episode,
@@ -344,7 +405,7 @@ impl RunView {
         self.scalars("episode/payoff".into(), payoffs)?;
         self.scalars("episode/reward".into(), vec![e.reward_total])?;
         self.scalars("episode/slots".into(), vec![f64::from(e.slots)])?;
-        rr(self.rec.log("map/packets", &Clear::recursive()))?;
+        rr(self.rec.log(self.at("map/packets"), &Clear::recursive()))?;
         self.emissions.fill(Emission::default());
         // The next episode starts a slot later: its start (which clears the paths) does not
         // hide this episode's last slot.

@@ -90,3 +90,29 @@ fn two_seeds_diverge_at_slot_0_and_a_disturbance_drifts_from_zero() {
         worst.iter().copied().fold(0.0, f64::max)
     );
 }
+
+/// `diff --rrd` writes both runs and their gaps (their content is checked with the Rerun CLI in
+/// tools/check_rrd.py --diff); it never replaces an input.
+#[cfg(feature = "rerun")]
+#[test]
+fn diff_writes_an_rrd_of_both_runs_and_refuses_an_input_as_output() {
+    let dir = scratch("divergence-rrd");
+    std::fs::copy(repo().join("recordings/none.mcap"), dir.join("a.mcap")).unwrap();
+    let o = uwhunt(&["diff", "a.mcap", "a.mcap", "--rrd", "self.rrd"], &dir);
+    let out = String::from_utf8_lossy(&o.stdout).into_owned();
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{out}{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(out.contains("wrote both runs and their gaps"), "{out}");
+    let rrd = std::fs::read(dir.join("self.rrd")).unwrap();
+    assert!(rrd.starts_with(b"RRF"), "an .rrd");
+    let o = uwhunt(&["diff", "a.mcap", "a.mcap", "--rrd", "a.mcap"], &dir);
+    assert_eq!(o.status.code(), Some(2));
+    assert_eq!(
+        std::fs::read(dir.join("a.mcap")).unwrap(),
+        std::fs::read(repo().join("recordings/none.mcap")).unwrap()
+    );
+}
