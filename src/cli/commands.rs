@@ -269,7 +269,7 @@ pub(super) fn cmd_export(
 }
 
 /// An export never replaces its own input (its final rename would).
-fn refuse_the_input_as_output(file: &Path, out: &Path) -> Result<()> {
+pub(super) fn refuse_the_input_as_output(file: &Path, out: &Path) -> Result<()> {
     let same = match (file.canonicalize(), out.canonicalize()) {
         (Ok(a), Ok(b)) => a == b,
         _ => file == out,
@@ -397,7 +397,7 @@ pub(super) fn cmd_diff(
 }
 
 #[cfg(feature = "rerun")]
-fn diff_rrd(a: &Path, b: &Path, out: &Path, json: bool) -> Result<()> {
+pub(super) fn diff_rrd(a: &Path, b: &Path, out: &Path, json: bool) -> Result<()> {
     let done = crate::export::diff::export_diff(a, b, out)
         .with_context(|| format!("cannot write {}", out.display()))?;
     if !json {
@@ -412,7 +412,7 @@ fn diff_rrd(a: &Path, b: &Path, out: &Path, json: bool) -> Result<()> {
 }
 
 #[cfg(not(feature = "rerun"))]
-fn diff_rrd(_: &Path, _: &Path, _: &Path, _: bool) -> Result<()> {
+pub(super) fn diff_rrd(_: &Path, _: &Path, _: &Path, _: bool) -> Result<()> {
     anyhow::bail!("this uwhunt was built without the `rerun` feature: --rrd needs it")
 }
 

@@ -35,8 +35,10 @@ use crate::msg::RunEnd;
 use crate::record;
 
 mod commands;
+mod whatif;
 
 use commands::*;
+use whatif::cmd_keep_going;
 
 /// The default recording path of `uwhunt record` when no `-o` is given.
 pub const DEFAULT_RECORDING: &str = "out/run.mcap";
@@ -72,7 +74,7 @@ pub enum Command {
     },
     /// Re-simulate a recording from what it holds and prove it bit-identical.
     #[command(
-        after_help = "A training recording (uwhunt train's .train.mcap) is replayed by training again from its config and seed: every /train/episode and every recorded slot is compared.\n\nExit codes: 0 identical, 1 a message differs, 2 not replayable.\n\nExamples:\n  uwhunt replay run.mcap\n  uwhunt replay run.mcap --episodes 3..5    # episodes 3 and 4 only\n  uwhunt replay run.mcap --json\n  uwhunt replay m.train.mcap                # trains again, compares everything\n  uwhunt replay m.train.mcap --episodes 300..400 --checkpoints m.ckpt"
+        after_help = "A training recording (uwhunt train's .train.mcap) is replayed by training again from its config and seed: every /train/episode and every recorded slot is compared.\n\nExit codes: 0 identical, 1 a message differs, 2 not replayable.\n\nExamples:\n  uwhunt replay run.mcap\n  uwhunt replay run.mcap --episodes 3..5    # episodes 3 and 4 only\n  uwhunt replay run.mcap --json\n  uwhunt replay m.train.mcap                # trains again, compares everything\n  uwhunt replay m.train.mcap --episodes 300..400 --checkpoints m.ckpt\n  uwhunt replay run.mcap --keep-going --set disturbance.tau_max_n=20 --rrd whatif.rrd   # a what-if, past every mismatch"
     )]
     Replay {
         file: PathBuf,
@@ -84,6 +86,19 @@ pub enum Command {
         /// range's start instead of training from episode 0.
         #[arg(long, value_name = "DIR")]
         checkpoints: Option<PathBuf>,
+        /// Re-simulate the whole run and keep going past the first mismatch: per episode the
+        /// first divergent slot and field, the largest position gap, whether the outcome
+        /// changed (exit 1 when anything differs).
+        #[arg(long)]
+        keep_going: bool,
+        /// With --keep-going: override a key of the recorded config for a what-if, e.g.
+        /// --set disturbance.tau_max_n=20 (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE", requires = "keep_going")]
+        set: Vec<String>,
+        /// With --keep-going: write the recorded and the re-simulated run and their gaps to
+        /// this Rerun .rrd, as `diff --rrd` does.
+        #[arg(long, value_name = "OUT.rrd", requires = "keep_going")]
+        rrd: Option<PathBuf>,
         /// Print the result as JSON.
         #[arg(long)]
         json: bool,
@@ -303,8 +318,22 @@ pub fn run(cli: Cli) -> Result<()> {
             file,
             episodes,
             checkpoints,
+            keep_going,
+            set,
+            rrd,
             json,
-        } => cmd_replay(&file, episodes.as_deref(), checkpoints.as_deref(), json),
+        } => {
+            if keep_going {
+                if episodes.is_some() || checkpoints.is_some() {
+                    anyhow::bail!(
+                        "--keep-going re-simulates the whole run: no --episodes or --checkpoints"
+                    );
+                }
+                cmd_keep_going(&file, &set, rrd.as_deref(), json)
+            } else {
+                cmd_replay(&file, episodes.as_deref(), checkpoints.as_deref(), json)
+            }
+        }
         Command::Diff {
             a,
             b,

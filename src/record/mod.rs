@@ -24,6 +24,7 @@ mod pipe;
 pub mod replay;
 pub mod train;
 pub mod train_replay;
+pub mod whatif;
 mod writer;
 
 pub use atomic::{AtomicFile, IoError, write_atomic};

@@ -60,6 +60,15 @@ pub enum ReplayError {
         "cannot replay: the file holds no {topic} messages, and the run writes them (replay compares every message of the run: a filtered copy cannot be replayed; uwhunt info lists what the file holds)"
     )]
     MissingChannel { topic: &'static str },
+    /// A `--set` override of a what-if is refused (exit 2).
+    #[error("--set: {0}")]
+    Overrides(ConfigError),
+    /// A file could not be read (exit 2).
+    #[error(transparent)]
+    Io(#[from] super::IoError),
+    /// The re-simulated run could not be recorded (exit 2).
+    #[error("cannot record the re-simulated run: {0}")]
+    Record(super::RecordError),
     /// A message differs (exit 1).
     #[error("replay differs at {0}")]
     Mismatch(Box<Mismatch>),
@@ -384,6 +393,17 @@ fn recorded_world<T: Read + Send + 'static>(
     first_episode: u32,
 ) -> Result<crate::policies::World, ReplayError> {
     let cfg = Config::from_recorded_toml(&rs.config_toml)?;
+    world_of(&cfg, rs, tape, first_episode)
+}
+
+/// The world of `cfg` with the recording's embedded model, and for hunters driven from outside
+/// their commands read back from `tape` (from episode `first_episode` on).
+pub(super) fn world_of<T: Read + Send + 'static>(
+    cfg: &Config,
+    rs: &crate::msg::RunStart,
+    tape: Option<T>,
+    first_episode: u32,
+) -> Result<crate::policies::World, ReplayError> {
     let model = rs.model.clone().map(std::sync::Arc::new);
     let external = cfg.policy.hunters == crate::config::HunterPolicyKind::External
         || cfg.policy.target == crate::config::TargetPolicyKind::External;
@@ -396,13 +416,13 @@ fn recorded_world<T: Read + Send + 'static>(
             ));
         };
         let tape = RecordedCommands::new(Recording::open(tape)?, first_episode);
-        crate::policies::Registry::with_tape(&cfg, model, std::sync::Arc::new(tape))
+        crate::policies::Registry::with_tape(cfg, model, std::sync::Arc::new(tape))
     } else {
-        crate::policies::Registry::new(&cfg, model)
+        crate::policies::Registry::new(cfg, model)
     }
     .map_err(|e| ReplayError::Incompatible(format!("the embedded model is refused: {e}")))?;
     Ok(crate::policies::World {
-        sim: crate::core::world::Sim::new(&cfg),
+        sim: crate::core::world::Sim::new(cfg),
         policies,
     })
 }

@@ -116,3 +116,63 @@ fn diff_writes_an_rrd_of_both_runs_and_refuses_an_input_as_output() {
         std::fs::read(repo().join("recordings/none.mcap")).unwrap()
     );
 }
+
+/// `replay --keep-going`: the same program re-simulates a run identically (exit 0); a what-if
+/// (`--set`) keeps going past the first mismatch and names, per episode, where it parts.
+#[test]
+fn keep_going_replays_past_mismatches_and_names_where_a_what_if_parts() {
+    let dir = scratch("divergence-keep-going");
+    let calm = record(
+        &config(&["run.episodes=2", "disturbance.tau_max_n=0"]),
+        false,
+    );
+    std::fs::write(dir.join("calm.mcap"), &calm).unwrap();
+    let o = uwhunt(&["replay", "calm.mcap", "--keep-going", "--json"], &dir);
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["identical"], true);
+    let args = [
+        "replay",
+        "calm.mcap",
+        "--keep-going",
+        "--set",
+        "disturbance.tau_max_n=20",
+        "--json",
+    ];
+    let o = uwhunt(&args, &dir);
+    assert_eq!(
+        o.status.code(),
+        Some(1),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["identical"], false);
+    for (k, e) in v["episodes"].as_array().unwrap().iter().enumerate() {
+        assert_eq!(e["episode"], k as u64, "{e}");
+        assert_eq!(e["first_divergent_slot"], 0, "{e}");
+        assert!(
+            e["first_field"].as_str().unwrap().starts_with("vehicles["),
+            "{e}"
+        );
+        assert!(e["max_position_gap_m"].as_f64().unwrap() > 0.0, "{e}");
+    }
+    assert_eq!(v["episodes"].as_array().unwrap().len(), 2);
+    // Refused: an unknown key, --set without --keep-going, a training recording.
+    let o = uwhunt(
+        &["replay", "calm.mcap", "--keep-going", "--set", "nope.key=1"],
+        &dir,
+    );
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--set"));
+    let o = uwhunt(
+        &["replay", "calm.mcap", "--set", "disturbance.tau_max_n=20"],
+        &dir,
+    );
+    assert_eq!(o.status.code(), Some(2));
+}
