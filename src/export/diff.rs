@@ -14,7 +14,8 @@
 //! Both runs share the `slot` timeline: episode e starts at the sum over earlier episodes of
 //! the longer run's length plus one, so the two runs' slots of an episode line up. The files
 //! are streamed (each once for its episode lengths, once for its view, and both side by side
-//! for the gaps): memory stays bounded by an episode's summary, whatever the runs' lengths.
+//! for the gaps), so reading them holds one message of each and a summary per episode; the
+//! Rerun SDK's file sink itself grows with the export (a 1000-episode pair: about 380 MB).
 //! The recording id is `uwhunt-diff-` and the FNV-1a of both files' hashes; it is named after
 //! the two files.
 
