@@ -80,11 +80,19 @@ for f in "${files[@]}"; do
   "$bin" info "$f" --json > "$work/info.json"
   RERUN_ANALYTICS=0 "$venv/bin/python" tools/check_rrd.py "$venv/bin/rerun" "$bin" "$f" "$work" "$work/info.json"
 done
+# --no-footer: the same content without the footer (flat memory; `rrd verify` wants the footer).
+"$bin" export "$work/fresh.mcap" -o "$work/footer.rrd" >/dev/null
+"$bin" export "$work/fresh.mcap" -o "$work/no-footer.rrd" --no-footer >/dev/null
+RERUN_ANALYTICS=0 "$venv/bin/rerun" rrd compare "$work/footer.rrd" "$work/no-footer.rrd"
+echo "ok export --no-footer: the same chunks as with the footer (rerun rrd compare)"
 # diff --rrd: a recording against itself (every gap exactly zero, nothing marked) and against
 # another seed (marked where the JSON says the runs part).
 "$bin" record --episodes 3 --seed 2 --set disturbance.tau_max_n=5 -o "$work/fresh-seed2.mcap" >/dev/null
 RERUN_ANALYTICS=0 "$venv/bin/python" tools/check_rrd.py --diff "$venv/bin/rerun" "$bin" "$work/fresh.mcap" "$work/fresh.mcap" "$work" same
 RERUN_ANALYTICS=0 "$venv/bin/python" tools/check_rrd.py --diff "$venv/bin/rerun" "$bin" "$work/fresh.mcap" "$work/fresh-seed2.mcap" "$work" different
+# A what-if: a calm run (0 N) re-simulated with 20 N parts at once and drifts.
+"$bin" record --episodes 2 --set disturbance.tau_max_n=0 -o "$work/calm.mcap" >/dev/null
+RERUN_ANALYTICS=0 "$venv/bin/python" tools/check_rrd.py --whatif "$venv/bin/rerun" "$bin" "$work/calm.mcap" "$work"
 # The .rrd of a `uwhunt paper` directory: every cell's curves and paths.
 "$bin" paper --episodes 3 --levels 0,10 --eval-episodes 2 "${small[@]}" --out "$work/paper" >/dev/null
 RERUN_ANALYTICS=0 "$venv/bin/python" tools/check_rrd.py --paper "$venv/bin/rerun" "$bin" "$work/paper" "$work"

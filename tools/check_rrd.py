@@ -5,6 +5,7 @@ promises, and two exports of the same recording compare equal with `rerun rrd co
 Usage: check_rrd.py RERUN_BIN UWHUNT_BIN RECORDING.mcap WORKDIR INFO.json
        check_rrd.py --paper RERUN_BIN UWHUNT_BIN PAPER_DIR WORKDIR
        check_rrd.py --diff RERUN_BIN UWHUNT_BIN A.mcap B.mcap WORKDIR same|different
+       check_rrd.py --whatif RERUN_BIN UWHUNT_BIN CALM.mcap WORKDIR
 (INFO.json is `uwhunt info --json` of the recording: packet entities are required only when
 the recording has packets.)
 """
@@ -183,23 +184,73 @@ def diff_check(rerun: str, uwhunt: str, a: str, b: str, work: str, same: bool) -
             "/divergence/payoff_gap", "/divergence/reward_gap"]
     for g in gaps:
         assert len(rows.get(g, [])) == aligned, f"{out_a}: {g} has {len(rows.get(g, []))} rows, {aligned} slots aligned"
+    links = {e: r for e, r in rows.items() if e.startswith("/divergence/packet_delay_gap_s/")}
+    assert links, f"{out_a}: no packet-delay link has a row"
+    for e, r in links.items():
+        assert 0 < len(r) <= aligned, f"{out_a}: {e} has {len(r)} rows, {aligned} slots aligned"
+    link_values = [values_of(v) for r in links.values() for _, v in r]
     if same:
         for g in gaps:
             for slot, value in rows[g]:
                 assert "…" not in value, f"{out_a}: {g} at slot {slot} is cut short: {value}"
-                values = [float(x) for x in value.strip("[]").split(",")]
-                assert all(v == 0.0 for v in values), f"{out_a}: {g} at slot {slot}: {value}"
+                assert all(v == 0.0 for v in values_of(value)), f"{out_a}: {g} at slot {slot}: {value}"
+        assert all(v == 0.0 for vs in link_values for v in vs), f"{out_a}: a packet-delay gap is not 0"
         assert "/divergence/first" not in rows, f"{out_a}: a divergence marked in a run against itself"
     else:
         marks = rows.get("/divergence/first", [])
         want = [e for e in report["divergence"] if e["first_divergent_slot"] is not None]
         assert len(marks) == len(want), f"{out_a}: {len(marks)} marks, {len(want)} divergent episodes"
-    print(f"ok diff {a} {b}: rrd verified, {aligned} aligned slots of gaps, two exports compare equal")
+        assert any(v != 0.0 for vs in link_values for v in vs), f"{out_a}: every packet-delay gap is 0"
+    print(f"ok diff {a} {b}: rrd verified, {aligned} aligned slots of gaps on {len(links)} packet links, two exports compare equal")
+
+
+def values_of(cell: str) -> list:
+    """A printed Scalars cell (`[0.1, 0.2]`) as floats; a cell cut short (`…`) gives the values
+    before the cut."""
+    out = []
+    for x in cell.strip().strip("[]").split(","):
+        x = x.strip()
+        if not x or x.endswith("…"):
+            break
+        out.append(float(x))
+    return out
+
+
+def whatif_check(rerun: str, uwhunt: str, calm: str, work: str) -> None:
+    """`uwhunt replay CALM --keep-going --set disturbance.tau_max_n=20 --rrd`: on a recording
+    made with 0 N, the JSON names each episode's first divergent slot and field; the .rrd
+    verifies, and in each episode its position gaps start below 1 m and grow."""
+    out = str(Path(work) / "whatif.rrd")
+    done = subprocess.run([uwhunt, "replay", calm, "--keep-going", "--set", "disturbance.tau_max_n=20",
+                           "--rrd", out, "--json"], capture_output=True, text=True)
+    assert done.returncode == 1, f"exit {done.returncode}: {done.stderr}"
+    report = json.loads(done.stdout)
+    for e in report["episodes"]:
+        assert e["first_divergent_slot"] is not None and e["first_field"], f"episode {e['episode']}: {e}"
+    run(rerun, "rrd", "verify", out)
+    rows = divergence_rows(rerun, out)["/divergence/position_gap_m"]
+    # Episodes on the slot timeline: a gap of at least one slot between them.
+    episodes, last = [], None
+    for slot, value in sorted(rows):
+        if last is None or slot > last + 1:
+            episodes.append([])
+        episodes[-1].append(max(values_of(value)))
+        last = slot
+    assert len(episodes) == len(report["episodes"]), f"{out}: {len(episodes)} episodes of rows"
+    for k, gaps in enumerate(episodes):
+        assert gaps[0] < 1.0, f"{out}: episode {k} starts {gaps[0]} m apart"
+        assert max(gaps) > gaps[0], f"{out}: episode {k}'s gap does not grow: {gaps[:5]}"
+    print(f"ok what-if {calm}: {len(episodes)} episodes part at slot "
+          f"{[e['first_divergent_slot'] for e in report['episodes']]} and drift to "
+          f"{[round(max(g), 3) for g in episodes]} m; rrd verified")
 
 
 if __name__ == "__main__":
     if sys.argv[1] == "--paper":
         paper(*sys.argv[2:6])
+    elif sys.argv[1] == "--whatif":
+        # --whatif RERUN UWHUNT CALM.mcap WORK
+        whatif_check(*sys.argv[2:6])
     elif sys.argv[1] == "--diff":
         # --diff RERUN UWHUNT A B WORK same|different
         diff_check(*sys.argv[2:7], sys.argv[7] == "same")
