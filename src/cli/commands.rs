@@ -36,7 +36,7 @@ pub(super) fn cmd_record(args: RecordArgs) -> Result<()> {
         outln!("wrote {}", path.display())?;
     }
     if let Some(rrd) = &args.rrd {
-        export_to(&path, rrd, None)?;
+        export_to(&path, rrd, None, true)?;
     }
     Ok(())
 }
@@ -261,9 +261,13 @@ pub(super) fn cmd_export(
     output: Option<PathBuf>,
     episodes: Option<&str>,
     format: super::ExportFormat,
+    footer: bool,
 ) -> Result<()> {
     match format {
-        super::ExportFormat::Rrd => cmd_export_rrd(file, output, episodes),
+        super::ExportFormat::Rrd => cmd_export_rrd(file, output, episodes, footer),
+        super::ExportFormat::Foxglove if !footer => {
+            anyhow::bail!("--no-footer is for an .rrd; a Foxglove export has no such footer")
+        }
         super::ExportFormat::Foxglove => cmd_export_foxglove(file, output, episodes),
     }
 }
@@ -307,7 +311,12 @@ fn cmd_export_foxglove(file: &Path, output: Option<PathBuf>, episodes: Option<&s
 }
 
 #[cfg(feature = "rerun")]
-fn cmd_export_rrd(file: &Path, output: Option<PathBuf>, episodes: Option<&str>) -> Result<()> {
+fn cmd_export_rrd(
+    file: &Path,
+    output: Option<PathBuf>,
+    episodes: Option<&str>,
+    footer: bool,
+) -> Result<()> {
     if file.is_dir() {
         // A `uwhunt paper` directory: all its cells in one .rrd.
         if episodes.is_some() {
@@ -322,7 +331,7 @@ fn cmd_export_rrd(file: &Path, output: Option<PathBuf>, episodes: Option<&str>) 
     let range = episodes.map(parse_episode_range).transpose()?;
     let out = output.unwrap_or_else(|| file.with_extension("rrd"));
     refuse_the_input_as_output(file, &out)?;
-    export_to(file, &out, range)
+    export_to(file, &out, range, footer)
 }
 
 #[cfg(feature = "rerun")]
@@ -330,9 +339,10 @@ pub(super) fn export_to(
     file: &Path,
     out: &Path,
     range: Option<std::ops::Range<u32>>,
+    footer: bool,
 ) -> Result<()> {
     let bar = indicatif::ProgressBar::new_spinner();
-    let done = crate::export::export(file, out, range, |e| {
+    let done = crate::export::export(file, out, range, footer, |e| {
         bar.set_message(format!("episode {e}"))
     })
     .with_context(|| format!("cannot export {} to {}", file.display(), out.display()))?;
@@ -354,14 +364,19 @@ pub(super) fn export_to(
 }
 
 #[cfg(not(feature = "rerun"))]
-fn cmd_export_rrd(_: &Path, _: Option<PathBuf>, _: Option<&str>) -> Result<()> {
+fn cmd_export_rrd(_: &Path, _: Option<PathBuf>, _: Option<&str>, _: bool) -> Result<()> {
     anyhow::bail!(
         "this uwhunt was built without the `rerun` feature: rebuild with default features to export an .rrd (--format foxglove needs no feature)"
     )
 }
 
 #[cfg(not(feature = "rerun"))]
-pub(super) fn export_to(_: &Path, _: &Path, _: Option<std::ops::Range<u32>>) -> Result<()> {
+pub(super) fn export_to(
+    _: &Path,
+    _: &Path,
+    _: Option<std::ops::Range<u32>>,
+    _: bool,
+) -> Result<()> {
     anyhow::bail!("this uwhunt was built without the `rerun` feature: --rrd needs it")
 }
 
@@ -372,6 +387,7 @@ pub(super) fn cmd_diff(
     channels: &[String],
     json: bool,
     rrd: Option<&Path>,
+    footer: bool,
 ) -> Result<()> {
     if !(tolerance.is_finite() && tolerance >= 0.0) {
         anyhow::bail!("--tolerance {tolerance}: must be a finite number >= 0");
@@ -380,13 +396,31 @@ pub(super) fn cmd_diff(
         refuse_the_input_as_output(a, out)?;
         refuse_the_input_as_output(b, out)?;
     }
-    let read = |p: &Path| std::fs::read(p).with_context(|| format!("cannot read {}", p.display()));
-    let (ba, bb) = (read(a)?, read(b)?);
-    let report = crate::record::diff::diff(&ba, &bb, tolerance, channels)
-        .with_context(|| format!("cannot diff {} and {}", a.display(), b.display()))?;
-    drop((ba, bb));
-    if let Some(out) = rrd {
-        diff_rrd(a, b, out, json)?;
+    let mut report = crate::record::diff::diff_streams(
+        open_recording(a)?,
+        open_recording(b)?,
+        tolerance,
+        channels,
+    )
+    .with_context(|| format!("cannot diff {} and {}", a.display(), b.display()))?;
+    let context = || {
+        format!(
+            "cannot compare the steps of {} and {}",
+            a.display(),
+            b.display()
+        )
+    };
+    match rrd {
+        // The export streams the divergence it draws: the report takes it from there.
+        Some(out) => {
+            let episodes = diff_rrd(a, b, out, (tolerance, footer), json)?;
+            if report.wants_divergence() {
+                report.divergence = episodes;
+            }
+        }
+        None => report
+            .add_divergence(open_recording(a)?, open_recording(b)?)
+            .with_context(context)?,
     }
     print_report(json, &report, || report.to_text())?;
     if report.same {
@@ -396,9 +430,25 @@ pub(super) fn cmd_diff(
     }
 }
 
+/// A recording opened for streaming, with the file's name in every error.
+pub(super) fn open_recording(
+    p: &Path,
+) -> Result<crate::record::Recording<std::io::BufReader<std::fs::File>>> {
+    let f = std::fs::File::open(p).with_context(|| format!("cannot open {}", p.display()))?;
+    crate::record::Recording::open_file(f).with_context(|| format!("cannot read {}", p.display()))
+}
+
+/// `--rrd` of diff and of replay --keep-going: both runs and their gaps; returns the
+/// divergence it drew.
 #[cfg(feature = "rerun")]
-pub(super) fn diff_rrd(a: &Path, b: &Path, out: &Path, json: bool) -> Result<()> {
-    let done = crate::export::diff::export_diff(a, b, out)
+pub(super) fn diff_rrd(
+    a: &Path,
+    b: &Path,
+    out: &Path,
+    (tolerance, footer): (f64, bool),
+    json: bool,
+) -> Result<Vec<crate::record::divergence::EpisodeDivergence>> {
+    let done = crate::export::diff::export_diff(a, b, out, tolerance, footer)
         .with_context(|| format!("cannot write {}", out.display()))?;
     if !json {
         outln!(
@@ -408,11 +458,17 @@ pub(super) fn diff_rrd(a: &Path, b: &Path, out: &Path, json: bool) -> Result<()>
             done.recording_id
         )?;
     }
-    Ok(())
+    Ok(done.episodes)
 }
 
 #[cfg(not(feature = "rerun"))]
-pub(super) fn diff_rrd(_: &Path, _: &Path, _: &Path, _: bool) -> Result<()> {
+pub(super) fn diff_rrd(
+    _: &Path,
+    _: &Path,
+    _: &Path,
+    _: (f64, bool),
+    _: bool,
+) -> Result<Vec<crate::record::divergence::EpisodeDivergence>> {
     anyhow::bail!("this uwhunt was built without the `rerun` feature: --rrd needs it")
 }
 

@@ -88,7 +88,8 @@ pub enum Command {
         checkpoints: Option<PathBuf>,
         /// Re-simulate the whole run and keep going past the first mismatch: per episode the
         /// first divergent slot and field, the largest position gap, whether the outcome
-        /// changed (exit 1 when anything differs).
+        /// changed (exit 1 when anything differs). It compares the /sim/step of every slot
+        /// (by value) and the outcomes, not every message: plain replay checks every byte.
         #[arg(long)]
         keep_going: bool,
         /// With --keep-going: override a key of the recorded config for a what-if, e.g.
@@ -99,6 +100,11 @@ pub enum Command {
         /// this Rerun .rrd, as `diff --rrd` does.
         #[arg(long, value_name = "OUT.rrd", requires = "keep_going")]
         rrd: Option<PathBuf>,
+        /// Write the .rrd without its footer (the index of every chunk that `rerun rrd verify`
+        /// wants and the Rerun SDK holds in memory until the file closes): the export's memory
+        /// then stays flat in the run length; `rerun rrd verify` refuses such a file.
+        #[arg(long, requires = "rrd")]
+        no_footer: bool,
         /// Print the result as JSON.
         #[arg(long)]
         json: bool,
@@ -120,9 +126,15 @@ pub enum Command {
         #[arg(long)]
         json: bool,
         /// Also write both runs, aligned by episode and slot, and their gaps (position,
-        /// heading, belief ages, payoff, reward) to this Rerun .rrd (feature `rerun`).
+        /// heading, belief ages, packet delays, payoff, reward) to this Rerun .rrd (feature
+        /// `rerun`).
         #[arg(long, value_name = "OUT.rrd")]
         rrd: Option<PathBuf>,
+        /// Write the .rrd without its footer (the index of every chunk that `rerun rrd verify`
+        /// wants and the Rerun SDK holds in memory until the file closes): the export's memory
+        /// then stays flat in the run length; `rerun rrd verify` refuses such a file.
+        #[arg(long, requires = "rrd")]
+        no_footer: bool,
     },
     /// Export a recording (or a `uwhunt paper` directory) to a Rerun .rrd file, or a recording
     /// to a Foxglove MCAP file (json messages, Foxglove's schemas).
@@ -140,6 +152,11 @@ pub enum Command {
         /// The viewer: `rrd` (Rerun) or `foxglove`.
         #[arg(long, value_enum, default_value_t = ExportFormat::Rrd)]
         format: ExportFormat,
+        /// Write the .rrd without its footer (the index of every chunk that `rerun rrd verify`
+        /// wants and the Rerun SDK holds in memory until the file closes): the export's memory
+        /// then stays flat in the run length; `rerun rrd verify` refuses such a file.
+        #[arg(long)]
+        no_footer: bool,
     },
     /// Evaluate a hunters-vs-target matchup over N seeded episodes (in parallel).
     #[command(
@@ -313,7 +330,8 @@ pub fn run(cli: Cli) -> Result<()> {
             output,
             episodes,
             format,
-        } => cmd_export(&file, output, episodes.as_deref(), format),
+            no_footer,
+        } => cmd_export(&file, output, episodes.as_deref(), format, !no_footer),
         Command::Replay {
             file,
             episodes,
@@ -321,6 +339,7 @@ pub fn run(cli: Cli) -> Result<()> {
             keep_going,
             set,
             rrd,
+            no_footer,
             json,
         } => {
             if keep_going {
@@ -329,7 +348,7 @@ pub fn run(cli: Cli) -> Result<()> {
                         "--keep-going re-simulates the whole run: no --episodes or --checkpoints"
                     );
                 }
-                cmd_keep_going(&file, &set, rrd.as_deref(), json)
+                cmd_keep_going(&file, &set, rrd.as_deref(), !no_footer, json)
             } else {
                 cmd_replay(&file, episodes.as_deref(), checkpoints.as_deref(), json)
             }
@@ -341,7 +360,16 @@ pub fn run(cli: Cli) -> Result<()> {
             channels,
             json,
             rrd,
-        } => cmd_diff(&a, &b, tolerance, &channels, json, rrd.as_deref()),
+            no_footer,
+        } => cmd_diff(
+            &a,
+            &b,
+            tolerance,
+            &channels,
+            json,
+            rrd.as_deref(),
+            !no_footer,
+        ),
         Command::Config {
             print_default,
             check,

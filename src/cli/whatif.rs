@@ -5,11 +5,44 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 
-use super::commands::{diff_rrd, refuse_the_input_as_output};
+use super::commands::{diff_rrd, open_recording, refuse_the_input_as_output};
 use super::{CheckFailed, episode_bar};
 
-/// A scratch directory removed when dropped.
+/// A scratch directory of its own (a name no other process has: the pid and a random
+/// suffix, created with `create_dir`, which refuses an existing one; mode 0700), removed when
+/// dropped. A run killed by a signal leaves it behind in the temp directory
+/// (`uwhunt-keep-going-*`).
 struct Scratch(PathBuf);
+
+impl Scratch {
+    fn create() -> Result<Scratch> {
+        use std::hash::{BuildHasher, Hasher};
+        let base = std::env::temp_dir();
+        let mut last = None;
+        for attempt in 0u32..16 {
+            // A randomly keyed hasher: a fresh random number per call, no dependency.
+            let mut h = std::collections::hash_map::RandomState::new().build_hasher();
+            h.write_u32(attempt);
+            let dir = base.join(format!(
+                "uwhunt-keep-going-{}-{:016x}",
+                std::process::id(),
+                h.finish()
+            ));
+            let mut builder = std::fs::DirBuilder::new();
+            #[cfg(unix)]
+            std::os::unix::fs::DirBuilderExt::mode(&mut builder, 0o700);
+            match builder.create(&dir) {
+                Ok(()) => return Ok(Scratch(dir)),
+                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => last = Some(e),
+                Err(e) => {
+                    return Err(e).with_context(|| format!("cannot create {}", dir.display()));
+                }
+            }
+        }
+        Err(last.unwrap_or_else(|| std::io::Error::other("no name")))
+            .with_context(|| format!("cannot create a scratch directory in {}", base.display()))
+    }
+}
 
 impl Drop for Scratch {
     fn drop(&mut self) {
@@ -24,15 +57,14 @@ pub(super) fn cmd_keep_going(
     file: &Path,
     sets: &[String],
     rrd: Option<&Path>,
+    footer: bool,
     json: bool,
 ) -> Result<()> {
     use crate::record::divergence::divergence;
     if let Some(out) = rrd {
         refuse_the_input_as_output(file, out)?;
     }
-    let dir = std::env::temp_dir().join(format!("uwhunt-keep-going-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
-    let scratch = Scratch(dir);
+    let scratch = Scratch::create()?;
     // The re-simulated file's name is the input's: the .rrd names both runs by their files.
     let stem = file
         .file_stem()
@@ -42,20 +74,18 @@ pub(super) fn cmd_keep_going(
     crate::record::whatif::resimulate(file, sets, &resim, |_| bar.inc(1))
         .with_context(|| format!("cannot re-simulate {}", file.display()))?;
     bar.finish_and_clear();
-    let open = |p: &Path| -> Result<_> {
-        let f = std::fs::File::open(p).with_context(|| format!("cannot open {}", p.display()))?;
-        crate::record::Recording::open_file(f)
-            .with_context(|| format!("cannot read {}", p.display()))
+    // The divergence once: drawn into the .rrd, or streamed on its own.
+    let episodes = match rrd {
+        Some(out) => diff_rrd(file, &resim, out, (0.0, footer), json)?,
+        None => divergence(
+            open_recording(file)?,
+            open_recording(&resim)?,
+            0.0,
+            |_, _, _| {},
+        )
+        .with_context(|| format!("cannot compare {} with its re-simulation", file.display()))?,
     };
-    let episodes = divergence(open(file)?, open(&resim)?, |_, _, _| {})
-        .with_context(|| format!("cannot compare {} with its re-simulation", file.display()))?;
-    if let Some(out) = rrd {
-        diff_rrd(file, &resim, out, json)?;
-    }
-    let diverged = episodes
-        .iter()
-        .filter(|d| d.first_divergent_slot.is_some() || d.outcome_changed)
-        .count();
+    let diverged = episodes.iter().filter(|d| d.differs()).count();
     if json {
         let v = serde_json::json!({"identical": diverged == 0, "overrides": sets, "episodes": episodes});
         outln!("{v}")?;

@@ -7,6 +7,7 @@
 //! | `divergence/position_gap_m` | per slot, each vehicle's position gap (m), a series per vehicle |
 //! | `divergence/heading_gap_rad` | per slot, each vehicle's heading gap (rad, in [0, pi]) |
 //! | `divergence/belief_age_gap_s` | per slot, B's belief age minus A's (s), a series per (observer, subject) |
+//! | `divergence/packet_delay_gap_s/{receiver}_from_{sender}` | per slot, B's last decoded packet delay minus A's on the link (s), from the first slot both runs have decoded a packet on it (see [`crate::record::divergence`]) |
 //! | `divergence/payoff_gap`, `divergence/reward_gap` | B's running system payoff and reward minus A's |
 //! | `divergence/first` | each episode's first divergent slot and the field that differed first (text log at that slot) |
 //! | `divergence/outcomes` | each episode's outcomes side by side (text log at its end) |
@@ -14,11 +15,13 @@
 //! Both runs share the `slot` timeline: episode e starts at the sum over earlier episodes of
 //! the longer run's length plus one, so the two runs' slots of an episode line up. The files
 //! are streamed (each once for its episode lengths, once for its view, and both side by side
-//! for the gaps), so reading them holds one message of each and a summary per episode; the
-//! Rerun SDK's file sink itself grows with the export (a 1000-episode pair: about 380 MB).
+//! for the gaps), so reading them holds one message of each and a summary per episode, and the
+//! `.rrd` is written without a footer (see [`super::rrd::file_sink`]), so the export's memory
+//! stays flat in the run length.
 //! The recording id is `uwhunt-diff-` and the FNV-1a of both files' hashes; it is named after
 //! the two files.
 
+use std::collections::BTreeMap;
 use std::path::Path;
 
 use rerun::blueprint::{
@@ -28,7 +31,7 @@ use rerun::blueprint::{
 use rerun::{Color, RecordingStream, Scalars, SeriesLines, TextLog};
 
 use super::rrd::{State, log_messages};
-use super::run::RunView;
+use super::run::{FLUSH_SLOTS, RunView};
 use super::{ExportError, content_hash, flat_name, node_rgb, rr};
 use crate::msg::{Channel, EpisodeEnd};
 use crate::record::divergence::{EpisodeDivergence, SlotGap, divergence};
@@ -54,6 +57,10 @@ fn blueprint() -> Blueprint {
                 plot("position gap (m)", "/divergence/position_gap_m"),
                 plot("heading gap (rad)", "/divergence/heading_gap_rad"),
                 plot("belief age gap, B - A (s)", "/divergence/belief_age_gap_s"),
+                plot(
+                    "packet delay gap, B - A (s)",
+                    "/divergence/packet_delay_gap_s",
+                ),
                 plot("running payoff gap, B - A", "/divergence/payoff_gap"),
                 plot("reward gap, B - A", "/divergence/reward_gap"),
             ])
@@ -70,45 +77,70 @@ fn blueprint() -> Blueprint {
 }
 
 /// Each episode's length in the recording at `path` (by `/episode/end`), streamed.
-fn lengths(path: &Path) -> Result<Vec<u32>, ExportError> {
-    let mut out = Vec::new();
+fn lengths(path: &Path) -> Result<BTreeMap<u32, u32>, ExportError> {
+    let mut out = BTreeMap::new();
     for (index, m) in super::open_recording(path)?.enumerate() {
         let m = m?;
         if m.channel == Channel::EpisodeEnd {
             let e: EpisodeEnd = super::decode(index as u64, m.channel, &m.data)?;
-            let k = e.episode as usize;
-            if out.len() <= k {
-                out.resize(k + 1, 0);
-            }
-            out[k] = e.slots;
+            out.insert(e.episode, e.slots);
         }
     }
     Ok(out)
 }
 
-/// The `slot` timeline's value at each episode's start: the longer run's earlier episodes
-/// plus one slot between episodes.
-fn bases(a: &[u32], b: &[u32]) -> Vec<u64> {
-    let n = a.len().max(b.len());
-    let mut out = Vec::with_capacity(n + 1);
-    let mut t = 0u64;
-    for k in 0..n {
-        out.push(t);
-        let len = a
-            .get(k)
-            .copied()
-            .unwrap_or(0)
-            .max(b.get(k).copied().unwrap_or(0));
-        t += u64::from(len) + 1;
+/// Where each episode lies on the `slot` timeline: its start (the longer run's earlier
+/// episodes plus one slot between episodes) and the longer run's length. An episode either
+/// run has; the numbers are the files' (a map, so a sparse or huge number costs nothing).
+struct Bases(BTreeMap<u32, (u64, u32)>);
+
+impl Bases {
+    fn new(a: &BTreeMap<u32, u32>, b: &BTreeMap<u32, u32>) -> Bases {
+        let mut episodes: Vec<u32> = a.keys().chain(b.keys()).copied().collect();
+        episodes.sort_unstable();
+        episodes.dedup();
+        let mut t = 0u64;
+        let mut out = BTreeMap::new();
+        for e in episodes {
+            let len = a
+                .get(&e)
+                .copied()
+                .unwrap_or(0)
+                .max(b.get(&e).copied().unwrap_or(0));
+            out.insert(e, (t, len));
+            t += u64::from(len) + 1;
+        }
+        Bases(out)
     }
-    out.push(t);
-    out
+
+    /// The episode's first slot on the timeline (0 for one without an end in either run).
+    fn start(&self, episode: u32) -> u64 {
+        self.0.get(&episode).map_or(0, |x| x.0)
+    }
+
+    /// The episode's last slot on the timeline (its end's).
+    fn end(&self, episode: u32) -> u64 {
+        self.0
+            .get(&episode)
+            .map_or(0, |&(t, len)| t + u64::from(len))
+    }
+
+    fn starts(&self) -> BTreeMap<u32, u64> {
+        self.0.iter().map(|(&e, &(t, _))| (e, t)).collect()
+    }
 }
 
 /// Exports both runs and their gaps to `out` (written under a temporary name, renamed when
-/// complete).
-pub fn export_diff(a: &Path, b: &Path, out: &Path) -> Result<DiffExported, ExportError> {
-    let bases = bases(&lengths(a)?, &lengths(b)?);
+/// complete); numbers within `tolerance` count as equal in the divergence; `footer`: see
+/// [`super::rrd::file_sink`].
+pub fn export_diff(
+    a: &Path,
+    b: &Path,
+    out: &Path,
+    tolerance: f64,
+    footer: bool,
+) -> Result<DiffExported, ExportError> {
+    let bases = Bases::new(&lengths(a)?, &lengths(b)?);
     let mut h = content_hash(a)?.to_le_bytes().to_vec();
     h.extend_from_slice(&content_hash(b)?.to_le_bytes());
     let recording_id = format!("uwhunt-diff-{:016x}", crate::hash::fnv1a64(&h));
@@ -123,14 +155,14 @@ pub fn export_diff(a: &Path, b: &Path, out: &Path) -> Result<DiffExported, Expor
         .send_properties(true)
         .recording_started(rerun::components::Timestamp::from(0i64))
         .recording_name(format!("diff {} vs {}", name(a), name(b)))
-        .save(atomic.release()))?;
+        .set_sinks(super::rrd::file_sink(atomic.release(), footer)?))?;
     rec.set_log_time_enabled(false);
     rec.set_log_tick_enabled(false);
     rr(blueprint().send(&rec, BlueprintActivation::default()))?;
     let result = (|| {
         let m = view(&rec, a, "a/", &bases, false)?;
         view(&rec, b, "b/", &bases, true)?;
-        gaps(&rec, a, b, m, &bases)
+        gaps(&rec, (a, b), m, &bases, tolerance)
     })();
     let flushed = rec.flush_blocking();
     drop(rec);
@@ -150,7 +182,7 @@ fn view(
     rec: &RecordingStream,
     path: &Path,
     prefix: &'static str,
-    bases: &[u64],
+    bases: &Bases,
     pale: bool,
 ) -> Result<usize, ExportError> {
     let recording = super::open_recording(path)?;
@@ -158,7 +190,7 @@ fn view(
         .map_err(|e| ExportError::Config(e.to_string()))?;
     let m = cfg.scenario.num_uuvs as usize;
     let radii = (cfg.scenario.sensing_radius_m, cfg.scenario.attack_radius_m);
-    let view = RunView::for_diff(rec.clone(), m, radii, prefix, bases.to_vec(), pale)?;
+    let view = RunView::for_diff(rec.clone(), m, radii, prefix, bases.starts(), pale)?;
     rr(rec.flush_blocking())?;
     let mut st = State {
         view,
@@ -192,24 +224,44 @@ fn declare(rec: &RecordingStream, m: usize) -> Result<(), ExportError> {
     rr(rec.flush_blocking())
 }
 
-/// One aligned slot's gaps; the first slot also names the belief links.
+/// A link's entity under `divergence/packet_delay_gap_s`: `{receiver}_from_{sender}`.
+fn link_entity(receiver: u32, sender: u32, m: usize) -> String {
+    format!(
+        "divergence/packet_delay_gap_s/{}_from_{}",
+        flat_name(receiver as usize, m),
+        flat_name(sender as usize, m)
+    )
+}
+
+/// Names the belief series (`{observer} of {subject}`, one batch) and declares one entity per
+/// packet link (`{receiver} from {sender}`, in the sender's colour): a link's gap is logged
+/// only where both runs have decoded a packet on it, and a NaN in a batch would make two
+/// exports of the same input compare unequal (`rerun rrd compare` takes NaN for NaN as a
+/// difference).
+fn declare_links(rec: &RecordingStream, gap: &SlotGap, m: usize) -> Result<(), ExportError> {
+    let name = |i: u32| flat_name(i as usize, m);
+    let names: Vec<String> = (gap.belief_age_gap_s.iter())
+        .map(|(o, s, _)| format!("{} of {}", name(*o), name(*s)))
+        .collect();
+    let beliefs = SeriesLines::new().with_names(names);
+    rr(rec.log_static("divergence/belief_age_gap_s", &beliefs))?;
+    for (r, s, _) in &gap.packet_delay_gap_s {
+        let [cr, cg, cb] = node_rgb(*s as usize, m);
+        let line = SeriesLines::new()
+            .with_names([format!("{} from {}", name(*r), name(*s))])
+            .with_colors([Color::from_rgb(cr, cg, cb)]);
+        rr(rec.log_static(link_entity(*r, *s, m), &line))?;
+    }
+    // The declarations in chunks of their own (one chunk per entity and flush).
+    rr(rec.flush_blocking())
+}
+
+/// One aligned slot's gaps; the first slot also declares the belief and packet links.
 fn log_gap(rec: &RecordingStream, gap: &SlotGap, m: usize, first: bool) -> Result<(), ExportError> {
     if first {
-        let names: Vec<String> = (gap.belief_age_gap_s.iter())
-            .map(|(o, s, _)| {
-                format!(
-                    "{} of {}",
-                    flat_name(*o as usize, m),
-                    flat_name(*s as usize, m)
-                )
-            })
-            .collect();
-        let lines = SeriesLines::new().with_names(names);
-        rr(rec.log_static("divergence/belief_age_gap_s", &lines))?;
-        // The declaration in a chunk of its own (one chunk per entity and flush).
-        rr(rec.flush_blocking())?;
+        declare_links(rec, gap, m)?;
     }
-    let ages: Vec<f64> = gap.belief_age_gap_s.iter().map(|(_, _, x)| *x).collect();
+    let ages: Vec<f64> = gap.belief_age_gap_s.iter().map(|t| t.2).collect();
     let series = [
         ("divergence/position_gap_m", gap.position_gap_m.clone()),
         ("divergence/heading_gap_rad", gap.heading_gap_rad.clone()),
@@ -220,6 +272,11 @@ fn log_gap(rec: &RecordingStream, gap: &SlotGap, m: usize, first: bool) -> Resul
     for (entity, values) in series {
         rr(rec.log(entity, &Scalars::new(values)))?;
     }
+    for (r, s, x) in &gap.packet_delay_gap_s {
+        if x.is_finite() {
+            rr(rec.log(link_entity(*r, *s, m), &Scalars::new([*x])))?;
+        }
+    }
     Ok(())
 }
 
@@ -227,10 +284,10 @@ fn log_gap(rec: &RecordingStream, gap: &SlotGap, m: usize, first: bool) -> Resul
 /// and outcomes.
 fn gaps(
     rec: &RecordingStream,
-    a: &Path,
-    b: &Path,
+    (a, b): (&Path, &Path),
     m: usize,
-    bases: &[u64],
+    bases: &Bases,
+    tolerance: f64,
 ) -> Result<Vec<EpisodeDivergence>, ExportError> {
     declare(rec, m)?;
     // Only slot and episode from here on: the views' sim_time is theirs.
@@ -241,19 +298,23 @@ fn gaps(
     );
     let mut failed: Option<ExportError> = None;
     let mut last_episode: Option<u32> = None;
-    let episodes = divergence(ra, rb, |gap, _, _| {
+    let mut unflushed = 0u64;
+    let episodes = divergence(ra, rb, tolerance, |gap, _, _| {
         if failed.is_some() {
             return;
         }
-        let base = bases.get(gap.episode as usize).copied().unwrap_or(0);
+        let base = bases.start(gap.episode);
         rec.set_time_sequence("slot", (base + u64::from(gap.slot) + 1) as i64);
         rec.set_time_sequence("episode", i64::from(gap.episode));
-        // One flush per episode (a deterministic chunk boundary), before its first row.
-        let flushed = if last_episode.is_some_and(|e| e != gap.episode) {
+        // A deterministic chunk boundary at an episode's first row, as the views cut theirs.
+        let cut = last_episode.is_some_and(|e| e != gap.episode) && unflushed >= FLUSH_SLOTS;
+        let flushed = if cut {
+            unflushed = 0;
             rr(rec.flush_blocking())
         } else {
             Ok(())
         };
+        unflushed += 1;
         let first = last_episode.is_none();
         last_episode = Some(gap.episode);
         if let Err(e) = flushed.and_then(|()| log_gap(rec, gap, m, first)) {
@@ -276,11 +337,11 @@ fn open(p: &Path) -> Result<std::fs::File, ExportError> {
 fn marks(
     rec: &RecordingStream,
     episodes: &[EpisodeDivergence],
-    bases: &[u64],
+    bases: &Bases,
 ) -> Result<(), ExportError> {
     rec.reset_time();
     for d in episodes {
-        let base = bases.get(d.episode as usize).copied().unwrap_or(0);
+        let base = bases.start(d.episode);
         rec.set_time_sequence("episode", i64::from(d.episode));
         if let Some(slot) = d.first_divergent_slot {
             rec.set_time_sequence("slot", (base + u64::from(slot) + 1) as i64);
@@ -289,12 +350,7 @@ fn marks(
                 &TextLog::new(d.to_text()).with_level("WARN"),
             ))?;
         }
-        let end = bases
-            .get(d.episode as usize + 1)
-            .copied()
-            .unwrap_or(base + 1)
-            - 1;
-        rec.set_time_sequence("slot", end as i64);
+        rec.set_time_sequence("slot", bases.end(d.episode) as i64);
         let outcome = |o: Option<crate::msg::Outcome>| o.map_or("-", |o| o.as_str());
         let text = format!(
             "episode {}: A {} / B {}{}",

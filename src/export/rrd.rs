@@ -88,11 +88,13 @@ pub(crate) fn content_hash(src: &Path) -> Result<u64, ExportError> {
 }
 
 /// Exports the recording at `src` to `out` (written under a temporary name and renamed when
-/// complete). `episodes` narrows the export; `on_episode` is called after each episode.
+/// complete). `episodes` narrows the export; `footer`: see [`file_sink`]; `on_episode` is called
+/// after each episode.
 pub fn export(
     src: &Path,
     out: &Path,
     episodes: Option<Range<u32>>,
+    footer: bool,
     mut on_episode: impl FnMut(u32),
 ) -> Result<Exported, ExportError> {
     let io = super::io_err;
@@ -103,7 +105,7 @@ pub fn export(
     // Declared before the stream, so on every error path the stream (which holds the file)
     // is dropped first and `atomic` then removes a closed temporary file.
     let mut atomic = AtomicFile::create(out).map_err(io("cannot create", out))?;
-    let rec = open_stream(src, &recording, &recording_id, &mut atomic)?;
+    let rec = open_stream(src, &recording, &recording_id, (&mut atomic, footer))?;
     let target_learns = cfg.policy.target == crate::config::TargetPolicyKind::Dqn;
     let curves = (recording.run_start.training)
         .then(|| train::Curves::new(&rec, target_learns))
@@ -146,13 +148,31 @@ pub(super) struct State {
     pub(super) trained: u32,
 }
 
+/// The sink of every `.rrd` uwhunt writes: the SDK's file sink, with its footer unless
+/// `footer` is false (`--no-footer`). The footer (the RRD manifest) is an index of every chunk
+/// and column; `rerun rrd verify` requires it and the viewer reads a large file by it. The SDK
+/// builds it in memory until the file closes, a few KB per chunk, so with it an export's memory
+/// grows with the run ([`super::run::FLUSH_SLOTS`] keeps the chunks few); without it the
+/// memory stays flat, and the file is still read whole by the viewer and by `rerun rrd print`.
+/// The SDK documents the trade (`FileSinkOptions::write_footer`); the README says it.
+pub(crate) fn file_sink(
+    path: &Path,
+    footer: bool,
+) -> Result<Vec<Box<dyn rerun::sink::LogSink>>, ExportError> {
+    let options = rerun::sink::FileSinkOptions {
+        write_footer: footer,
+    };
+    let sink = rr(rerun::sink::FileSink::with_options(path, options))?;
+    Ok(vec![Box::new(sink)])
+}
+
 /// The `.rrd` stream into `atomic`'s file: its id, its name (the source file's), its blueprint
 /// and the config.
 fn open_stream(
     src: &Path,
     recording: &Recording<BufReader<std::fs::File>>,
     recording_id: &str,
-    atomic: &mut AtomicFile,
+    (atomic, footer): (&mut AtomicFile, bool),
 ) -> Result<rerun::RecordingStream, ExportError> {
     // Chunks are cut only where the export says so (at every episode's end, see `episode_end`),
     // never by a wall-clock tick or by the batcher's own timing, so the same input gives the
@@ -171,7 +191,7 @@ fn open_stream(
         .send_properties(true)
         .recording_started(rerun::components::Timestamp::from(0i64))
         .recording_name(format!("{file_name} (seed {})", rs.seed))
-        .save(atomic.release()))?;
+        .set_sinks(file_sink(atomic.release(), footer)?))?;
     rec.set_log_time_enabled(false);
     rec.set_log_tick_enabled(false);
     let layout = if rs.training {

@@ -63,6 +63,13 @@ struct Emission {
     labels: Vec<String>,
 }
 
+/// Chunks are cut at the first episode end after this many slots since the last cut (and at
+/// the export's end): a deterministic boundary that bounds the SDK's batch (so the export's
+/// memory) by these slots and one episode. Cutting at every episode would multiply the
+/// chunks, and with them the `.rrd` footer's index, which the SDK holds in memory until the
+/// file closes (see [`super::rrd`]): about 2 KB per chunk.
+pub const FLUSH_SLOTS: u64 = 1024;
+
 /// The run's view: what is on screen and the timelines' position.
 pub struct RunView {
     pub rec: RecordingStream,
@@ -72,6 +79,8 @@ pub struct RunView {
     pub slot_base: u64,
     /// Slots exported so far.
     pub slots: u64,
+    /// Slots logged since the last flush.
+    unflushed_slots: u64,
     positions: Vec<(f32, f32)>,
     /// Each node's current path segment and its index.
     segments: Vec<(usize, Vec<(f32, f32)>)>,
@@ -83,7 +92,7 @@ pub struct RunView {
     prefix: &'static str,
     /// The `slot` timeline's value at each episode's start, when it is given (a diff's export
     /// aligns both runs' episodes); otherwise each episode starts a slot after the last ends.
-    bases: Option<Vec<u64>>,
+    bases: Option<std::collections::BTreeMap<u32, u64>>,
     /// Paler colours (the second run of a diff).
     pale: bool,
 }
@@ -101,7 +110,7 @@ impl RunView {
         m: usize,
         radii: (f64, f64),
         prefix: &'static str,
-        bases: Vec<u64>,
+        bases: std::collections::BTreeMap<u32, u64>,
         pale: bool,
     ) -> Result<RunView, ExportError> {
         RunView::build(rec, m, radii, prefix, Some(bases), pale)
@@ -112,7 +121,7 @@ impl RunView {
         m: usize,
         (r1, r2): (f64, f64),
         prefix: &'static str,
-        bases: Option<Vec<u64>>,
+        bases: Option<std::collections::BTreeMap<u32, u64>>,
         pale: bool,
     ) -> Result<RunView, ExportError> {
         let n = m + 1;
@@ -122,6 +131,7 @@ impl RunView {
             episode: 0,
             slot_base: 0,
             slots: 0,
+            unflushed_slots: 0,
             positions: vec![(0.0, 0.0); n],
             segments: vec![(0, Vec::new()); n],
             emissions: vec![Emission::default(); n],
@@ -242,7 +252,7 @@ impl RunView {
         vs: &[VehicleMsg],
     ) -> Result<(), ExportError> {
         self.episode = episode;
-        if let Some(base) = self.bases.as_ref().and_then(|b| b.get(episode as usize)) {
+        if let Some(base) = self.bases.as_ref().and_then(|b| b.get(&episode)) {
             self.slot_base = *base;
         }
         self.set_times(log_time_ns, self.slot_base);
@@ -411,7 +421,13 @@ impl RunView {
         // hide this episode's last slot.
         self.slot_base += u64::from(e.slots) + 1;
         self.slots += u64::from(e.slots);
-        // A deterministic chunk boundary, and memory bounded by one episode.
-        rr(self.rec.flush_blocking())
+        self.unflushed_slots += u64::from(e.slots);
+        if self.unflushed_slots >= FLUSH_SLOTS {
+            // A deterministic chunk boundary: the SDK's memory bounded by FLUSH_SLOTS slots
+            // and an episode.
+            self.unflushed_slots = 0;
+            rr(self.rec.flush_blocking())?;
+        }
+        Ok(())
     }
 }

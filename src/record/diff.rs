@@ -3,14 +3,17 @@
 //! first, as key paths; then per channel the messages compared, the first divergence (episode,
 //! slot, field, both values) and the largest absolute difference of every numeric field.
 //! Numbers within the tolerance count as equal. Runs of different seeds, configs and lengths
-//! compare; messages on one side only are counted, not a failure.
+//! compare; messages on one side only are counted, not a failure. Both files are streamed side
+//! by side, an episode at a time.
 
 use std::collections::BTreeMap;
 
 use serde::Serialize;
 
+use std::io::Read;
+
 use super::compare::{compare_values, decode};
-use super::{ReadError, read_messages};
+use super::{ReadError, Recording};
 use crate::msg::{CHANNELS, Channel};
 
 /// A config key whose value differs.
@@ -56,6 +59,8 @@ pub struct DiffReport {
     /// Per episode: where the runs' `/sim/step`s part and how far they drift
     /// ([`super::divergence`]; empty when `--channel` leaves `/sim/step` out).
     pub divergence: Vec<super::divergence::EpisodeDivergence>,
+    /// Why the divergence was not measured (runs of different sizes), if it was not.
+    pub unpaired: Option<String>,
     /// No config difference and every channel the same (within the tolerance).
     pub same: bool,
 }
@@ -103,26 +108,82 @@ pub fn config_differences(a_toml: &str, b_toml: &str) -> Vec<ConfigDifference> {
         .collect()
 }
 
-type Groups = BTreeMap<(usize, Option<u32>), Vec<rmpv::Value>>;
+/// One episode's messages of one side, by channel; decoded.
+type Batch = BTreeMap<usize, Vec<rmpv::Value>>;
 
-fn group(bytes: &[u8], channels: &[String]) -> Result<(String, Groups), ReadError> {
-    let (rs, msgs) = read_messages(bytes)?;
-    let mut groups: Groups = BTreeMap::new();
-    for m in msgs {
-        let topic = m.channel.spec().topic;
-        if !channels.is_empty() && !channels.iter().any(|c| c == topic) {
-            continue;
+/// One side's messages an episode at a time (uwhunt writes episodes ascending), so that a
+/// comparison holds one episode of each file; the run-level messages (without an episode:
+/// `/run/start`, `/run/end`) are kept aside.
+struct Episodes<'c, R: Read> {
+    recording: Recording<R>,
+    channels: &'c [String],
+    index: u64,
+    /// The first message of the next episode, read ahead.
+    pending: Option<(u32, usize, rmpv::Value)>,
+    run_level: Batch,
+    last: Option<u32>,
+}
+
+impl<'c, R: Read> Episodes<'c, R> {
+    fn new(recording: Recording<R>, channels: &'c [String]) -> Self {
+        Episodes {
+            recording,
+            channels,
+            index: 0,
+            pending: None,
+            run_level: Batch::new(),
+            last: None,
         }
-        let v = decode(&m.data);
-        let episode = field(&v, "episode")
-            .and_then(|e| e.as_u64())
-            .map(|e| e as u32);
-        groups
-            .entry((m.channel as usize, episode))
-            .or_default()
-            .push(v);
     }
-    Ok((rs.config_toml, groups))
+
+    fn next_batch(&mut self) -> Result<Option<(u32, Batch)>, ReadError> {
+        let mut batch = Batch::new();
+        let mut current = None;
+        if let Some((e, ch, v)) = self.pending.take() {
+            batch.entry(ch).or_default().push(v);
+            current = Some(e);
+        }
+        for m in self.recording.by_ref() {
+            let m = m?;
+            let index = self.index;
+            self.index += 1;
+            let topic = m.channel.spec().topic;
+            if !self.channels.is_empty() && !self.channels.iter().any(|c| c == topic) {
+                continue;
+            }
+            let v = decode(&m.data);
+            let ch = m.channel as usize;
+            let Some(e) = field(&v, "episode")
+                .and_then(|e| e.as_u64())
+                .map(|e| e as u32)
+            else {
+                self.run_level.entry(ch).or_default().push(v);
+                continue;
+            };
+            if self.last.is_some_and(|last| e < last) {
+                return Err(ReadError::OutOfOrder {
+                    index,
+                    topic: topic.into(),
+                    what: format!(
+                        "episode {e} after episode {} (uwhunt writes episodes ascending)",
+                        self.last.unwrap_or_default()
+                    ),
+                });
+            }
+            self.last = Some(e);
+            match current {
+                Some(c) if c != e => {
+                    self.pending = Some((e, ch, v));
+                    return Ok(Some((c, batch)));
+                }
+                _ => {
+                    current = Some(e);
+                    batch.entry(ch).or_default().push(v);
+                }
+            }
+        }
+        Ok(current.map(|c| (c, batch)))
+    }
 }
 
 fn field<'a>(v: &'a rmpv::Value, name: &str) -> Option<&'a rmpv::Value> {
@@ -132,84 +193,168 @@ fn field<'a>(v: &'a rmpv::Value, name: &str) -> Option<&'a rmpv::Value> {
         .map(|(_, v)| v)
 }
 
-/// Compares two recordings held in memory. `channels` (topics) narrows the comparison; empty
-/// means every channel.
+/// The per-channel comparison being built.
+struct Channels {
+    tolerance: f64,
+    per: BTreeMap<usize, ChannelDiff>,
+}
+
+impl Channels {
+    /// Compares one episode's (or the run level's) messages of every channel either side has.
+    fn compare(&mut self, episode: Option<u32>, xa: &Batch, xb: &Batch) {
+        let empty = Vec::new();
+        let mut keys: Vec<&usize> = xa.keys().chain(xb.keys()).collect();
+        keys.sort();
+        keys.dedup();
+        for &ch in keys {
+            let cd = self.per.entry(ch).or_insert_with(|| ChannelDiff {
+                topic: CHANNELS[ch].topic.to_string(),
+                compared: 0,
+                differing: 0,
+                only_in_a: 0,
+                only_in_b: 0,
+                first: None,
+                max_abs_diff: BTreeMap::new(),
+            });
+            let va = xa.get(&ch).unwrap_or(&empty);
+            let vb = xb.get(&ch).unwrap_or(&empty);
+            for (pos, (ma, mb)) in va.iter().zip(vb).enumerate() {
+                cd.compared += 1;
+                if let Some((f, sa, sb)) =
+                    compare_values(ma, mb, self.tolerance, &mut cd.max_abs_diff)
+                {
+                    cd.differing += 1;
+                    cd.first.get_or_insert_with(|| FirstDivergence {
+                        episode,
+                        slot: field(ma, "slot").and_then(|s| s.as_u64()).map(|s| s as u32),
+                        position: pos as u64,
+                        field: f,
+                        a: sa,
+                        b: sb,
+                    });
+                }
+            }
+            cd.only_in_a += va.len().saturating_sub(vb.len()) as u64;
+            cd.only_in_b += vb.len().saturating_sub(va.len()) as u64;
+        }
+    }
+}
+
+/// Refuses a `--channel` that is not uwhunt's.
+fn check_channels(channels: &[String]) -> Result<(), ReadError> {
+    match channels.iter().find(|c| Channel::from_topic(c).is_none()) {
+        Some(bad) => {
+            let known: Vec<&str> = CHANNELS.iter().map(|c| c.topic).collect();
+            Err(ReadError::Foreign(format!(
+                "--channel {bad} is not a uwhunt channel (channels: {})",
+                known.join(", ")
+            )))
+        }
+        None => Ok(()),
+    }
+}
+
+/// Compares two recordings message by message, streamed side by side an episode at a time
+/// (memory bounded by one episode of each, whatever the runs' length). `channels` (topics)
+/// narrows the comparison; empty means every channel. The report's `divergence` is left
+/// empty: [`DiffReport::add_divergence`] streams the files once more for it.
+pub fn diff_streams<A: Read, B: Read>(
+    a: Recording<A>,
+    b: Recording<B>,
+    tolerance: f64,
+    channels: &[String],
+) -> Result<DiffReport, ReadError> {
+    check_channels(channels)?;
+    let config = config_differences(&a.run_start.config_toml, &b.run_start.config_toml);
+    let unpaired = (a.run_start.num_uuvs != b.run_start.num_uuvs).then(|| {
+        format!(
+            "not measured: the first run has {} UUVs and the second {} (vehicles pair by index)",
+            a.run_start.num_uuvs, b.run_start.num_uuvs
+        )
+    });
+    let (mut a, mut b) = (Episodes::new(a, channels), Episodes::new(b, channels));
+    let mut acc = Channels {
+        tolerance,
+        per: BTreeMap::new(),
+    };
+    let (mut xa, mut xb) = (a.next_batch()?, b.next_batch()?);
+    let empty = Batch::new();
+    loop {
+        let (ka, kb) = (xa.as_ref().map(|x| x.0), xb.as_ref().map(|x| x.0));
+        let episode = match (ka, kb) {
+            (None, None) => break,
+            (Some(x), Some(y)) => x.min(y),
+            (x, y) => x.or(y).unwrap_or_default(),
+        };
+        let ga = xa
+            .as_ref()
+            .filter(|x| x.0 == episode)
+            .map_or(&empty, |x| &x.1);
+        let gb = xb
+            .as_ref()
+            .filter(|x| x.0 == episode)
+            .map_or(&empty, |x| &x.1);
+        acc.compare(Some(episode), ga, gb);
+        if ka == Some(episode) {
+            xa = a.next_batch()?;
+        }
+        if kb == Some(episode) {
+            xb = b.next_batch()?;
+        }
+    }
+    acc.compare(None, &a.run_level, &b.run_level);
+    let channels: Vec<ChannelDiff> = acc.per.into_values().collect();
+    let same = config.is_empty()
+        && channels
+            .iter()
+            .all(|c| c.differing == 0 && c.only_in_a == 0 && c.only_in_b == 0);
+    Ok(DiffReport {
+        tolerance,
+        config,
+        channels,
+        divergence: Vec::new(),
+        unpaired,
+        same,
+    })
+}
+
+/// Compares two recordings held in memory: [`diff_streams`], then the divergence.
 pub fn diff(
     a: &[u8],
     b: &[u8],
     tolerance: f64,
     channels: &[String],
 ) -> Result<DiffReport, ReadError> {
-    if let Some(bad) = channels.iter().find(|c| Channel::from_topic(c).is_none()) {
-        let known: Vec<&str> = CHANNELS.iter().map(|c| c.topic).collect();
-        return Err(ReadError::Foreign(format!(
-            "--channel {bad} is not a uwhunt channel (channels: {})",
-            known.join(", ")
-        )));
-    }
-    let (cfg_a, ga) = group(a, channels)?;
-    let (cfg_b, gb) = group(b, channels)?;
-    let config = config_differences(&cfg_a, &cfg_b);
-    let mut per: BTreeMap<usize, ChannelDiff> = BTreeMap::new();
-    let mut keys: Vec<&(usize, Option<u32>)> = ga.keys().chain(gb.keys()).collect();
-    keys.sort();
-    keys.dedup();
-    let empty = Vec::new();
-    for key in keys {
-        let (ch, episode) = *key;
-        let cd = per.entry(ch).or_insert_with(|| ChannelDiff {
-            topic: CHANNELS[ch].topic.to_string(),
-            compared: 0,
-            differing: 0,
-            only_in_a: 0,
-            only_in_b: 0,
-            first: None,
-            max_abs_diff: BTreeMap::new(),
-        });
-        let xa = ga.get(key).unwrap_or(&empty);
-        let xb = gb.get(key).unwrap_or(&empty);
-        for (pos, (va, vb)) in xa.iter().zip(xb).enumerate() {
-            cd.compared += 1;
-            if let Some((f, sa, sb)) = compare_values(va, vb, tolerance, &mut cd.max_abs_diff) {
-                cd.differing += 1;
-                cd.first.get_or_insert_with(|| FirstDivergence {
-                    episode,
-                    slot: field(va, "slot").and_then(|s| s.as_u64()).map(|s| s as u32),
-                    position: pos as u64,
-                    field: f,
-                    a: sa,
-                    b: sb,
-                });
-            }
-        }
-        cd.only_in_a += xa.len().saturating_sub(xb.len()) as u64;
-        cd.only_in_b += xb.len().saturating_sub(xa.len()) as u64;
-    }
-    let channels: Vec<ChannelDiff> = per.into_values().collect();
-    let same = config.is_empty()
-        && channels
-            .iter()
-            .all(|c| c.differing == 0 && c.only_in_a == 0 && c.only_in_b == 0);
-    // The steps were compared (either run has them, and --channel kept them).
-    let divergence = if channels.iter().any(|c| c.topic == "/sim/step") {
-        super::divergence::divergence(
-            super::Recording::open(a)?,
-            super::Recording::open(b)?,
-            |_, _, _| {},
-        )?
-    } else {
-        Vec::new()
-    };
-    Ok(DiffReport {
+    let mut report = diff_streams(
+        Recording::open(a)?,
+        Recording::open(b)?,
         tolerance,
-        config,
         channels,
-        divergence,
-        same,
-    })
+    )?;
+    report.add_divergence(Recording::open(a)?, Recording::open(b)?)?;
+    Ok(report)
 }
 
 impl DiffReport {
+    /// Whether the divergence belongs in the report: the steps were compared (either run has
+    /// them, and `--channel` kept them) and the runs pair.
+    pub fn wants_divergence(&self) -> bool {
+        self.unpaired.is_none() && self.channels.iter().any(|c| c.topic == "/sim/step")
+    }
+
+    /// Streams both recordings (opened afresh) for the divergence, when
+    /// [`Self::wants_divergence`].
+    pub fn add_divergence<A: Read, B: Read>(
+        &mut self,
+        a: Recording<A>,
+        b: Recording<B>,
+    ) -> Result<(), ReadError> {
+        if self.wants_divergence() {
+            self.divergence = super::divergence::divergence(a, b, self.tolerance, |_, _, _| {})?;
+        }
+        Ok(())
+    }
+
     /// Human-readable report: config first, then channels.
     pub fn to_text(&self) -> String {
         use std::fmt::Write;
@@ -262,6 +407,9 @@ impl DiffReport {
         }
         for d in &self.divergence {
             let _ = writeln!(s, "{}", d.to_text());
+        }
+        if let Some(why) = &self.unpaired {
+            let _ = writeln!(s, "divergence: {why}");
         }
         let _ = writeln!(s, "{}", if self.same { "same" } else { "different" });
         s

@@ -55,6 +55,16 @@ pub enum ReadError {
         "no /run/start: the first uwhunt message is on {first}; the run's config, seed and versions are in /run/start, and replay and export need it (uwhunt info lists what the file holds)"
     )]
     NoRunStart { first: String },
+    /// A message out of uwhunt's order (a file another tool wrote or re-sorted).
+    #[error("message {index} on {topic} is out of order: {what}")]
+    OutOfOrder {
+        index: u64,
+        topic: String,
+        what: String,
+    },
+    /// Two recordings that cannot be compared vehicle by vehicle.
+    #[error("the recordings do not pair: {0}")]
+    Unpaired(String),
     #[error("message {index} on {topic} does not decode as {schema}: {what}")]
     Decode {
         index: u64,

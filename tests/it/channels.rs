@@ -5,20 +5,12 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use crate::cli::uwhunt;
-use crate::{repo, scratch};
-
-fn text(o: &std::process::Output) -> String {
-    format!(
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    )
-}
+use crate::{repo, scratch, text};
 
 /// A copy of `src` written by the `mcap` crate's writer, keeping the messages `keep` accepts
 /// (by topic) and, with `notes`, adding an `/operator/notes` json channel: a note before
 /// everything (log time 0) and one after every 50th message.
-fn copy(src: &Path, keep: impl Fn(&str) -> bool, notes: bool) -> Vec<u8> {
+pub(crate) fn copy(src: &Path, keep: impl Fn(&str) -> bool, notes: bool) -> Vec<u8> {
     let bytes = std::fs::read(src).expect("the golden reads");
     let mut w = mcap::Writer::new(std::io::Cursor::new(Vec::new())).expect("a writer");
     let notes_id = w

@@ -28,10 +28,11 @@ fn a_recording_with_itself_has_no_divergence_and_zero_gaps() {
     }
     // Every slot's gaps exactly zero.
     let bytes = std::fs::read(g).unwrap();
-    let mut slots = 0;
+    let (mut slots, mut delays) = (0, 0);
     divergence(
         Recording::open(&bytes[..]).unwrap(),
         Recording::open(&bytes[..]).unwrap(),
+        0.0,
         |gap, _, _| {
             slots += 1;
             assert!(gap.identical);
@@ -42,11 +43,15 @@ fn a_recording_with_itself_has_no_divergence_and_zero_gaps() {
                     .all(|x| *x == 0.0)
             );
             assert!(gap.belief_age_gap_s.iter().all(|(_, _, x)| *x == 0.0));
+            // A link's delay gap is NaN until a packet is decoded on it, then exactly 0.
+            assert!((gap.packet_delay_gap_s.iter()).all(|(_, _, x)| *x == 0.0 || x.is_nan()));
+            delays += gap.packet_delay_gap_s.iter().filter(|t| t.2 == 0.0).count();
             assert_eq!((gap.payoff_gap, gap.reward_gap), (0.0, 0.0));
         },
     )
     .unwrap();
     assert!(slots > 10);
+    assert!(delays > 0, "some links decoded a packet");
 }
 
 #[test]
@@ -78,6 +83,7 @@ fn two_seeds_diverge_at_slot_0_and_a_disturbance_drifts_from_zero() {
     let eps = divergence(
         Recording::open(&calm[..]).unwrap(),
         Recording::open(&pushed[..]).unwrap(),
+        0.0,
         |gap, _, _| worst.push(gap.position_gap_m.iter().copied().fold(0.0, f64::max)),
     )
     .unwrap();
@@ -88,6 +94,128 @@ fn two_seeds_diverge_at_slot_0_and_a_disturbance_drifts_from_zero() {
     assert_eq!(
         eps[0].max_position_gap_m,
         worst.iter().copied().fold(0.0, f64::max)
+    );
+    // The vehicles moved apart, so the acoustic paths (and the packets' delays) differ.
+    assert!(eps[0].max_packet_delay_gap_s > 0.0, "{:?}", eps[0]);
+    assert!(eps[0].max_heading_gap_rad > 0.0, "{:?}", eps[0]);
+}
+
+/// The divergence lines follow `--tolerance` as the per-channel comparison does: an episode
+/// diverges exactly when its steps differ beyond the tolerance, at the same slot.
+#[test]
+fn the_divergence_follows_the_tolerance_as_the_channels_do() {
+    let dir = scratch("divergence-tolerance");
+    let calm = record(
+        &config(&["run.episodes=1", "disturbance.tau_max_n=0"]),
+        false,
+    );
+    let pushed = record(
+        &config(&["run.episodes=1", "disturbance.tau_max_n=1"]),
+        false,
+    );
+    std::fs::write(dir.join("calm.mcap"), &calm).unwrap();
+    std::fs::write(dir.join("pushed.mcap"), &pushed).unwrap();
+    let mut seen = Vec::new();
+    for tol in ["0", "1e-9", "1e-3", "1e12"] {
+        let o = uwhunt(
+            &[
+                "diff",
+                "calm.mcap",
+                "pushed.mcap",
+                "--tolerance",
+                tol,
+                "--channel",
+                "/sim/step",
+                "--json",
+            ],
+            &dir,
+        );
+        let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        let steps = &v["channels"][0];
+        assert_eq!(steps["topic"], "/sim/step");
+        let first = &v["divergence"][0];
+        let differ = steps["differing"].as_u64().unwrap() > 0;
+        assert_eq!(
+            first["first_divergent_slot"].is_null(),
+            !differ,
+            "tolerance {tol}: {v}"
+        );
+        if differ {
+            assert_eq!(
+                first["first_divergent_slot"], steps["first"]["slot"],
+                "tolerance {tol}"
+            );
+            assert_eq!(
+                first["first_field"], steps["first"]["field"],
+                "tolerance {tol}"
+            );
+        }
+        seen.push(differ);
+    }
+    assert!(seen[0], "the runs differ exactly");
+}
+
+/// Runs of different sizes still diff by channel, but their vehicles are not paired: the
+/// divergence says why it is not measured, and the comparisons that need it refuse (exit 2).
+#[test]
+fn runs_of_different_sizes_are_not_paired_vehicle_by_vehicle() {
+    let dir = scratch("divergence-unpaired");
+    let three = record(&config(&["run.episodes=1", "scenario.num_uuvs=3"]), false);
+    let four = record(&config(&["run.episodes=1", "scenario.num_uuvs=4"]), false);
+    std::fs::write(dir.join("three.mcap"), &three).unwrap();
+    std::fs::write(dir.join("four.mcap"), &four).unwrap();
+    let o = uwhunt(&["diff", "three.mcap", "four.mcap"], &dir);
+    assert_eq!(o.status.code(), Some(1), "{}", crate::text(&o));
+    assert!(
+        crate::text(&o).contains("divergence: not measured: the first run has 3 UUVs"),
+        "{}",
+        crate::text(&o)
+    );
+    let o = uwhunt(
+        &[
+            "replay",
+            "three.mcap",
+            "--keep-going",
+            "--set",
+            "scenario.num_uuvs=4",
+        ],
+        &dir,
+    );
+    assert_eq!(o.status.code(), Some(2), "{}", crate::text(&o));
+    assert!(
+        crate::text(&o).contains("do not pair"),
+        "{}",
+        crate::text(&o)
+    );
+}
+
+/// A file whose steps are not in uwhunt's order (another tool re-sorted it) is refused with
+/// where, not aligned wrongly.
+#[test]
+fn steps_out_of_order_are_refused_with_where() {
+    use uwhunt::msg::Channel;
+    let dir = scratch("divergence-order");
+    let bytes = record(&config(&["run.episodes=1"]), false);
+    let mut msgs = uwhunt::record::read_messages(&bytes).unwrap().1;
+    let steps: Vec<usize> = (0..msgs.len())
+        .filter(|&i| msgs[i].channel == Channel::SimStep)
+        .collect();
+    let (i, j) = (steps[3], steps[4]);
+    let (x, y) = (msgs[i].data.clone(), msgs[j].data.clone());
+    msgs[i].data = y;
+    msgs[j].data = x;
+    std::fs::write(dir.join("ok.mcap"), &bytes).unwrap();
+    std::fs::write(
+        dir.join("swapped.mcap"),
+        uwhunt::record::write_raw_recording(&msgs).unwrap(),
+    )
+    .unwrap();
+    let o = uwhunt(&["diff", "ok.mcap", "swapped.mcap"], &dir);
+    assert_eq!(o.status.code(), Some(2), "{}", crate::text(&o));
+    assert!(
+        crate::text(&o).contains("out of order: episode 0 slot 3 after episode 0 slot 4"),
+        "{}",
+        crate::text(&o)
     );
 }
 
@@ -109,6 +237,29 @@ fn diff_writes_an_rrd_of_both_runs_and_refuses_an_input_as_output() {
     assert!(out.contains("wrote both runs and their gaps"), "{out}");
     let rrd = std::fs::read(dir.join("self.rrd")).unwrap();
     assert!(rrd.starts_with(b"RRF"), "an .rrd");
+    // Without the footer (the SDK's index, held in memory until the file closes): the same
+    // chunks (check-external compares them with the Rerun CLI), a shorter file.
+    let o = uwhunt(
+        &[
+            "diff",
+            "a.mcap",
+            "a.mcap",
+            "--rrd",
+            "bare.rrd",
+            "--no-footer",
+        ],
+        &dir,
+    );
+    assert_eq!(o.status.code(), Some(0), "{}", crate::text(&o));
+    let bare = std::fs::read(dir.join("bare.rrd")).unwrap();
+    assert!(bare.starts_with(b"RRF") && bare.len() < rrd.len());
+    for args in [
+        &["diff", "a.mcap", "a.mcap", "--no-footer"][..],
+        &["export", "a.mcap", "--format", "foxglove", "--no-footer"],
+    ] {
+        let o = uwhunt(args, &dir);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", crate::text(&o));
+    }
     let o = uwhunt(&["diff", "a.mcap", "a.mcap", "--rrd", "a.mcap"], &dir);
     assert_eq!(o.status.code(), Some(2));
     assert_eq!(
@@ -136,6 +287,21 @@ fn keep_going_replays_past_mismatches_and_names_where_a_what_if_parts() {
     );
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(v["identical"], true);
+    // Its scratch directory (in TMPDIR) is its own and is gone when it is done.
+    let tmp = dir.join("tmp");
+    std::fs::create_dir_all(&tmp).unwrap();
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_uwhunt"))
+        .args(["replay", "calm.mcap", "--keep-going"])
+        .current_dir(&dir)
+        .env("TMPDIR", &tmp)
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(0), "{}", crate::text(&o));
+    assert_eq!(
+        std::fs::read_dir(&tmp).unwrap().count(),
+        0,
+        "the scratch directory is removed"
+    );
     let args = [
         "replay",
         "calm.mcap",
@@ -170,6 +336,15 @@ fn keep_going_replays_past_mismatches_and_names_where_a_what_if_parts() {
     );
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("--set"));
+    // A filtered copy without the steps is refused (exit 2) with what it lacks, not "differs".
+    std::fs::write(
+        dir.join("nosteps.mcap"),
+        crate::channels::copy(&dir.join("calm.mcap"), |t| t != "/sim/step", false),
+    )
+    .unwrap();
+    let o = uwhunt(&["replay", "nosteps.mcap", "--keep-going"], &dir);
+    assert_eq!(o.status.code(), Some(2), "{}", crate::text(&o));
+    assert!(crate::text(&o).contains("/sim/step"), "{}", crate::text(&o));
     let o = uwhunt(
         &["replay", "calm.mcap", "--set", "disturbance.tau_max_n=20"],
         &dir,

@@ -9,7 +9,7 @@ use uwhunt::learn::dqn::{Model, argmax, initial_network};
 use uwhunt::learn::nn::Trace;
 use uwhunt::policies::World;
 
-use crate::config;
+use crate::{config, text};
 
 /// The greedy hunters of a network, run by the world, and the same network choosing the
 /// environment's actions from the environment's observations give the same episodes, bit for
@@ -112,12 +112,4 @@ fn a_run_driven_from_outside_replays_bit_for_bit() {
     .expect("write");
     let o = crate::cli::uwhunt(&["replay", "bad.mcap"], &dir);
     assert_eq!(o.status.code(), Some(1), "{}", text(&o));
-}
-
-fn text(o: &std::process::Output) -> String {
-    format!(
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    )
 }

@@ -5,15 +5,7 @@
 use std::collections::BTreeMap;
 
 use crate::cli::uwhunt;
-use crate::{repo, scratch, shared_data};
-
-fn text(o: &std::process::Output) -> String {
-    format!(
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    )
-}
+use crate::{repo, scratch, shared_data, text};
 
 /// Every message of a Foxglove export as (topic, schema name, json value), in file order.
 fn messages(bytes: &[u8]) -> Vec<(String, String, serde_json::Value)> {

@@ -102,3 +102,12 @@ pub fn scratch(name: &str) -> PathBuf {
     std::fs::create_dir_all(&p).expect("scratch dir");
     p
 }
+
+/// A command's stdout and stderr, for assertion messages and searches.
+pub fn text(o: &std::process::Output) -> String {
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}

@@ -1,21 +1,11 @@
 //! `uwhunt replay`: recordings prove themselves by re-simulation; a changed byte is named.
 
-use std::process::Output;
-
 use crate::cli::uwhunt;
 
 use uwhunt::msg::{Channel, Packet, RunStart, SimStep};
 use uwhunt::record::{RawMessage, read_messages, write_raw_recording};
 
-use crate::{config, record, repo, scratch, shared_data};
-
-fn text(o: &Output) -> String {
-    format!(
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    )
-}
+use crate::{config, record, repo, scratch, shared_data, text};
 
 #[test]
 fn replay_passes_on_goldens_and_every_delay_model() {

@@ -3,21 +3,12 @@
 //! range replay from a checkpoint agrees with the whole one.
 
 use std::path::Path;
-use std::process::Output;
 
 use uwhunt::msg::{Channel, TrainEpisode};
 use uwhunt::record::{read_messages, write_raw_recording};
 
 use crate::cli::uwhunt;
-use crate::scratch;
-
-fn text(o: &Output) -> String {
-    format!(
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    )
-}
+use crate::{scratch, text};
 
 /// 40 episodes, slots of every 5th recorded, a checkpoint every 10.
 const FORTY: &[&str] = &[
