@@ -75,9 +75,6 @@ const CHANNELS: [(&str, &str); 8] = [
     ("/plots/train", "uwhunt.TrainPlot"),
 ];
 
-/// Slots per path segment entity.
-const PATH_SEGMENT_SLOTS: usize = 32;
-
 /// What a Foxglove export wrote.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct FoxgloveExported {
@@ -153,7 +150,7 @@ struct Fox<W: Write + Seek> {
     r2: f64,
     slot_ns: u64,
     positions: Vec<(f64, f64)>,
-    segments: Vec<(usize, Vec<(f64, f64)>)>,
+    segments: super::segments::Segments<(f64, f64)>,
     captures: super::CaptureWindow,
 }
 
@@ -237,14 +234,7 @@ impl<W: Write + Seek> Fox<W> {
 
     /// Node `i`'s current path segment with the point `p` added.
     fn path(&mut self, t_ns: u64, i: usize, p: (f64, f64)) -> Value {
-        let (k, seg) = &mut self.segments[i];
-        if seg.len() > PATH_SEGMENT_SLOTS {
-            let last = seg[seg.len() - 1];
-            *k += 1;
-            seg.clear();
-            seg.push(last);
-        }
-        seg.push(p);
+        let (k, seg) = self.segments.push(i, p);
         let mut e = entity(t_ns, format!("path/{}/{k}", name(i, self.m)), 0);
         e.insert(
             "lines".into(),
@@ -254,9 +244,7 @@ impl<W: Write + Seek> Fox<W> {
     }
 
     fn episode_start(&mut self, t_ns: u64, s: &EpisodeStart) -> Result<(), ExportError> {
-        for seg in &mut self.segments {
-            *seg = (0, Vec::new());
-        }
+        self.segments.clear();
         self.vehicles(t_ns, &s.vehicles, true)
     }
 
@@ -397,7 +385,7 @@ pub fn export_foxglove(
         r2: cfg.scenario.attack_radius_m,
         slot_ns: (cfg.time.slot_s * 1e9) as u64,
         positions: vec![(0.0, 0.0); m + 1],
-        segments: vec![(0, Vec::new()); m + 1],
+        segments: super::segments::Segments::new(m + 1),
         captures: super::CaptureWindow::default(),
     };
     let wanted = |e: u32| episodes.as_ref().is_none_or(|r| r.contains(&e));

@@ -13,6 +13,7 @@ pub mod paper;
 mod rrd;
 #[cfg(feature = "rerun")]
 pub mod run;
+pub mod segments;
 #[cfg(feature = "rerun")]
 pub mod train;
 

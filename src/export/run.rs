@@ -24,8 +24,8 @@ use rerun::{
 use super::{ExportError, flat_name, rr};
 use crate::msg::{EpisodeEnd, Packet, PacketEvent, SimStep, VehicleMsg};
 
-/// Slots per path segment entity.
-pub const PATH_SEGMENT_SLOTS: usize = 32;
+pub use super::segments::PATH_SEGMENT_SLOTS;
+use super::segments::Segments;
 
 /// A node's entity name: `uuv/{i}` or `target`.
 pub fn node_name(node: usize, m: usize) -> String {
@@ -83,7 +83,7 @@ pub struct RunView {
     unflushed_slots: u64,
     positions: Vec<(f32, f32)>,
     /// Each node's current path segment and its index.
-    segments: Vec<(usize, Vec<(f32, f32)>)>,
+    segments: Segments<(f32, f32)>,
     /// Each sender's latest emission and the lines of its outcomes so far.
     emissions: Vec<Emission>,
     r1: f64,
@@ -133,7 +133,7 @@ impl RunView {
             slots: 0,
             unflushed_slots: 0,
             positions: vec![(0.0, 0.0); n],
-            segments: vec![(0, Vec::new()); n],
+            segments: Segments::new(n),
             emissions: vec![Emission::default(); n],
             r1,
             r2,
@@ -257,9 +257,7 @@ impl RunView {
         }
         self.set_times(log_time_ns, self.slot_base);
         rr(self.rec.log(self.at("map/paths"), &Clear::recursive()))?;
-        for s in &mut self.segments {
-            *s = (0, Vec::new());
-        }
+        self.segments.clear();
         self.vehicles(vs)
     }
 
@@ -295,17 +293,11 @@ impl RunView {
     /// from its last point, so the segments join).
     fn extend_path(&mut self, node: usize, p: (f32, f32)) -> Result<(), ExportError> {
         let (entity, color) = (self.at("map/paths/"), self.color(node));
-        let (k, seg) = &mut self.segments[node];
-        if seg.len() > PATH_SEGMENT_SLOTS {
-            let last = seg[seg.len() - 1];
-            *k += 1;
-            seg.clear();
-            seg.push(last);
-        }
-        seg.push(p);
+        let name = flat_name(node, self.m);
+        let (k, seg) = self.segments.push(node, p);
         rr(self.rec.log(
-            format!("{entity}{}/{k}", flat_name(node, self.m)),
-            &LineStrips2D::new([seg.clone()]).with_colors([color]),
+            format!("{entity}{name}/{k}"),
+            &LineStrips2D::new([seg.to_vec()]).with_colors([color]),
         ))
     }
 
