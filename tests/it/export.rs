@@ -80,17 +80,15 @@ fn record_with_rrd_does_both() {
 #[test]
 fn a_training_recording_exports_its_curves() {
     let dir = scratch("export-train");
-    let mut args = vec!["train", "-o", "m.uwm"];
-    for s in [
+    let sets = [
         "dqn.episodes=6",
-        "dqn.batch=16",
-        "dqn.memory=64",
-        "dqn.hidden=[16, 16]",
         "dqn.record_every=3",
         "scenario.max_slots=40",
-    ] {
-        args.extend(["--set", s]);
-    }
+    ];
+    let args = crate::with_sets(
+        crate::with_sets(vec!["train", "-o", "m.uwm"], crate::TINY_NET_SETS),
+        &sets,
+    );
     let o = uwhunt(&args, &dir);
     assert_eq!(
         o.status.code(),

@@ -118,17 +118,15 @@ fn a_foxglove_export_is_json_with_foxglove_schemas_and_the_same_bytes() {
 #[test]
 fn a_training_recording_exports_its_curves_to_foxglove() {
     let dir = scratch("foxglove-train");
-    let mut args = vec!["train", "-o", "m.uwm"];
-    for s in [
+    let sets = [
         "dqn.episodes=4",
-        "dqn.batch=16",
-        "dqn.memory=64",
-        "dqn.hidden=[16, 16]",
         "dqn.record_every=2",
         "scenario.max_slots=40",
-    ] {
-        args.extend(["--set", s]);
-    }
+    ];
+    let args = crate::with_sets(
+        crate::with_sets(vec!["train", "-o", "m.uwm"], crate::TINY_NET_SETS),
+        &sets,
+    );
     let o = uwhunt(&args, &dir);
     assert_eq!(o.status.code(), Some(0), "{}", text(&o));
     let o = uwhunt(&["export", "--format", "foxglove", "m.train.mcap"], &dir);

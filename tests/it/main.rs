@@ -87,6 +87,9 @@ pub const SMALL_NET_SETS: &[&str] = &[
     "scenario.max_slots=60",
 ];
 
+/// `--set`s of a tiny network that trains in a second (the export tests' trainings).
+pub const TINY_NET_SETS: &[&str] = &["dqn.batch=16", "dqn.memory=64", "dqn.hidden=[16, 16]"];
+
 /// `--set K=V` for each of `sets`, appended to `args`.
 pub fn with_sets<'a>(mut args: Vec<&'a str>, sets: &[&'a str]) -> Vec<&'a str> {
     for s in sets {
