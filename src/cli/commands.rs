@@ -322,6 +322,11 @@ fn cmd_export_rrd(
         if episodes.is_some() {
             anyhow::bail!("--episodes applies to a recording, not to a paper directory");
         }
+        if !footer {
+            anyhow::bail!(
+                "--no-footer is for a recording's export; a paper directory's paper.rrd keeps its footer"
+            );
+        }
         let out = output.unwrap_or_else(|| file.join("paper.rrd"));
         let n = crate::export::paper::export_paper(file, &out)
             .with_context(|| format!("cannot export {} to {}", file.display(), out.display()))?;
@@ -396,6 +401,18 @@ pub(super) fn cmd_diff(
         refuse_the_input_as_output(a, out)?;
         refuse_the_input_as_output(b, out)?;
     }
+    let regular = |p: &Path| std::fs::metadata(p).is_ok_and(|m| m.is_file());
+    if !(regular(a) && regular(b)) {
+        // A pipe (`<(...)`) reads once: held in memory, compared there.
+        if rrd.is_some() {
+            anyhow::bail!("--rrd reads each input several times: give files, not pipes");
+        }
+        let read =
+            |p: &Path| std::fs::read(p).with_context(|| format!("cannot read {}", p.display()));
+        let report = crate::record::diff::diff(&read(a)?, &read(b)?, tolerance, channels)
+            .with_context(|| format!("cannot diff {} and {}", a.display(), b.display()))?;
+        return finish_diff(a, b, json, &report);
+    }
     let mut report = crate::record::diff::diff_streams(
         open_recording(a)?,
         open_recording(b)?,
@@ -403,6 +420,11 @@ pub(super) fn cmd_diff(
         channels,
     )
     .with_context(|| format!("cannot diff {} and {}", a.display(), b.display()))?;
+    if let (Some(_), Some(why)) = (rrd, &report.unpaired) {
+        anyhow::bail!(
+            "--rrd draws the gaps vehicle by vehicle, and these runs do not pair: the divergence is {why}"
+        );
+    }
     let context = || {
         format!(
             "cannot compare the steps of {} and {}",
@@ -422,7 +444,17 @@ pub(super) fn cmd_diff(
             .add_divergence(open_recording(a)?, open_recording(b)?)
             .with_context(context)?,
     }
-    print_report(json, &report, || report.to_text())?;
+    finish_diff(a, b, json, &report)
+}
+
+/// Prints a diff's report; exit 1 when the runs differ.
+fn finish_diff(
+    a: &Path,
+    b: &Path,
+    json: bool,
+    report: &crate::record::diff::DiffReport,
+) -> Result<()> {
+    print_report(json, report, || report.to_text())?;
     if report.same {
         Ok(())
     } else {

@@ -15,9 +15,9 @@
 //! Both runs share the `slot` timeline: episode e starts at the sum over earlier episodes of
 //! the longer run's length plus one, so the two runs' slots of an episode line up. The files
 //! are streamed (each once for its episode lengths, once for its view, and both side by side
-//! for the gaps), so reading them holds one message of each and a summary per episode, and the
-//! `.rrd` is written without a footer (see [`super::rrd::file_sink`]), so the export's memory
-//! stays flat in the run length.
+//! for the gaps), so reading them holds one message of each and a summary per episode; the
+//! `.rrd` writer's memory is bounded as [`super::rrd::file_sink`] says (flat without the
+//! footer).
 //! The recording id is `uwhunt-diff-` and the FNV-1a of both files' hashes; it is named after
 //! the two files.
 
@@ -33,7 +33,7 @@ use rerun::{Color, RecordingStream, Scalars, SeriesLines, TextLog};
 use super::rrd::{State, log_messages};
 use super::run::{FLUSH_SLOTS, RunView};
 use super::{ExportError, content_hash, flat_name, node_rgb, rr};
-use crate::msg::{Channel, EpisodeEnd};
+use crate::msg::{Channel, EpisodeEnd, EpisodeStart, SimStep};
 use crate::record::divergence::{EpisodeDivergence, SlotGap, divergence};
 use crate::record::{AtomicFile, Recording};
 
@@ -76,15 +76,30 @@ fn blueprint() -> Blueprint {
     .with_time_panel(super::layout::time_panel("slot"))
 }
 
-/// Each episode's length in the recording at `path` (by `/episode/end`), streamed.
+/// Each episode's length in the recording at `path`, streamed: its `/episode/end`'s slots, or
+/// (an episode without an end: abandoned, or a filtered copy) one more than its last step's
+/// slot, 0 for an episode only started.
 fn lengths(path: &Path) -> Result<BTreeMap<u32, u32>, ExportError> {
-    let mut out = BTreeMap::new();
+    let mut out: BTreeMap<u32, u32> = BTreeMap::new();
     for (index, m) in super::open_recording(path)?.enumerate() {
         let m = m?;
-        if m.channel == Channel::EpisodeEnd {
-            let e: EpisodeEnd = super::decode(index as u64, m.channel, &m.data)?;
-            out.insert(e.episode, e.slots);
-        }
+        let (episode, len) = match m.channel {
+            Channel::EpisodeEnd => {
+                let e: EpisodeEnd = super::decode(index as u64, m.channel, &m.data)?;
+                (e.episode, e.slots)
+            }
+            Channel::SimStep => {
+                let s: SimStep = super::decode(index as u64, m.channel, &m.data)?;
+                (s.episode, s.slot.saturating_add(1))
+            }
+            Channel::EpisodeStart => {
+                let s: EpisodeStart = super::decode(index as u64, m.channel, &m.data)?;
+                (s.episode, 0)
+            }
+            _ => continue,
+        };
+        let l = out.entry(episode).or_insert(0);
+        *l = (*l).max(len);
     }
     Ok(out)
 }
@@ -113,7 +128,7 @@ impl Bases {
         Bases(out)
     }
 
-    /// The episode's first slot on the timeline (0 for one without an end in either run).
+    /// The episode's first slot on the timeline (every episode of either run has one).
     fn start(&self, episode: u32) -> u64 {
         self.0.get(&episode).map_or(0, |x| x.0)
     }
@@ -140,6 +155,17 @@ pub fn export_diff(
     tolerance: f64,
     footer: bool,
 ) -> Result<DiffExported, ExportError> {
+    // Refused before anything is drawn: the gaps pair vehicle by vehicle.
+    let (ma, mb) = (
+        super::open_recording(a)?.run_start.num_uuvs,
+        super::open_recording(b)?.run_start.num_uuvs,
+    );
+    if ma != mb {
+        return Err(crate::record::ReadError::Unpaired(format!(
+            "the first run has {ma} UUVs and the second {mb}; vehicles pair by index"
+        ))
+        .into());
+    }
     let bases = Bases::new(&lengths(a)?, &lengths(b)?);
     let mut h = content_hash(a)?.to_le_bytes().to_vec();
     h.extend_from_slice(&content_hash(b)?.to_le_bytes());

@@ -174,7 +174,8 @@ fn open_stream(
     recording_id: &str,
     (atomic, footer): (&mut AtomicFile, bool),
 ) -> Result<rerun::RecordingStream, ExportError> {
-    // Chunks are cut only where the export says so (at every episode's end, see `episode_end`),
+    // Chunks are cut only where the export says so (at an episode's end, every
+    // `run::FLUSH_SLOTS` slots: see `RunView::episode_end`),
     // never by a wall-clock tick or by the batcher's own timing, so the same input gives the
     // same chunks.
     let batcher = rerun::log::ChunkBatcherConfig::NEVER;

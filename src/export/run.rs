@@ -65,7 +65,8 @@ struct Emission {
 
 /// Chunks are cut at the first episode end after this many slots since the last cut (and at
 /// the export's end): a deterministic boundary that bounds the SDK's batch (so the export's
-/// memory) by these slots and one episode. Cutting at every episode would multiply the
+/// memory) by these slots and one episode (a training recording's curves of episodes whose
+/// slots were not recorded are cut only with the next recorded one's). Cutting at every episode would multiply the
 /// chunks, and with them the `.rrd` footer's index, which the SDK holds in memory until the
 /// file closes (see [`super::rrd`]): about 2 KB per chunk.
 pub const FLUSH_SLOTS: u64 = 1024;

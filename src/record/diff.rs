@@ -115,6 +115,8 @@ type Batch = BTreeMap<usize, Vec<rmpv::Value>>;
 /// comparison holds one episode of each file; the run-level messages (without an episode:
 /// `/run/start`, `/run/end`) are kept aside.
 struct Episodes<'c, R: Read> {
+    /// `first` or `second`, for errors.
+    name: &'static str,
     recording: Recording<R>,
     channels: &'c [String],
     index: u64,
@@ -125,8 +127,9 @@ struct Episodes<'c, R: Read> {
 }
 
 impl<'c, R: Read> Episodes<'c, R> {
-    fn new(recording: Recording<R>, channels: &'c [String]) -> Self {
+    fn new(name: &'static str, recording: Recording<R>, channels: &'c [String]) -> Self {
         Episodes {
+            name,
             recording,
             channels,
             index: 0,
@@ -165,7 +168,8 @@ impl<'c, R: Read> Episodes<'c, R> {
                     index,
                     topic: topic.into(),
                     what: format!(
-                        "episode {e} after episode {} (uwhunt writes episodes ascending)",
+                        "in the {} recording, episode {e} after episode {} (uwhunt writes episodes ascending)",
+                        self.name,
                         self.last.unwrap_or_default()
                     ),
                 });
@@ -272,7 +276,10 @@ pub fn diff_streams<A: Read, B: Read>(
             a.run_start.num_uuvs, b.run_start.num_uuvs
         )
     });
-    let (mut a, mut b) = (Episodes::new(a, channels), Episodes::new(b, channels));
+    let (mut a, mut b) = (
+        Episodes::new("first", a, channels),
+        Episodes::new("second", b, channels),
+    );
     let mut acc = Channels {
         tolerance,
         per: BTreeMap::new(),

@@ -36,7 +36,9 @@ type Delays = BTreeMap<(u32, u32), f64>;
 pub struct SlotGap {
     pub episode: u32,
     pub slot: u32,
-    /// Whether the two steps are equal (within the tolerance; the same bytes when it is 0).
+    /// Whether the two steps are equal within the tolerance, by value (see
+    /// [`compare_values`]: with 0, 0.0 equals -0.0 and an f32 equals the same f64; replay is
+    /// the bit-for-bit check).
     pub identical: bool,
     /// Per vehicle (the UUVs, then the target): the distance between its two positions.
     pub position_gap_m: Vec<f64>,
@@ -163,6 +165,8 @@ impl Event {
 
 /// One side's events, in file order, with one event of lookahead.
 struct Side<R: Read> {
+    /// `first` or `second`, for errors.
+    name: &'static str,
     recording: Recording<R>,
     index: u64,
     /// The key of the last event handed out (each must be greater).
@@ -174,8 +178,9 @@ struct Side<R: Read> {
 }
 
 impl<R: Read> Side<R> {
-    fn new(recording: Recording<R>) -> Self {
+    fn new(name: &'static str, recording: Recording<R>) -> Self {
         Side {
+            name,
             recording,
             index: 0,
             last: None,
@@ -236,7 +241,8 @@ impl<R: Read> Side<R> {
                     index,
                     topic: channel.spec().topic.into(),
                     what: format!(
-                        "episode {} {} after episode {e} {} (uwhunt writes episodes and slots ascending)",
+                        "in the {} recording, episode {} {} after episode {e} {} (uwhunt writes episodes and slots ascending)",
+                        self.name,
                         key.0,
                         show_slot(key.1),
                         show_slot(s)
@@ -341,7 +347,7 @@ pub fn divergence<A: Read, B: Read>(
             "the first run has {ma} UUVs and the second {mb}; vehicles pair by index, so their gaps are not measured"
         )));
     }
-    let (mut a, mut b) = (Side::new(a), Side::new(b));
+    let (mut a, mut b) = (Side::new("first", a), Side::new("second", b));
     let mut out: Vec<EpisodeDivergence> = Vec::new();
     loop {
         let ka = a.peek_key()?;

@@ -57,7 +57,7 @@ pub enum ReplayError {
     Range { range: Range<u32>, why: String },
     /// The file holds no message of a channel the run writes (a filtered copy; exit 2).
     #[error(
-        "cannot replay: the file holds no {topic} messages, and the run writes them (replay compares every message of the run: a filtered copy cannot be replayed; uwhunt info lists what the file holds)"
+        "cannot replay: the file holds no {topic} messages, and the run writes them (replay compares what the run writes, so a filtered copy cannot be replayed; uwhunt info lists what the file holds)"
     )]
     MissingChannel { topic: &'static str },
     /// A `--set` override of a what-if is refused (exit 2).

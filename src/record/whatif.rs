@@ -26,6 +26,13 @@ pub fn resimulate(
     };
     let recording = Recording::open_file(std::fs::File::open(path).map_err(io("cannot open"))?)?;
     let rs = recording.run_start.clone();
+    if rs.training {
+        return Err(ReplayError::Incompatible(
+            "--keep-going re-simulates a run; this is a training recording (replay it without \
+             --keep-going to train again)"
+                .into(),
+        ));
+    }
     // A filtered copy: what the comparison reads is not there (as plain replay refuses it).
     let missing = [Channel::SimStep, Channel::EpisodeEnd]
         .into_iter()
@@ -39,13 +46,6 @@ pub fn resimulate(
         return Err(ReplayError::MissingChannel {
             topic: ch.spec().topic,
         });
-    }
-    if rs.training {
-        return Err(ReplayError::Incompatible(
-            "--keep-going re-simulates a run; this is a training recording (replay it without \
-             --keep-going to train again)"
-                .into(),
-        ));
     }
     let recorded = Config::from_recorded_toml(&rs.config_toml)?;
     let cfg = if overrides.is_empty() {

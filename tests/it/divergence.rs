@@ -171,6 +171,17 @@ fn runs_of_different_sizes_are_not_paired_vehicle_by_vehicle() {
         "{}",
         crate::text(&o)
     );
+    if cfg!(feature = "rerun") {
+        // Refused before anything is drawn.
+        let o = uwhunt(&["diff", "three.mcap", "four.mcap", "--rrd", "x.rrd"], &dir);
+        assert_eq!(o.status.code(), Some(2), "{}", crate::text(&o));
+        assert!(
+            crate::text(&o).contains("do not pair"),
+            "{}",
+            crate::text(&o)
+        );
+        assert!(!dir.join("x.rrd").exists());
+    }
     let o = uwhunt(
         &[
             "replay",
@@ -213,7 +224,9 @@ fn steps_out_of_order_are_refused_with_where() {
     let o = uwhunt(&["diff", "ok.mcap", "swapped.mcap"], &dir);
     assert_eq!(o.status.code(), Some(2), "{}", crate::text(&o));
     assert!(
-        crate::text(&o).contains("out of order: episode 0 slot 3 after episode 0 slot 4"),
+        crate::text(&o).contains(
+            "out of order: in the second recording, episode 0 slot 3 after episode 0 slot 4"
+        ),
         "{}",
         crate::text(&o)
     );
@@ -350,4 +363,29 @@ fn keep_going_replays_past_mismatches_and_names_where_a_what_if_parts() {
         &dir,
     );
     assert_eq!(o.status.code(), Some(2));
+}
+
+/// A pipe is read once: diff holds it in memory and compares there (the files are streamed).
+#[test]
+fn diff_reads_a_pipe() {
+    use std::io::Write;
+    let dir = scratch("divergence-pipe");
+    let golden = repo().join("recordings/none.mcap");
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_uwhunt"))
+        .args(["diff", "/dev/stdin", golden.to_str().unwrap(), "--json"])
+        .current_dir(&dir)
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let bytes = std::fs::read(&golden).unwrap();
+    let mut stdin = child.stdin.take().unwrap();
+    let writer = std::thread::spawn(move || stdin.write_all(&bytes));
+    let o = child.wait_with_output().unwrap();
+    writer.join().unwrap().unwrap();
+    assert_eq!(o.status.code(), Some(0), "{}", crate::text(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["same"], true);
+    assert!(!v["divergence"].as_array().unwrap().is_empty());
 }
