@@ -197,9 +197,17 @@ def diff_check(rerun: str, uwhunt: str, a: str, b: str, work: str, same: bool) -
         assert all(v == 0.0 for vs in link_values for v in vs), f"{out_a}: a packet-delay gap is not 0"
         assert "/divergence/first" not in rows, f"{out_a}: a divergence marked in a run against itself"
     else:
-        marks = rows.get("/divergence/first", [])
+        marks = sorted(rows.get("/divergence/first", []))
         want = [e for e in report["divergence"] if e["first_divergent_slot"] is not None]
         assert len(marks) == len(want), f"{out_a}: {len(marks)} marks, {len(want)} divergent episodes"
+        # Each mark at its episode's first divergent slot: an episode's outcomes sit at its
+        # last slot, and the next episode starts one slot later.
+        ends = [slot for slot, _ in sorted(rows["/divergence/outcomes"])]
+        bases = [0] + [end + 1 for end in ends[:-1]]
+        for (slot, text), e in zip(marks, want):
+            at = bases[e["episode"]] + e["first_divergent_slot"] + 1
+            assert slot == at, f"{out_a}: episode {e['episode']} marked at slot {slot}, not {at}: {text}"
+            assert f"diverges at slot {e['first_divergent_slot']} ({e['first_field']}" in text, f"{out_a}: {text}"
         assert any(v != 0.0 for vs in link_values for v in vs), f"{out_a}: every packet-delay gap is 0"
     print(f"ok diff {a} {b}: rrd verified, {aligned} aligned slots of gaps on {len(links)} packet links, two exports compare equal")
 
