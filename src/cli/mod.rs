@@ -35,9 +35,11 @@ use crate::msg::RunEnd;
 use crate::record;
 
 mod commands;
+mod diff;
 mod whatif;
 
 use commands::*;
+use diff::cmd_diff;
 use whatif::cmd_keep_going;
 
 /// The default recording path of `uwhunt record` when no `-o` is given.

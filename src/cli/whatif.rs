@@ -5,7 +5,8 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 
-use super::commands::{diff_rrd, open_recording, refuse_the_input_as_output};
+use super::commands::refuse_the_input_as_output;
+use super::diff::{diff_rrd, open_recording};
 use super::{CheckFailed, episode_bar};
 
 /// A scratch directory of its own (a name no other process has: the pid and a random
