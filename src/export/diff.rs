@@ -33,7 +33,7 @@ use rerun::{Color, RecordingStream, Scalars, SeriesLines, TextLog};
 use super::rrd::{State, log_messages};
 use super::run::{FLUSH_SLOTS, RunView};
 use super::{ExportError, content_hash, flat_name, node_rgb, rr};
-use crate::msg::{Channel, EpisodeEnd, EpisodeStart, SimStep};
+use crate::msg::{Channel, EpisodeEnd, EpisodeStart, RunStart, SimStep};
 use crate::record::divergence::{EpisodeDivergence, SlotGap, divergence};
 use crate::record::{AtomicFile, Recording};
 
@@ -76,12 +76,14 @@ fn blueprint() -> Blueprint {
     .with_time_panel(super::layout::time_panel("slot"))
 }
 
-/// Each episode's length in the recording at `path`, streamed: its `/episode/end`'s slots, or
-/// (an episode without an end: abandoned, or a filtered copy) one more than its last step's
-/// slot, 0 for an episode only started.
-fn lengths(path: &Path) -> Result<BTreeMap<u32, u32>, ExportError> {
+/// The recording at `path`'s `/run/start` and each episode's length, streamed: its
+/// `/episode/end`'s slots, or (an episode without an end: abandoned, or a filtered copy) one
+/// more than its last step's slot, 0 for an episode only started.
+fn lengths(path: &Path) -> Result<(RunStart, BTreeMap<u32, u32>), ExportError> {
     let mut out: BTreeMap<u32, u32> = BTreeMap::new();
-    for (index, m) in super::open_recording(path)?.enumerate() {
+    let recording = super::open_recording(path)?;
+    let run_start = recording.run_start.clone();
+    for (index, m) in recording.enumerate() {
         let m = m?;
         let (episode, len) = match m.channel {
             Channel::EpisodeEnd => {
@@ -101,7 +103,7 @@ fn lengths(path: &Path) -> Result<BTreeMap<u32, u32>, ExportError> {
         let l = out.entry(episode).or_insert(0);
         *l = (*l).max(len);
     }
-    Ok(out)
+    Ok((run_start, out))
 }
 
 /// Where each episode lies on the `slot` timeline: its start (the longer run's earlier
@@ -155,18 +157,12 @@ pub fn export_diff(
     tolerance: f64,
     footer: bool,
 ) -> Result<DiffExported, ExportError> {
+    let ((start_a, len_a), (start_b, len_b)) = (lengths(a)?, lengths(b)?);
     // Refused before anything is drawn: the gaps pair vehicle by vehicle.
-    let (ma, mb) = (
-        super::open_recording(a)?.run_start.num_uuvs,
-        super::open_recording(b)?.run_start.num_uuvs,
-    );
-    if ma != mb {
-        return Err(crate::record::ReadError::Unpaired(format!(
-            "the first run has {ma} UUVs and the second {mb}; vehicles pair by index"
-        ))
-        .into());
+    if let Some(why) = crate::record::divergence::unpaired(&start_a, &start_b) {
+        return Err(crate::record::ReadError::Unpaired(why).into());
     }
-    let bases = Bases::new(&lengths(a)?, &lengths(b)?);
+    let bases = Bases::new(&len_a, &len_b);
     let mut h = content_hash(a)?.to_le_bytes().to_vec();
     h.extend_from_slice(&content_hash(b)?.to_le_bytes());
     let recording_id = format!("uwhunt-diff-{:016x}", crate::hash::fnv1a64(&h));

@@ -270,12 +270,8 @@ pub fn diff_streams<A: Read, B: Read>(
 ) -> Result<DiffReport, ReadError> {
     check_channels(channels)?;
     let config = config_differences(&a.run_start.config_toml, &b.run_start.config_toml);
-    let unpaired = (a.run_start.num_uuvs != b.run_start.num_uuvs).then(|| {
-        format!(
-            "not measured: the first run has {} UUVs and the second {} (vehicles pair by index)",
-            a.run_start.num_uuvs, b.run_start.num_uuvs
-        )
-    });
+    let unpaired = super::divergence::unpaired(&a.run_start, &b.run_start)
+        .map(|why| format!("not measured: {why}"));
     let (mut a, mut b) = (
         Episodes::new("first", a, channels),
         Episodes::new("second", b, channels),

@@ -324,6 +324,17 @@ pub fn slot_gap(a: &SimStep, b: &SimStep, identical: bool, da: &Delays, db: &Del
     }
 }
 
+/// Why two runs cannot be compared vehicle by vehicle, if they cannot: another number of UUVs.
+/// The one check of `divergence`, `diff` and `diff --rrd`.
+pub fn unpaired(a: &crate::msg::RunStart, b: &crate::msg::RunStart) -> Option<String> {
+    (a.num_uuvs != b.num_uuvs).then(|| {
+        format!(
+            "the first run has {} UUVs and the second {} (vehicles pair by index)",
+            a.num_uuvs, b.num_uuvs
+        )
+    })
+}
+
 /// The largest |x| of the third fields, NaNs skipped.
 fn max_abs(xs: &[(u32, u32, f64)]) -> f64 {
     xs.iter()
@@ -341,11 +352,8 @@ pub fn divergence<A: Read, B: Read>(
     tolerance: f64,
     mut on_slot: impl FnMut(&SlotGap, &SimStep, &SimStep),
 ) -> Result<Vec<EpisodeDivergence>, ReadError> {
-    let (ma, mb) = (a.run_start.num_uuvs, b.run_start.num_uuvs);
-    if ma != mb {
-        return Err(ReadError::Unpaired(format!(
-            "the first run has {ma} UUVs and the second {mb}; vehicles pair by index, so their gaps are not measured"
-        )));
+    if let Some(why) = unpaired(&a.run_start, &b.run_start) {
+        return Err(ReadError::Unpaired(why));
     }
     let (mut a, mut b) = (Side::new("first", a), Side::new("second", b));
     let mut out: Vec<EpisodeDivergence> = Vec::new();

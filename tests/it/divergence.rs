@@ -291,25 +291,18 @@ fn keep_going_replays_past_mismatches_and_names_where_a_what_if_parts() {
         false,
     );
     std::fs::write(dir.join("calm.mcap"), &calm).unwrap();
-    let o = uwhunt(&["replay", "calm.mcap", "--keep-going", "--json"], &dir);
-    assert_eq!(
-        o.status.code(),
-        Some(0),
-        "{}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-    assert_eq!(v["identical"], true);
     // Its scratch directory (in TMPDIR) is its own and is gone when it is done.
     let tmp = dir.join("tmp");
     std::fs::create_dir_all(&tmp).unwrap();
     let o = std::process::Command::new(env!("CARGO_BIN_EXE_uwhunt"))
-        .args(["replay", "calm.mcap", "--keep-going"])
+        .args(["replay", "calm.mcap", "--keep-going", "--json"])
         .current_dir(&dir)
         .env("TMPDIR", &tmp)
         .output()
         .unwrap();
     assert_eq!(o.status.code(), Some(0), "{}", crate::text(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["identical"], true);
     assert_eq!(
         std::fs::read_dir(&tmp).unwrap().count(),
         0,
