@@ -180,10 +180,13 @@ def diff_check(rerun: str, uwhunt: str, a: str, b: str, work: str, same: bool) -
     run(rerun, "rrd", "compare", out_a, out_b)
     rows = divergence_rows(rerun, out_a)
     aligned = sum(e["aligned_slots"] for e in report["divergence"])
+    # Position and heading also have a row at each episode's start: the spawns' gap.
+    spawned = sum(1 for e in report["divergence"] if e["aligned_slots"] > 0)
     gaps = ["/divergence/position_gap_m", "/divergence/heading_gap_rad", "/divergence/belief_age_gap_s",
             "/divergence/payoff_gap", "/divergence/reward_gap"]
     for g in gaps:
-        assert len(rows.get(g, [])) == aligned, f"{out_a}: {g} has {len(rows.get(g, []))} rows, {aligned} slots aligned"
+        want = aligned + (spawned if g in gaps[:2] else 0)
+        assert len(rows.get(g, [])) == want, f"{out_a}: {g} has {len(rows.get(g, []))} rows, not {want} ({aligned} slots aligned)"
     links = {e: r for e, r in rows.items() if e.startswith("/divergence/packet_delay_gap_s/")}
     assert links, f"{out_a}: no packet-delay link has a row"
     for e, r in links.items():
@@ -227,7 +230,8 @@ def values_of(cell: str) -> list:
 def whatif_check(rerun: str, uwhunt: str, calm: str, work: str) -> None:
     """`uwhunt replay CALM --keep-going --set disturbance.tau_max_n=20 --rrd`: on a recording
     made with 0 N, the JSON names each episode's first divergent slot and field; the .rrd
-    verifies, and in each episode its position gaps start below 1 m and grow."""
+    verifies, and in each episode its position gaps start at exactly 0 (the spawns' row: the
+    same seed spawns the same), are below 1 m after the first slot, and grow."""
     out = str(Path(work) / "whatif.rrd")
     done = subprocess.run([uwhunt, "replay", calm, "--keep-going", "--set", "disturbance.tau_max_n=20",
                            "--rrd", out, "--json"], capture_output=True, text=True)
@@ -246,10 +250,11 @@ def whatif_check(rerun: str, uwhunt: str, calm: str, work: str) -> None:
         last = slot
     assert len(episodes) == len(report["episodes"]), f"{out}: {len(episodes)} episodes of rows"
     for k, gaps in enumerate(episodes):
-        assert gaps[0] < 1.0, f"{out}: episode {k} starts {gaps[0]} m apart"
-        assert max(gaps) > gaps[0], f"{out}: episode {k}'s gap does not grow: {gaps[:5]}"
+        assert gaps[0] == 0.0, f"{out}: episode {k} starts {gaps[0]} m apart"
+        assert 0.0 < gaps[1] < 1.0, f"{out}: episode {k} is {gaps[1]} m apart after its first slot"
+        assert max(gaps) > gaps[1], f"{out}: episode {k}'s gap does not grow: {gaps[:5]}"
     print(f"ok what-if {calm}: {len(episodes)} episodes part at slot "
-          f"{[e['first_divergent_slot'] for e in report['episodes']]} and drift to "
+          f"{[e['first_divergent_slot'] for e in report['episodes']]}, start 0 m apart and drift to "
           f"{[round(max(g), 3) for g in episodes]} m; rrd verified")
 
 

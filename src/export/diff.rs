@@ -4,8 +4,8 @@
 //! | entity | what |
 //! |---|---|
 //! | `a/...`, `b/...` | each run's entities as `export` writes them (see [`super::run`]); B's colours paler |
-//! | `divergence/position_gap_m` | per slot, each vehicle's position gap (m), a series per vehicle |
-//! | `divergence/heading_gap_rad` | per slot, each vehicle's heading gap (rad, in [0, pi]) |
+//! | `divergence/position_gap_m` | per slot, each vehicle's position gap (m), a series per vehicle; at the episode's start, the spawns' gap |
+//! | `divergence/heading_gap_rad` | per slot, each vehicle's heading gap (rad, in [0, pi]); at the episode's start, the spawns' gap |
 //! | `divergence/belief_age_gap_s` | per slot, B's belief age minus A's (s), a series per (observer, subject) |
 //! | `divergence/packet_delay_gap_s/{receiver}_from_{sender}` | per slot, B's last decoded packet delay minus A's on the link (s), from the first slot both runs have decoded a packet on it (see [`crate::record::divergence`]) |
 //! | `divergence/payoff_gap`, `divergence/reward_gap` | B's running system payoff and reward minus A's |
@@ -302,6 +302,25 @@ fn log_gap(rec: &RecordingStream, gap: &SlotGap, m: usize, first: bool) -> Resul
     Ok(())
 }
 
+/// An episode's spawn gaps (if the slot carries them) at the episode's start on the `slot`
+/// timeline, where both views draw the spawn: the series start where the runs start. Leaves
+/// the time at the slot's.
+fn log_spawn(rec: &RecordingStream, gap: &SlotGap, base: u64) -> Result<(), ExportError> {
+    let Some(spawn) = &gap.spawn else {
+        return Ok(());
+    };
+    rec.set_time_sequence("slot", base as i64);
+    let series = [
+        ("divergence/position_gap_m", &spawn.position_gap_m),
+        ("divergence/heading_gap_rad", &spawn.heading_gap_rad),
+    ];
+    for (entity, values) in series {
+        rr(rec.log(entity, &Scalars::new(values.iter().copied())))?;
+    }
+    rec.set_time_sequence("slot", (base + u64::from(gap.slot) + 1) as i64);
+    Ok(())
+}
+
 /// The gap series, streamed from both files side by side, and each episode's first divergence
 /// and outcomes.
 fn gaps(
@@ -339,7 +358,8 @@ fn gaps(
         unflushed += 1;
         let first = last_episode.is_none();
         last_episode = Some(gap.episode);
-        if let Err(e) = flushed.and_then(|()| log_gap(rec, gap, m, first)) {
+        let spawned = flushed.and_then(|()| log_spawn(rec, gap, base));
+        if let Err(e) = spawned.and_then(|()| log_gap(rec, gap, m, first)) {
             failed = Some(e);
         }
     })?;

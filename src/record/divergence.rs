@@ -15,6 +15,10 @@
 //! slot's step in the file, in this episode; the gap is B's minus A's, NaN until both have
 //! decoded one. The links are the beliefs' (observer = receiver, subject = sender).
 //!
+//! **The spawn.** An episode's first aligned slot also carries the gap of the two runs' spawns
+//! (each run's `/episode/start`, before any step: [`SpawnGap`]), so the series can start where
+//! the runs start; the per-episode summary stays over the slots.
+//!
 //! Both recordings must be in uwhunt's order (episodes ascending, slots ascending within one,
 //! the end after its steps; `OutOfOrder` otherwise) and have the same number of UUVs
 //! (`Unpaired` otherwise: vehicles pair by index).
@@ -26,7 +30,9 @@ use serde::Serialize;
 
 use super::compare::{compare_values, decode};
 use super::{RawMessage, ReadError, Recording};
-use crate::msg::{Channel, EpisodeEnd, Outcome, Packet, PacketEvent, SimStep};
+use crate::msg::{
+    Channel, EpisodeEnd, EpisodeStart, Outcome, Packet, PacketEvent, SimStep, VehicleMsg,
+};
 
 /// Each link's last decoded delay (s), by (receiver, sender).
 type Delays = BTreeMap<(u32, u32), f64>;
@@ -53,6 +59,16 @@ pub struct SlotGap {
     pub payoff_gap: f64,
     /// B's reward minus A's.
     pub reward_gap: f64,
+    /// On an episode's first aligned slot, when both runs recorded the episode's start: the
+    /// gaps of the two spawns (before any step).
+    pub spawn: Option<SpawnGap>,
+}
+
+/// The gaps of two spawns (`/episode/start`), per vehicle as in [`SlotGap`].
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SpawnGap {
+    pub position_gap_m: Vec<f64>,
+    pub heading_gap_rad: Vec<f64>,
 }
 
 /// One episode's divergence.
@@ -174,6 +190,8 @@ struct Side<R: Read> {
     /// The links' last decoded delays in `delay_episode`.
     delays: Delays,
     delay_episode: u32,
+    /// The last `/episode/start`'s episode and spawn.
+    spawn: Option<(u32, Vec<VehicleMsg>)>,
     peeked: Option<Event>,
 }
 
@@ -186,6 +204,7 @@ impl<R: Read> Side<R> {
             last: None,
             delays: Delays::new(),
             delay_episode: 0,
+            spawn: None,
             peeked: None,
         }
     }
@@ -222,6 +241,11 @@ impl<R: Read> Side<R> {
                     Event::Step(Box::new(s), data, self.delays.clone())
                 }
                 Channel::EpisodeEnd => Event::End(rmp_serde::from_slice(&data).map_err(bad)?),
+                Channel::EpisodeStart => {
+                    let e: EpisodeStart = rmp_serde::from_slice(&data).map_err(bad)?;
+                    self.spawn = Some((e.episode, e.vehicles));
+                    continue;
+                }
                 Channel::Packet => {
                     let p: Packet = rmp_serde::from_slice(&data).map_err(bad)?;
                     self.in_episode(p.episode);
@@ -278,9 +302,9 @@ fn heading_gap(a: f64, b: f64) -> f64 {
     libm::fabs(libm::atan2(libm::sin(d), libm::cos(d)))
 }
 
-/// The gaps of two steps of one slot (`da`, `db`: each run's links' delays before it).
-pub fn slot_gap(a: &SimStep, b: &SimStep, identical: bool, da: &Delays, db: &Delays) -> SlotGap {
-    let pairs = a.vehicles.iter().zip(&b.vehicles);
+/// Per vehicle pair: the position gaps (m) and the heading gaps (rad).
+fn vehicle_gaps(a: &[VehicleMsg], b: &[VehicleMsg]) -> (Vec<f64>, Vec<f64>) {
+    let pairs = a.iter().zip(b);
     let position_gap_m = pairs
         .clone()
         .map(|(va, vb)| libm::hypot(vb.x_m - va.x_m, vb.y_m - va.y_m))
@@ -288,6 +312,13 @@ pub fn slot_gap(a: &SimStep, b: &SimStep, identical: bool, da: &Delays, db: &Del
     let heading_gap_rad = pairs
         .map(|(va, vb)| heading_gap(va.psi_rad, vb.psi_rad))
         .collect();
+    (position_gap_m, heading_gap_rad)
+}
+
+/// The gaps of two steps of one slot (`da`, `db`: each run's links' delays before it); no
+/// spawn (`divergence` adds it on an episode's first aligned slot).
+pub fn slot_gap(a: &SimStep, b: &SimStep, identical: bool, da: &Delays, db: &Delays) -> SlotGap {
+    let (position_gap_m, heading_gap_rad) = vehicle_gaps(&a.vehicles, &b.vehicles);
     let belief_age_gap_s = (a.beliefs.iter())
         .map(|ba| {
             let same = |bb: &&crate::msg::BeliefMsg| {
@@ -321,6 +352,21 @@ pub fn slot_gap(a: &SimStep, b: &SimStep, identical: bool, da: &Delays, db: &Del
         packet_delay_gap_s,
         payoff_gap: b.running_system - a.running_system,
         reward_gap: b.reward - a.reward,
+        spawn: None,
+    }
+}
+
+/// The spawns' gaps of `episode`, when both sides recorded its start.
+fn spawn_gap<A: Read, B: Read>(a: &Side<A>, b: &Side<B>, episode: u32) -> Option<SpawnGap> {
+    match (&a.spawn, &b.spawn) {
+        (Some((ea, va)), Some((eb, vb))) if *ea == episode && *eb == episode => {
+            let (position_gap_m, heading_gap_rad) = vehicle_gaps(va, vb);
+            Some(SpawnGap {
+                position_gap_m,
+                heading_gap_rad,
+            })
+        }
+        _ => None,
     }
 }
 
@@ -383,7 +429,10 @@ pub fn divergence<A: Read, B: Read>(
                         d.diverged(sa.slot, f, va, vb);
                     }
                 }
-                let gap = slot_gap(&sa, &sb, identical, &da, &db);
+                let mut gap = slot_gap(&sa, &sb, identical, &da, &db);
+                if d.aligned_slots == 0 {
+                    gap.spawn = spawn_gap(&a, &b, sa.episode);
+                }
                 let worst = gap.position_gap_m.iter().copied().fold(0.0, f64::max);
                 d.max_position_gap_m = d.max_position_gap_m.max(worst);
                 d.final_position_gap_m = worst;

@@ -28,7 +28,7 @@ fn a_recording_with_itself_has_no_divergence_and_zero_gaps() {
     }
     // Every slot's gaps exactly zero.
     let bytes = std::fs::read(g).unwrap();
-    let (mut slots, mut delays) = (0, 0);
+    let (mut slots, mut delays, mut spawns) = (0, 0, 0);
     divergence(
         Recording::open(&bytes[..]).unwrap(),
         Recording::open(&bytes[..]).unwrap(),
@@ -47,10 +47,22 @@ fn a_recording_with_itself_has_no_divergence_and_zero_gaps() {
             assert!((gap.packet_delay_gap_s.iter()).all(|(_, _, x)| *x == 0.0 || x.is_nan()));
             delays += gap.packet_delay_gap_s.iter().filter(|t| t.2 == 0.0).count();
             assert_eq!((gap.payoff_gap, gap.reward_gap), (0.0, 0.0));
+            // The spawn rides on an episode's first slot only, and is exactly 0 too.
+            assert_eq!(gap.spawn.is_some(), gap.slot == 0, "slot {}", gap.slot);
+            if let Some(sp) = &gap.spawn {
+                spawns += 1;
+                assert!(
+                    sp.position_gap_m
+                        .iter()
+                        .chain(&sp.heading_gap_rad)
+                        .all(|x| *x == 0.0)
+                );
+            }
         },
     )
     .unwrap();
     assert!(slots > 10);
+    assert_eq!(spawns, eps.len(), "a spawn gap per episode");
     assert!(delays > 0, "some links decoded a packet");
 }
 
@@ -70,7 +82,22 @@ fn two_seeds_diverge_at_slot_0_and_a_disturbance_drifts_from_zero() {
     assert!(v["divergence"][0]["first_field"].is_string());
     let o = uwhunt(&["diff", "a.mcap", "b.mcap"], &dir);
     assert!(String::from_utf8_lossy(&o.stdout).contains("episode 0: diverges at slot 0"));
-    // A what-if: the same seed with a disturbance. The gaps start near 0 and grow.
+    // Another seed spawns elsewhere: the spawn gap is not 0.
+    let mut spawn_gap = 0.0;
+    divergence(
+        Recording::open(&a[..]).unwrap(),
+        Recording::open(&b[..]).unwrap(),
+        0.0,
+        |gap, _, _| {
+            if let Some(sp) = &gap.spawn {
+                spawn_gap = sp.position_gap_m.iter().copied().fold(spawn_gap, f64::max);
+            }
+        },
+    )
+    .unwrap();
+    assert!(spawn_gap > 0.0, "seeds 1 and 2 spawn apart");
+    // A what-if: the same seed with a disturbance. The gaps start at exactly 0 (the same
+    // spawn), are small after the first slot, and grow.
     let calm = record(
         &config(&["run.episodes=1", "disturbance.tau_max_n=0"]),
         false,
@@ -80,13 +107,27 @@ fn two_seeds_diverge_at_slot_0_and_a_disturbance_drifts_from_zero() {
         false,
     );
     let mut worst: Vec<f64> = Vec::new();
+    let mut spawn: Option<Vec<f64>> = None;
     let eps = divergence(
         Recording::open(&calm[..]).unwrap(),
         Recording::open(&pushed[..]).unwrap(),
         0.0,
-        |gap, _, _| worst.push(gap.position_gap_m.iter().copied().fold(0.0, f64::max)),
+        |gap, _, _| {
+            if let Some(sp) = &gap.spawn {
+                spawn = Some(
+                    sp.position_gap_m
+                        .iter()
+                        .chain(&sp.heading_gap_rad)
+                        .copied()
+                        .collect(),
+                );
+            }
+            worst.push(gap.position_gap_m.iter().copied().fold(0.0, f64::max))
+        },
     )
     .unwrap();
+    let spawn = spawn.expect("the episode's spawn gap");
+    assert!(spawn.iter().all(|x| *x == 0.0), "{spawn:?}");
     assert_eq!(eps[0].first_divergent_slot, Some(0));
     assert!(worst[0] < 1.0, "the first slot's gap {}", worst[0]);
     let later = worst[worst.len().min(20) - 1];
