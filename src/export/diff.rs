@@ -303,8 +303,7 @@ fn log_gap(rec: &RecordingStream, gap: &SlotGap, m: usize, first: bool) -> Resul
 }
 
 /// An episode's spawn gaps (if the slot carries them) at the episode's start on the `slot`
-/// timeline, where both views draw the spawn: the series start where the runs start. Leaves
-/// the time at the slot's.
+/// timeline, where both views draw the spawn: the series start where the runs start.
 fn log_spawn(rec: &RecordingStream, gap: &SlotGap, base: u64) -> Result<(), ExportError> {
     let Some(spawn) = &gap.spawn else {
         return Ok(());
@@ -317,7 +316,6 @@ fn log_spawn(rec: &RecordingStream, gap: &SlotGap, base: u64) -> Result<(), Expo
     for (entity, values) in series {
         rr(rec.log(entity, &Scalars::new(values.iter().copied())))?;
     }
-    rec.set_time_sequence("slot", (base + u64::from(gap.slot) + 1) as i64);
     Ok(())
 }
 
@@ -345,7 +343,6 @@ fn gaps(
             return;
         }
         let base = bases.start(gap.episode);
-        rec.set_time_sequence("slot", (base + u64::from(gap.slot) + 1) as i64);
         rec.set_time_sequence("episode", i64::from(gap.episode));
         // A deterministic chunk boundary at an episode's first row, as the views cut theirs.
         let cut = last_episode.is_some_and(|e| e != gap.episode) && unflushed >= FLUSH_SLOTS;
@@ -358,8 +355,13 @@ fn gaps(
         unflushed += 1;
         let first = last_episode.is_none();
         last_episode = Some(gap.episode);
-        let spawned = flushed.and_then(|()| log_spawn(rec, gap, base));
-        if let Err(e) = spawned.and_then(|()| log_gap(rec, gap, m, first)) {
+        let logged = flushed
+            .and_then(|()| log_spawn(rec, gap, base))
+            .and_then(|()| {
+                rec.set_time_sequence("slot", (base + u64::from(gap.slot) + 1) as i64);
+                log_gap(rec, gap, m, first)
+            });
+        if let Err(e) = logged {
             failed = Some(e);
         }
     })?;

@@ -7,6 +7,17 @@ use uwhunt::record::divergence::divergence;
 use crate::cli::uwhunt;
 use crate::{config, record, repo, scratch};
 
+/// One episode of the default scenario with the disturbance's largest force `tau_max_n`.
+fn one_episode(tau_max_n: &str) -> Vec<u8> {
+    record(
+        &config(&[
+            "run.episodes=1",
+            &format!("disturbance.tau_max_n={tau_max_n}"),
+        ]),
+        false,
+    )
+}
+
 fn diff_json(dir: &std::path::Path, a: &str, b: &str) -> serde_json::Value {
     let o = uwhunt(&["diff", a, b, "--json"], dir);
     serde_json::from_slice(&o.stdout).expect("diff --json is JSON")
@@ -98,14 +109,8 @@ fn two_seeds_diverge_at_slot_0_and_a_disturbance_drifts_from_zero() {
     assert!(spawn_gap > 0.0, "seeds 1 and 2 spawn apart");
     // A what-if: the same seed with a disturbance. The gaps start at exactly 0 (the same
     // spawn), are small after the first slot, and grow.
-    let calm = record(
-        &config(&["run.episodes=1", "disturbance.tau_max_n=0"]),
-        false,
-    );
-    let pushed = record(
-        &config(&["run.episodes=1", "disturbance.tau_max_n=20"]),
-        false,
-    );
+    let calm = one_episode("0");
+    let pushed = one_episode("20");
     let mut worst: Vec<f64> = Vec::new();
     let mut spawn: Option<Vec<f64>> = None;
     let eps = divergence(
@@ -146,14 +151,8 @@ fn two_seeds_diverge_at_slot_0_and_a_disturbance_drifts_from_zero() {
 #[test]
 fn the_divergence_follows_the_tolerance_as_the_channels_do() {
     let dir = scratch("divergence-tolerance");
-    let calm = record(
-        &config(&["run.episodes=1", "disturbance.tau_max_n=0"]),
-        false,
-    );
-    let pushed = record(
-        &config(&["run.episodes=1", "disturbance.tau_max_n=1"]),
-        false,
-    );
+    let calm = one_episode("0");
+    let pushed = one_episode("1");
     std::fs::write(dir.join("calm.mcap"), &calm).unwrap();
     std::fs::write(dir.join("pushed.mcap"), &pushed).unwrap();
     let mut seen = Vec::new();
