@@ -33,7 +33,7 @@ use rerun::{Color, RecordingStream, Scalars, SeriesLines, TextLog};
 use super::rrd::{State, log_messages};
 use super::run::{FLUSH_SLOTS, RunView};
 use super::{ExportError, content_hash, flat_name, node_rgb, rr};
-use crate::msg::{Channel, EpisodeEnd, EpisodeStart, RunStart, SimStep};
+use crate::msg::{Channel, EpisodeEnd, EpisodeStart, RunStart};
 use crate::record::divergence::{EpisodeDivergence, SlotGap, divergence};
 use crate::record::{AtomicFile, Recording};
 
@@ -76,6 +76,13 @@ fn blueprint() -> Blueprint {
     .with_time_panel(super::layout::time_panel("slot"))
 }
 
+/// A step's place, decoded without the rest of it (the fields are named on the wire).
+#[derive(serde::Deserialize)]
+struct StepKey {
+    episode: u32,
+    slot: u32,
+}
+
 /// The recording at `path`'s `/run/start` and each episode's length, streamed: its
 /// `/episode/end`'s slots, or (an episode without an end: abandoned, or a filtered copy) one
 /// more than its last step's slot, 0 for an episode only started.
@@ -91,7 +98,7 @@ fn lengths(path: &Path) -> Result<(RunStart, BTreeMap<u32, u32>), ExportError> {
                 (e.episode, e.slots)
             }
             Channel::SimStep => {
-                let s: SimStep = super::decode(index as u64, m.channel, &m.data)?;
+                let s: StepKey = super::decode(index as u64, m.channel, &m.data)?;
                 (s.episode, s.slot.saturating_add(1))
             }
             Channel::EpisodeStart => {

@@ -162,10 +162,10 @@ impl EpisodeDivergence {
     }
 }
 
-/// What one side holds next: a step (decoded, with its bytes and the links' delays before
-/// it) or an episode's end.
+/// What one side holds next: a step (decoded, with its bytes) or an episode's end. A side reads
+/// no further than the event it holds, so its `delays` and `spawn` are those before it.
 enum Event {
-    Step(Box<SimStep>, Vec<u8>, Delays),
+    Step(Box<SimStep>, Vec<u8>),
     End(EpisodeEnd),
 }
 
@@ -173,7 +173,7 @@ impl Event {
     /// The order the two sides are aligned in: (episode, slot), an end after its steps.
     fn key(&self) -> (u32, u32) {
         match self {
-            Event::Step(s, _, _) => (s.episode, s.slot),
+            Event::Step(s, _) => (s.episode, s.slot),
             Event::End(e) => (e.episode, u32::MAX),
         }
     }
@@ -238,7 +238,7 @@ impl<R: Read> Side<R> {
                 Channel::SimStep => {
                     let s: SimStep = rmp_serde::from_slice(&data).map_err(bad)?;
                     self.in_episode(s.episode);
-                    Event::Step(Box::new(s), data, self.delays.clone())
+                    Event::Step(Box::new(s), data)
                 }
                 Channel::EpisodeEnd => Event::End(rmp_serde::from_slice(&data).map_err(bad)?),
                 Channel::EpisodeStart => {
@@ -419,7 +419,7 @@ pub fn divergence<A: Read, B: Read>(
         }
         let d = out.last_mut().expect("pushed above");
         match (ea, eb) {
-            (Some(Event::Step(sa, ra, da)), Some(Event::Step(sb, rb, db))) => {
+            (Some(Event::Step(sa, ra)), Some(Event::Step(sb, rb))) => {
                 let mut identical = ra == rb;
                 if !identical {
                     let mut scratch = BTreeMap::new();
@@ -429,7 +429,7 @@ pub fn divergence<A: Read, B: Read>(
                         d.diverged(sa.slot, f, va, vb);
                     }
                 }
-                let mut gap = slot_gap(&sa, &sb, identical, &da, &db);
+                let mut gap = slot_gap(&sa, &sb, identical, &a.delays, &b.delays);
                 if d.aligned_slots == 0 {
                     gap.spawn = spawn_gap(&a, &b, sa.episode);
                 }
@@ -457,7 +457,7 @@ fn one_sided(d: &mut EpisodeDivergence, ea: Option<Event>, eb: Option<Event>) {
         match event {
             Some(Event::End(e)) if in_a => d.outcome_a = Some(e.outcome),
             Some(Event::End(e)) => d.outcome_b = Some(e.outcome),
-            Some(Event::Step(s, _, _)) => {
+            Some(Event::Step(s, _)) => {
                 let (va, vb) = if in_a {
                     ("present".to_string(), "absent".to_string())
                 } else {
