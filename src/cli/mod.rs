@@ -179,6 +179,14 @@ pub enum Command {
         args_conflicts_with_subcommands = true
     )]
     Paper(paper::PaperArgs),
+    /// A factorial experiment from a file: every condition (a combination of the factors'
+    /// levels) with every treatment and seed, the manipulation checks of every factor on a
+    /// reference team, then the pre-registered hypotheses judged with seeds and intervals.
+    #[command(
+        after_help = "Examples:\n  uwhunt sweep experiments/delay-dose.toml --out out/delay-dose\n  uwhunt sweep experiments/delay-dose.toml --out out/quick --seeds 3 --episodes 300 --eval-episodes 50\n  uwhunt sweep experiments/fig3.toml --out out/fig3 --jobs 2\n\nOn a cluster (the units of `paper`; tools/slurm/submit.sh DIR runs a planned sweep):\n  uwhunt sweep plan experiments/delay-dose.toml --out dd   # prints the number of units N\n  uwhunt sweep run --out dd --index K                      # K = 0..N-1, or $SLURM_ARRAY_TASK_ID\n  uwhunt sweep report --out dd",
+        args_conflicts_with_subcommands = true
+    )]
+    Sweep(paper::SweepArgs),
     /// Print or check scenario configurations.
     #[command(
         after_help = "Examples:\n  uwhunt config --print-default > scenario.toml\n  uwhunt config --check scenario.toml --set scenario.num_uuvs=4"
@@ -381,6 +389,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Eval(args) => eval::run(args),
         Command::Train(args) => train::run(args),
         Command::Paper(args) => paper::run(args),
+        Command::Sweep(args) => paper::run_sweep(args),
     }
 }
 

@@ -27,8 +27,10 @@ use crate::learn::train::Trainer;
 use crate::record::grid::{self, PlanUnit, UnitState};
 
 mod commands;
+mod sweep;
 
 use commands::*;
+pub use sweep::{SweepArgs, run as run_sweep};
 
 /// The progress bar shows episodes and prints notes above itself.
 impl Progress for indicatif::ProgressBar {
@@ -290,15 +292,18 @@ fn describe(g: &Grid, threads: Option<usize>) {
     let core_h = (runs as f64 * train_s
         + act_episodes * probe.slots_per_episode / probe.act_slots_per_s)
         / 3600.0;
+    let (what, cells) = match g.sweep.as_deref() {
+        Some(s) => ("sweep", g.cells.len() - s.conditions.len()),
+        None => ("paper", g.cells.len()),
+    };
     eprintln!(
-        "paper: {} units: {runs} trainings ({} cells x {} seeds) of {episodes} episodes, each \
+        "{what}: {} units: {runs} trainings ({cells} cells x {} seeds) of {episodes} episodes, each \
          with a never-learning twin and greedy evaluations, plus {refs} reference sets; \
          estimated {core_h:.2} core-hours (about {:.1} min for one training unit){} (probe here: {:.0} slots/s training with a full replay \
          memory, {:.0} slots/s acting only, {:.0} slots per episode, and training episodes \
          taken {LEARNED_EPISODE_FACTOR}x longer as on the paper scenario; learned policies \
          change episode lengths, so read it as a rough figure)",
         g.plan.units.len(),
-        g.cells.len(),
         g.plan.seeds.len(),
         (train_s
             + (f64::from(episodes) + 2.0 * eval) * probe.slots_per_episode / probe.act_slots_per_s)

@@ -5,3 +5,4 @@
 pub mod env;
 pub mod eval;
 pub mod paper;
+pub mod sweep;

@@ -106,9 +106,9 @@ pub struct GridSpec {
 #[derive(Debug, Clone)]
 pub struct Cell {
     pub name: String,
-    pub delay: &'static str,
+    pub delay: String,
     pub tau_max_n: f64,
-    pub variant: &'static str,
+    pub variant: String,
     pub cfg: Config,
 }
 
@@ -140,9 +140,9 @@ fn cells(base: &Config, levels: &[f64], baseline: bool) -> Result<Vec<Cell>, Pap
                     .with_step(|| format!("--levels {tau}: the cell's config is refused"))?;
                 out.push(Cell {
                     name: format!("{delay}-tau{tau}-{variant}"),
-                    delay,
+                    delay: delay.into(),
                     tau_max_n: tau,
-                    variant,
+                    variant: variant.into(),
                     cfg: training_config(&cfg),
                 });
             }
@@ -196,11 +196,12 @@ struct PaperOutput {
     references: Vec<ReferenceResult>,
 }
 
-/// The grid: its plan and the cells the plan's units run.
+/// The grid: its plan and the cells the plan's units run (for a sweep, its experiment too).
 pub struct Grid {
     pub plan: Plan,
     pub base: Config,
     pub cells: Vec<Cell>,
+    pub sweep: Option<Box<crate::experiment::sweep::Sweep>>,
 }
 
 impl Grid {
@@ -236,10 +237,16 @@ impl Grid {
             baseline: spec.baseline,
             eval_episodes: spec.eval_episodes,
             units: units(&cells, &spec.seeds, spec.eval_episodes),
+            experiment: None,
             plan_digest: String::new(),
         }
         .seal();
-        Ok(Grid { plan, base, cells })
+        Ok(Grid {
+            plan,
+            base,
+            cells,
+            sweep: None,
+        })
     }
 }
 
@@ -289,6 +296,9 @@ impl Grid {
     /// The grid of a plan read back: its cells rebuilt from the base config, and every unit
     /// checked against them (the same config digests, the same units in the same order).
     pub fn of_plan(plan: Plan, path: &Path) -> Result<Grid, PaperError> {
+        if plan.experiment.is_some() {
+            return crate::experiment::sweep::grid_of_plan(plan, path);
+        }
         let base = Config::from_recorded_toml(&plan.config_toml)
             .with_step(|| format!("{}: the plan's config is refused", path.display()))?;
         if base.digest() != plan.config_digest {
@@ -307,7 +317,12 @@ impl Grid {
                 path.display()
             )));
         }
-        Ok(Grid { plan, base, cells })
+        Ok(Grid {
+            plan,
+            base,
+            cells,
+            sweep: None,
+        })
     }
 
     pub fn read(dir: &Path) -> Result<Grid, PaperError> {
@@ -373,7 +388,8 @@ pub fn write_plan(dir: &Path, g: &Grid) -> Result<Vec<String>, PaperError> {
             for e in entries.flatten() {
                 let name = e.file_name().to_string_lossy().into_owned();
                 if ["report.md", "report.json", "paper.rrd"].contains(&name.as_str())
-                    || (name.starts_with("fig3-") && name.ends_with(".svg"))
+                    || ((name.starts_with("fig3-") || name.starts_with("dose-"))
+                        && name.ends_with(".svg"))
                 {
                     stale.push(e.path());
                 }

@@ -1,5 +1,6 @@
 //! Learning (SPEC 10-11): the network, the DQN agent and Kendall consistency.
 
+pub mod aggregate;
 pub mod dqn;
 pub mod kendall;
 pub mod nn;

@@ -88,8 +88,30 @@ pub struct Plan {
     pub baseline: bool,
     pub eval_episodes: u32,
     pub units: Vec<PlanUnit>,
+    /// A sweep's plan (`uwhunt sweep`): the experiment file it was made of; absent for the
+    /// paper's grid (whose plans are as they were).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub experiment: Option<SweepPlan>,
     /// FNV-1a of this JSON with this field empty: a plan edited by hand is refused.
     pub plan_digest: String,
+}
+
+/// What a sweep's plan holds of its experiment file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SweepPlan {
+    pub name: String,
+    /// The experiment file as it was planned (the plan's seeds, training and evaluation
+    /// episodes override its own).
+    pub file_toml: String,
+    /// The pre-registration: the digest of the hypotheses, their tests' rules and alpha.
+    pub hypotheses_digest: String,
+    /// The hypotheses were written (or changed) after results of this directory existed, so
+    /// the report's verdicts are exploratory.
+    pub exploratory: bool,
+    /// For an exploratory plan: the digest of the plan whose results existed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub replaces: Option<String>,
 }
 
 /// One file of a unit, as its manifest lists it.
@@ -568,6 +590,7 @@ mod tests {
             baseline: true,
             eval_episodes: 4,
             units: vec![unit()],
+            experiment: None,
             plan_digest: String::new(),
         }
         .seal();

@@ -20,6 +20,9 @@ pub struct Report {
 /// writes report.md, report.json, the figures and paper.rrd. A missing or bad unit is named
 /// with its index and file, and nothing is written (exit 2).
 pub fn report(dir: &Path, g: &Grid) -> Result<Report, PaperError> {
+    if g.sweep.is_some() {
+        return crate::experiment::sweep::report(dir, g);
+    }
     let (units, curves, refs) = read_units(dir, g)?;
     let base = &g.base;
     let episodes = base.dqn.episodes;
@@ -75,11 +78,11 @@ pub fn report(dir: &Path, g: &Grid) -> Result<Report, PaperError> {
 }
 
 /// The results of a plan's units, in plan order: training runs, their curves, references.
-type UnitsRead = (Vec<UnitResult>, Vec<Curve>, Vec<ReferenceResult>);
+pub(crate) type UnitsRead = (Vec<UnitResult>, Vec<Curve>, Vec<ReferenceResult>);
 
 /// Every unit of the plan verified and its result read, in plan order: the training runs with
 /// their curves, and the references. Any missing or bad unit is named, all of them at once.
-fn read_units(dir: &Path, g: &Grid) -> Result<UnitsRead, PaperError> {
+pub(crate) fn read_units(dir: &Path, g: &Grid) -> Result<UnitsRead, PaperError> {
     let mut problems = Vec::new();
     let mut units = Vec::new();
     let mut curves = Vec::new();
@@ -301,7 +304,7 @@ pub(super) fn join(seeds: &[u64]) -> String {
         .join(", ")
 }
 
-pub(super) fn write(path: &Path, bytes: &[u8]) -> Result<(), PaperError> {
+pub(crate) fn write(path: &Path, bytes: &[u8]) -> Result<(), PaperError> {
     crate::record::write_atomic(path, bytes)
         .with_step(|| format!("cannot write {}", path.display()))
 }

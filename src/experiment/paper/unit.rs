@@ -203,9 +203,9 @@ pub(super) fn run_unit(
     Ok((
         UnitResult {
             cell: cell.name.clone(),
-            delay: cell.delay.into(),
+            delay: cell.delay.clone(),
             tau_max_n: cell.tau_max_n,
-            variant: cell.variant.into(),
+            variant: cell.variant.clone(),
             seed,
             model_hash: hash,
             training: c.summary.clone(),
@@ -252,7 +252,7 @@ pub(super) fn run_reference(
     };
     let random = run_team(&eval_config(&cfg, eval_n, HunterPolicyKind::Random), None)?;
     Ok(ReferenceResult {
-        delay: cell.delay.into(),
+        delay: cell.delay.clone(),
         tau_max_n: cell.tau_max_n,
         seed,
         pursuit: paper::OutcomeStats::of(&with.ends),

@@ -153,7 +153,7 @@ pub(super) const CLAIMS: [(&str, &str, f64); 4] = [
 /// Seeds for 80 % power of a two-sided test at level `alpha` for standardized effect `d`:
 /// the normal approximation plus one seed for the t distribution's tails, and never fewer than
 /// the exact sign-flip test needs to reach `alpha` at all (2 / 2^n <= alpha).
-pub(super) fn seeds_for_power(d: f64, alpha: f64) -> Option<u32> {
+pub fn seeds_for_power(d: f64, alpha: f64) -> Option<u32> {
     if !(d.is_finite() && d != 0.0) {
         return None;
     }

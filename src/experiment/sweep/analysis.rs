@@ -1,0 +1,473 @@
+//! The judgement of a sweep, pure: per-seed values in, manipulation checks, hypotheses'
+//! verdicts and rliable's aggregate views out. The rules are [`super::file::RULES`], fixed
+//! before any result and part of the pre-registration digest:
+//!
+//! - **Manipulation checks** come first. For every factor, the reference team's responses
+//!   (`experiment.checks`), per seed averaged over the other factors' levels, are tested across
+//!   the factor's levels: over a numeric factor by the trend test (per-seed least-squares slope,
+//!   exact sign-flip test), otherwise every level against the first (paired sign-flip tests).
+//!   Holm within the factor at alpha: the factor *acts* when any test is significant, and
+//!   otherwise "did not act here".
+//! - **Hypotheses**: one value per seed (a contrast's mean difference over the selected cells,
+//!   or a trend's slope), the exact sign-flip test, Holm over the file's testable hypotheses at
+//!   alpha. Supported: significant in the expected direction; contradicted: significant against
+//!   it; inconclusive otherwise (always under three seeds). A hypothesis resting on a factor
+//!   that did not act is "not testable here" and takes no part in Holm's family.
+//! - Intervals: the 95 % percentile bootstrap over seeds (10 000 resamples from the stream
+//!   `stats-bootstrap`), which stays inside the quantity's range.
+
+use std::collections::BTreeMap;
+
+use serde::Serialize;
+
+use super::Response;
+use super::file::{Expect, Experiment, Hypothesis, TestKind};
+use crate::core::rng::Stream;
+use crate::learn::aggregate::{self, Estimate};
+use crate::learn::stats;
+
+/// Values `[treatment][condition][seed]` per response, and the reference team's
+/// `[condition][seed]`.
+#[derive(Debug, Clone, Default)]
+pub struct Data {
+    pub values: BTreeMap<Response, Vec<Vec<Vec<Option<f64>>>>>,
+    pub reference: BTreeMap<Response, Vec<Vec<Option<f64>>>>,
+}
+
+impl Data {
+    pub fn get(&self, r: Response, t: usize, c: usize, s: usize) -> Option<f64> {
+        self.values
+            .get(&r)?
+            .get(t)?
+            .get(c)?
+            .get(s)
+            .copied()
+            .flatten()
+    }
+    fn reference(&self, r: Response, c: usize, s: usize) -> Option<f64> {
+        self.reference.get(&r)?.get(c)?.get(s).copied().flatten()
+    }
+}
+
+/// The family-wise and interval levels.
+pub const LEVEL: f64 = 0.95;
+
+fn bootstrap(x: &[f64], scope: u64) -> Option<Estimate> {
+    aggregate::bootstrap_mean(x, LEVEL, &mut Stream::new(0, scope, "stats-bootstrap"))
+}
+
+fn sign_flip(x: &[f64], scope: u64) -> f64 {
+    stats::sign_flip_p(x, &mut Stream::new(0, scope, "stats-permutation"))
+}
+
+/// Per seed, the mean of `f(condition, seed)` over the selected conditions at each selected
+/// level of factor `fi` (`[seed][k]`, k over `levels`).
+fn marginal(
+    conditions: &[Vec<usize>],
+    fi: usize,
+    levels: &[usize],
+    selected: &[Option<Vec<usize>>],
+    seeds: usize,
+    f: &dyn Fn(usize, usize) -> Option<f64>,
+) -> Vec<Vec<Option<f64>>> {
+    (0..seeds)
+        .map(|s| {
+            levels
+                .iter()
+                .map(|&k| {
+                    let v: Vec<f64> = conditions
+                        .iter()
+                        .enumerate()
+                        .filter(|(_, c)| c[fi] == k && in_selection(c, selected, Some(fi)))
+                        .filter_map(|(ci, _)| f(ci, s))
+                        .collect();
+                    stats::mean(&v)
+                })
+                .collect()
+        })
+        .collect()
+}
+
+/// Whether condition `c` is in the selection (ignoring factor `except`).
+fn in_selection(c: &[usize], selected: &[Option<Vec<usize>>], except: Option<usize>) -> bool {
+    c.iter().enumerate().all(|(f, k)| {
+        Some(f) == except
+            || selected
+                .get(f)
+                .and_then(|s| s.as_ref())
+                .is_none_or(|s| s.contains(k))
+    })
+}
+
+/// One test of a manipulation check.
+#[derive(Debug, Clone, Serialize)]
+pub struct CheckTest {
+    pub response: String,
+    /// "trend over LEVELS" or "LEVEL vs FIRST".
+    pub comparison: String,
+    /// The reference team's mean at each level (over seeds, with its interval).
+    pub levels: Vec<Option<Estimate>>,
+    /// The per-seed slope or difference.
+    pub effect: Option<Estimate>,
+    pub p: f64,
+    pub p_holm: f64,
+}
+
+/// What a factor's manipulation check found.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Acted {
+    /// A test of the check is significant after Holm.
+    Acts,
+    /// None is, with seeds enough that one could have been.
+    DidNotAct,
+    /// Too few seeds for any of its tests to reach alpha after Holm (the smallest p of the
+    /// exact sign-flip test is 2 / 2^n): the check cannot tell, and the hypotheses resting on
+    /// the factor are judged as they are (they are inconclusive with so few seeds).
+    TooFewSeeds,
+}
+
+impl Acted {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Acted::Acts => "acts",
+            Acted::DidNotAct => "did not act here",
+            Acted::TooFewSeeds => "too few seeds to check",
+        }
+    }
+}
+
+/// A factor's manipulation check.
+#[derive(Debug, Clone, Serialize)]
+pub struct Check {
+    pub factor: String,
+    pub team: String,
+    pub acted: Acted,
+    pub tests: Vec<CheckTest>,
+}
+
+/// The manipulation check of every factor (see the module's rules).
+pub fn manipulation_checks(exp: &Experiment, conditions: &[Vec<usize>], d: &Data) -> Vec<Check> {
+    let n = exp.seeds.len();
+    let all: Vec<Option<Vec<usize>>> = vec![None; exp.factors.len()];
+    let mut out = Vec::new();
+    for (fi, f) in exp.factors.iter().enumerate() {
+        let levels: Vec<usize> = (0..f.levels.len()).collect();
+        let mut tests = Vec::new();
+        for &r in &exp.checks {
+            let y = marginal(conditions, fi, &levels, &all, n, &|c, s| {
+                d.reference(r, c, s)
+            });
+            let per_level: Vec<Option<Estimate>> = (0..levels.len())
+                .map(|k| {
+                    let v: Vec<f64> = y.iter().filter_map(|row| row[k]).collect();
+                    bootstrap(&v, (fi * 64 + k) as u64)
+                })
+                .collect();
+            let scope = (fi * 64) as u64;
+            if let Some(values) = f.values() {
+                let (slopes, p) = aggregate::trend_test(
+                    &values,
+                    &y,
+                    &mut Stream::new(0, scope, "stats-permutation"),
+                );
+                tests.push(CheckTest {
+                    response: r.name().into(),
+                    comparison: format!("trend over {}", labels(f)),
+                    levels: per_level,
+                    effect: bootstrap(&slopes, scope),
+                    p,
+                    p_holm: 1.0,
+                });
+            } else {
+                for k in 1..levels.len() {
+                    let diffs: Vec<f64> =
+                        y.iter().filter_map(|row| Some(row[k]? - row[0]?)).collect();
+                    tests.push(CheckTest {
+                        response: r.name().into(),
+                        comparison: format!("{} vs {}", f.levels[k].label, f.levels[0].label),
+                        levels: per_level.clone(),
+                        effect: bootstrap(&diffs, scope + k as u64),
+                        p: sign_flip(&diffs, scope + k as u64),
+                        p_holm: 1.0,
+                    });
+                }
+            }
+        }
+        let adj = stats::holm(&tests.iter().map(|t| t.p).collect::<Vec<_>>());
+        for (t, a) in tests.iter_mut().zip(adj) {
+            t.p_holm = a;
+        }
+        out.push(Check {
+            factor: f.name.clone(),
+            team: format!("{:?}", exp.reference).to_lowercase(),
+            acted: if tests.iter().any(|t| t.p_holm < exp.alpha) {
+                Acted::Acts
+            } else if tests.len() as f64 * 2.0 / 2f64.powi(n.min(60) as i32) >= exp.alpha {
+                Acted::TooFewSeeds
+            } else {
+                Acted::DidNotAct
+            },
+            tests,
+        });
+    }
+    out
+}
+
+fn labels(f: &super::file::Factor) -> String {
+    f.levels
+        .iter()
+        .map(|l| l.label.as_str())
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// A hypothesis's verdict.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Verdict {
+    Supported,
+    Contradicted,
+    Inconclusive,
+    /// A factor it rests on did not act on the reference team.
+    NotTestableHere,
+}
+
+impl Verdict {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Verdict::Supported => "supported",
+            Verdict::Contradicted => "contradicted",
+            Verdict::Inconclusive => "inconclusive",
+            Verdict::NotTestableHere => "not testable here",
+        }
+    }
+}
+
+/// A judged hypothesis.
+#[derive(Debug, Clone, Serialize)]
+pub struct Judged {
+    pub name: String,
+    pub text: String,
+    pub test: TestKind,
+    pub response: String,
+    pub treatment: String,
+    pub versus: Option<String>,
+    pub factor: Option<String>,
+    /// A contrast between two levels of `factor`: their labels.
+    pub between: Option<(String, String)>,
+    pub expect: Expect,
+    pub rests_on: Vec<String>,
+    /// The per-seed values (slopes or differences), in seed order (seeds without one left out).
+    pub values: Vec<f64>,
+    pub effect: Option<Estimate>,
+    pub p: Option<f64>,
+    pub p_holm: Option<f64>,
+    pub verdict: Verdict,
+    /// rliable's probability that the treatment beats `versus` (contrasts; the selected
+    /// conditions are the tasks, the seeds the runs).
+    pub probability_of_improvement: Option<f64>,
+    /// Seeds for 80 % power at the file's expected effect and seed SD (when it gives both).
+    pub seeds_for_80_power: Option<u32>,
+    pub note: String,
+}
+
+/// The per-seed values of a hypothesis.
+fn hypothesis_values(
+    h: &Hypothesis,
+    exp: &Experiment,
+    conditions: &[Vec<usize>],
+    d: &Data,
+) -> Vec<f64> {
+    let n = exp.seeds.len();
+    let value = |c: usize, s: usize| -> Option<f64> {
+        let a = d.get(h.response, h.treatment, c, s)?;
+        match h.versus {
+            Some(v) => Some(a - d.get(h.response, v, c, s)?),
+            None => Some(a),
+        }
+    };
+    match (h.test, h.factor) {
+        (TestKind::Trend, Some(fi)) => {
+            let f = &exp.factors[fi];
+            let levels: Vec<usize> = h.at[fi]
+                .clone()
+                .unwrap_or_else(|| (0..f.levels.len()).collect());
+            let x: Vec<f64> = levels.iter().filter_map(|&k| f.levels[k].value).collect();
+            marginal(conditions, fi, &levels, &h.at, n, &value)
+                .iter()
+                .filter_map(|y| aggregate::seed_slope(&x, y))
+                .collect()
+        }
+        (TestKind::Contrast, Some(fi)) if h.between.is_some() => {
+            let (a, b) = h.between.unwrap_or((0, 0));
+            marginal(conditions, fi, &[a, b], &h.at, n, &value)
+                .iter()
+                .filter_map(|y| Some(y[0]? - y[1]?))
+                .collect()
+        }
+        _ => (0..n)
+            .filter_map(|s| {
+                let v: Vec<f64> = conditions
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, c)| in_selection(c, &h.at, None))
+                    .filter_map(|(ci, _)| value(ci, s))
+                    .collect();
+                stats::mean(&v)
+            })
+            .collect(),
+    }
+}
+
+/// rliable's probability of improvement of a contrast's treatment over `versus`.
+fn poi(h: &Hypothesis, exp: &Experiment, conditions: &[Vec<usize>], d: &Data) -> Option<f64> {
+    let v = h.versus?;
+    let tasks = |t: usize| -> Vec<Vec<f64>> {
+        conditions
+            .iter()
+            .enumerate()
+            .filter(|(_, c)| in_selection(c, &h.at, None))
+            .map(|(ci, _)| {
+                (0..exp.seeds.len())
+                    .filter_map(|s| d.get(h.response, t, ci, s))
+                    .collect()
+            })
+            .collect()
+    };
+    aggregate::probability_of_improvement(&tasks(h.treatment), &tasks(v))
+}
+
+/// Judges the file's hypotheses after the manipulation checks (see the module's rules).
+pub fn judge(
+    exp: &Experiment,
+    conditions: &[Vec<usize>],
+    d: &Data,
+    checks: &[Check],
+) -> Vec<Judged> {
+    let mut out: Vec<Judged> = exp
+        .hypotheses
+        .iter()
+        .enumerate()
+        .map(|(i, h)| {
+            let values = hypothesis_values(h, exp, conditions, d);
+            let dead: Vec<&str> = h
+                .rests_on
+                .iter()
+                .filter(|&&f| checks[f].acted == Acted::DidNotAct)
+                .map(|&f| exp.factors[f].name.as_str())
+                .collect();
+            let testable = dead.is_empty();
+            let scope = 10_000 + i as u64;
+            let seeds_for_80_power = match (h.effect, h.seed_sd) {
+                (Some(e), Some(sd)) => crate::learn::paper::seeds_for_power(e / sd, exp.alpha),
+                _ => None,
+            };
+            Judged {
+                name: h.name.clone(),
+                text: h.text.clone(),
+                test: h.test,
+                response: h.response.name().into(),
+                treatment: exp.treatments[h.treatment].name.clone(),
+                versus: h.versus.map(|v| exp.treatments[v].name.clone()),
+                factor: h.factor.map(|f| exp.factors[f].name.clone()),
+                between: h.factor.zip(h.between).map(|(f, (a, b))| {
+                    let l = &exp.factors[f].levels;
+                    (l[a].label.clone(), l[b].label.clone())
+                }),
+                expect: h.expect,
+                rests_on: h
+                    .rests_on
+                    .iter()
+                    .map(|&f| exp.factors[f].name.clone())
+                    .collect(),
+                effect: bootstrap(&values, scope),
+                p: testable.then(|| sign_flip(&values, scope)),
+                p_holm: None,
+                verdict: if testable {
+                    Verdict::Inconclusive
+                } else {
+                    Verdict::NotTestableHere
+                },
+                probability_of_improvement: poi(h, exp, conditions, d),
+                seeds_for_80_power,
+                note: if testable {
+                    String::new()
+                } else {
+                    format!("rests on {}, which did not act here", dead.join(", "))
+                },
+                values,
+            }
+        })
+        .collect();
+    let family: Vec<usize> = (0..out.len()).filter(|&i| out[i].p.is_some()).collect();
+    let adj = stats::holm(
+        &family
+            .iter()
+            .map(|&i| out[i].p.unwrap_or(1.0))
+            .collect::<Vec<_>>(),
+    );
+    for (&i, a) in family.iter().zip(adj) {
+        let j = &mut out[i];
+        j.p_holm = Some(a);
+        let mean = j.effect.as_ref().map_or(0.0, |e| e.value);
+        let want = match j.expect {
+            Expect::Increase => mean > 0.0,
+            Expect::Decrease => mean < 0.0,
+        };
+        j.verdict = if j.values.len() < aggregate::MIN_SEEDS_FOR_INTERVAL
+            || a >= exp.alpha
+            || mean == 0.0
+        {
+            Verdict::Inconclusive
+        } else if want {
+            Verdict::Supported
+        } else {
+            Verdict::Contradicted
+        };
+    }
+    out
+}
+
+/// rliable's aggregate views of one response for one treatment: the IQM over every seed of
+/// every condition (the conditions are the tasks) with its stratified bootstrap interval, and
+/// the performance profile at [`PROFILE_TAUS`] (rates only).
+#[derive(Debug, Clone, Serialize)]
+pub struct Aggregate {
+    pub response: String,
+    pub treatment: String,
+    pub iqm: Option<Estimate>,
+    pub profile: Option<Vec<f64>>,
+}
+
+/// The thresholds of the performance profiles of rates.
+pub const PROFILE_TAUS: [f64; 5] = [0.0, 0.25, 0.5, 0.75, 0.9];
+
+/// The aggregate views of every response each treatment has.
+pub fn aggregates(exp: &Experiment, d: &Data) -> Vec<Aggregate> {
+    let mut out = Vec::new();
+    for (ri, (&r, by_t)) in d.values.iter().enumerate() {
+        for (t, by_c) in by_t.iter().enumerate() {
+            let tasks: Vec<Vec<f64>> = by_c
+                .iter()
+                .map(|s| s.iter().flatten().copied().collect())
+                .collect();
+            if tasks.iter().all(Vec::is_empty) {
+                continue;
+            }
+            let mut rng = Stream::new(0, 20_000 + (ri * 64 + t) as u64, "stats-bootstrap");
+            out.push(Aggregate {
+                response: r.name().into(),
+                treatment: exp.treatments[t].name.clone(),
+                iqm: aggregate::iqm_stratified(&tasks, aggregate::BOOTSTRAP_REPS, LEVEL, &mut rng),
+                profile: r
+                    .is_rate()
+                    .then(|| aggregate::performance_profile(&tasks, &PROFILE_TAUS)),
+            });
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests;
