@@ -8,7 +8,9 @@
 # - every Foxglove export (json messages) validates against Foxglove's published schemas,
 #   pinned in schemas/foxglove/, and decodes with the Python mcap reader;
 # - a copy of a golden with an extra channel, written by the Python `mcap` writer, passes info,
-#   replay and export, and a filtered copy is described and refused with what it lacks.
+#   replay and export, and a filtered copy is described and refused with what it lacks;
+# - rliable's own functions give the aggregate views that uwhunt's test pins (a venv of its own:
+#   rliable's dependencies are many).
 #
 # Usage: tools/check-external.sh [UWHUNT_BINARY]
 # Without an argument it builds and uses the debug binary (the profile `cargo test` already
@@ -99,4 +101,13 @@ RERUN_ANALYTICS=0 "$venv/bin/python" tools/check_rrd.py --paper "$venv/bin/rerun
 # And against a learning target: the target's reward curves too.
 "$bin" paper --episodes 3 --levels 0 --no-baseline --target dqn --eval-episodes 2 "${small[@]}" --out "$work/paper-target" >/dev/null
 RERUN_ANALYTICS=0 "$venv/bin/python" tools/check_rrd.py --paper "$venv/bin/rerun" "$bin" "$work/paper-target" "$work"
+# rliable's own aggregate views (IQM, its stratified bootstrap interval, the probability of
+# improvement, the performance profile) on the per-seed numbers that uwhunt's test
+# (src/learn/aggregate/tests.rs) checks its functions against: both meet in one file.
+rvenv=".venv-rliable"
+if [ ! -x "$rvenv/bin/python" ]; then
+  python3 -m venv "$rvenv"
+fi
+"$rvenv/bin/python" -m pip install --quiet --disable-pip-version-check -r tools/requirements-rliable.txt
+"$rvenv/bin/python" tools/check_rliable.py tools/rliable-example.json
 echo "check-external: ${#files[@]} files, a model file and a paper .rrd read independently, all consistent"

@@ -208,7 +208,7 @@ struct SpeedProbe {
     slots_per_episode: f64,
 }
 
-fn measure_speed(cfg: &Config) -> SpeedProbe {
+fn measure_speed(cfg: &Config, trains: bool) -> SpeedProbe {
     let timed = |c: &Config, warm_slots: u64, timed_episodes: u32| -> (f64, f64) {
         let mut c = c.clone();
         c.dqn.episodes = 2000;
@@ -236,10 +236,15 @@ fn measure_speed(cfg: &Config) -> SpeedProbe {
     };
     // The memory holds `memory` transitions, one per UUV per slot.
     let fill = u64::from(cfg.dqn.memory) / u64::from(cfg.scenario.num_uuvs.max(1)) + 1;
-    let (train_slots_per_s, slots_per_episode) = timed(cfg, fill, 10);
     let mut twin = cfg.clone();
     twin.dqn.steps_per_slot = 0;
-    let (act_slots_per_s, _) = timed(&twin, 0, 10);
+    let (act_slots_per_s, act_per_episode) = timed(&twin, 0, 10);
+    // A plan without training units (a sweep of scripted teams) needs no training probe.
+    let (train_slots_per_s, slots_per_episode) = if trains {
+        timed(cfg, fill, 10)
+    } else {
+        (f64::INFINITY, act_per_episode)
+    };
     SpeedProbe {
         train_slots_per_s,
         act_slots_per_s,
@@ -281,7 +286,7 @@ fn describe(g: &Grid, threads: Option<usize>) {
     let episodes = g.base.dqn.episodes;
     let runs = g.runs();
     let refs = g.plan.units.len() - runs;
-    let probe = measure_speed(&g.cells[0].cfg);
+    let probe = measure_speed(&g.cells[0].cfg, runs > 0);
     // Per run: the training, its never-learning twin (acting only) and two greedy
     // evaluations; the reference sets are acting-only episodes too (pursuit twice, random
     // once).
@@ -334,7 +339,7 @@ pub fn run(args: PaperArgs) -> Result<()> {
             json,
         }) => cmd_run(&out.dir, index, &expect, json),
         Some(PaperCommand::Report { out, expect, json }) => {
-            let g = Grid::read(&out.dir)?;
+            let g = Grid::read_for_report(&out.dir)?;
             expect.check(&out.dir, &g)?;
             let r = report(&out.dir, &g)?;
             print_report(&r, json, None)

@@ -336,6 +336,23 @@ impl Grid {
         Grid::of_plan(plan, &dir.join(grid::PLAN_FILE))
     }
 
+    /// The grid of DIR's plan for a report: a sweep's plan made by an earlier build is read
+    /// too (its complete units are that build's, and the report names both builds); a paper
+    /// plan, and any plan whose units are to run, must be this build's ([`Grid::read`]).
+    pub fn read_for_report(dir: &Path) -> Result<Grid, PaperError> {
+        let plan = grid::read_plan_of_any_build(dir).with_step(|| {
+            format!(
+                "{} is not a planned paper directory (`uwhunt paper plan --out {}`)",
+                dir.display(),
+                dir.display()
+            )
+        })?;
+        if plan.build() != grid::build() && plan.experiment.is_some() {
+            return crate::experiment::sweep::grid_of_plan(plan, &dir.join(grid::PLAN_FILE));
+        }
+        Grid::read(dir)
+    }
+
     pub fn cell(&self, unit: &PlanUnit) -> &Cell {
         self.cells
             .iter()

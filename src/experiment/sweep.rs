@@ -100,7 +100,7 @@ impl Sweep {
     /// The units in index order: per seed, every condition's training cells, then every
     /// condition's reference; a cell whose config (with the seed) is an earlier unit's shares
     /// that unit.
-    fn units(&self, cells: &[Cell]) -> Vec<PlanUnit> {
+    fn units(&self, cells: &[Cell], build: &str) -> Vec<PlanUnit> {
         let mut out: Vec<PlanUnit> = Vec::new();
         let eval = self.exp.eval_episodes;
         for &seed in &self.exp.seeds {
@@ -128,7 +128,7 @@ impl Sweep {
                     name: format!("{}-s{seed}", cell.name),
                     cell: cell.name.clone(),
                     seed,
-                    unit_digest: grid::unit_digest(kind, &digest, eval, &grid::build()),
+                    unit_digest: grid::unit_digest(kind, &digest, eval, build),
                     config_digest: digest,
                 });
             }
@@ -139,9 +139,14 @@ impl Sweep {
 
 /// The grid of an experiment: its cells and plan (not yet written).
 pub fn plan(exp: Experiment, file_toml: &str) -> Result<Grid, PaperError> {
+    plan_of_build(exp, file_toml, &grid::build())
+}
+
+/// [`plan`] with the units of the build `build` (a plan read back is its own build's).
+fn plan_of_build(exp: Experiment, file_toml: &str, build: &str) -> Result<Grid, PaperError> {
     let base = exp.base.clone();
     let (sweep, cells) = Sweep::of(exp)?;
-    let units = sweep.units(&cells);
+    let units = sweep.units(&cells, build);
     let plan = Plan {
         format: grid::PLAN_FORMAT.into(),
         program_version: crate::msg::PROGRAM_VERSION.into(),
@@ -201,7 +206,7 @@ pub fn grid_of_plan(plan: Plan, path: &Path) -> Result<Grid, PaperError> {
         source: Box::new(e),
     })?;
     let exp = Experiment::parse(&sp.file_toml, &plan_overrides(&plan, &recorded))?;
-    let mut g = self::plan(exp, &sp.file_toml)?;
+    let mut g = plan_of_build(exp, &sp.file_toml, &plan.build())?;
     if g.base.digest() != plan.config_digest || g.plan.units != plan.units {
         return Err(PaperError::Invalid(format!(
             "{}: its units are not the ones this program makes of its experiment file: plan \

@@ -269,11 +269,24 @@ pub fn write_plan(dir: &Path, plan: &Plan) -> Result<PathBuf, GridError> {
 
 /// Reads `dir/plan.json` (format, digest and program version checked).
 pub fn read_plan(dir: &Path) -> Result<Plan, GridError> {
+    let plan = read_plan_of_any_build(dir)?;
+    plan.check_version(&dir.join(PLAN_FILE))?;
+    Ok(plan)
+}
+
+/// Reads a plan made by any build (what a report of finished units may read: see
+/// [`unit_state_of`]).
+pub fn read_plan_of_any_build(dir: &Path) -> Result<Plan, GridError> {
     let path = dir.join(PLAN_FILE);
     let text = std::fs::read_to_string(&path).map_err(io_err("cannot read the plan", &path))?;
-    let plan = Plan::from_json(&text, &path)?;
-    plan.check_version(&path)?;
-    Ok(plan)
+    Plan::from_json(&text, &path)
+}
+
+impl Plan {
+    /// The build that made the plan (and so computes its units): `version+src.digest`.
+    pub fn build(&self) -> String {
+        format!("{}+src.{}", self.program_version, self.source_digest)
+    }
 }
 
 /// A unit's final directory.
@@ -347,6 +360,18 @@ fn manifest_crc(m: &Manifest) -> String {
 
 /// Verifies one unit of `plan` in `dir`.
 pub fn unit_state(dir: &Path, unit: &PlanUnit) -> UnitState {
+    unit_state_of(
+        dir,
+        unit,
+        crate::msg::PROGRAM_VERSION,
+        crate::msg::SOURCE_DIGEST,
+    )
+}
+
+/// [`unit_state`] of a unit that the build `version+src.source` computes: a report may read
+/// the complete units of a plan made by an earlier build (their numbers are that build's, and
+/// the report says so), while running one takes this build.
+pub fn unit_state_of(dir: &Path, unit: &PlanUnit, version: &str, source: &str) -> UnitState {
     let udir = unit_dir(dir, unit);
     if !udir.is_dir() {
         return UnitState::Missing;
@@ -364,7 +389,7 @@ pub fn unit_state(dir: &Path, unit: &PlanUnit) -> UnitState {
         Ok(m) => m,
         Err(why) => return bad(&mpath, why),
     };
-    if let Some(why) = manifest_problem(&m, unit) {
+    if let Some(why) = manifest_problem(&m, unit, version, source) {
         return bad(&mpath, why);
     }
     for f in &m.files {
@@ -383,7 +408,7 @@ pub fn unit_state(dir: &Path, unit: &PlanUnit) -> UnitState {
 }
 
 /// Why a well-formed manifest is not this unit's, of this build, with its result; if it is.
-fn manifest_problem(m: &Manifest, unit: &PlanUnit) -> Option<String> {
+fn manifest_problem(m: &Manifest, unit: &PlanUnit, version: &str, source: &str) -> Option<String> {
     if m.unit_digest != unit.unit_digest
         || m.name != unit.name
         || m.kind != unit.kind
@@ -395,14 +420,10 @@ fn manifest_problem(m: &Manifest, unit: &PlanUnit) -> Option<String> {
             m.unit_digest, unit.unit_digest
         ));
     }
-    if m.program_version != crate::msg::PROGRAM_VERSION
-        || m.source_digest != crate::msg::SOURCE_DIGEST
-    {
+    if m.program_version != version || m.source_digest != source {
         return Some(format!(
-            "made by uwhunt {}+src.{}, this is uwhunt {}",
-            m.program_version,
-            m.source_digest,
-            build()
+            "made by uwhunt {}+src.{}, this is uwhunt {version}+src.{source}",
+            m.program_version, m.source_digest,
         ));
     }
     if !m.files.iter().any(|f| f.name == RESULT_FILE) {

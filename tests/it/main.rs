@@ -18,6 +18,7 @@ mod replay;
 mod schema;
 mod size;
 mod snapshots;
+mod sweep;
 mod train_replay;
 
 use std::path::PathBuf;

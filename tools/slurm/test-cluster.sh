@@ -5,7 +5,9 @@
 #      report.md and figures) as the one-process `uwhunt paper` of the same flags;
 #   2. one array task cancelled while it runs (scancel) leaves nothing under its unit's final
 #      name, `paper report` names that unit (exit 2), submit.sh resubmits exactly that index,
-#      and the report is then the same bytes again.
+#      and the report is then the same bytes again;
+#   3. (issue 24) a sweep planned by `uwhunt sweep plan` runs through submit.sh unchanged and
+#      its report is the same bytes as the one-process `uwhunt sweep`.
 # Every wait is a bounded poll.
 #
 # Usage: tools/slurm/test-cluster.sh path/to/uwhunt
@@ -145,3 +147,25 @@ if [ -n "$(find "$work/grid/units" -maxdepth 1 -name '.partial-*' -print -quit)"
   exit 1
 fi
 echo "test-cluster: the resubmitted task removed the killed one's partial directory"
+
+# A sweep (issue 24): planned by `uwhunt sweep plan`, its units run by submit.sh as a paper
+# grid's are, and its report the same bytes as the one-process sweep's.
+exp="$here/../../experiments/delay-dose.toml"
+sflags=(--seeds 2000..=2001 --episodes 30 --eval-episodes 10)
+start=$SECONDS
+"$bin" sweep "$exp" "${sflags[@]}" --jobs 2 --out "$work/sweep-one" >/dev/null 2>"$work/sweep-one.err"
+"$bin" sweep plan "$exp" "${sflags[@]}" --out "$work/sweep" >/dev/null 2>"$work/sweep-plan.err"
+out="$(UWHUNT="$bin" "$here/submit.sh" "$work/sweep")"
+echo "$out"
+report_job="$(sed -n 's/^report: job \([0-9]*\).*/\1/p' <<< "$out")"
+wait_gone "$report_job" 600
+state="$(job_state "$report_job")"
+if [ "$state" != COMPLETED ]; then
+  echo "test-cluster: the sweep's report job ended $state" >&2
+  cat "$work/sweep/slurm/report-$report_job.out" >&2 || true
+  exit 1
+fi
+for f in report.json report.md dose-delay_slots-capture_rate.svg dose-delay_slots-collision_rate.svg; do
+  cmp "$work/sweep-one/$f" "$work/sweep/$f"
+done
+echo "test-cluster: a sweep through submit.sh in $((SECONDS - start)) s (with its one-process run): report.json, report.md and the dose-response figures equal the one-process sweep's"

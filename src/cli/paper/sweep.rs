@@ -224,7 +224,7 @@ pub fn run(args: SweepArgs) -> Result<()> {
         }) => cmd_run(out.dir()?, index, &expect, json),
         Some(SweepCommand::Report { out, expect, json }) => {
             let dir = out.dir()?;
-            let g = Grid::read(dir)?;
+            let g = Grid::read_for_report(dir)?;
             expect.check(dir, &g)?;
             print_report(&report(dir, &g)?, json, None)
         }

@@ -89,7 +89,7 @@ pub(crate) fn read_units(dir: &Path, g: &Grid) -> Result<UnitsRead, PaperError> 
     let mut refs = Vec::new();
     for u in &g.plan.units {
         let what = format!("unit {} ({})", u.index, u.name);
-        match grid::unit_state(dir, u) {
+        match grid::unit_state_of(dir, u, &g.plan.program_version, &g.plan.source_digest) {
             UnitState::Complete(_) => {}
             UnitState::Missing => {
                 problems.push(format!(

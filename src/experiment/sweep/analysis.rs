@@ -256,6 +256,8 @@ pub struct Judged {
     pub factor: Option<String>,
     /// A contrast between two levels of `factor`: their labels.
     pub between: Option<(String, String)>,
+    /// The levels it reads, of each factor it restricts (`delay = 10, 20`).
+    pub at: Vec<String>,
     pub expect: Expect,
     pub rests_on: Vec<String>,
     /// The per-seed values (slopes or differences), in seed order (seeds without one left out).
@@ -349,56 +351,7 @@ pub fn judge(
         .hypotheses
         .iter()
         .enumerate()
-        .map(|(i, h)| {
-            let values = hypothesis_values(h, exp, conditions, d);
-            let dead: Vec<&str> = h
-                .rests_on
-                .iter()
-                .filter(|&&f| checks[f].acted == Acted::DidNotAct)
-                .map(|&f| exp.factors[f].name.as_str())
-                .collect();
-            let testable = dead.is_empty();
-            let scope = 10_000 + i as u64;
-            let seeds_for_80_power = match (h.effect, h.seed_sd) {
-                (Some(e), Some(sd)) => crate::learn::paper::seeds_for_power(e / sd, exp.alpha),
-                _ => None,
-            };
-            Judged {
-                name: h.name.clone(),
-                text: h.text.clone(),
-                test: h.test,
-                response: h.response.name().into(),
-                treatment: exp.treatments[h.treatment].name.clone(),
-                versus: h.versus.map(|v| exp.treatments[v].name.clone()),
-                factor: h.factor.map(|f| exp.factors[f].name.clone()),
-                between: h.factor.zip(h.between).map(|(f, (a, b))| {
-                    let l = &exp.factors[f].levels;
-                    (l[a].label.clone(), l[b].label.clone())
-                }),
-                expect: h.expect,
-                rests_on: h
-                    .rests_on
-                    .iter()
-                    .map(|&f| exp.factors[f].name.clone())
-                    .collect(),
-                effect: bootstrap(&values, scope),
-                p: testable.then(|| sign_flip(&values, scope)),
-                p_holm: None,
-                verdict: if testable {
-                    Verdict::Inconclusive
-                } else {
-                    Verdict::NotTestableHere
-                },
-                probability_of_improvement: poi(h, exp, conditions, d),
-                seeds_for_80_power,
-                note: if testable {
-                    String::new()
-                } else {
-                    format!("rests on {}, which did not act here", dead.join(", "))
-                },
-                values,
-            }
-        })
+        .map(|(i, h)| judge_one(i, h, exp, conditions, d, checks))
         .collect();
     let family: Vec<usize> = (0..out.len()).filter(|&i| out[i].p.is_some()).collect();
     let adj = stats::holm(
@@ -427,6 +380,74 @@ pub fn judge(
         };
     }
     out
+}
+
+/// One hypothesis's values, interval and p before Holm (or "not testable here").
+fn judge_one(
+    i: usize,
+    h: &Hypothesis,
+    exp: &Experiment,
+    conditions: &[Vec<usize>],
+    d: &Data,
+    checks: &[Check],
+) -> Judged {
+    let values = hypothesis_values(h, exp, conditions, d);
+    let dead: Vec<&str> = h
+        .rests_on
+        .iter()
+        .filter(|&&f| checks[f].acted == Acted::DidNotAct)
+        .map(|&f| exp.factors[f].name.as_str())
+        .collect();
+    let testable = dead.is_empty();
+    let scope = 10_000 + i as u64;
+    let name = |f: usize| exp.factors[f].name.clone();
+    Judged {
+        name: h.name.clone(),
+        text: h.text.clone(),
+        test: h.test,
+        response: h.response.name().into(),
+        treatment: exp.treatments[h.treatment].name.clone(),
+        versus: h.versus.map(|v| exp.treatments[v].name.clone()),
+        factor: h.factor.map(name),
+        between: h.factor.zip(h.between).map(|(f, (a, b))| {
+            let l = &exp.factors[f].levels;
+            (l[a].label.clone(), l[b].label.clone())
+        }),
+        at: h
+            .at
+            .iter()
+            .enumerate()
+            .filter_map(|(f, l)| {
+                let l = l.as_ref()?;
+                let labels: Vec<&str> = l
+                    .iter()
+                    .map(|&k| exp.factors[f].levels[k].label.as_str())
+                    .collect();
+                Some(format!("{} = {}", name(f), labels.join(", ")))
+            })
+            .collect(),
+        expect: h.expect,
+        rests_on: h.rests_on.iter().map(|&f| name(f)).collect(),
+        effect: bootstrap(&values, scope),
+        p: testable.then(|| sign_flip(&values, scope)),
+        p_holm: None,
+        verdict: if testable {
+            Verdict::Inconclusive
+        } else {
+            Verdict::NotTestableHere
+        },
+        probability_of_improvement: poi(h, exp, conditions, d),
+        seeds_for_80_power: match (h.effect, h.seed_sd) {
+            (Some(e), Some(sd)) => crate::learn::paper::seeds_for_power(e / sd, exp.alpha),
+            _ => None,
+        },
+        note: if testable {
+            String::new()
+        } else {
+            format!("rests on {}, which did not act here", dead.join(", "))
+        },
+        values,
+    }
 }
 
 /// rliable's aggregate views of one response for one treatment: the IQM over every seed of

@@ -108,7 +108,7 @@ impl Response {
     }
 
     /// Responses of a greedy evaluation, a training curve, the measured conditions.
-    fn from_eval(self) -> bool {
+    fn of_evaluation(self) -> bool {
         matches!(
             self,
             Response::CaptureRate
@@ -119,7 +119,7 @@ impl Response {
                 | Response::CaptureTimeVsPursuit
         )
     }
-    fn from_curve(self) -> bool {
+    fn of_training_curve(self) -> bool {
         matches!(
             self,
             Response::FinalKappa | Response::FinalReward | Response::ConvergenceEpisode
@@ -129,10 +129,10 @@ impl Response {
     /// Whether a treatment of `kind` has this response.
     pub fn measured_for(self, kind: TreatmentKind) -> bool {
         match kind {
-            TreatmentKind::Dqn => self.from_eval() || self.from_curve(),
-            TreatmentKind::Untrained | TreatmentKind::Random => self.from_eval(),
-            TreatmentKind::NeverLearns => self.from_curve(),
-            TreatmentKind::Pursuit => self.from_eval() || self == Response::PacketsLost,
+            TreatmentKind::Dqn => self.of_evaluation() || self.of_training_curve(),
+            TreatmentKind::Untrained | TreatmentKind::Random => self.of_evaluation(),
+            TreatmentKind::NeverLearns => self.of_training_curve(),
+            TreatmentKind::Pursuit => self.of_evaluation() || self == Response::PacketsLost,
         }
     }
 }
@@ -401,5 +401,6 @@ fn seeds_of(key: &str, v: &toml::Value) -> Result<Vec<u64>, PaperError> {
 }
 
 mod expand;
+mod hypothesis;
 
 pub use expand::*;

@@ -100,7 +100,6 @@ pub(super) fn dose_svg(
     let (x_lo, x_hi) = (x[0].min(x[x.len() - 1]), x[0].max(x[x.len() - 1]));
     let span = (x_hi - x_lo).max(1e-9);
     let (y_lo, y_hi) = y_range(r, lines);
-    let integers = x.iter().all(|v| v.fract() == 0.0);
     let mut svg = String::new();
     {
         let root = SVGBackend::with_string(&mut svg, (900, 520)).into_drawing_area();
@@ -121,48 +120,9 @@ pub(super) fn dose_svg(
             .light_line_style(WHITE.mix(0.0))
             .draw()
             .ok()?;
-        // The x ticks are the levels themselves (plotters' own ticks would fall between them).
-        let style = ("sans-serif", 12).into_text_style(&root).color(&BLACK);
-        for &v in x {
-            let (px, py) = chart.backend_coord(&(v, y_lo));
-            let label = if integers {
-                format!("{v:.0}")
-            } else {
-                format!("{v}")
-            };
-            root.draw(&PathElement::new(
-                vec![(px, py), (px, py + 5)],
-                BLACK.stroke_width(1),
-            ))
-            .ok()?;
-            let w = 7 * label.len() as i32 / 2;
-            root.draw(&Text::new(label, (px - w, py + 8), style.clone()))
-                .ok()?;
-        }
+        ticks(&root, &chart, x, y_lo)?;
         for (i, l) in lines.iter().enumerate() {
-            let color = PALETTE[i % PALETTE.len()];
-            let mut band: Vec<(f64, f64)> = l.points.iter().map(|p| (p.0, p.3)).collect();
-            band.extend(l.points.iter().rev().map(|p| (p.0, p.2)));
-            chart
-                .draw_series(std::iter::once(Polygon::new(band, color.mix(0.15))))
-                .ok()?;
-            chart
-                .draw_series(LineSeries::new(
-                    l.points.iter().map(|p| (p.0, p.1)),
-                    color.stroke_width(2),
-                ))
-                .ok()?
-                .label(l.label.clone())
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2))
-                });
-            chart
-                .draw_series(
-                    l.points
-                        .iter()
-                        .map(|p| Circle::new((p.0, p.1), 3, color.filled())),
-                )
-                .ok()?;
+            draw_line(&mut chart, l, PALETTE[i % PALETTE.len()])?;
         }
         chart
             .configure_series_labels()
@@ -174,6 +134,65 @@ pub(super) fn dose_svg(
         root.present().ok()?;
     }
     Some(svg)
+}
+
+type Chart<'a, 'b> = ChartContext<
+    'a,
+    SVGBackend<'b>,
+    Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+>;
+
+/// The x ticks at the levels themselves (plotters' own ticks would fall between them).
+fn ticks(
+    root: &DrawingArea<SVGBackend, plotters::coord::Shift>,
+    chart: &Chart,
+    x: &[f64],
+    y_lo: f64,
+) -> Option<()> {
+    let integers = x.iter().all(|v| v.fract() == 0.0);
+    let style = ("sans-serif", 12).into_text_style(root).color(&BLACK);
+    for &v in x {
+        let (px, py) = chart.backend_coord(&(v, y_lo));
+        let label = if integers {
+            format!("{v:.0}")
+        } else {
+            format!("{v}")
+        };
+        root.draw(&PathElement::new(
+            vec![(px, py), (px, py + 5)],
+            BLACK.stroke_width(1),
+        ))
+        .ok()?;
+        let w = 7 * label.len() as i32 / 2;
+        root.draw(&Text::new(label, (px - w, py + 8), style.clone()))
+            .ok()?;
+    }
+    Some(())
+}
+
+/// One treatment: the seeds' band, the mean line with its legend entry, a dot per level.
+fn draw_line(chart: &mut Chart, l: &Line, color: RGBColor) -> Option<()> {
+    let mut band: Vec<(f64, f64)> = l.points.iter().map(|p| (p.0, p.3)).collect();
+    band.extend(l.points.iter().rev().map(|p| (p.0, p.2)));
+    chart
+        .draw_series(std::iter::once(Polygon::new(band, color.mix(0.15))))
+        .ok()?;
+    chart
+        .draw_series(LineSeries::new(
+            l.points.iter().map(|p| (p.0, p.1)),
+            color.stroke_width(2),
+        ))
+        .ok()?
+        .label(l.label.clone())
+        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2)));
+    chart
+        .draw_series(
+            l.points
+                .iter()
+                .map(|p| Circle::new((p.0, p.1), 3, color.filled())),
+        )
+        .ok()?;
+    Some(())
 }
 
 /// Writes `dose-{factor}-{response}.svg` for every numeric factor and drawn response; returns

@@ -1,9 +1,9 @@
 use super::*;
 
+/// Printed by `cargo test` (the calibration's figures): stderr, past the test harness's capture.
 fn say(line: &str) {
-    // Printed by `cargo test` (the calibration's figures), captured unless --nocapture.
-    println!("{line}");
-    eprintln!("{line}");
+    use std::io::Write as _;
+    let _ = writeln!(std::io::stderr(), "{line}");
 }
 
 #[test]

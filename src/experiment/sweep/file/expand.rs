@@ -1,6 +1,7 @@
 //! An experiment file read and checked: names, levels, treatments, hypotheses, seeds, and
 //! every cell's config.
 
+use super::hypothesis::hypothesis;
 use super::*;
 
 impl Experiment {
@@ -13,46 +14,7 @@ impl Experiment {
             bad(path, e.into_inner().message())
         })?;
         let h = &raw.experiment;
-        check_label("experiment.name", &h.name)?;
-        if !(h.alpha > 0.0 && h.alpha < 0.5) {
-            return Err(bad(
-                "experiment.alpha",
-                format!("{} is out of range (allowed: above 0, below 0.5)", h.alpha),
-            ));
-        }
-        let seeds = match &over.seeds {
-            Some(s) => parse_seeds(s, 1)?,
-            None => seeds_of("experiment.seeds", &h.seeds)?,
-        };
-        let tuning_seeds = match &h.tuning_seeds {
-            Some(v) => seeds_of("experiment.tuning_seeds", v)?,
-            None => Vec::new(),
-        };
-        if let Some(s) = seeds.iter().find(|s| tuning_seeds.contains(s)) {
-            return Err(bad(
-                if over.seeds.is_some() {
-                    "--seeds"
-                } else {
-                    "experiment.seeds"
-                },
-                format!(
-                    "seed {s} is a tuning seed (experiment.tuning_seeds): report seeds must be other seeds"
-                ),
-            ));
-        }
-        let eval_episodes = over.eval_episodes.unwrap_or(h.eval_episodes);
-        if eval_episodes == 0 {
-            return Err(bad(
-                "experiment.eval_episodes",
-                "0 is out of range (allowed: 1 or more)",
-            ));
-        }
-        if !matches!(h.reference, TreatmentKind::Pursuit | TreatmentKind::Random) {
-            return Err(bad(
-                "experiment.reference",
-                "the manipulation checks' team: \"pursuit\" or \"random\"",
-            ));
-        }
+        let (seeds, tuning_seeds, eval_episodes) = header(h, over)?;
         let base_toml = toml::to_string(&raw.base).map_err(|e| bad("base", e))?;
         let mut base_sets = Vec::new();
         if let Some(e) = over.episodes.or(h.episodes) {
@@ -83,15 +45,7 @@ impl Experiment {
                 format!("{} is not measured for the reference team", r.name()),
             ));
         }
-        let prereg = serde_json::json!({
-            "rules": RULES,
-            "alpha": h.alpha,
-            "hypotheses": raw.hypothesis,
-        });
-        let hypotheses_digest = format!(
-            "{:016x}",
-            crate::hash::fnv1a64(prereg.to_string().as_bytes())
-        );
+        let hypotheses_digest = registration_digest(h.alpha, &raw.hypothesis);
         let exp = Experiment {
             name: h.name.clone(),
             description: h.description.clone(),
@@ -135,6 +89,66 @@ impl Experiment {
         }
         Ok(())
     }
+}
+
+/// The pre-registration's digest: the hypotheses as written, the rules and alpha.
+fn registration_digest(alpha: f64, hypotheses: &[RawHypothesis]) -> String {
+    let prereg = serde_json::json!({
+        "rules": RULES,
+        "alpha": alpha,
+        "hypotheses": hypotheses,
+    });
+    format!(
+        "{:016x}",
+        crate::hash::fnv1a64(prereg.to_string().as_bytes())
+    )
+}
+
+/// The header's checks: name, alpha, the report and tuning seeds (apart), the evaluation
+/// episodes, the reference team.
+fn header(h: &RawHeader, over: &FileOverrides) -> Result<(Vec<u64>, Vec<u64>, u32), PaperError> {
+    check_label("experiment.name", &h.name)?;
+    if !(h.alpha > 0.0 && h.alpha < 0.5) {
+        return Err(bad(
+            "experiment.alpha",
+            format!("{} is out of range (allowed: above 0, below 0.5)", h.alpha),
+        ));
+    }
+    let seeds = match &over.seeds {
+        Some(s) => parse_seeds(s, 1)?,
+        None => seeds_of("experiment.seeds", &h.seeds)?,
+    };
+    let tuning_seeds = match &h.tuning_seeds {
+        Some(v) => seeds_of("experiment.tuning_seeds", v)?,
+        None => Vec::new(),
+    };
+    if let Some(s) = seeds.iter().find(|s| tuning_seeds.contains(s)) {
+        let key = if over.seeds.is_some() {
+            "--seeds"
+        } else {
+            "experiment.seeds"
+        };
+        return Err(bad(
+            key,
+            format!(
+                "seed {s} is a tuning seed (experiment.tuning_seeds): report seeds must be other seeds"
+            ),
+        ));
+    }
+    let eval_episodes = over.eval_episodes.unwrap_or(h.eval_episodes);
+    if eval_episodes == 0 {
+        return Err(bad(
+            "experiment.eval_episodes",
+            "0 is out of range (allowed: 1 or more)",
+        ));
+    }
+    if !matches!(h.reference, TreatmentKind::Pursuit | TreatmentKind::Random) {
+        return Err(bad(
+            "experiment.reference",
+            "the manipulation checks' team: \"pursuit\" or \"random\"",
+        ));
+    }
+    Ok((seeds, tuning_seeds, eval_episodes))
 }
 
 fn unique<'a>(key: &str, names: impl Iterator<Item = &'a str>) -> Result<(), PaperError> {
@@ -290,148 +304,6 @@ fn treatments(raw: &[RawTreatment]) -> Result<Vec<Treatment>, PaperError> {
             })
         })
         .collect()
-}
-
-/// The levels of `f` that `v` names (labels, or values of a numeric factor).
-fn levels_named(key: &str, f: &Factor, v: &toml::Value) -> Result<Vec<usize>, PaperError> {
-    let items: Vec<&toml::Value> = match v {
-        toml::Value::Array(a) => a.iter().collect(),
-        one => vec![one],
-    };
-    items
-        .iter()
-        .map(|x| {
-            let label = match x {
-                toml::Value::String(s) => s.clone(),
-                other => other.to_string(),
-            };
-            f.levels
-                .iter()
-                .position(|l| l.label == label || matches!(x, toml::Value::Integer(_) | toml::Value::Float(_) if l.value == label.parse::<f64>().ok()))
-                .ok_or_else(|| bad(key, format!("{label} is not a level of factor {:?}", f.name)))
-        })
-        .collect()
-}
-
-fn hypothesis(
-    i: usize,
-    r: &RawHypothesis,
-    factors: &[Factor],
-    treatments: &[Treatment],
-    before: &[RawHypothesis],
-) -> Result<Hypothesis, PaperError> {
-    let key = |k: &str| format!("hypothesis[{i}].{k}");
-    check_label(&key("name"), &r.name)?;
-    if before.iter().any(|b| b.name == r.name) {
-        return Err(bad(
-            key("name"),
-            format!("{:?} is given twice (every name once)", r.name),
-        ));
-    }
-    let team = |k: &str, n: &str| {
-        treatments
-            .iter()
-            .position(|t| t.name == n)
-            .ok_or_else(|| bad(key(k), format!("{n:?} is not a treatment")))
-    };
-    let treatment = team("treatment", &r.treatment)?;
-    let versus = r.versus.as_deref().map(|v| team("versus", v)).transpose()?;
-    for t in std::iter::once(treatment).chain(versus) {
-        if !r.response.measured_for(treatments[t].kind) {
-            return Err(bad(
-                key("response"),
-                format!(
-                    "{} is not measured for treatment {:?}",
-                    r.response.name(),
-                    treatments[t].name
-                ),
-            ));
-        }
-    }
-    let factor_ix = |n: &str, k: &str| {
-        factors
-            .iter()
-            .position(|f| f.name == n)
-            .ok_or_else(|| bad(key(k), format!("{n:?} is not a factor")))
-    };
-    let factor = r
-        .factor
-        .as_deref()
-        .map(|f| factor_ix(f, "factor"))
-        .transpose()?;
-    let between = match (&r.between, factor) {
-        (None, _) => None,
-        (Some(b), Some(f)) if b.len() == 2 => {
-            let l = levels_named(&key("between"), &factors[f], &toml::Value::Array(b.clone()))?;
-            if l[0] == l[1] {
-                return Err(bad(key("between"), "two different levels"));
-            }
-            Some((l[0], l[1]))
-        }
-        (Some(_), Some(_)) => {
-            return Err(bad(
-                key("between"),
-                "two levels of the factor: [A, B] for A minus B",
-            ));
-        }
-        (Some(_), None) => return Err(bad(key("factor"), "`between` names levels of a `factor`")),
-    };
-    if r.test == TestKind::Trend && between.is_some() {
-        return Err(bad(key("between"), "only for a contrast"));
-    }
-    match (r.test, factor, versus) {
-        (TestKind::Contrast, _, None) if between.is_none() => {
-            return Err(bad(
-                key("versus"),
-                "a contrast names the treatment it is against (`versus`), or two levels of a factor (`factor`, `between`)",
-            ));
-        }
-        (TestKind::Trend, None, _) => {
-            return Err(bad(key("factor"), "a trend names its numeric factor"));
-        }
-        (TestKind::Trend, Some(f), _) if factors[f].values().is_none() => {
-            return Err(bad(
-                key("factor"),
-                format!(
-                    "factor {:?} is not numeric: give every level a value",
-                    factors[f].name
-                ),
-            ));
-        }
-        _ => {}
-    }
-    let mut at = vec![None; factors.len()];
-    for (name, v) in &r.at {
-        let f = factor_ix(name, &format!("at.{name}"))?;
-        at[f] = Some(levels_named(&key(&format!("at.{name}")), &factors[f], v)?);
-    }
-    let mut rests_on: Vec<usize> = match &r.rests_on {
-        Some(names) => names
-            .iter()
-            .map(|n| factor_ix(n, "rests_on"))
-            .collect::<Result<_, _>>()?,
-        None => factor
-            .into_iter()
-            .chain((0..factors.len()).filter(|&f| at[f].is_some()))
-            .collect(),
-    };
-    rests_on.sort_unstable();
-    rests_on.dedup();
-    Ok(Hypothesis {
-        name: r.name.clone(),
-        text: r.text.clone(),
-        test: r.test,
-        response: r.response,
-        treatment,
-        versus,
-        factor,
-        between,
-        at,
-        expect: r.expect,
-        rests_on,
-        effect: r.effect,
-        seed_sd: r.seed_sd.filter(|s| *s > 0.0),
-    })
 }
 
 /// The conditions of an experiment: every combination of its factors' levels (the first

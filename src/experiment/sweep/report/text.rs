@@ -31,6 +31,32 @@ fn header(g: &Grid, s: &Sweep) -> String {
         let _ = writeln!(md, "{}\n", e.description.trim());
     }
     let dqn = e.treatments.iter().any(|t| t.kind == TreatmentKind::Dqn);
+    let built = g.plan.build();
+    let _ = writeln!(
+        md,
+        "Units computed by uwhunt {built}{}.\n",
+        if built == crate::record::grid::build() {
+            String::new()
+        } else {
+            format!(
+                "; this report was written from them by uwhunt {}",
+                crate::record::grid::build()
+            )
+        }
+    );
+    let registered = g
+        .plan
+        .experiment
+        .as_ref()
+        .map_or(e.hypotheses_digest.clone(), |x| x.hypotheses_digest.clone());
+    if registered != e.hypotheses_digest {
+        let _ = writeln!(
+            md,
+            "**This program reads the plan's hypotheses with other rules (digest {}) than the \
+             ones registered ({registered}): its verdicts are not those of the registration.**\n",
+            e.hypotheses_digest
+        );
+    }
     let _ = writeln!(
         md,
         "Pre-registration: hypotheses digest `{}` (the hypotheses as written, their tests' rules \
@@ -38,7 +64,7 @@ fn header(g: &Grid, s: &Sweep) -> String {
          never reported: {}. {}Every team is evaluated greedily on {} episodes per condition \
          and seed, with seed + {EVAL_SEED_OFFSET}, so every comparison pairs by seed. Base \
          config digest {}.\n",
-        e.hypotheses_digest,
+        registered,
         e.alpha,
         g.plan.plan_digest,
         join(&e.seeds),
@@ -61,6 +87,12 @@ fn header(g: &Grid, s: &Sweep) -> String {
         e.eval_episodes,
         g.base.digest(),
     );
+    design_md(&mut md, e);
+    md
+}
+
+/// The factors with their levels' sets, and the treatments.
+fn design_md(md: &mut String, e: &crate::experiment::sweep::Experiment) {
     let _ = writeln!(md, "Factors:\n");
     for f in &e.factors {
         let _ = writeln!(
@@ -79,21 +111,19 @@ fn header(g: &Grid, s: &Sweep) -> String {
             }
         );
     }
-    let _ = writeln!(
-        md,
-        "\nTreatments: {}.\n",
-        e.treatments
-            .iter()
-            .map(|t| match t.of {
-                Some(o) => format!("`{}` ({:?} of {})", t.name, t.kind, e.treatments[o].name),
-                None if t.set.is_empty() => format!("`{}` ({:?})", t.name, t.kind),
-                None => format!("`{}` ({:?}: {})", t.name, t.kind, t.set.join(", ")),
-            })
-            .collect::<Vec<_>>()
-            .join(", ")
-            .to_lowercase()
-    );
-    md
+    let treatments: Vec<String> = e
+        .treatments
+        .iter()
+        .map(|t| {
+            let kind = format!("{:?}", t.kind).to_lowercase();
+            match t.of {
+                Some(o) => format!("`{}` ({kind} of {})", t.name, e.treatments[o].name),
+                None if t.set.is_empty() => format!("`{}` ({kind})", t.name),
+                None => format!("`{}` ({kind}: {})", t.name, t.set.join(", ")),
+            }
+        })
+        .collect();
+    let _ = writeln!(md, "\nTreatments: {}.\n", treatments.join(", "));
 }
 
 fn checks_md(md: &mut String, s: &Sweep, checks: &[Check]) {
@@ -159,6 +189,11 @@ fn hypotheses_md(md: &mut String, s: &Sweep, judged: &[Judged]) {
             (TestKind::Trend, Some(f), _) => format!("trend of {} ({team}) over {f}", j.response),
             (_, Some(f), Some((a, b))) => format!("{} ({team}) at {f} = {a} minus {b}", j.response),
             _ => format!("{} of {team}", j.response),
+        };
+        let what = if j.at.is_empty() {
+            what
+        } else {
+            format!("{what} at {}", j.at.join(", "))
         };
         let _ = writeln!(
             md,
