@@ -290,3 +290,28 @@ fn bad_experiment_files_exit_2_naming_the_key() {
         "a refused file plans nothing"
     );
 }
+
+#[test]
+fn the_readmes_example_and_the_shipped_experiments_plan() {
+    use uwhunt::experiment::sweep::{self, Experiment, FileOverrides};
+    let readme = std::fs::read_to_string(repo().join("README.md")).expect("README");
+    let start = readme
+        .find("<!-- experiment-example -->\n```toml\n")
+        .expect("the example's marker");
+    let body = &readme[start..];
+    let body = &body[body.find("```toml\n").expect("fence") + 8..];
+    let example = &body[..body.find("```").expect("the closing fence")];
+    let mut files = vec![("README", example.to_string())];
+    for f in ["fig3", "delay-dose"] {
+        let path = repo().join(format!("experiments/{f}.toml"));
+        files.push((f, std::fs::read_to_string(path).expect("experiment file")));
+    }
+    for (name, text) in files {
+        let exp = Experiment::parse(&text, &FileOverrides::default())
+            .unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert!(!exp.hypotheses.is_empty(), "{name}");
+        // Every cell's config is valid (plan builds them all).
+        let g = sweep::plan(exp, &text).unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert!(!g.plan.units.is_empty(), "{name}");
+    }
+}

@@ -14,6 +14,8 @@ pub struct Report {
     pub cells: usize,
     pub seeds: usize,
     pub episodes: u32,
+    /// A sweep's report (it has no .rrd).
+    pub sweep: bool,
 }
 
 /// Reads every unit of the plan (each verified: present, complete, of this plan, intact) and
@@ -74,6 +76,7 @@ pub fn report(dir: &Path, g: &Grid) -> Result<Report, PaperError> {
         cells: g.cells.len(),
         seeds: seeds.len(),
         episodes,
+        sweep: false,
     })
 }
 

@@ -244,6 +244,7 @@ pub fn report(dir: &Path, g: &Grid) -> Result<Report, PaperError> {
         cells: g.cells.len() - s.conditions.len(),
         seeds: s.exp.seeds.len(),
         episodes: s.exp.episodes,
+        sweep: true,
     })
 }
 
