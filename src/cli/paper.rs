@@ -297,12 +297,16 @@ fn describe(g: &Grid, threads: Option<usize>) {
     let core_h = (runs as f64 * train_s
         + act_episodes * probe.slots_per_episode / probe.act_slots_per_s)
         / 3600.0;
-    let (what, cells) = match g.sweep.as_deref() {
-        Some(s) => ("sweep", g.cells.len() - s.conditions.len()),
-        None => ("paper", g.cells.len()),
+    let (what, cells, shared) = match g.sweep.as_deref() {
+        Some(s) => (
+            "sweep",
+            g.cells.len() - s.conditions.len(),
+            "; two cells of one config share a unit",
+        ),
+        None => ("paper", g.cells.len(), ""),
     };
     eprintln!(
-        "{what}: {} units: {runs} trainings ({cells} cells x {} seeds) of {episodes} episodes, each \
+        "{what}: {} units: {runs} trainings ({cells} cells x {} seeds{shared}) of {episodes} episodes, each \
          with a never-learning twin and greedy evaluations, plus {refs} reference sets; \
          estimated {core_h:.2} core-hours (about {:.1} min for one training unit){} (probe here: {:.0} slots/s training with a full replay \
          memory, {:.0} slots/s acting only, {:.0} slots per episode, and training episodes \

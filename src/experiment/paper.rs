@@ -382,6 +382,15 @@ impl Grid {
 pub fn write_plan(dir: &Path, g: &Grid) -> Result<Vec<String>, PaperError> {
     let mut notes = Vec::new();
     let path = dir.join(grid::PLAN_FILE);
+    // A sweep's plan holds its registration: the paper's grid does not replace it.
+    if g.sweep.is_none() && grid::read_plan_of_any_build(dir).is_ok_and(|p| p.experiment.is_some())
+    {
+        return Err(PaperError::Invalid(format!(
+            "{} holds a sweep's plan (`uwhunt sweep`): plan the paper's grid into another \
+             directory",
+            dir.display()
+        )));
+    }
     let old = std::fs::read_to_string(&path)
         .ok()
         .map(|text| Plan::from_json(&text, &path).map(|p| p.plan_digest));

@@ -21,7 +21,7 @@ use std::path::Path;
 
 use crate::config::Config;
 use crate::experiment::paper::{Cell, Grid, PaperError};
-use crate::record::grid::{self, Plan, PlanUnit, SweepPlan, UnitKind, UnitState};
+use crate::record::grid::{self, Plan, PlanUnit, SweepPlan, UnitKind};
 
 pub mod analysis;
 pub mod file;
@@ -85,6 +85,31 @@ impl Sweep {
             ref_cell.push(cells.len());
             let cfg = exp.cell_config(c, None)?;
             cells.push(cell_of(format!("ref-{cname}"), cfg, "reference"));
+        }
+        let mut names: Vec<&str> = cells.iter().map(|c| c.name.as_str()).collect();
+        names.sort_unstable();
+        if let Some(w) = names.windows(2).find(|w| w[0] == w[1]) {
+            return Err(PaperError::Invalid(format!(
+                "experiment: two cells are named {:?} (a level label and a treatment name run \
+                 together): rename one",
+                w[0]
+            )));
+        }
+        // The tuned preset's values were chosen on its tuning seeds: a training under it may
+        // not report on them, whichever level or treatment chose the preset.
+        let tuning = crate::config::TUNING_SEEDS;
+        let tuned = run_cell
+            .iter()
+            .flatten()
+            .flatten()
+            .any(|&c: &usize| cells[c].cfg.dqn.preset == crate::config::DqnPreset::Tuned);
+        if let Some(s) = exp.seeds.iter().find(|s| tuned && tuning.contains(*s)) {
+            return Err(PaperError::Invalid(format!(
+                "experiment key `experiment.seeds`: seed {s} is one of the tuned preset's tuning \
+                 seeds ({}-{}): report seeds must be other seeds",
+                tuning.start(),
+                tuning.end()
+            )));
         }
         let sweep = Sweep {
             exp,
@@ -162,6 +187,7 @@ fn plan_of_build(exp: Experiment, file_toml: &str, build: &str) -> Result<Grid, 
             name: sweep.exp.name.clone(),
             file_toml: file_toml.to_string(),
             hypotheses_digest: sweep.exp.hypotheses_digest.clone(),
+            registration: file::REGISTRATION_SCHEME,
             exploratory: false,
             replaces: None,
         }),
@@ -222,51 +248,67 @@ pub fn grid_of_plan(plan: Plan, path: &Path) -> Result<Grid, PaperError> {
     Ok(g)
 }
 
-/// How a new plan stands to the directory's: the pre-registration rule (see the module).
+/// Whether DIR holds any unit's result (of any plan, experiment or build): a unit directory
+/// with a manifest.
+fn results_in(dir: &Path) -> bool {
+    std::fs::read_dir(dir.join(grid::UNITS_DIR)).is_ok_and(|entries| {
+        entries.flatten().any(|e| {
+            !e.file_name().to_string_lossy().starts_with('.')
+                && e.path().join(grid::MANIFEST_FILE).is_file()
+        })
+    })
+}
+
+/// How a new plan stands to the directory's: the pre-registration rule (see the module). The
+/// plan there is read whatever build made it, and any unit's result in the directory counts,
+/// so neither a rebuild, nor a detour through another plan, nor a deleted plan.json lets a
+/// changed hypothesis pass as registered.
 pub fn register(dir: &Path, g: &mut Grid, new_plan: bool) -> Result<Vec<String>, PaperError> {
     let mut notes = Vec::new();
-    let old = grid::read_plan(dir).ok();
-    let any_complete = |p: &Plan| {
-        p.units
-            .iter()
-            .any(|u| matches!(grid::unit_state(dir, u), UnitState::Complete(_)))
+    let old = grid::read_plan_of_any_build(dir).ok();
+    let results_exist = results_in(dir);
+    let Some(sweep) = g.sweep.as_deref() else {
+        return Ok(notes);
     };
-    let results_exist = old.as_ref().is_some_and(any_complete) || any_complete(&g.plan);
+    // The plan there registered these hypotheses (under its own scheme).
+    let same = old
+        .as_ref()
+        .and_then(|p| p.experiment.as_ref().map(|e| (p, e)))
+        .filter(|(_, e)| {
+            sweep.exp.registration(e.registration) == Some(e.hypotheses_digest.as_str())
+        });
+    let mine = sweep.exp.hypotheses_digest.clone();
     let Some(sp) = g.plan.experiment.as_mut() else {
         return Ok(notes);
     };
-    match old
-        .as_ref()
-        .and_then(|p| p.experiment.as_ref().map(|e| (p, e)))
-    {
-        Some((p, e)) if e.hypotheses_digest == sp.hypotheses_digest => {
+    match (same, results_exist) {
+        (Some((p, e)), _) => {
             // The same registration (more seeds, other episodes): it stays as it was.
+            sp.registration = e.registration;
+            sp.hypotheses_digest = e.hypotheses_digest.clone();
             sp.exploratory = e.exploratory;
             sp.replaces = e.replaces.clone();
             if p.plan_digest != g.plan.plan_digest && e.exploratory {
                 notes.push("sweep: the plan stays exploratory, as the one it replaces".into());
             }
         }
-        _ if !results_exist => {}
-        old_sweep => {
+        (None, false) => {}
+        (None, true) => {
             if !new_plan {
-                return Err(PaperError::Invalid(format!(
-                    "{}: results of {} already exist there, and this file's hypotheses (digest \
-                     {}) are not the ones registered before them{}: a hypothesis changed after \
-                     results exist is not a pre-registered one. Plan into a new directory, or \
-                     give --new-plan to make an exploratory plan here (its report says so at \
-                     the top)",
-                    dir.display(),
-                    if old_sweep.is_some() {
-                        "its plan"
-                    } else {
-                        "units of this plan"
-                    },
-                    sp.hypotheses_digest,
-                    old_sweep.map_or(String::new(), |(_, e)| format!(
-                        " (digest {})",
+                let there = match old.as_ref().and_then(|p| p.experiment.as_ref()) {
+                    Some(e) => format!(
+                        "the plan there registered other hypotheses (digest {})",
                         e.hypotheses_digest
-                    )),
+                    ),
+                    None if old.is_some() => "the plan there is not a sweep's".to_string(),
+                    None => "it has no readable plan".to_string(),
+                };
+                return Err(PaperError::Invalid(format!(
+                    "{}: results (units) already exist there and {there}, so this file's design \
+                     and hypotheses (digest {mine}) would be registered after results existed. \
+                     Plan into a new directory, or give --new-plan to make an exploratory plan \
+                     here (its report says so at the top)",
+                    dir.display(),
                 )));
             }
             sp.exploratory = true;

@@ -104,14 +104,28 @@ pub struct SweepPlan {
     /// The experiment file as it was planned (the plan's seeds, training and evaluation
     /// episodes override its own).
     pub file_toml: String,
-    /// The pre-registration: the digest of the hypotheses, their tests' rules and alpha.
+    /// The pre-registration: the digest of the design and hypotheses, their tests' rules and
+    /// alpha, under the scheme `registration` says.
     pub hypotheses_digest: String,
+    /// What the digest covers: 1 (the first plans of issue 24: the hypotheses, the rules and
+    /// alpha) or 2 (also the reference team, the checks, the tuning seeds, the base config, the
+    /// factors and the treatments). Absent in a plan of scheme 1.
+    #[serde(default = "scheme_one", skip_serializing_if = "is_scheme_one")]
+    pub registration: u32,
     /// The hypotheses were written (or changed) after results of this directory existed, so
     /// the report's verdicts are exploratory.
     pub exploratory: bool,
     /// For an exploratory plan: the digest of the plan whose results existed.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub replaces: Option<String>,
+}
+
+fn scheme_one() -> u32 {
+    1
+}
+
+fn is_scheme_one(s: &u32) -> bool {
+    *s == 1
 }
 
 /// One file of a unit, as its manifest lists it.

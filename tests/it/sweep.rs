@@ -198,10 +198,23 @@ fn a_hypothesis_changed_after_results_exist_is_refused_unless_replanned_as_explo
     let o = uwhunt(&["sweep", "plan", "changed.toml", "--out", "d"], &dir);
     assert_eq!(o.status.code(), Some(2), "{}", text(&o));
     assert!(
-        text(&o).contains("not the ones registered before them"),
+        text(&o).contains("registered after results existed"),
         "{}",
         text(&o)
     );
+    // Nor does a deleted plan.json, or the paper's grid, replace the registration.
+    std::fs::rename(dir.join("d/plan.json"), dir.join("plan.json.away")).expect("move");
+    let o = uwhunt(&["sweep", "plan", "changed.toml", "--out", "d"], &dir);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert!(text(&o).contains("has no readable plan"), "{}", text(&o));
+    std::fs::rename(dir.join("plan.json.away"), dir.join("d/plan.json")).expect("move back");
+    let paper = crate::with_sets(
+        vec!["paper", "plan", "--out", "d", "--episodes", "3"],
+        crate::SMALL_NET_SETS,
+    );
+    let o = uwhunt(&paper, &dir);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert!(text(&o).contains("holds a sweep's plan"), "{}", text(&o));
     // The same hypotheses with more seeds are the same registration.
     std::fs::write(dir.join("more.toml"), pursuit_file("increase", "1..=4")).expect("write");
     ok(&uwhunt(&["sweep", "plan", "more.toml", "--out", "d"], &dir));
@@ -272,6 +285,27 @@ fn bad_experiment_files_exit_2_naming_the_key() {
         (
             good.replace("factor = \"delay\"", "factor = \"nope\""),
             "hypothesis[0].factor",
+        ),
+        (
+            good.replace(
+                "between = [12.0, 10.0]",
+                "between = [12.0, 10.0]\nversus = \"pursuit\"",
+            ),
+            "hypothesis[1].versus",
+        ),
+        (
+            good.replace(
+                "expect = \"increase\"\n\n[[hypothesis]]",
+                "expect = \"increase\"\nat = { delay = [30, 30] }\n\n[[hypothesis]]",
+            ),
+            "hypothesis[0].at.delay",
+        ),
+        (
+            good.replace(
+                "eval_episodes = 10",
+                "eval_episodes = 10\nchecks = [\"capture_time_vs_pursuit\"]",
+            ),
+            "experiment.checks",
         ),
     ];
     for (k, (text_, want)) in cases.iter().enumerate() {

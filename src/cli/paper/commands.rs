@@ -4,8 +4,10 @@ use super::*;
 
 pub(super) fn cmd_plan(args: &GridArgs, dir: &Path, json: bool) -> Result<()> {
     let g = args.plan()?;
+    // Written first: a directory whose plan it may not replace refuses before the probe runs.
+    let notes = write_plan(dir, &g)?;
     describe(&g, None);
-    for note in write_plan(dir, &g)? {
+    for note in notes {
         eprintln!("{note}");
     }
     let n = g.plan.units.len();
@@ -183,8 +185,9 @@ pub(super) fn cmd_status(dir: &Path, pending_only: bool, json: bool) -> Result<(
 pub(super) fn cmd_all(args: &GridArgs, dir: &Path, jobs: Option<usize>, json: bool) -> Result<()> {
     let planned = args.plan()?;
     let threads = threads(jobs, planned.plan.units.len());
+    let notes = write_plan(dir, &planned)?;
     describe(&planned, Some(threads));
-    for note in write_plan(dir, &planned)? {
+    for note in notes {
         eprintln!("{note}");
     }
     // From here on, as `paper run` and `paper report`: the grid of the plan read back.

@@ -52,6 +52,28 @@ impl Data {
 /// The family-wise and interval levels.
 pub const LEVEL: f64 = 0.95;
 
+/// What a bootstrap or permutation stream serves.
+#[derive(Debug, Clone, Copy)]
+pub enum Scope {
+    /// A manipulation check's test (a, b: factor, level or 0xFFFF for the effect).
+    Check,
+    /// A hypothesis (a: its index).
+    Hypothesis,
+    /// A cell's mean (a: treatment, b: condition).
+    Cell,
+    /// An aggregate view (a: treatment).
+    Aggregate,
+}
+
+/// The scope of a stream: fixed by what it serves (the response by its place in
+/// [`Response::ALL`], not among the responses present), so adding a treatment or a response
+/// moves no other interval.
+pub fn scope(what: Scope, r: Response, a: usize, b: usize) -> u64 {
+    let ri = Response::ALL.iter().position(|x| *x == r).unwrap_or(63) as u64;
+    let kind = what as u64;
+    (kind << 60) | (ri << 52) | (((a as u64) & 0x3_ffff) << 26) | ((b as u64) & 0x3ff_ffff)
+}
+
 fn bootstrap(x: &[f64], scope: u64) -> Option<Estimate> {
     aggregate::bootstrap_mean(x, LEVEL, &mut Stream::new(0, scope, "stats-bootstrap"))
 }
@@ -61,7 +83,8 @@ fn sign_flip(x: &[f64], scope: u64) -> f64 {
 }
 
 /// Per seed, the mean of `f(condition, seed)` over the selected conditions at each selected
-/// level of factor `fi` (`[seed][k]`, k over `levels`).
+/// level of factor `fi` (`[seed][k]`, k over `levels`); None at a level where the seed lacks
+/// the response in one of them.
 fn marginal(
     conditions: &[Vec<usize>],
     fi: usize,
@@ -75,13 +98,15 @@ fn marginal(
             levels
                 .iter()
                 .map(|&k| {
-                    let v: Vec<f64> = conditions
+                    // Every selected condition at this level, or none: a seed that lacks one
+                    // would average other cells than the other seeds.
+                    let v: Option<Vec<f64>> = conditions
                         .iter()
                         .enumerate()
                         .filter(|(_, c)| c[fi] == k && in_selection(c, selected, Some(fi)))
-                        .filter_map(|(ci, _)| f(ci, s))
+                        .map(|(ci, _)| f(ci, s))
                         .collect();
-                    stats::mean(&v)
+                    stats::mean(&v?)
                 })
                 .collect()
         })
@@ -99,128 +124,9 @@ fn in_selection(c: &[usize], selected: &[Option<Vec<usize>>], except: Option<usi
     })
 }
 
-/// One test of a manipulation check.
-#[derive(Debug, Clone, Serialize)]
-pub struct CheckTest {
-    pub response: String,
-    /// "trend over LEVELS" or "LEVEL vs FIRST".
-    pub comparison: String,
-    /// The reference team's mean at each level (over seeds, with its interval).
-    pub levels: Vec<Option<Estimate>>,
-    /// The per-seed slope or difference.
-    pub effect: Option<Estimate>,
-    pub p: f64,
-    pub p_holm: f64,
-}
+mod checks;
 
-/// What a factor's manipulation check found.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Acted {
-    /// A test of the check is significant after Holm.
-    Acts,
-    /// None is, with seeds enough that one could have been.
-    DidNotAct,
-    /// Too few seeds for any of its tests to reach alpha after Holm (the smallest p of the
-    /// exact sign-flip test is 2 / 2^n): the check cannot tell, and the hypotheses resting on
-    /// the factor are judged as they are (they are inconclusive with so few seeds).
-    TooFewSeeds,
-}
-
-impl Acted {
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Acted::Acts => "acts",
-            Acted::DidNotAct => "did not act here",
-            Acted::TooFewSeeds => "too few seeds to check",
-        }
-    }
-}
-
-/// A factor's manipulation check.
-#[derive(Debug, Clone, Serialize)]
-pub struct Check {
-    pub factor: String,
-    pub team: String,
-    pub acted: Acted,
-    pub tests: Vec<CheckTest>,
-}
-
-/// The manipulation check of every factor (see the module's rules).
-pub fn manipulation_checks(exp: &Experiment, conditions: &[Vec<usize>], d: &Data) -> Vec<Check> {
-    let n = exp.seeds.len();
-    let all: Vec<Option<Vec<usize>>> = vec![None; exp.factors.len()];
-    let mut out = Vec::new();
-    for (fi, f) in exp.factors.iter().enumerate() {
-        let levels: Vec<usize> = (0..f.levels.len()).collect();
-        let mut tests = Vec::new();
-        for &r in &exp.checks {
-            let y = marginal(conditions, fi, &levels, &all, n, &|c, s| {
-                d.reference(r, c, s)
-            });
-            let per_level: Vec<Option<Estimate>> = (0..levels.len())
-                .map(|k| {
-                    let v: Vec<f64> = y.iter().filter_map(|row| row[k]).collect();
-                    bootstrap(&v, (fi * 64 + k) as u64)
-                })
-                .collect();
-            let scope = (fi * 64) as u64;
-            if let Some(values) = f.values() {
-                let (slopes, p) = aggregate::trend_test(
-                    &values,
-                    &y,
-                    &mut Stream::new(0, scope, "stats-permutation"),
-                );
-                tests.push(CheckTest {
-                    response: r.name().into(),
-                    comparison: format!("trend over {}", labels(f)),
-                    levels: per_level,
-                    effect: bootstrap(&slopes, scope),
-                    p,
-                    p_holm: 1.0,
-                });
-            } else {
-                for k in 1..levels.len() {
-                    let diffs: Vec<f64> =
-                        y.iter().filter_map(|row| Some(row[k]? - row[0]?)).collect();
-                    tests.push(CheckTest {
-                        response: r.name().into(),
-                        comparison: format!("{} vs {}", f.levels[k].label, f.levels[0].label),
-                        levels: per_level.clone(),
-                        effect: bootstrap(&diffs, scope + k as u64),
-                        p: sign_flip(&diffs, scope + k as u64),
-                        p_holm: 1.0,
-                    });
-                }
-            }
-        }
-        let adj = stats::holm(&tests.iter().map(|t| t.p).collect::<Vec<_>>());
-        for (t, a) in tests.iter_mut().zip(adj) {
-            t.p_holm = a;
-        }
-        out.push(Check {
-            factor: f.name.clone(),
-            team: format!("{:?}", exp.reference).to_lowercase(),
-            acted: if tests.iter().any(|t| t.p_holm < exp.alpha) {
-                Acted::Acts
-            } else if tests.len() as f64 * 2.0 / 2f64.powi(n.min(60) as i32) >= exp.alpha {
-                Acted::TooFewSeeds
-            } else {
-                Acted::DidNotAct
-            },
-            tests,
-        });
-    }
-    out
-}
-
-fn labels(f: &super::file::Factor) -> String {
-    f.levels
-        .iter()
-        .map(|l| l.label.as_str())
-        .collect::<Vec<_>>()
-        .join(", ")
-}
+pub use checks::*;
 
 /// A hypothesis's verdict.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -298,6 +204,7 @@ fn hypothesis_values(
             let x: Vec<f64> = levels.iter().filter_map(|&k| f.levels[k].value).collect();
             marginal(conditions, fi, &levels, &h.at, n, &value)
                 .iter()
+                .filter(|y| y.iter().all(Option::is_some))
                 .filter_map(|y| aggregate::seed_slope(&x, y))
                 .collect()
         }
@@ -310,20 +217,24 @@ fn hypothesis_values(
         }
         _ => (0..n)
             .filter_map(|s| {
-                let v: Vec<f64> = conditions
+                let v: Option<Vec<f64>> = conditions
                     .iter()
                     .enumerate()
                     .filter(|(_, c)| in_selection(c, &h.at, None))
-                    .filter_map(|(ci, _)| value(ci, s))
+                    .map(|(ci, _)| value(ci, s))
                     .collect();
-                stats::mean(&v)
+                stats::mean(&v?)
             })
             .collect(),
     }
 }
 
-/// rliable's probability of improvement of a contrast's treatment over `versus`.
+/// rliable's probability of improvement of a contrast's treatment over `versus` (a plain
+/// contrast of two treatments only: it says nothing of a trend or of two levels).
 fn poi(h: &Hypothesis, exp: &Experiment, conditions: &[Vec<usize>], d: &Data) -> Option<f64> {
+    if h.test != TestKind::Contrast || h.between.is_some() {
+        return None;
+    }
     let v = h.versus?;
     let tasks = |t: usize| -> Vec<Vec<f64>> {
         conditions
@@ -382,6 +293,29 @@ pub fn judge(
     out
 }
 
+/// Why a hypothesis is not judged as usual, and the seeds it left out.
+fn judged_note(dead: &[&str], thin: &[&str], n: usize, seeds: usize) -> String {
+    let mut note = if !dead.is_empty() {
+        format!("rests on {}, which did not act here", dead.join(", "))
+    } else if !thin.is_empty() {
+        format!(
+            "inconclusive whatever its test says: the manipulation check of {} had too few seeds \
+             to show the factor acts",
+            thin.join(", ")
+        )
+    } else {
+        String::new()
+    };
+    if n < seeds {
+        note.push_str(&format!(
+            "{}{} of {seeds} seeds left out: they lack the response in a cell the test reads",
+            if note.is_empty() { "" } else { "; " },
+            seeds - n,
+        ));
+    }
+    note
+}
+
 /// One hypothesis's values, interval and p before Holm (or "not testable here").
 fn judge_one(
     i: usize,
@@ -392,14 +326,17 @@ fn judge_one(
     checks: &[Check],
 ) -> Judged {
     let values = hypothesis_values(h, exp, conditions, d);
-    let dead: Vec<&str> = h
-        .rests_on
-        .iter()
-        .filter(|&&f| checks[f].acted == Acted::DidNotAct)
-        .map(|&f| exp.factors[f].name.as_str())
-        .collect();
+    let names = |state: Acted| -> Vec<&str> {
+        h.rests_on
+            .iter()
+            .filter(|&&f| checks[f].acted == state)
+            .map(|&f| exp.factors[f].name.as_str())
+            .collect()
+    };
+    let (dead, thin) = (names(Acted::DidNotAct), names(Acted::TooFewSeeds));
     let testable = dead.is_empty();
-    let scope = 10_000 + i as u64;
+    let scope = scope(Scope::Hypothesis, h.response, i, 0);
+    let note = judged_note(&dead, &thin, values.len(), exp.seeds.len());
     let name = |f: usize| exp.factors[f].name.clone();
     Judged {
         name: h.name.clone(),
@@ -429,7 +366,7 @@ fn judge_one(
         expect: h.expect,
         rests_on: h.rests_on.iter().map(|&f| name(f)).collect(),
         effect: bootstrap(&values, scope),
-        p: testable.then(|| sign_flip(&values, scope)),
+        p: (testable && thin.is_empty()).then(|| sign_flip(&values, scope)),
         p_holm: None,
         verdict: if testable {
             Verdict::Inconclusive
@@ -441,11 +378,7 @@ fn judge_one(
             (Some(e), Some(sd)) => crate::learn::paper::seeds_for_power(e / sd, exp.alpha),
             _ => None,
         },
-        note: if testable {
-            String::new()
-        } else {
-            format!("rests on {}, which did not act here", dead.join(", "))
-        },
+        note,
         values,
     }
 }
@@ -467,7 +400,7 @@ pub const PROFILE_TAUS: [f64; 5] = [0.0, 0.25, 0.5, 0.75, 0.9];
 /// The aggregate views of every response each treatment has.
 pub fn aggregates(exp: &Experiment, d: &Data) -> Vec<Aggregate> {
     let mut out = Vec::new();
-    for (ri, (&r, by_t)) in d.values.iter().enumerate() {
+    for (&r, by_t) in &d.values {
         for (t, by_c) in by_t.iter().enumerate() {
             let tasks: Vec<Vec<f64>> = by_c
                 .iter()
@@ -476,7 +409,7 @@ pub fn aggregates(exp: &Experiment, d: &Data) -> Vec<Aggregate> {
             if tasks.iter().all(Vec::is_empty) {
                 continue;
             }
-            let mut rng = Stream::new(0, 20_000 + (ri * 64 + t) as u64, "stats-bootstrap");
+            let mut rng = Stream::new(0, scope(Scope::Aggregate, r, t, 0), "stats-bootstrap");
             out.push(Aggregate {
                 response: r.name().into(),
                 treatment: exp.treatments[t].name.clone(),

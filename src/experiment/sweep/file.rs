@@ -55,7 +55,8 @@ pub enum Response {
     EscapeRate,
     /// Mean belief age at the decisions (s).
     BeliefAge,
-    /// Share of the emitted packets lost (measured on the reference team's episodes).
+    /// Share of the receptions lost (a packet is received, or lost, by each other node;
+    /// measured on the pursuit team's episodes).
     PacketsLost,
     /// The windowed Kendall kappa at the training's end.
     FinalKappa,
@@ -329,8 +330,28 @@ pub struct Experiment {
     /// The base config's TOML (the file's `[base]`) and the base config it gives.
     pub base_toml: String,
     pub base: Config,
-    /// The digest of the pre-registration: the hypotheses as written, the tests' rules, alpha.
+    /// The digest of the pre-registration under [`REGISTRATION_SCHEME`]: the design (the
+    /// reference team, the checks, the tuning seeds, the base config, the factors, the
+    /// treatments) and the hypotheses as written, the tests' rules and alpha; not the seeds,
+    /// the episodes, the name or the description, which may change under one registration.
     pub hypotheses_digest: String,
+    /// The digest under scheme 1 (the hypotheses, the rules and alpha only), to compare with a
+    /// plan registered under it.
+    pub hypotheses_digest_v1: String,
+}
+
+/// The registration scheme of new plans (see [`crate::record::grid::SweepPlan`]).
+pub const REGISTRATION_SCHEME: u32 = 2;
+
+impl Experiment {
+    /// The registration digest under `scheme` (None for a scheme this program does not know).
+    pub fn registration(&self, scheme: u32) -> Option<&str> {
+        match scheme {
+            1 => Some(&self.hypotheses_digest_v1),
+            2 => Some(&self.hypotheses_digest),
+            _ => None,
+        }
+    }
 }
 
 /// The rules the hypotheses are judged by; part of the pre-registration digest, so a change of

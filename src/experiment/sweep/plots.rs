@@ -58,6 +58,8 @@ fn lines(s: &Sweep, d: &Data, r: Response, fi: usize, x: &[f64]) -> Vec<Line> {
                 points.push((xv, m, lo, hi));
             }
         }
+        // Drawn in the order of the levels' values, whatever the file's order.
+        points.sort_by(|a, b| a.0.total_cmp(&b.0));
         if !points.is_empty() {
             out.push(Line {
                 label: tr.name.clone(),
@@ -97,7 +99,8 @@ pub(super) fn dose_svg(
     if lines.is_empty() || x.len() < 2 {
         return None;
     }
-    let (x_lo, x_hi) = (x[0].min(x[x.len() - 1]), x[0].max(x[x.len() - 1]));
+    let x_lo = x.iter().copied().fold(f64::INFINITY, f64::min);
+    let x_hi = x.iter().copied().fold(f64::NEG_INFINITY, f64::max);
     let span = (x_hi - x_lo).max(1e-9);
     let (y_lo, y_hi) = y_range(r, lines);
     let mut svg = String::new();

@@ -73,6 +73,21 @@ fn curve(r: Response, c: &CurveSummary) -> Option<f64> {
     }
 }
 
+/// A response of a reference unit's team (pursuit, whose episodes also measure the packets,
+/// or random turns).
+fn reference_value(r: Response, p: &ReferenceResult, team: TreatmentKind) -> Option<f64> {
+    match (team, r) {
+        (TreatmentKind::Pursuit, Response::PacketsLost) => {
+            // A loss is counted per reception (each receiver of a packet), as a decode is.
+            let lost: u64 = p.conditions.packets_lost.values().sum();
+            let receptions = lost + p.conditions.packets_decoded;
+            (receptions > 0).then(|| lost as f64 / receptions as f64)
+        }
+        (TreatmentKind::Pursuit, _) => outcome(r, &p.pursuit),
+        _ => outcome(r, &p.random),
+    }
+}
+
 /// The units' results by (kind, config digest).
 struct Results<'a> {
     runs: BTreeMap<String, &'a UnitResult>,
@@ -105,17 +120,8 @@ impl Results<'_> {
             }
             TreatmentKind::Untrained => outcome(r, &run(tr.of?)?.untrained),
             TreatmentKind::NeverLearns => curve(r, &run(tr.of?)?.no_learning),
-            TreatmentKind::Pursuit => {
-                let p = reference()?;
-                if r == Response::PacketsLost {
-                    let lost: u64 = p.conditions.packets_lost.values().sum();
-                    let emitted = p.conditions.packets_emitted;
-                    (emitted > 0).then(|| lost as f64 / emitted as f64)
-                } else {
-                    outcome(r, &p.pursuit)
-                }
-            }
-            TreatmentKind::Random => outcome(r, &reference()?.random),
+            TreatmentKind::Pursuit => reference_value(r, reference()?, TreatmentKind::Pursuit),
+            TreatmentKind::Random => reference_value(r, reference()?, TreatmentKind::Random),
         };
         if r == Response::CaptureTimeVsPursuit {
             let own = self.value(g, s, Response::CaptureTime, t, c, seed)?;
@@ -158,10 +164,7 @@ fn gather(g: &Grid, s: &Sweep, res: &Results) -> Data {
                             cfg.run.seed = seed;
                             cfg.digest()
                         })?;
-                        match s.exp.reference {
-                            TreatmentKind::Random => outcome(r, &p.random),
-                            _ => outcome(r, &p.pursuit),
-                        }
+                        reference_value(r, p, s.exp.reference)
                     })
                     .collect()
             })
@@ -207,7 +210,11 @@ pub fn report(dir: &Path, g: &Grid) -> Result<Report, PaperError> {
     let md = markdown(g, s, &checks, &judged, &cells, &aggs, &figures);
     let out = SweepOutput {
         experiment: &s.exp.name,
-        hypotheses_digest: &s.exp.hypotheses_digest,
+        hypotheses_digest: g
+            .plan
+            .experiment
+            .as_ref()
+            .map_or(&s.exp.hypotheses_digest, |e| &e.hypotheses_digest),
         plan_digest: &g.plan.plan_digest,
         exploratory: s.exploratory,
         seeds: &s.exp.seeds,
@@ -250,7 +257,7 @@ pub fn report(dir: &Path, g: &Grid) -> Result<Report, PaperError> {
 
 fn cell_rows(s: &Sweep, d: &Data) -> Vec<CellRow> {
     let mut out = Vec::new();
-    for (ri, (&r, by_t)) in d.values.iter().enumerate() {
+    for (&r, by_t) in &d.values {
         for (t, by_c) in by_t.iter().enumerate() {
             for (c, v) in by_c.iter().enumerate() {
                 if v.iter().all(Option::is_none) {
@@ -259,7 +266,7 @@ fn cell_rows(s: &Sweep, d: &Data) -> Vec<CellRow> {
                 let present: Vec<f64> = v.iter().flatten().copied().collect();
                 let mut rng = crate::core::rng::Stream::new(
                     0,
-                    30_000 + ((ri * 64 + t) * 4096 + c) as u64,
+                    analysis::scope(analysis::Scope::Cell, r, t, c),
                     "stats-bootstrap",
                 );
                 out.push(CellRow {

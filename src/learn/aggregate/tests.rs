@@ -63,7 +63,8 @@ fn bootstrap_intervals_stay_in_the_values_range_and_need_three_seeds() {
     );
 }
 
-/// The ladder of `experiments/delay-dose.toml` (delay.fixed_slots).
+/// A five-level ladder of uneven steps (the first one drafted for `experiments/delay-dose.toml`,
+/// which runs 0, 5, 10, 20, 30): the calibration's figures are for this ladder.
 const LADDER: [f64; 5] = [0.0, 2.0, 5.0, 10.0, 20.0];
 
 /// One synthetic experiment: per seed a response at every level of the ladder, a seed effect

@@ -30,22 +30,31 @@ impl Experiment {
             .enumerate()
             .map(|(i, r)| hypothesis(i, r, &factors, &treatments, &raw.hypothesis[..i]))
             .collect::<Result<Vec<_>, _>>()?;
+        // The default checks are outcomes of the reference team: what the factor did to it,
+        // not the manipulation itself (a delay always raises belief ages; `belief_age` may be
+        // asked for).
         let checks = h.checks.clone().unwrap_or_else(|| {
             vec![
                 Response::CaptureRate,
                 Response::CaptureTime,
                 Response::CollisionRate,
                 Response::EscapeRate,
-                Response::BeliefAge,
             ]
         });
-        if let Some(r) = checks.iter().find(|r| !r.measured_for(h.reference)) {
+        if checks.is_empty() {
+            return Err(bad("experiment.checks", "at least one response"));
+        }
+        if let Some(r) = checks
+            .iter()
+            .find(|r| !r.measured_for(h.reference) || **r == Response::CaptureTimeVsPursuit)
+        {
             return Err(bad(
                 "experiment.checks",
                 format!("{} is not measured for the reference team", r.name()),
             ));
         }
-        let hypotheses_digest = registration_digest(h.alpha, &raw.hypothesis);
+        let hypotheses_digest_v1 = registration_digest(h.alpha, &raw.hypothesis);
+        let hypotheses_digest = design_digest(&raw, &checks);
         let exp = Experiment {
             name: h.name.clone(),
             description: h.description.clone(),
@@ -62,6 +71,7 @@ impl Experiment {
             base_toml,
             base,
             hypotheses_digest,
+            hypotheses_digest_v1,
         };
         exp.check_tuned_seeds()?;
         Ok(exp)
@@ -91,12 +101,34 @@ impl Experiment {
     }
 }
 
-/// The pre-registration's digest: the hypotheses as written, the rules and alpha.
+/// The pre-registration's digest of scheme 1: the hypotheses as written, the rules and alpha.
 fn registration_digest(alpha: f64, hypotheses: &[RawHypothesis]) -> String {
     let prereg = serde_json::json!({
         "rules": RULES,
         "alpha": alpha,
         "hypotheses": hypotheses,
+    });
+    format!(
+        "{:016x}",
+        crate::hash::fnv1a64(prereg.to_string().as_bytes())
+    )
+}
+
+/// The pre-registration's digest of scheme 2: the design and the hypotheses (everything but
+/// the seeds, the episodes, the name and the description).
+fn design_digest(raw: &RawFile, checks: &[Response]) -> String {
+    let h = &raw.experiment;
+    let prereg = serde_json::json!({
+        "scheme": 2,
+        "rules": RULES,
+        "alpha": h.alpha,
+        "reference": h.reference,
+        "checks": checks,
+        "tuning_seeds": h.tuning_seeds,
+        "base": raw.base,
+        "factors": raw.factor,
+        "treatments": raw.treatment,
+        "hypotheses": raw.hypothesis,
     });
     format!(
         "{:016x}",

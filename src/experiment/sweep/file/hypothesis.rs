@@ -52,10 +52,27 @@ pub(super) fn hypothesis(
         .transpose()?;
     let between = between_of(&key, r, factor, factors)?;
     check_test(&key, r, factor, versus, between, factors)?;
+    if versus == Some(treatment) {
+        return Err(bad(key("versus"), "a treatment against itself"));
+    }
     let mut at = vec![None; factors.len()];
     for (name, v) in &r.at {
+        let k = key(&format!("at.{name}"));
         let f = factor_ix(name, &format!("at.{name}"))?;
-        at[f] = Some(levels_named(&key(&format!("at.{name}")), &factors[f], v)?);
+        let mut l = levels_named(&k, &factors[f], v)?;
+        let n = l.len();
+        l.sort_unstable();
+        l.dedup();
+        if l.len() != n || l.is_empty() {
+            return Err(bad(k, "one level or more, each once"));
+        }
+        if between.is_some() && factor == Some(f) {
+            return Err(bad(k, "`between` already names this factor's levels"));
+        }
+        if r.test == TestKind::Trend && factor == Some(f) && l.len() < 2 {
+            return Err(bad(k, "a trend needs two levels or more of its factor"));
+        }
+        at[f] = Some(l);
     }
     let mut rests_on: Vec<usize> = match &r.rests_on {
         Some(names) => names

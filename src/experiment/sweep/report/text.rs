@@ -13,6 +13,45 @@ fn join<T: std::fmt::Display>(v: &[T]) -> String {
         .join(", ")
 }
 
+/// The builds that computed the units and wrote the report, and the plan's registration
+/// (its digest and scheme).
+fn provenance(
+    md: &mut String,
+    g: &Grid,
+    e: &crate::experiment::sweep::Experiment,
+) -> (String, u32) {
+    let built = g.plan.build();
+    let _ = writeln!(
+        md,
+        "Units computed by uwhunt {built}{}.\n",
+        if built == crate::record::grid::build() {
+            String::new()
+        } else {
+            format!(
+                "; this report was written from them by uwhunt {}",
+                crate::record::grid::build()
+            )
+        }
+    );
+    let (registered, scheme) = g
+        .plan
+        .experiment
+        .as_ref()
+        .map_or((e.hypotheses_digest.clone(), 2), |x| {
+            (x.hypotheses_digest.clone(), x.registration)
+        });
+    let recomputed = e.registration(scheme).unwrap_or("unknown");
+    if registered != recomputed {
+        let _ = writeln!(
+            md,
+            "**This program reads the plan's design and hypotheses with other rules (digest \
+             {recomputed}) than the ones registered ({registered}): its verdicts are not those \
+             of the registration.**\n"
+        );
+    }
+    (registered, scheme)
+}
+
 fn header(g: &Grid, s: &Sweep) -> String {
     let e = &s.exp;
     let mut md = format!("# Experiment `{}`\n\n", e.name);
@@ -31,40 +70,20 @@ fn header(g: &Grid, s: &Sweep) -> String {
         let _ = writeln!(md, "{}\n", e.description.trim());
     }
     let dqn = e.treatments.iter().any(|t| t.kind == TreatmentKind::Dqn);
-    let built = g.plan.build();
+    let (registered, scheme) = provenance(&mut md, g, e);
     let _ = writeln!(
         md,
-        "Units computed by uwhunt {built}{}.\n",
-        if built == crate::record::grid::build() {
-            String::new()
-        } else {
-            format!(
-                "; this report was written from them by uwhunt {}",
-                crate::record::grid::build()
-            )
-        }
-    );
-    let registered = g
-        .plan
-        .experiment
-        .as_ref()
-        .map_or(e.hypotheses_digest.clone(), |x| x.hypotheses_digest.clone());
-    if registered != e.hypotheses_digest {
-        let _ = writeln!(
-            md,
-            "**This program reads the plan's hypotheses with other rules (digest {}) than the \
-             ones registered ({registered}): its verdicts are not those of the registration.**\n",
-            e.hypotheses_digest
-        );
-    }
-    let _ = writeln!(
-        md,
-        "Pre-registration: hypotheses digest `{}` (the hypotheses as written, their tests' rules \
-         and alpha = {}), in plan `{}`. Report seeds: {} (n = {}); tuning seeds, named apart and \
+        "Pre-registration: digest `{}` (scheme {scheme}: {}, their tests' rules and alpha = \
+         {}), in plan `{}`. Report seeds: {} (n = {}); tuning seeds, named apart and \
          never reported: {}. {}Every team is evaluated greedily on {} episodes per condition \
          and seed, with seed + {EVAL_SEED_OFFSET}, so every comparison pairs by seed. Base \
          config digest {}.\n",
         registered,
+        if scheme == 1 {
+            "the hypotheses as written"
+        } else {
+            "the design and the hypotheses as written"
+        },
         e.alpha,
         g.plan.plan_digest,
         join(&e.seeds),
