@@ -101,6 +101,35 @@ RERUN_ANALYTICS=0 "$venv/bin/python" tools/check_rrd.py --paper "$venv/bin/rerun
 # And against a learning target: the target's reward curves too.
 "$bin" paper --episodes 3 --levels 0 --no-baseline --target dqn --eval-episodes 2 "${small[@]}" --out "$work/paper-target" >/dev/null
 RERUN_ANALYTICS=0 "$venv/bin/python" tools/check_rrd.py --paper "$venv/bin/rerun" "$bin" "$work/paper-target" "$work"
+# A sweep's .rrd (issue 24): a pursuit-only experiment (no training) over a ladder of fixed
+# delays; sweep.rrd holds its dose-response series.
+cat > "$work/dose.toml" <<'TOML'
+[experiment]
+name = "dose-check"
+eval_episodes = 4
+seeds = "1..=3"
+[base.delay]
+model = "fixed"
+[[factor]]
+name = "delay"
+key = "delay.fixed_slots"
+levels = [0, 10, 30]
+[[treatment]]
+name = "pursuit"
+kind = "pursuit"
+[[treatment]]
+name = "random"
+kind = "random"
+[[hypothesis]]
+name = "collides"
+test = "trend"
+treatment = "pursuit"
+response = "collision_rate"
+factor = "delay"
+expect = "increase"
+TOML
+"$bin" sweep "$work/dose.toml" --out "$work/sweep" --jobs 2 >/dev/null
+RERUN_ANALYTICS=0 "$venv/bin/python" tools/check_rrd.py --sweep "$venv/bin/rerun" "$bin" "$work/sweep" "$work"
 # rliable's own aggregate views (IQM, its stratified bootstrap interval, the probability of
 # improvement, the performance profile) on the per-seed numbers that uwhunt's test
 # (src/learn/aggregate/tests.rs) checks its functions against: both meet in one file.

@@ -258,8 +258,33 @@ def whatif_check(rerun: str, uwhunt: str, calm: str, work: str) -> None:
           f"{[round(max(g), 3) for g in episodes]} m; rrd verified")
 
 
+def sweep_check(rerun: str, uwhunt: str, sweep_dir: str, work: str) -> None:
+    """A sweep's sweep.rrd (issue 24): it verifies, holds the dose-response series of every
+    treatment that has a capture rate (mean, min and max over seeds), and a second report of the
+    same directory writes a file that compares equal."""
+    rrd = Path(sweep_dir) / "sweep.rrd"
+    run(rerun, "rrd", "verify", str(rrd))
+    listing = run(rerun, "rrd", "print", str(rrd))
+    paths = set(re.findall(r" - (/[^ ]+)", listing))
+    report = json.loads((Path(sweep_dir) / "report.json").read_text())
+    teams = sorted({c["treatment"] for c in report["cells"] if c["response"] == "capture_rate"})
+    assert teams, f"{sweep_dir}: no capture-rate cells"
+    for t in teams:
+        for part in ("mean", "min", "max"):
+            assert any(re.fullmatch(rf"/dose/[^/]+/capture_rate/{re.escape(t)}/{part}", p) for p in paths), \
+                f"{rrd}: no /dose/*/capture_rate/{t}/{part} among {sorted(paths)[:20]}"
+    first = Path(work) / "sweep.first.rrd"
+    first.write_bytes(rrd.read_bytes())
+    run(uwhunt, "sweep", "report", "--out", sweep_dir)
+    run(rerun, "rrd", "compare", str(first), str(rrd))
+    print(f"ok sweep {sweep_dir}: sweep.rrd verified, the dose-response series of {teams}, two reports compare equal")
+
+
 if __name__ == "__main__":
-    if sys.argv[1] == "--paper":
+    if sys.argv[1] == "--sweep":
+        # --sweep RERUN UWHUNT SWEEP_DIR WORK
+        sweep_check(*sys.argv[2:6])
+    elif sys.argv[1] == "--paper":
         paper(*sys.argv[2:6])
     elif sys.argv[1] == "--whatif":
         # --whatif RERUN UWHUNT CALM.mcap WORK

@@ -297,6 +297,19 @@ fn describe(g: &Grid, threads: Option<usize>) {
     let core_h = (runs as f64 * train_s
         + act_episodes * probe.slots_per_episode / probe.act_slots_per_s)
         / 3600.0;
+    if runs == 0 {
+        eprintln!(
+            "sweep: {refs} units, reference sets only (no training); estimated {core_h:.3} \
+             core-hours (probe here: {:.0} slots/s acting, {:.0} slots per episode){}",
+            probe.act_slots_per_s,
+            probe.slots_per_episode,
+            threads.map_or(String::new(), |t| format!(
+                ", about {:.2} h wall on {t} threads",
+                core_h / t as f64
+            )),
+        );
+        return;
+    }
     let (what, cells, shared) = match g.sweep.as_deref() {
         Some(s) => (
             "sweep",

@@ -413,7 +413,7 @@ pub fn write_plan(dir: &Path, g: &Grid) -> Result<Vec<String>, PaperError> {
         if let Ok(entries) = std::fs::read_dir(dir) {
             for e in entries.flatten() {
                 let name = e.file_name().to_string_lossy().into_owned();
-                if ["report.md", "report.json", "paper.rrd"].contains(&name.as_str())
+                if ["report.md", "report.json", "paper.rrd", "sweep.rrd"].contains(&name.as_str())
                     || ((name.starts_with("fig3-") || name.starts_with("dose-"))
                         && name.ends_with(".svg"))
                 {

@@ -15,6 +15,8 @@ mod rrd;
 pub mod run;
 pub mod segments;
 #[cfg(feature = "rerun")]
+pub mod sweep;
+#[cfg(feature = "rerun")]
 pub mod train;
 
 #[cfg(feature = "rerun")]

@@ -178,6 +178,8 @@ fn a_planted_factor_did_not_act_and_its_hypotheses_are_not_testable() {
     // A dose-response figure per numeric factor, its rate axis on [0, 1].
     let svg = std::fs::read_to_string(dir.join("d/dose-delay-collision_rate.svg")).expect("svg");
     assert!(svg.contains("<svg") && svg.contains("pursuit"));
+    // With the Rerun exporter, the same series in sweep.rrd (check_rrd.py --sweep reads it).
+    assert_eq!(dir.join("d/sweep.rrd").is_file(), cfg!(feature = "rerun"));
 }
 
 #[test]

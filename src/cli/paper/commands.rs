@@ -215,12 +215,20 @@ pub(super) fn cmd_all(args: &GridArgs, dir: &Path, jobs: Option<usize>, json: bo
 
 /// Prints a written report: its markdown (or its JSON) and where it went.
 pub(super) fn print_report(r: &Report, json: bool, wall: Option<(f64, usize)>) -> Result<()> {
-    if r.rrd.is_none() && !r.sweep {
-        eprintln!(
-            "note: built without the `rerun` feature, so no paper.rrd; `uwhunt export {}` from a \
-             build with it writes one",
-            r.dir.display()
-        );
+    if r.rrd.is_none() && !cfg!(feature = "rerun") {
+        if r.sweep {
+            eprintln!(
+                "note: built without the `rerun` feature, so no sweep.rrd; `uwhunt sweep report \
+                 --out {}` from a build with it writes one",
+                r.dir.display()
+            );
+        } else {
+            eprintln!(
+                "note: built without the `rerun` feature, so no paper.rrd; `uwhunt export {}` \
+                 from a build with it writes one",
+                r.dir.display()
+            );
+        }
     }
     if json {
         outln!("{}", r.json)?;

@@ -198,6 +198,52 @@ fn draw_line(chart: &mut Chart, l: &Line, color: RGBColor) -> Option<()> {
     Some(())
 }
 
+/// Writes `sweep.rrd`: the dose-response series of every numeric factor and drawn response
+/// (needs the `rerun` feature; None without it, or without a numeric factor).
+#[cfg(feature = "rerun")]
+pub(super) fn write_rrd(
+    dir: &Path,
+    s: &Sweep,
+    d: &Data,
+    plan_digest: &str,
+) -> Result<Option<std::path::PathBuf>, PaperError> {
+    use crate::export::sweep::{DoseSeries, export_sweep};
+    let mut series = Vec::new();
+    for (fi, f) in s.exp.factors.iter().enumerate() {
+        let Some(x) = f.values() else { continue };
+        for r in DRAWN {
+            for l in lines(s, d, r, fi, &x) {
+                series.push(DoseSeries {
+                    factor: f.name.clone(),
+                    response: r.name().into(),
+                    treatment: l.label,
+                    points: l.points,
+                });
+            }
+        }
+    }
+    if series.is_empty() {
+        return Ok(None);
+    }
+    let out = dir.join("sweep.rrd");
+    export_sweep(&out, plan_digest, &series).map_err(|e| PaperError::Step {
+        what: format!("cannot write {}", out.display()),
+        source: Box::new(e),
+    })?;
+    Ok(Some(out))
+}
+
+/// Without the `rerun` feature there is no sweep.rrd.
+#[cfg(not(feature = "rerun"))]
+pub(super) fn write_rrd(
+    _: &Path,
+    _: &Sweep,
+    _: &Data,
+    _: &str,
+) -> Result<Option<std::path::PathBuf>, PaperError> {
+    Ok(None)
+}
+
 /// Writes `dose-{factor}-{response}.svg` for every numeric factor and drawn response; returns
 /// (title, file name) of each.
 pub(super) fn write_figures(

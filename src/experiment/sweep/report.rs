@@ -207,6 +207,7 @@ pub fn report(dir: &Path, g: &Grid) -> Result<Report, PaperError> {
     let aggs = analysis::aggregates(&s.exp, &data);
     let cells = cell_rows(s, &data);
     let figures = super::plots::write_figures(dir, s, &data)?;
+    let rrd = super::plots::write_rrd(dir, s, &data, &g.plan.plan_digest)?;
     let md = markdown(g, s, &checks, &judged, &cells, &aggs, &figures);
     let out = SweepOutput {
         experiment: &s.exp.name,
@@ -246,7 +247,7 @@ pub fn report(dir: &Path, g: &Grid) -> Result<Report, PaperError> {
         md,
         json,
         dir: dir.to_path_buf(),
-        rrd: None,
+        rrd,
         runs: g.runs(),
         cells: g.cells.len() - s.conditions.len(),
         seeds: s.exp.seeds.len(),
