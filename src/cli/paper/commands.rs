@@ -192,10 +192,23 @@ pub(super) fn cmd_all(args: &GridArgs, dir: &Path, jobs: Option<usize>, json: bo
     }
     // From here on, as `paper run` and `paper report`: the grid of the plan read back.
     let g = Grid::read(dir)?;
-    let todo: Vec<PlanUnit> = pending(dir, &g).into_iter().map(|(u, _)| u).collect();
+    run_pending(&g, dir, |_| threads, json, "paper")
+}
+
+/// Runs every unit of `g` not complete in `dir` on `threads(pending units)` threads, then writes and prints the
+/// report (`paper` and `sweep` alike; `what` names the command in the notes).
+pub(super) fn run_pending(
+    g: &Grid,
+    dir: &Path,
+    threads: impl FnOnce(usize) -> usize,
+    json: bool,
+    what: &str,
+) -> Result<()> {
+    let todo: Vec<PlanUnit> = pending(dir, g).into_iter().map(|(u, _)| u).collect();
+    let threads = threads(todo.len());
     if todo.len() < g.plan.units.len() {
         eprintln!(
-            "paper: {} of {} units already complete in {}; running the other {}",
+            "{what}: {} of {} units already complete in {}; running the other {}",
             g.plan.units.len() - todo.len(),
             g.plan.units.len(),
             dir.display(),
@@ -206,10 +219,10 @@ pub(super) fn cmd_all(args: &GridArgs, dir: &Path, jobs: Option<usize>, json: bo
     let total: u64 = todo.iter().map(|u| g.unit_episodes(u)).sum();
     let bar = episode_bar(total);
     bar.set_message(format!("{} units on {threads} threads", todo.len()));
-    run_units(dir, &g, &todo, threads, &bar)?;
+    run_units(dir, g, &todo, threads, &bar)?;
     bar.finish_and_clear();
     let wall_s = wall.elapsed().as_secs_f64();
-    let r = report(dir, &g)?;
+    let r = report(dir, g)?;
     print_report(&r, json, Some((wall_s, threads)))
 }
 

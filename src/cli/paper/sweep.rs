@@ -232,24 +232,7 @@ pub fn run(args: SweepArgs) -> Result<()> {
     }
 }
 
-/// Every unit not complete on `jobs` threads, then the report.
+/// Every unit not complete on `jobs` threads (at most one per pending unit), then the report.
 fn run_all(g: &Grid, dir: &Path, jobs: Option<usize>, json: bool) -> Result<()> {
-    let todo: Vec<PlanUnit> = pending(dir, g).into_iter().map(|(u, _)| u).collect();
-    let threads = threads(jobs, todo.len());
-    if todo.len() < g.plan.units.len() {
-        eprintln!(
-            "sweep: {} of {} units already complete in {}; running the other {}",
-            g.plan.units.len() - todo.len(),
-            g.plan.units.len(),
-            dir.display(),
-            todo.len()
-        );
-    }
-    let wall = std::time::Instant::now();
-    let bar = episode_bar(todo.iter().map(|u| g.unit_episodes(u)).sum());
-    bar.set_message(format!("{} units on {threads} threads", todo.len()));
-    run_units(dir, g, &todo, threads, &bar)?;
-    bar.finish_and_clear();
-    let wall_s = wall.elapsed().as_secs_f64();
-    print_report(&report(dir, g)?, json, Some((wall_s, threads)))
+    run_pending(g, dir, |todo| threads(jobs, todo), json, "sweep")
 }
