@@ -11,14 +11,7 @@ use super::analysis::Data;
 use super::{Response, Sweep};
 use crate::experiment::paper::{PaperError, write};
 
-const PALETTE: [RGBColor; 6] = [
-    RGBColor(31, 119, 180),
-    RGBColor(255, 127, 14),
-    RGBColor(44, 160, 44),
-    RGBColor(214, 39, 40),
-    RGBColor(148, 103, 189),
-    RGBColor(140, 86, 75),
-];
+use crate::learn::paper::plots::PALETTE;
 
 /// The responses drawn against each numeric factor.
 const DRAWN: [Response; 4] = [

@@ -20,7 +20,8 @@ pub struct Series {
     pub seeds: Vec<Vec<f64>>,
 }
 
-const PALETTE: [RGBColor; 6] = [
+/// The colours of the report figures (the sweep's dose-response figures use them too).
+pub const PALETTE: [RGBColor; 6] = [
     RGBColor(31, 119, 180),
     RGBColor(255, 127, 14),
     RGBColor(44, 160, 44),
