@@ -332,6 +332,17 @@ pub struct DqnCfg {
     /// their bytes.
     #[serde(default, skip_serializing_if = "Mixer::is_none")]
     pub mixer: Mixer,
+    /// QMIX's embedding: the mixing layer's units (PyMARL's `mixing_embed_dim`). Used only
+    /// under `mixer = "qmix"`; left out of the canonical form at its default, 16. A departure
+    /// from PyMARL's 32, which is sized for StarCraft teams of up to 27 agents: for 3 UUVs
+    /// the hypernetworks at 32 cost more multiply-adds than the agents' network, and training
+    /// ran at 0.57 times the plain DQN's slots per second against 0.75 at 16 (`uwhunt bench
+    /// --nn`, issue 26's bound being 1 / 1.5).
+    #[serde(
+        default = "default_mixing_embed",
+        skip_serializing_if = "is_default_mixing_embed"
+    )]
+    pub mixing_embed: u32,
     /// n-step returns (a departure from Algorithm 1 when above 1): a transition's target is
     /// sum_{k<n} gamma^k r_k + gamma^n Q(s_n), shorter and without bootstrap at an episode's
     /// end. 1 (the paper's): one-step.
@@ -387,6 +398,14 @@ fn default_preset() -> DqnPreset {
     DqnPreset::Paper
 }
 
+fn default_mixing_embed() -> u32 {
+    16
+}
+
+fn is_default_mixing_embed(e: &u32) -> bool {
+    *e == default_mixing_embed()
+}
+
 fn default_n_step() -> u32 {
     1
 }
@@ -405,6 +424,7 @@ impl Default for DqnCfg {
             greedy_ramp_episodes: 1000,
             double_dqn: true,
             mixer: Mixer::None,
+            mixing_embed: default_mixing_embed(),
             n_step: default_n_step(),
             grad_clip_norm: 10.0,
             learning_starts: 1000,

@@ -321,6 +321,7 @@ fn game_and_dqn(c: &Config) -> Result<(), ConfigError> {
         return Err(range_err("dqn.target_update_steps", 0, ">= 1"));
     }
     within("dqn.target_tau", d.target_tau, 0.0, 1.0)?;
+    within("dqn.mixing_embed", f64::from(d.mixing_embed), 1.0, 512.0)?;
     if d.steps_per_slot > 64 {
         return Err(range_err("dqn.steps_per_slot", d.steps_per_slot, "0 to 64"));
     }

@@ -25,21 +25,25 @@
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-use super::nn::{Adam, Backprop, Grads, Loss, Mlp, Trace, loss_and_grad_into};
+use super::nn::{Adam, Backprop, Grads, Loss, Mlp, Trace, loss_and_grad_into, polyak};
 use crate::config::{Config, DqnCfg, LossKind, ObservationKind};
 use crate::core::policy::{Observation, Policy};
 use crate::core::rng::{RUN_SCOPE, Stream};
 use crate::core::vehicle::{Command, VehicleParams};
 
+mod episode;
 mod learner;
 mod memory;
 mod mixer;
 mod model;
+mod qmix;
 
+pub use episode::*;
 pub use learner::*;
 pub use memory::*;
 pub use mixer::*;
 pub use model::*;
+pub use qmix::*;
 
 /// Number of actions: {-a_max, 0, +a_max} x {-1, -1/2, 0, 1/2, 1} x the turn range.
 pub const NUM_ACTIONS: usize = 15;
@@ -186,12 +190,20 @@ pub enum Role {
 
 impl Role {
     /// The transitions stored together per slot for value decomposition: the UUVs' number
-    /// under `dqn.mixer = "vdn"` for the hunters, 0 otherwise (a learning target learns alone).
-    pub fn vdn_group(self, cfg: &Config) -> usize {
+    /// under `dqn.mixer = "vdn"` or `"qmix"` for the hunters, 0 otherwise (a learning target
+    /// learns alone).
+    pub fn team_group(self, cfg: &Config) -> usize {
         match (self, cfg.dqn.mixer) {
-            (Role::Hunters, crate::config::Mixer::Vdn) => cfg.scenario.num_uuvs as usize,
+            (Role::Hunters, crate::config::Mixer::Vdn | crate::config::Mixer::Qmix) => {
+                cfg.scenario.num_uuvs as usize
+            }
             _ => 0,
         }
+    }
+
+    /// Whether this role's learner mixes with QMIX (the hunters under `dqn.mixer = "qmix"`).
+    pub fn qmix(self, cfg: &Config) -> bool {
+        self == Role::Hunters && cfg.dqn.mixer == crate::config::Mixer::Qmix
     }
 
     fn stream(self, name: &'static str) -> String {
@@ -250,22 +262,56 @@ pub fn bootstrap_value(target_q: &[f32], online_q: Option<&[f32]>) -> f32 {
 /// before scaling. The squares are summed in f64 in a fixed order (layer by layer, weights
 /// then biases, in index order), so the result is the same on every instruction set.
 pub fn clip_global_norm(g: &mut Grads<f32>, max_norm: f64) -> f64 {
+    clip_global_norm_all(&mut [g], max_norm)
+}
+
+/// [`clip_global_norm`] over several networks' gradients together (the agents' and QMIX's
+/// mixer, as PyMARL clips): one norm. The first network's squares are summed as
+/// [`clip_global_norm`] sums them; every later network's, vector by vector (layer by layer,
+/// weights then biases), each vector in eight partial sums (element j into sum j mod 8,
+/// combined as ((s0 + s1) + (s2 + s3)) + ((s4 + s5) + (s6 + s7))) added to the running sum: a
+/// fixed layout, the same bits everywhere, and the plain DQN's sum unchanged.
+pub fn clip_global_norm_all(gs: &mut [&mut Grads<f32>], max_norm: f64) -> f64 {
     let mut sum = 0.0f64;
-    for v in g.w.iter().chain(g.b.iter()) {
-        for &x in v {
-            sum += f64::from(x) * f64::from(x);
+    for (n, g) in gs.iter().enumerate() {
+        for v in g.w.iter().chain(g.b.iter()) {
+            if n == 0 {
+                for &x in v {
+                    sum += f64::from(x) * f64::from(x);
+                }
+            } else {
+                sum += squares_in_eight(v);
+            }
         }
     }
     let norm = sum.sqrt();
     if max_norm > 0.0 && norm > max_norm {
         let scale = (max_norm / norm) as f32;
-        for v in g.w.iter_mut().chain(g.b.iter_mut()) {
-            for x in v.iter_mut() {
-                *x *= scale;
+        for g in gs.iter_mut() {
+            for v in g.w.iter_mut().chain(g.b.iter_mut()) {
+                for x in v.iter_mut() {
+                    *x *= scale;
+                }
             }
         }
     }
     norm
+}
+
+/// The sum of squares of `v` in f64, in eight partial sums (see [`clip_global_norm_all`]).
+fn squares_in_eight(v: &[f32]) -> f64 {
+    let mut s = [0.0f64; 8];
+    let chunks = v.chunks_exact(8);
+    let rest = chunks.remainder();
+    for c in chunks {
+        for j in 0..8 {
+            s[j] += f64::from(c[j]) * f64::from(c[j]);
+        }
+    }
+    for (j, &x) in rest.iter().enumerate() {
+        s[j] += f64::from(x) * f64::from(x);
+    }
+    ((s[0] + s[1]) + (s[2] + s[3])) + ((s[4] + s[5]) + (s[6] + s[7]))
 }
 
 /// The evaluation-time hunters' policy: greedy (epsilon 0) on a trained model. It observes

@@ -388,6 +388,9 @@ mod tests {
         let (mem, same) = groups("dqn.mixer=vdn");
         assert_eq!((mem.capacity, mem.len % 3), (4095, 0));
         assert!(mem.len > 30 && same);
+        let (mem, same) = groups("dqn.mixer=qmix");
+        assert_eq!((mem.capacity, mem.len % 3), (4095, 0));
+        assert!(mem.len > 30 && same);
         let (mem, same) = groups("dqn.mixer=none");
         assert_eq!(mem.capacity, 4097);
         assert!(!same);
@@ -420,6 +423,7 @@ mod tests {
             "dqn.uuv_position_scale_m=20",
             "reward.individual_progress=true",
             "dqn.mixer=vdn",
+            "dqn.mixer=qmix",
             "dqn.target_tau=0.05",
         ] {
             let (t, _) = trained(&small_with(&[opt]));
@@ -427,6 +431,14 @@ mod tests {
                 t.learner.state.net, base.learner.state.net,
                 "{opt} is ignored"
             );
+            // QMIX's mixer trains (and only QMIX has one).
+            let fresh = LearnerState::new(&small_with(&[opt])).qmix;
+            let q = &t.learner.state.qmix;
+            assert_eq!(q.is_some(), opt == "dqn.mixer=qmix", "{opt}");
+            if let (Some(q), Some(fresh)) = (q, fresh) {
+                assert_ne!(q.mixer, fresh.mixer, "the mixer does not learn");
+                assert_ne!(q.adam, fresh.adam);
+            }
         }
         // The separation term (UUVs spawn 17 m apart, inside 30 m) changes the rewards.
         let (t, eps) = trained(&small_with(&["reward.w_sep=100", "reward.separation_m=30"]));
@@ -458,7 +470,12 @@ mod tests {
     /// stopping.
     #[test]
     fn resuming_with_every_option_on_is_seamless() {
-        for extra in ["dqn.mixer=none", "dqn.mixer=vdn", "dqn.target_tau=0.05"] {
+        for extra in [
+            "dqn.mixer=none",
+            "dqn.mixer=vdn",
+            "dqn.mixer=qmix",
+            "dqn.target_tau=0.05",
+        ] {
             resuming_is_seamless(extra);
         }
     }

@@ -397,6 +397,9 @@ fn mutated_models_and_checkpoints_never_panic() {
     }
 }
 
+/// The mixers whose models every instruction set must train alike.
+const MIXERS: [&str; 2] = ["vdn", "qmix"];
+
 /// `UWHUNT_ISA` forces the kernels' path: every path the CPU has trains the same model file;
 /// an unknown name, or a path the CPU lacks, is refused with exit 2 and the reason.
 #[test]
@@ -405,13 +408,18 @@ fn uwhunt_isa_forces_a_path_with_the_same_bytes_and_refuses_bad_names() {
     use uwhunt::learn::nn::isa::Isa;
     let dir = scratch("learn-isa");
     let run = |isa: &str, out: &str| {
-        let mut args = vec!["train", "-o", out, "--checkpoint-every", "0"];
+        let mut args: Vec<String> = ["train", "-o", out, "--checkpoint-every", "0"]
+            .map(String::from)
+            .to_vec();
         for s in SMALL {
-            args.extend(["--set", s]);
+            args.extend(["--set".to_string(), s.to_string()]);
         }
-        // VDN (dqn.mixer) sums the agents' Q before the loss: its own arithmetic, on every path.
-        if out.starts_with("vdn") {
-            args.extend(["--set", "dqn.mixer=vdn"]);
+        // VDN and QMIX (dqn.mixer) mix the agents' Q before the loss: their own arithmetic
+        // (QMIX's hypernetworks on the GEMM kernels), on every path.
+        for mixer in MIXERS {
+            if out.starts_with(mixer) {
+                args.extend(["--set".to_string(), format!("dqn.mixer={mixer}")]);
+            }
         }
         Command::new(env!("CARGO_BIN_EXE_uwhunt"))
             .args(&args)
@@ -423,9 +431,14 @@ fn uwhunt_isa_forces_a_path_with_the_same_bytes_and_refuses_bad_names() {
     let o = run("auto", "auto.uwm");
     ok(&o);
     let want = std::fs::read(dir.join("auto.uwm")).expect("model");
-    ok(&run("auto", "vdn-auto.uwm"));
-    let want_vdn = std::fs::read(dir.join("vdn-auto.uwm")).expect("model");
-    assert_ne!(want, want_vdn, "dqn.mixer is ignored");
+    let mut want_mixed = Vec::new();
+    for mixer in MIXERS {
+        ok(&run("auto", &format!("{mixer}-auto.uwm")));
+        let bytes = std::fs::read(dir.join(format!("{mixer}-auto.uwm"))).expect("model");
+        assert_ne!(want, bytes, "dqn.mixer={mixer} is ignored");
+        want_mixed.push(bytes);
+    }
+    assert_ne!(want_mixed[0], want_mixed[1], "QMIX trains as VDN");
     for p in Isa::ALL {
         let out = format!("{}.uwm", p.name());
         let o = run(p.name(), &out);
@@ -436,12 +449,14 @@ fn uwhunt_isa_forces_a_path_with_the_same_bytes_and_refuses_bad_names() {
                 want,
                 "{p}: another model"
             );
-            let vdn = format!("vdn-{}.uwm", p.name());
-            ok(&run(p.name(), &vdn));
-            assert!(
-                std::fs::read(dir.join(&vdn)).expect("model") == want_vdn,
-                "{p}: another VDN model"
-            );
+            for (mixer, want_mixed) in MIXERS.iter().zip(&want_mixed) {
+                let out = format!("{mixer}-{}.uwm", p.name());
+                ok(&run(p.name(), &out));
+                assert!(
+                    &std::fs::read(dir.join(&out)).expect("model") == want_mixed,
+                    "{p}: another {mixer} model"
+                );
+            }
         } else {
             assert_eq!(o.status.code(), Some(2), "{p}");
             let err = String::from_utf8_lossy(&o.stderr);

@@ -3,24 +3,6 @@
 
 use super::*;
 
-/// Per-episode learning statistics.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
-pub struct EpisodeLearning {
-    pub gradient_steps: u32,
-    pub loss_sum: f64,
-    pub abs_q_sum: f64,
-    pub q_count: u64,
-}
-
-impl EpisodeLearning {
-    pub fn mean_loss(&self) -> Option<f64> {
-        (self.gradient_steps > 0).then(|| self.loss_sum / f64::from(self.gradient_steps))
-    }
-    pub fn mean_abs_q(&self) -> Option<f64> {
-        (self.q_count > 0).then(|| self.abs_q_sum / self.q_count as f64)
-    }
-}
-
 /// Everything a learner carries from one episode to the next: what a checkpoint holds.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct LearnerState {
@@ -32,6 +14,10 @@ pub struct LearnerState {
     pub learn_steps: u64,
     /// Transitions stored so far.
     pub transitions: u64,
+    /// QMIX's mixer (`dqn.mixer = "qmix"`); absent otherwise, and then left out of the
+    /// checkpoint, so the plain DQN's and VDN's checkpoints keep their bytes.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub qmix: Option<QmixState>,
 }
 
 impl LearnerState {
@@ -45,7 +31,7 @@ impl LearnerState {
         let d = observation_len(cfg.dqn.observation, cfg.scenario.num_uuvs as usize);
         // Under VDN the memory holds whole slots: its capacity rounded down to a multiple of
         // the group (at least one group).
-        let capacity = match role.vdn_group(cfg) {
+        let capacity = match role.team_group(cfg) {
             0 => cfg.dqn.memory as usize,
             m => (cfg.dqn.memory as usize / m).max(1) * m,
         };
@@ -56,6 +42,7 @@ impl LearnerState {
             memory: ReplayMemory::new(capacity, d),
             learn_steps: 0,
             transitions: 0,
+            qmix: role.qmix(cfg).then(|| QmixState::new(cfg)),
         }
     }
 }
@@ -90,6 +77,8 @@ pub(super) struct Scratch {
     next_row: Vec<Option<usize>>,
     /// VDN's per-group buffers.
     vdn: VdnScratch<f32>,
+    /// QMIX's buffers (under QMIX).
+    qmix: Option<QmixScratch>,
 }
 
 /// The training-time hunters' policy: epsilon-greedy on the shared network, storing every
@@ -110,8 +99,8 @@ pub struct Learner {
     pending: Vec<NStepQueue>,
     pub episode: EpisodeLearning,
     work: Scratch,
-    /// VDN: the transitions of one slot stored and sampled together (the UUVs' number); 0:
-    /// independent transitions.
+    /// VDN and QMIX: the transitions of one slot stored and sampled together (the UUVs'
+    /// number); 0: independent transitions.
     group: usize,
 }
 
@@ -142,8 +131,9 @@ impl Learner {
                 online_next: Trace::default(),
                 next_row: Vec::new(),
                 vdn: VdnScratch::default(),
+                qmix: state.qmix.as_ref().map(|q| QmixScratch::new(&q.mixer)),
             },
-            group: role.vdn_group(cfg),
+            group: role.team_group(cfg),
             state,
             cfg: cfg.dqn.clone(),
             scale: ObsScale::new(cfg),
@@ -245,7 +235,20 @@ impl Learner {
             LossKind::Mse => Loss::Mse,
             LossKind::Huber => Loss::Huber,
         };
-        let (l, grad) = if self.group == 0 {
+        let (l, grad) = if let (Some(q), Some(qw)) = (&st.qmix, &mut w.qmix) {
+            // A group's rows are consecutive, so the batch's states are its groups' states.
+            let l = qmix_loss_and_grad_into(
+                loss,
+                &q.mixer,
+                &w.trace.output,
+                NUM_ACTIONS,
+                &w.selected,
+                &w.s,
+                &w.target,
+                qw,
+            );
+            (l, &qw.bp.q_grad)
+        } else if self.group == 0 {
             let l = loss_and_grad_into(
                 loss,
                 &w.trace.output,
@@ -270,17 +273,27 @@ impl Learner {
         st.net
             .backward_into(&w.s, &w.trace, &w.selected, grad, &mut w.bp);
         if self.cfg.grad_clip_norm > 0.0 {
-            clip_global_norm(&mut w.bp.grads, self.cfg.grad_clip_norm);
+            let mut all = vec![&mut w.bp.grads];
+            all.extend(w.qmix.as_mut().map(|q| &mut q.grads));
+            clip_global_norm_all(&mut all, self.cfg.grad_clip_norm);
         }
         st.adam.step(&mut st.net, &w.bp.grads);
+        if let (Some(q), Some(qw)) = (&mut st.qmix, &w.qmix) {
+            q.adam.step(&mut q.mixer, &qw.grads);
+        }
         st.learn_steps += 1;
-        if self.cfg.target_tau > 0.0 {
-            polyak(&mut st.target, &st.net, self.cfg.target_tau as f32);
-        } else if st
+        let tau = self.cfg.target_tau as f32;
+        let copy = st
             .learn_steps
-            .is_multiple_of(u64::from(self.cfg.target_update_steps))
-        {
-            st.target.clone_from(&st.net);
+            .is_multiple_of(u64::from(self.cfg.target_update_steps));
+        let mut pairs = vec![(&mut st.target, &st.net)];
+        pairs.extend(st.qmix.as_mut().map(|q| (&mut q.target, &q.mixer)));
+        for (target, net) in pairs {
+            if tau > 0.0 {
+                polyak(target, net, tau);
+            } else if copy {
+                target.clone_from(net);
+            }
         }
         let e = &mut self.episode;
         e.gradient_steps += 1;
@@ -372,6 +385,21 @@ impl Learner {
                 };
                 w.target.push(y);
             }
+        } else if let Some(q) = &st.qmix {
+            // Every agent's bootstrap value (0 at an episode's end, where none is used), then
+            // the target mixer on the groups' next states.
+            let mut values = std::mem::take(&mut w.qmix.as_mut().expect("QMIX's buffers").next_values);
+            values.clear();
+            values.extend((0..w.idx.len()).map(|k| {
+                if st.memory.terminal[w.idx[k]] {
+                    0.0
+                } else {
+                    value(w, k)
+                }
+            }));
+            let qw = w.qmix.as_mut().expect("QMIX's buffers");
+            qw.next_values = values;
+            qmix_targets(&st.memory, &q.target, self.group, discount, &w.idx, qw, &mut w.target);
         } else {
             // A group's transitions share the team's reward and their end.
             let m = self.group;
@@ -389,17 +417,6 @@ impl Learner {
         w.selected.clear();
         w.selected
             .extend(w.idx.iter().map(|&i| st.memory.actions[i] as usize));
-    }
-}
-
-/// Polyak's update: every target weight moves `tau` of the way to the online one,
-/// t + tau (n - t) in f32, element by element (no fused multiply-add: the same bits on every
-/// machine).
-fn polyak(target: &mut Mlp<f32>, net: &Mlp<f32>, tau: f32) {
-    for (t, n) in target.layers.iter_mut().zip(&net.layers) {
-        for (x, &y) in t.w.iter_mut().zip(&n.w).chain(t.b.iter_mut().zip(&n.b)) {
-            *x += tau * (y - *x);
-        }
     }
 }
 

@@ -54,6 +54,8 @@ pub trait Real:
     fn sqrt(self) -> Self;
     /// `self * a + b` with one rounding.
     fn mul_add(self, a: Self, b: Self) -> Self;
+    /// `exp(self) - 1` (libm's, the same bits on every machine).
+    fn expm1(self) -> Self;
     fn abs(self) -> Self {
         if self < Self::zero() { -self } else { self }
     }
@@ -74,6 +76,9 @@ impl Real for f32 {
     }
     fn sqrt(self) -> Self {
         libm::sqrtf(self)
+    }
+    fn expm1(self) -> Self {
+        libm::expm1f(self)
     }
     #[inline(always)]
     fn mul_add(self, a: Self, b: Self) -> Self {
@@ -96,6 +101,9 @@ impl Real for f64 {
     }
     fn sqrt(self) -> Self {
         libm::sqrt(self)
+    }
+    fn expm1(self) -> Self {
+        libm::expm1(self)
     }
     #[inline(always)]
     fn mul_add(self, a: Self, b: Self) -> Self {

@@ -114,3 +114,14 @@ impl<T: Real> Adam<T> {
         }
     }
 }
+
+/// Polyak's update: every target weight moves `tau` of the way to the online one,
+/// `t + tau (n - t)`, element by element (no fused multiply-add: the same bits on every
+/// machine).
+pub fn polyak<T: Real>(target: &mut Mlp<T>, net: &Mlp<T>, tau: T) {
+    for (t, n) in target.layers.iter_mut().zip(&net.layers) {
+        for (x, &y) in t.w.iter_mut().zip(&n.w).chain(t.b.iter_mut().zip(&n.b)) {
+            *x = *x + tau * (y - *x);
+        }
+    }
+}
