@@ -10,10 +10,11 @@
 # Usage: tools/tune-dqn.sh OUT_DIR SEED... -- KEY=VALUE...
 #   tools/tune-dqn.sh out/tune/paper 1000 1001 1002 --
 #   tools/tune-dqn.sh out/tune/double 1000 1001 1002 -- dqn.double_dqn=true dqn.learning_starts=1000
-# EPISODES=N changes the training length (5000 by default).
+# EPISODES=N changes the training length (5000 by default). UWHUNT_BIN=PATH runs that binary
+# instead of building one (a queue of studies then runs one program even while the tree changes).
 set -euo pipefail
 cd "$(dirname "$0")/.."
-[ $# -ge 2 ] || { sed -n 2,14p "$0"; exit 2; }
+[ $# -ge 2 ] || { sed -n 2,16p "$0"; exit 2; }
 dir="$1"
 shift
 seeds=()
@@ -26,8 +27,12 @@ done
 sets=()
 for s in "$@"; do sets+=(--set "$s"); done
 episodes="${EPISODES:-5000}"
-cargo build --quiet --locked --release --no-default-features --bin uwhunt
-bin="$PWD/target/release/uwhunt"
+if [ -n "${UWHUNT_BIN:-}" ]; then
+  bin="$UWHUNT_BIN"
+else
+  cargo build --quiet --locked --release --no-default-features --bin uwhunt
+  bin="$PWD/target/release/uwhunt"
+fi
 mkdir -p "$dir"
 run() {
   local s="$1"
