@@ -61,6 +61,9 @@ message! {
         pub age_scale_s: f64,
         /// `dqn.uuv_position_scale_m` of the training (0: R1); absent from the file when 0.
         pub uuv_position_scale_m: f64 => omitted_when_empty,
+        /// `dqn.agent_id` of the training: the hunters' observation ends with a one-hot of the
+        /// UUV's index; absent from the file when false.
+        pub agent_id: bool => omitted_when_empty,
         pub episodes_trained: u32,
         /// The full config of the training run (canonical TOML).
         pub config_toml: String,

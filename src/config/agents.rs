@@ -376,6 +376,12 @@ pub struct DqnCfg {
     /// input. 0 (the paper's): R1, like the target's. A target's observation always uses R1.
     #[serde(default)]
     pub uuv_position_scale_m: f64,
+    /// The agent's index in its observation (issue 26; a departure from SPEC 10 when on, as
+    /// PyMARL's `obs_agent_id`): a UUV's observation ends with a one-hot of its index (M
+    /// values), so the shared network can give the UUVs different roles. A learning target's
+    /// observation never has it. false (the paper's): left out of the canonical form.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub agent_id: bool,
     /// Training episodes.
     pub episodes: u32,
     /// Every slot of every this-many-th training episode is recorded (0: none).
@@ -434,6 +440,7 @@ impl Default for DqnCfg {
             steps_per_slot: 1,
             age_scale_s: 10.0,
             uuv_position_scale_m: 0.0,
+            agent_id: false,
             episodes: 5000,
             record_every: 100,
             checkpoint_every: 500,

@@ -22,7 +22,7 @@ use crate::core::policy::Policy;
 use crate::core::rng::Stream;
 use crate::core::world::{Episode, RunAccumulator, Sim, Sink, SlotResult};
 use crate::learn::dqn::{
-    ModelError, NUM_ACTIONS, ObsScale, action_command, observation_len, observe,
+    ModelError, NUM_ACTIONS, ObsScale, action_command, input_len, observation_len, observe,
 };
 use crate::msg::{Command, EpisodeEnd, Message, Outcome};
 use crate::policies::Registry;
@@ -173,7 +173,7 @@ impl Env {
 
     /// The length of each UUV's observation.
     pub fn observation_len(&self) -> usize {
-        observation_len(self.scale.kind, self.sim.num_uuvs)
+        input_len(self.scale.kind, self.sim.num_uuvs, self.scale.agent_id)
     }
 
     /// Starts an episode: episode 0 of `seed`'s run, or without a seed the run's next one.

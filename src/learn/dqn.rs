@@ -77,6 +77,12 @@ pub fn observation_len(kind: ObservationKind, num_uuvs: usize) -> usize {
     4 + per * num_uuvs
 }
 
+/// Length of the hunters' network input: the observation, then with `dqn.agent_id` a one-hot
+/// of the UUV's index (M values). A learning target's input is the observation alone.
+pub fn input_len(kind: ObservationKind, num_uuvs: usize, agent_id: bool) -> usize {
+    observation_len(kind, num_uuvs) + if agent_id { num_uuvs } else { 0 }
+}
+
 /// Scales of the observation: positions by R1 (the other UUVs' in a UUV's observation by
 /// `uuv_position_scale_m` when it is above 0), velocities by V1, ages by `age_scale_s`.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -86,6 +92,8 @@ pub struct ObsScale {
     pub max_speed_mps: f64,
     pub age_scale_s: f64,
     pub uuv_position_scale_m: f64,
+    /// `dqn.agent_id`: a UUV's observation ends with a one-hot of its index.
+    pub agent_id: bool,
 }
 
 impl ObsScale {
@@ -96,6 +104,7 @@ impl ObsScale {
             max_speed_mps: cfg.uuv.max_speed_kn * crate::config::KNOT_MPS,
             age_scale_s: cfg.dqn.age_scale_s,
             uuv_position_scale_m: cfg.dqn.uuv_position_scale_m,
+            agent_id: cfg.dqn.agent_id,
         }
     }
 }
@@ -147,6 +156,9 @@ pub fn observe(obs: &Observation, sc: &ObsScale, out: &mut Vec<f32>) {
             ]);
         }
     }
+    if sc.agent_id && obs.node < obs.num_uuvs {
+        out.extend((0..obs.num_uuvs).map(|i| if i == obs.node { 1.0 } else { 0.0 }));
+    }
 }
 
 /// Index of the largest value; the first one on ties (a fixed rule, so greedy choices are
@@ -161,12 +173,14 @@ pub fn argmax(q: &[f32]) -> usize {
     best
 }
 
-/// The layer sizes of the Q-network for a config.
+/// The layer sizes of the hunters' Q-network for a config.
 pub fn layer_sizes(cfg: &Config) -> Vec<usize> {
-    let mut sizes = vec![observation_len(
-        cfg.dqn.observation,
-        cfg.scenario.num_uuvs as usize,
-    )];
+    layer_sizes_for(cfg, Role::Hunters)
+}
+
+/// The layer sizes of `role`'s Q-network ([`Role::input_len`] inputs).
+pub fn layer_sizes_for(cfg: &Config, role: Role) -> Vec<usize> {
+    let mut sizes = vec![role.input_len(cfg)];
     sizes.extend(cfg.dqn.hidden.iter().map(|&h| h as usize));
     sizes.push(NUM_ACTIONS);
     sizes
@@ -201,6 +215,16 @@ impl Role {
         }
     }
 
+    /// The length of this role's network input ([`input_len`] for the hunters, the
+    /// observation alone for a learning target).
+    pub fn input_len(self, cfg: &Config) -> usize {
+        let m = cfg.scenario.num_uuvs as usize;
+        match self {
+            Role::Hunters => input_len(cfg.dqn.observation, m, cfg.dqn.agent_id),
+            Role::Target => observation_len(cfg.dqn.observation, m),
+        }
+    }
+
     /// Whether this role's learner mixes with QMIX (the hunters under `dqn.mixer = "qmix"`).
     pub fn qmix(self, cfg: &Config) -> bool {
         self == Role::Hunters && cfg.dqn.mixer == crate::config::Mixer::Qmix
@@ -231,7 +255,7 @@ pub fn initial_network(cfg: &Config) -> Mlp<f32> {
 /// A fresh network of `role` (the target's from the `target-net-init` stream).
 pub fn initial_network_for(cfg: &Config, role: Role) -> Mlp<f32> {
     let mut rng = Stream::new(cfg.run.seed, RUN_SCOPE, &role.stream("net-init"));
-    Mlp::new(&layer_sizes(cfg), |fan_in| {
+    Mlp::new(&layer_sizes_for(cfg, role), |fan_in| {
         let bound = 1.0 / libm::sqrt(fan_in as f64);
         rng.uniform(-bound, bound) as f32
     })
@@ -345,6 +369,7 @@ impl DqnPolicy {
                 kind: model.observation,
                 age_scale_s: model.age_scale_s,
                 uuv_position_scale_m: model.uuv_position_scale_m,
+                agent_id: model.agent_id,
                 ..ObsScale::new(cfg)
             },
             scratch: Vec::new(),
@@ -558,5 +583,21 @@ mod tests {
         assert_eq!(t0.len(), 25);
         assert_eq!((t0[4], t0[11], t0[18]), (r1(-40.0), r1(-32.0), r1(-40.0)));
         assert_eq!((t0[5], t0[12], t0[19]), (0.0, 0.0, r1(-16.0)));
+        // dqn.agent_id: each UUV's observation ends with the one-hot of its index, after the
+        // same 25 values; the target's has none.
+        let mut sc_id = sc;
+        sc_id.agent_id = true;
+        for node in 0..3 {
+            let (mut without, mut with) = (Vec::new(), Vec::new());
+            observe(&obs(node), &sc, &mut without);
+            observe(&obs(node), &sc_id, &mut with);
+            assert_eq!(with.len(), input_len(ObservationKind::DelayAware, 3, true));
+            assert_eq!(with[..25], without[..]);
+            let hot: Vec<f32> = (0..3).map(|i| if i == node { 1.0 } else { 0.0 }).collect();
+            assert_eq!(with[25..], hot[..]);
+        }
+        let mut t_id = Vec::new();
+        observe(&obs(3), &sc_id, &mut t_id);
+        assert_eq!(t_id, t0);
     }
 }

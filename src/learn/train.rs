@@ -425,6 +425,7 @@ mod tests {
             "dqn.mixer=vdn",
             "dqn.mixer=qmix",
             "dqn.target_tau=0.05",
+            "dqn.agent_id=true",
         ] {
             let (t, _) = trained(&small_with(&[opt]));
             assert_ne!(
@@ -475,6 +476,7 @@ mod tests {
             "dqn.mixer=vdn",
             "dqn.mixer=qmix",
             "dqn.target_tau=0.05",
+            "dqn.agent_id=true",
         ] {
             resuming_is_seamless(extra);
         }

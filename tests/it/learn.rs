@@ -669,3 +669,42 @@ fn paper_against_a_learning_target() {
     .expect("loads");
     assert!(m.target_net.is_some());
 }
+
+/// `dqn.agent_id` (issue 26): the hunters' network reads the observation and a one-hot of the
+/// UUV's index (25 + 3 inputs), the model file says so, and `eval` and `record` drive it (they
+/// observe as it was trained: without the index its first layer would not fit); a learning
+/// target's network never reads the index; a model whose flag is cleared is refused.
+#[test]
+fn the_agent_index_reaches_the_network_the_model_and_its_policies() {
+    let dir = scratch("learn-agent-id");
+    let mut args = vec!["train", "-o", "m.uwm", "--checkpoint-every", "0"];
+    for s in SMALL {
+        args.extend(["--set", s]);
+    }
+    args.extend(["--set", "dqn.agent_id=true", "--set", "policy.target=dqn"]);
+    ok(&uwhunt(&args, &dir));
+    let bytes = std::fs::read(dir.join("m.uwm")).expect("model");
+    let model = Model::from_bytes(&bytes).expect("reads back");
+    assert!(model.agent_id);
+    assert_eq!(model.net.layers[0].inputs, 28);
+    assert_eq!(model.target_net.as_ref().expect("a target").layers[0].inputs, 25);
+    let o = uwhunt(
+        &[
+            "eval", "--model", "m.uwm", "--episodes", "3", "--set", "policy.target=dqn", "--json",
+        ],
+        &dir,
+    );
+    ok(&o);
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("--json is JSON");
+    assert_eq!(v["episodes"], 3);
+    let rec = [
+        "record", "--model", "m.uwm", "--episodes", "2", "--set", "policy.target=dqn", "-o",
+        "r.mcap",
+    ];
+    ok(&uwhunt(&rec, &dir));
+    ok(&uwhunt(&["replay", "r.mcap"], &dir));
+    let mut wrong = model;
+    wrong.agent_id = false;
+    let err = Model::from_bytes(&wrong.to_bytes()).expect_err("the network does not fit");
+    assert!(err.to_string().contains("28 inputs"), "{err}");
+}

@@ -28,7 +28,7 @@ impl LearnerState {
     /// A fresh learner of `role`.
     pub fn new_for(cfg: &Config, role: Role) -> LearnerState {
         let net = initial_network_for(cfg, role);
-        let d = observation_len(cfg.dqn.observation, cfg.scenario.num_uuvs as usize);
+        let d = role.input_len(cfg);
         // Under VDN the memory holds whole slots: its capacity rounded down to a multiple of
         // the group (at least one group).
         let capacity = match role.team_group(cfg) {

@@ -56,6 +56,7 @@ impl Model {
             num_uuvs: cfg.scenario.num_uuvs,
             age_scale_s: cfg.dqn.age_scale_s,
             uuv_position_scale_m: cfg.dqn.uuv_position_scale_m,
+            agent_id: cfg.dqn.agent_id,
             episodes_trained,
             config_toml: cfg.to_canonical_toml(),
             net: net.clone(),
@@ -133,9 +134,10 @@ impl Model {
     }
 
     fn check_shape(&self) -> Result<(), ModelError> {
-        Self::check_net(&self.net, self.observation, self.num_uuvs)?;
+        let m = self.num_uuvs as usize;
+        Self::check_net(&self.net, input_len(self.observation, m, self.agent_id))?;
         if let Some(t) = &self.target_net {
-            Self::check_net(t, self.observation, self.num_uuvs)
+            Self::check_net(t, observation_len(self.observation, m))
                 .map_err(|e| ModelError::Shape(format!("target network: {e}")))?;
         }
         if !(self.age_scale_s.is_finite() && self.age_scale_s > 0.0) {
@@ -149,12 +151,7 @@ impl Model {
         Ok(())
     }
 
-    fn check_net(
-        net: &Mlp<f32>,
-        observation: ObservationKind,
-        num_uuvs: u32,
-    ) -> Result<(), ModelError> {
-        let want = observation_len(observation, num_uuvs as usize);
+    fn check_net(net: &Mlp<f32>, want: usize) -> Result<(), ModelError> {
         let layers = &net.layers;
         if layers.is_empty() {
             return Err(ModelError::Shape("no layers".into()));

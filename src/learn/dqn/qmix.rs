@@ -46,7 +46,7 @@ impl QmixState {
     /// linear default, from the run's `mixer-init` stream; biases zero).
     pub fn new(cfg: &Config) -> QmixState {
         let m = cfg.scenario.num_uuvs as usize;
-        let d = observation_len(cfg.dqn.observation, m);
+        let d = Role::Hunters.input_len(cfg);
         let e = cfg.dqn.mixing_embed as usize;
         let mut rng = Stream::new(cfg.run.seed, RUN_SCOPE, "mixer-init");
         let mixer = mixer_layers(m * d, m, e, |fan_in| {
