@@ -437,6 +437,9 @@ mod tests {
             let q = &t.learner.state.qmix;
             assert_eq!(q.is_some(), opt == "dqn.mixer=qmix", "{opt}");
             if let (Some(q), Some(fresh)) = (q, fresh) {
+                // The mixer reads the three UUVs' observations, nothing else.
+                let d = super::super::dqn::Role::Hunters.input_len(&small());
+                assert_eq!(q.mixer.layers[0].inputs, 3 * d);
                 assert_ne!(q.mixer, fresh.mixer, "the mixer does not learn");
                 assert_ne!(q.adam, fresh.adam);
             }
