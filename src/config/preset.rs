@@ -4,8 +4,9 @@ use serde::{Deserialize, Serialize};
 
 /// The seeds the tuned preset's settings were chosen on (issue 11's tuning discipline): a
 /// report on the tuned preset should use other seeds, and `uwhunt paper` says so when it does
-/// not.
-pub const TUNING_SEEDS: std::ops::RangeInclusive<u64> = 1000..=1009;
+/// not. 1000-1009 chose (issues 11 and 26); 1010-1019 held out issue 26's winner's-curse check
+/// (docs/tuning-26.md), so they are tuning seeds too.
+pub const TUNING_SEEDS: std::ops::RangeInclusive<u64> = 1000..=1019;
 
 /// A named set of the learner's settings (`dqn.preset`, issue 11). A preset gives the keys of
 /// [`DqnPreset::KEYS`] their values; keys the config sets itself win over the preset's.
