@@ -298,6 +298,7 @@ mod tests {
             grad_clip_norm: 0.0,
             learning_starts: 0,
             uuv_position_scale_m: 0.0,
+            agent_id: false,
             ..want.dqn
         };
         want.reward.escape_penalty = None;

@@ -22,7 +22,7 @@ use crate::core::policy::Policy;
 use crate::core::rng::Stream;
 use crate::core::world::{Episode, RunAccumulator, Sim, Sink, SlotResult};
 use crate::learn::dqn::{
-    ModelError, NUM_ACTIONS, ObsScale, action_command, input_len, observation_len, observe,
+    ModelError, NUM_ACTIONS, ObsScale, action_command, observation_len, observe,
 };
 use crate::msg::{Command, EpisodeEnd, Message, Outcome};
 use crate::policies::Registry;
@@ -140,7 +140,13 @@ impl Env {
         Ok(Env {
             target: Registry::new(&scripted, None)?,
             sim: Sim::new(&cfg),
-            scale: ObsScale::new(&cfg),
+            // The environment's observation is the paper's, never with `dqn.agent_id`'s
+            // one-hot: that is a feature of uwhunt's learner, and an external learner adds its
+            // own (the agent's name says which UUV it is).
+            scale: ObsScale {
+                agent_id: false,
+                ..ObsScale::new(&cfg)
+            },
             cfg,
             next_episode: 0,
             t0_ns: 0,
@@ -173,7 +179,7 @@ impl Env {
 
     /// The length of each UUV's observation.
     pub fn observation_len(&self) -> usize {
-        input_len(self.scale.kind, self.sim.num_uuvs, self.scale.agent_id)
+        observation_len(self.scale.kind, self.sim.num_uuvs)
     }
 
     /// Starts an episode: episode 0 of `seed`'s run, or without a seed the run's next one.
@@ -537,6 +543,12 @@ mod tests {
         let obs = e.reset(Some(3)).expect("not recording");
         assert_eq!(obs.len(), m + 1);
         assert_eq!(obs[m].len(), e.observation_len());
+        // The environment's observations are the paper's whatever dqn.agent_id says (the
+        // one-hot is uwhunt's learner's): the same bits with it on.
+        cfg.dqn.agent_id = true;
+        let mut with_id = Env::new(&cfg).expect("a target driven from outside");
+        assert_eq!(with_id.observation_len(), 25);
+        assert_eq!(with_id.reset(Some(3)).expect("not recording"), obs);
         assert!(matches!(
             e.step(&vec![0; m]),
             Err(EnvError::ActionCount { got, want }) if got == m && want == m + 1

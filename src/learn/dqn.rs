@@ -555,6 +555,7 @@ mod tests {
         };
         let mut sc = ObsScale::new(&Config::default());
         sc.uuv_position_scale_m = 0.0;
+        sc.agent_id = false;
         let (mut plain, mut scaled) = (Vec::new(), Vec::new());
         observe(&obs(0), &sc, &mut plain);
         let mut sc20 = sc;
