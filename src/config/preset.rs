@@ -17,7 +17,8 @@ pub enum DqnPreset {
     /// from the first episode, an escape worth payoff.a.
     Paper,
     /// The default: chosen on the tuning seeds 1000-1003 and checked on 1004-1009 (see the
-    /// README and the issue-11 note), never on the report seeds 1-10. Departures from Algorithm 1: a replay memory of
+    /// README and the issue-11 note), kept by issue 26's study on 1000-1019
+    /// (docs/tuning-26.md), never on the report seeds 1-10. Departures from Algorithm 1: a replay memory of
     /// 100 000 transitions, learning from 1 000, Double DQN targets, gradient-norm clipping at
     /// 10, a greedy probability ramped from 0.1 to 0.95 over the first 1 000 episodes; and in
     /// the reward an escape penalised like a collision (-30), each UUV paid its own progress
