@@ -687,10 +687,20 @@ fn the_agent_index_reaches_the_network_the_model_and_its_policies() {
     let model = Model::from_bytes(&bytes).expect("reads back");
     assert!(model.agent_id);
     assert_eq!(model.net.layers[0].inputs, 28);
-    assert_eq!(model.target_net.as_ref().expect("a target").layers[0].inputs, 25);
+    assert_eq!(
+        model.target_net.as_ref().expect("a target").layers[0].inputs,
+        25
+    );
     let o = uwhunt(
         &[
-            "eval", "--model", "m.uwm", "--episodes", "3", "--set", "policy.target=dqn", "--json",
+            "eval",
+            "--model",
+            "m.uwm",
+            "--episodes",
+            "3",
+            "--set",
+            "policy.target=dqn",
+            "--json",
         ],
         &dir,
     );
@@ -698,7 +708,14 @@ fn the_agent_index_reaches_the_network_the_model_and_its_policies() {
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("--json is JSON");
     assert_eq!(v["episodes"], 3);
     let rec = [
-        "record", "--model", "m.uwm", "--episodes", "2", "--set", "policy.target=dqn", "-o",
+        "record",
+        "--model",
+        "m.uwm",
+        "--episodes",
+        "2",
+        "--set",
+        "policy.target=dqn",
+        "-o",
         "r.mcap",
     ];
     ok(&uwhunt(&rec, &dir));

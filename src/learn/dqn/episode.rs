@@ -19,4 +19,3 @@ impl EpisodeLearning {
         (self.q_count > 0).then(|| self.abs_q_sum / self.q_count as f64)
     }
 }
-

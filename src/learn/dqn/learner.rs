@@ -388,7 +388,8 @@ impl Learner {
         } else if let Some(q) = &st.qmix {
             // Every agent's bootstrap value (0 at an episode's end, where none is used), then
             // the target mixer on the groups' next states.
-            let mut values = std::mem::take(&mut w.qmix.as_mut().expect("QMIX's buffers").next_values);
+            let mut values =
+                std::mem::take(&mut w.qmix.as_mut().expect("QMIX's buffers").next_values);
             values.clear();
             values.extend((0..w.idx.len()).map(|k| {
                 if st.memory.terminal[w.idx[k]] {
@@ -399,7 +400,15 @@ impl Learner {
             }));
             let qw = w.qmix.as_mut().expect("QMIX's buffers");
             qw.next_values = values;
-            qmix_targets(&st.memory, &q.target, self.group, discount, &w.idx, qw, &mut w.target);
+            qmix_targets(
+                &st.memory,
+                &q.target,
+                self.group,
+                discount,
+                &w.idx,
+                qw,
+                &mut w.target,
+            );
         } else {
             // A group's transitions share the team's reward and their end.
             let m = self.group;

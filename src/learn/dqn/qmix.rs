@@ -64,7 +64,12 @@ impl QmixState {
 /// A mixer's two layers for states of length `s`, `m` agents and `e` units: the
 /// hypernetworks `s -> (m + 3) e`, then V's output `e -> 1` (not chained), weights from
 /// `init(fan_in)` in that order (as [`Mlp::new`]), biases zero.
-pub fn mixer_layers<T: Real>(s: usize, m: usize, e: usize, mut init: impl FnMut(usize) -> T) -> Mlp<T> {
+pub fn mixer_layers<T: Real>(
+    s: usize,
+    m: usize,
+    e: usize,
+    mut init: impl FnMut(usize) -> T,
+) -> Mlp<T> {
     let mut mixer = Mlp::new(&[s, (m + 3) * e], &mut init);
     let v = Mlp::new(&[e, 1], &mut init);
     mixer.layers.extend(v.layers);
@@ -124,7 +129,13 @@ fn relu<T: Real>(x: T) -> T {
 /// agents in node order). Per group: `z[e] = b1[e]`, plus `q[i] |W1[i][e]|` for i ascending;
 /// `Q_tot = sum over e ascending of |w2[e]| elu(z[e])`, then plus V (`v_0`, plus `v[e] relu(.)`
 /// for e ascending).
-pub fn mix_forward<T: Real>(mixer: &Mlp<T>, states: &[T], q: &[T], groups: usize, tr: &mut MixTrace<T>) {
+pub fn mix_forward<T: Real>(
+    mixer: &Mlp<T>,
+    states: &[T],
+    q: &[T],
+    groups: usize,
+    tr: &mut MixTrace<T>,
+) {
     let sh = MixShape::of(mixer);
     let (m, e, w) = (sh.agents, sh.embed, sh.width());
     let hyper = &mixer.layers[0];
@@ -275,14 +286,26 @@ fn group_backward<T: Real>(
     for k in 0..e {
         dh_w2[k] = gt * act[k] * abs_slope(h_w2[k]);
         // d elu / dz: 1 above 0, exp(z) = elu(z) + 1 below.
-        let slope = if z[k] > T::zero() { T::one() } else { act[k] + T::one() };
+        let slope = if z[k] > T::zero() {
+            T::one()
+        } else {
+            act[k] + T::one()
+        };
         dz[k] = gt * h_w2[k].abs() * slope;
         dh_b1[k] = dz[k];
         gv_w[k] = gv_w[k] + gt * relu(h_v[k]);
-        dh_v[k] = if h_v[k] > T::zero() { gt * vw[k] } else { T::zero() };
+        dh_v[k] = if h_v[k] > T::zero() {
+            gt * vw[k]
+        } else {
+            T::zero()
+        };
     }
     let q_grad = &mut bp.q_grad[g * m..(g + 1) * m];
-    for (i, (hi, dhi)) in h_w1.chunks_exact(e).zip(dh_w1.chunks_exact_mut(e)).enumerate() {
+    for (i, (hi, dhi)) in h_w1
+        .chunks_exact(e)
+        .zip(dh_w1.chunks_exact_mut(e))
+        .enumerate()
+    {
         for ((d, &hk), &dzk) in dhi.iter_mut().zip(hi).zip(dz.iter()) {
             *d = dzk * q[i] * abs_slope(hk);
         }
@@ -343,8 +366,12 @@ pub fn qmix_loss_and_grad_into(
 ) -> f32 {
     let groups = target.len();
     w.q.clear();
-    w.q
-        .extend(selected.iter().enumerate().map(|(r, &a)| output[r * outputs + a]));
+    w.q.extend(
+        selected
+            .iter()
+            .enumerate()
+            .map(|(r, &a)| output[r * outputs + a]),
+    );
     mix_forward(mixer, states, &w.q, groups, &mut w.online);
     w.zeros.clear();
     w.zeros.resize(groups, 0);
@@ -380,7 +407,13 @@ pub fn qmix_targets(
         w.next_states
             .extend_from_slice(&memory.next_states[i * d..(i + 1) * d]);
     }
-    mix_forward(target_mixer, &w.next_states, &w.next_values, groups, &mut w.target);
+    mix_forward(
+        target_mixer,
+        &w.next_states,
+        &w.next_values,
+        groups,
+        &mut w.target,
+    );
     for g in 0..groups {
         let i = idx[g * m];
         let r = memory.rewards[i];
@@ -453,14 +486,21 @@ mod tests {
                 mix_forward(mixer, &states, q, groups, &mut tr);
                 let mut g = Vec::new();
                 let zeros = vec![0; groups];
-                (loss_and_grad_into(loss, &tr.q_tot, 1, &zeros, &target, &mut g), tr, g)
+                (
+                    loss_and_grad_into(loss, &tr.q_tot, 1, &zeros, &target, &mut g),
+                    tr,
+                    g,
+                )
             };
             let (_, tr, team_grad) = team_loss(&mixer, &q);
             let mut grads = Backprop::new(&mixer).grads;
             let mut bp = MixBackprop::default();
             mix_backward(&mixer, &states, &q, &tr, &team_grad, &mut grads, &mut bp);
             let worst = worst_fd_error(&mut mixer, &grads, |n| team_loss(n, &q).0);
-            assert!(worst < 1e-5, "{loss:?}: mixer, worst relative error {worst:e}");
+            assert!(
+                worst < 1e-5,
+                "{loss:?}: mixer, worst relative error {worst:e}"
+            );
             let h = 1e-6;
             for i in 0..q.len() {
                 let (mut up, mut down) = (q.clone(), q.clone());
@@ -468,9 +508,16 @@ mod tests {
                 down[i] -= h;
                 let fd = (team_loss(&mixer, &up).0 - team_loss(&mixer, &down).0) / (2.0 * h);
                 let err = (fd - bp.q_grad[i]).abs() / fd.abs().max(1e-3);
-                assert!(err < 1e-5, "{loss:?}: dL/dq[{i}] {} against {fd}", bp.q_grad[i]);
+                assert!(
+                    err < 1e-5,
+                    "{loss:?}: dL/dq[{i}] {} against {fd}",
+                    bp.q_grad[i]
+                );
             }
-            assert!(bp.q_grad.iter().all(|&g| g != 0.0), "every agent gets a gradient");
+            assert!(
+                bp.q_grad.iter().all(|&g| g != 0.0),
+                "every agent gets a gradient"
+            );
         }
     }
 }
