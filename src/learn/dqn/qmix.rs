@@ -440,7 +440,7 @@ mod tests {
 
     /// For random mixers and states, every mixing weight is non-negative: raising any one
     /// agent's Q never lowers Q_tot, and dQ_tot/dq_i (the backward pass at dL/dQ_tot = 1) is
-    /// >= 0 for every agent. A mixer without the absolute values would fail (its hypernetworks'
+    /// non-negative for every agent. A mixer without the absolute values would fail (its hypernetworks'
     /// raw outputs are of both signs here, checked).
     #[test]
     fn qmix_mixing_weights_are_non_negative_for_any_input() {
