@@ -24,6 +24,17 @@ def fmt(t):
     return f"{t[0]:.3f} [{t[1]:.3f}, {t[2]:.3f}]"
 
 
+def row(name, rows):
+    """One table row: seeds meeting the target, then capture, collision and escape rates."""
+    rng = random.Random(26)
+    cap = [r["capture_rate"] for r in rows]
+    col = [r["collisions"] / r["episodes"] for r in rows]
+    esc = [r["escapes"] / r["episodes"] for r in rows]
+    ok = sum(1 for c, k in zip(cap, col) if c >= 0.9 and k <= 0.05)
+    return (f"| {name} | {ok} of {len(rows)} | {fmt(boot(cap, rng))} | {fmt(boot(col, rng))} | "
+            f"{fmt(boot(esc, rng))} |")
+
+
 def main(argv):
     seeds = list(range(1000, 1010))
     per_seed = False
@@ -46,26 +57,12 @@ def main(argv):
     print("|---|---|---|---|---|")
     pursuit = None
     for name, d in dirs:
-        rng = random.Random(26)
         rows = [json.load(open(f"{d}/eval{s}.json")) for s in seeds]
-        n = [r["episodes"] for r in rows]
-        cap = [r["capture_rate"] for r in rows]
-        col = [r["collisions"] / e for r, e in zip(rows, n)]
-        esc = [r["escapes"] / e for r, e in zip(rows, n)]
-        ok = sum(1 for c, k in zip(cap, col) if c >= 0.9 and k <= 0.05)
-        print(f"| {name} | {ok} of {len(rows)} | {fmt(boot(cap, rng))} | {fmt(boot(col, rng))} | "
-              f"{fmt(boot(esc, rng))} |")
+        print(row(name, rows))
         if pursuit is None:
             pursuit = rows
-    rng = random.Random(26)
-    pv = [r["vs"] for r in pursuit]
-    pn = [v.get("episodes", r["episodes"]) for v, r in zip(pv, pursuit)]
-    pc = [v["capture_rate"] for v in pv]
-    pk = [v["collisions"] / e for v, e in zip(pv, pn)]
-    pe = [v["escapes"] / e for v, e in zip(pv, pn)]
-    pok = sum(1 for c, k in zip(pc, pk) if c >= 0.9 and k <= 0.05)
-    print(f"| pursuit (same episodes) | {pok} of {len(pv)} | {fmt(boot(pc, rng))} | "
-          f"{fmt(boot(pk, rng))} | {fmt(boot(pe, rng))} |")
+    # Pursuit's outcomes on the same seeds and episodes (each eval's "vs" part).
+    print(row("pursuit (same episodes)", [r["vs"] for r in pursuit]))
     if per_seed:
         for name, d in dirs:
             print(f"\n**{name}**, seed by seed\n")
