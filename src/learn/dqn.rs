@@ -25,7 +25,7 @@
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-use super::nn::{Adam, Backprop, Grads, Loss, Mlp, Trace, loss_and_grad_into, polyak};
+use super::nn::{Adam, Backprop, Grads, Loss, Mlp, Trace, loss_and_grad_into, update_target};
 use crate::config::{Config, DqnCfg, LossKind, ObservationKind};
 use crate::core::policy::{Observation, Policy};
 use crate::core::rng::{RUN_SCOPE, Stream};

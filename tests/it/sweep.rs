@@ -136,14 +136,19 @@ expect = "increase"
     )
 }
 
+/// Runs experiment `text` (as DIR/e.toml) into DIR/d at two jobs; its standard output.
+fn sweep_file(dir: &std::path::Path, text: &str) -> String {
+    std::fs::write(dir.join("e.toml"), text).expect("write");
+    ok(&uwhunt(
+        &["sweep", "e.toml", "--out", "d", "--jobs", "2"],
+        dir,
+    ))
+}
+
 #[test]
 fn a_planted_factor_did_not_act_and_its_hypotheses_are_not_testable() {
     let dir = scratch("sweep-checks");
-    std::fs::write(dir.join("e.toml"), pursuit_file("increase", "1..=10")).expect("write");
-    let out = ok(&uwhunt(
-        &["sweep", "e.toml", "--out", "d", "--jobs", "2"],
-        &dir,
-    ));
+    let out = sweep_file(&dir, &pursuit_file("increase", "1..=10"));
     assert!(out.contains("**Factor `delay`: acts.**"), "{out}");
     assert!(
         out.contains("**Factor `planted`: did not act here.**"),
@@ -216,11 +221,7 @@ versus = "random"
 response = "capture_rate"
 expect = "increase"
 "#;
-    std::fs::write(dir.join("e.toml"), file).expect("write");
-    let out = ok(&uwhunt(
-        &["sweep", "e.toml", "--out", "d", "--jobs", "2"],
-        &dir,
-    ));
+    let out = sweep_file(&dir, file);
     assert!(out.contains("This experiment has no factor"), "{out}");
     assert!(
         out.contains("- none: one condition, the base config."),

@@ -99,19 +99,16 @@ pub(super) fn nn_figures(cfg: &crate::config::Config, repeat: u32) -> Result<NnF
 /// spell of the machine falls on every mixer.
 fn mixer_figures(cfg: &crate::config::Config) -> Result<Vec<(crate::config::Mixer, f64)>> {
     use crate::config::Mixer;
-    use crate::learn::train::{Trainer, training_config};
     let mixers = [Mixer::None, Mixer::Vdn, Mixer::Qmix];
     let mut trainers = Vec::new();
     for mixer in mixers {
         let mut c = cfg.clone();
         c.dqn.mixer = mixer;
-        c.dqn.episodes = WARM_EPISODES + TRAIN_EPISODES;
-        let mut t = Trainer::new(&training_config(&c));
-        for _ in 0..WARM_EPISODES {
-            t.train_episode(&mut NullSink, false)
-                .expect("NullSink never fails");
-        }
-        trainers.push((t, 0.0f64, 0u64));
+        trainers.push((
+            warmed_trainer(&c, WARM_EPISODES, TRAIN_EPISODES),
+            0.0f64,
+            0u64,
+        ));
     }
     for _ in 0..MIXER_ROUNDS {
         for (t, seconds, slots) in trainers.iter_mut() {
@@ -141,6 +138,23 @@ const MIXER_ROUNDS: u32 = 5;
 const WARM_EPISODES: u32 = 40;
 const TRAIN_EPISODES: u32 = 30;
 
+/// A trainer of `cfg` for `warm_episodes + train_episodes` episodes, the first
+/// `warm_episodes` of them trained (untimed).
+fn warmed_trainer(
+    cfg: &crate::config::Config,
+    warm_episodes: u32,
+    train_episodes: u32,
+) -> crate::learn::train::Trainer {
+    let mut c = cfg.clone();
+    c.dqn.episodes = warm_episodes + train_episodes;
+    let mut t = crate::learn::train::Trainer::new(&crate::learn::train::training_config(&c));
+    for _ in 0..warm_episodes {
+        t.train_episode(&mut NullSink, false)
+            .expect("NullSink never fails");
+    }
+    t
+}
+
 /// DQN training (SPEC 10 defaults, the paper scenario) with one gradient step per slot:
 /// (seconds, slots, gradient steps) of `train_episodes` episodes after `warm_episodes`
 /// untimed ones, and the memory's length when the timing starts.
@@ -149,14 +163,7 @@ fn train_figures(
     warm_episodes: u32,
     train_episodes: u32,
 ) -> Result<(f64, u64, u64, usize)> {
-    let mut train_cfg = cfg.clone();
-    train_cfg.dqn.episodes = warm_episodes + train_episodes;
-    let train_cfg = crate::learn::train::training_config(&train_cfg);
-    let mut t = crate::learn::train::Trainer::new(&train_cfg);
-    for _ in 0..warm_episodes {
-        t.train_episode(&mut NullSink, false)
-            .expect("NullSink never fails");
-    }
+    let mut t = warmed_trainer(cfg, warm_episodes, train_episodes);
     let memory_len = t.state_view().learner.memory.len;
     let mut train_slots = 0u64;
     let mut train_steps = 0u64;

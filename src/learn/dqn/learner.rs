@@ -29,7 +29,7 @@ impl LearnerState {
     pub fn new_for(cfg: &Config, role: Role) -> LearnerState {
         let net = initial_network_for(cfg, role);
         let d = role.input_len(cfg);
-        // Under VDN the memory holds whole slots: its capacity rounded down to a multiple of
+        // Under VDN and QMIX the memory holds whole slots: its capacity rounded down to a multiple of
         // the group (at least one group).
         let capacity = match role.team_group(cfg) {
             0 => cfg.dqn.memory as usize,
@@ -172,8 +172,9 @@ impl Learner {
     }
 
     /// Gives each node's newest decision its reward (`of(node)`); at an episode's end, stores
-    /// every queued decision as a terminal transition. Under VDN the queues are flushed slot by slot (every UUV's oldest first), so the memory
-    /// keeps one slot's transitions together.
+    /// every queued decision as a terminal transition. Under VDN and QMIX the queues are
+    /// flushed slot by slot (every UUV's oldest first), so the memory keeps one slot's
+    /// transitions together.
     fn hand_out(&mut self, of: impl Fn(usize) -> f64, terminal: bool) {
         for node in 0..self.pending.len() {
             self.pending[node].reward(of(node));
@@ -228,7 +229,7 @@ impl Learner {
         self.bootstrap_targets();
         let st = &mut self.state;
         let w = &mut self.work;
-        // Rows of the batch: one per draw, or a slot's group per draw under VDN.
+        // Rows of the batch: one per draw, or a slot's group per draw under VDN and QMIX.
         let b = w.selected.len();
         st.net.forward_into(&w.s, b, &mut w.trace);
         let loss = match self.cfg.loss {
@@ -273,9 +274,13 @@ impl Learner {
         st.net
             .backward_into(&w.s, &w.trace, &w.selected, grad, &mut w.bp);
         if self.cfg.grad_clip_norm > 0.0 {
-            let mut all = vec![&mut w.bp.grads];
-            all.extend(w.qmix.as_mut().map(|q| &mut q.grads));
-            clip_global_norm_all(&mut all, self.cfg.grad_clip_norm);
+            match &mut w.qmix {
+                Some(q) => clip_global_norm_all(
+                    &mut [&mut w.bp.grads, &mut q.grads],
+                    self.cfg.grad_clip_norm,
+                ),
+                None => clip_global_norm(&mut w.bp.grads, self.cfg.grad_clip_norm),
+            };
         }
         st.adam.step(&mut st.net, &w.bp.grads);
         if let (Some(q), Some(qw)) = (&mut st.qmix, &w.qmix) {
@@ -286,14 +291,9 @@ impl Learner {
         let copy = st
             .learn_steps
             .is_multiple_of(u64::from(self.cfg.target_update_steps));
-        let mut pairs = vec![(&mut st.target, &st.net)];
-        pairs.extend(st.qmix.as_mut().map(|q| (&mut q.target, &q.mixer)));
-        for (target, net) in pairs {
-            if tau > 0.0 {
-                polyak(target, net, tau);
-            } else if copy {
-                target.clone_from(net);
-            }
+        update_target(&mut st.target, &st.net, tau, copy);
+        if let Some(q) = &mut st.qmix {
+            update_target(&mut q.target, &q.mixer, tau, copy);
         }
         let e = &mut self.episode;
         e.gradient_steps += 1;

@@ -125,3 +125,13 @@ pub fn polyak<T: Real>(target: &mut Mlp<T>, net: &Mlp<T>, tau: T) {
         }
     }
 }
+
+/// A target network's update after a learning step: Polyak's by `tau` when above 0, else a
+/// copy when `copy` (every `target_update_steps`-th step).
+pub fn update_target<T: Real>(target: &mut Mlp<T>, net: &Mlp<T>, tau: T, copy: bool) {
+    if tau > T::zero() {
+        polyak(target, net, tau);
+    } else if copy {
+        target.clone_from(net);
+    }
+}
