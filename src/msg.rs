@@ -399,6 +399,28 @@ message! {
         /// The learning target's side of the episode (`policy.target = "dqn"`; absent otherwise,
         /// and then absent from the message).
         pub target: Option<TrainTarget> => omitted_when_empty,
+        /// Model selection's validation after this episode (`dqn.select_every`; absent on
+        /// the episodes it does not follow, and when selection is off).
+        pub validation: Option<TrainValidation> => omitted_when_empty,
+    }
+}
+
+message! {
+    /// Model selection's validation (inside `/train/episode`): the greedy network after the
+    /// episode on the validation episodes, and the network selected so far.
+    #[derive(Debug, Clone, PartialEq)]
+    pub struct TrainValidation {
+        /// Validation episodes played (`dqn.select_episodes`).
+        pub episodes: u32,
+        pub captures: u32,
+        pub collisions: u32,
+        pub escapes: u32,
+        /// Capture rate minus collision rate: what selection maximises.
+        pub score: f64,
+        /// Episodes trained by the selected network (this one's when it is the best so far,
+        /// the later one on a tie) and its score.
+        pub best_episode: u32,
+        pub best_score: f64,
     }
 }
 

@@ -382,6 +382,21 @@ pub struct DqnCfg {
     /// observation never has it. false (the paper's): left out of the canonical form.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub agent_id: bool,
+    /// Model selection (issue 26; a departure from Algorithm 1 when on, as Stable-Baselines3's
+    /// `EvalCallback` keeps its best model): every this many training episodes, and at the
+    /// run's end, the greedy network plays `select_episodes` validation episodes against the
+    /// training's target, and the run's model is the network that scored best (see
+    /// [`crate::learn::select`]). 0 (the paper's): the model is the last network. Left out of the
+    /// canonical form at 0.
+    #[serde(default, skip_serializing_if = "is_zero_u32")]
+    pub select_every: u32,
+    /// Validation episodes per selection (used only when `select_every` > 0); left out of the
+    /// canonical form at its default, 100.
+    #[serde(
+        default = "default_select_episodes",
+        skip_serializing_if = "is_default_select_episodes"
+    )]
+    pub select_episodes: u32,
     /// Training episodes.
     pub episodes: u32,
     /// Every slot of every this-many-th training episode is recorded (0: none).
@@ -394,6 +409,18 @@ pub struct DqnCfg {
 
 fn is_zero_f64(x: &f64) -> bool {
     *x == 0.0
+}
+
+fn is_zero_u32(x: &u32) -> bool {
+    *x == 0
+}
+
+fn default_select_episodes() -> u32 {
+    100
+}
+
+fn is_default_select_episodes(n: &u32) -> bool {
+    *n == default_select_episodes()
 }
 
 fn default_greedy_start() -> f64 {
@@ -441,6 +468,8 @@ impl Default for DqnCfg {
             age_scale_s: 10.0,
             uuv_position_scale_m: 0.0,
             agent_id: false,
+            select_every: 0,
+            select_episodes: default_select_episodes(),
             episodes: 5000,
             record_every: 100,
             checkpoint_every: 500,

@@ -108,6 +108,7 @@ pub fn validate(c: &Config) -> Result<(), ConfigError> {
     run_scenario_time(c)?;
     environment(c)?;
     game_and_dqn(c)?;
+    dqn_select(c)?;
     reward_and_payoff(c)
 }
 
@@ -332,6 +333,34 @@ fn game_and_dqn(c: &Config) -> Result<(), ConfigError> {
     }
     if d.kappa_window < 2 {
         return Err(range_err("dqn.kappa_window", d.kappa_window, ">= 2"));
+    }
+    Ok(())
+}
+
+/// Model selection (`dqn.select_every`, `dqn.select_episodes`).
+fn dqn_select(c: &Config) -> Result<(), ConfigError> {
+    let d = &c.dqn;
+    if d.select_every > d.episodes {
+        return Err(range_err(
+            "dqn.select_every",
+            d.select_every,
+            &format!("0 to dqn.episodes = {}", d.episodes),
+        ));
+    }
+    if d.select_episodes == 0 || d.select_episodes > 100_000 {
+        return Err(range_err(
+            "dqn.select_episodes",
+            d.select_episodes,
+            "1 to 100000",
+        ));
+    }
+    if d.select_every > 0 && c.policy.target == super::TargetPolicyKind::Dqn {
+        return Err(ConfigError::Key {
+            path: "dqn.select_every".into(),
+            message: "model selection needs a scripted policy.target: a learning target changes \
+                      between selections, so their scores would not compare"
+                .into(),
+        });
     }
     Ok(())
 }

@@ -362,6 +362,17 @@ impl DqnPolicy {
             .map(|net| DqnPolicy::with_net(cfg, model, net))
     }
 
+    /// The greedy hunters of a network trained under `cfg` itself (model selection's
+    /// validation episodes, before any model file exists).
+    pub fn of_network(cfg: &Config, net: &Mlp<f32>) -> DqnPolicy {
+        DqnPolicy {
+            net: std::sync::Arc::new(net.clone()),
+            scale: ObsScale::new(cfg),
+            scratch: Vec::new(),
+            trace: Trace::default(),
+        }
+    }
+
     fn with_net(cfg: &Config, model: &Model, net: &Mlp<f32>) -> DqnPolicy {
         DqnPolicy {
             net: std::sync::Arc::new(net.clone()),

@@ -5,5 +5,6 @@ pub mod dqn;
 pub mod kendall;
 pub mod nn;
 pub mod paper;
+pub mod select;
 pub mod stats;
 pub mod train;

@@ -12,6 +12,7 @@ use serde::{Deserialize, Serialize};
 
 use super::dqn::{Learner, LearnerState, Model, Role};
 use super::kendall::{Tau, consistency};
+use super::select::{self, Selection};
 use crate::config::{Config, HunterPolicyKind, TargetPolicyKind};
 use crate::core::world::{NullSink, RunAccumulator, Sim, Sink};
 use crate::msg::Message;
@@ -31,6 +32,10 @@ pub struct TrainState {
     /// P_i of every finished episode, per UUV.
     pub payoffs: Vec<Vec<f64>>,
     pub totals: RunAccumulator,
+    /// Model selection's network so far (`dqn.select_every`); absent otherwise, and then absent
+    /// from the checkpoint's bytes too.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub selection: Option<Selection>,
 }
 
 /// A [`TrainState`] by reference: the same serialised form, for writing a checkpoint without
@@ -44,6 +49,8 @@ pub struct TrainStateRef<'a> {
     pub t0_ns: u64,
     pub payoffs: &'a [Vec<f64>],
     pub totals: &'a RunAccumulator,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub selection: Option<&'a Selection>,
 }
 
 impl TrainState {
@@ -55,6 +62,7 @@ impl TrainState {
             t0_ns: self.t0_ns,
             payoffs: &self.payoffs,
             totals: &self.totals,
+            selection: self.selection.as_ref(),
         }
     }
 }
@@ -85,6 +93,7 @@ pub struct Trainer {
     t0_ns: u64,
     payoffs: Vec<Vec<f64>>,
     totals: RunAccumulator,
+    selection: Option<Selection>,
 }
 
 fn finite(x: f64) -> Option<f64> {
@@ -100,7 +109,7 @@ fn split(t: Option<Tau>) -> (Option<f64>, Option<f64>) {
 
 /// The scripted target a training faces (a `dqn` target learns instead: the trainer's
 /// target learner, which a training config with `policy.target = "dqn"` always has).
-fn scripted_target(cfg: &Config) -> Box<dyn crate::core::policy::Policy> {
+pub(super) fn scripted_target(cfg: &Config) -> Box<dyn crate::core::policy::Policy> {
     match crate::core::policy::BaselineTarget::of(cfg.policy.target) {
         Some(b) => b.build(),
         None => Box::new(crate::game::policy::GamePolicy::new(cfg)),
@@ -118,6 +127,7 @@ impl Trainer {
             t0_ns: 0,
             payoffs: vec![Vec::new(); cfg.scenario.num_uuvs as usize],
             totals: RunAccumulator::default(),
+            selection: None,
         };
         Trainer::resume(cfg, state)
     }
@@ -134,6 +144,7 @@ impl Trainer {
             t0_ns: state.t0_ns,
             payoffs: state.payoffs,
             totals: state.totals,
+            selection: state.selection,
         }
     }
 
@@ -150,6 +161,7 @@ impl Trainer {
             t0_ns: self.t0_ns,
             payoffs: self.payoffs.clone(),
             totals: self.totals.clone(),
+            selection: self.selection.clone(),
         }
     }
 
@@ -162,6 +174,7 @@ impl Trainer {
             t0_ns: self.t0_ns,
             payoffs: &self.payoffs,
             totals: &self.totals,
+            selection: self.selection.as_ref(),
         }
     }
 
@@ -220,10 +233,18 @@ impl Trainer {
             }
         };
         let end = summary.end;
-        let msg = self.episode_msg(e, &end, record_slots);
+        let mut msg = self.episode_msg(e, &end, record_slots);
         self.t0_ns += end.t_ns;
         self.totals.add(&end);
         self.next_episode += 1;
+        if select::due(&self.sim.cfg, self.next_episode) {
+            msg.validation = Some(select::validate(
+                &self.sim,
+                &self.learner.state.net,
+                self.next_episode,
+                &mut self.selection,
+            ));
+        }
         if sink.enabled() {
             sink.record(self.t0_ns, Message::TrainEpisode(msg.clone()))?;
         }
@@ -279,6 +300,7 @@ impl Trainer {
                 learn_steps: t.state.learn_steps,
                 memory_len: t.state.memory.len as u32,
             }),
+            validation: None,
         }
     }
 
@@ -287,8 +309,13 @@ impl Trainer {
         self.totals.clone().finish(self.t0_ns)
     }
 
-    /// The model of the network as it is now.
+    /// The model of the network as it is now, or under model selection (`dqn.select_every`)
+    /// the network selected so far (its `episodes_trained` the episodes it had trained when it
+    /// was taken); the last network before the first validation.
     pub fn model(&self) -> Model {
+        if let Some(s) = &self.selection {
+            return Model::from_training(&self.sim.cfg, &s.net, s.episode);
+        }
         Model::from_training_with_target(
             &self.sim.cfg,
             &self.learner.state.net,

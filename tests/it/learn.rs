@@ -397,8 +397,23 @@ fn mutated_models_and_checkpoints_never_panic() {
     }
 }
 
-/// The mixers whose models every instruction set must train alike.
-const MIXERS: [&str; 2] = ["vdn", "qmix"];
+/// The learner variants whose models every instruction set must train alike (name, settings):
+/// VDN and QMIX (dqn.mixer) mix the agents' Q before the loss, with their own arithmetic (QMIX's
+/// hypernetworks on the GEMM kernels); model selection (dqn.select_every) plays validation
+/// episodes with the greedy network and keeps the best (long enough episodes that outcomes
+/// differ).
+const VARIANTS: [(&str, &[&str]); 3] = [
+    ("vdn", &["dqn.mixer=vdn"]),
+    ("qmix", &["dqn.mixer=qmix"]),
+    (
+        "select",
+        &[
+            "dqn.select_every=2",
+            "dqn.select_episodes=4",
+            "scenario.max_slots=300",
+        ],
+    ),
+];
 
 /// `UWHUNT_ISA` forces the kernels' path: every path the CPU has trains the same model file;
 /// an unknown name, or a path the CPU lacks, is refused with exit 2 and the reason.
@@ -414,11 +429,11 @@ fn uwhunt_isa_forces_a_path_with_the_same_bytes_and_refuses_bad_names() {
         for s in SMALL {
             args.extend(["--set".to_string(), s.to_string()]);
         }
-        // VDN and QMIX (dqn.mixer) mix the agents' Q before the loss: their own arithmetic
-        // (QMIX's hypernetworks on the GEMM kernels), on every path.
-        for mixer in MIXERS {
-            if out.starts_with(mixer) {
-                args.extend(["--set".to_string(), format!("dqn.mixer={mixer}")]);
+        for (name, sets) in VARIANTS {
+            if out.starts_with(name) {
+                for s in sets {
+                    args.extend(["--set".to_string(), s.to_string()]);
+                }
             }
         }
         Command::new(env!("CARGO_BIN_EXE_uwhunt"))
@@ -432,10 +447,10 @@ fn uwhunt_isa_forces_a_path_with_the_same_bytes_and_refuses_bad_names() {
     ok(&o);
     let want = std::fs::read(dir.join("auto.uwm")).expect("model");
     let mut want_mixed = Vec::new();
-    for mixer in MIXERS {
-        ok(&run("auto", &format!("{mixer}-auto.uwm")));
-        let bytes = std::fs::read(dir.join(format!("{mixer}-auto.uwm"))).expect("model");
-        assert_ne!(want, bytes, "dqn.mixer={mixer} is ignored");
+    for (name, _) in VARIANTS {
+        ok(&run("auto", &format!("{name}-auto.uwm")));
+        let bytes = std::fs::read(dir.join(format!("{name}-auto.uwm"))).expect("model");
+        assert_ne!(want, bytes, "{name} is ignored");
         want_mixed.push(bytes);
     }
     assert_ne!(want_mixed[0], want_mixed[1], "QMIX trains as VDN");
@@ -449,12 +464,12 @@ fn uwhunt_isa_forces_a_path_with_the_same_bytes_and_refuses_bad_names() {
                 want,
                 "{p}: another model"
             );
-            for (mixer, want_mixed) in MIXERS.iter().zip(&want_mixed) {
-                let out = format!("{mixer}-{}.uwm", p.name());
+            for ((name, _), want_mixed) in VARIANTS.iter().zip(&want_mixed) {
+                let out = format!("{name}-{}.uwm", p.name());
                 ok(&run(p.name(), &out));
                 assert!(
                     &std::fs::read(dir.join(&out)).expect("model") == want_mixed,
-                    "{p}: another {mixer} model"
+                    "{p}: another {name} model"
                 );
             }
         } else {
