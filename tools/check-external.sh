@@ -42,10 +42,11 @@ done
 files+=("$work/fresh.mcap")
 "$bin" record --episodes 1 --substeps --set acoustics.mac=aloha --set scenario.max_slots=40 -o "$work/fresh-substeps.mcap" >/dev/null
 files+=("$work/fresh-substeps.mcap")
-# A training recording (/train/episode, slots of every 2nd episode) and a run of its model
-# (the model embedded in /run/start).
+# A training recording (/train/episode, slots of every 2nd episode, model selection's
+# validation objects after episodes 2 and 4) and a run of its model (the model embedded in
+# /run/start).
 small=(--set dqn.batch=16 --set dqn.memory=64 --set "dqn.hidden=[16, 16]" --set dqn.record_every=2 --set scenario.max_slots=60)
-"$bin" train --episodes 4 "${small[@]}" -o "$work/m.uwm" >/dev/null
+"$bin" train --episodes 4 "${small[@]}" --set dqn.select_every=2 --set dqn.select_episodes=3 -o "$work/m.uwm" >/dev/null
 files+=("$work/m.train.mcap")
 "$bin" record --model "$work/m.uwm" --episodes 2 --set scenario.max_slots=60 -o "$work/dqn-run.mcap" >/dev/null
 files+=("$work/dqn-run.mcap")

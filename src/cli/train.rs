@@ -171,6 +171,15 @@ fn print_summary(
             f(summary.last.kappa_window_a),
             summary.last.learn_steps
         )?;
+        if let Some(v) = &summary.last.validation {
+            outln!(
+                "model selection: the network after episode {} (score {:.3} on {} validation episodes; the last network's {:.3})",
+                v.best_episode,
+                v.best_score,
+                v.episodes,
+                v.score
+            )?;
+        }
         outln!(
             "wrote {} (hash {}), {}{}",
             paths.model.display(),

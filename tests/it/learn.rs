@@ -740,3 +740,66 @@ fn the_agent_index_reaches_the_network_the_model_and_its_policies() {
     let err = Model::from_bytes(&wrong.to_bytes()).expect_err("the network does not fit");
     assert!(err.to_string().contains("28 inputs"), "{err}");
 }
+
+/// `dqn.select_every` from the command line: the summary names the selected network, the model
+/// file is that network (its episodes trained), the validations are in the training recording
+/// (tools/check-external.sh validates them against the JSON Schema), it replays, and a resume
+/// from a checkpoint
+/// between validations writes the same model.
+#[test]
+fn model_selection_from_the_command_line_writes_the_selected_network_and_replays() {
+    let dir = scratch("learn-select");
+    let train = |out: &str, extra: &[&str]| {
+        let mut args = vec!["train", "-o", out];
+        for s in SMALL {
+            args.extend(["--set", s]);
+        }
+        for s in [
+            "dqn.select_every=2",
+            "dqn.select_episodes=4",
+            "scenario.max_slots=300",
+        ] {
+            args.extend(["--set", s]);
+        }
+        args.extend(extra);
+        uwhunt(&args, &dir)
+    };
+    let o = train("m.uwm", &[]);
+    ok(&o);
+    let text = String::from_utf8_lossy(&o.stdout).to_string();
+    assert!(
+        text.contains("model selection: the network after episode"),
+        "{text}"
+    );
+    let o = train("j.uwm", &["--json"]);
+    ok(&o);
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("--json is JSON");
+    let best = v["last"]["validation"]["best_episode"]
+        .as_u64()
+        .expect("a selection");
+    let model =
+        Model::from_bytes(&std::fs::read(dir.join("m.uwm")).expect("model")).expect("reads");
+    assert_eq!(u64::from(model.episodes_trained), best);
+    assert_eq!(
+        std::fs::read(dir.join("m.uwm")).expect("model"),
+        std::fs::read(dir.join("j.uwm")).expect("model")
+    );
+    let bytes = std::fs::read(dir.join("m.train.mcap")).expect("recording");
+    let (_, msgs) = uwhunt::record::read_messages(&bytes).expect("reads");
+    let validations = msgs
+        .iter()
+        .filter(|m| m.channel == uwhunt::msg::Channel::TrainEpisode)
+        .filter(|m| String::from_utf8_lossy(&m.data).contains("validation"))
+        .count();
+    assert_eq!(validations, 3, "after episodes 2, 4 and 6");
+    ok(&uwhunt(&["replay", "m.train.mcap"], &dir));
+    let o = uwhunt(
+        &["train", "--resume", "m.ckpt/ep0000003.ckpt", "-o", "r.uwm"],
+        &dir,
+    );
+    ok(&o);
+    assert_eq!(
+        std::fs::read(dir.join("m.uwm")).expect("model"),
+        std::fs::read(dir.join("r.uwm")).expect("resumed model")
+    );
+}
