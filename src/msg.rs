@@ -64,6 +64,9 @@ message! {
         /// `dqn.agent_id` of the training: the hunters' observation ends with a one-hot of the
         /// UUV's index; absent from the file when false.
         pub agent_id: bool => omitted_when_empty,
+        /// `dqn.shield_m` and `dqn.shield_horizon_s` of the training: the hunters' safety
+        /// shield, applied in every run of the model; absent from the file when off.
+        pub shield: Option<Shield> => omitted_when_empty,
         pub episodes_trained: u32,
         /// The full config of the training run (canonical TOML).
         pub config_toml: String,
@@ -72,6 +75,18 @@ message! {
         /// same observation kind and actions as the hunters'. Absent from a hunters-only model's
         /// file, so such a model's bytes and hash are what they were before targets learned.
         pub target_net: Option<Mlp<f32>> => omitted_when_empty,
+    }
+}
+
+message! {
+    /// A model's safety shield (`dqn.shield_m`, inside the model; its behaviour is in
+    /// `crate::learn::dqn::shield`).
+    #[derive(Debug, Clone, Copy, PartialEq)]
+    pub struct Shield {
+        pub distance_m: f64,
+        pub horizon_s: f64,
+        /// Other UUVs' beliefs dead-reckoned over their age (the delay-aware observation).
+        pub dead_reckon: bool,
     }
 }
 

@@ -397,6 +397,20 @@ pub struct DqnCfg {
         skip_serializing_if = "is_default_select_episodes"
     )]
     pub select_episodes: u32,
+    /// The safety shield (issue 26; a departure from Algorithm 1 when on; see
+    /// [`crate::learn::dqn::Shield`]): a UUV never takes an action its belief predicts to bring
+    /// it within this distance of another UUV within `shield_horizon_s`, when a safe action
+    /// exists, in training and in every run of the model. 0 (the paper's): no shield. Left out
+    /// of the canonical form at 0.
+    #[serde(default, skip_serializing_if = "is_zero_f64")]
+    pub shield_m: f64,
+    /// The shield's horizon (used only when `shield_m` > 0); left out of the canonical form at
+    /// its default, 2 s (two decision slots).
+    #[serde(
+        default = "default_shield_horizon_s",
+        skip_serializing_if = "is_default_shield_horizon_s"
+    )]
+    pub shield_horizon_s: f64,
     /// Training episodes.
     pub episodes: u32,
     /// Every slot of every this-many-th training episode is recorded (0: none).
@@ -413,6 +427,14 @@ fn is_zero_f64(x: &f64) -> bool {
 
 fn is_zero_u32(x: &u32) -> bool {
     *x == 0
+}
+
+fn default_shield_horizon_s() -> f64 {
+    2.0
+}
+
+fn is_default_shield_horizon_s(h: &f64) -> bool {
+    *h == default_shield_horizon_s()
 }
 
 fn default_select_episodes() -> u32 {
@@ -470,6 +492,8 @@ impl Default for DqnCfg {
             agent_id: false,
             select_every: 0,
             select_episodes: default_select_episodes(),
+            shield_m: 0.0,
+            shield_horizon_s: default_shield_horizon_s(),
             episodes: 5000,
             record_every: 100,
             checkpoint_every: 500,

@@ -108,7 +108,7 @@ pub fn validate(c: &Config) -> Result<(), ConfigError> {
     run_scenario_time(c)?;
     environment(c)?;
     game_and_dqn(c)?;
-    dqn_select(c)?;
+    dqn_select_and_shield(c)?;
     reward_and_payoff(c)
 }
 
@@ -337,8 +337,9 @@ fn game_and_dqn(c: &Config) -> Result<(), ConfigError> {
     Ok(())
 }
 
-/// Model selection (`dqn.select_every`, `dqn.select_episodes`).
-fn dqn_select(c: &Config) -> Result<(), ConfigError> {
+/// Model selection (`dqn.select_every`, `dqn.select_episodes`) and the shield (`dqn.shield_m`,
+/// `dqn.shield_horizon_s`).
+fn dqn_select_and_shield(c: &Config) -> Result<(), ConfigError> {
     let d = &c.dqn;
     if d.select_every > d.episodes {
         return Err(range_err(
@@ -354,6 +355,13 @@ fn dqn_select(c: &Config) -> Result<(), ConfigError> {
             "1 to 100000",
         ));
     }
+    within("dqn.shield_m", d.shield_m, 0.0, 1000.0)?;
+    check(
+        "dqn.shield_horizon_s",
+        d.shield_horizon_s,
+        |x| x > 0.0 && x <= 60.0,
+        "> 0 and <= 60",
+    )?;
     if d.select_every > 0 && c.policy.target == super::TargetPolicyKind::Dqn {
         return Err(ConfigError::Key {
             path: "dqn.select_every".into(),

@@ -37,6 +37,8 @@ mod memory;
 mod mixer;
 mod model;
 mod qmix;
+mod scratch;
+mod shield;
 
 pub use episode::*;
 pub use learner::*;
@@ -44,6 +46,8 @@ pub use memory::*;
 pub use mixer::*;
 pub use model::*;
 pub use qmix::*;
+use scratch::Scratch;
+pub use shield::Shield;
 
 /// Number of actions: {-a_max, 0, +a_max} x {-1, -1/2, 0, 1/2, 1} x the turn range.
 pub const NUM_ACTIONS: usize = 15;
@@ -344,6 +348,8 @@ fn squares_in_eight(v: &[f32]) -> f64 {
 pub struct DqnPolicy {
     net: std::sync::Arc<Mlp<f32>>,
     scale: ObsScale,
+    /// The model's shield (the hunters' only).
+    shield: Option<Shield>,
     scratch: Vec<f32>,
     trace: Trace<f32>,
 }
@@ -351,7 +357,10 @@ pub struct DqnPolicy {
 impl DqnPolicy {
     /// The hunters of a model.
     pub fn new(cfg: &Config, model: &std::sync::Arc<Model>) -> DqnPolicy {
-        DqnPolicy::with_net(cfg, model, &model.net)
+        DqnPolicy {
+            shield: model.shield,
+            ..DqnPolicy::with_net(cfg, model, &model.net)
+        }
     }
 
     /// The learning target of a model, if it has one.
@@ -368,6 +377,7 @@ impl DqnPolicy {
         DqnPolicy {
             net: std::sync::Arc::new(net.clone()),
             scale: ObsScale::new(cfg),
+            shield: Shield::of(cfg),
             scratch: Vec::new(),
             trace: Trace::default(),
         }
@@ -383,6 +393,7 @@ impl DqnPolicy {
                 agent_id: model.agent_id,
                 ..ObsScale::new(cfg)
             },
+            shield: None,
             scratch: Vec::new(),
             trace: Trace::default(),
         }
@@ -393,7 +404,13 @@ impl Policy for DqnPolicy {
     fn decide(&mut self, obs: &Observation, p: &VehicleParams, _rng: &mut Stream) -> Command {
         observe(obs, &self.scale, &mut self.scratch);
         self.net.forward_into(&self.scratch, 1, &mut self.trace);
-        let a = argmax(&self.trace.output);
+        let mut a = argmax(&self.trace.output);
+        if let Some(sh) = &self.shield {
+            let clear = sh.clearances(obs, p);
+            if !sh.allows(&clear, a) {
+                a = sh.replace(&clear, &self.trace.output);
+            }
+        }
         action_command(a, p)
     }
 }

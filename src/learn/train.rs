@@ -438,6 +438,7 @@ mod tests {
             "dqn.memory=4096",
             "dqn.greedy_probability=0.9",
             "dqn.uuv_position_scale_m=0",
+            "dqn.shield_m=0",
         ]);
         let (same, same_eps) = trained(&explicit);
         assert_eq!(same.learner.state, base.learner.state);
@@ -453,6 +454,8 @@ mod tests {
             "dqn.mixer=qmix",
             "dqn.target_tau=0.05",
             "dqn.agent_id=true",
+            // The UUVs spawn 17 m apart: a 20 m shield overrides actions from the start.
+            "dqn.shield_m=20",
         ] {
             let (t, _) = trained(&small_with(&[opt]));
             assert_ne!(
@@ -507,6 +510,7 @@ mod tests {
             "dqn.mixer=qmix",
             "dqn.target_tau=0.05",
             "dqn.agent_id=true",
+            "dqn.shield_m=20",
         ] {
             resuming_is_seamless(extra);
         }

@@ -399,10 +399,11 @@ fn mutated_models_and_checkpoints_never_panic() {
 
 /// The learner variants whose models every instruction set must train alike (name, settings):
 /// VDN and QMIX (dqn.mixer) mix the agents' Q before the loss, with their own arithmetic (QMIX's
-/// hypernetworks on the GEMM kernels); model selection (dqn.select_every) plays validation
+/// hypernetworks on the GEMM kernels); the shield (dqn.shield_m) predicts every action's
+/// clearance and overrides unsafe ones in training and in the greedy runs; model selection (dqn.select_every) plays validation
 /// episodes with the greedy network and keeps the best (long enough episodes that outcomes
 /// differ).
-const VARIANTS: [(&str, &[&str]); 3] = [
+const VARIANTS: [(&str, &[&str]); 4] = [
     ("vdn", &["dqn.mixer=vdn"]),
     ("qmix", &["dqn.mixer=qmix"]),
     (
@@ -413,6 +414,7 @@ const VARIANTS: [(&str, &[&str]); 3] = [
             "scenario.max_slots=300",
         ],
     ),
+    ("shield", &["dqn.shield_m=20"]),
 ];
 
 /// `UWHUNT_ISA` forces the kernels' path: every path the CPU has trains the same model file;
@@ -802,4 +804,63 @@ fn model_selection_from_the_command_line_writes_the_selected_network_and_replays
         std::fs::read(dir.join("m.uwm")).expect("model"),
         std::fs::read(dir.join("r.uwm")).expect("resumed model")
     );
+}
+
+/// `dqn.shield_m`: the model carries the shield (a model without one has no such key), every
+/// run of the model applies it (the same network without it drives differently), and a run of
+/// a shielded model replays from its recording alone.
+#[test]
+fn the_shield_travels_in_the_model_and_acts_in_its_runs() {
+    let dir = scratch("learn-shield");
+    let mut args = vec!["train", "-o", "m.uwm", "--checkpoint-every", "0"];
+    for s in SMALL {
+        args.extend(["--set", s]);
+    }
+    ok(&uwhunt(&args, &dir));
+    let plain = std::fs::read(dir.join("m.uwm")).expect("model");
+    assert!(!plain.windows(6).any(|w| w == b"shield"));
+    args[2] = "s.uwm";
+    args.extend(["--set", "dqn.shield_m=20"]);
+    ok(&uwhunt(&args, &dir));
+    let model =
+        Model::from_bytes(&std::fs::read(dir.join("s.uwm")).expect("model")).expect("reads");
+    let want = uwhunt::msg::Shield {
+        distance_m: 20.0,
+        horizon_s: 2.0,
+        dead_reckon: true,
+    };
+    assert_eq!(model.shield, Some(want));
+    let bare = Model {
+        shield: None,
+        ..model.clone()
+    };
+    std::fs::write(dir.join("bare.uwm"), bare.to_bytes()).expect("write");
+    let record = |m: &str, out: &str| {
+        let a = [
+            "record",
+            "--model",
+            m,
+            "--episodes",
+            "2",
+            "--set",
+            "scenario.max_slots=60",
+            "-o",
+            out,
+        ];
+        ok(&uwhunt(&a, &dir));
+        // The run's messages after /run/start (which embeds the model, shield and all).
+        let bytes = std::fs::read(dir.join(out)).expect("recording");
+        let (_, msgs) = uwhunt::record::read_messages(&bytes).expect("reads");
+        msgs.into_iter()
+            .filter(|m| m.channel != uwhunt::msg::Channel::RunStart)
+            .map(|m| m.data)
+            .collect::<Vec<_>>()
+    };
+    assert_ne!(
+        record("s.uwm", "s.mcap"),
+        record("bare.uwm", "bare.mcap"),
+        "the model's shield is ignored"
+    );
+    std::fs::remove_file(dir.join("s.uwm")).expect("remove");
+    ok(&uwhunt(&["replay", "s.mcap"], &dir));
 }

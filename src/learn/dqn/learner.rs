@@ -47,40 +47,6 @@ impl LearnerState {
     }
 }
 
-/// The buffers of a gradient step and of acting, reused so a slot allocates nothing. Not part
-/// of the learner's state: every value in them is recomputed before it is read.
-#[derive(Debug, Clone)]
-pub(super) struct Scratch {
-    s: Vec<f32>,
-    s2: Vec<f32>,
-    idx: Vec<usize>,
-    target: Vec<f32>,
-    selected: Vec<usize>,
-    grad: Vec<f32>,
-    trace: Trace<f32>,
-    target_trace: Trace<f32>,
-    act: Trace<f32>,
-    bp: Backprop<f32>,
-    /// The memory slots of this step whose target value is computed now.
-    missing: Vec<usize>,
-    /// Per memory slot: max over actions of the target network's Q of its next state, valid
-    /// while `target_gen` holds the target network's generation + 1 (the number of target
-    /// copies so far + 1; 0: stale, set when the slot is overwritten). A row's Q-values have
-    /// the same bits alone or in any batch (see `nn`), so a cached value is exactly the one a
-    /// fresh forward pass would give, and a learner resumed with an empty cache trains on
-    /// bit for bit.
-    target_max: Vec<f32>,
-    target_gen: Vec<u64>,
-    /// Double DQN: the online network's Q of the batch's next states.
-    online_next: Trace<f32>,
-    /// Double DQN: per batch row, its row among the next states (terminal rows: none).
-    next_row: Vec<Option<usize>>,
-    /// VDN's per-group buffers.
-    vdn: VdnScratch<f32>,
-    /// QMIX's buffers (under QMIX).
-    qmix: Option<QmixScratch>,
-}
-
 /// The training-time hunters' policy: epsilon-greedy on the shared network, storing every
 /// UUV's transitions and learning once per slot.
 #[derive(Debug, Clone)]
@@ -102,6 +68,8 @@ pub struct Learner {
     /// VDN and QMIX: the transitions of one slot stored and sampled together (the UUVs'
     /// number); 0: independent transitions.
     group: usize,
+    /// The hunters' safety shield (`dqn.shield_m`); a learning target has none.
+    shield: Option<Shield>,
 }
 
 impl Learner {
@@ -114,26 +82,9 @@ impl Learner {
     pub fn new_for(cfg: &Config, state: LearnerState, role: Role) -> Learner {
         Learner {
             role,
-            work: Scratch {
-                s: Vec::new(),
-                s2: Vec::new(),
-                idx: Vec::new(),
-                target: Vec::new(),
-                selected: Vec::new(),
-                grad: Vec::new(),
-                trace: Trace::default(),
-                target_trace: Trace::default(),
-                act: Trace::default(),
-                bp: Backprop::new(&state.net),
-                missing: Vec::new(),
-                target_max: vec![0.0; state.memory.capacity],
-                target_gen: vec![0; state.memory.capacity],
-                online_next: Trace::default(),
-                next_row: Vec::new(),
-                vdn: VdnScratch::default(),
-                qmix: state.qmix.as_ref().map(|q| QmixScratch::new(&q.mixer)),
-            },
+            work: Scratch::new(&state),
             group: role.team_group(cfg),
+            shield: Shield::of(cfg).filter(|_| role == Role::Hunters),
             state,
             cfg: cfg.dqn.clone(),
             scale: ObsScale::new(cfg),
@@ -460,12 +411,26 @@ impl Policy for Learner {
         if let Some((s, a, r)) = self.pending[obs.node].pop_ready(n, self.gamma) {
             self.store(&s, a, r, Some(&cur));
         }
-        let action = if rng.unit() < self.greedy {
+        let greedy = rng.unit() < self.greedy;
+        if greedy {
             self.state.net.forward_into(&cur, 1, &mut self.work.act);
+        }
+        let mut action = if greedy {
             argmax(&self.work.act.output)
         } else {
             rng.below(NUM_ACTIONS as u64) as usize
         };
+        // The shield replaces an unsafe action (an exploring one too); the transition holds
+        // the action taken.
+        if let Some(sh) = &self.shield {
+            let clear = sh.clearances(obs, p);
+            if !sh.allows(&clear, action) {
+                if !greedy {
+                    self.state.net.forward_into(&cur, 1, &mut self.work.act);
+                }
+                action = sh.replace(&clear, &self.work.act.output);
+            }
+        }
         self.pending[obs.node].push(cur, action);
         action_command(action, p)
     }

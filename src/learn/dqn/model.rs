@@ -57,6 +57,7 @@ impl Model {
             age_scale_s: cfg.dqn.age_scale_s,
             uuv_position_scale_m: cfg.dqn.uuv_position_scale_m,
             agent_id: cfg.dqn.agent_id,
+            shield: Shield::of(cfg),
             episodes_trained,
             config_toml: cfg.to_canonical_toml(),
             net: net.clone(),
