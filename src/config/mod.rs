@@ -8,6 +8,7 @@
 //! This module is pure: it parses strings and returns values; reading files is the caller's job.
 
 mod agents;
+mod dqn;
 mod mixer;
 mod modem;
 mod preset;
@@ -15,6 +16,7 @@ mod validate;
 mod world;
 
 pub use agents::*;
+pub use dqn::*;
 pub use mixer::Mixer;
 pub use modem::{DEFAULT_RICIAN_K, Fading, Modem, Modulation};
 pub use preset::{DqnPreset, TUNING_SEEDS};
