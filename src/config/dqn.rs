@@ -111,8 +111,8 @@ pub struct DqnCfg {
     /// `EvalCallback` keeps its best model): every this many training episodes, and at the
     /// run's end, the greedy network plays `select_episodes` validation episodes against the
     /// training's target, and the run's model is the network that scored best (see
-    /// [`crate::learn::select`]). 0 (the paper's): the model is the last network. Left out of the
-    /// canonical form at 0.
+    /// [`crate::learn::select`]). 0 (the paper's): the model is the last network; tuned: 250.
+    /// Left out of the canonical form at 0.
     #[serde(default, skip_serializing_if = "is_zero_u32")]
     pub select_every: u32,
     /// Validation episodes per selection (used only when `select_every` > 0); left out of the
@@ -125,8 +125,8 @@ pub struct DqnCfg {
     /// The safety shield (issue 26; a departure from Algorithm 1 when on; see
     /// [`crate::learn::dqn::Shield`]): a UUV never takes an action its belief predicts to bring
     /// it within this distance of another UUV within `shield_horizon_s`, when a safe action
-    /// exists, in training and in every run of the model. 0 (the paper's): no shield. Left out
-    /// of the canonical form at 0.
+    /// exists, in training and in every run of the model. 0 (the paper's): no shield; tuned:
+    /// 10. Left out of the canonical form at 0.
     #[serde(default, skip_serializing_if = "is_zero_f64")]
     pub shield_m: f64,
     /// The shield's horizon (used only when `shield_m` > 0); left out of the canonical form at
@@ -215,9 +215,9 @@ impl Default for DqnCfg {
             age_scale_s: 10.0,
             uuv_position_scale_m: 0.0,
             agent_id: false,
-            select_every: 0,
+            select_every: 250,
             select_episodes: default_select_episodes(),
-            shield_m: 0.0,
+            shield_m: 10.0,
             shield_horizon_s: default_shield_horizon_s(),
             episodes: 5000,
             record_every: 100,

@@ -168,17 +168,26 @@ impl Config {
     /// A recorded config without `dqn.preset` was written before presets existed, when every
     /// setting was the paper's: it is read with `dqn.preset = "paper"`, so keys it lacks
     /// (`reward.escape_penalty`) keep the values it ran with.
+    ///
+    /// The canonical form leaves `dqn.select_every` and `dqn.shield_m` out at 0, and the tuned
+    /// preset sets them (issue 26): a recorded config without them ran with 0 (it was written
+    /// at 0, or before the keys existed), so they are read as 0, not as the preset's values.
     pub fn from_recorded_toml(text: &str) -> Result<Config, ConfigError> {
-        let table: toml::Table =
+        let mut table: toml::Table =
             toml::from_str(text).map_err(|e| ConfigError::Syntax(e.to_string()))?;
         let has_preset = table
             .get("dqn")
             .and_then(|d| d.as_table())
             .is_some_and(|d| d.contains_key("preset"));
+        if let Some(toml::Value::Table(d)) = table.get_mut("dqn") {
+            d.entry("select_every").or_insert(toml::Value::Integer(0));
+            d.entry("shield_m").or_insert(toml::Value::Float(0.0));
+        }
+        let text = toml::to_string(&table).map_err(|e| ConfigError::Syntax(e.to_string()))?;
         if has_preset {
-            Self::from_toml(text)
+            Self::from_toml(&text)
         } else {
-            Self::from_toml_with_overrides(text, &["dqn.preset=\"paper\"".to_string()])
+            Self::from_toml_with_overrides(&text, &["dqn.preset=\"paper\"".to_string()])
         }
     }
 
@@ -301,6 +310,8 @@ mod tests {
             learning_starts: 0,
             uuv_position_scale_m: 0.0,
             agent_id: false,
+            select_every: 0,
+            shield_m: 0.0,
             ..want.dqn
         };
         want.reward.escape_penalty = None;
@@ -345,6 +356,22 @@ mod tests {
             Config::from_recorded_toml(&tuned).unwrap(),
             Config::default()
         );
+        // Issue 26's tuned preset selects and shields; a tuned config recorded without the
+        // keys (at 0, or from before them) reads back at 0, as it ran.
+        assert_eq!(
+            (
+                Config::default().dqn.select_every,
+                Config::default().dqn.shield_m
+            ),
+            (250, 10.0)
+        );
+        assert!(tuned.contains("select_every = 250") && tuned.contains("shield_m = 10.0"));
+        let before = tuned
+            .replace("select_every = 250\n", "")
+            .replace("shield_m = 10.0\n", "");
+        let read = Config::from_recorded_toml(&before).unwrap();
+        assert_eq!((read.dqn.select_every, read.dqn.shield_m), (0, 0.0));
+        assert_eq!(read.dqn.preset, DqnPreset::Tuned);
         // The paper's escape reward under the tuned preset reads back as it was written.
         let mut odd = Config::default();
         odd.reward.escape_penalty = None;

@@ -4,9 +4,9 @@ use serde::{Deserialize, Serialize};
 
 /// The seeds the tuned preset's settings were chosen on (issue 11's tuning discipline): a
 /// report on the tuned preset should use other seeds, and `uwhunt paper` says so when it does
-/// not. 1000-1009 chose (issues 11 and 26); 1010-1019 held out issue 26's winner's-curse check
-/// (docs/tuning-26.md), so they are tuning seeds too.
-pub const TUNING_SEEDS: std::ops::RangeInclusive<u64> = 1000..=1019;
+/// not. 1000-1009 chose (issues 11 and 26); 1010-1019 and 1020-1029 held out issue 26's two
+/// winner's-curse checks (docs/tuning-26.md), so they are tuning seeds too.
+pub const TUNING_SEEDS: std::ops::RangeInclusive<u64> = 1000..=1029;
 
 /// A named set of the learner's settings (`dqn.preset`, issue 11). A preset gives the keys of
 /// [`DqnPreset::KEYS`] their values; keys the config sets itself win over the preset's.
@@ -17,11 +17,13 @@ pub enum DqnPreset {
     /// from the first episode, an escape worth payoff.a.
     Paper,
     /// The default: chosen on the tuning seeds 1000-1003 and checked on 1004-1009 (see the
-    /// README and the issue-11 note), kept by issue 26's study on 1000-1019
-    /// (docs/tuning-26.md), never on the report seeds 1-10. Departures from Algorithm 1: a replay memory of
-    /// 100 000 transitions, learning from 1 000, Double DQN targets, gradient-norm clipping at
-    /// 10, a greedy probability ramped from 0.1 to 0.95 over the first 1 000 episodes; and in
-    /// the reward an escape penalised like a collision (-30), each UUV paid its own progress
+    /// README and the issue-11 note); issue 26's second study (docs/tuning-26.md) added model
+    /// selection and the safety shield on 1000-1009 and checked them on 1020-1029, never on the
+    /// report seeds 1-10. Departures from Algorithm 1: a replay memory of 100 000 transitions,
+    /// learning from 1 000, Double DQN targets, gradient-norm clipping at 10, a greedy
+    /// probability ramped from 0.1 to 0.95 over the first 1 000 episodes, model selection every
+    /// 250 episodes (`dqn.select_every`) and a 10 m safety shield (`dqn.shield_m`); and in the
+    /// reward an escape penalised like a collision (-30), each UUV paid its own progress
     /// (`reward.individual_progress`) and a separation term (`reward.w_sep = 50` inside
     /// `reward.separation_m = 15`).
     Tuned,
@@ -29,7 +31,7 @@ pub enum DqnPreset {
 
 impl DqnPreset {
     /// The keys a preset sets (section, key).
-    pub const KEYS: [(&'static str, &'static str); 11] = [
+    pub const KEYS: [(&'static str, &'static str); 13] = [
         ("dqn", "memory"),
         ("dqn", "learning_starts"),
         ("dqn", "double_dqn"),
@@ -41,10 +43,12 @@ impl DqnPreset {
         ("reward", "individual_progress"),
         ("reward", "w_sep"),
         ("reward", "separation_m"),
+        ("dqn", "select_every"),
+        ("dqn", "shield_m"),
     ];
 
     /// The preset's value of each of [`DqnPreset::KEYS`], in order (None: the key is absent).
-    pub fn values(self) -> [Option<toml::Value>; 11] {
+    pub fn values(self) -> [Option<toml::Value>; 13] {
         use toml::Value::{Boolean as B, Float as F, Integer as I};
         match self {
             DqnPreset::Paper => [
@@ -61,6 +65,8 @@ impl DqnPreset {
                 Some(B(false)),
                 Some(F(0.0)),
                 Some(F(12.0)),
+                Some(I(0)),
+                Some(F(0.0)),
             ],
             DqnPreset::Tuned => [
                 Some(I(100_000)),
@@ -74,6 +80,8 @@ impl DqnPreset {
                 Some(B(true)),
                 Some(F(50.0)),
                 Some(F(15.0)),
+                Some(I(250)),
+                Some(F(10.0)),
             ],
         }
     }

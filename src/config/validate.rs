@@ -341,11 +341,11 @@ fn game_and_dqn(c: &Config) -> Result<(), ConfigError> {
 /// `dqn.shield_horizon_s`).
 fn dqn_select_and_shield(c: &Config) -> Result<(), ConfigError> {
     let d = &c.dqn;
-    if d.select_every > d.episodes {
+    if d.select_every > 10_000_000 {
         return Err(range_err(
             "dqn.select_every",
             d.select_every,
-            &format!("0 to dqn.episodes = {}", d.episodes),
+            "0 to 10000000",
         ));
     }
     if d.select_episodes == 0 || d.select_episodes > 100_000 {
@@ -362,14 +362,6 @@ fn dqn_select_and_shield(c: &Config) -> Result<(), ConfigError> {
         |x| x > 0.0 && x <= 60.0,
         "> 0 and <= 60",
     )?;
-    if d.select_every > 0 && c.policy.target == super::TargetPolicyKind::Dqn {
-        return Err(ConfigError::Key {
-            path: "dqn.select_every".into(),
-            message: "model selection needs a scripted policy.target: a learning target changes \
-                      between selections, so their scores would not compare"
-                .into(),
-        });
-    }
     Ok(())
 }
 

@@ -5,7 +5,9 @@
 //! `policy.external_actions = "continuous"`, as (acceleration, turn) in [-1, 1] scaled by the
 //! vehicle's limits ([`continuous_command`]; [`Env::step_continuous`]); the target's from its
 //! configured policy. Each UUV observes what the DQN observes ([`observe`]: its own state and
-//! its beliefs of the others, with their ages, scaled).
+//! its beliefs of the others, with their ages, scaled). The actions are applied as given: the
+//! DQN's safety shield (`dqn.shield_m`, on in the tuned preset) is uwhunt's learner's, not the
+//! environment's, so an outside learner meets collisions as they come.
 //!
 //! Seeds: `reset(Some(seed))` starts episode 0 of a run with that master seed, and every
 //! `reset(None)` after it the run's next episode, so the k-th episode after a seeded reset is

@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 
 use super::dqn::DqnPolicy;
 use super::nn::Mlp;
-use crate::config::Config;
+use crate::config::{Config, TargetPolicyKind};
 use crate::core::world::{NullSink, Sim};
 use crate::msg::{Outcome, TrainValidation};
 
@@ -32,10 +32,17 @@ pub struct Selection {
 }
 
 /// Whether a run of `cfg` validates after `episodes_trained` episodes: every
-/// `dqn.select_every`, and after the last.
+/// `dqn.select_every`, and after the last. Never in a run shorter than `select_every` (it would
+/// have one network to choose from: its last), and never with a learning target
+/// (`policy.target = "dqn"`): the opponent would change between validations, so their scores
+/// would not compare; such a run's model is its last networks, as without selection. (So the
+/// tuned preset, which selects, still trains a learning target and short test runs as before.)
 pub fn due(cfg: &Config, episodes_trained: u32) -> bool {
     let k = cfg.dqn.select_every;
-    k > 0 && (episodes_trained.is_multiple_of(k) || episodes_trained == cfg.dqn.episodes)
+    k > 0
+        && cfg.dqn.episodes >= k
+        && cfg.policy.target != TargetPolicyKind::Dqn
+        && (episodes_trained.is_multiple_of(k) || episodes_trained == cfg.dqn.episodes)
 }
 
 /// Plays the greedy `net` on the validation episodes of `sim`'s config against its scripted
@@ -100,6 +107,7 @@ mod tests {
     fn cfg(extra: &[&str]) -> Config {
         let sets: Vec<String> = [
             "dqn.preset=tuned",
+            "dqn.shield_m=0",
             "dqn.episodes=6",
             "dqn.batch=8",
             "dqn.memory=4096",
@@ -238,34 +246,50 @@ mod tests {
         assert!(!named.windows(9).any(|w| w == b"selection"));
     }
 
-    /// Bad selection keys are refused with their path and range, and with a learning target.
+    /// Bad selection keys are refused with their path and range.
     #[test]
     fn bad_selection_keys_are_refused_with_their_path() {
         for (set, path, allowed) in [
             (
-                "dqn.select_every=7",
+                "dqn.select_every=10000001",
                 "dqn.select_every",
-                "0 to dqn.episodes = 6",
+                "0 to 10000000",
             ),
             (
                 "dqn.select_episodes=0",
                 "dqn.select_episodes",
                 "1 to 100000",
             ),
+            ("dqn.shield_m=-1", "dqn.shield_m", "1000"),
             (
-                "policy.target=dqn",
-                "dqn.select_every",
-                "scripted policy.target",
+                "dqn.shield_horizon_s=0",
+                "dqn.shield_horizon_s",
+                "> 0 and <= 60",
             ),
         ] {
-            let sets = [
-                "dqn.episodes=6".to_string(),
-                "dqn.select_every=2".into(),
-                set.into(),
-            ];
-            let e = Config::from_toml_with_overrides("", &sets).expect_err(set);
+            let e = Config::from_toml_with_overrides("", &[set.into()]).expect_err(set);
             assert_eq!(e.path(), Some(path), "{e}");
             assert!(e.to_string().contains(allowed), "{e}");
         }
+    }
+
+    /// No validation in a run shorter than `select_every`, nor with a learning target; the
+    /// model is then the last network.
+    #[test]
+    fn short_runs_and_learning_targets_do_not_select() {
+        let short = cfg(&["dqn.select_every=7", "scenario.max_slots=300"]);
+        assert!((1..=6).all(|n| !due(&short, n)));
+        let learning = cfg(&["dqn.select_every=2", "policy.target=dqn"]);
+        assert!((1..=6).all(|n| !due(&learning, n)));
+        let mut t = Trainer::new(&learning);
+        let eps = run(&mut t, 6);
+        assert!(eps.iter().all(|e| e.validation.is_none()));
+        assert_eq!(t.model().net, t.state().learner.net);
+        assert!(t.model().target_net.is_some());
+        let on = cfg(&["dqn.select_every=2"]);
+        assert_eq!(
+            (1..=6).filter(|&n| due(&on, n)).collect::<Vec<_>>(),
+            [2, 4, 6]
+        );
     }
 }

@@ -25,6 +25,9 @@ fn the_environment_is_the_world_a_dqn_team_plays() {
             "run.seed=31",
             "scenario.max_slots=120",
             "disturbance.tau_max_n=10",
+            // The environment takes the actions it is given: a shielded model's runs override
+            // some (dqn.shield_m, the tuned preset's), so the comparison is of the bare network.
+            "dqn.shield_m=0",
             d.as_str(),
         ]);
         let net = initial_network(&cfg);

@@ -178,9 +178,9 @@ fn header(g: &Grid) -> String {
     let settings = match base.dqn.preset {
         crate::config::DqnPreset::Tuned => format!(
             "Learner settings: dqn.preset = \"tuned\", whose values were chosen on the tuning \
-             seeds {}-{} (issue 11: selected on 1000-1003, checked on 1004-1009; kept by issue \
-             26's study of six settings on 1000-1009, checked on 1010-1019; departures from \
-             Algorithm 1: see the README); report seeds: {}.{}",
+             seeds {}-{} (issue 11: selected on 1000-1003, checked on 1004-1009; issue 26: \
+             model selection and the safety shield added on 1000-1009, checked on 1020-1029; \
+             departures from Algorithm 1: see the README); report seeds: {}.{}",
             tuning.start(),
             tuning.end(),
             join(seeds),
