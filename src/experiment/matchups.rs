@@ -238,7 +238,8 @@ pub fn markdown(spec: &TableSpec, cells: &[Cell], command: &str) -> String {
          captures, in slots (1 s); collisions and escapes: shares of the episodes (the rest \
          time out); belief age: the mean age of the beliefs the decisions used; lost: the share \
          of receptions lost (acoustic delay only; no packet is simulated under `none` and \
-         `fixed`). `dqn (untrained)` is the DQN with the initial network of the seed: the \
+         `fixed`). `dqn (untrained)` is the DQN with the initial network of the seed, behind \
+         the config's safety shield (`dqn.shield_m`: the tuned preset's 10 m unless set): the \
          reference a trained model stands beside.\n",
         spec.episodes, spec.seed
     );
