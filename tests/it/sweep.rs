@@ -391,7 +391,13 @@ fn the_readmes_example_and_the_shipped_experiments_plan() {
     let body = &body[body.find("```toml\n").expect("fence") + 8..];
     let example = &body[..body.find("```").expect("the closing fence")];
     let mut files = vec![("README", example.to_string())];
-    for f in ["fig3", "delay-dose", "mixers-slow-modem", "qmix-slow-modem"] {
+    for f in [
+        "fig3",
+        "delay-dose",
+        "mixers-slow-modem",
+        "qmix-slow-modem",
+        "tuned-slow-modem",
+    ] {
         let path = repo().join(format!("experiments/{f}.toml"));
         files.push((f, std::fs::read_to_string(path).expect("experiment file")));
     }
