@@ -169,9 +169,10 @@ impl Config {
     /// setting was the paper's: it is read with `dqn.preset = "paper"`, so keys it lacks
     /// (`reward.escape_penalty`) keep the values it ran with.
     ///
-    /// The canonical form leaves `dqn.select_every` and `dqn.shield_m` out at 0, and the tuned
-    /// preset sets them (issue 26): a recorded config without them ran with 0 (it was written
-    /// at 0, or before the keys existed), so they are read as 0, not as the preset's values.
+    /// A key a preset sets that the recorded config lacks ran at the paper's value: the
+    /// canonical form leaves some out at 0 (`dqn.select_every`, `dqn.shield_m`, which the tuned
+    /// preset sets since issue 26), and a config written before a key existed ran without it.
+    /// So such a key is read at the paper preset's value, not at the named preset's.
     pub fn from_recorded_toml(text: &str) -> Result<Config, ConfigError> {
         let mut table: toml::Table =
             toml::from_str(text).map_err(|e| ConfigError::Syntax(e.to_string()))?;
@@ -179,9 +180,10 @@ impl Config {
             .get("dqn")
             .and_then(|d| d.as_table())
             .is_some_and(|d| d.contains_key("preset"));
-        if let Some(toml::Value::Table(d)) = table.get_mut("dqn") {
-            d.entry("select_every").or_insert(toml::Value::Integer(0));
-            d.entry("shield_m").or_insert(toml::Value::Float(0.0));
+        for ((section, key), paper) in DqnPreset::KEYS.iter().zip(DqnPreset::Paper.values()) {
+            if let (Some(toml::Value::Table(t)), Some(v)) = (table.get_mut(*section), paper) {
+                t.entry(*key).or_insert(v);
+            }
         }
         let text = toml::to_string(&table).map_err(|e| ConfigError::Syntax(e.to_string()))?;
         if has_preset {

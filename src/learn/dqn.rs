@@ -405,11 +405,10 @@ impl Policy for DqnPolicy {
         observe(obs, &self.scale, &mut self.scratch);
         self.net.forward_into(&self.scratch, 1, &mut self.trace);
         let mut a = argmax(&self.trace.output);
-        if let Some(sh) = &self.shield {
-            let clear = sh.clearances(obs, p);
-            if !sh.allows(&clear, a) {
-                a = sh.replace(&clear, &self.trace.output);
-            }
+        if let Some(sh) = self.shield
+            && let Some(clear) = sh.unsafe_clearances(obs, p, a)
+        {
+            a = sh.replace(&clear, &self.trace.output);
         }
         action_command(a, p)
     }

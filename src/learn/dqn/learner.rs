@@ -412,24 +412,21 @@ impl Policy for Learner {
             self.store(&s, a, r, Some(&cur));
         }
         let greedy = rng.unit() < self.greedy;
-        if greedy {
-            self.state.net.forward_into(&cur, 1, &mut self.work.act);
-        }
         let mut action = if greedy {
+            self.state.net.forward_into(&cur, 1, &mut self.work.act);
             argmax(&self.work.act.output)
         } else {
             rng.below(NUM_ACTIONS as u64) as usize
         };
         // The shield replaces an unsafe action (an exploring one too); the transition holds
         // the action taken.
-        if let Some(sh) = &self.shield {
-            let clear = sh.clearances(obs, p);
-            if !sh.allows(&clear, action) {
-                if !greedy {
-                    self.state.net.forward_into(&cur, 1, &mut self.work.act);
-                }
-                action = sh.replace(&clear, &self.work.act.output);
+        if let Some(sh) = self.shield
+            && let Some(clear) = sh.unsafe_clearances(obs, p, action)
+        {
+            if !greedy {
+                self.state.net.forward_into(&cur, 1, &mut self.work.act);
             }
+            action = sh.replace(&clear, &self.work.act.output);
         }
         self.pending[obs.node].push(cur, action);
         action_command(action, p)

@@ -40,33 +40,48 @@ impl Shield {
 
     /// The least predicted distance to another UUV over the horizon, for every action.
     pub fn clearances(&self, obs: &Observation, p: &VehicleParams) -> [f64; NUM_ACTIONS] {
+        std::array::from_fn(|a| self.clearance(obs, p, a))
+    }
+
+    /// The least predicted distance to another UUV over the horizon under action `a`.
+    fn clearance(&self, obs: &Observation, p: &VehicleParams, a: usize) -> f64 {
         let own = obs.own;
-        let mut out = [f64::INFINITY; NUM_ACTIONS];
-        for (a, slot) in out.iter_mut().enumerate() {
-            let c = action_command(a, p);
-            let psi = own.psi_rad + c.dpsi_rad.clamp(-p.turn_range_rad, p.turn_range_rad);
-            let (s, co) = libm::sincos(psi);
-            for k in 1..=SAMPLES {
-                let t = self.horizon_s * f64::from(k) / f64::from(SAMPLES);
-                let u = (own.u_mps + c.accel_mps2 * t).clamp(0.0, p.max_speed_mps);
-                let run = 0.5 * (own.u_mps + u) * t;
-                let (x, y) = (own.x_m + run * co, own.y_m + run * s);
-                for (j, b) in obs.uuvs().iter().enumerate() {
-                    if j == obs.node {
-                        continue;
-                    }
-                    let ahead = t + if self.dead_reckon {
-                        b.age_ns as f64 * 1e-9
-                    } else {
-                        0.0
-                    };
-                    let dx = b.x_m + b.vx_mps * ahead - x;
-                    let dy = b.y_m + b.vy_mps * ahead - y;
-                    *slot = slot.min(libm::sqrt(dx * dx + dy * dy));
+        let c = action_command(a, p);
+        let psi = own.psi_rad + c.dpsi_rad.clamp(-p.turn_range_rad, p.turn_range_rad);
+        let (s, co) = libm::sincos(psi);
+        let mut least = f64::INFINITY;
+        for k in 1..=SAMPLES {
+            let t = self.horizon_s * f64::from(k) / f64::from(SAMPLES);
+            let u = (own.u_mps + c.accel_mps2 * t).clamp(0.0, p.max_speed_mps);
+            let run = 0.5 * (own.u_mps + u) * t;
+            let (x, y) = (own.x_m + run * co, own.y_m + run * s);
+            for (j, b) in obs.uuvs().iter().enumerate() {
+                if j == obs.node {
+                    continue;
                 }
+                let ahead = t + if self.dead_reckon {
+                    b.age_ns as f64 * 1e-9
+                } else {
+                    0.0
+                };
+                let dx = b.x_m + b.vx_mps * ahead - x;
+                let dy = b.y_m + b.vy_mps * ahead - y;
+                least = least.min(libm::sqrt(dx * dx + dy * dy));
             }
         }
-        out
+        least
+    }
+
+    /// Every action's clearance when `wanted` is unsafe (it is then replaced, see
+    /// [`Shield::replace`]); None when it is safe, which costs its own clearance alone. The
+    /// one check the learner and the greedy policy both make.
+    pub fn unsafe_clearances(
+        &self,
+        obs: &Observation,
+        p: &VehicleParams,
+        wanted: usize,
+    ) -> Option<[f64; NUM_ACTIONS]> {
+        (self.clearance(obs, p, wanted) < self.distance_m).then(|| self.clearances(obs, p))
     }
 
     /// Whether `wanted` is safe: then it is taken as it is.
