@@ -6,7 +6,11 @@ use clap::Parser;
 
 fn main() -> ExitCode {
     let cli = uwhunt::cli::Cli::parse();
-    match uwhunt::cli::run(cli) {
+    let result = uwhunt::cli::run(cli);
+    if let Some(counts) = uwhunt::cli::fault_report() {
+        eprintln!("{counts}");
+    }
+    match result {
         Ok(()) => ExitCode::SUCCESS,
         // The reader of stdout has gone (`uwhunt diff a b | head -1`): nothing more to say.
         Err(e) if uwhunt::cli::is_broken_pipe(&e) => ExitCode::SUCCESS,

@@ -37,6 +37,7 @@ use crate::record;
 
 mod commands;
 mod diff;
+mod signals;
 mod whatif;
 
 use commands::*;
@@ -333,6 +334,10 @@ pub enum ExportFormat {
 /// Runs a parsed command line. The returned error's exit code is [`exit_code`].
 pub fn run(cli: Cli) -> Result<()> {
     select_kernels()?;
+    signals::install_faults()?;
+    if cli.command.polls_stop() {
+        signals::install_stop_handlers()?;
+    }
     match cli.command {
         Command::Record(args) => cmd_record(args),
         Command::Info { file, json } => cmd_info(&file, json),
@@ -394,6 +399,8 @@ pub fn run(cli: Cli) -> Result<()> {
     }
 }
 
+pub use signals::fault_report;
+
 /// Whether `e` is stdout's reader having gone away (EPIPE): the program then ends quietly with
 /// exit 0, as ripgrep does.
 pub fn is_broken_pipe(e: &anyhow::Error) -> bool {
@@ -403,9 +410,13 @@ pub fn is_broken_pipe(e: &anyhow::Error) -> bool {
     })
 }
 
-/// The exit code for an error: 1 for a failed check, 2 for anything else (bad input).
+/// The exit code for an error: 1 for a failed check, 75 for a training stopped by a signal at a
+/// checkpoint, 128 + the signal for other work a signal ended, 2 for anything else (bad input,
+/// a file that cannot be written).
 pub fn exit_code(e: &anyhow::Error) -> u8 {
-    if e.downcast_ref::<CheckFailed>().is_some() {
+    if let Some(code) = signals::exit_code(e) {
+        code
+    } else if e.downcast_ref::<CheckFailed>().is_some() {
         1
     } else {
         2

@@ -375,7 +375,7 @@ pub fn continuous_command(action: [f64; 2], p: &crate::core::vehicle::VehiclePar
 
 /// The sink of a step: the recording's when recording, else one that wants nothing (and so
 /// the world builds no records, as with [`crate::core::world::NullSink`]).
-struct EnvSink<'a>(Option<&'a mut McapSink<std::io::BufWriter<std::fs::File>>>);
+struct EnvSink<'a>(Option<&'a mut McapSink<std::io::BufWriter<crate::record::fault::Out>>>);
 
 impl Sink for EnvSink<'_> {
     type Error = RecordError;

@@ -178,13 +178,14 @@ pub fn export_diff(
             .map_or_else(String::new, |n| n.to_string_lossy().into_owned())
     };
     let mut atomic = AtomicFile::create(out).map_err(super::io_err("cannot create", out))?;
+    let (sinks, file) = super::rrd::file_sink(&mut atomic, footer)?;
     let rec = rr(rerun::RecordingStreamBuilder::new("uwhunt")
         .recording_id(recording_id.clone())
         .batcher_config(rerun::log::ChunkBatcherConfig::NEVER)
         .send_properties(true)
         .recording_started(rerun::components::Timestamp::from(0i64))
         .recording_name(format!("diff {} vs {}", name(a), name(b)))
-        .set_sinks(super::rrd::file_sink(atomic.release(), footer)?))?;
+        .set_sinks(sinks))?;
     rec.set_log_time_enabled(false);
     rec.set_log_tick_enabled(false);
     rr(blueprint().send(&rec, BlueprintActivation::default()))?;
@@ -195,11 +196,7 @@ pub fn export_diff(
     })();
     let flushed = rec.flush_blocking();
     drop(rec);
-    let episodes = result?;
-    rr(flushed)?;
-    atomic
-        .commit_path()
-        .map_err(super::io_err("cannot finish", out))?;
+    let episodes = super::rrd_sink::close(result, flushed, file, atomic)?;
     Ok(DiffExported {
         episodes,
         recording_id,

@@ -152,11 +152,27 @@ struct Fox<W: Write + Seek> {
     positions: Vec<(f64, f64)>,
     segments: super::segments::Segments<(f64, f64)>,
     captures: super::CaptureWindow,
+    /// The output's name, for its write errors.
+    out: std::path::PathBuf,
+}
+
+/// An error of the MCAP writer: a write error is the OS's, named with the output's path.
+fn mcap_error(out: &Path) -> impl Fn(mcap::McapError) -> ExportError + use<> {
+    let out = out.to_path_buf();
+    move |e| match e {
+        mcap::McapError::Io(error) => ExportError::Io(crate::record::IoError {
+            what: "cannot write",
+            path: out.clone(),
+            error,
+        }),
+        e => ExportError::Foxglove(e.to_string()),
+    }
 }
 
 impl<W: Write + Seek> Fox<W> {
     fn send(&mut self, topic: &'static str, t_ns: u64, v: &Value) -> Result<(), ExportError> {
         let data = serde_json::to_vec(v).map_err(|e| ExportError::Foxglove(e.to_string()))?;
+        let fe = mcap_error(&self.out);
         let count = self.counts.entry(topic.to_string()).or_default();
         let header = mcap::records::MessageHeader {
             channel_id: self.ids[topic],
@@ -165,9 +181,7 @@ impl<W: Write + Seek> Fox<W> {
             publish_time: t_ns,
         };
         *count += 1;
-        self.w
-            .write_to_known_channel(&header, &data)
-            .map_err(|e| ExportError::Foxglove(e.to_string()))
+        self.w.write_to_known_channel(&header, &data).map_err(fe)
     }
 
     fn log(&mut self, t_ns: u64, level: u8, message: String) -> Result<(), ExportError> {
@@ -351,7 +365,7 @@ pub fn export_foxglove(
     let cfg = crate::config::Config::from_recorded_toml(&recording.run_start.config_toml)
         .map_err(|e| ExportError::Config(e.to_string()))?;
     let mut atomic = AtomicFile::create(out).map_err(io("cannot create", out))?;
-    let fe = |e: mcap::McapError| ExportError::Foxglove(e.to_string());
+    let fe = mcap_error(out);
     // One compressing thread: the default (one per physical core) must not be able to change
     // the bytes.
     let opts = mcap::WriteOptions::new()
@@ -359,20 +373,20 @@ pub fn export_foxglove(
         .compression_threads(0)
         .profile("")
         .library(format!("uwhunt {}", crate::msg::PROGRAM_VERSION));
-    let mut w = opts.create(BufWriter::new(atomic.take())).map_err(fe)?;
+    let mut w = opts.create(BufWriter::new(atomic.take())).map_err(&fe)?;
     let mut schema_ids = BTreeMap::new();
     for (name, text) in SCHEMAS {
         schema_ids.insert(
             name,
             w.add_schema(name, "jsonschema", text.as_bytes())
-                .map_err(fe)?,
+                .map_err(&fe)?,
         );
     }
     let mut ids = BTreeMap::new();
     for (topic, schema) in CHANNELS {
         let id = w
             .add_channel(schema_ids[schema], topic, "json", &BTreeMap::new())
-            .map_err(fe)?;
+            .map_err(&fe)?;
         ids.insert(topic, id);
     }
     let m = cfg.scenario.num_uuvs as usize;
@@ -387,6 +401,7 @@ pub fn export_foxglove(
         positions: vec![(0.0, 0.0); m + 1],
         segments: super::segments::Segments::new(m + 1),
         captures: super::CaptureWindow::default(),
+        out: out.to_path_buf(),
     };
     let wanted = |e: u32| episodes.as_ref().is_none_or(|r| r.contains(&e));
     let (done, trained) = write_all(recording, &mut fox, wanted, &mut on_episode)?;
@@ -413,6 +428,7 @@ fn write_all<R: std::io::Read, W: Write + Seek>(
 ) -> Result<(u32, u32), ExportError> {
     let (mut done, mut trained, mut in_episode) = (0u32, 0u32, false);
     for (index, m) in recording.enumerate() {
+        crate::record::stop::check()?;
         let RawMessage {
             channel,
             log_time_ns: t,

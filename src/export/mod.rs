@@ -12,6 +12,8 @@ pub mod paper;
 #[cfg(feature = "rerun")]
 mod rrd;
 #[cfg(feature = "rerun")]
+mod rrd_sink;
+#[cfg(feature = "rerun")]
 pub mod run;
 pub mod segments;
 #[cfg(feature = "rerun")]
@@ -175,4 +177,7 @@ pub enum ExportError {
     NothingToDraw,
     #[error(transparent)]
     Io(#[from] crate::record::IoError),
+    /// A signal stopped the export; nothing was written under the output's name.
+    #[error(transparent)]
+    Interrupted(#[from] crate::record::stop::Interrupted),
 }

@@ -40,7 +40,7 @@ pub fn cell_files(dir: &Path) -> Result<Vec<PathBuf>, ExportError> {
             ExportError::Io(crate::record::IoError {
                 what: "cannot read",
                 path: plan_path.to_path_buf(),
-                source,
+                error: source,
             })
         })?;
         let plan = grid::Plan::from_json(&text, &plan_path)
@@ -65,7 +65,7 @@ pub fn cell_files(dir: &Path) -> Result<Vec<PathBuf>, ExportError> {
         ExportError::Io(crate::record::IoError {
             what: "cannot list",
             path: cells.to_path_buf(),
-            source,
+            error: source,
         })
     };
     let mut v: Vec<PathBuf> = std::fs::read_dir(&cells)
@@ -95,7 +95,7 @@ fn read_cell(path: &Path) -> Result<CellData, ExportError> {
         ExportError::Io(crate::record::IoError {
             what: "cannot open",
             path: path.to_path_buf(),
-            source,
+            error: source,
         })
     })?;
     let rec = Recording::open(BufReader::new(file))?;
@@ -218,10 +218,11 @@ pub fn export_paper(dir: &Path, out: &Path) -> Result<u32, ExportError> {
     // Declared before the stream, so on every error path the stream (which holds the file)
     // is dropped first and `atomic` then removes a closed temporary file.
     let mut atomic = crate::record::AtomicFile::create(out).map_err(io("cannot create"))?;
+    let (sinks, file) = super::rrd::file_sink(&mut atomic, true)?;
     let rec = rr(rerun::RecordingStreamBuilder::new("uwhunt-paper")
         .recording_id(format!("uwhunt-paper-{h:016x}"))
         .batcher_config(rerun::log::ChunkBatcherConfig::NEVER)
-        .save(atomic.release()))?;
+        .set_sinks(sinks))?;
     rec.set_log_time_enabled(false);
     rec.set_log_tick_enabled(false);
     let cells: Vec<CellData> = files
@@ -239,10 +240,10 @@ pub fn export_paper(dir: &Path, out: &Path) -> Result<u32, ExportError> {
         Ok(())
     })();
     let flushed = rec.flush_blocking();
+    // The stream closes its file; on an error the temporary file goes with `atomic`, and the
+    // final name is never written.
     drop(rec);
-    // On an error the temporary file goes with `atomic`; the final name is never written.
-    result.and(rr(flushed))?;
-    atomic.commit_path().map_err(io("cannot finish"))?;
+    super::rrd_sink::close(result, flushed, file, atomic)?;
     Ok(cells.len() as u32)
 }
 

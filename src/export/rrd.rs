@@ -68,7 +68,7 @@ pub(crate) fn content_hash(src: &Path) -> Result<u64, ExportError> {
         ExportError::Io(crate::record::IoError {
             what: "cannot read",
             path: src.to_path_buf(),
-            source,
+            error: source,
         })
     };
     let mut f = BufReader::new(std::fs::File::open(src).map_err(io)?);
@@ -105,7 +105,7 @@ pub fn export(
     // Declared before the stream, so on every error path the stream (which holds the file)
     // is dropped first and `atomic` then removes a closed temporary file.
     let mut atomic = AtomicFile::create(out).map_err(io("cannot create", out))?;
-    let rec = open_stream(src, &recording, &recording_id, (&mut atomic, footer))?;
+    let (rec, file) = open_stream(src, &recording, &recording_id, (&mut atomic, footer))?;
     let target_learns = cfg.policy.target == crate::config::TargetPolicyKind::Dqn;
     let curves = (recording.run_start.training)
         .then(|| train::Curves::new(&rec, target_learns))
@@ -121,16 +121,15 @@ pub fn export(
     // The static declarations in a chunk of their own: every flush then holds at most one
     // chunk per entity, so the chunks' order per entity (what `rerun rrd compare` checks) is
     // the same in every export.
-    rr(st.view.rec.flush_blocking())?;
     let wanted = |e: u32| episodes.as_ref().is_none_or(|r| r.contains(&e));
-    let result = log_messages(recording, &mut st, wanted, &mut on_episode);
+    let result = rr(st.view.rec.flush_blocking())
+        .and_then(|()| log_messages(recording, &mut st, wanted, &mut on_episode));
     let flushed = st.view.rec.flush_blocking();
     let (slots, trained) = (st.view.slots, st.trained);
+    // The stream closes its file; on an error the temporary file goes with `atomic`, and the
+    // final name is never written.
     drop(st);
-    // On an error the temporary file goes with `atomic`; the final name is never written.
-    let (messages, exported_episodes) = result?;
-    flushed.map_err(|e| ExportError::Rerun(e.to_string()))?;
-    atomic.commit_path().map_err(io("cannot finish", out))?;
+    let (messages, exported_episodes) = super::rrd_sink::close(result, flushed, file, atomic)?;
     Ok(Exported {
         messages,
         episodes: exported_episodes,
@@ -148,7 +147,8 @@ pub(super) struct State {
     pub(super) trained: u32,
 }
 
-/// The sink of every `.rrd` uwhunt writes: the SDK's file sink, with its footer unless
+/// The sink of every `.rrd` uwhunt writes (uwhunt's, `rrd_sink`, into `atomic`'s file: the
+/// SDK's encoder, so the SDK's file sink's bytes), with its footer unless
 /// `footer` is false (`--no-footer`). The footer (the RRD manifest) is an index of every chunk
 /// and column; `rerun rrd verify` requires it and the viewer reads a large file by it. The SDK
 /// builds it in memory until the file closes, a few KB per chunk, so with it an export's memory
@@ -156,14 +156,11 @@ pub(super) struct State {
 /// memory stays flat, and the file is still read whole by the viewer and by `rerun rrd print`.
 /// The SDK documents the trade (`FileSinkOptions::write_footer`); the README says it.
 pub(crate) fn file_sink(
-    path: &Path,
+    atomic: &mut AtomicFile,
     footer: bool,
-) -> Result<Vec<Box<dyn rerun::sink::LogSink>>, ExportError> {
-    let options = rerun::sink::FileSinkOptions {
-        write_footer: footer,
-    };
-    let sink = rr(rerun::sink::FileSink::with_options(path, options))?;
-    Ok(vec![Box::new(sink)])
+) -> Result<(Vec<Box<dyn rerun::sink::LogSink>>, super::rrd_sink::RrdFile), ExportError> {
+    let (sink, file) = super::rrd_sink::sink(atomic, footer)?;
+    Ok((vec![sink], file))
 }
 
 /// The `.rrd` stream into `atomic`'s file: its id, its name (the source file's), its blueprint
@@ -173,12 +170,13 @@ fn open_stream(
     recording: &Recording<BufReader<std::fs::File>>,
     recording_id: &str,
     (atomic, footer): (&mut AtomicFile, bool),
-) -> Result<rerun::RecordingStream, ExportError> {
+) -> Result<(rerun::RecordingStream, super::rrd_sink::RrdFile), ExportError> {
     // Chunks are cut only where the export says so (at an episode's end, every
     // `run::FLUSH_SLOTS` slots: see `RunView::episode_end`),
     // never by a wall-clock tick or by the batcher's own timing, so the same input gives the
     // same chunks.
     let batcher = rerun::log::ChunkBatcherConfig::NEVER;
+    let (sinks, file) = file_sink(atomic, footer)?;
     let rs = &recording.run_start;
     let file_name = src.file_name().map_or_else(
         || src.display().to_string(),
@@ -192,7 +190,7 @@ fn open_stream(
         .send_properties(true)
         .recording_started(rerun::components::Timestamp::from(0i64))
         .recording_name(format!("{file_name} (seed {})", rs.seed))
-        .set_sinks(file_sink(atomic.release(), footer)?))?;
+        .set_sinks(sinks))?;
     rec.set_log_time_enabled(false);
     rec.set_log_tick_enabled(false);
     let layout = if rs.training {
@@ -205,7 +203,7 @@ fn open_stream(
         "run/config",
         &TextDocument::new(rs.config_toml.clone()).with_media_type(rerun::MediaType::plain_text()),
     ))?;
-    Ok(rec)
+    Ok((rec, file))
 }
 
 /// Logs the wanted episodes' messages (and the run's summary) into the stream; returns the
@@ -219,6 +217,7 @@ pub(super) fn log_messages<R: std::io::Read>(
     let (mut messages, mut exported_episodes) = (0u64, 0u32);
     let mut in_episode = false;
     for (index, m) in recording.enumerate() {
+        crate::record::stop::check()?;
         let m = m?;
         let index = index as u64;
         match m.channel {

@@ -76,10 +76,11 @@ pub fn export_sweep(
     // Declared before the stream, so on every error path the stream (which holds the file)
     // is dropped first and `atomic` then removes a closed temporary file.
     let mut atomic = crate::record::AtomicFile::create(out).map_err(io("cannot create"))?;
+    let (sinks, file) = super::rrd::file_sink(&mut atomic, true)?;
     let rec = rr(rerun::RecordingStreamBuilder::new("uwhunt-sweep")
         .recording_id(format!("uwhunt-sweep-{plan_digest}"))
         .batcher_config(rerun::log::ChunkBatcherConfig::NEVER)
-        .save(atomic.release()))?;
+        .set_sinks(sinks))?;
     rec.set_log_time_enabled(false);
     rec.set_log_tick_enabled(false);
     let mut panels: Vec<(String, String)> = series
@@ -105,7 +106,6 @@ pub fn export_sweep(
     })();
     let flushed = rec.flush_blocking();
     drop(rec);
-    result.and(rr(flushed))?;
-    atomic.commit_path().map_err(io("cannot finish"))?;
+    super::rrd_sink::close(result, flushed, file, atomic)?;
     Ok(())
 }

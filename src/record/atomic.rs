@@ -4,21 +4,25 @@ use std::fs::File;
 use std::io;
 use std::path::{Path, PathBuf};
 
+use super::fault::{self, Op, Out};
+
 /// A file operation that failed: what was done, on which path, and the OS's error. The one IO
-/// error of the crate: every error enum that touches files wraps it (`Io(IoError)`).
+/// error of the crate: every error enum that touches files wraps it (`Io(IoError)`). Its one
+/// line holds the OS's error, which is therefore not also its `source` (an error chain printed
+/// with its causes says it once).
 #[derive(Debug, thiserror::Error)]
-#[error("{what} {}: {source}", path.display())]
+#[error("{what} {}: {error}", path.display())]
 pub struct IoError {
     pub what: &'static str,
     pub path: PathBuf,
-    pub source: io::Error,
+    pub error: io::Error,
 }
 
 impl IoError {
     /// `map_err(IoError::at("cannot open", path))`.
     pub fn at(what: &'static str, path: &Path) -> impl FnOnce(io::Error) -> IoError + use<> {
         let path = path.to_path_buf();
-        move |source| IoError { what, path, source }
+        move |error| IoError { what, path, error }
     }
 }
 
@@ -42,7 +46,7 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), IoError> {
 pub struct AtomicFile {
     tmp: PathBuf,
     target: PathBuf,
-    file: Option<File>,
+    file: Option<Out>,
 }
 
 impl AtomicFile {
@@ -53,12 +57,18 @@ impl AtomicFile {
             .to_string_lossy()
             .into_owned();
         let tmp = target.with_file_name(format!(".{name}.{}.tmp", std::process::id()));
+        fault::check(Op::Create)?;
         let file = File::create(&tmp)?;
         Ok(AtomicFile {
             tmp,
             target: target.to_path_buf(),
-            file: Some(file),
+            file: Some(Out(file)),
         })
+    }
+
+    /// The final name.
+    pub fn target(&self) -> &Path {
+        &self.target
     }
 
     /// The temporary path being written.
@@ -67,12 +77,12 @@ impl AtomicFile {
     }
 
     /// The open file, to write into.
-    pub fn file(&mut self) -> &mut File {
+    pub fn file(&mut self) -> &mut Out {
         self.file.as_mut().expect("the file is open until commit")
     }
 
     /// Takes the file out (to hand to a writer); give it back with [`AtomicFile::commit_file`].
-    pub fn take(&mut self) -> File {
+    pub fn take(&mut self) -> Out {
         self.file.take().expect("the file is taken once")
     }
 
@@ -95,13 +105,14 @@ impl AtomicFile {
     pub fn commit_path(self) -> io::Result<()> {
         // Opened for writing: some systems sync only through a handle that may write.
         let file = std::fs::OpenOptions::new().write(true).open(&self.tmp)?;
-        self.commit_file(file)
+        self.commit_file(Out(file))
     }
 
     /// Syncs `file` (the one taken) and renames the temporary file to the target.
-    pub fn commit_file(mut self, file: File) -> io::Result<()> {
+    pub fn commit_file(mut self, file: Out) -> io::Result<()> {
         file.sync_all()?;
         drop(file);
+        fault::check(Op::Rename)?;
         std::fs::rename(&self.tmp, &self.target)?;
         self.tmp = PathBuf::new();
         Ok(())

@@ -47,6 +47,22 @@ pub enum TrainError {
     /// A checkpoint's content is refused (the caller knows the file).
     #[error("checkpoint: {why}")]
     CheckpointContent { why: String },
+    /// A signal stopped the run between episodes, after it wrote `checkpoint`; `--resume` from
+    /// it gives the bytes an uninterrupted run would have.
+    #[error(
+        "stopped by {} after {done} of {episodes} episodes; the checkpoint {} holds them (go on with --resume)",
+        super::stop::signal_name(*.signal),
+        checkpoint.display()
+    )]
+    Stopped {
+        signal: i32,
+        done: u32,
+        episodes: u32,
+        checkpoint: std::path::PathBuf,
+    },
+    /// A signal stopped a run that keeps no checkpoints (`dqn.checkpoint_every = 0`).
+    #[error("{0}; dqn.checkpoint_every = 0 keeps no checkpoint to go on from")]
+    Interrupted(super::stop::Interrupted),
 }
 
 fn io_err(what: &'static str, p: &Path) -> impl FnOnce(std::io::Error) -> TrainError {
@@ -295,11 +311,12 @@ impl Sink for TeeSink {
         if self.keep {
             super::frame::push(&mut self.frames, channel, log_time_ns, &data);
         }
-        self.out.sink.write_raw(&RawMessage {
+        let written = self.out.sink.write_raw(&RawMessage {
             channel,
             log_time_ns,
             data,
-        })
+        });
+        written.map_err(|e| self.out.at_path(e))
     }
 }
 
@@ -391,11 +408,25 @@ pub fn train_to_files(
         on_episode(&msg);
         last = Some(msg);
         let next = trainer.next_episode();
-        if every > 0 && next % every == 0 && !trainer.finished() {
+        let stop = super::stop::requested().filter(|_| !trainer.finished());
+        if every > 0 && !trainer.finished() && (next % every == 0 || stop.is_some()) {
             write_checkpoint(
                 &cfg, &trainer, record_all, &mut sink, &mut blobs, paths, next,
             )?;
             checkpoints_written += 1;
+        }
+        if let Some(signal) = stop {
+            // The temporary recording goes with `sink`; the checkpoint holds it.
+            return Err(if every > 0 {
+                TrainError::Stopped {
+                    signal,
+                    done: next,
+                    episodes: cfg.dqn.episodes,
+                    checkpoint: paths.checkpoint(next),
+                }
+            } else {
+                TrainError::Interrupted(super::stop::Interrupted { signal })
+            });
         }
     }
     let run = trainer.run_end();
@@ -442,7 +473,8 @@ fn replay_log(blobs: &[Vec<u8>], sink: &mut TeeSink) -> Result<(), TrainError> {
             why: format!("its recording log is damaged: {why}"),
         })?;
         for m in msgs {
-            sink.out.sink.write_raw(&m)?;
+            let written = sink.out.sink.write_raw(&m);
+            written.map_err(|e| sink.out.at_path(e))?;
         }
     }
     Ok(())

@@ -18,7 +18,8 @@ use crate::policies::World;
 /// Why a recording could not be written.
 #[derive(Debug, thiserror::Error)]
 pub enum RecordError {
-    #[error("MCAP write failed: {0}")]
+    /// The stream could not be written (the OS's error is the source).
+    #[error("cannot write the MCAP stream")]
     Write(#[from] std::io::Error),
     #[error(transparent)]
     Io(#[from] crate::record::IoError),
@@ -32,6 +33,9 @@ pub enum RecordError {
     /// with [`Sim::with_model`] instead.
     #[error(transparent)]
     Model(#[from] crate::learn::dqn::ModelError),
+    /// A signal stopped the run ([`record_sim_to_path`] polls it at every message).
+    #[error(transparent)]
+    Interrupted(#[from] super::stop::Interrupted),
 }
 
 /// zstd level of the chunks (part of the format: it changes the bytes). zstd is used
@@ -246,31 +250,45 @@ pub fn record_sim_to_path(
     on_episode: impl FnMut(&EpisodeEnd),
 ) -> Result<RunEnd, RecordError> {
     let mut file = AtomicRecording::create(path, &sim.cfg, substeps)?;
-    let end = sim.run(&mut file.sink, on_episode)?;
+    let end = (sim.run(&mut Stoppable(&mut file.sink), on_episode)).map_err(|e| file.at_path(e))?;
     file.commit()?;
     Ok(end)
+}
+
+/// A sink that refuses the next record once a signal has asked to stop (see
+/// [`super::stop`]), so the run ends at once and its temporary file is removed.
+struct Stoppable<'a, S>(&'a mut S);
+
+impl<S: Sink<Error = RecordError>> Sink for Stoppable<'_, S> {
+    type Error = RecordError;
+    fn enabled(&self) -> bool {
+        self.0.enabled()
+    }
+    fn substeps(&self) -> bool {
+        self.0.substeps()
+    }
+    fn record(&mut self, log_time_ns: u64, rec: Message) -> Result<(), RecordError> {
+        super::stop::check()?;
+        self.0.record(log_time_ns, rec)
+    }
 }
 
 /// A recording being written to a file that appears under its name only when complete (see
 /// [`AtomicFile`]): record into `sink`, then [`AtomicRecording::commit`].
 pub struct AtomicRecording {
-    pub sink: McapSink<BufWriter<std::fs::File>>,
+    pub sink: McapSink<BufWriter<super::fault::Out>>,
     atomic: AtomicFile,
     path: std::path::PathBuf,
 }
 
 impl AtomicRecording {
     pub fn create(path: &Path, cfg: &Config, substeps: bool) -> Result<Self, RecordError> {
-        let mut atomic = AtomicFile::create(path).map_err(|source| {
-            RecordError::Io(crate::record::IoError {
-                what: "cannot create",
-                path: path.to_path_buf(),
-                source,
-            })
-        })?;
+        let mut atomic =
+            AtomicFile::create(path).map_err(crate::record::IoError::at("cannot create", path))?;
         let file = atomic.take();
         Ok(AtomicRecording {
-            sink: McapSink::new(BufWriter::new(file), cfg, substeps)?,
+            sink: McapSink::new(BufWriter::new(file), cfg, substeps)
+                .map_err(|e| at_path(e, path))?,
             atomic,
             path: path.to_path_buf(),
         })
@@ -278,20 +296,34 @@ impl AtomicRecording {
 
     /// Writes the summary, syncs and renames the file to its final name.
     pub fn commit(self) -> Result<(), RecordError> {
-        let tmp = self.atomic.temp_path().to_path_buf();
-        let file = self.sink.finish()?.into_inner().map_err(|e| {
-            RecordError::Io(crate::record::IoError {
-                what: "cannot write",
-                path: tmp,
-                source: e.into_error(),
-            })
-        })?;
-        self.atomic.commit_file(file).map_err(|source| {
-            RecordError::Io(crate::record::IoError {
-                what: "cannot finish",
-                path: self.path.to_path_buf(),
-                source,
-            })
-        })
+        let path = self.path;
+        let at = |e: RecordError| at_path(e, &path);
+        let file = self
+            .sink
+            .finish()
+            .map_err(at)?
+            .into_inner()
+            .map_err(|e| crate::record::IoError::at("cannot write", &path)(e.into_error()))?;
+        self.atomic
+            .commit_file(file)
+            .map_err(crate::record::IoError::at("cannot finish", &path))?;
+        Ok(())
+    }
+
+    /// `e` with the file's name when it is a write error of the stream (what the writer
+    /// thread reports without a path).
+    pub fn at_path(&self, e: RecordError) -> RecordError {
+        at_path(e, &self.path)
+    }
+}
+
+fn at_path(e: RecordError, path: &Path) -> RecordError {
+    match e {
+        RecordError::Write(error) => RecordError::Io(crate::record::IoError {
+            what: "cannot write",
+            path: path.to_path_buf(),
+            error,
+        }),
+        e => e,
     }
 }
