@@ -3,9 +3,11 @@
 //! (`record::fault`).
 //!
 //! The handlers are installed only by commands that poll the request (recording, exporting,
-//! training, the grids), so every other command keeps the default action. A second signal while
-//! the first is being handled takes the default action at once (the process ends; the atomic
-//! writers still leave nothing under a final name, only a temporary file).
+//! training, the grids), so every other command keeps the default action. A second SIGINT (a
+//! second Ctrl-C) takes the default action at once: the process ends, and the atomic writers
+//! still leave nothing under a final name, only a temporary file. A second SIGTERM changes
+//! nothing: batch systems send it more than once (Slurm to the batch shell, which forwards it,
+//! and to the job's processes) and escalate to SIGKILL themselves.
 
 use std::sync::atomic::AtomicBool;
 
@@ -34,10 +36,11 @@ pub fn install_faults() -> Result<()> {
 /// Makes SIGINT and SIGTERM a stop request (see the module's doc).
 pub fn install_stop_handlers() -> Result<()> {
     use signal_hook::consts::{SIGINT, SIGTERM};
+    // A second Ctrl-C ends the process at once. Registered first, so it sees the flag as the
+    // first signal left it.
+    signal_hook::flag::register_conditional_default(SIGINT, &ARMED)
+        .context("cannot install a signal handler")?;
     for sig in [SIGINT, SIGTERM] {
-        // Registered first, so it sees the flag as the previous signal left it.
-        signal_hook::flag::register_conditional_default(sig, &ARMED)
-            .context("cannot install a signal handler")?;
         signal_hook::flag::register_usize(sig, stop::cell(), sig as usize)
             .context("cannot install a signal handler")?;
         signal_hook::flag::register(sig, &ARMED).context("cannot install a signal handler")?;

@@ -346,6 +346,10 @@ fn gaps(
         if failed.is_some() {
             return;
         }
+        if let Err(e) = crate::record::stop::check() {
+            failed = Some(e.into());
+            return;
+        }
         let base = bases.start(gap.episode);
         rec.set_time_sequence("episode", i64::from(gap.episode));
         // A deterministic chunk boundary at an episode's first row, as the views cut theirs.

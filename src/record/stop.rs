@@ -33,7 +33,10 @@ pub fn check() -> Result<(), Interrupted> {
 
 /// Stopped by a signal before the work was complete; the exit status is 128 + the signal.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
-#[error("interrupted by {}", signal_name(*.signal))]
+#[error(
+    "interrupted by {} before the work was complete: nothing was written under its name",
+    signal_name(*.signal)
+)]
 pub struct Interrupted {
     pub signal: i32,
 }

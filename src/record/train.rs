@@ -50,7 +50,7 @@ pub enum TrainError {
     /// A signal stopped the run between episodes, after it wrote `checkpoint`; `--resume` from
     /// it gives the bytes an uninterrupted run would have.
     #[error(
-        "stopped by {} after {done} of {episodes} episodes; the checkpoint {} holds them (go on with --resume)",
+        "stopped by {} after {done} of {episodes} episodes; the checkpoint {} holds them, and going on from it (`uwhunt train --resume`; a grid's unit run again) gives the bytes of an uninterrupted run",
         super::stop::signal_name(*.signal),
         checkpoint.display()
     )]
@@ -60,9 +60,6 @@ pub enum TrainError {
         episodes: u32,
         checkpoint: std::path::PathBuf,
     },
-    /// A signal stopped a run that keeps no checkpoints (`dqn.checkpoint_every = 0`).
-    #[error("{0}; dqn.checkpoint_every = 0 keeps no checkpoint to go on from")]
-    Interrupted(super::stop::Interrupted),
 }
 
 fn io_err(what: &'static str, p: &Path) -> impl FnOnce(std::io::Error) -> TrainError {
@@ -176,6 +173,26 @@ mod serde_bytes_compat {
 }
 
 impl CheckpointBody {
+    /// The `/train/episode` records of the episodes the checkpoint holds, in order (what a
+    /// caller that gathers them from `on_episode` missed before the checkpoint).
+    pub fn train_episodes(&self) -> Result<Vec<TrainEpisode>, TrainError> {
+        let bad = |why: String| TrainError::CheckpointContent { why };
+        let mut out = Vec::new();
+        for blob in &self.log {
+            let frames = zstd::stream::decode_all(&blob[..])
+                .map_err(|e| bad(format!("its recording log does not decompress: {e}")))?;
+            let msgs = frames_to_messages(&frames)
+                .map_err(|why| bad(format!("its recording log is damaged: {why}")))?;
+            for m in msgs.iter().filter(|m| m.channel == crate::msg::Channel::TrainEpisode) {
+                out.push(
+                    rmp_serde::from_slice(&m.data)
+                        .map_err(|e| bad(format!("a /train/episode does not decode: {e}")))?,
+                );
+            }
+        }
+        Ok(out)
+    }
+
     /// The config of the checkpointed run.
     pub fn config(&self) -> Result<Config, TrainError> {
         Config::from_recorded_toml(&self.config_toml).map_err(|e| TrainError::CheckpointContent {
@@ -295,11 +312,10 @@ impl TrainPaths {
     }
 }
 
-/// A sink that encodes every record once, keeps the frames for checkpoints (when asked) and
-/// hands them to the MCAP writer.
+/// A sink that encodes every record once, keeps the frames for checkpoints and hands them to
+/// the MCAP writer.
 struct TeeSink {
     out: AtomicRecording,
-    keep: bool,
     frames: Vec<u8>,
 }
 
@@ -308,9 +324,7 @@ impl Sink for TeeSink {
     fn record(&mut self, log_time_ns: u64, rec: Message) -> Result<(), RecordError> {
         let mut data = Vec::new();
         let channel = rec.encode(&mut data);
-        if self.keep {
-            super::frame::push(&mut self.frames, channel, log_time_ns, &data);
-        }
+        super::frame::push(&mut self.frames, channel, log_time_ns, &data);
         let written = self.out.sink.write_raw(&RawMessage {
             channel,
             log_time_ns,
@@ -388,9 +402,9 @@ pub fn train_to_files(
         Some(s) => Trainer::resume(&cfg, s),
         None => Trainer::new(&cfg),
     };
+    // Kept whether or not the run checkpoints: a signal's checkpoint needs them.
     let mut sink = TeeSink {
         out: AtomicRecording::create(&paths.recording, &cfg, false)?,
-        keep: every > 0,
         frames: Vec::new(),
     };
     let mut blobs = log;
@@ -409,23 +423,26 @@ pub fn train_to_files(
         last = Some(msg);
         let next = trainer.next_episode();
         let stop = super::stop::requested().filter(|_| !trainer.finished());
-        if every > 0 && !trainer.finished() && (next % every == 0 || stop.is_some()) {
+        if stop.is_some() && every == 0 {
+            create_dirs(paths, true)?;
+        }
+        if !trainer.finished() && ((every > 0 && next % every == 0) || stop.is_some()) {
             write_checkpoint(
                 &cfg, &trainer, record_all, &mut sink, &mut blobs, paths, next,
             )?;
             checkpoints_written += 1;
+        } else if every == 0 && sink.frames.len() >= FRAMES_BLOB_BYTES {
+            // No periodic checkpoint: the frames kept for a signal's are compressed as they
+            // come, so memory stays a fraction of the recording's size.
+            blobs.push(compress_frames(&mut sink, paths)?);
         }
         if let Some(signal) = stop {
             // The temporary recording goes with `sink`; the checkpoint holds it.
-            return Err(if every > 0 {
-                TrainError::Stopped {
-                    signal,
-                    done: next,
-                    episodes: cfg.dqn.episodes,
-                    checkpoint: paths.checkpoint(next),
-                }
-            } else {
-                TrainError::Interrupted(super::stop::Interrupted { signal })
+            return Err(TrainError::Stopped {
+                signal,
+                done: next,
+                episodes: cfg.dqn.episodes,
+                checkpoint: paths.checkpoint(next),
             });
         }
     }
@@ -491,10 +508,7 @@ fn write_checkpoint(
     paths: &TrainPaths,
     next: u32,
 ) -> Result<(), TrainError> {
-    let frames = std::mem::take(&mut sink.frames);
-    blobs.push(
-        zstd::bulk::compress(&frames, 3).map_err(io_err("cannot compress", &paths.checkpoints))?,
-    );
+    blobs.push(compress_frames(sink, paths)?);
     let config_toml = cfg.to_canonical_toml();
     let body = CheckpointBodyRef {
         program_version: PROGRAM_VERSION,
@@ -513,6 +527,15 @@ fn write_checkpoint(
         .map_err(|e| io_err("cannot write", &path)(e.into_error()))?;
     a.commit_file(f).map_err(io_err("cannot finish", &path))?;
     Ok(())
+}
+
+/// Uncompressed frames at which a run without periodic checkpoints compresses them.
+const FRAMES_BLOB_BYTES: usize = 8 << 20;
+
+/// The frames kept since the last blob, compressed into the next.
+fn compress_frames(sink: &mut TeeSink, paths: &TrainPaths) -> Result<Vec<u8>, TrainError> {
+    let frames = std::mem::take(&mut sink.frames);
+    zstd::bulk::compress(&frames, 3).map_err(io_err("cannot compress", &paths.checkpoints))
 }
 
 /// Writes `bytes` to `path` atomically.

@@ -7,7 +7,10 @@
 #      name, `paper report` names that unit (exit 2), submit.sh resubmits exactly that index,
 #      and the report is then the same bytes again;
 #   3. (issue 24) a sweep planned by `uwhunt sweep plan` runs through submit.sh unchanged and
-#      its report is the same bytes as the one-process `uwhunt sweep`.
+#      its report is the same bytes as the one-process `uwhunt sweep`;
+#   4. (issue 27) a training task requeued while it trains (`scontrol requeue`: SIGTERM, then
+#      back to the queue) stops at a checkpoint, its next attempt goes on from it, and the report
+#      is the same bytes as the one-process paper's.
 # Every wait is a bounded poll.
 #
 # Usage: tools/slurm/test-cluster.sh path/to/uwhunt
@@ -169,3 +172,66 @@ for f in report.json report.md dose-delay_slots-capture_rate.svg dose-delay_slot
   cmp "$work/sweep-one/$f" "$work/sweep/$f"
 done
 echo "test-cluster: a sweep through submit.sh in $((SECONDS - start)) s (with its one-process run): report.json, report.md and the dose-response figures equal the one-process sweep's"
+
+# 4. (issue 27) Requeued mid-training: the same grid again, one training task requeued while
+# its training recording is being written.
+start=$SECONDS
+out="$(UWHUNT="$bin" "$here/submit.sh" "$work/requeue" "${flags[@]}")"
+echo "$out"
+units_job="$(sed -n 's/^units: job \([0-9]*\).*/\1/p' <<< "$out")"
+report_job="$(sed -n 's/^report: job \([0-9]*\).*/\1/p' <<< "$out")"
+victim=""
+deadline=$((SECONDS + 120))
+while [ -z "$victim" ] && [ "$SECONDS" -lt "$deadline" ]; do
+  for k in $(squeue -h -r -j "$units_job" -t RUNNING -o %K 2>/dev/null); do
+    name="$(python3 -c 'import json, sys; print(json.load(open(sys.argv[1]))["units"][int(sys.argv[2])]["name"])' \
+      "$work/requeue/plan.json" "$k")"
+    # Training: its recording's temporary file is in the partial directory.
+    if [ -n "$(find "$work/requeue/units" -mindepth 2 -maxdepth 2 -path "*/.partial-$name.*/.$name.train.mcap.*.tmp" -print -quit)" ]; then
+      victim="$k"
+      break
+    fi
+  done
+  [ -n "$victim" ] || sleep 0.02
+done
+if [ -z "$victim" ]; then
+  echo "test-cluster: no task was seen training" >&2
+  exit 1
+fi
+scontrol requeue "${units_job}_${victim}"
+log="$work/requeue/slurm/unit-${units_job}_${victim}.out"
+deadline=$((SECONDS + 60))
+until grep -q "stopped at a checkpoint" "$log" 2>/dev/null; do
+  if [ "$SECONDS" -ge "$deadline" ]; then
+    echo "test-cluster: the requeued task did not stop at a checkpoint" >&2
+    cat "$log" >&2 || true
+    exit 1
+  fi
+  sleep 0.2
+done
+# Slurm holds a requeued job back for about two minutes (its BeginTime); release it now.
+scontrol update JobId="${units_job}_${victim}" StartTime=now
+echo "test-cluster: requeued task ${units_job}_${victim} ($name) while it trained; it stopped at a checkpoint"
+wait_gone "$units_job" 600
+wait_gone "$report_job" 600
+state="$(job_state "$report_job")"
+if [ "$state" != COMPLETED ]; then
+  echo "test-cluster: the report job after the requeue ended $state" >&2
+  cat "$log" "$work/requeue/slurm/report-$report_job.out" >&2 || true
+  exit 1
+fi
+if ! grep -q "going on from .*/units/.resume-$name\..*\.ckpt" "$log"; then
+  echo "test-cluster: the requeued task's second attempt did not go on from its checkpoint" >&2
+  cat "$log" >&2
+  exit 1
+fi
+grep "attempt\|stopped\|going on" "$log"
+for f in report.json report.md fig3-reward-none.svg fig3-kappa-acoustic.svg; do
+  cmp "$work/one/$f" "$work/requeue/$f"
+done
+cmp -s <(cd "$work/one/units/$name" && cat ./*.uwm ./*.train.mcap result.msgpack) \
+  <(cd "$work/requeue/units/$name" && cat ./*.uwm ./*.train.mcap result.msgpack) || {
+  echo "test-cluster: the requeued unit's files differ from the one-process run's" >&2
+  exit 1
+}
+echo "test-cluster: requeued mid-training, went on from its checkpoint, in $((SECONDS - start)) s: the unit's model, recording and result and the report equal the one-process paper's"

@@ -2,6 +2,7 @@
 //! staging directory; the pending units of a grid on threads.
 
 use super::*;
+use crate::record::train::CheckpointBody;
 
 /// What one unit computed: `result.msgpack` (msgpack, named fields; floats as their bits).
 #[derive(Debug, Serialize, Deserialize)]
@@ -39,6 +40,8 @@ pub fn run_one(
             bar.note(&format!("{what}: {file}: {why}; running it again"));
         }
     }
+    // A signal has asked to stop: no unit starts.
+    crate::record::stop::check().with_step(|| what.clone())?;
     let (staging, left) = Staging::begin(dir, unit).with_step(|| what.clone())?;
     if left.removed > 0 {
         bar.note(&format!(
@@ -56,7 +59,15 @@ pub fn run_one(
     let cell = g.cell(unit);
     let out = match unit.kind {
         UnitKind::Run => {
-            let (result, curve) = run_unit(cell, unit, staging.path(), g.plan.eval_episodes, bar)?;
+            let resume = grid::resume_dir(dir, unit);
+            let (result, curve) =
+                run_unit(cell, unit, (staging.path(), &resume), g.plan.eval_episodes, bar)?;
+            // The checkpoints go into the unit, where a training's checkpoints are
+            // (`<name>.ckpt/`, for `replay --checkpoints`); a failure leaves them behind.
+            let kept = staging.path().join(format!("{}.ckpt", unit.name));
+            if resume.is_dir() && std::fs::rename(&resume, &kept).is_err() {
+                bar.note(&format!("{what}: its checkpoints stay in {}", resume.display()));
+            }
             UnitOutput::Run {
                 result: Box::new(result),
                 curve: Box::new(curve),
@@ -135,25 +146,74 @@ pub(super) fn eval_config(cfg: &Config, episodes: u32, hunters: HunterPolicyKind
     c
 }
 
-/// Trains one cell with one seed into `dir` (its model file and training recording), runs its
-/// never-learning twin and evaluates both networks.
+/// Where a unit's training starts: from the latest checkpoint an earlier attempt left in
+/// `resume` (a signal stopped it: see [`grid::resume_dir`]) when it is of this config, with
+/// the episodes it holds; else from scratch. A checkpoint that cannot be used is noted and
+/// passed over (the training starts again: the same bytes, later).
+fn resume_point(
+    cfg: &Config,
+    resume: &Path,
+    name: &str,
+    bar: &dyn Progress,
+) -> (Start, Vec<crate::msg::TrainEpisode>) {
+    let fresh = || {
+        let start = Start::Fresh {
+            cfg: cfg.clone(),
+            record_all_slots: false,
+        };
+        (start, Vec::new())
+    };
+    let Ok(Some(path)) = crate::record::train_replay::checkpoint_at_or_before(resume, u32::MAX)
+    else {
+        return fresh();
+    };
+    let body = std::fs::read(&path)
+        .map_err(|e| e.to_string())
+        .and_then(|b| CheckpointBody::from_bytes(&b, &path).map_err(|e| e.to_string()));
+    let same = |b: &CheckpointBody| {
+        b.config()
+            .is_ok_and(|c| c.to_canonical_toml() == cfg.to_canonical_toml())
+    };
+    match body.and_then(|b| match b.train_episodes() {
+        Ok(eps) if same(&b) => Ok((b, eps)),
+        Ok(_) => Err("it is of another config".into()),
+        Err(e) => Err(e.to_string()),
+    }) {
+        Ok((b, eps)) => {
+            bar.note(&format!(
+                "{name}: going on from {} (an earlier attempt was stopped)",
+                path.display()
+            ));
+            (Start::Resume(Box::new(b)), eps)
+        }
+        Err(why) => {
+            bar.note(&format!(
+                "{name}: cannot go on from {} ({why}); training from the start",
+                path.display()
+            ));
+            fresh()
+        }
+    }
+}
+
+/// Trains one cell with one seed into `dir` (its model file and training recording; its
+/// checkpoints in `resume`, going on from the latest there), runs its never-learning twin and
+/// evaluates both networks.
 pub(super) fn run_unit(
     cell: &Cell,
     unit: &PlanUnit,
-    dir: &Path,
+    (dir, resume): (&Path, &Path),
     eval_n: u32,
     bar: &dyn Progress,
 ) -> Result<(UnitResult, Curve), PaperError> {
     let seed = unit.seed;
     let mut cfg = cell.cfg.clone();
     cfg.run.seed = seed;
-    let paths = TrainPaths::beside(&dir.join(format!("{}.uwm", unit.name)));
-    let mut episodes = Vec::new();
+    let mut paths = TrainPaths::beside(&dir.join(format!("{}.uwm", unit.name)));
+    paths.checkpoints = resume.to_path_buf();
+    let (start, mut episodes) = resume_point(&cfg, resume, &unit.name, bar);
     let (_, model) = train_to_files(
-        Start::Fresh {
-            cfg: cfg.clone(),
-            record_all_slots: false,
-        },
+        start,
         &paths,
         |m| {
             episodes.push(m.clone());
@@ -167,6 +227,7 @@ pub(super) fn run_unit(
     let mut t = Trainer::new(&nl_cfg);
     let mut nl = Vec::with_capacity(cfg.dqn.episodes as usize);
     while !t.finished() {
+        crate::record::stop::check().with_step(|| format!("the twin of {}", unit.name))?;
         nl.push(
             t.train_episode(&mut NullSink, false)
                 .expect("NullSink never fails"),
