@@ -38,6 +38,38 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), IoError> {
     a.commit_file(f).map_err(IoError::at("cannot finish", path))
 }
 
+/// Files that appear together: each is written and synced under its temporary name as it is
+/// added, and [`FileSet::commit`] renames them all, in the order added. A failure before the
+/// renames leaves every final name as it was; put the file that marks the set complete (a
+/// report's `report.md`) last.
+#[derive(Debug, Default)]
+pub struct FileSet {
+    files: Vec<AtomicFile>,
+}
+
+impl FileSet {
+    /// Writes `bytes` to `path`'s temporary file and syncs it.
+    pub fn add(&mut self, path: &Path, bytes: &[u8]) -> Result<(), IoError> {
+        use std::io::Write as _;
+        let mut a = AtomicFile::create(path).map_err(IoError::at("cannot create", path))?;
+        a.file()
+            .write_all(bytes)
+            .map_err(IoError::at("cannot write", path))?;
+        AtomicFile::sync(a.take()).map_err(IoError::at("cannot finish", path))?;
+        self.files.push(a);
+        Ok(())
+    }
+
+    /// Renames every file to its name, in the order added.
+    pub fn commit(self) -> Result<(), IoError> {
+        for a in self.files {
+            let target = a.target.clone();
+            a.rename().map_err(IoError::at("cannot finish", &target))?;
+        }
+        Ok(())
+    }
+}
+
 /// Writes to a temporary file beside the target (`.<name>.<pid>.tmp`) and renames it over the
 /// target on [`AtomicFile::commit`]. Dropped without a commit (an error, a panic), it removes
 /// the temporary file; killed outright, it leaves only the temporary name behind. Either way
@@ -109,9 +141,19 @@ impl AtomicFile {
     }
 
     /// Syncs `file` (the one taken) and renames the temporary file to the target.
-    pub fn commit_file(mut self, file: Out) -> io::Result<()> {
-        file.sync_all()?;
-        drop(file);
+    pub fn commit_file(self, file: Out) -> io::Result<()> {
+        Self::sync(file)?;
+        self.rename()
+    }
+
+    /// Syncs and closes `file` (the one taken), so only [`AtomicFile::rename`] is left: what
+    /// a command that writes two files does to both before renaming either.
+    pub fn sync(file: Out) -> io::Result<()> {
+        file.sync_all()
+    }
+
+    /// Renames the (synced) temporary file to the target.
+    pub fn rename(mut self) -> io::Result<()> {
         fault::check(Op::Rename)?;
         std::fs::rename(&self.tmp, &self.target)?;
         self.tmp = PathBuf::new();

@@ -29,7 +29,7 @@ pub mod train_replay;
 pub mod whatif;
 mod writer;
 
-pub use atomic::{AtomicFile, IoError, write_atomic};
+pub use atomic::{AtomicFile, FileSet, IoError, write_atomic};
 pub use writer::{
     AtomicRecording, McapSink, RecordError, record_run_to_path, record_run_to_vec,
     record_sim_to_path, record_sim_to_vec, write_raw_recording,

@@ -183,7 +183,10 @@ impl CheckpointBody {
                 .map_err(|e| bad(format!("its recording log does not decompress: {e}")))?;
             let msgs = frames_to_messages(&frames)
                 .map_err(|why| bad(format!("its recording log is damaged: {why}")))?;
-            for m in msgs.iter().filter(|m| m.channel == crate::msg::Channel::TrainEpisode) {
+            for m in msgs
+                .iter()
+                .filter(|m| m.channel == crate::msg::Channel::TrainEpisode)
+            {
                 out.push(
                     rmp_serde::from_slice(&m.data)
                         .map_err(|e| bad(format!("a /train/episode does not decode: {e}")))?,
@@ -447,10 +450,15 @@ pub fn train_to_files(
         }
     }
     let run = trainer.run_end();
+    // Both files written and synced before either is renamed, the model last: a failure
+    // before the last rename leaves neither under its name.
+    let model = trainer.model();
+    let model_file = written(&paths.model, &model.to_bytes())?;
     sink.record(run.sim_duration_ns, Message::RunEnd(run.clone()))?;
     sink.out.commit()?;
-    let model = trainer.model();
-    write_atomic(&paths.model, &model.to_bytes())?;
+    model_file
+        .rename()
+        .map_err(io_err("cannot finish", &paths.model))?;
     let last = last.expect("a fresh run trains at least one episode, a resumed one was checked");
     Ok((
         TrainSummary {
@@ -536,6 +544,16 @@ const FRAMES_BLOB_BYTES: usize = 8 << 20;
 fn compress_frames(sink: &mut TeeSink, paths: &TrainPaths) -> Result<Vec<u8>, TrainError> {
     let frames = std::mem::take(&mut sink.frames);
     zstd::bulk::compress(&frames, 3).map_err(io_err("cannot compress", &paths.checkpoints))
+}
+
+/// `bytes` written to `path`'s temporary file and synced, to be renamed.
+fn written(path: &Path, bytes: &[u8]) -> Result<AtomicFile, TrainError> {
+    let mut a = AtomicFile::create(path).map_err(io_err("cannot create", path))?;
+    a.file()
+        .write_all(bytes)
+        .map_err(io_err("cannot write", path))?;
+    AtomicFile::sync(a.take()).map_err(io_err("cannot finish", path))?;
+    Ok(a)
 }
 
 /// Writes `bytes` to `path` atomically.

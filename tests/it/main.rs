@@ -8,6 +8,7 @@ mod determinism;
 mod divergence;
 mod env;
 mod export;
+mod faults;
 mod foxglove;
 mod fuzz;
 mod game;

@@ -38,7 +38,9 @@ pub fn report(dir: &Path, g: &Grid) -> Result<Report, PaperError> {
     let claims = paper::judge(&modified);
     let rows = paper::rows(&units, &refs);
     let cond_rows = paper::condition_rows(&refs);
-    let plots = write_plots(dir, &g.cells, &units, &curves)?;
+    // The figures, report.json and report.md appear together, report.md last, after paper.rrd.
+    let mut files = crate::record::FileSet::default();
+    let plots = write_plots((dir, &mut files), &g.cells, &units, &curves)?;
     let header = header(g);
     let md = paper::report_markdown(
         &header,
@@ -64,9 +66,12 @@ pub fn report(dir: &Path, g: &Grid) -> Result<Report, PaperError> {
     };
     let json =
         serde_json::to_string_pretty(&po).with_step(|| "cannot encode the results".to_string())?;
-    write(&dir.join("report.md"), md.as_bytes())?;
-    write(&dir.join("report.json"), json.as_bytes())?;
+    add(&mut files, &dir.join("report.json"), json.as_bytes())?;
+    add(&mut files, &dir.join("report.md"), md.as_bytes())?;
     let rrd = write_rrd(dir)?;
+    files
+        .commit()
+        .with_step(|| format!("cannot write the report in {}", dir.display()))?;
     Ok(Report {
         md,
         json,
@@ -214,7 +219,7 @@ fn header(g: &Grid) -> String {
 /// with the training capture rate per delay model and, when the target learned, the target's
 /// reward; returns (title, file name) of each written.
 pub(super) fn write_plots(
-    dir: &Path,
+    (dir, files): (&Path, &mut crate::record::FileSet),
     grid: &[Cell],
     units: &[UnitResult],
     curves: &[Curve],
@@ -269,7 +274,7 @@ pub(super) fn write_plots(
             let (title, y) = panel_title(what, panel, delay);
             if let Some(svg) = panel_svg(&title, y, &series) {
                 let file = format!("fig3-{what}-{delay}.svg");
-                write(&dir.join(&file), svg.as_bytes())?;
+                add(files, &dir.join(&file), svg.as_bytes())?;
                 out.push((title, file));
             }
         }
@@ -308,8 +313,14 @@ pub(super) fn join(seeds: &[u64]) -> String {
         .join(", ")
 }
 
-pub(crate) fn write(path: &Path, bytes: &[u8]) -> Result<(), PaperError> {
-    crate::record::write_atomic(path, bytes)
+/// Adds `bytes` as `path` to a report's [`crate::record::FileSet`].
+pub(crate) fn add(
+    files: &mut crate::record::FileSet,
+    path: &Path,
+    bytes: &[u8],
+) -> Result<(), PaperError> {
+    files
+        .add(path, bytes)
         .with_step(|| format!("cannot write {}", path.display()))
 }
 

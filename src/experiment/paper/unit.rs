@@ -60,13 +60,21 @@ pub fn run_one(
     let out = match unit.kind {
         UnitKind::Run => {
             let resume = grid::resume_dir(dir, unit);
-            let (result, curve) =
-                run_unit(cell, unit, (staging.path(), &resume), g.plan.eval_episodes, bar)?;
+            let (result, curve) = run_unit(
+                cell,
+                unit,
+                (staging.path(), &resume),
+                g.plan.eval_episodes,
+                bar,
+            )?;
             // The checkpoints go into the unit, where a training's checkpoints are
             // (`<name>.ckpt/`, for `replay --checkpoints`); a failure leaves them behind.
             let kept = staging.path().join(format!("{}.ckpt", unit.name));
             if resume.is_dir() && std::fs::rename(&resume, &kept).is_err() {
-                bar.note(&format!("{what}: its checkpoints stay in {}", resume.display()));
+                bar.note(&format!(
+                    "{what}: its checkpoints stay in {}",
+                    resume.display()
+                ));
             }
             UnitOutput::Run {
                 result: Box::new(result),
@@ -212,14 +220,10 @@ pub(super) fn run_unit(
     let mut paths = TrainPaths::beside(&dir.join(format!("{}.uwm", unit.name)));
     paths.checkpoints = resume.to_path_buf();
     let (start, mut episodes) = resume_point(&cfg, resume, &unit.name, bar);
-    let (_, model) = train_to_files(
-        start,
-        &paths,
-        |m| {
-            episodes.push(m.clone());
-            bar.inc(1);
-        },
-    )
+    let (_, model) = train_to_files(start, &paths, |m| {
+        episodes.push(m.clone());
+        bar.inc(1);
+    })
     .with_step(|| format!("cannot train {} with seed {seed}", cell.name))?;
     // The twin that never learns: the same run, no gradient step.
     let mut nl_cfg = cfg.clone();

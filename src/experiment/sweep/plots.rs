@@ -9,7 +9,7 @@ use plotters::prelude::*;
 
 use super::analysis::Data;
 use super::{Response, Sweep};
-use crate::experiment::paper::{PaperError, write};
+use crate::experiment::paper::{PaperError, add};
 
 use crate::learn::paper::plots::PALETTE;
 
@@ -240,7 +240,7 @@ pub(super) fn write_rrd(
 /// Writes `dose-{factor}-{response}.svg` for every numeric factor and drawn response; returns
 /// (title, file name) of each.
 pub(super) fn write_figures(
-    dir: &Path,
+    (dir, files): (&Path, &mut crate::record::FileSet),
     s: &Sweep,
     d: &Data,
 ) -> Result<Vec<(String, String)>, PaperError> {
@@ -252,7 +252,7 @@ pub(super) fn write_figures(
             let title = format!("{}: {} against {}", s.exp.name, r.name(), f.name);
             if let Some(svg) = dose_svg(&title, &f.name, r, &x, &ls) {
                 let name = format!("dose-{}-{}.svg", f.name, r.name());
-                write(&dir.join(&name), svg.as_bytes())?;
+                add(files, &dir.join(&name), svg.as_bytes())?;
                 out.push((title, name));
             }
         }

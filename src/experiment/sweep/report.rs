@@ -10,7 +10,7 @@ use serde::Serialize;
 
 use super::analysis::{self, Aggregate, Check, Data, Judged};
 use super::{Response, Sweep, TreatmentKind};
-use crate::experiment::paper::{EVAL_SEED_OFFSET, Grid, PaperError, Report, read_units, write};
+use crate::experiment::paper::{EVAL_SEED_OFFSET, Grid, PaperError, Report, add, read_units};
 use crate::learn::aggregate::{self, Estimate};
 use crate::learn::paper::{CurveSummary, OutcomeStats, ReferenceResult, UnitResult};
 use crate::record::grid::UnitKind;
@@ -206,7 +206,9 @@ pub fn report(dir: &Path, g: &Grid) -> Result<Report, PaperError> {
     let judged = analysis::judge(&s.exp, &s.conditions, &data, &checks);
     let aggs = analysis::aggregates(&s.exp, &data);
     let cells = cell_rows(s, &data);
-    let figures = super::plots::write_figures(dir, s, &data)?;
+    // The figures, report.json and report.md appear together, report.md last, after sweep.rrd.
+    let mut files = crate::record::FileSet::default();
+    let figures = super::plots::write_figures((dir, &mut files), s, &data)?;
     let rrd = super::plots::write_rrd(dir, s, &data, &g.plan.plan_digest)?;
     let md = markdown(g, s, &checks, &judged, &cells, &aggs, &figures);
     let out = SweepOutput {
@@ -241,8 +243,12 @@ pub fn report(dir: &Path, g: &Grid) -> Result<Report, PaperError> {
         what: "cannot encode the results".into(),
         source: Box::new(e),
     })?;
-    write(&dir.join("report.md"), md.as_bytes())?;
-    write(&dir.join("report.json"), json.as_bytes())?;
+    add(&mut files, &dir.join("report.json"), json.as_bytes())?;
+    add(&mut files, &dir.join("report.md"), md.as_bytes())?;
+    files.commit().map_err(|e| PaperError::Step {
+        what: format!("cannot write the report in {}", dir.display()),
+        source: Box::new(e),
+    })?;
     Ok(Report {
         md,
         json,

@@ -2,6 +2,7 @@
 //! rename that commits it.
 
 use super::*;
+use crate::record::fault::{self, Op};
 
 /// A unit being written: files go into [`Staging::path`]; [`Staging::commit`] writes the
 /// result and the manifest and renames the directory to its final name. Dropped without a
@@ -101,7 +102,9 @@ impl Staging {
             std::fs::remove_dir_all(p).map_err(io_err("cannot remove", p))?;
         }
         let path = units.join(format!("{PARTIAL_PREFIX}{}.{}", unit.name, attempt_id()));
-        std::fs::create_dir(&path).map_err(io_err("cannot create", &path))?;
+        fault::check(Op::Create)
+            .and_then(|()| std::fs::create_dir(&path))
+            .map_err(io_err("cannot create", &path))?;
         Ok((
             Staging {
                 path,
@@ -138,7 +141,7 @@ impl Staging {
             std::fs::OpenOptions::new()
                 .write(true)
                 .open(&p)
-                .and_then(|f| f.sync_all())
+                .and_then(|f| fault::check(Op::Sync).and_then(|()| f.sync_all()))
                 .map_err(io_err("cannot sync", &p))?;
             files.push(FileEntry {
                 name,
@@ -159,7 +162,9 @@ impl Staging {
         result: &[u8],
     ) -> Result<Committed, GridError> {
         let rpath = self.path.join(RESULT_FILE);
-        std::fs::write(&rpath, result).map_err(io_err("cannot write", &rpath))?;
+        fault::check(Op::Write)
+            .and_then(|()| std::fs::write(&rpath, result))
+            .map_err(io_err("cannot write", &rpath))?;
         let files = self.file_entries()?;
         let mut m = Manifest {
             format: UNIT_FORMAT.into(),
@@ -175,8 +180,12 @@ impl Staging {
         };
         m.manifest_crc32 = manifest_crc(&m);
         let mpath = self.path.join(MANIFEST_FILE);
-        let mut f = std::fs::File::create(&mpath).map_err(io_err("cannot create", &mpath))?;
-        f.write_all(manifest_json(&m).as_bytes())
+        let mut f = fault::check(Op::Create)
+            .and_then(|()| std::fs::File::create(&mpath))
+            .map_err(io_err("cannot create", &mpath))?;
+        fault::check(Op::Write)
+            .and_then(|()| f.write_all(manifest_json(&m).as_bytes()))
+            .and_then(|()| fault::check(Op::Sync))
             .and_then(|()| f.sync_all())
             .map_err(io_err("cannot write", &mpath))?;
         drop(f);
@@ -194,12 +203,14 @@ impl Staging {
             // A bad or stale directory: move it aside, put the new one in, remove the old.
             let aside = units.join(format!(".replaced-{}.{}", unit.name, attempt_id()));
             std::fs::rename(&target, &aside).map_err(io_err("cannot move aside", &target))?;
-            std::fs::rename(&self.path, &target).map_err(io_err("cannot rename", &self.path))?;
+            fault::check(Op::Rename)
+                .and_then(|()| std::fs::rename(&self.path, &target))
+                .map_err(io_err("cannot rename", &self.path))?;
             self.committed = true;
             // Best effort from here: the unit is complete whatever happens to the old copy.
             let _ = std::fs::remove_dir_all(&aside);
         } else {
-            match std::fs::rename(&self.path, &target) {
+            match fault::check(Op::Rename).and_then(|()| std::fs::rename(&self.path, &target)) {
                 Ok(()) => self.committed = true,
                 // Another attempt renamed its directory into place in between.
                 Err(e) => {
