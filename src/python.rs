@@ -36,7 +36,8 @@ fn step_error(e: EnvError) -> PyErr {
 
 /// The environment: `Env(config_toml="", overrides=[], record_to=None)`, with `overrides` as
 /// `--set` takes them (`"key=value"`); with `record_to`, the run of `run.episodes` episodes is
-/// recorded there (the file appears when the last one ends). `reset(seed=None)` returns every UUV's observation;
+/// recorded there (the file appears when the last one ends, or at `close_recording()` or when
+/// the environment is dropped, with the complete episodes). `reset(seed=None)` returns every UUV's observation;
 /// `step(actions)` takes one action (0 to 14) per agent (`step_continuous`, with
 /// `policy.external_actions = "continuous"`, one (acceleration, turn) pair in [-1, 1]) and returns
 /// `(observations, rewards, terminated, truncated, outcome)`, `outcome` the episode's
@@ -104,6 +105,21 @@ impl PyEnv {
         self.env.external_actions().as_str()
     }
 
+    /// Ends the recording (see `Env`): the file holds the complete episodes, as the run of
+    /// that many. Returns `(path, episodes, planned, cut_off)` (`cut_off`: the episode left out
+    /// and the slots it had run, or `None`), or `None` when not recording or already closed.
+    fn close_recording(&mut self) -> PyResult<Option<ClosedTuple>> {
+        let closed = self.env.close_recording().map_err(step_error)?;
+        Ok(closed.map(|c| {
+            (
+                c.path.to_string_lossy().into_owned(),
+                c.episodes,
+                c.planned,
+                c.cut_off,
+            )
+        }))
+    }
+
     fn step(&mut self, actions: Vec<usize>) -> PyResult<StepTuple> {
         step_tuple(self.env.step(&actions))
     }
@@ -114,6 +130,9 @@ impl PyEnv {
         step_tuple(self.env.step_continuous(&actions))
     }
 }
+
+/// `(path, episodes, planned, cut_off)` of a closed recording.
+type ClosedTuple = (String, u32, u32, Option<(u32, u32)>);
 
 /// `(observations, rewards, terminated, truncated, outcome)`.
 type StepTuple = (Vec<Vec<f32>>, Vec<f64>, bool, bool, Option<&'static str>);

@@ -22,13 +22,17 @@
 use crate::config::{Config, ExternalActions, HunterPolicyKind, TargetPolicyKind};
 use crate::core::policy::Policy;
 use crate::core::rng::Stream;
-use crate::core::world::{Episode, RunAccumulator, Sim, Sink, SlotResult};
+use crate::core::world::{Episode, Sim, Sink, SlotResult};
 use crate::learn::dqn::{
     ModelError, NUM_ACTIONS, ObsScale, action_command, observation_len, observe,
 };
-use crate::msg::{Command, EpisodeEnd, Message, Outcome};
+use crate::msg::{Command, EpisodeEnd, Outcome};
 use crate::policies::Registry;
-use crate::record::{AtomicRecording, McapSink, RecordError};
+
+mod recorder;
+
+pub use recorder::Closed;
+use recorder::{EnvSink, Recorder};
 
 /// Why a step was refused.
 #[derive(Debug, thiserror::Error)]
@@ -39,7 +43,9 @@ pub enum EnvError {
         "a recording holds one run: its seed is given at the first reset only (record to another file for another seed)"
     )]
     RecordingSeed,
-    #[error("the recording is complete: it holds run.episodes = {0} episodes")]
+    #[error(
+        "the recording is complete: it holds its {0} episodes (a recording holds one run; record to another file for more)"
+    )]
     RecordingComplete(u32),
     #[error("the target's policy cannot be built: {0}")]
     Target(#[from] ModelError),
@@ -95,18 +101,9 @@ pub struct Env {
     next_episode: u32,
     t0_ns: u64,
     running: Option<Running>,
-    recording: Option<Recording>,
-    /// The recorded run is complete (and its file in place): no more episodes.
-    recording_done: bool,
-}
-
-/// A run being recorded: the file (renamed into place when the run's last episode ends) and
-/// the run's summary so far.
-struct Recording {
-    file: AtomicRecording,
-    started: bool,
-    totals: RunAccumulator,
-    episodes: u32,
+    recording: Option<Recorder>,
+    /// The recording is finished (its file in place) with this many episodes: no more.
+    recording_done: Option<u32>,
 }
 
 impl Env {
@@ -120,7 +117,10 @@ impl Env {
     /// [`Env::new`], recording to `record_to`: the run of `run.episodes` episodes the caller
     /// drives, with `policy.hunters = "external"`, as `record` would write it (the hunters'
     /// commands in `/sim/step`, which `uwhunt replay` takes back). The file appears under its
-    /// name when the last episode ends; an environment dropped before leaves none.
+    /// name when the last episode ends, or when the environment is closed
+    /// ([`Env::close_recording`]) or dropped before: then it holds the complete episodes, as
+    /// the run of that many they were (see [`recorder`]). A reset after the run's last episode
+    /// is refused ([`EnvError::RecordingComplete`]): a recording holds one run.
     pub fn create(cfg: &Config, record_to: Option<&std::path::Path>) -> Result<Env, EnvError> {
         let mut scripted = cfg.clone();
         scripted.policy.hunters = HunterPolicyKind::Pursuit;
@@ -130,15 +130,7 @@ impl Env {
         }
         let mut cfg = cfg.clone();
         cfg.policy.hunters = HunterPolicyKind::External;
-        let recording = match record_to {
-            Some(path) => Some(Recording {
-                file: AtomicRecording::create(path, &cfg, false)?,
-                started: false,
-                totals: RunAccumulator::default(),
-                episodes: 0,
-            }),
-            None => None,
-        };
+        let recording = record_to.map(Recorder::create).transpose()?;
         Ok(Env {
             target: Registry::new(&scripted, None)?,
             sim: Sim::new(&cfg),
@@ -154,7 +146,7 @@ impl Env {
             t0_ns: 0,
             running: None,
             recording,
-            recording_done: false,
+            recording_done: None,
         })
     }
 
@@ -188,8 +180,8 @@ impl Env {
     /// Returns each UUV's observation at its first boundary. When recording, the seed is
     /// taken at the first reset only, and a run holds `run.episodes` episodes.
     pub fn reset(&mut self, seed: Option<u64>) -> Result<Vec<Vec<f32>>, EnvError> {
-        if self.recording_done {
-            return Err(EnvError::RecordingComplete(self.cfg.run.episodes));
+        if let Some(held) = self.recording_done {
+            return Err(EnvError::RecordingComplete(held));
         }
         if let Some(r) = &self.recording {
             if r.started && seed.is_some() {
@@ -210,14 +202,11 @@ impl Env {
         let e = self.next_episode;
         self.next_episode += 1;
         let sim = &self.sim;
-        if let Some(r) = &mut self.recording
-            && !r.started
-        {
+        if let Some(r) = &mut self.recording {
+            // The run's `/run/start` is written with the file (the run's length known).
             r.started = true;
-            let start = sim.run_start(false, None);
-            r.file.sink.record(0, Message::RunStart(start))?;
         }
-        let mut sink = EnvSink(self.recording.as_mut().map(|r| &mut r.file.sink));
+        let mut sink = EnvSink(self.recording.as_mut().map(|r| r.frames()));
         let mut episode = Episode::begin(sim, e, self.t0_ns, &mut sink)?;
         let at = episode.step(sim, &mut sink)?;
         let observations = observations(&self.sim, &self.scale, &at, self.num_agents());
@@ -289,7 +278,7 @@ impl Env {
         let external_target = self.cfg.policy.target == TargetPolicyKind::External;
         let agents = m + usize::from(external_target);
         let run = self.running.as_mut().ok_or(EnvError::NotRunning)?;
-        let mut sink = EnvSink(self.recording.as_mut().map(|r| &mut r.file.sink));
+        let mut sink = EnvSink(self.recording.as_mut().map(|r| r.frames()));
         if run.at.end.is_none() {
             // The nodes decide in node order from the one policy stream, as in a recorded
             // run: the UUVs (the caller's actions draw nothing), then the target.
@@ -340,26 +329,37 @@ impl Env {
 }
 
 impl Env {
-    /// Counts an ended episode into the recording; after the run's last, writes `/run/end`
-    /// and puts the file in place.
+    /// Counts an ended episode into the recording; after the run's last, writes the file.
     fn recorded(&mut self, end: &EpisodeEnd) -> Result<(), EnvError> {
         let Some(r) = &mut self.recording else {
             return Ok(());
         };
-        r.totals.add(end);
-        r.episodes += 1;
+        r.episode_ended(end)?;
         if r.episodes < self.cfg.run.episodes {
             return Ok(());
         }
-        let Some(r) = self.recording.take() else {
-            return Ok(());
-        };
-        self.recording_done = true;
-        let run_end = r.totals.finish(self.t0_ns);
-        let mut file = r.file;
-        file.sink.record(self.t0_ns, Message::RunEnd(run_end))?;
-        file.commit()?;
+        self.close_recording()?;
         Ok(())
+    }
+
+    /// Ends the recording now: the file holds the complete episodes (see [`recorder`]); the
+    /// episode being stepped, if any, is left out and named in the result. `None` when not
+    /// recording or already closed. Later resets are refused.
+    pub fn close_recording(&mut self) -> Result<Option<Closed>, EnvError> {
+        let Some(r) = self.recording.take() else {
+            return Ok(None);
+        };
+        self.recording_done = Some(r.episodes);
+        let cut_off = (self.running.as_ref()).map(|run| (self.next_episode - 1, run.at.slot));
+        r.finish(&self.cfg, self.t0_ns, cut_off).map(Some)
+    }
+}
+
+impl Drop for Env {
+    /// Keeps what was run: an environment dropped while recording writes its complete
+    /// episodes (an error cannot be reported here; [`Env::close_recording`] reports it).
+    fn drop(&mut self) {
+        let _ = self.close_recording();
     }
 }
 
@@ -370,29 +370,6 @@ pub fn continuous_command(action: [f64; 2], p: &crate::core::vehicle::VehiclePar
     Command {
         accel_mps2: action[0] * p.max_accel_mps2,
         dpsi_rad: action[1] * p.turn_range_rad,
-    }
-}
-
-/// The sink of a step: the recording's when recording, else one that wants nothing (and so
-/// the world builds no records, as with [`crate::core::world::NullSink`]).
-struct EnvSink<'a>(Option<&'a mut McapSink<std::io::BufWriter<crate::record::fault::Out>>>);
-
-impl Sink for EnvSink<'_> {
-    type Error = RecordError;
-
-    fn enabled(&self) -> bool {
-        self.0.is_some()
-    }
-
-    fn substeps(&self) -> bool {
-        self.0.as_ref().is_some_and(|s| s.substeps())
-    }
-
-    fn record(&mut self, log_time_ns: u64, rec: Message) -> Result<(), RecordError> {
-        match &mut self.0 {
-            Some(s) => s.record(log_time_ns, rec),
-            None => Ok(()),
-        }
     }
 }
 

@@ -118,28 +118,6 @@ impl AtomicFile {
         self.file.take().expect("the file is taken once")
     }
 
-    /// For a writer that opens the temporary file by its path itself (the Rerun SDK's file
-    /// sink): closes this handle, so only the writer's remains; call
-    /// [`AtomicFile::commit_path`] once the writer has closed the file. The writer must be
-    /// dropped before this `AtomicFile` on every path (declare it after), so an error removes
-    /// a closed file.
-    ///
-    /// Limit: the Rerun SDK's file sink finishes the stream when it is dropped and only logs
-    /// a failure there, so a stream whose end could not be written (a full disk) is not seen
-    /// here and would be committed; everything before the end is checked (flushes).
-    pub fn release(&mut self) -> &Path {
-        self.file.take();
-        &self.tmp
-    }
-
-    /// Syncs the temporary file as the writer left it (see [`AtomicFile::release`]) and
-    /// renames it to the target.
-    pub fn commit_path(self) -> io::Result<()> {
-        // Opened for writing: some systems sync only through a handle that may write.
-        let file = std::fs::OpenOptions::new().write(true).open(&self.tmp)?;
-        self.commit_file(Out(file))
-    }
-
     /// Syncs `file` (the one taken) and renames the temporary file to the target.
     pub fn commit_file(self, file: Out) -> io::Result<()> {
         Self::sync(file)?;

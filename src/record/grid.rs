@@ -308,15 +308,6 @@ pub fn unit_dir(dir: &Path, unit: &PlanUnit) -> PathBuf {
     dir.join(UNITS_DIR).join(&unit.name)
 }
 
-/// Where a training unit keeps its checkpoints (`units/.resume-<name>.<unit digest>/`): outside
-/// its staging directory, so an attempt stopped by a signal (Slurm's before a time limit or a
-/// preemption) leaves them for the next attempt to go on from; keyed by the unit's digest, so
-/// another plan's checkpoints are never taken. Removed once the unit is complete.
-pub fn resume_dir(dir: &Path, unit: &PlanUnit) -> PathBuf {
-    dir.join(UNITS_DIR)
-        .join(format!(".resume-{}.{}", unit.name, unit.unit_digest))
-}
-
 fn sync_dir(path: &Path) -> Result<(), GridError> {
     std::fs::File::open(path)
         .and_then(|f| f.sync_all())

@@ -279,3 +279,89 @@ def test_a_python_driven_recording_replays_with_exit_0(tmp_path):
     assert "identical" in done.stdout
     steps = uwhunt.read(path)
     assert sorted(set(steps.episode)) == [0, 1]
+
+
+def _play(env, rng, episodes, seed=None):
+    """Plays `episodes` whole episodes with random actions (the first reset seeded)."""
+    for e in range(episodes):
+        env.reset(seed=seed if e == 0 else None)
+        while env.agents:
+            env.step({a: int(rng.integers(15)) for a in env.agents})
+
+
+def _replays_with(path, episodes):
+    """`uwhunt replay` verifies the file (exit 0), and it holds exactly `episodes` episodes,
+    its config saying so."""
+    import subprocess
+
+    done = subprocess.run([uwhunt_binary(), "replay", str(path)], capture_output=True, text=True)
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert sorted(set(uwhunt.read(path).episode)) == list(range(episodes))
+    run_start = uwhunt.Reader(str(path)).run_start
+    assert run_start["episodes"] == episodes
+    assert f"episodes = {episodes}\n" in run_start["config_toml"]
+
+
+OVERRIDES = {"run.episodes": 10, "scenario.max_slots": 40}
+
+
+def test_close_after_3_of_10_episodes_keeps_those_3(tmp_path):
+    path = tmp_path / "closed.mcap"
+    env = uwhunt.parallel_env(overrides=OVERRIDES, record_to=path)
+    rng = np.random.default_rng(1)
+    _play(env, rng, 3, seed=7)
+    # A fourth episode cut off after two slots: not written, and the warning says so.
+    env.reset()
+    for _ in range(2):
+        env.step({a: int(rng.integers(15)) for a in env.agents})
+    assert not path.exists()
+    with pytest.warns(uwhunt.RecordingClosedEarly, match=r"closed after 3 of run.episodes = 10.*episode 3, cut off after 2 slots"):
+        env.close()
+    _replays_with(path, 3)
+    # A reset after the recording ends is refused: a recording holds one run.
+    with pytest.raises(RuntimeError, match="complete: it holds its 3 episodes"):
+        env.reset()
+    env.close()  # again: nothing
+
+
+def test_an_exception_after_2_episodes_keeps_those_2(tmp_path):
+    path = tmp_path / "raised.mcap"
+    rng = np.random.default_rng(2)
+    with pytest.warns(uwhunt.RecordingClosedEarly, match="closed after 2 of"):
+        with pytest.raises(ZeroDivisionError):
+            with uwhunt.parallel_env(overrides=OVERRIDES, record_to=path) as env:
+                _play(env, rng, 2, seed=8)
+                env.reset()
+                env.step({a: 0 for a in env.agents})
+                1 / 0
+    _replays_with(path, 2)
+
+
+def test_garbage_collection_keeps_the_complete_episodes(tmp_path):
+    import gc
+
+    path = tmp_path / "collected.mcap"
+
+    def run():
+        env = uwhunt.parallel_env(overrides=OVERRIDES, record_to=path)
+        _play(env, np.random.default_rng(3), 4, seed=9)
+
+    with pytest.warns(uwhunt.RecordingClosedEarly, match="closed after 4 of"):
+        run()
+        gc.collect()
+    _replays_with(path, 4)
+
+
+def test_the_kept_episodes_are_the_full_runs_first_ones(tmp_path):
+    """Closed early after 2 episodes, the recording is the one a run of 2 episodes records,
+    byte for byte."""
+    rng_a, rng_b = np.random.default_rng(5), np.random.default_rng(5)
+    short, full = tmp_path / "short.mcap", tmp_path / "full.mcap"
+    env = uwhunt.parallel_env(overrides=OVERRIDES, record_to=short)
+    _play(env, rng_a, 2, seed=11)
+    with pytest.warns(uwhunt.RecordingClosedEarly):
+        env.close()
+    env = uwhunt.parallel_env(overrides={**OVERRIDES, "run.episodes": 2}, record_to=full)
+    _play(env, rng_b, 2, seed=11)
+    assert full.exists()
+    assert short.read_bytes() == full.read_bytes()

@@ -181,26 +181,7 @@ pub fn report(dir: &Path, g: &Grid) -> Result<Report, PaperError> {
         .as_deref()
         .ok_or_else(|| PaperError::Invalid("not a sweep's plan".into()))?;
     let (units, _curves, refs) = read_units(dir, g)?;
-    let mut res = Results {
-        runs: BTreeMap::new(),
-        refs: BTreeMap::new(),
-    };
-    let mut run_ix = units.iter();
-    let mut ref_ix = refs.iter();
-    for u in &g.plan.units {
-        match u.kind {
-            UnitKind::Run => {
-                if let Some(r) = run_ix.next() {
-                    res.runs.insert(u.config_digest.clone(), r);
-                }
-            }
-            UnitKind::Reference => {
-                if let Some(r) = ref_ix.next() {
-                    res.refs.insert(u.config_digest.clone(), r);
-                }
-            }
-        }
-    }
+    let res = by_digest(g, &units, &refs);
     let data = gather(g, s, &res);
     let checks = analysis::manipulation_checks(&s.exp, &s.conditions, &data);
     let judged = analysis::judge(&s.exp, &s.conditions, &data, &checks);
@@ -260,6 +241,31 @@ pub fn report(dir: &Path, g: &Grid) -> Result<Report, PaperError> {
         episodes: s.exp.episodes,
         sweep: true,
     })
+}
+
+/// Every unit's result by its config digest, in the plan's order.
+fn by_digest<'a>(g: &Grid, units: &'a [UnitResult], refs: &'a [ReferenceResult]) -> Results<'a> {
+    let mut res = Results {
+        runs: BTreeMap::new(),
+        refs: BTreeMap::new(),
+    };
+    let mut run_ix = units.iter();
+    let mut ref_ix = refs.iter();
+    for u in &g.plan.units {
+        match u.kind {
+            UnitKind::Run => {
+                if let Some(r) = run_ix.next() {
+                    res.runs.insert(u.config_digest.clone(), r);
+                }
+            }
+            UnitKind::Reference => {
+                if let Some(r) = ref_ix.next() {
+                    res.refs.insert(u.config_digest.clone(), r);
+                }
+            }
+        }
+    }
+    res
 }
 
 fn cell_rows(s: &Sweep, d: &Data) -> Vec<CellRow> {

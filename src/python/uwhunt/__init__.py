@@ -34,6 +34,7 @@ from __future__ import annotations
 import json
 import numbers
 import os
+import warnings
 from typing import Any, Dict, Mapping, Optional, Union
 
 import gymnasium
@@ -175,7 +176,44 @@ class UwhuntParallelEnv(ParallelEnv):
         return None
 
     def close(self):
-        pass
+        """Ends the recording, if there is one: the file holds every complete episode, as the
+        run of that many (its config says ``run.episodes = k``; ``uwhunt replay`` verifies it).
+        An episode cut off in the middle is not written, and a ``RecordingClosedEarly``
+        warning says so; later resets raise ``RuntimeError``. Called again, or without a
+        recording, it does nothing. Garbage collection and ``with`` blocks close too."""
+        env = getattr(self, "_env", None)
+        if env is None:
+            return
+        closed = env.close_recording()
+        if closed is None:
+            return
+        path, episodes, planned, cut_off = closed
+        if episodes < planned:
+            what = f"{path}: closed after {episodes} of run.episodes = {planned} episodes"
+            if episodes == 0:
+                what += "; no episode was complete, so no file was written"
+            else:
+                what += f"; the recording holds those {episodes} (its config says run.episodes = {episodes})"
+            if cut_off is not None:
+                what += f"; episode {cut_off[0]}, cut off after {cut_off[1]} slots, is not written"
+            warnings.warn(what, RecordingClosedEarly, stacklevel=2)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+        return False
+
+    def __del__(self):
+        try:
+            self.close()
+        except Exception:
+            pass
+
+
+class RecordingClosedEarly(UserWarning):
+    """A recording closed before its run's last episode: it holds the complete episodes."""
 
 
 def _pair(agent: str, action: Any):
