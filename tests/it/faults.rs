@@ -382,9 +382,9 @@ fn train_stopped_by_sigterm_goes_on_to_the_same_bytes() {
     );
 }
 
-/// SIGINT to `record` and SIGTERM to `export`: exit 130 and 143, a message, the temporary file
-/// removed, nothing under the final name (an earlier file there untouched); recorded again, the
-/// run is the uninterrupted one's bytes.
+/// SIGINT to `record` and SIGTERM to `export` (both formats) and `diff --rrd`: exit 130 and 143,
+/// a message, the temporary file removed, nothing under the final name (an earlier file there
+/// untouched).
 #[test]
 fn record_and_export_end_cleanly_on_signals() {
     let dir = scratch("faults-signals");
@@ -407,11 +407,26 @@ fn record_and_export_end_cleanly_on_signals() {
         .output()
         .expect("runs");
     assert!(o.status.success(), "{}", text(&o));
-    for (format, out) in [("foxglove", "out.mcap"), ("rrd", "out.rrd")] {
-        if format == "rrd" && !cfg!(feature = "rerun") {
+    let commands: [(&str, &[&str], &str); 3] = [
+        (
+            "export --format foxglove",
+            &[
+                "export", "in.mcap", "--format", "foxglove", "-o", "out.mcap",
+            ],
+            "out.mcap",
+        ),
+        ("export", &["export", "in.mcap", "-o", "out.rrd"], "out.rrd"),
+        (
+            "diff --rrd",
+            &["diff", "in.mcap", "in.mcap", "--rrd", "diff.rrd"],
+            "diff.rrd",
+        ),
+    ];
+    for (format, args, out) in commands {
+        if out.ends_with(".rrd") && !cfg!(feature = "rerun") {
             continue;
         }
-        let child = spawn(&["export", "in.mcap", "--format", format, "-o", out], &dir);
+        let child = spawn(args, &dir);
         wait_for("the temporary export", || !temporaries(&dir).is_empty());
         signal(&child, "-TERM");
         let o = child.wait_with_output().expect("waits");

@@ -104,12 +104,14 @@ if [ -e "$work/grid/units/$name" ]; then
   echo "test-cluster: the cancelled unit left $work/grid/units/$name" >&2
   exit 1
 fi
+# scancel sends SIGTERM: the task stops cleanly (its partial directory removed); the SIGKILL
+# after KillWait would leave one, which its next attempt removes.
 left="$(find "$work/grid/units" -maxdepth 1 -name ".partial-$name.*" | wc -l)"
-if [ "$left" -ne 1 ]; then
-  echo "test-cluster: the killed task left $left partial directories, not 1" >&2
+if [ "$left" -gt 1 ]; then
+  echo "test-cluster: the cancelled task left $left partial directories" >&2
   exit 1
 fi
-echo "test-cluster: nothing under units/$name, only the killed task's partial directory"
+echo "test-cluster: nothing under units/$name ($left partial directories left)"
 
 set +e
 "$bin" paper report --out "$work/grid" >/dev/null 2>"$work/report.err"
@@ -149,7 +151,7 @@ if [ -n "$(find "$work/grid/units" -maxdepth 1 -name '.partial-*' -print -quit)"
   echo "test-cluster: partial directories are left after the resubmission" >&2
   exit 1
 fi
-echo "test-cluster: the resubmitted task removed the killed one's partial directory"
+echo "test-cluster: no partial directory is left after the resubmission"
 
 # A sweep (issue 24): planned by `uwhunt sweep plan`, its units run by submit.sh as a paper
 # grid's are, and its report the same bytes as the one-process sweep's.
@@ -201,7 +203,7 @@ fi
 scontrol requeue "${units_job}_${victim}"
 log="$work/requeue/slurm/unit-${units_job}_${victim}.out"
 deadline=$((SECONDS + 60))
-until grep -q "stopped at a checkpoint" "$log" 2>/dev/null; do
+until grep -q "stopped at a checkpoint (Slurm stopped the task)" "$log" 2>/dev/null; do
   if [ "$SECONDS" -ge "$deadline" ]; then
     echo "test-cluster: the requeued task did not stop at a checkpoint" >&2
     cat "$log" >&2 || true
