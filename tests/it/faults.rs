@@ -450,7 +450,7 @@ fn record_and_export_end_cleanly_on_signals() {
 #[test]
 fn a_grid_under_faults_keeps_its_complete_units() {
     let root = scratch("faults-grid");
-    let mut args: Vec<String> = [
+    let head = vec![
         "paper",
         "--seeds",
         "1",
@@ -464,12 +464,10 @@ fn a_grid_under_faults_keeps_its_complete_units() {
         "1",
         "--out",
         "g",
-    ]
-    .map(String::from)
-    .to_vec();
-    for s in SMALL_NET_SETS {
-        args.extend(["--set".to_string(), s.to_string()]);
-    }
+    ];
+    let args: Vec<String> = (crate::with_sets(head, SMALL_NET_SETS).into_iter())
+        .map(String::from)
+        .collect();
     let clean_dir = root.join("clean");
     std::fs::create_dir_all(&clean_dir).expect("dir");
     let w = Writer {

@@ -10,7 +10,10 @@
 #      its report is the same bytes as the one-process `uwhunt sweep`;
 #   4. (issue 27) a training task requeued while it trains (`scontrol requeue`: SIGTERM, then
 #      back to the queue) stops at a checkpoint, its next attempt goes on from it, and the report
-#      is the same bytes as the one-process paper's.
+#      is the same bytes as the one-process paper's;
+#   5. (issue 27) paper.sbatch's time-limit path without waiting for a limit: SIGUSR1 (what
+#      --signal=B:USR1@120 sends) stops the unit at a checkpoint and the script requeues its
+#      task (a stub scontrol records the call); run again, the unit goes on to the same bytes.
 # Every wait is a bounded poll.
 #
 # Usage: tools/slurm/test-cluster.sh path/to/uwhunt
@@ -50,6 +53,26 @@ job_state() {
   scontrol show job "$1" -o 2>/dev/null | sed -n 's/.*JobState=\([A-Z_]*\).*/\1/p'
 }
 
+# Prints "K NAME TMP" of the first running task of job $2 caught training: its unit's partial
+# directory in grid $1 holds the training recording's temporary file TMP (bounded: 120 s).
+training_task() {
+  local deadline=$((SECONDS + 120)) k name tmp
+  while [ "$SECONDS" -lt "$deadline" ]; do
+    for k in $(squeue -h -r -j "$2" -t RUNNING -o %K 2>/dev/null); do
+      name="$(python3 -c 'import json, sys; print(json.load(open(sys.argv[1]))["units"][int(sys.argv[2])]["name"])' \
+        "$1/plan.json" "$k")"
+      tmp="$(find "$1/units" -mindepth 2 -maxdepth 2 -path "*/.partial-$name.*/.$name.train.mcap.*.tmp" -print -quit)"
+      if [ -n "$tmp" ] && [ ! -e "$1/units/$name" ]; then
+        echo "$k $name $(basename "$tmp")"
+        return
+      fi
+    done
+    sleep 0.02
+  done
+  echo "test-cluster: no task of job $2 was caught training" >&2
+  exit 1
+}
+
 start=$SECONDS
 out="$(UWHUNT="$bin" "$here/submit.sh" "$work/grid" "${flags[@]}")"
 echo "$out"
@@ -57,39 +80,9 @@ units_job="$(sed -n 's/^units: job \([0-9]*\).*/\1/p' <<< "$out")"
 report_job="$(sed -n 's/^report: job \([0-9]*\).*/\1/p' <<< "$out")"
 [ -n "$units_job" ] && [ -n "$report_job" ]
 
-# The training units' indices (the ones that run for seconds), from the plan.
-runs="$(python3 -c 'import json, sys
-print(" ".join(str(u["index"]) for u in json.load(open(sys.argv[1]))["units"] if u["kind"] == "run"))' \
-  "$work/grid/plan.json")"
-
-# Cancel the first training task seen running, once its unit is half-written: its partial
-# directory holds files (bounded: 120 s).
-victim=""
-deadline=$((SECONDS + 120))
-while [ -z "$victim" ] && [ "$SECONDS" -lt "$deadline" ]; do
-  for k in $(squeue -h -r -j "$units_job" -t RUNNING -o %K 2>/dev/null); do
-    if [[ " $runs " == *" $k "* ]]; then
-      victim="$k"
-      break
-    fi
-  done
-  [ -n "$victim" ] || sleep 0.05
-done
-if [ -z "$victim" ]; then
-  echo "test-cluster: no training task was seen running" >&2
-  exit 1
-fi
-name="$(python3 -c 'import json, sys; print(json.load(open(sys.argv[1]))["units"][int(sys.argv[2])]["name"])' \
-  "$work/grid/plan.json" "$victim")"
-half=""
-while [ -z "$half" ] && [ "$SECONDS" -lt "$deadline" ]; do
-  half="$(find "$work/grid/units" -mindepth 2 -maxdepth 2 -path "*/.partial-$name.*/*" -print -quit)"
-  [ -n "$half" ] || sleep 0.02
-done
-if [ -z "$half" ] || [ -e "$work/grid/units/$name" ]; then
-  echo "test-cluster: unit $victim ($name) was not caught half-written" >&2
-  exit 1
-fi
+# Cancel the first training task caught half-written.
+read -r victim name half <<< "$(training_task "$work/grid" "$units_job")"
+[ -n "$victim" ] || exit 1
 scancel "${units_job}_${victim}"
 echo "test-cluster: cancelled task ${units_job}_${victim} (unit $victim, $name) while it ran, with $(basename "$half") half-written"
 wait_gone "$units_job" 600
@@ -182,24 +175,8 @@ out="$(UWHUNT="$bin" "$here/submit.sh" "$work/requeue" "${flags[@]}")"
 echo "$out"
 units_job="$(sed -n 's/^units: job \([0-9]*\).*/\1/p' <<< "$out")"
 report_job="$(sed -n 's/^report: job \([0-9]*\).*/\1/p' <<< "$out")"
-victim=""
-deadline=$((SECONDS + 120))
-while [ -z "$victim" ] && [ "$SECONDS" -lt "$deadline" ]; do
-  for k in $(squeue -h -r -j "$units_job" -t RUNNING -o %K 2>/dev/null); do
-    name="$(python3 -c 'import json, sys; print(json.load(open(sys.argv[1]))["units"][int(sys.argv[2])]["name"])' \
-      "$work/requeue/plan.json" "$k")"
-    # Training: its recording's temporary file is in the partial directory.
-    if [ -n "$(find "$work/requeue/units" -mindepth 2 -maxdepth 2 -path "*/.partial-$name.*/.$name.train.mcap.*.tmp" -print -quit)" ]; then
-      victim="$k"
-      break
-    fi
-  done
-  [ -n "$victim" ] || sleep 0.02
-done
-if [ -z "$victim" ]; then
-  echo "test-cluster: no task was seen training" >&2
-  exit 1
-fi
+read -r victim name half <<< "$(training_task "$work/requeue" "$units_job")"
+[ -n "$victim" ] || exit 1
 scontrol requeue "${units_job}_${victim}"
 log="$work/requeue/slurm/unit-${units_job}_${victim}.out"
 deadline=$((SECONDS + 60))
@@ -237,3 +214,37 @@ cmp -s <(cd "$work/one/units/$name" && cat ./*.uwm ./*.train.mcap result.msgpack
   exit 1
 }
 echo "test-cluster: requeued mid-training, went on from its checkpoint, in $((SECONDS - start)) s: the unit's model, recording and result and the report equal the one-process paper's"
+
+# 5. (issue 27) The time-limit path of paper.sbatch, run by hand with a stub scontrol.
+stub="$work/stub"
+mkdir -p "$stub"
+printf '#!/bin/sh\necho "$@" >> "%s/scontrol.calls"\n' "$stub" > "$stub/scontrol"
+chmod +x "$stub/scontrol"
+"$bin" paper plan --out "$work/limit" "${flags[@]}" >/dev/null 2>&1
+name="$(python3 -c 'import json, sys; print(json.load(open(sys.argv[1]))["units"][0]["name"])' "$work/limit/plan.json")"
+PATH="$stub:$PATH" SLURM_ARRAY_TASK_ID=0 SLURM_JOB_ID=4242 UWHUNT="$bin" \
+  bash "$here/paper.sbatch" "$work/limit" > "$work/limit.out" 2>&1 &
+task=$!
+deadline=$((SECONDS + 60))
+until [ -n "$(find "$work/limit/units" -mindepth 2 -maxdepth 2 -path "*/.partial-$name.*/.$name.train.mcap.*.tmp" -print -quit 2>/dev/null)" ]; do
+  if [ "$SECONDS" -ge "$deadline" ]; then
+    echo "test-cluster: unit 0 of the time-limit grid was not seen training" >&2
+    exit 1
+  fi
+  sleep 0.02
+done
+kill -USR1 "$task"
+status=0
+wait "$task" || status=$?
+cat "$work/limit.out"
+if [ "$status" -ne 75 ] || [ "$(cat "$stub/scontrol.calls" 2>/dev/null)" != "requeue 4242" ]; then
+  echo "test-cluster: SIGUSR1 gave exit $status and scontrol calls '$(cat "$stub/scontrol.calls" 2>/dev/null)', not 75 and 'requeue 4242'" >&2
+  exit 1
+fi
+"$bin" paper run --out "$work/limit" --index 0 2>&1 | grep "going on from"
+cmp -s <(cd "$work/one/units/$name" && cat ./*.uwm ./*.train.mcap result.msgpack) \
+  <(cd "$work/limit/units/$name" && cat ./*.uwm ./*.train.mcap result.msgpack) || {
+  echo "test-cluster: the unit stopped at the time limit differs from the one-process run's" >&2
+  exit 1
+}
+echo "test-cluster: SIGUSR1 (the time-limit warning) stopped unit 0 at a checkpoint, paper.sbatch requeued its task, and the unit went on to the one-process run's bytes"
