@@ -103,8 +103,15 @@ pub(super) fn diff_rrd(
     (tolerance, footer): (f64, bool),
     json: bool,
 ) -> Result<Vec<crate::record::divergence::EpisodeDivergence>> {
-    let done = crate::export::diff::export_diff(a, b, out, tolerance, footer)
-        .with_context(|| format!("cannot write {}", out.display()))?;
+    let done =
+        crate::export::diff::export_diff(a, b, out, tolerance, footer).with_context(|| {
+            format!(
+                "cannot export {} and {} to {}",
+                a.display(),
+                b.display(),
+                out.display()
+            )
+        })?;
     if !json {
         outln!(
             "wrote both runs and their gaps over {} episodes to {} (recording id {})",
