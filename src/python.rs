@@ -282,9 +282,123 @@ fn to_python<'py>(py: Python<'py>, v: &rmpv::Value) -> PyResult<Bound<'py, PyAny
     })
 }
 
+/// Many worlds at once (`experiment::vector`): `VecEnv(config_toml, overrides, num_envs,
+/// threads=0)`; `reset(seed=None)` gives the observations and `step(actions)` (the actions as
+/// little-endian u32 bytes, env-major, one per UUV; `step_continuous`: f64 pairs) gives
+/// `(observations, rewards, terminated, truncated, outcomes)`: observations as little-endian
+/// f32 bytes (num_envs x num_uuvs x observation_len), rewards f64 bytes, the flags a byte each,
+/// the outcomes a list (`None` where no episode ended). The worlds step on threads with the GIL
+/// released; the arrays are the same at any thread count.
+#[pyclass(name = "VecEnv", module = "uwhunt._uwhunt", unsendable)]
+struct PyVecEnv {
+    v: crate::experiment::vector::VecEnv,
+}
+
+type VecTuple = (
+    Vec<u8>,
+    Vec<u8>,
+    Vec<u8>,
+    Vec<u8>,
+    Vec<Option<&'static str>>,
+);
+
+fn vec_error(e: crate::experiment::vector::VecError) -> PyErr {
+    use crate::experiment::vector::VecError;
+    match e {
+        VecError::Env(e) | VecError::At { source: e, .. } if matches!(e, EnvError::NotRunning) => {
+            PyRuntimeError::new_err(e.to_string())
+        }
+        e => value_error(e),
+    }
+}
+
+fn vec_tuple(s: crate::experiment::vector::VecStep) -> VecTuple {
+    let f32s = |v: &[f32]| v.iter().flat_map(|x| x.to_le_bytes()).collect();
+    let f64s = |v: &[f64]| v.iter().flat_map(|x| x.to_le_bytes()).collect();
+    let flags = |v: &[bool]| v.iter().map(|&b| u8::from(b)).collect();
+    (
+        f32s(&s.observations),
+        f64s(&s.rewards),
+        flags(&s.terminated),
+        flags(&s.truncated),
+        s.outcomes.iter().map(|o| o.map(|o| o.as_str())).collect(),
+    )
+}
+
+#[pymethods]
+impl PyVecEnv {
+    #[new]
+    #[pyo3(signature = (config_toml = "", overrides = Vec::new(), num_envs = 1, threads = 0))]
+    fn new(
+        config_toml: &str,
+        overrides: Vec<String>,
+        num_envs: usize,
+        threads: usize,
+    ) -> PyResult<PyVecEnv> {
+        let cfg = Config::from_toml_with_overrides(config_toml, &overrides).map_err(value_error)?;
+        let v =
+            crate::experiment::vector::VecEnv::new(&cfg, num_envs, threads).map_err(vec_error)?;
+        Ok(PyVecEnv { v })
+    }
+
+    #[getter]
+    fn num_envs(&self) -> usize {
+        self.v.num_envs()
+    }
+
+    #[getter]
+    fn num_uuvs(&self) -> usize {
+        self.v.num_uuvs()
+    }
+
+    #[getter]
+    fn observation_len(&self) -> usize {
+        self.v.observation_len()
+    }
+
+    #[getter]
+    fn threads(&self) -> usize {
+        self.v.threads()
+    }
+
+    #[getter]
+    fn external_actions(&self) -> &'static str {
+        self.v.external_actions().as_str()
+    }
+
+    #[pyo3(signature = (seed = None))]
+    fn reset(&mut self, py: Python<'_>, seed: Option<u64>) -> PyResult<Vec<u8>> {
+        let v = &mut self.v;
+        let obs = py.detach(|| v.reset(seed)).map_err(vec_error)?;
+        Ok(obs.iter().flat_map(|x| x.to_le_bytes()).collect())
+    }
+
+    fn step(&mut self, py: Python<'_>, actions: &[u8]) -> PyResult<VecTuple> {
+        let a: Vec<usize> = actions
+            .chunks_exact(4)
+            .map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]]) as usize)
+            .collect();
+        let v = &mut self.v;
+        let s = py.detach(|| v.step(crate::experiment::vector::Actions::Discrete(&a)));
+        Ok(vec_tuple(s.map_err(vec_error)?))
+    }
+
+    fn step_continuous(&mut self, py: Python<'_>, actions: &[u8]) -> PyResult<VecTuple> {
+        let x: Vec<f64> = actions
+            .chunks_exact(8)
+            .map(|c| f64::from_le_bytes(c.try_into().expect("8 bytes")))
+            .collect();
+        let a: Vec<[f64; 2]> = x.chunks_exact(2).map(|p| [p[0], p[1]]).collect();
+        let v = &mut self.v;
+        let s = py.detach(|| v.step(crate::experiment::vector::Actions::Continuous(&a)));
+        Ok(vec_tuple(s.map_err(vec_error)?))
+    }
+}
+
 #[pymodule]
 fn _uwhunt(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyEnv>()?;
+    m.add_class::<PyVecEnv>()?;
     m.add_class::<PyReader>()?;
     m.add("NUM_ACTIONS", NUM_ACTIONS)?;
     m.add("PROGRAM_VERSION", crate::msg::PROGRAM_VERSION)?;

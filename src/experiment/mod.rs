@@ -7,3 +7,4 @@ pub mod eval;
 pub mod matchups;
 pub mod paper;
 pub mod sweep;
+pub mod vector;

@@ -365,3 +365,61 @@ def test_the_kept_episodes_are_the_full_runs_first_ones(tmp_path):
     _play(env, rng_b, 2, seed=11)
     assert full.exists()
     assert short.read_bytes() == full.read_bytes()
+
+
+VEC = {"scenario.max_slots": 30}
+
+
+def _vector_run(threads, num_envs=8, steps=70):
+    env = uwhunt.vector_env(num_envs, overrides=VEC, threads=threads)
+    obs, _ = env.reset(seed=40)
+    m = obs.shape[1]
+    out = [obs.copy()]
+    for t in range(steps):
+        a = (np.arange(num_envs * m).reshape(num_envs, m) * 7 + t * 3) % 15
+        obs, rew, term, trunc, infos = env.step(a)
+        out += [obs.copy(), rew.copy(), term.copy(), trunc.copy()]
+    return out
+
+
+def test_the_vector_is_the_same_at_1_and_2_threads_and_world_k_is_the_single_env_seeded_s_plus_k():
+    one, two = _vector_run(1), _vector_run(2)
+    assert all(np.array_equal(a, b) for a, b in zip(one, two))
+    env = uwhunt.vector_env(8, overrides=VEC, threads=2)
+    assert env.observation_space.shape == (8, 3, env.single_observation_space.shape[1])
+    assert env.metadata["autoreset_mode"] == gymnasium.vector.AutoresetMode.NEXT_STEP
+    # World 3 against the single shared-policy environment seeded 43, with NEXT_STEP autoreset.
+    single = uwhunt.gym_env(overrides=VEC)
+    obs, _ = single.reset(seed=43)
+    k, ended = 3, False
+    assert np.array_equal(one[0][k], obs)
+    for t in range(70):
+        a = ((np.arange(8 * 3).reshape(8, 3) * 7 + t * 3) % 15)[k]
+        vec_obs, vec_rew = one[1 + 4 * t][k], one[2 + 4 * t][k]
+        if ended:
+            obs, _ = single.reset()
+            ended = False
+            assert vec_rew == 0.0
+        else:
+            obs, rew, term, trunc, _ = single.step(a)
+            assert vec_rew == rew
+            ended = term or trunc
+        assert np.array_equal(vec_obs, obs), t
+
+
+def test_the_vector_refuses_bad_actions_and_reports_outcomes():
+    env = uwhunt.vector_env(4, overrides=VEC, threads=1)
+    env.reset(seed=1)
+    with pytest.raises(ValueError, match="shape"):
+        env.step(np.zeros((4, 2), dtype=np.int64))
+    bad = np.zeros((4, 3), dtype=np.int64)
+    bad[2, 1] = 15
+    with pytest.raises(ValueError, match="env 2"):
+        env.step(bad)
+    seen = set()
+    for _ in range(60):
+        _, _, term, trunc, infos = env.step(env.action_space.sample())
+        if "outcome" in infos:
+            assert list(infos["_outcome"]) == list(term | trunc)
+            seen |= set(infos["outcome"][infos["_outcome"]])
+    assert seen and seen <= {"capture", "escape", "collision", "timeout"}

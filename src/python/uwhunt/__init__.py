@@ -42,7 +42,7 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-from ._uwhunt import NUM_ACTIONS, PROGRAM_VERSION, Env, Reader
+from ._uwhunt import NUM_ACTIONS, PROGRAM_VERSION, Env, Reader, VecEnv
 
 __all__ = [
     "parallel_env",
@@ -314,6 +314,90 @@ def read_training(path: Union[str, os.PathLike]):
         if not r.run_start.get("training", False):
             raise ValueError(f"{os.fspath(path)}: a recording of a run, not of a training (uwhunt train)")
     return read(path, "/train/episode")
+
+
+class UwhuntVectorEnv(gymnasium.vector.VectorEnv):
+    """``num_envs`` worlds of the shared-policy view as one Gymnasium ``VectorEnv``, stepped in
+    Rust on ``threads`` threads with the GIL released (``None``: one per core). Observations
+    ``(num_envs, M, n)`` float32; actions ``(num_envs, M)`` of ``Discrete(15)`` (with
+    ``policy.external_actions = "continuous"``, ``(num_envs, M, 2)`` in [-1, 1]); rewards the
+    team's (the mean of the UUVs'); ``infos["outcome"]`` (masked by ``infos["_outcome"]``) where
+    an episode ended. ``reset(seed=s)`` seeds world k with ``s + k``, so world k replays the
+    single environment seeded ``s + k``; autoreset is Gymnasium's ``NEXT_STEP``: the step after
+    a world's episode ended starts its next episode (its actions ignored, reward 0). The arrays
+    are the same bits at any thread count."""
+
+    metadata = {"autoreset_mode": gymnasium.vector.AutoresetMode.NEXT_STEP, "render_modes": []}
+
+    def __init__(
+        self,
+        num_envs: int,
+        config: Optional[Union[str, os.PathLike]] = None,
+        overrides: Optional[Mapping[str, Any]] = None,
+        threads: Optional[int] = None,
+    ):
+        text = ""
+        if config is not None:
+            with open(config, encoding="utf-8") as f:
+                text = f.read()
+        self._v = VecEnv(text, _overrides(overrides or {}), int(num_envs), int(threads or 0))
+        self.num_envs = self._v.num_envs
+        self.render_mode = None
+        m, n = self._v.num_uuvs, self._v.observation_len
+        self._shape = (self.num_envs, m, n)
+        self._continuous = self._v.external_actions == "continuous"
+        self.single_observation_space = spaces.Box(-np.inf, np.inf, shape=(m, n), dtype=np.float32)
+        if self._continuous:
+            self.single_action_space = spaces.Box(-1.0, 1.0, shape=(m, 2), dtype=np.float32)
+        else:
+            self.single_action_space = spaces.MultiDiscrete([NUM_ACTIONS] * m)
+        self.observation_space = gymnasium.vector.utils.batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = gymnasium.vector.utils.batch_space(self.single_action_space, self.num_envs)
+
+    def reset(self, seed: Optional[int] = None, options: Optional[dict] = None):
+        if isinstance(seed, (list, tuple)):
+            raise ValueError("one seed for the vector: world k is seeded seed + k")
+        obs = np.frombuffer(self._v.reset(seed), dtype="<f4").reshape(self._shape).copy()
+        return obs, {}
+
+    def step(self, actions):
+        m = self._shape[1]
+        if self._continuous:
+            a = np.asarray(actions, dtype=np.float64)
+            if a.shape != (self.num_envs, m, 2):
+                raise ValueError(f"actions of shape {a.shape}, not {(self.num_envs, m, 2)}")
+            out = self._v.step_continuous(a.astype("<f8").tobytes())
+        else:
+            a = np.asarray(actions)
+            if a.shape != (self.num_envs, m):
+                raise ValueError(f"actions of shape {a.shape}, not {(self.num_envs, m)}")
+            if a.min(initial=0) < 0:
+                raise ValueError("an action is negative: 0 to 14")
+            out = self._v.step(a.astype("<u4").tobytes())
+        obs_b, rew_b, term_b, trunc_b, outcomes = out
+        obs = np.frombuffer(obs_b, dtype="<f4").reshape(self._shape).copy()
+        rewards = np.frombuffer(rew_b, dtype="<f8").copy()
+        terminated = np.frombuffer(term_b, dtype=np.uint8).astype(bool)
+        truncated = np.frombuffer(trunc_b, dtype=np.uint8).astype(bool)
+        infos: Dict[str, Any] = {}
+        mask = np.array([o is not None for o in outcomes], dtype=bool)
+        if mask.any():
+            infos["outcome"] = np.array([o if o is not None else "" for o in outcomes], dtype=object)
+            infos["_outcome"] = mask
+        return obs, rewards, terminated, truncated, infos
+
+    def close_extras(self, **kwargs):
+        pass
+
+
+def vector_env(
+    num_envs: int,
+    config: Optional[Union[str, os.PathLike]] = None,
+    overrides: Optional[Mapping[str, Any]] = None,
+    threads: Optional[int] = None,
+) -> UwhuntVectorEnv:
+    """``num_envs`` worlds as one Gymnasium ``VectorEnv`` (see ``UwhuntVectorEnv``)."""
+    return UwhuntVectorEnv(num_envs, config=config, overrides=overrides, threads=threads)
 
 
 def gym_env(

@@ -1,0 +1,442 @@
+//! Many worlds at once (issue 28): `num_envs` independent [`Env`]s of one config, stepped
+//! together on threads, the shared-policy view of each (every UUV's observation, one action
+//! per UUV, the team's reward), as a Gymnasium `VectorEnv` wants them: flat arrays, env-major.
+//!
+//! - **Seeds:** `reset(Some(s))` seeds env k with `s + k` (wrapping), Gymnasium's convention
+//!   (`SyncVectorEnv` seeds its k-th copy so), so env k's episodes are those of the single
+//!   environment seeded `s + k`; `reset(None)` starts every env's next episode.
+//! - **Autoreset:** Gymnasium's `NEXT_STEP` mode: the step after an env's episode ended resets
+//!   that env (its next episode) and ignores its actions, returning the new episode's first
+//!   observation with reward 0 and neither flag set.
+//! - **Threads:** the envs are split into contiguous blocks, one per thread; each env's state and
+//!   arithmetic are its own, so the arrays are the same bits at any thread count.
+//! - **Reward:** the mean of the UUVs' rewards in node order (the team's reward; each UUV's own
+//!   with `reward.individual_progress`), as the single shared-policy environment gives.
+//! - A refused step (a wrong count, an action out of range) changes nothing: every action is
+//!   checked before any world moves.
+
+use super::env::{Env, EnvError, EnvStep};
+use crate::config::{Config, ExternalActions, TargetPolicyKind};
+use crate::learn::dqn::NUM_ACTIONS;
+use crate::msg::Outcome;
+
+/// Why a vector step was refused.
+#[derive(Debug, thiserror::Error)]
+pub enum VecError {
+    #[error(transparent)]
+    Env(#[from] EnvError),
+    #[error("num_envs = {0}: at least 1")]
+    NoEnvs(usize),
+    #[error(
+        "policy.target = \"external\": the vector environment is the hunters' shared-policy view (use parallel_env for an external target)"
+    )]
+    ExternalTarget,
+    #[error("{got} actions: num_envs x num_uuvs = {want} ({per} per env)")]
+    ActionCount { got: usize, want: usize, per: usize },
+    #[error("env {env}: {source}")]
+    At {
+        env: usize,
+        #[source]
+        source: EnvError,
+    },
+}
+
+/// The actions of one step: discrete (one per UUV) or continuous (acceleration, turn).
+#[derive(Debug, Clone, Copy)]
+pub enum Actions<'a> {
+    Discrete(&'a [usize]),
+    Continuous(&'a [[f64; 2]]),
+}
+
+/// What one vector step gives, env-major.
+#[derive(Debug, Clone, PartialEq)]
+pub struct VecStep {
+    /// `num_envs x num_uuvs x observation_len`.
+    pub observations: Vec<f32>,
+    pub rewards: Vec<f64>,
+    pub terminated: Vec<bool>,
+    pub truncated: Vec<bool>,
+    /// The episode's outcome where one ended this step.
+    pub outcomes: Vec<Option<Outcome>>,
+}
+
+/// The worlds and whether each one's episode ended at the last step.
+pub struct VecEnv {
+    envs: Vec<Env>,
+    ended: Vec<bool>,
+    threads: usize,
+    m: usize,
+    n: usize,
+}
+
+impl VecEnv {
+    /// `num_envs` worlds of the validated `cfg`, stepped on `threads` threads (0: one per
+    /// available core, at most one per env).
+    pub fn new(cfg: &Config, num_envs: usize, threads: usize) -> Result<VecEnv, VecError> {
+        if num_envs == 0 {
+            return Err(VecError::NoEnvs(num_envs));
+        }
+        if cfg.policy.target == TargetPolicyKind::External {
+            return Err(VecError::ExternalTarget);
+        }
+        let envs = (0..num_envs)
+            .map(|_| Env::new(cfg))
+            .collect::<Result<Vec<_>, _>>()?;
+        let threads = match threads {
+            0 => std::thread::available_parallelism().map_or(1, |n| n.get()),
+            t => t,
+        }
+        .min(num_envs);
+        let (m, n) = (envs[0].num_uuvs(), envs[0].observation_len());
+        Ok(VecEnv {
+            ended: vec![false; num_envs],
+            envs,
+            threads,
+            m,
+            n,
+        })
+    }
+
+    pub fn num_envs(&self) -> usize {
+        self.envs.len()
+    }
+
+    pub fn num_uuvs(&self) -> usize {
+        self.m
+    }
+
+    pub fn observation_len(&self) -> usize {
+        self.n
+    }
+
+    pub fn threads(&self) -> usize {
+        self.threads
+    }
+
+    pub fn external_actions(&self) -> ExternalActions {
+        self.envs[0].external_actions()
+    }
+
+    /// Starts an episode in every env: env k seeded `seed + k`, or without a seed each env's
+    /// next episode. Returns the observations, env-major.
+    pub fn reset(&mut self, seed: Option<u64>) -> Result<Vec<f32>, VecError> {
+        let per = self.m * self.n;
+        let mut obs = vec![0.0f32; self.envs.len() * per];
+        let blocks = self.blocks();
+        let results: Vec<Result<(), VecError>> = std::thread::scope(|s| {
+            let mut handles = Vec::new();
+            let mut envs = &mut self.envs[..];
+            let mut out = &mut obs[..];
+            let mut first = 0;
+            for len in blocks {
+                let (e, rest) = envs.split_at_mut(len);
+                let (o, orest) = out.split_at_mut(len * per);
+                (envs, out) = (rest, orest);
+                let base = first;
+                first += len;
+                handles.push(s.spawn(move || {
+                    for (i, env) in e.iter_mut().enumerate() {
+                        let k = base + i;
+                        let sd = seed.map(|s| s.wrapping_add(k as u64));
+                        let o_k = env
+                            .reset(sd)
+                            .map_err(|source| VecError::At { env: k, source })?;
+                        flatten(&o_k, &mut o[i * per..(i + 1) * per]);
+                    }
+                    Ok(())
+                }));
+            }
+            handles
+                .into_iter()
+                .map(|h| h.join().expect("a world's thread does not panic"))
+                .collect()
+        });
+        results.into_iter().collect::<Result<(), _>>()?;
+        self.ended.iter_mut().for_each(|e| *e = false);
+        Ok(obs)
+    }
+
+    /// One decision slot in every env (see the module's doc for autoreset and the reward).
+    pub fn step(&mut self, actions: Actions<'_>) -> Result<VecStep, VecError> {
+        self.check(actions)?;
+        let (m, per) = (self.m, self.m * self.n);
+        let k_envs = self.envs.len();
+        let mut out = VecStep {
+            observations: vec![0.0; k_envs * per],
+            rewards: vec![0.0; k_envs],
+            terminated: vec![false; k_envs],
+            truncated: vec![false; k_envs],
+            outcomes: vec![None; k_envs],
+        };
+        let blocks = self.blocks();
+        let results: Vec<Result<(), VecError>> = std::thread::scope(|s| {
+            let mut handles = Vec::new();
+            let mut rest = Block {
+                envs: &mut self.envs[..],
+                ended: &mut self.ended[..],
+                obs: &mut out.observations[..],
+                rewards: &mut out.rewards[..],
+                terminated: &mut out.terminated[..],
+                truncated: &mut out.truncated[..],
+                outcomes: &mut out.outcomes[..],
+            };
+            let mut first = 0;
+            for len in blocks {
+                let (block, tail) = rest.split(len, per);
+                rest = tail;
+                let base = first;
+                first += len;
+                handles.push(s.spawn(move || block.step(base, m, per, actions)));
+            }
+            handles
+                .into_iter()
+                .map(|h| h.join().expect("a world's thread does not panic"))
+                .collect()
+        });
+        results.into_iter().collect::<Result<(), _>>()?;
+        Ok(out)
+    }
+
+    /// Every action checked before any world moves.
+    fn check(&self, actions: Actions<'_>) -> Result<(), VecError> {
+        let want = self.envs.len() * self.m;
+        let (got, given) = match actions {
+            Actions::Discrete(a) => (a.len(), ExternalActions::Discrete),
+            Actions::Continuous(a) => (a.len(), ExternalActions::Continuous),
+        };
+        let configured = self.external_actions();
+        if given != configured {
+            return Err(EnvError::ActionSpace { configured }.into());
+        }
+        if got != want {
+            return Err(VecError::ActionCount {
+                got,
+                want,
+                per: self.m,
+            });
+        }
+        let at = |i: usize, source| VecError::At {
+            env: i / self.m,
+            source,
+        };
+        match actions {
+            Actions::Discrete(a) => {
+                if let Some((i, &action)) = a.iter().enumerate().find(|(_, a)| **a >= NUM_ACTIONS) {
+                    return Err(at(
+                        i,
+                        EnvError::Action {
+                            uuv: i % self.m,
+                            action,
+                        },
+                    ));
+                }
+            }
+            Actions::Continuous(a) => {
+                let outside = |p: &[f64; 2]| p.iter().any(|x| !(-1.0..=1.0).contains(x));
+                if let Some((i, &action)) = a.iter().enumerate().find(|(_, p)| outside(p)) {
+                    let uuv = i % self.m;
+                    return Err(at(i, EnvError::ContinuousAction { uuv, action }));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The block lengths: the envs split as evenly as possible over the threads.
+    fn blocks(&self) -> Vec<usize> {
+        let (k, t) = (self.envs.len(), self.threads.max(1));
+        (0..t)
+            .map(|i| k / t + usize::from(i < k % t))
+            .filter(|&l| l > 0)
+            .collect()
+    }
+}
+
+/// One thread's envs and their slices of the outputs.
+struct Block<'a> {
+    envs: &'a mut [Env],
+    ended: &'a mut [bool],
+    obs: &'a mut [f32],
+    rewards: &'a mut [f64],
+    terminated: &'a mut [bool],
+    truncated: &'a mut [bool],
+    outcomes: &'a mut [Option<Outcome>],
+}
+
+impl<'a> Block<'a> {
+    fn split(self, len: usize, per: usize) -> (Block<'a>, Block<'a>) {
+        let (e, e2) = self.envs.split_at_mut(len);
+        let (d, d2) = self.ended.split_at_mut(len);
+        let (o, o2) = self.obs.split_at_mut(len * per);
+        let (r, r2) = self.rewards.split_at_mut(len);
+        let (t, t2) = self.terminated.split_at_mut(len);
+        let (u, u2) = self.truncated.split_at_mut(len);
+        let (c, c2) = self.outcomes.split_at_mut(len);
+        (
+            Block {
+                envs: e,
+                ended: d,
+                obs: o,
+                rewards: r,
+                terminated: t,
+                truncated: u,
+                outcomes: c,
+            },
+            Block {
+                envs: e2,
+                ended: d2,
+                obs: o2,
+                rewards: r2,
+                terminated: t2,
+                truncated: u2,
+                outcomes: c2,
+            },
+        )
+    }
+
+    /// Steps (or, after an ended episode, resets) each env of the block; `base` is the first
+    /// env's index.
+    fn step(self, base: usize, m: usize, per: usize, actions: Actions<'_>) -> Result<(), VecError> {
+        for (i, env) in self.envs.iter_mut().enumerate() {
+            let k = base + i;
+            let at = |source| VecError::At { env: k, source };
+            let o = &mut self.obs[i * per..(i + 1) * per];
+            if self.ended[i] {
+                flatten(&env.reset(None).map_err(at)?, o);
+                self.ended[i] = false;
+                continue;
+            }
+            let s: EnvStep = match actions {
+                Actions::Discrete(a) => env.step(&a[k * m..(k + 1) * m]),
+                Actions::Continuous(a) => env.step_continuous(&a[k * m..(k + 1) * m]),
+            }
+            .map_err(at)?;
+            flatten(&s.observations, o);
+            let mut sum = 0.0;
+            for r in &s.rewards[..m] {
+                sum += r;
+            }
+            self.rewards[i] = sum / m as f64;
+            self.terminated[i] = s.terminated;
+            self.truncated[i] = s.truncated;
+            self.outcomes[i] = s.end.as_ref().map(|e| e.outcome);
+            self.ended[i] = s.end.is_some();
+        }
+        Ok(())
+    }
+}
+
+/// Each UUV's observation, one after another, into `out`.
+fn flatten(observations: &[Vec<f32>], out: &mut [f32]) {
+    let n = out.len() / observations.len().max(1);
+    for (u, o) in observations.iter().enumerate() {
+        out[u * n..(u + 1) * n].copy_from_slice(o);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn cfg() -> Config {
+        let sets: Vec<String> = ["scenario.max_slots=30"].map(String::from).to_vec();
+        Config::from_toml_with_overrides("", &sets).expect("valid")
+    }
+
+    /// A run of `steps` steps with actions drawn from a fixed rule; every array, in order.
+    fn run(threads: usize, num_envs: usize, steps: usize) -> Vec<VecStep> {
+        let mut v = VecEnv::new(&cfg(), num_envs, threads).expect("builds");
+        let first = v.reset(Some(40)).expect("resets");
+        let m = v.num_uuvs();
+        let mut out = vec![VecStep {
+            observations: first,
+            rewards: vec![],
+            terminated: vec![],
+            truncated: vec![],
+            outcomes: vec![],
+        }];
+        for t in 0..steps {
+            let a: Vec<usize> = (0..num_envs * m)
+                .map(|i| (i * 7 + t * 3) % NUM_ACTIONS)
+                .collect();
+            out.push(v.step(Actions::Discrete(&a)).expect("steps"));
+        }
+        out
+    }
+
+    #[test]
+    fn the_arrays_are_the_same_at_any_thread_count() {
+        let one = run(1, 8, 70);
+        assert_eq!(run(2, 8, 70), one);
+        assert_eq!(run(3, 8, 70), one);
+        assert!(
+            one.iter().any(|s| s.outcomes.iter().any(Option::is_some)),
+            "episodes end"
+        );
+    }
+
+    #[test]
+    fn env_k_is_the_single_environment_seeded_s_plus_k_with_next_step_autoreset() {
+        let steps = run(2, 4, 70);
+        let m = 3;
+        for k in 0..4 {
+            let mut e = Env::new(&cfg()).expect("builds");
+            let per = m * e.observation_len();
+            let mut obs = e.reset(Some(40 + k as u64)).expect("resets");
+            let mut ended = false;
+            for (t, s) in steps.iter().enumerate() {
+                let mut flat = Vec::new();
+                obs.iter().for_each(|o| flat.extend_from_slice(o));
+                assert_eq!(
+                    &s.observations[k * per..(k + 1) * per],
+                    &flat[..],
+                    "env {k} step {t}"
+                );
+                if t + 1 == steps.len() {
+                    break;
+                }
+                if ended {
+                    obs = e.reset(None).expect("the next episode");
+                    ended = false;
+                    continue;
+                }
+                let a: Vec<usize> = (0..m)
+                    .map(|u| ((k * m + u) * 7 + t * 3) % NUM_ACTIONS)
+                    .collect();
+                let r = e.step(&a).expect("steps");
+                let next = &steps[t + 1];
+                assert_eq!(next.rewards[k], r.rewards.iter().sum::<f64>() / m as f64);
+                assert_eq!(next.terminated[k], r.terminated);
+                ended = r.end.is_some();
+                obs = r.observations;
+            }
+        }
+    }
+
+    #[test]
+    fn a_refused_step_changes_nothing() {
+        let mut v = VecEnv::new(&cfg(), 3, 2).expect("builds");
+        v.reset(Some(1)).expect("resets");
+        let mut bad = vec![0usize; 9];
+        bad[7] = NUM_ACTIONS;
+        let e = v.step(Actions::Discrete(&bad)).expect_err("out of range");
+        assert!(e.to_string().contains("env 2"), "{e}");
+        assert!(matches!(
+            v.step(Actions::Discrete(&[0; 8])),
+            Err(VecError::ActionCount {
+                got: 8,
+                want: 9,
+                per: 3
+            })
+        ));
+        // Nothing moved: the same step as a fresh vector's.
+        let mut w = VecEnv::new(&cfg(), 3, 1).expect("builds");
+        w.reset(Some(1)).expect("resets");
+        let ok = vec![1usize; 9];
+        assert_eq!(
+            v.step(Actions::Discrete(&ok)).expect("steps"),
+            w.step(Actions::Discrete(&ok)).expect("steps")
+        );
+        assert!(VecEnv::new(&cfg(), 0, 1).is_err());
+    }
+}
