@@ -285,21 +285,25 @@ fn to_python<'py>(py: Python<'py>, v: &rmpv::Value) -> PyResult<Bound<'py, PyAny
 /// Many worlds at once (`experiment::vector`): `VecEnv(config_toml, overrides, num_envs,
 /// threads=0)`; `reset(seed=None)` gives the observations and `step(actions)` (the actions as
 /// little-endian u32 bytes, env-major, one per UUV; `step_continuous`: f64 pairs) gives
-/// `(observations, rewards, terminated, truncated, outcomes)`: observations as little-endian
-/// f32 bytes (num_envs x num_uuvs x observation_len), rewards f64 bytes, the flags a byte each,
-/// the outcomes a list (`None` where no episode ended). The worlds step on threads with the GIL
+/// `(observations, rewards, terminated, truncated, outcomes, uuv_rewards, states)`:
+/// observations as little-endian f32 bytes (num_envs x num_uuvs x observation_len), rewards f64
+/// bytes, the flags a byte each, the outcomes a list (`None` where no episode ended), each UUV's
+/// reward (f64), the worlds' true states (f32, num_envs x state_len). The worlds step on threads with the GIL
 /// released; the arrays are the same at any thread count.
 #[pyclass(name = "VecEnv", module = "uwhunt._uwhunt", unsendable)]
 struct PyVecEnv {
     v: crate::experiment::vector::VecEnv,
 }
 
+/// `(observations, rewards, terminated, truncated, outcomes, uuv_rewards, states)`.
 type VecTuple = (
     Vec<u8>,
     Vec<u8>,
     Vec<u8>,
     Vec<u8>,
     Vec<Option<&'static str>>,
+    Vec<u8>,
+    Vec<u8>,
 );
 
 fn vec_error(e: crate::experiment::vector::VecError) -> PyErr {
@@ -322,6 +326,8 @@ fn vec_tuple(s: crate::experiment::vector::VecStep) -> VecTuple {
         flags(&s.terminated),
         flags(&s.truncated),
         s.outcomes.iter().map(|o| o.map(|o| o.as_str())).collect(),
+        f64s(&s.uuv_rewards),
+        f32s(&s.states),
     )
 }
 
@@ -366,11 +372,19 @@ impl PyVecEnv {
         self.v.external_actions().as_str()
     }
 
+    /// The length of a world's true state (`experiment::env::true_state`).
+    #[getter]
+    fn state_len(&self) -> usize {
+        self.v.state_len()
+    }
+
+    /// `(observations, states)` as little-endian f32 bytes.
     #[pyo3(signature = (seed = None))]
-    fn reset(&mut self, py: Python<'_>, seed: Option<u64>) -> PyResult<Vec<u8>> {
+    fn reset(&mut self, py: Python<'_>, seed: Option<u64>) -> PyResult<(Vec<u8>, Vec<u8>)> {
         let v = &mut self.v;
-        let obs = py.detach(|| v.reset(seed)).map_err(vec_error)?;
-        Ok(obs.iter().flat_map(|x| x.to_le_bytes()).collect())
+        let (obs, states) = py.detach(|| v.reset(seed)).map_err(vec_error)?;
+        let f32s = |v: &[f32]| v.iter().flat_map(|x| x.to_le_bytes()).collect();
+        Ok((f32s(&obs), f32s(&states)))
     }
 
     fn step(&mut self, py: Python<'_>, actions: &[u8]) -> PyResult<VecTuple> {

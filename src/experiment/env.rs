@@ -81,6 +81,22 @@ pub struct EnvStep {
     pub truncated: bool,
     /// The episode's end, when it ended.
     pub end: Option<EpisodeEnd>,
+    /// Every vehicle's true state at the new boundary ([`true_state`]).
+    pub state: Vec<f32>,
+}
+
+/// The fields of each vehicle in [`true_state`], in order.
+pub const STATE_FIELDS: [&str; 6] = ["x_m", "y_m", "psi_rad", "u_mps", "v_mps", "r_radps"];
+
+/// The world's true state at a boundary, flat: [`STATE_FIELDS`] of every vehicle (the UUVs in
+/// node order, then the target), as f32. No agent observes it (each sees its beliefs); it is
+/// the global state a centralised critic (MAPPO's, QMIX's mixer outside uwhunt) may take.
+pub fn true_state(at: &SlotResult) -> Vec<f32> {
+    at.true_states()
+        .iter()
+        .flat_map(|v| [v.x_m, v.y_m, v.psi_rad, v.u_mps, v.v_mps, v.r_radps])
+        .map(|x| x as f32)
+        .collect()
 }
 
 /// The running episode: its state, the target's policy and the episode's `policy` stream.
@@ -219,6 +235,12 @@ impl Env {
         Ok(observations)
     }
 
+    /// The world's true state at the boundary waiting for actions ([`true_state`]); `None`
+    /// between episodes.
+    pub fn state(&self) -> Option<Vec<f32>> {
+        self.running.as_ref().map(|r| true_state(&r.at))
+    }
+
     /// Which actions [`Env::step`] and [`Env::step_continuous`] take: the config's
     /// `policy.external_actions`.
     pub fn external_actions(&self) -> ExternalActions {
@@ -313,6 +335,7 @@ impl Env {
         }
         let end = at.end.clone();
         let observations = observations(&self.sim, &self.scale, at, agents);
+        let state = true_state(at);
         if let Some(e) = &end {
             self.t0_ns += e.t_ns;
             self.running = None;
@@ -324,6 +347,7 @@ impl Env {
             terminated: end.as_ref().is_some_and(|e| e.outcome != Outcome::Timeout),
             truncated: end.as_ref().is_some_and(|e| e.outcome == Outcome::Timeout),
             end,
+            state,
         })
     }
 }

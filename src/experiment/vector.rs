@@ -54,6 +54,11 @@ pub struct VecStep {
     /// `num_envs x num_uuvs x observation_len`.
     pub observations: Vec<f32>,
     pub rewards: Vec<f64>,
+    /// Each UUV's own reward, `num_envs x num_uuvs` (for independent learners).
+    pub uuv_rewards: Vec<f64>,
+    /// The worlds' true states, `num_envs x state_len` ([`super::env::true_state`]): for a
+    /// centralised critic; no agent observes them.
+    pub states: Vec<f32>,
     pub terminated: Vec<bool>,
     pub truncated: Vec<bool>,
     /// The episode's outcome where one ended this step.
@@ -117,21 +122,30 @@ impl VecEnv {
         self.envs[0].external_actions()
     }
 
+    /// The length of a world's true state: [`super::env::STATE_FIELDS`] of every vehicle.
+    pub fn state_len(&self) -> usize {
+        (self.m + 1) * super::env::STATE_FIELDS.len()
+    }
+
     /// Starts an episode in every env: env k seeded `seed + k`, or without a seed each env's
-    /// next episode. Returns the observations, env-major.
-    pub fn reset(&mut self, seed: Option<u64>) -> Result<Vec<f32>, VecError> {
+    /// next episode. Returns the observations and the true states, env-major.
+    pub fn reset(&mut self, seed: Option<u64>) -> Result<(Vec<f32>, Vec<f32>), VecError> {
         let per = self.m * self.n;
+        let sl = self.state_len();
         let mut obs = vec![0.0f32; self.envs.len() * per];
+        let mut states = vec![0.0f32; self.envs.len() * sl];
         let blocks = self.blocks();
         let results: Vec<Result<(), VecError>> = std::thread::scope(|s| {
             let mut handles = Vec::new();
             let mut envs = &mut self.envs[..];
             let mut out = &mut obs[..];
+            let mut st = &mut states[..];
             let mut first = 0;
             for len in blocks {
                 let (e, rest) = envs.split_at_mut(len);
                 let (o, orest) = out.split_at_mut(len * per);
-                (envs, out) = (rest, orest);
+                let (w, wrest) = st.split_at_mut(len * sl);
+                (envs, out, st) = (rest, orest, wrest);
                 let base = first;
                 first += len;
                 handles.push(s.spawn(move || {
@@ -142,6 +156,8 @@ impl VecEnv {
                             .reset(sd)
                             .map_err(|source| VecError::At { env: k, source })?;
                         flatten(&o_k, &mut o[i * per..(i + 1) * per]);
+                        let state = env.state().expect("an episode has begun");
+                        w[i * sl..(i + 1) * sl].copy_from_slice(&state);
                     }
                     Ok(())
                 }));
@@ -153,17 +169,19 @@ impl VecEnv {
         });
         results.into_iter().collect::<Result<(), _>>()?;
         self.ended.iter_mut().for_each(|e| *e = false);
-        Ok(obs)
+        Ok((obs, states))
     }
 
     /// One decision slot in every env (see the module's doc for autoreset and the reward).
     pub fn step(&mut self, actions: Actions<'_>) -> Result<VecStep, VecError> {
         self.check(actions)?;
-        let (m, per) = (self.m, self.m * self.n);
+        let (m, per, sl) = (self.m, self.m * self.n, self.state_len());
         let k_envs = self.envs.len();
         let mut out = VecStep {
             observations: vec![0.0; k_envs * per],
             rewards: vec![0.0; k_envs],
+            uuv_rewards: vec![0.0; k_envs * m],
+            states: vec![0.0; k_envs * sl],
             terminated: vec![false; k_envs],
             truncated: vec![false; k_envs],
             outcomes: vec![None; k_envs],
@@ -176,17 +194,19 @@ impl VecEnv {
                 ended: &mut self.ended[..],
                 obs: &mut out.observations[..],
                 rewards: &mut out.rewards[..],
+                uuv_rewards: &mut out.uuv_rewards[..],
+                states: &mut out.states[..],
                 terminated: &mut out.terminated[..],
                 truncated: &mut out.truncated[..],
                 outcomes: &mut out.outcomes[..],
             };
             let mut first = 0;
             for len in blocks {
-                let (block, tail) = rest.split(len, per);
+                let (block, tail) = rest.split(len, (m, per, sl));
                 rest = tail;
                 let base = first;
                 first += len;
-                handles.push(s.spawn(move || block.step(base, m, per, actions)));
+                handles.push(s.spawn(move || block.step(base, (m, per, sl), actions)));
             }
             handles
                 .into_iter()
@@ -258,17 +278,21 @@ struct Block<'a> {
     ended: &'a mut [bool],
     obs: &'a mut [f32],
     rewards: &'a mut [f64],
+    uuv_rewards: &'a mut [f64],
+    states: &'a mut [f32],
     terminated: &'a mut [bool],
     truncated: &'a mut [bool],
     outcomes: &'a mut [Option<Outcome>],
 }
 
 impl<'a> Block<'a> {
-    fn split(self, len: usize, per: usize) -> (Block<'a>, Block<'a>) {
+    fn split(self, len: usize, (m, per, sl): (usize, usize, usize)) -> (Block<'a>, Block<'a>) {
         let (e, e2) = self.envs.split_at_mut(len);
         let (d, d2) = self.ended.split_at_mut(len);
         let (o, o2) = self.obs.split_at_mut(len * per);
         let (r, r2) = self.rewards.split_at_mut(len);
+        let (q, q2) = self.uuv_rewards.split_at_mut(len * m);
+        let (w, w2) = self.states.split_at_mut(len * sl);
         let (t, t2) = self.terminated.split_at_mut(len);
         let (u, u2) = self.truncated.split_at_mut(len);
         let (c, c2) = self.outcomes.split_at_mut(len);
@@ -278,6 +302,8 @@ impl<'a> Block<'a> {
                 ended: d,
                 obs: o,
                 rewards: r,
+                uuv_rewards: q,
+                states: w,
                 terminated: t,
                 truncated: u,
                 outcomes: c,
@@ -287,6 +313,8 @@ impl<'a> Block<'a> {
                 ended: d2,
                 obs: o2,
                 rewards: r2,
+                uuv_rewards: q2,
+                states: w2,
                 terminated: t2,
                 truncated: u2,
                 outcomes: c2,
@@ -296,13 +324,20 @@ impl<'a> Block<'a> {
 
     /// Steps (or, after an ended episode, resets) each env of the block; `base` is the first
     /// env's index.
-    fn step(self, base: usize, m: usize, per: usize, actions: Actions<'_>) -> Result<(), VecError> {
+    fn step(
+        self,
+        base: usize,
+        (m, per, sl): (usize, usize, usize),
+        actions: Actions<'_>,
+    ) -> Result<(), VecError> {
         for (i, env) in self.envs.iter_mut().enumerate() {
             let k = base + i;
             let at = |source| VecError::At { env: k, source };
             let o = &mut self.obs[i * per..(i + 1) * per];
+            let w = &mut self.states[i * sl..(i + 1) * sl];
             if self.ended[i] {
                 flatten(&env.reset(None).map_err(at)?, o);
+                w.copy_from_slice(&env.state().expect("an episode has begun"));
                 self.ended[i] = false;
                 continue;
             }
@@ -312,6 +347,8 @@ impl<'a> Block<'a> {
             }
             .map_err(at)?;
             flatten(&s.observations, o);
+            w.copy_from_slice(&s.state);
+            self.uuv_rewards[i * m..(i + 1) * m].copy_from_slice(&s.rewards[..m]);
             let mut sum = 0.0;
             for r in &s.rewards[..m] {
                 sum += r;
@@ -346,10 +383,12 @@ mod tests {
     /// A run of `steps` steps with actions drawn from a fixed rule; every array, in order.
     fn run(threads: usize, num_envs: usize, steps: usize) -> Vec<VecStep> {
         let mut v = VecEnv::new(&cfg(), num_envs, threads).expect("builds");
-        let first = v.reset(Some(40)).expect("resets");
+        let (first, states) = v.reset(Some(40)).expect("resets");
         let m = v.num_uuvs();
         let mut out = vec![VecStep {
             observations: first,
+            states,
+            uuv_rewards: vec![],
             rewards: vec![],
             terminated: vec![],
             truncated: vec![],
@@ -406,11 +445,39 @@ mod tests {
                 let r = e.step(&a).expect("steps");
                 let next = &steps[t + 1];
                 assert_eq!(next.rewards[k], r.rewards.iter().sum::<f64>() / m as f64);
+                assert_eq!(&next.uuv_rewards[k * m..(k + 1) * m], &r.rewards[..]);
+                let sl = (m + 1) * crate::experiment::env::STATE_FIELDS.len();
+                assert_eq!(&next.states[k * sl..(k + 1) * sl], &r.state[..]);
                 assert_eq!(next.terminated[k], r.terminated);
                 ended = r.end.is_some();
                 obs = r.observations;
             }
         }
+    }
+
+    /// FNV-1a of every array of [`run`] (observations f32, rewards f64, the flags a byte each,
+    /// little-endian, step by step). The Python package's test (`tests/python/test_env.py`)
+    /// computes the same digest through `uwhunt.vector_env`: the two sides step the same worlds
+    /// bit for bit.
+    const PINNED_VECTOR_DIGEST: u64 = 0x0686_3d46_3bc2_115d;
+
+    fn digest(steps: &[VecStep]) -> u64 {
+        let mut bytes = Vec::new();
+        for s in steps {
+            s.observations
+                .iter()
+                .for_each(|x| bytes.extend(x.to_le_bytes()));
+            s.rewards.iter().for_each(|x| bytes.extend(x.to_le_bytes()));
+            s.terminated.iter().for_each(|&x| bytes.push(u8::from(x)));
+            s.truncated.iter().for_each(|&x| bytes.push(u8::from(x)));
+        }
+        crate::hash::fnv1a64(&bytes)
+    }
+
+    #[test]
+    fn a_pinned_action_sequence_gives_pinned_bits() {
+        let d = digest(&run(2, 8, 70));
+        assert_eq!(d, PINNED_VECTOR_DIGEST, "digest {d:#018x}");
     }
 
     #[test]

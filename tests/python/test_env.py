@@ -16,6 +16,9 @@ import uwhunt
 PINNED_PLAY_DIGEST = 0x8BA07467D25789E2
 # ... and of its continuous sequence (`play_continuous`).
 PINNED_CONTINUOUS_DIGEST = 0xA1E8C7F86060C1E0
+# The Rust test `experiment::vector::tests::a_pinned_action_sequence_gives_pinned_bits` pins the
+# digest of the same vector run (8 worlds, 2 threads, seed 40, 70 steps).
+PINNED_VECTOR_DIGEST = 0x06863D463BC2115D
 
 
 def fnv1a64(data: bytes) -> int:
@@ -407,6 +410,19 @@ def test_the_vector_is_the_same_at_1_and_2_threads_and_world_k_is_the_single_env
         assert np.array_equal(vec_obs, obs), t
 
 
+def test_the_vector_gives_the_rust_sides_bits():
+    data = bytearray()
+    for k, a in enumerate(_vector_run(2)):
+        if k == 0 or k % 4 == 1:
+            data += a.astype("<f4").tobytes()
+        elif k % 4 == 2:
+            data += a.astype("<f8").tobytes()
+        else:
+            data += a.astype(np.uint8).tobytes()
+    digest = fnv1a64(bytes(data))
+    assert digest == PINNED_VECTOR_DIGEST, hex(digest)
+
+
 def test_the_vector_refuses_bad_actions_and_reports_outcomes():
     env = uwhunt.vector_env(4, overrides=VEC, threads=1)
     env.reset(seed=1)
@@ -423,3 +439,21 @@ def test_the_vector_refuses_bad_actions_and_reports_outcomes():
             assert list(infos["_outcome"]) == list(term | trunc)
             seen |= set(infos["outcome"][infos["_outcome"]])
     assert seen and seen <= {"capture", "escape", "collision", "timeout"}
+
+
+def test_the_multiagent_vector_gives_per_agent_rewards_and_the_true_state():
+    ma = uwhunt.multiagent_vector_env(4, overrides={**VEC, "reward.individual_progress": True}, threads=2)
+    sh = uwhunt.vector_env(4, overrides={**VEC, "reward.individual_progress": True}, threads=1)
+    obs, infos = ma.reset(seed=3)
+    obs2, _ = sh.reset(seed=3)
+    assert np.array_equal(obs, obs2)
+    m = obs.shape[1]
+    assert infos["state"].shape == (4, (m + 1) * len(uwhunt.STATE_FIELDS)) == ma.state_space.shape
+    for t in range(40):
+        a = ma.action_space.sample()
+        obs, rew, term, trunc, infos = ma.step(a)
+        obs2, rew2, *_ = sh.step(a)
+        assert rew.shape == (4, m)
+        assert np.allclose(rew.mean(axis=1), rew2, rtol=0, atol=1e-12)
+        assert np.array_equal(obs, obs2)
+        assert infos["state"].shape == (4, (m + 1) * 6)

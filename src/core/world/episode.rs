@@ -78,6 +78,12 @@ impl SlotResult {
         self.own.len()
     }
 
+    /// Every node's true state at this boundary (the UUVs, then the target): what no node
+    /// observes, for a centralised critic outside the world.
+    pub fn true_states(&self) -> &[VehicleState] {
+        &self.own
+    }
+
     /// What `node` (UUVs 0..M, the target M) decides from.
     pub fn observation(&self, node: usize) -> Observation<'_> {
         let n = self.own.len();

@@ -357,8 +357,12 @@ class UwhuntVectorEnv(gymnasium.vector.VectorEnv):
     def reset(self, seed: Optional[int] = None, options: Optional[dict] = None):
         if isinstance(seed, (list, tuple)):
             raise ValueError("one seed for the vector: world k is seeded seed + k")
-        obs = np.frombuffer(self._v.reset(seed), dtype="<f4").reshape(self._shape).copy()
-        return obs, {}
+        obs_b, states_b = self._v.reset(seed)
+        obs = np.frombuffer(obs_b, dtype="<f4").reshape(self._shape).copy()
+        return obs, self._reset_infos(states_b)
+
+    def _reset_infos(self, states_b) -> Dict[str, Any]:
+        return {}
 
     def step(self, actions):
         m = self._shape[1]
@@ -374,9 +378,9 @@ class UwhuntVectorEnv(gymnasium.vector.VectorEnv):
             if a.min(initial=0) < 0:
                 raise ValueError("an action is negative: 0 to 14")
             out = self._v.step(a.astype("<u4").tobytes())
-        obs_b, rew_b, term_b, trunc_b, outcomes = out
+        obs_b, rew_b, term_b, trunc_b, outcomes, uuv_rew_b, states_b = out
         obs = np.frombuffer(obs_b, dtype="<f4").reshape(self._shape).copy()
-        rewards = np.frombuffer(rew_b, dtype="<f8").copy()
+        rewards = self._rewards(rew_b, uuv_rew_b)
         terminated = np.frombuffer(term_b, dtype=np.uint8).astype(bool)
         truncated = np.frombuffer(trunc_b, dtype=np.uint8).astype(bool)
         infos: Dict[str, Any] = {}
@@ -384,10 +388,38 @@ class UwhuntVectorEnv(gymnasium.vector.VectorEnv):
         if mask.any():
             infos["outcome"] = np.array([o if o is not None else "" for o in outcomes], dtype=object)
             infos["_outcome"] = mask
+        infos.update(self._reset_infos(states_b))
         return obs, rewards, terminated, truncated, infos
+
+    def _rewards(self, rew_b, uuv_rew_b):
+        return np.frombuffer(rew_b, dtype="<f8").copy()
 
     def close_extras(self, **kwargs):
         pass
+
+
+class UwhuntMultiAgentVectorEnv(UwhuntVectorEnv):
+    """The same worlds for MAPPO/IPPO-style code: rewards per agent, ``(num_envs, M)`` (each
+    UUV's own; the same for all unless ``reward.individual_progress``), and
+    ``infos["state"]``, ``(num_envs, state_len)`` float32: every vehicle's **true** state
+    (``STATE_FIELDS`` of the UUVs, then the target), which no agent observes (each sees its
+    delayed beliefs): the global state a centralised critic may take. ``state_space`` is its
+    batched space. Observations, actions, seeds and autoreset as in ``UwhuntVectorEnv``."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        n = self._v.state_len
+        self.single_state_space = spaces.Box(-np.inf, np.inf, shape=(n,), dtype=np.float32)
+        self.state_space = gymnasium.vector.utils.batch_space(self.single_state_space, self.num_envs)
+
+    def _reset_infos(self, states_b) -> Dict[str, Any]:
+        return {"state": np.frombuffer(states_b, dtype="<f4").reshape(self.num_envs, -1).copy()}
+
+    def _rewards(self, rew_b, uuv_rew_b):
+        return np.frombuffer(uuv_rew_b, dtype="<f8").reshape(self.num_envs, -1).copy()
+
+
+STATE_FIELDS = ("x_m", "y_m", "psi_rad", "u_mps", "v_mps", "r_radps")
 
 
 def vector_env(
@@ -398,6 +430,17 @@ def vector_env(
 ) -> UwhuntVectorEnv:
     """``num_envs`` worlds as one Gymnasium ``VectorEnv`` (see ``UwhuntVectorEnv``)."""
     return UwhuntVectorEnv(num_envs, config=config, overrides=overrides, threads=threads)
+
+
+def multiagent_vector_env(
+    num_envs: int,
+    config: Optional[Union[str, os.PathLike]] = None,
+    overrides: Optional[Mapping[str, Any]] = None,
+    threads: Optional[int] = None,
+) -> UwhuntMultiAgentVectorEnv:
+    """``num_envs`` worlds with per-agent rewards and the global (true) state (see
+    ``UwhuntMultiAgentVectorEnv``)."""
+    return UwhuntMultiAgentVectorEnv(num_envs, config=config, overrides=overrides, threads=threads)
 
 
 def gym_env(
