@@ -3,6 +3,14 @@ environment (the built-in paper scenario) beside PettingZoo's MPE simple_tag (mp
 same process on the same machine. One step is one parallel step of every agent.
 
     python tools/bench_python.py [--steps N]
+    python tools/bench_python.py --vector [--steps N]   # world-steps/s, side by side in one run
+
+`--vector` (issue 28): world-steps per second (one decision slot of one world) of
+`uwhunt.vector_env` at 1, 64 and 1024 worlds on 1 and 2 threads, the single shared-policy
+environment, Gymnasium's `SyncVectorEnv` over 64 single environments, VMAS's `simple_tag` on the
+CPU at the same numbers of worlds (when `vmas` and torch are installed; skipped otherwise), and
+the native simulator (`uwhunt bench`, no recording; UWHUNT_BIN or uwhunt on PATH), each with
+random actions drawn in advance, in alternating rounds; medians.
 """
 
 import argparse
@@ -27,11 +35,105 @@ def rate(env, steps, seed):
     return done_steps / (time.perf_counter() - start)
 
 
+def vector_rate(env, world_steps, seed):
+    """World-steps per second of a Gymnasium VectorEnv with random actions drawn in advance."""
+    env.reset(seed=seed)
+    env.action_space.seed(seed)
+    pool = [env.action_space.sample() for _ in range(16)]
+    calls = max(20, world_steps // env.num_envs)
+    start = time.perf_counter()
+    for k in range(calls):
+        env.step(pool[k % len(pool)])
+    return calls * env.num_envs / (time.perf_counter() - start)
+
+
+def single_rate(env, steps, seed):
+    env.reset(seed=seed)
+    env.action_space.seed(seed)
+    pool = [env.action_space.sample() for _ in range(16)]
+    start = time.perf_counter()
+    for k in range(steps):
+        _, _, term, trunc, _ = env.step(pool[k % len(pool)])
+        if term or trunc:
+            env.reset()
+    return steps / (time.perf_counter() - start)
+
+
+def vmas_rate(num_envs, world_steps, seed):
+    import torch
+    import vmas
+
+    env = vmas.make_env("simple_tag", num_envs=num_envs, device="cpu", continuous_actions=False, seed=seed)
+    env.reset()
+    calls = max(20, world_steps // num_envs)
+    g = torch.Generator().manual_seed(seed)
+    pool = [[torch.randint(0, 5, (num_envs,), generator=g) for _ in env.agents] for _ in range(16)]
+    start = time.perf_counter()
+    for k in range(calls):
+        env.step(pool[k % len(pool)])
+    return calls * num_envs / (time.perf_counter() - start)
+
+
+def native_rate():
+    import os
+    import shutil
+    import subprocess
+
+    binary = os.environ.get("UWHUNT_BIN") or shutil.which("uwhunt")
+    if binary is None:
+        return None
+    out = subprocess.run([binary, "bench", "--repeat", "3", "--json"], capture_output=True, text=True, check=True)
+    return json.loads(out.stdout)["slots_per_s_no_recording"]
+
+
+def vector_main(args):
+    import gymnasium
+    import uwhunt
+
+    cases = {}
+    for n in (1, 64, 1024):
+        for t in (1, 2):
+            cases[f"vector_env {n} worlds, {t} thread(s)"] = (lambda n=n, t=t: vector_rate(uwhunt.vector_env(n, threads=t), args.steps, 1))
+    cases["gym_env (single)"] = lambda: single_rate(uwhunt.gym_env(), max(2000, args.steps // 20), 1)
+    cases["SyncVectorEnv of 64 gym_env"] = lambda: vector_rate(
+        gymnasium.vector.SyncVectorEnv([uwhunt.gym_env for _ in range(64)]), max(2000, args.steps // 20), 1
+    )
+    try:
+        import vmas  # noqa: F401
+
+        for n in (1, 64, 1024):
+            cases[f"VMAS simple_tag {n} worlds (CPU)"] = lambda n=n: vmas_rate(n, args.steps, 1)
+    except ImportError:
+        print("VMAS: not installed (pip install vmas, with torch): skipped")
+    runs = {k: [] for k in cases}
+    native = []
+    for _ in range(args.repeat):
+        for k, f in cases.items():
+            runs[k].append(f())
+        r = native_rate()
+        if r is not None:
+            native.append(r)
+    med = {k: float(np.median(v)) for k, v in runs.items()}
+    nat = float(np.median(native)) if native else None
+    print("| environment | world-steps/s | per thread, of the native simulator |")
+    print("|---|---|---|")
+    for k, v in med.items():
+        threads = 2 if "2 thread" in k else 1
+        share = f"{v / threads / nat * 100:.0f} %" if nat and k.startswith("vector_env") else ""
+        print(f"| {k} | {v:.0f} | {share} |")
+    if nat:
+        print(f"| native simulator (uwhunt bench, no recording, 1 thread) | {nat:.0f} | 100 % |")
+    print(json.dumps({"world_steps_per_s": med, "native_slots_per_s": nat, "runs": runs}))
+
+
 def main():
     p = argparse.ArgumentParser()
     p.add_argument("--steps", type=int, default=20000)
     p.add_argument("--repeat", type=int, default=3)
+    p.add_argument("--vector", action="store_true")
     args = p.parse_args()
+    if args.vector:
+        return vector_main(args)
     import uwhunt
     from mpe2 import simple_tag_v4 as simple_tag
 

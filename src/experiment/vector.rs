@@ -187,19 +187,24 @@ impl VecEnv {
             outcomes: vec![None; k_envs],
         };
         let blocks = self.blocks();
+        let mut rest = Block {
+            envs: &mut self.envs[..],
+            ended: &mut self.ended[..],
+            obs: &mut out.observations[..],
+            rewards: &mut out.rewards[..],
+            uuv_rewards: &mut out.uuv_rewards[..],
+            states: &mut out.states[..],
+            terminated: &mut out.terminated[..],
+            truncated: &mut out.truncated[..],
+            outcomes: &mut out.outcomes[..],
+        };
+        if blocks.len() == 1 {
+            // One thread: on this one (a thread's start costs more than a small step).
+            rest.step(0, (m, per, sl), actions)?;
+            return Ok(out);
+        }
         let results: Vec<Result<(), VecError>> = std::thread::scope(|s| {
             let mut handles = Vec::new();
-            let mut rest = Block {
-                envs: &mut self.envs[..],
-                ended: &mut self.ended[..],
-                obs: &mut out.observations[..],
-                rewards: &mut out.rewards[..],
-                uuv_rewards: &mut out.uuv_rewards[..],
-                states: &mut out.states[..],
-                terminated: &mut out.terminated[..],
-                truncated: &mut out.truncated[..],
-                outcomes: &mut out.outcomes[..],
-            };
             let mut first = 0;
             for len in blocks {
                 let (block, tail) = rest.split(len, (m, per, sl));

@@ -384,7 +384,7 @@ class UwhuntVectorEnv(gymnasium.vector.VectorEnv):
         terminated = np.frombuffer(term_b, dtype=np.uint8).astype(bool)
         truncated = np.frombuffer(trunc_b, dtype=np.uint8).astype(bool)
         infos: Dict[str, Any] = {}
-        mask = np.array([o is not None for o in outcomes], dtype=bool)
+        mask = terminated | truncated
         if mask.any():
             infos["outcome"] = np.array([o if o is not None else "" for o in outcomes], dtype=object)
             infos["_outcome"] = mask
