@@ -172,7 +172,6 @@ fn mcap_error(out: &Path) -> impl Fn(mcap::McapError) -> ExportError + use<> {
 impl<W: Write + Seek> Fox<W> {
     fn send(&mut self, topic: &'static str, t_ns: u64, v: &Value) -> Result<(), ExportError> {
         let data = serde_json::to_vec(v).map_err(|e| ExportError::Foxglove(e.to_string()))?;
-        let fe = mcap_error(&self.out);
         let count = self.counts.entry(topic.to_string()).or_default();
         let header = mcap::records::MessageHeader {
             channel_id: self.ids[topic],
@@ -181,7 +180,7 @@ impl<W: Write + Seek> Fox<W> {
             publish_time: t_ns,
         };
         *count += 1;
-        self.w.write_to_known_channel(&header, &data).map_err(fe)
+        (self.w.write_to_known_channel(&header, &data)).map_err(|e| mcap_error(&self.out)(e))
     }
 
     fn log(&mut self, t_ns: u64, level: u8, message: String) -> Result<(), ExportError> {

@@ -29,13 +29,9 @@ impl IoError {
 /// Writes `bytes` to `path` through an [`AtomicFile`]: the final name holds either the old file
 /// or all of the new one.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), IoError> {
-    use std::io::Write as _;
-    let mut a = AtomicFile::create(path).map_err(IoError::at("cannot create", path))?;
-    a.file()
-        .write_all(bytes)
-        .map_err(IoError::at("cannot write", path))?;
-    let f = a.take();
-    a.commit_file(f).map_err(IoError::at("cannot finish", path))
+    AtomicFile::written(path, bytes)?
+        .rename()
+        .map_err(IoError::at("cannot finish", path))
 }
 
 /// Files that appear together: each is written and synced under its temporary name as it is
@@ -50,13 +46,7 @@ pub struct FileSet {
 impl FileSet {
     /// Writes `bytes` to `path`'s temporary file and syncs it.
     pub fn add(&mut self, path: &Path, bytes: &[u8]) -> Result<(), IoError> {
-        use std::io::Write as _;
-        let mut a = AtomicFile::create(path).map_err(IoError::at("cannot create", path))?;
-        a.file()
-            .write_all(bytes)
-            .map_err(IoError::at("cannot write", path))?;
-        AtomicFile::sync(a.take()).map_err(IoError::at("cannot finish", path))?;
-        self.files.push(a);
+        self.files.push(AtomicFile::written(path, bytes)?);
         Ok(())
     }
 
@@ -96,6 +86,18 @@ impl AtomicFile {
             target: target.to_path_buf(),
             file: Some(Out(file)),
         })
+    }
+
+    /// `bytes` written to `path`'s temporary file and synced: only [`AtomicFile::rename`] is
+    /// left (what [`write_atomic`] and a [`FileSet`] do next).
+    pub fn written(path: &Path, bytes: &[u8]) -> Result<AtomicFile, IoError> {
+        use std::io::Write as _;
+        let mut a = AtomicFile::create(path).map_err(IoError::at("cannot create", path))?;
+        a.file()
+            .write_all(bytes)
+            .map_err(IoError::at("cannot write", path))?;
+        AtomicFile::sync(a.take()).map_err(IoError::at("cannot finish", path))?;
+        Ok(a)
     }
 
     /// The final name.

@@ -65,6 +65,27 @@ pub fn frames(buf: &[u8]) -> impl Iterator<Item = Result<(Channel, u64, &[u8]), 
     })
 }
 
+/// Parses frames back into messages.
+pub fn messages(frames: &[u8]) -> Result<Vec<super::RawMessage>, String> {
+    self::frames(frames)
+        .map(|f| {
+            f.map(|(channel, log_time_ns, data)| super::RawMessage {
+                channel,
+                log_time_ns,
+                data: data.to_vec(),
+            })
+        })
+        .collect()
+}
+
+/// Parses a zstd-compressed blob of frames (a checkpoint's recording log, a Python recording's
+/// episode) back into messages; the error says which step failed.
+pub fn blob_messages(blob: &[u8]) -> Result<Vec<super::RawMessage>, String> {
+    let frames = zstd::stream::decode_all(blob)
+        .map_err(|e| format!("its recording log does not decompress: {e}"))?;
+    messages(&frames).map_err(|why| format!("its recording log is damaged: {why}"))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

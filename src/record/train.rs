@@ -10,13 +10,13 @@
 //! resumed recording and model are byte-identical to an uninterrupted run's. A checkpoint is
 //! self-contained: it needs neither the interrupted recording nor any path.
 
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 
 use super::RawMessage;
 use super::atomic::AtomicFile;
+use super::frame::blob_messages;
 use super::writer::{AtomicRecording, RecordError};
 use crate::config::Config;
 use crate::core::world::Sink;
@@ -24,7 +24,7 @@ use crate::learn::dqn::Model;
 use crate::learn::train::{TrainState, Trainer};
 use crate::msg::Message;
 use crate::msg::{PROGRAM_VERSION, RunEnd, TrainEpisode};
-use checkpoint::{CheckpointBodyRef, frames_to_messages};
+use checkpoint::CheckpointBodyRef;
 
 mod checkpoint;
 
@@ -174,10 +174,13 @@ pub fn train_to_files(
         on_episode(&msg);
         last = Some(msg);
         let next = trainer.next_episode();
-        if between_episodes(&cfg, &trainer, record_all, (&mut sink, &mut blobs), paths)? {
+        // Read once: the checkpoint written and the stop reported see the same request.
+        let stop = super::stop::requested().filter(|_| !trainer.finished());
+        let state = (&mut sink, &mut blobs);
+        if between_episodes(&cfg, &trainer, (record_all, stop.is_some()), state, paths)? {
             checkpoints_written += 1;
         }
-        if let Some(signal) = super::stop::requested().filter(|_| !trainer.finished()) {
+        if let Some(signal) = stop {
             // The temporary recording goes with `sink`; the checkpoint holds it.
             return Err(TrainError::Stopped {
                 signal,
@@ -191,7 +194,7 @@ pub fn train_to_files(
     // Both files written and synced before either is renamed, the model last: a failure
     // before the last rename leaves neither under its name.
     let model = trainer.model();
-    let model_file = written(&paths.model, &model.to_bytes())?;
+    let model_file = AtomicFile::written(&paths.model, &model.to_bytes())?;
     sink.record(run.sim_duration_ns, Message::RunEnd(run.clone()))?;
     sink.out.commit()?;
     model_file
@@ -246,13 +249,12 @@ fn begin(start: Start) -> Result<Begun, TrainError> {
 fn between_episodes(
     cfg: &Config,
     trainer: &Trainer,
-    record_all: bool,
+    (record_all, stop): (bool, bool),
     (sink, blobs): (&mut TeeSink, &mut Vec<Vec<u8>>),
     paths: &TrainPaths,
 ) -> Result<bool, TrainError> {
     let every = cfg.dqn.checkpoint_every;
     let next = trainer.next_episode();
-    let stop = super::stop::requested().is_some();
     if trainer.finished() {
         return Ok(false);
     }
@@ -288,13 +290,7 @@ fn create_dirs(paths: &TrainPaths, checkpoints: bool) -> Result<(), TrainError> 
 /// A resumed run's recording so far (the checkpoint's compressed frames) written again.
 fn replay_log(blobs: &[Vec<u8>], sink: &mut TeeSink) -> Result<(), TrainError> {
     for blob in blobs {
-        let frames =
-            zstd::stream::decode_all(&blob[..]).map_err(|e| TrainError::CheckpointContent {
-                why: format!("its recording log does not decompress: {e}"),
-            })?;
-        let msgs = frames_to_messages(&frames).map_err(|why| TrainError::CheckpointContent {
-            why: format!("its recording log is damaged: {why}"),
-        })?;
+        let msgs = blob_messages(blob).map_err(|why| TrainError::CheckpointContent { why })?;
         for m in msgs {
             let written = sink.out.sink.write_raw(&m);
             written.map_err(|e| sink.out.at_path(e))?;
@@ -342,16 +338,6 @@ const FRAMES_BLOB_BYTES: usize = 8 << 20;
 fn compress_frames(sink: &mut TeeSink, paths: &TrainPaths) -> Result<Vec<u8>, TrainError> {
     let frames = std::mem::take(&mut sink.frames);
     zstd::bulk::compress(&frames, 3).map_err(io_err("cannot compress", &paths.checkpoints))
-}
-
-/// `bytes` written to `path`'s temporary file and synced, to be renamed.
-fn written(path: &Path, bytes: &[u8]) -> Result<AtomicFile, TrainError> {
-    let mut a = AtomicFile::create(path).map_err(io_err("cannot create", path))?;
-    a.file()
-        .write_all(bytes)
-        .map_err(io_err("cannot write", path))?;
-    AtomicFile::sync(a.take()).map_err(io_err("cannot finish", path))?;
-    Ok(a)
 }
 
 /// Writes `bytes` to `path` atomically.

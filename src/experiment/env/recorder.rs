@@ -12,7 +12,7 @@ use super::EnvError;
 use crate::config::Config;
 use crate::core::world::{RunAccumulator, Sim, Sink};
 use crate::msg::{EpisodeEnd, Message};
-use crate::record::{AtomicFile, AtomicRecording, RawMessage, RecordError};
+use crate::record::{AtomicFile, AtomicRecording, RecordError};
 
 /// A run being recorded.
 pub(super) struct Recorder {
@@ -96,16 +96,10 @@ impl Recorder {
         let start = Sim::new(&cfg).run_start(false, None);
         file.sink.record(0, Message::RunStart(start))?;
         for blob in &self.blobs {
-            let frames = zstd::stream::decode_all(&blob[..]).map_err(RecordError::Write)?;
-            for f in crate::record::frame::frames(&frames) {
-                let (channel, log_time_ns, data) =
-                    f.map_err(|e| RecordError::Write(std::io::Error::other(e)))?;
-                let m = RawMessage {
-                    channel,
-                    log_time_ns,
-                    data: data.to_vec(),
-                };
-                let written = file.sink.write_raw(&m);
+            let msgs = crate::record::frame::blob_messages(blob)
+                .map_err(|e| RecordError::Write(std::io::Error::other(e)))?;
+            for m in &msgs {
+                let written = file.sink.write_raw(m);
                 written.map_err(|e| file.at_path(e))?;
             }
         }

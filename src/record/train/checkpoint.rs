@@ -10,7 +10,6 @@ use super::{CHECKPOINT_MAGIC, CHECKPOINT_VERSION, TrainError};
 use crate::config::Config;
 use crate::learn::train::{TrainState, TrainStateRef};
 use crate::msg::{PROGRAM_VERSION, TrainEpisode};
-use crate::record::RawMessage;
 
 /// The checkpoint's body, hashed.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -124,10 +123,7 @@ impl CheckpointBody {
         let bad = |why: String| TrainError::CheckpointContent { why };
         let mut out = Vec::new();
         for blob in &self.log {
-            let frames = zstd::stream::decode_all(&blob[..])
-                .map_err(|e| bad(format!("its recording log does not decompress: {e}")))?;
-            let msgs = frames_to_messages(&frames)
-                .map_err(|why| bad(format!("its recording log is damaged: {why}")))?;
+            let msgs = crate::record::frame::blob_messages(blob).map_err(bad)?;
             for m in msgs
                 .iter()
                 .filter(|m| m.channel == crate::msg::Channel::TrainEpisode)
@@ -231,17 +227,4 @@ impl CheckpointBodyRef<'_> {
         rmp::encode::write_bin_len(w, len).map_err(enc)?;
         w.write_all(&body)
     }
-}
-
-/// Parses a blob of frames back into messages.
-pub(super) fn frames_to_messages(frames: &[u8]) -> Result<Vec<RawMessage>, String> {
-    crate::record::frame::frames(frames)
-        .map(|f| {
-            f.map(|(channel, log_time_ns, data)| RawMessage {
-                channel,
-                log_time_ns,
-                data: data.to_vec(),
-            })
-        })
-        .collect()
 }
