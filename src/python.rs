@@ -13,6 +13,7 @@ use std::io::BufReader;
 
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
+use pyo3::types::PyBytes;
 
 use crate::config::Config;
 use crate::experiment::env::{Env, EnvError};
@@ -263,7 +264,7 @@ fn to_python<'py>(py: Python<'py>, v: &rmpv::Value) -> PyResult<Bound<'py, PyAny
         Value::String(s) => String::from_utf8_lossy(s.as_bytes())
             .into_pyobject(py)?
             .into_any(),
-        Value::Binary(b) => pyo3::types::PyBytes::new(py, b).into_any(),
+        Value::Binary(b) => PyBytes::new(py, b).into_any(),
         Value::Array(items) => {
             let list = PyList::empty(py);
             for x in items {
@@ -278,33 +279,51 @@ fn to_python<'py>(py: Python<'py>, v: &rmpv::Value) -> PyResult<Bound<'py, PyAny
             }
             dict.into_any()
         }
-        Value::Ext(_, b) => pyo3::types::PyBytes::new(py, b).into_any(),
+        Value::Ext(_, b) => PyBytes::new(py, b).into_any(),
     })
 }
 
 /// Many worlds at once (`experiment::vector`): `VecEnv(config_toml, overrides, num_envs,
-/// threads=0)`; `reset(seed=None)` gives the observations and `step(actions)` (the actions as
+/// threads=0, autoreset="next_step")` (or `"same_step"`, `experiment::vector::Autoreset`);
+/// `reset(seed=None)` gives the observations and `step(actions)` (the actions as
 /// little-endian u32 bytes, env-major, one per UUV; `step_continuous`: f64 pairs) gives
-/// `(observations, rewards, terminated, truncated, outcomes, uuv_rewards, states)`:
+/// `(observations, rewards, terminated, truncated, outcomes, uuv_rewards, states, finals)`:
 /// observations as little-endian f32 bytes (num_envs x num_uuvs x observation_len), rewards f64
 /// bytes, the flags a byte each, the outcomes a list (`None` where no episode ended), each UUV's
-/// reward (f64), the worlds' true states (f32, num_envs x state_len). The worlds step on threads with the GIL
-/// released; the arrays are the same at any thread count.
+/// reward (f64), the worlds' true states (f32, num_envs x state_len), and in `same_step` mode
+/// the ended episodes' final observations (f32, like the observations; empty otherwise). The
+/// worlds step on threads with the GIL released; the arrays are the same at any thread count.
 #[pyclass(name = "VecEnv", module = "uwhunt._uwhunt", unsendable)]
 struct PyVecEnv {
     v: crate::experiment::vector::VecEnv,
 }
 
-/// `(observations, rewards, terminated, truncated, outcomes, uuv_rewards, states)`.
-type VecTuple = (
-    Vec<u8>,
-    Vec<u8>,
-    Vec<u8>,
-    Vec<u8>,
+/// `(observations, rewards, terminated, truncated, outcomes, uuv_rewards, states, finals)`.
+type VecTuple<'py> = (
+    Bound<'py, PyBytes>,
+    Bound<'py, PyBytes>,
+    Bound<'py, PyBytes>,
+    Bound<'py, PyBytes>,
     Vec<Option<&'static str>>,
-    Vec<u8>,
-    Vec<u8>,
+    Bound<'py, PyBytes>,
+    Bound<'py, PyBytes>,
+    Bound<'py, PyBytes>,
 );
+
+/// Little-endian bytes of `N`-byte values, written straight into a new `bytes` object.
+fn le_bytes<'py, T: Copy, const N: usize>(
+    py: Python<'py>,
+    v: &[T],
+    to_le: fn(T) -> [u8; N],
+) -> Bound<'py, PyBytes> {
+    let fill = |buf: &mut [u8]| {
+        for (out, &x) in buf.chunks_exact_mut(N).zip(v) {
+            out.copy_from_slice(&to_le(x));
+        }
+        Ok(())
+    };
+    PyBytes::new_with(py, v.len() * N, fill).expect("allocating a bytes object")
+}
 
 fn vec_error(e: crate::experiment::vector::VecError) -> PyErr {
     use crate::experiment::vector::VecError;
@@ -316,34 +335,45 @@ fn vec_error(e: crate::experiment::vector::VecError) -> PyErr {
     }
 }
 
-fn vec_tuple(s: crate::experiment::vector::VecStep) -> VecTuple {
-    let f32s = |v: &[f32]| v.iter().flat_map(|x| x.to_le_bytes()).collect();
-    let f64s = |v: &[f64]| v.iter().flat_map(|x| x.to_le_bytes()).collect();
-    let flags = |v: &[bool]| v.iter().map(|&b| u8::from(b)).collect();
+fn vec_tuple(py: Python<'_>, s: crate::experiment::vector::VecStep) -> VecTuple<'_> {
+    let flag = |b: bool| [u8::from(b)];
     (
-        f32s(&s.observations),
-        f64s(&s.rewards),
-        flags(&s.terminated),
-        flags(&s.truncated),
+        le_bytes(py, &s.observations, f32::to_le_bytes),
+        le_bytes(py, &s.rewards, f64::to_le_bytes),
+        le_bytes(py, &s.terminated, flag),
+        le_bytes(py, &s.truncated, flag),
         s.outcomes.iter().map(|o| o.map(|o| o.as_str())).collect(),
-        f64s(&s.uuv_rewards),
-        f32s(&s.states),
+        le_bytes(py, &s.uuv_rewards, f64::to_le_bytes),
+        le_bytes(py, &s.states, f32::to_le_bytes),
+        le_bytes(py, &s.final_observations, f32::to_le_bytes),
     )
 }
 
 #[pymethods]
 impl PyVecEnv {
     #[new]
-    #[pyo3(signature = (config_toml = "", overrides = Vec::new(), num_envs = 1, threads = 0))]
+    #[pyo3(signature = (config_toml = "", overrides = Vec::new(), num_envs = 1, threads = 0, autoreset = "next_step"))]
     fn new(
         config_toml: &str,
         overrides: Vec<String>,
         num_envs: usize,
         threads: usize,
+        autoreset: &str,
     ) -> PyResult<PyVecEnv> {
+        use crate::experiment::vector::Autoreset;
+        let mode = match autoreset {
+            "next_step" => Autoreset::NextStep,
+            "same_step" => Autoreset::SameStep,
+            other => {
+                return Err(PyValueError::new_err(format!(
+                    "autoreset {other:?}: \"next_step\" or \"same_step\""
+                )));
+            }
+        };
         let cfg = Config::from_toml_with_overrides(config_toml, &overrides).map_err(value_error)?;
-        let v =
-            crate::experiment::vector::VecEnv::new(&cfg, num_envs, threads).map_err(vec_error)?;
+        let v = crate::experiment::vector::VecEnv::new(&cfg, num_envs, threads)
+            .map_err(vec_error)?
+            .with_autoreset(mode);
         Ok(PyVecEnv { v })
     }
 
@@ -380,24 +410,30 @@ impl PyVecEnv {
 
     /// `(observations, states)` as little-endian f32 bytes.
     #[pyo3(signature = (seed = None))]
-    fn reset(&mut self, py: Python<'_>, seed: Option<u64>) -> PyResult<(Vec<u8>, Vec<u8>)> {
+    fn reset<'py>(
+        &mut self,
+        py: Python<'py>,
+        seed: Option<u64>,
+    ) -> PyResult<(Bound<'py, PyBytes>, Bound<'py, PyBytes>)> {
         let v = &mut self.v;
         let (obs, states) = py.detach(|| v.reset(seed)).map_err(vec_error)?;
-        let f32s = |v: &[f32]| v.iter().flat_map(|x| x.to_le_bytes()).collect();
-        Ok((f32s(&obs), f32s(&states)))
+        Ok((
+            le_bytes(py, &obs, f32::to_le_bytes),
+            le_bytes(py, &states, f32::to_le_bytes),
+        ))
     }
 
-    fn step(&mut self, py: Python<'_>, actions: &[u8]) -> PyResult<VecTuple> {
+    fn step<'py>(&mut self, py: Python<'py>, actions: &[u8]) -> PyResult<VecTuple<'py>> {
         let a: Vec<usize> = actions
             .chunks_exact(4)
             .map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]]) as usize)
             .collect();
         let v = &mut self.v;
         let s = py.detach(|| v.step(crate::experiment::vector::Actions::Discrete(&a)));
-        Ok(vec_tuple(s.map_err(vec_error)?))
+        Ok(vec_tuple(py, s.map_err(vec_error)?))
     }
 
-    fn step_continuous(&mut self, py: Python<'_>, actions: &[u8]) -> PyResult<VecTuple> {
+    fn step_continuous<'py>(&mut self, py: Python<'py>, actions: &[u8]) -> PyResult<VecTuple<'py>> {
         let x: Vec<f64> = actions
             .chunks_exact(8)
             .map(|c| f64::from_le_bytes(c.try_into().expect("8 bytes")))
@@ -405,7 +441,7 @@ impl PyVecEnv {
         let a: Vec<[f64; 2]> = x.chunks_exact(2).map(|p| [p[0], p[1]]).collect();
         let v = &mut self.v;
         let s = py.detach(|| v.step(crate::experiment::vector::Actions::Continuous(&a)));
-        Ok(vec_tuple(s.map_err(vec_error)?))
+        Ok(vec_tuple(py, s.map_err(vec_error)?))
     }
 }
 

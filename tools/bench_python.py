@@ -8,7 +8,8 @@ same process on the same machine. One step is one parallel step of every agent.
 `--vector` (issue 28): world-steps per second (one decision slot of one world) of
 `uwhunt.vector_env` at 1, 64 and 1024 worlds on 1 and 2 threads, the single shared-policy
 environment, Gymnasium's `SyncVectorEnv` over 64 single environments, VMAS's `simple_tag` on the
-CPU at the same numbers of worlds (when `vmas` and torch are installed; skipped otherwise), and
+CPU at the same numbers of worlds and torch threads (when `vmas` and torch are installed, as in
+tools/requirements-rl.txt; skipped otherwise), and
 the native simulator (`uwhunt bench`, no recording; UWHUNT_BIN or uwhunt on PATH), each with
 random actions drawn in advance, in alternating rounds; medians.
 """
@@ -59,13 +60,15 @@ def single_rate(env, steps, seed):
     return steps / (time.perf_counter() - start)
 
 
-def vmas_rate(num_envs, world_steps, seed):
+def vmas_rate(num_envs, world_steps, seed, threads):
     import torch
     import vmas
 
+    torch.set_num_threads(threads)
     env = vmas.make_env("simple_tag", num_envs=num_envs, device="cpu", continuous_actions=False, seed=seed)
     env.reset()
-    calls = max(20, world_steps // num_envs)
+    # VMAS takes milliseconds a call even for one world: at most 200 calls, so a run stays short.
+    calls = max(20, min(200, world_steps // num_envs))
     g = torch.Generator().manual_seed(seed)
     pool = [[torch.randint(0, 5, (num_envs,), generator=g) for _ in env.agents] for _ in range(16)]
     start = time.perf_counter()
@@ -102,7 +105,8 @@ def vector_main(args):
         import vmas  # noqa: F401
 
         for n in (1, 64, 1024):
-            cases[f"VMAS simple_tag {n} worlds (CPU)"] = lambda n=n: vmas_rate(n, args.steps, 1)
+            for t in (1, 2):
+                cases[f"VMAS simple_tag {n} worlds, {t} thread(s) (CPU)"] = lambda n=n, t=t: vmas_rate(n, args.steps, 1, t)
     except ImportError:
         print("VMAS: not installed (pip install vmas, with torch): skipped")
     runs = {k: [] for k in cases}
@@ -115,14 +119,16 @@ def vector_main(args):
             native.append(r)
     med = {k: float(np.median(v)) for k, v in runs.items()}
     nat = float(np.median(native)) if native else None
-    print("| environment | world-steps/s | per thread, of the native simulator |")
-    print("|---|---|---|")
+    print("| environment | world-steps/s | per thread, of the native simulator | of VMAS at the same worlds and threads |")
+    print("|---|---|---|---|")
     for k, v in med.items():
         threads = 2 if "2 thread" in k else 1
         share = f"{v / threads / nat * 100:.0f} %" if nat and k.startswith("vector_env") else ""
-        print(f"| {k} | {v:.0f} | {share} |")
+        peer = k.replace("vector_env", "VMAS simple_tag") + " (CPU)"
+        times = f"{v / med[peer]:.1f}x" if peer in med else ""
+        print(f"| {k} | {v:.0f} | {share} | {times} |")
     if nat:
-        print(f"| native simulator (uwhunt bench, no recording, 1 thread) | {nat:.0f} | 100 % |")
+        print(f"| native simulator (uwhunt bench, no recording, 1 thread) | {nat:.0f} | 100 % | |")
     print(json.dumps({"world_steps_per_s": med, "native_slots_per_s": nat, "runs": runs}))
 
 

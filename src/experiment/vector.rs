@@ -5,9 +5,13 @@
 //! - **Seeds:** `reset(Some(s))` seeds env k with `s + k` (wrapping), Gymnasium's convention
 //!   (`SyncVectorEnv` seeds its k-th copy so), so env k's episodes are those of the single
 //!   environment seeded `s + k`; `reset(None)` starts every env's next episode.
-//! - **Autoreset:** Gymnasium's `NEXT_STEP` mode: the step after an env's episode ended resets
-//!   that env (its next episode) and ignores its actions, returning the new episode's first
-//!   observation with reward 0 and neither flag set.
+//! - **Autoreset** ([`Autoreset`]): Gymnasium's `NEXT_STEP` mode by default: the step after an
+//!   env's episode ended resets that env (its next episode) and ignores its actions, returning
+//!   the new episode's first observation with reward 0 and neither flag set. In `SAME_STEP` mode
+//!   (what Stable-Baselines3's vectorised environments expect) the step that ends an episode
+//!   resets the env at once: it returns the next episode's first observation, the ended one's
+//!   last in [`VecStep::final_observations`], and that step's reward, flags and outcome. Both
+//!   modes step the same episodes; only where the boundary shows differs.
 //! - **Threads:** the envs are split into contiguous blocks, one per thread; each env's state and
 //!   arithmetic are its own, so the arrays are the same bits at any thread count.
 //! - **Reward:** the mean of the UUVs' rewards in node order (the team's reward; each UUV's own
@@ -48,6 +52,16 @@ pub enum Actions<'a> {
     Continuous(&'a [[f64; 2]]),
 }
 
+/// When an env whose episode ended starts its next one (Gymnasium's `AutoresetMode`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Autoreset {
+    /// At the next step, whose actions for that env are ignored (reward 0, no flag).
+    #[default]
+    NextStep,
+    /// At the step that ended it: the final observation is returned beside the new one.
+    SameStep,
+}
+
 /// What one vector step gives, env-major.
 #[derive(Debug, Clone, PartialEq)]
 pub struct VecStep {
@@ -63,6 +77,9 @@ pub struct VecStep {
     pub truncated: Vec<bool>,
     /// The episode's outcome where one ended this step.
     pub outcomes: Vec<Option<Outcome>>,
+    /// [`Autoreset::SameStep`]: the ended episode's last observations, `num_envs x num_uuvs x
+    /// observation_len`, zeros where no episode ended (empty in `NextStep` mode).
+    pub final_observations: Vec<f32>,
 }
 
 /// The worlds and whether each one's episode ended at the last step.
@@ -72,6 +89,7 @@ pub struct VecEnv {
     threads: usize,
     m: usize,
     n: usize,
+    autoreset: Autoreset,
 }
 
 impl VecEnv {
@@ -99,7 +117,18 @@ impl VecEnv {
             threads,
             m,
             n,
+            autoreset: Autoreset::NextStep,
         })
+    }
+
+    /// The vector with autoreset mode `mode` (the default is [`Autoreset::NextStep`]).
+    pub fn with_autoreset(mut self, mode: Autoreset) -> VecEnv {
+        self.autoreset = mode;
+        self
+    }
+
+    pub fn autoreset(&self) -> Autoreset {
+        self.autoreset
     }
 
     pub fn num_envs(&self) -> usize {
@@ -185,6 +214,10 @@ impl VecEnv {
             terminated: vec![false; k_envs],
             truncated: vec![false; k_envs],
             outcomes: vec![None; k_envs],
+            final_observations: match self.autoreset {
+                Autoreset::NextStep => Vec::new(),
+                Autoreset::SameStep => vec![0.0; k_envs * per],
+            },
         };
         let blocks = self.blocks();
         let mut rest = Block {
@@ -197,6 +230,7 @@ impl VecEnv {
             terminated: &mut out.terminated[..],
             truncated: &mut out.truncated[..],
             outcomes: &mut out.outcomes[..],
+            finals: &mut out.final_observations[..],
         };
         if blocks.len() == 1 {
             // One thread: on this one (a thread's start costs more than a small step).
@@ -288,6 +322,8 @@ struct Block<'a> {
     terminated: &'a mut [bool],
     truncated: &'a mut [bool],
     outcomes: &'a mut [Option<Outcome>],
+    /// Empty in `NextStep` mode.
+    finals: &'a mut [f32],
 }
 
 impl<'a> Block<'a> {
@@ -301,6 +337,9 @@ impl<'a> Block<'a> {
         let (t, t2) = self.terminated.split_at_mut(len);
         let (u, u2) = self.truncated.split_at_mut(len);
         let (c, c2) = self.outcomes.split_at_mut(len);
+        let (f, f2) = self
+            .finals
+            .split_at_mut(if self.finals.is_empty() { 0 } else { len * per });
         (
             Block {
                 envs: e,
@@ -312,6 +351,7 @@ impl<'a> Block<'a> {
                 terminated: t,
                 truncated: u,
                 outcomes: c,
+                finals: f,
             },
             Block {
                 envs: e2,
@@ -323,6 +363,7 @@ impl<'a> Block<'a> {
                 terminated: t2,
                 truncated: u2,
                 outcomes: c2,
+                finals: f2,
             },
         )
     }
@@ -363,6 +404,13 @@ impl<'a> Block<'a> {
             self.truncated[i] = s.truncated;
             self.outcomes[i] = s.end.as_ref().map(|e| e.outcome);
             self.ended[i] = s.end.is_some();
+            if self.ended[i] && !self.finals.is_empty() {
+                // SAME_STEP: the next episode starts now; the ended one's view is kept.
+                self.finals[i * per..(i + 1) * per].copy_from_slice(o);
+                flatten(&env.reset(None).map_err(at)?, o);
+                w.copy_from_slice(&env.state().expect("an episode has begun"));
+                self.ended[i] = false;
+            }
         }
         Ok(())
     }
@@ -398,6 +446,7 @@ mod tests {
             terminated: vec![],
             truncated: vec![],
             outcomes: vec![],
+            final_observations: vec![],
         }];
         for t in 0..steps {
             let a: Vec<usize> = (0..num_envs * m)
@@ -458,6 +507,49 @@ mod tests {
                 obs = r.observations;
             }
         }
+    }
+
+    #[test]
+    fn same_step_autoreset_returns_the_final_and_the_next_first_observation_at_once() {
+        let (num_envs, m) = (4, 3);
+        let mut v = VecEnv::new(&cfg(), num_envs, 2)
+            .expect("builds")
+            .with_autoreset(Autoreset::SameStep);
+        let (first, _) = v.reset(Some(40)).expect("resets");
+        let mut singles: Vec<Env> = (0..num_envs)
+            .map(|_| Env::new(&cfg()).expect("builds"))
+            .collect();
+        let per = m * singles[0].observation_len();
+        let flat = |o: &[Vec<f32>]| o.concat();
+        for (k, e) in singles.iter_mut().enumerate() {
+            let o = e.reset(Some(40 + k as u64)).expect("resets");
+            assert_eq!(&first[k * per..(k + 1) * per], &flat(&o)[..]);
+        }
+        let mut ends = 0;
+        for t in 0..70 {
+            let a: Vec<usize> = (0..num_envs * m)
+                .map(|i| (i * 7 + t * 3) % NUM_ACTIONS)
+                .collect();
+            let s = v.step(Actions::Discrete(&a)).expect("steps");
+            for (k, e) in singles.iter_mut().enumerate() {
+                let r = e.step(&a[k * m..(k + 1) * m]).expect("steps");
+                assert_eq!(s.terminated[k], r.terminated, "env {k} step {t}");
+                assert_eq!(s.rewards[k], r.rewards.iter().sum::<f64>() / m as f64);
+                let o = &s.observations[k * per..(k + 1) * per];
+                let fin = &s.final_observations[k * per..(k + 1) * per];
+                if r.end.is_some() {
+                    ends += 1;
+                    assert_eq!(fin, &flat(&r.observations)[..], "env {k} step {t}");
+                    assert_eq!(o, &flat(&e.reset(None).expect("next"))[..]);
+                    assert_eq!(s.outcomes[k], r.end.map(|x| x.outcome));
+                } else {
+                    assert!(fin.iter().all(|&x| x == 0.0));
+                    assert_eq!(o, &flat(&r.observations)[..], "env {k} step {t}");
+                }
+            }
+        }
+        assert!(ends >= 4, "episodes end ({ends})");
+        assert!(run(1, 2, 3).iter().all(|s| s.final_observations.is_empty()));
     }
 
     /// FNV-1a of every array of [`run`] (observations f32, rewards f64, the flags a byte each,

@@ -457,3 +457,65 @@ def test_the_multiagent_vector_gives_per_agent_rewards_and_the_true_state():
         assert np.allclose(rew.mean(axis=1), rew2, rtol=0, atol=1e-12)
         assert np.array_equal(obs, obs2)
         assert infos["state"].shape == (4, (m + 1) * 6)
+
+
+@pytest.mark.parametrize("mode", [gymnasium.vector.AutoresetMode.NEXT_STEP, gymnasium.vector.AutoresetMode.SAME_STEP])
+def test_the_vector_matches_gymnasiums_own_sync_vector_env_of_the_single_env(mode):
+    """Gymnasium has no checker for vector environments; its own SyncVectorEnv over the single
+    environment is the reference: the same spaces, metadata and, step by step, the same arrays
+    and outcomes (and final observations in SAME_STEP mode), with the vector on 2 threads."""
+    from gymnasium.utils.env_checker import data_equivalence
+
+    ours = uwhunt.vector_env(8, overrides=VEC, threads=2, autoreset_mode=mode)
+    ref = gymnasium.vector.SyncVectorEnv([lambda: uwhunt.gym_env(overrides=VEC)] * 8, autoreset_mode=mode)
+    assert ours.metadata["autoreset_mode"] == ref.metadata["autoreset_mode"] == mode
+    assert ours.observation_space == ref.observation_space
+    assert ours.action_space == ref.action_space
+    assert ours.single_observation_space == ref.single_observation_space
+    assert ours.single_action_space == ref.single_action_space
+    obs, _ = ours.reset(seed=40)
+    obs_ref, _ = ref.reset(seed=40)
+    assert data_equivalence(obs, obs_ref, exact=True) and ours.observation_space.contains(obs)
+    ended = 0
+    for t in range(70):
+        a = (np.arange(24).reshape(8, 3) * 7 + t * 3) % 15
+        o, r, te, tr, info = ours.step(a)
+        o2, r2, te2, tr2, info2 = ref.step(a)
+        for x, y in ((o, o2), (r, r2), (te, te2), (tr, tr2)):
+            assert data_equivalence(x, y, exact=True), t
+        assert ours.observation_space.contains(o)
+        done = te | tr
+        ended += int(done.sum())
+        if mode == gymnasium.vector.AutoresetMode.SAME_STEP:
+            where = info.get("final_info", {})
+            for k in np.flatnonzero(done):
+                assert np.array_equal(info["final_obs"][k], info2["final_obs"][k]), (t, k)
+                assert where["outcome"][k] == info2["final_info"]["outcome"][k]
+            assert list(info.get("_final_obs", np.zeros(8, bool))) == list(done)
+        else:
+            for k in np.flatnonzero(done):
+                assert info["outcome"][k] == info2["outcome"][k], (t, k)
+    assert ended >= 8
+    with pytest.raises(ValueError, match="autoreset_mode"):
+        uwhunt.vector_env(2, autoreset_mode="disabled")
+
+
+def test_evaluate_records_episodes_that_replay_and_info_counts_the_same(tmp_path):
+    import json
+    import subprocess
+
+    path = tmp_path / "eval.mcap"
+    rng = np.random.default_rng(2)
+    # A wide attack radius, so that random hunters capture too and the slot counts are checked.
+    overrides = {"scenario.max_slots": 80, "scenario.attack_radius_m": 35.0}
+    out = uwhunt.evaluate(lambda obs: rng.integers(15, size=obs.shape[0]), path, episodes=6, seed=9, overrides=overrides)
+    assert out["episodes"] == 6 and sum(out[k] for k in ("capture", "escape", "collision", "timeout")) == 6
+    done = subprocess.run([uwhunt_binary(), "replay", str(path)], capture_output=True, text=True)
+    assert done.returncode == 0, done.stdout + done.stderr
+    info = json.loads(subprocess.run([uwhunt_binary(), "info", "--json", str(path)], capture_output=True, text=True, check=True).stdout)
+    assert info["run"]["seed"] == 9 and info["run"]["episodes_complete"] == 6
+    assert {k: v for k, v in out.items() if k in ("capture", "escape", "collision", "timeout") and v} == info["run"]["outcomes"]
+    ends = uwhunt.read(path, "/episode/end")
+    assert list(ends.outcome) and len(ends) == 6
+    caps = ends[ends.outcome == "capture"].slots
+    assert out["capture"] and out["mean_capture_slots"] == float(caps.mean())

@@ -60,7 +60,16 @@ pub(super) struct Network {
     /// Fixed-delay model: views of every node at each slot boundary so far.
     history: Vec<Vec<NodeView>>,
     air: Vec<NodeAir>,
+    /// The receptions in flight, in groups of `num_nodes - 1` (one emission's, in node order):
+    /// a group is reused once all its receptions have been decoded, so the store stays as
+    /// large as what is in flight, not the episode's history, and each emission's indices
+    /// stay one range. Storage only: which group an emission gets changes no number.
     receptions: Vec<Reception>,
+    /// Per group, its receptions not decoded yet.
+    group_pending: Vec<u32>,
+    free_groups: Vec<usize>,
+    /// The receptions emitted so far: the next one's interval id (unique in the episode).
+    next_reception_id: u64,
     next_packet_id: u64,
     counts: PacketCounts,
     rng: Stream,
@@ -85,6 +94,9 @@ impl Network {
             history: Vec::new(),
             air: vec![NodeAir::default(); n],
             receptions: Vec::new(),
+            group_pending: Vec::new(),
+            free_groups: Vec::new(),
+            next_reception_id: 0,
             next_packet_id: 0,
             counts: PacketCounts::default(),
             rng: Stream::new(sim.cfg.run.seed, u64::from(episode), "acoustic"),
@@ -127,7 +139,17 @@ impl Network {
         });
         let content = truth[sender];
         let p_s = [content.x_m, content.y_m];
-        let first = self.receptions.len();
+        let group_len = self.num_nodes - 1;
+        let group = match self.free_groups.pop() {
+            Some(g) => g,
+            None => {
+                self.group_pending.push(0);
+                self.group_pending.len() - 1
+            }
+        };
+        self.group_pending[group] = group_len as u32;
+        let first = group * group_len;
+        let mut idx = first;
         for (receiver, rv) in truth.iter().enumerate() {
             if receiver == sender {
                 continue;
@@ -140,12 +162,12 @@ impl Network {
                 sim.sound_speed_mps,
             );
             let start_ns = t + acoustics::s_to_ns(delay_s);
-            let idx = self.receptions.len();
             let interval = Interval {
                 start_ns,
                 end_ns: start_ns + mac.tx_ns,
-                id: idx as u64,
+                id: self.next_reception_id,
             };
+            self.next_reception_id += 1;
             let distance_m = dist(p_s, p_n);
             // The received SNR: the mean link budget times this reception's fading gain
             // (floored at 10^-30 so that a gain of zero stays a finite number of dB).
@@ -156,7 +178,7 @@ impl Network {
             } else {
                 sim.link.snr_db(distance_m) + 10.0 * libm::log10(gain.max(1e-30))
             };
-            self.receptions.push(Reception {
+            let reception = Reception {
                 packet_id,
                 sender,
                 receiver,
@@ -167,8 +189,14 @@ impl Network {
                 snr_db,
                 per: sim.link.per(snr_db),
                 content,
-            });
+            };
+            if idx == self.receptions.len() {
+                self.receptions.push(reception);
+            } else {
+                self.receptions[idx] = reception;
+            }
             self.air[receiver].add_reception(interval);
+            idx += 1;
         }
         let next_emission_ns = match mac.mac {
             Mac::Tdma => t + mac.frame_ns,
@@ -176,7 +204,7 @@ impl Network {
         };
         Emitted {
             packet_id,
-            receptions: first..self.receptions.len(),
+            receptions: first..idx,
             next_emission_ns,
         }
     }
@@ -218,6 +246,13 @@ impl Network {
             }
         }
         self.air[r.receiver].prune(t.saturating_sub(sim.mac.tx_ns));
+        // The group is free once its last reception is decoded (its contents stay readable
+        // until the next emission).
+        let group = idx / (n - 1);
+        self.group_pending[group] -= 1;
+        if self.group_pending[group] == 0 {
+            self.free_groups.push(group);
+        }
         reason
     }
 
@@ -314,6 +349,31 @@ mod tests {
         assert_eq!(near.distance_m, 150.0);
         assert_eq!(e.next_emission_ns, 1_000 + sim.mac.frame_ns);
         assert_eq!(net.counts().emitted, 1);
+    }
+
+    #[test]
+    fn the_reception_store_holds_what_is_in_flight_and_ids_stay_unique() {
+        let sim = sim(|c| c.acoustics.drop_probability = 0.0);
+        let mut net = Network::new(&sim, 0, &truth());
+        let mut ids = Vec::new();
+        let mut pending: Vec<usize> = Vec::new();
+        for k in 0..200u64 {
+            let t = k * 1_000_000_000;
+            // Two emissions in flight at a time: decode the older one's receptions.
+            let e = net.emit(&sim, t, (k % 3) as usize, &truth());
+            ids.extend(e.receptions.clone().map(|i| net.reception(i).interval.id));
+            pending.extend(e.receptions);
+            while pending.len() > 4 {
+                let idx = pending.remove(0);
+                let end = net.reception(idx).interval.end_ns;
+                net.decode(&sim, end, idx);
+            }
+        }
+        // The ids are the receptions' running count, as when every reception had its own
+        // index; the store is three emissions' groups, not two hundred.
+        assert_eq!(ids, (0..400).collect::<Vec<u64>>());
+        assert!(net.receptions.len() <= 3 * 2, "{}", net.receptions.len());
+        assert_eq!(net.counts().decoded + net.counts().lost, 396);
     }
 
     #[test]

@@ -21,6 +21,10 @@ its configured policy.
   limit; ``infos[agent]["outcome"]`` names it.
 - ``read(path, channel="/sim/step")`` and ``read_training(path)`` return a recording's
   messages as a pandas DataFrame.
+- ``vector_env(num_envs, ...)`` and ``multiagent_vector_env(num_envs, ...)``: many worlds as
+  one Gymnasium ``VectorEnv``, stepped in Rust on threads (``UwhuntVectorEnv``).
+- ``evaluate(policy, record_to, episodes, seed)``: a Python policy plays ``uwhunt eval``'s
+  episodes of a seed, recorded (``uwhunt replay`` verifies the file).
 - ``reset(seed=s)`` starts episode 0 of seed ``s``'s run and ``reset()`` the run's next
   episode, so the k-th episode after ``reset(seed=s)`` is episode k of
   ``uwhunt record --seed s`` (with hunters that draw nothing from the episode's policy stream,
@@ -35,7 +39,7 @@ import json
 import numbers
 import os
 import warnings
-from typing import Any, Dict, Mapping, Optional, Union
+from typing import Any, Callable, Dict, Mapping, Optional, Union
 
 import gymnasium
 import numpy as np
@@ -47,12 +51,19 @@ from ._uwhunt import NUM_ACTIONS, PROGRAM_VERSION, Env, Reader, VecEnv
 __all__ = [
     "parallel_env",
     "gym_env",
+    "vector_env",
+    "multiagent_vector_env",
     "UwhuntParallelEnv",
     "SharedPolicyEnv",
+    "UwhuntVectorEnv",
+    "UwhuntMultiAgentVectorEnv",
+    "RecordingClosedEarly",
+    "STATE_FIELDS",
     "Env",
     "Reader",
     "read",
     "read_training",
+    "evaluate",
     "NUM_ACTIONS",
     "PROGRAM_VERSION",
 ]
@@ -279,6 +290,58 @@ class SharedPolicyEnv(gymnasium.Env):
         return self._stack(obs), reward, terms[agents[0]], truncs[agents[0]], infos[agents[0]]
 
 
+def evaluate(
+    policy: Callable[[np.ndarray], Any],
+    record_to: Union[str, os.PathLike],
+    episodes: int = 200,
+    seed: int = 1,
+    config: Optional[Union[str, os.PathLike]] = None,
+    overrides: Optional[Mapping[str, Any]] = None,
+) -> Dict[str, Any]:
+    """Plays episodes 0 .. ``episodes - 1`` of ``seed`` (``uwhunt eval --seed SEED --episodes
+    EPISODES`` plays the same ones) with a Python policy for every UUV and records them to
+    ``record_to``, an ordinary recording that ``uwhunt replay`` verifies and ``uwhunt info``
+    summarises. ``policy(obs)`` takes the stacked observations, ``(M, n)`` float32 as
+    ``gym_env`` gives them, and returns one action per UUV (``(M,)`` discrete, or ``(M, 2)``
+    with continuous actions). Returns the outcome counts (``capture``, ``escape``,
+    ``collision``, ``timeout``), ``episodes``, ``capture_rate`` and ``mean_capture_slots``
+    (over the captures; ``None`` without one), read back from the recording's
+    ``/episode/end`` messages (what ``uwhunt info`` counts)."""
+    env = parallel_env(config=config, overrides={**(overrides or {}), "run.episodes": int(episodes)}, record_to=record_to)
+    if "target" in env.possible_agents:
+        raise ValueError('policy.target = "external": evaluate drives the hunters only')
+    agents = env.possible_agents
+    with env:
+        for e in range(int(episodes)):
+            obs, _ = env.reset(seed=int(seed) if e == 0 else None)
+            while env.agents:
+                act = policy(np.stack([obs[a] for a in agents]).astype(np.float32))
+                if env._continuous:
+                    rows = np.asarray(act, dtype=np.float64).reshape(len(agents), 2)
+                    actions = {a: row for a, row in zip(agents, rows)}
+                else:
+                    flat = np.asarray(act).reshape(-1)
+                    actions = {a: int(x) for a, x in zip(agents, flat)}
+                obs, _, _, _, _ = env.step(actions)
+    # Counted from the recording's /episode/end messages, as `uwhunt info` counts them.
+    counts = {"capture": 0, "escape": 0, "collision": 0, "timeout": 0}
+    capture_slots = []
+    with Reader(os.fspath(record_to), "/episode/end") as ends:
+        for end in ends:
+            counts[end["outcome"]] += 1
+            if end["outcome"] == "capture":
+                capture_slots.append(end["slots"])
+    n = max(int(episodes), 1)
+    return {
+        "episodes": int(episodes),
+        "seed": int(seed),
+        **counts,
+        "capture_rate": counts["capture"] / n,
+        "mean_capture_slots": float(np.mean(capture_slots)) if capture_slots else None,
+        "recording": os.fspath(record_to),
+    }
+
+
 def _flatten(value: Any, prefix: str, row: Dict[str, Any]) -> None:
     """Nested maps and arrays as dotted columns: ``uuvs.0.x_m``."""
     if isinstance(value, dict):
@@ -323,9 +386,14 @@ class UwhuntVectorEnv(gymnasium.vector.VectorEnv):
     ``policy.external_actions = "continuous"``, ``(num_envs, M, 2)`` in [-1, 1]); rewards the
     team's (the mean of the UUVs'); ``infos["outcome"]`` (masked by ``infos["_outcome"]``) where
     an episode ended. ``reset(seed=s)`` seeds world k with ``s + k``, so world k replays the
-    single environment seeded ``s + k``; autoreset is Gymnasium's ``NEXT_STEP``: the step after
-    a world's episode ended starts its next episode (its actions ignored, reward 0). The arrays
-    are the same bits at any thread count."""
+    single environment seeded ``s + k``. Autoreset is Gymnasium's ``NEXT_STEP`` by default: the
+    step after a world's episode ended starts its next episode (its actions ignored, reward 0).
+    With ``autoreset_mode=AutoresetMode.SAME_STEP`` (or ``"same_step"``; what Stable-Baselines3's
+    vectorised environments do) the step that ends an episode returns the next episode's first
+    observation, and, as Gymnasium's ``SyncVectorEnv`` in that mode, the ended one's last in
+    ``infos["final_obs"]`` (an object array, ``None`` elsewhere) and its outcome in
+    ``infos["final_info"]["outcome"]``, each with its ``_`` mask. The arrays are the same bits
+    at any thread count."""
 
     metadata = {"autoreset_mode": gymnasium.vector.AutoresetMode.NEXT_STEP, "render_modes": []}
 
@@ -335,12 +403,22 @@ class UwhuntVectorEnv(gymnasium.vector.VectorEnv):
         config: Optional[Union[str, os.PathLike]] = None,
         overrides: Optional[Mapping[str, Any]] = None,
         threads: Optional[int] = None,
+        autoreset_mode: Union[str, gymnasium.vector.AutoresetMode] = gymnasium.vector.AutoresetMode.NEXT_STEP,
     ):
         text = ""
         if config is not None:
             with open(config, encoding="utf-8") as f:
                 text = f.read()
-        self._v = VecEnv(text, _overrides(overrides or {}), int(num_envs), int(threads or 0))
+        Mode = gymnasium.vector.AutoresetMode
+        modes = {"next_step": Mode.NEXT_STEP, "same_step": Mode.SAME_STEP}
+        name = {Mode.NEXT_STEP: "next_step", Mode.SAME_STEP: "same_step"}.get(autoreset_mode, autoreset_mode)
+        if name not in modes:
+            raise ValueError(
+                f"autoreset_mode {autoreset_mode!r}: NEXT_STEP or SAME_STEP (or 'next_step', 'same_step'); not DISABLED"
+            )
+        self._same_step = name == "same_step"
+        self.metadata = {**type(self).metadata, "autoreset_mode": modes[name]}
+        self._v = VecEnv(text, _overrides(overrides or {}), int(num_envs), int(threads or 0), name)
         self.num_envs = self._v.num_envs
         self.render_mode = None
         m, n = self._v.num_uuvs, self._v.observation_len
@@ -378,7 +456,7 @@ class UwhuntVectorEnv(gymnasium.vector.VectorEnv):
             if a.min(initial=0) < 0:
                 raise ValueError("an action is negative: 0 to 14")
             out = self._v.step(a.astype("<u4").tobytes())
-        obs_b, rew_b, term_b, trunc_b, outcomes, uuv_rew_b, states_b = out
+        obs_b, rew_b, term_b, trunc_b, outcomes, uuv_rew_b, states_b, finals_b = out
         obs = np.frombuffer(obs_b, dtype="<f4").reshape(self._shape).copy()
         rewards = self._rewards(rew_b, uuv_rew_b)
         terminated = np.frombuffer(term_b, dtype=np.uint8).astype(bool)
@@ -386,8 +464,17 @@ class UwhuntVectorEnv(gymnasium.vector.VectorEnv):
         infos: Dict[str, Any] = {}
         mask = terminated | truncated
         if mask.any():
-            infos["outcome"] = np.array([o if o is not None else "" for o in outcomes], dtype=object)
-            infos["_outcome"] = mask
+            outcome = np.array([o if o is not None else "" for o in outcomes], dtype=object)
+            if self._same_step:
+                finals = np.frombuffer(finals_b, dtype="<f4").reshape(self._shape)
+                final_obs = np.full(self.num_envs, None, dtype=object)
+                for k in np.flatnonzero(mask):
+                    final_obs[k] = finals[k].copy()
+                infos["final_obs"], infos["_final_obs"] = final_obs, mask
+                infos["final_info"] = {"outcome": outcome, "_outcome": mask}
+                infos["_final_info"] = mask
+            else:
+                infos["outcome"], infos["_outcome"] = outcome, mask
         infos.update(self._reset_infos(states_b))
         return obs, rewards, terminated, truncated, infos
 
@@ -427,9 +514,10 @@ def vector_env(
     config: Optional[Union[str, os.PathLike]] = None,
     overrides: Optional[Mapping[str, Any]] = None,
     threads: Optional[int] = None,
+    autoreset_mode: Union[str, gymnasium.vector.AutoresetMode] = gymnasium.vector.AutoresetMode.NEXT_STEP,
 ) -> UwhuntVectorEnv:
     """``num_envs`` worlds as one Gymnasium ``VectorEnv`` (see ``UwhuntVectorEnv``)."""
-    return UwhuntVectorEnv(num_envs, config=config, overrides=overrides, threads=threads)
+    return UwhuntVectorEnv(num_envs, config=config, overrides=overrides, threads=threads, autoreset_mode=autoreset_mode)
 
 
 def multiagent_vector_env(
@@ -437,10 +525,13 @@ def multiagent_vector_env(
     config: Optional[Union[str, os.PathLike]] = None,
     overrides: Optional[Mapping[str, Any]] = None,
     threads: Optional[int] = None,
+    autoreset_mode: Union[str, gymnasium.vector.AutoresetMode] = gymnasium.vector.AutoresetMode.NEXT_STEP,
 ) -> UwhuntMultiAgentVectorEnv:
     """``num_envs`` worlds with per-agent rewards and the global (true) state (see
     ``UwhuntMultiAgentVectorEnv``)."""
-    return UwhuntMultiAgentVectorEnv(num_envs, config=config, overrides=overrides, threads=threads)
+    return UwhuntMultiAgentVectorEnv(
+        num_envs, config=config, overrides=overrides, threads=threads, autoreset_mode=autoreset_mode
+    )
 
 
 def gym_env(
