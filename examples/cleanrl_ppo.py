@@ -24,6 +24,7 @@ import argparse
 import json
 import os
 import random
+import sys
 import time
 
 import numpy as np
@@ -165,7 +166,12 @@ def main():
                 loss.backward()
                 nn.utils.clip_grad_norm_(agent.parameters(), args.max_grad_norm)
                 optimizer.step()
+        if sys.stderr.isatty():
+            rate = steps / max(time.perf_counter() - start, 1e-9)
+            print(f"\r{steps}/{num_iterations * batch_size} world-steps, {rate:.0f}/s", end="", file=sys.stderr, flush=True)
     train_s = time.perf_counter() - start
+    if sys.stderr.isatty():
+        print(file=sys.stderr)
     envs.close()
     torch.save(agent.state_dict(), os.path.join(args.out, "agent.pt"))
 

@@ -26,8 +26,11 @@ import json
 import os
 import time
 
+import sys
+
 import numpy as np
 from stable_baselines3 import PPO
+from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import VecEnv
 
 import uwhunt
@@ -78,6 +81,22 @@ class UwhuntSB3VecEnv(VecEnv):
         return [False for _ in self._get_indices(indices)]
 
 
+class Progress(BaseCallback):
+    """A line of progress on stderr after each rollout, when stderr is a terminal."""
+
+    def __init__(self, total):
+        super().__init__()
+        self.total, self.start = total, time.perf_counter()
+
+    def _on_step(self):
+        return True
+
+    def _on_rollout_end(self):
+        if sys.stderr.isatty():
+            rate = self.num_timesteps / max(time.perf_counter() - self.start, 1e-9)
+            print(f"\r{self.num_timesteps}/{self.total} world-steps, {rate:.0f}/s", end="", file=sys.stderr, flush=True)
+
+
 def overrides_of(sets):
     out = {}
     for s in sets:
@@ -108,7 +127,9 @@ def main():
     env = UwhuntSB3VecEnv(args.num_envs, args.train_seed, overrides, args.config, args.threads)
     model = PPO("MlpPolicy", env, n_steps=args.n_steps, seed=args.train_seed, device="cpu", verbose=0)
     start = time.perf_counter()
-    model.learn(total_timesteps=args.timesteps)
+    model.learn(total_timesteps=args.timesteps, callback=Progress(args.timesteps))
+    if sys.stderr.isatty():
+        print(file=sys.stderr)
     train_s = time.perf_counter() - start
     model.save(os.path.join(args.out, "model.zip"))
     env.close()

@@ -13,7 +13,7 @@ use std::io::BufReader;
 
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
-use pyo3::types::PyBytes;
+use pyo3::types::{PyByteArray, PyBytes};
 
 use crate::config::Config;
 use crate::experiment::env::{Env, EnvError};
@@ -300,29 +300,30 @@ struct PyVecEnv {
 
 /// `(observations, rewards, terminated, truncated, outcomes, uuv_rewards, states, finals)`.
 type VecTuple<'py> = (
-    Bound<'py, PyBytes>,
-    Bound<'py, PyBytes>,
-    Bound<'py, PyBytes>,
-    Bound<'py, PyBytes>,
+    Bound<'py, PyByteArray>,
+    Bound<'py, PyByteArray>,
+    Bound<'py, PyByteArray>,
+    Bound<'py, PyByteArray>,
     Vec<Option<&'static str>>,
-    Bound<'py, PyBytes>,
-    Bound<'py, PyBytes>,
-    Bound<'py, PyBytes>,
+    Bound<'py, PyByteArray>,
+    Bound<'py, PyByteArray>,
+    Bound<'py, PyByteArray>,
 );
 
-/// Little-endian bytes of `N`-byte values, written straight into a new `bytes` object.
+/// Little-endian bytes of `N`-byte values, written straight into a new `bytearray` (which
+/// numpy wraps without a copy, writable, as a new array of every step).
 fn le_bytes<'py, T: Copy, const N: usize>(
     py: Python<'py>,
     v: &[T],
     to_le: fn(T) -> [u8; N],
-) -> Bound<'py, PyBytes> {
+) -> Bound<'py, PyByteArray> {
     let fill = |buf: &mut [u8]| {
         for (out, &x) in buf.chunks_exact_mut(N).zip(v) {
             out.copy_from_slice(&to_le(x));
         }
         Ok(())
     };
-    PyBytes::new_with(py, v.len() * N, fill).expect("allocating a bytes object")
+    PyByteArray::new_with(py, v.len() * N, fill).expect("allocating a bytearray")
 }
 
 fn vec_error(e: crate::experiment::vector::VecError) -> PyErr {
@@ -335,7 +336,7 @@ fn vec_error(e: crate::experiment::vector::VecError) -> PyErr {
     }
 }
 
-fn vec_tuple(py: Python<'_>, s: crate::experiment::vector::VecStep) -> VecTuple<'_> {
+fn vec_tuple<'py>(py: Python<'py>, s: &crate::experiment::vector::VecStep) -> VecTuple<'py> {
     let flag = |b: bool| [u8::from(b)];
     (
         le_bytes(py, &s.observations, f32::to_le_bytes),
@@ -414,7 +415,7 @@ impl PyVecEnv {
         &mut self,
         py: Python<'py>,
         seed: Option<u64>,
-    ) -> PyResult<(Bound<'py, PyBytes>, Bound<'py, PyBytes>)> {
+    ) -> PyResult<(Bound<'py, PyByteArray>, Bound<'py, PyByteArray>)> {
         let v = &mut self.v;
         let (obs, states) = py.detach(|| v.reset(seed)).map_err(vec_error)?;
         Ok((

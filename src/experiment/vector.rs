@@ -63,7 +63,7 @@ pub enum Autoreset {
 }
 
 /// What one vector step gives, env-major.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Default)]
 pub struct VecStep {
     /// `num_envs x num_uuvs x observation_len`.
     pub observations: Vec<f32>,
@@ -90,6 +90,8 @@ pub struct VecEnv {
     m: usize,
     n: usize,
     autoreset: Autoreset,
+    /// The last step's arrays (see [`VecEnv::step`]).
+    out: VecStep,
 }
 
 impl VecEnv {
@@ -118,6 +120,7 @@ impl VecEnv {
             m,
             n,
             autoreset: Autoreset::NextStep,
+            out: VecStep::default(),
         })
     }
 
@@ -202,23 +205,37 @@ impl VecEnv {
     }
 
     /// One decision slot in every env (see the module's doc for autoreset and the reward).
-    pub fn step(&mut self, actions: Actions<'_>) -> Result<VecStep, VecError> {
+    pub fn step(&mut self, actions: Actions<'_>) -> Result<&VecStep, VecError> {
         self.check(actions)?;
         let (m, per, sl) = (self.m, self.m * self.n, self.state_len());
         let k_envs = self.envs.len();
-        let mut out = VecStep {
-            observations: vec![0.0; k_envs * per],
-            rewards: vec![0.0; k_envs],
-            uuv_rewards: vec![0.0; k_envs * m],
-            states: vec![0.0; k_envs * sl],
-            terminated: vec![false; k_envs],
-            truncated: vec![false; k_envs],
-            outcomes: vec![None; k_envs],
-            final_observations: match self.autoreset {
-                Autoreset::NextStep => Vec::new(),
-                Autoreset::SameStep => vec![0.0; k_envs * per],
-            },
+        // The arrays are the vector's own, reused from step to step (every element is written
+        // at every step), so a step allocates nothing here.
+        let mut out = std::mem::take(&mut self.out);
+        let finals = match self.autoreset {
+            Autoreset::NextStep => 0,
+            Autoreset::SameStep => k_envs * per,
         };
+        if out.rewards.len() != k_envs || out.final_observations.len() != finals {
+            out = VecStep {
+                observations: vec![0.0; k_envs * per],
+                rewards: vec![0.0; k_envs],
+                uuv_rewards: vec![0.0; k_envs * m],
+                states: vec![0.0; k_envs * sl],
+                terminated: vec![false; k_envs],
+                truncated: vec![false; k_envs],
+                outcomes: vec![None; k_envs],
+                final_observations: vec![0.0; finals],
+            };
+        }
+        let result = self.step_into(&mut out, actions);
+        self.out = out;
+        result.map(|()| &self.out)
+    }
+
+    /// [`VecEnv::step`] into `out`, sized for this vector.
+    fn step_into(&mut self, out: &mut VecStep, actions: Actions<'_>) -> Result<(), VecError> {
+        let (m, per, sl) = (self.m, self.m * self.n, self.state_len());
         let blocks = self.blocks();
         let mut rest = Block {
             envs: &mut self.envs[..],
@@ -234,8 +251,7 @@ impl VecEnv {
         };
         if blocks.len() == 1 {
             // One thread: on this one (a thread's start costs more than a small step).
-            rest.step(0, (m, per, sl), actions)?;
-            return Ok(out);
+            return rest.step(0, (m, per, sl), actions);
         }
         let results: Vec<Result<(), VecError>> = std::thread::scope(|s| {
             let mut handles = Vec::new();
@@ -252,8 +268,7 @@ impl VecEnv {
                 .map(|h| h.join().expect("a world's thread does not panic"))
                 .collect()
         });
-        results.into_iter().collect::<Result<(), _>>()?;
-        Ok(out)
+        results.into_iter().collect::<Result<(), _>>()
     }
 
     /// Every action checked before any world moves.
@@ -381,10 +396,18 @@ impl<'a> Block<'a> {
             let at = |source| VecError::At { env: k, source };
             let o = &mut self.obs[i * per..(i + 1) * per];
             let w = &mut self.states[i * sl..(i + 1) * sl];
+            if !self.finals.is_empty() {
+                self.finals[i * per..(i + 1) * per].fill(0.0);
+            }
             if self.ended[i] {
+                // NEXT_STEP: this step starts the next episode (reward 0, no flag).
                 flatten(&env.reset(None).map_err(at)?, o);
                 w.copy_from_slice(&env.state().expect("an episode has begun"));
                 self.ended[i] = false;
+                self.uuv_rewards[i * m..(i + 1) * m].fill(0.0);
+                self.rewards[i] = 0.0;
+                (self.terminated[i], self.truncated[i]) = (false, false);
+                self.outcomes[i] = None;
                 continue;
             }
             let s: EnvStep = match actions {
@@ -452,7 +475,7 @@ mod tests {
             let a: Vec<usize> = (0..num_envs * m)
                 .map(|i| (i * 7 + t * 3) % NUM_ACTIONS)
                 .collect();
-            out.push(v.step(Actions::Discrete(&a)).expect("steps"));
+            out.push(v.step(Actions::Discrete(&a)).expect("steps").clone());
         }
         out
     }

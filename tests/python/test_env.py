@@ -519,3 +519,18 @@ def test_evaluate_records_episodes_that_replay_and_info_counts_the_same(tmp_path
     assert list(ends.outcome) and len(ends) == 6
     caps = ends[ends.outcome == "capture"].slots
     assert out["capture"] and out["mean_capture_slots"] == float(caps.mean())
+
+
+def test_every_step_gives_new_writable_arrays():
+    env = uwhunt.multiagent_vector_env(4, overrides=VEC, threads=1)
+    obs, infos = env.reset(seed=5)
+    before = [obs, infos["state"]]
+    a = env.action_space.sample()
+    obs2, rew, term, trunc, infos2 = env.step(a)
+    for x in (obs2, rew, term, trunc, infos2["state"]):
+        assert x.flags.writeable
+    assert not np.shares_memory(obs, obs2) and not np.shares_memory(infos["state"], infos2["state"])
+    kept = obs2.copy()
+    obs2[:] = 7.0  # a caller's edit changes nothing the vector holds
+    env.step(a)
+    assert np.array_equal(before[0], obs) and not np.array_equal(kept, obs2)

@@ -436,12 +436,14 @@ class UwhuntVectorEnv(gymnasium.vector.VectorEnv):
         if isinstance(seed, (list, tuple)):
             raise ValueError("one seed for the vector: world k is seeded seed + k")
         obs_b, states_b = self._v.reset(seed)
-        obs = np.frombuffer(obs_b, dtype="<f4").reshape(self._shape).copy()
+        obs = np.frombuffer(obs_b, dtype="<f4").reshape(self._shape)
         return obs, self._reset_infos(states_b)
 
     def _reset_infos(self, states_b) -> Dict[str, Any]:
         return {}
 
+    # The native side hands back a new writable bytearray per array and step, which numpy wraps
+    # without a copy: every step's arrays are new, as Gymnasium's own vector environments give.
     def step(self, actions):
         m = self._shape[1]
         if self._continuous:
@@ -457,7 +459,7 @@ class UwhuntVectorEnv(gymnasium.vector.VectorEnv):
                 raise ValueError("an action is negative: 0 to 14")
             out = self._v.step(a.astype("<u4").tobytes())
         obs_b, rew_b, term_b, trunc_b, outcomes, uuv_rew_b, states_b, finals_b = out
-        obs = np.frombuffer(obs_b, dtype="<f4").reshape(self._shape).copy()
+        obs = np.frombuffer(obs_b, dtype="<f4").reshape(self._shape)
         rewards = self._rewards(rew_b, uuv_rew_b)
         terminated = np.frombuffer(term_b, dtype=np.uint8).astype(bool)
         truncated = np.frombuffer(trunc_b, dtype=np.uint8).astype(bool)
@@ -469,7 +471,7 @@ class UwhuntVectorEnv(gymnasium.vector.VectorEnv):
                 finals = np.frombuffer(finals_b, dtype="<f4").reshape(self._shape)
                 final_obs = np.full(self.num_envs, None, dtype=object)
                 for k in np.flatnonzero(mask):
-                    final_obs[k] = finals[k].copy()
+                    final_obs[k] = finals[k]
                 infos["final_obs"], infos["_final_obs"] = final_obs, mask
                 infos["final_info"] = {"outcome": outcome, "_outcome": mask}
                 infos["_final_info"] = mask
@@ -479,7 +481,7 @@ class UwhuntVectorEnv(gymnasium.vector.VectorEnv):
         return obs, rewards, terminated, truncated, infos
 
     def _rewards(self, rew_b, uuv_rew_b):
-        return np.frombuffer(rew_b, dtype="<f8").copy()
+        return np.frombuffer(rew_b, dtype="<f8")
 
     def close_extras(self, **kwargs):
         pass
@@ -500,10 +502,10 @@ class UwhuntMultiAgentVectorEnv(UwhuntVectorEnv):
         self.state_space = gymnasium.vector.utils.batch_space(self.single_state_space, self.num_envs)
 
     def _reset_infos(self, states_b) -> Dict[str, Any]:
-        return {"state": np.frombuffer(states_b, dtype="<f4").reshape(self.num_envs, -1).copy()}
+        return {"state": np.frombuffer(states_b, dtype="<f4").reshape(self.num_envs, -1)}
 
     def _rewards(self, rew_b, uuv_rew_b):
-        return np.frombuffer(uuv_rew_b, dtype="<f8").reshape(self.num_envs, -1).copy()
+        return np.frombuffer(uuv_rew_b, dtype="<f8").reshape(self.num_envs, -1)
 
 
 STATE_FIELDS = ("x_m", "y_m", "psi_rad", "u_mps", "v_mps", "r_radps")
