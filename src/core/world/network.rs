@@ -139,16 +139,7 @@ impl Network {
         });
         let content = truth[sender];
         let p_s = [content.x_m, content.y_m];
-        let group_len = self.num_nodes - 1;
-        let group = match self.free_groups.pop() {
-            Some(g) => g,
-            None => {
-                self.group_pending.push(0);
-                self.group_pending.len() - 1
-            }
-        };
-        self.group_pending[group] = group_len as u32;
-        let first = group * group_len;
+        let first = self.take_group();
         let mut idx = first;
         for (receiver, rv) in truth.iter().enumerate() {
             if receiver == sender {
@@ -207,6 +198,18 @@ impl Network {
             receptions: first..idx,
             next_emission_ns,
         }
+    }
+
+    /// A free group of `num_nodes - 1` reception slots for one emission, all pending: its
+    /// first index.
+    fn take_group(&mut self) -> usize {
+        let group_len = self.num_nodes - 1;
+        let group = self.free_groups.pop().unwrap_or_else(|| {
+            self.group_pending.push(0);
+            self.group_pending.len() - 1
+        });
+        self.group_pending[group] = group_len as u32;
+        group * group_len
     }
 
     /// Reception `idx` ends at `t`: decoded (the receiver's belief of the sender updated when
