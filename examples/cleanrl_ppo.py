@@ -86,7 +86,7 @@ def parse():
     p.add_argument("--max-grad-norm", type=float, default=0.5)
     p.add_argument("--eval-seed", type=int, default=7)
     p.add_argument("--eval-episodes", type=int, default=200)
-    p.add_argument("--threads", type=int, default=None, help="the vector's threads (default: one per core)")
+    p.add_argument("--threads", type=int, default=None, help="the vector's threads (default: one per 32 worlds, at most one per core)")
     p.add_argument("--out", required=True)
     return p.parse_args()
 

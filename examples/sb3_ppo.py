@@ -118,7 +118,7 @@ def main():
     p.add_argument("--eval-episodes", type=int, default=200)
     p.add_argument("--config", default=None, help="a TOML scenario (default: the built-in one)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config key (repeatable)")
-    p.add_argument("--threads", type=int, default=None, help="the vector's threads (default: one per core)")
+    p.add_argument("--threads", type=int, default=None, help="the vector's threads (default: one per 32 worlds, at most one per core)")
     p.add_argument("--out", required=True, help="a directory for model.zip, eval.mcap and summary.json")
     args = p.parse_args()
     overrides = overrides_of(args.set)

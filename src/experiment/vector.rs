@@ -24,6 +24,13 @@ use crate::config::{Config, ExternalActions, TargetPolicyKind};
 use crate::learn::dqn::NUM_ACTIONS;
 use crate::msg::Outcome;
 
+/// The default thread count gives each thread at least this many worlds: a smaller block costs
+/// more in the thread's start (one per step) than it saves, and a second thread competes with
+/// the learner's own (torch's) for the cores. Measured: 8 worlds under a PPO trained 2.3 times
+/// faster on one thread than on two in one measurement (`examples/cleanrl_ppo.py`, a shared
+/// 2-core machine).
+pub const WORLDS_PER_DEFAULT_THREAD: usize = 32;
+
 /// Why a vector step was refused.
 #[derive(Debug, thiserror::Error)]
 pub enum VecError {
@@ -96,7 +103,8 @@ pub struct VecEnv {
 
 impl VecEnv {
     /// `num_envs` worlds of the validated `cfg`, stepped on `threads` threads (0: one per
-    /// available core, at most one per env).
+    /// [`WORLDS_PER_DEFAULT_THREAD`] worlds, at most one per available core; never more than
+    /// one per world).
     pub fn new(cfg: &Config, num_envs: usize, threads: usize) -> Result<VecEnv, VecError> {
         if num_envs == 0 {
             return Err(VecError::NoEnvs(num_envs));
@@ -108,7 +116,9 @@ impl VecEnv {
             .map(|_| Env::new(cfg))
             .collect::<Result<Vec<_>, _>>()?;
         let threads = match threads {
-            0 => std::thread::available_parallelism().map_or(1, |n| n.get()),
+            0 => std::thread::available_parallelism()
+                .map_or(1, |n| n.get())
+                .min(num_envs.div_ceil(WORLDS_PER_DEFAULT_THREAD)),
             t => t,
         }
         .min(num_envs);
@@ -598,6 +608,16 @@ mod tests {
     fn a_pinned_action_sequence_gives_pinned_bits() {
         let d = digest(&run(2, 8, 70));
         assert_eq!(d, PINNED_VECTOR_DIGEST, "digest {d:#018x}");
+    }
+
+    #[test]
+    fn the_default_thread_count_gives_each_thread_32_worlds_at_least() {
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        for (worlds, want) in [(1, 1), (8, 1), (32, 1), (33, 2), (64, 2), (1024, 32)] {
+            let v = VecEnv::new(&cfg(), worlds, 0).expect("builds");
+            assert_eq!(v.threads(), want.min(cores), "{worlds} worlds");
+        }
+        assert_eq!(VecEnv::new(&cfg(), 8, 3).expect("builds").threads(), 3);
     }
 
     #[test]

@@ -381,7 +381,8 @@ def read_training(path: Union[str, os.PathLike]):
 
 class UwhuntVectorEnv(gymnasium.vector.VectorEnv):
     """``num_envs`` worlds of the shared-policy view as one Gymnasium ``VectorEnv``, stepped in
-    Rust on ``threads`` threads with the GIL released (``None``: one per core). Observations
+    Rust on ``threads`` threads with the GIL released (``None``: one per 32 worlds, at most one
+    per core). Observations
     ``(num_envs, M, n)`` float32; actions ``(num_envs, M)`` of ``Discrete(15)`` (with
     ``policy.external_actions = "continuous"``, ``(num_envs, M, 2)`` in [-1, 1]); rewards the
     team's (the mean of the UUVs'); ``infos["outcome"]`` (masked by ``infos["_outcome"]``) where
