@@ -123,7 +123,7 @@ impl VecEnv {
         }
         .min(num_envs);
         let (m, n) = (envs[0].num_uuvs(), envs[0].observation_len());
-        Ok(VecEnv {
+        let mut v = VecEnv {
             ended: vec![false; num_envs],
             envs,
             threads,
@@ -131,13 +131,35 @@ impl VecEnv {
             n,
             autoreset: Autoreset::NextStep,
             out: VecStep::default(),
-        })
+        };
+        v.out = v.arrays();
+        Ok(v)
     }
 
     /// The vector with autoreset mode `mode` (the default is [`Autoreset::NextStep`]).
     pub fn with_autoreset(mut self, mode: Autoreset) -> VecEnv {
         self.autoreset = mode;
+        self.out = self.arrays();
         self
+    }
+
+    /// The step's arrays, sized for this vector and its autoreset mode (the final
+    /// observations only in `SameStep` mode).
+    fn arrays(&self) -> VecStep {
+        let (k, m, per) = (self.envs.len(), self.m, self.m * self.n);
+        VecStep {
+            observations: vec![0.0; k * per],
+            rewards: vec![0.0; k],
+            uuv_rewards: vec![0.0; k * m],
+            states: vec![0.0; k * self.state_len()],
+            terminated: vec![false; k],
+            truncated: vec![false; k],
+            outcomes: vec![None; k],
+            final_observations: match self.autoreset {
+                Autoreset::NextStep => Vec::new(),
+                Autoreset::SameStep => vec![0.0; k * per],
+            },
+        }
     }
 
     pub fn autoreset(&self) -> Autoreset {
@@ -194,12 +216,10 @@ impl VecEnv {
                     for (i, env) in e.iter_mut().enumerate() {
                         let k = base + i;
                         let sd = seed.map(|s| s.wrapping_add(k as u64));
-                        let o_k = env
-                            .reset(sd)
+                        let (o_k, w_k) =
+                            (&mut o[i * per..(i + 1) * per], &mut w[i * sl..(i + 1) * sl]);
+                        begin(env, sd, o_k, w_k)
                             .map_err(|source| VecError::At { env: k, source })?;
-                        flatten(&o_k, &mut o[i * per..(i + 1) * per]);
-                        let state = env.state().expect("an episode has begun");
-                        w[i * sl..(i + 1) * sl].copy_from_slice(&state);
                     }
                     Ok(())
                 }));
@@ -217,27 +237,9 @@ impl VecEnv {
     /// One decision slot in every env (see the module's doc for autoreset and the reward).
     pub fn step(&mut self, actions: Actions<'_>) -> Result<&VecStep, VecError> {
         self.check(actions)?;
-        let (m, per, sl) = (self.m, self.m * self.n, self.state_len());
-        let k_envs = self.envs.len();
-        // The arrays are the vector's own, reused from step to step (every element is written
-        // at every step), so a step allocates nothing here.
+        // The arrays are the vector's own, made with it and reused from step to step (every
+        // element is written at every step), so a step allocates nothing here.
         let mut out = std::mem::take(&mut self.out);
-        let finals = match self.autoreset {
-            Autoreset::NextStep => 0,
-            Autoreset::SameStep => k_envs * per,
-        };
-        if out.rewards.len() != k_envs || out.final_observations.len() != finals {
-            out = VecStep {
-                observations: vec![0.0; k_envs * per],
-                rewards: vec![0.0; k_envs],
-                uuv_rewards: vec![0.0; k_envs * m],
-                states: vec![0.0; k_envs * sl],
-                terminated: vec![false; k_envs],
-                truncated: vec![false; k_envs],
-                outcomes: vec![None; k_envs],
-                final_observations: vec![0.0; finals],
-            };
-        }
         let result = self.step_into(&mut out, actions);
         self.out = out;
         result.map(|()| &self.out)
@@ -411,8 +413,7 @@ impl<'a> Block<'a> {
             }
             if self.ended[i] {
                 // NEXT_STEP: this step starts the next episode (reward 0, no flag).
-                flatten(&env.reset(None).map_err(at)?, o);
-                w.copy_from_slice(&env.state().expect("an episode has begun"));
+                begin(env, None, o, w).map_err(at)?;
                 self.ended[i] = false;
                 self.uuv_rewards[i * m..(i + 1) * m].fill(0.0);
                 self.rewards[i] = 0.0;
@@ -440,13 +441,25 @@ impl<'a> Block<'a> {
             if self.ended[i] && !self.finals.is_empty() {
                 // SAME_STEP: the next episode starts now; the ended one's view is kept.
                 self.finals[i * per..(i + 1) * per].copy_from_slice(o);
-                flatten(&env.reset(None).map_err(at)?, o);
-                w.copy_from_slice(&env.state().expect("an episode has begun"));
+                begin(env, None, o, w).map_err(at)?;
                 self.ended[i] = false;
             }
         }
         Ok(())
     }
+}
+
+/// Starts `env`'s episode (`seed`'s first, or its next) and writes its first observations into
+/// `obs` and its true state into `state`.
+fn begin(
+    env: &mut Env,
+    seed: Option<u64>,
+    obs: &mut [f32],
+    state: &mut [f32],
+) -> Result<(), EnvError> {
+    flatten(&env.reset(seed)?, obs);
+    state.copy_from_slice(&env.state().expect("an episode has begun"));
+    Ok(())
 }
 
 /// Each UUV's observation, one after another, into `out`.

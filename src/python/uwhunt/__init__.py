@@ -236,6 +236,25 @@ def _pair(agent: str, action: Any):
     return (float(v[0]), float(v[1]))
 
 
+def _stack(agents, obs: Dict[str, np.ndarray]) -> np.ndarray:
+    """The agents' observations stacked, (M, n) float32: the shared policy's input."""
+    return np.stack([obs[a] for a in agents]).astype(np.float32)
+
+
+def _joint_actions(agents, continuous: bool, action) -> Dict[str, Any]:
+    """One action per agent from the shared policy's joint action ((M,) discrete, (M, 2)
+    continuous), refused with its shape when it is not one per agent."""
+    if continuous:
+        rows = np.asarray(action, dtype=np.float64)
+        if rows.shape != (len(agents), 2):
+            raise ValueError(f"actions of shape {rows.shape} for {len(agents)} UUVs: ({len(agents)}, 2)")
+        return {a: row for a, row in zip(agents, rows)}
+    flat = np.asarray(action).reshape(-1)
+    if flat.shape != (len(agents),):
+        raise ValueError(f"{flat.size} actions for {len(agents)} UUVs: one per UUV")
+    return {a: int(x) for a, x in zip(agents, flat)}
+
+
 class SharedPolicyEnv(gymnasium.Env):
     """One policy for every UUV, as a single-agent Gymnasium environment (Stable-Baselines3 and
     the like): the observation stacks the UUVs' (shape (M, n), float32), the action is one
@@ -266,7 +285,7 @@ class SharedPolicyEnv(gymnasium.Env):
         self.render_mode = None
 
     def _stack(self, obs: Dict[str, np.ndarray]) -> np.ndarray:
-        return np.stack([obs[a] for a in self._par.possible_agents]).astype(np.float32)
+        return _stack(self._par.possible_agents, obs)
 
     def reset(self, *, seed: Optional[int] = None, options: Optional[dict] = None):
         super().reset(seed=seed)
@@ -275,17 +294,7 @@ class SharedPolicyEnv(gymnasium.Env):
 
     def step(self, action):
         agents = self._par.possible_agents
-        if self._par._continuous:
-            rows = np.asarray(action, dtype=np.float64)
-            if rows.shape != (len(agents), 2):
-                raise ValueError(f"actions of shape {rows.shape} for {len(agents)} UUVs: ({len(agents)}, 2)")
-            acts = {a: row for a, row in zip(agents, rows)}
-        else:
-            flat = np.asarray(action).reshape(-1)
-            if flat.shape != (len(agents),):
-                raise ValueError(f"{flat.size} actions for {len(agents)} UUVs: one per UUV")
-            acts = {a: int(x) for a, x in zip(agents, flat)}
-        obs, rewards, terms, truncs, infos = self._par.step(acts)
+        obs, rewards, terms, truncs, infos = self._par.step(_joint_actions(agents, self._par._continuous, action))
         reward = float(np.mean([rewards[a] for a in agents]))
         return self._stack(obs), reward, terms[agents[0]], truncs[agents[0]], infos[agents[0]]
 
@@ -315,14 +324,8 @@ def evaluate(
         for e in range(int(episodes)):
             obs, _ = env.reset(seed=int(seed) if e == 0 else None)
             while env.agents:
-                act = policy(np.stack([obs[a] for a in agents]).astype(np.float32))
-                if env._continuous:
-                    rows = np.asarray(act, dtype=np.float64).reshape(len(agents), 2)
-                    actions = {a: row for a, row in zip(agents, rows)}
-                else:
-                    flat = np.asarray(act).reshape(-1)
-                    actions = {a: int(x) for a, x in zip(agents, flat)}
-                obs, _, _, _, _ = env.step(actions)
+                action = policy(_stack(agents, obs))
+                obs, _, _, _, _ = env.step(_joint_actions(agents, env._continuous, action))
     # Counted from the recording's /episode/end messages, as `uwhunt info` counts them.
     counts = {"capture": 0, "escape": 0, "collision": 0, "timeout": 0}
     capture_slots = []
