@@ -173,7 +173,8 @@ def main():
     if sys.stderr.isatty():
         print(file=sys.stderr)
     envs.close()
-    torch.save(agent.state_dict(), os.path.join(args.out, "agent.pt"))
+    torch.save(agent.state_dict(), os.path.join(args.out, "agent.pt.partial"))
+    os.replace(os.path.join(args.out, "agent.pt.partial"), os.path.join(args.out, "agent.pt"))
 
     def policy(o):
         with torch.no_grad():
@@ -190,8 +191,13 @@ def main():
         train_seed=args.seed,
         num_envs=args.num_envs,
     )
-    with open(os.path.join(args.out, "summary.json"), "w", encoding="utf-8") as f:
+    # Written whole, then renamed: an interrupted run leaves no half-written summary.
+    tmp = os.path.join(args.out, "summary.json.partial")
+    with open(tmp, "w", encoding="utf-8") as f:
         json.dump(summary, f, indent=2)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, os.path.join(args.out, "summary.json"))
     print(json.dumps(summary))
 
 

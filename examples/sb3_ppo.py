@@ -131,7 +131,8 @@ def main():
     if sys.stderr.isatty():
         print(file=sys.stderr)
     train_s = time.perf_counter() - start
-    model.save(os.path.join(args.out, "model.zip"))
+    model.save(os.path.join(args.out, "model.partial.zip"))
+    os.replace(os.path.join(args.out, "model.partial.zip"), os.path.join(args.out, "model.zip"))
     env.close()
 
     def policy(obs):
@@ -151,8 +152,13 @@ def main():
         train_seed=args.train_seed,
         num_envs=args.num_envs,
     )
-    with open(os.path.join(args.out, "summary.json"), "w", encoding="utf-8") as f:
+    # Written whole, then renamed: an interrupted run leaves no half-written summary.
+    tmp = os.path.join(args.out, "summary.json.partial")
+    with open(tmp, "w", encoding="utf-8") as f:
         json.dump(summary, f, indent=2)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, os.path.join(args.out, "summary.json"))
     print(json.dumps(summary))
 
 
