@@ -275,6 +275,12 @@ impl LossReason {
 }
 
 impl NodeAir {
+    /// Asks for the intervals ([`crate::core::prefetch`]).
+    pub fn prefetch(&self) {
+        crate::core::prefetch::slice(&self.receptions);
+        crate::core::prefetch::slice(&self.transmissions);
+    }
+
     pub fn add_reception(&mut self, iv: Interval) {
         self.receptions.push(iv);
     }

@@ -5,6 +5,7 @@ pub mod acoustics;
 pub mod disturbance;
 pub mod payoff;
 pub mod policy;
+pub mod prefetch;
 pub mod rng;
 pub mod sched;
 pub mod vehicle;

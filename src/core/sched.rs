@@ -121,6 +121,11 @@ impl<E: Ranked> Scheduler<E> {
         self.heap.len()
     }
 
+    /// Asks for the queue's entries ([`crate::core::prefetch`]).
+    pub fn prefetch(&self) {
+        crate::core::prefetch::slice(self.heap.as_slice());
+    }
+
     pub fn is_empty(&self) -> bool {
         self.heap.is_empty()
     }

@@ -241,6 +241,22 @@ impl Env {
         self.running.as_ref().map(|r| true_state(&r.at))
     }
 
+    /// Asks the CPU for the memory the next step reads, one pointer level at a time (levels 0
+    /// to 2; [`crate::core::prefetch`], which changes no number): [`crate::experiment::vector`]
+    /// asks for each level of the worlds ahead of the one it steps.
+    pub fn prefetch(&self, level: u8) {
+        match (level, &self.running) {
+            (0, _) => crate::core::prefetch::value(self),
+            (1, Some(r)) => {
+                crate::core::prefetch::value(&*r.target);
+                r.at.prefetch();
+                r.episode.prefetch(0);
+            }
+            (_, Some(r)) => r.episode.prefetch(1),
+            (_, None) => {}
+        }
+    }
+
     /// Which actions [`Env::step`] and [`Env::step_continuous`] take: the config's
     /// `policy.external_actions`.
     pub fn external_actions(&self) -> ExternalActions {

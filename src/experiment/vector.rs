@@ -31,6 +31,14 @@ use crate::msg::Outcome;
 /// 2-core machine).
 pub const WORLDS_PER_DEFAULT_THREAD: usize = 32;
 
+/// While a block steps its world i, the state of world i + ahead is asked for at `level`
+/// ([`Env::prefetch`]): each pointer level two worlds before the next one reads it, so its
+/// pointers are in cache when they are read, and a world's state arrives some 20 µs of work
+/// before its step. Measured (1024 worlds, one thread, a shared 2-core AMD EPYC, eight
+/// alternating runs): 67 k world-steps/s without, 74 k with (3, 0), (2, 1), (1, 2), 77 k with
+/// these. It changes no number (the pinned digest).
+const AHEAD: [(usize, u8); 3] = [(6, 0), (4, 1), (2, 2)];
+
 /// Why a vector step was refused.
 #[derive(Debug, thiserror::Error)]
 pub enum VecError {
@@ -403,7 +411,14 @@ impl<'a> Block<'a> {
         (m, per, sl): (usize, usize, usize),
         actions: Actions<'_>,
     ) -> Result<(), VecError> {
-        for (i, env) in self.envs.iter_mut().enumerate() {
+        for i in 0..self.envs.len() {
+            // The worlds ahead are asked for, one pointer level per world ([`Env::prefetch`]).
+            for (ahead, level) in AHEAD {
+                if let Some(next) = self.envs.get(i + ahead) {
+                    next.prefetch(level);
+                }
+            }
+            let env = &mut self.envs[i];
             let k = base + i;
             let at = |source| VecError::At { env: k, source };
             let o = &mut self.obs[i * per..(i + 1) * per];

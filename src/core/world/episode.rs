@@ -73,6 +73,12 @@ pub struct SlotResult {
 }
 
 impl SlotResult {
+    /// Asks for the states and views ([`crate::core::prefetch`]).
+    pub fn prefetch(&self) {
+        crate::core::prefetch::slice(&self.own);
+        crate::core::prefetch::slice(&self.views);
+    }
+
     /// Nodes that observe at this boundary (and decide, unless the episode ended here).
     pub fn num_nodes(&self) -> usize {
         self.own.len()
@@ -122,6 +128,23 @@ struct Pending {
 }
 
 impl Episode {
+    /// Asks the CPU for the memory the episode's next slot reads, one pointer level at a time
+    /// ([`crate::core::prefetch`]; it changes no number): at `level` 0 the blocks its own
+    /// fields point to, at 1 the blocks those point to. A caller stepping many episodes asks
+    /// for level 1 of the next one after level 0 of it, so each level's pointers are in cache
+    /// when they are read.
+    pub fn prefetch(&self, level: u8) {
+        if level == 0 {
+            self.fleet.prefetch();
+            self.sched.prefetch();
+            self.score.prefetch();
+            if let Some(p) = &self.pending {
+                crate::core::prefetch::slice(&p.beliefs);
+            }
+        }
+        self.network.prefetch(level);
+    }
+
     /// Spawns episode `episode`, starting at global time `t0_ns`, and records its
     /// `/episode/start` when `sink` wants records.
     pub fn begin<S: Sink>(

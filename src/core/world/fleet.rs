@@ -17,6 +17,12 @@ pub(super) struct Fleet {
 }
 
 impl Fleet {
+    /// Asks for the vehicles and their forces ([`crate::core::prefetch`]).
+    pub fn prefetch(&self) {
+        crate::core::prefetch::slice(&self.vehicles);
+        crate::core::prefetch::slice(&self.dist.forces);
+    }
+
     /// Spawn (SPEC 2): UUVs on a ring around O from a seeded angle, the target at a seeded
     /// bearing, UUVs heading at the target, the target at a seeded heading; then the
     /// disturbances' initial state. Draws from the episode's `spawn` and `disturbance` streams.

@@ -79,6 +79,24 @@ pub(super) struct Network {
 }
 
 impl Network {
+    /// Asks for what the next slot reads ([`crate::core::prefetch`]): at `level` 0 the
+    /// blocks this network's fields point to, at 1 the blocks those point to.
+    pub fn prefetch(&self, level: u8) {
+        use crate::core::prefetch::slice;
+        if level == 0 {
+            slice(&self.beliefs);
+            slice(&self.air);
+            slice(&self.receptions);
+            slice(&self.group_pending);
+            slice(&self.history);
+        } else {
+            self.air.iter().for_each(NodeAir::prefetch);
+            if let Some(last) = self.history.last() {
+                slice(last);
+            }
+        }
+    }
+
     /// Every belief starts at the initial state ("waking with initial settings").
     pub fn new(sim: &Sim, episode: u32, initial: &[NodeView]) -> Network {
         let n = sim.num_nodes;

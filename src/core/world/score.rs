@@ -46,6 +46,12 @@ pub(super) struct Score {
 }
 
 impl Score {
+    /// Asks for the running totals ([`crate::core::prefetch`]).
+    pub fn prefetch(&self) {
+        crate::core::prefetch::slice(&self.totals.running_uuv);
+        crate::core::prefetch::slice(&self.totals.running_target);
+    }
+
     pub fn new(num_uuvs: usize) -> Score {
         Score {
             totals: PayoffTotals::new(num_uuvs),
