@@ -11,7 +11,11 @@ environment, Gymnasium's `SyncVectorEnv` over 64 single environments, VMAS's `si
 CPU at the same numbers of worlds and torch threads (when `vmas` and torch are installed, as in
 tools/requirements-rl.txt; skipped otherwise), and
 the native simulator (`uwhunt bench`, no recording; UWHUNT_BIN or uwhunt on PATH), each with
-random actions drawn in advance, in alternating rounds; medians.
+random actions drawn in advance, in alternating rounds; medians. Each vector case is paired
+with the native simulator run right after it, and its share per thread is the median of the
+pairs' ratios; a two-thread case is paired with two `uwhunt bench` processes started together
+(what two independent simulators get of the machine's two cores, each: the ceiling of a
+two-thread figure's share per thread, under 100 % on a shared 2-core VM).
 """
 
 import argparse
@@ -77,7 +81,9 @@ def vmas_rate(num_envs, world_steps, seed, threads):
     return calls * num_envs / (time.perf_counter() - start)
 
 
-def native_rate():
+def native_rates(copies=1):
+    """`uwhunt bench`'s slots/s without recording, of `copies` processes started together
+    (one figure per process), or None without the binary."""
     import os
     import shutil
     import subprocess
@@ -85,8 +91,15 @@ def native_rate():
     binary = os.environ.get("UWHUNT_BIN") or shutil.which("uwhunt")
     if binary is None:
         return None
-    out = subprocess.run([binary, "bench", "--repeat", "3", "--json"], capture_output=True, text=True, check=True)
-    return json.loads(out.stdout)["slots_per_s_no_recording"]
+    cmd = [binary, "bench", "--repeat", "3", "--json"]
+    procs = [subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True) for _ in range(copies)]  # started together
+    rates = []
+    for proc in procs:
+        out, _ = proc.communicate()
+        if proc.returncode != 0:
+            raise RuntimeError(f"{' '.join(cmd)} exited with {proc.returncode}")
+        rates.append(json.loads(out)["slots_per_s_no_recording"])
+    return rates
 
 
 def vector_main(args):
@@ -109,27 +122,57 @@ def vector_main(args):
                 cases[f"VMAS simple_tag {n} worlds, {t} thread(s) (CPU)"] = lambda n=n, t=t: vmas_rate(n, args.steps, 1, t)
     except ImportError:
         print("VMAS: not installed (pip install vmas, with torch): skipped")
+    # Each vector case is paired with the native simulator measured right after it (one
+    # process after a one-thread case; two processes at once after a two-thread case: what the
+    # machine's two cores give two independent simulators, each), and the share reported is the
+    # median of the pairs' ratios, so a slow spell of a shared machine hits both sides of a pair.
+    have_native = native_rates(0) is not None  # zero processes: only whether the binary is there
     runs = {k: [] for k in cases}
-    native = []
+    shares = {k: [] for k in cases if k.startswith("vector_env")}
+    native, pair = [], []
     for _ in range(args.repeat):
         for k, f in cases.items():
-            runs[k].append(f())
-        r = native_rate()
-        if r is not None:
-            native.append(r)
+            v = f()
+            runs[k].append(v)
+            if k in shares and have_native:
+                if "2 thread" in k:
+                    each = float(np.mean(native_rates(2)))
+                    pair.append(each)
+                    shares[k].append(v / 2 / each)
+                else:
+                    one = native_rates(1)[0]
+                    native.append(one)
+                    shares[k].append(v / one)
     med = {k: float(np.median(v)) for k, v in runs.items()}
     nat = float(np.median(native)) if native else None
-    print("| environment | world-steps/s | per thread, of the native simulator | of VMAS at the same worlds and threads |")
+    two = float(np.median(pair)) if pair else None
+    print("| environment | world-steps/s | per thread, of the native simulator beside it (median of pairs) | of VMAS at the same worlds and threads |")
     print("|---|---|---|---|")
     for k, v in med.items():
-        threads = 2 if "2 thread" in k else 1
-        share = f"{v / threads / nat * 100:.0f} %" if nat and k.startswith("vector_env") else ""
+        share = ""
+        if shares.get(k):
+            share = f"{np.median(shares[k]) * 100:.0f} %"
+            if "2 thread" in k:
+                share += " of two processes' each"
         peer = k.replace("vector_env", "VMAS simple_tag") + " (CPU)"
         times = f"{v / med[peer]:.1f}x" if peer in med else ""
         print(f"| {k} | {v:.0f} | {share} | {times} |")
     if nat:
-        print(f"| native simulator (uwhunt bench, no recording, 1 thread) | {nat:.0f} | 100 % | |")
-    print(json.dumps({"world_steps_per_s": med, "native_slots_per_s": nat, "runs": runs}))
+        print(f"| native simulator (uwhunt bench, no recording, 1 process) | {nat:.0f} | 100 % | |")
+        print(f"| native simulator, two processes at once (each; the machine's two-core ceiling) | {two:.0f} | {two / nat * 100:.0f} % | |")
+    print(
+        json.dumps(
+            {
+                "world_steps_per_s": med,
+                "native_slots_per_s": nat,
+                "native_two_processes_slots_per_s_each": two,
+                "per_thread_share_of_native": {k: float(np.median(v)) for k, v in shares.items() if v},
+                "runs": runs,
+                "native_runs": native,
+                "native_two_process_runs": pair,
+            }
+        )
+    )
 
 
 def main():
