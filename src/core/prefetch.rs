@@ -1,5 +1,5 @@
 //! Cache hints (issue 28): a vector of many worlds steps them one after another, and a world's
-//! state (some 12 KB it reads each slot) has left the core's caches by its next turn. While one
+//! state (some 10 KB it reads each slot) has left the core's caches by its next turn. While one
 //! world steps, the state of the worlds after it is asked for
 //! ([`crate::experiment::env::Env::prefetch`]), so their loads meet it in cache.
 //!

@@ -33,10 +33,12 @@ pub const WORLDS_PER_DEFAULT_THREAD: usize = 32;
 
 /// While a block steps its world i, the state of world i + ahead is asked for at `level`
 /// ([`Env::prefetch`]): each pointer level two worlds before the next one reads it, so its
-/// pointers are in cache when they are read, and a world's state arrives some 20 µs of work
-/// before its step. Measured (1024 worlds, one thread, a shared 2-core AMD EPYC, eight
-/// alternating runs): 67 k world-steps/s without, 74 k with (3, 0), (2, 1), (1, 2), 77 k with
-/// these. It changes no number (the pinned digest).
+/// pointers are in cache when they are read, and a world's state arrives some 25 µs of work
+/// before its step. Measured with a Rust loop over [`VecEnv::step`] (1024 worlds, one thread,
+/// random actions, a shared 2-core AMD EPYC; medians of eight alternating runs): 67 k
+/// world-steps/s without, 74 k with (3, 0), (2, 1), (1, 2), 77 k with these. It changes no
+/// number (the pinned digest; the thread-count test steps 8 worlds on one thread, every
+/// level).
 const AHEAD: [(usize, u8); 3] = [(6, 0), (4, 1), (2, 2)];
 
 /// Why a vector step was refused.
