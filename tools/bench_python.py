@@ -81,25 +81,29 @@ def vmas_rate(num_envs, world_steps, seed, threads):
     return calls * num_envs / (time.perf_counter() - start)
 
 
-def native_rates(copies=1):
-    """`uwhunt bench`'s slots/s without recording, of `copies` processes started together
-    (one figure per process), or None without the binary."""
+def native_binary():
+    """The uwhunt binary (UWHUNT_BIN, or uwhunt on PATH), or None."""
     import os
     import shutil
+
+    return os.environ.get("UWHUNT_BIN") or shutil.which("uwhunt")
+
+
+def native_rates(copies):
+    """`uwhunt bench`'s slots/s without recording, of `copies` processes started together,
+    one figure per process. Every process is waited for before a failure is raised."""
     import subprocess
 
-    binary = os.environ.get("UWHUNT_BIN") or shutil.which("uwhunt")
-    if binary is None:
-        return None
-    cmd = [binary, "bench", "--repeat", "3", "--json"]
-    procs = [subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True) for _ in range(copies)]  # started together
-    rates = []
-    for proc in procs:
-        out, _ = proc.communicate()
-        if proc.returncode != 0:
-            raise RuntimeError(f"{' '.join(cmd)} exited with {proc.returncode}")
-        rates.append(json.loads(out)["slots_per_s_no_recording"])
-    return rates
+    cmd = [native_binary(), "bench", "--repeat", "3", "--json"]
+    procs = [subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True) for _ in range(copies)]
+    outs = [proc.communicate()[0] for proc in procs]
+    if any(proc.returncode != 0 for proc in procs):
+        raise RuntimeError(f"{' '.join(cmd)} exited with {[proc.returncode for proc in procs]}")
+    return [json.loads(out)["slots_per_s_no_recording"] for out in outs]
+
+
+def two_threads(case):
+    return "2 thread" in case
 
 
 def vector_main(args):
@@ -126,7 +130,7 @@ def vector_main(args):
     # process after a one-thread case; two processes at once after a two-thread case: what the
     # machine's two cores give two independent simulators, each), and the share reported is the
     # median of the pairs' ratios, so a slow spell of a shared machine hits both sides of a pair.
-    have_native = native_rates(0) is not None  # zero processes: only whether the binary is there
+    have_native = native_binary() is not None
     runs = {k: [] for k in cases}
     shares = {k: [] for k in cases if k.startswith("vector_env")}
     native, pair = [], []
@@ -135,7 +139,7 @@ def vector_main(args):
             v = f()
             runs[k].append(v)
             if k in shares and have_native:
-                if "2 thread" in k:
+                if two_threads(k):
                     each = float(np.mean(native_rates(2)))
                     pair.append(each)
                     shares[k].append(v / 2 / each)
@@ -152,7 +156,7 @@ def vector_main(args):
         share = ""
         if shares.get(k):
             share = f"{np.median(shares[k]) * 100:.0f} %"
-            if "2 thread" in k:
+            if two_threads(k):
                 share += " of two processes' each"
         peer = k.replace("vector_env", "VMAS simple_tag") + " (CPU)"
         times = f"{v / med[peer]:.1f}x" if peer in med else ""

@@ -80,7 +80,8 @@ pub(super) struct Network {
 
 impl Network {
     /// Asks for what the next slot reads ([`crate::core::prefetch`]): at `level` 0 the
-    /// blocks this network's fields point to, at 1 the blocks those point to.
+    /// blocks this network's fields point to, at 1 the blocks those point to. The fixed-delay
+    /// model's history is left out: a slot reads one entry of it, deep in the past.
     pub fn prefetch(&self, level: u8) {
         use crate::core::prefetch::slice;
         if level == 0 {
@@ -88,12 +89,8 @@ impl Network {
             slice(&self.air);
             slice(&self.receptions);
             slice(&self.group_pending);
-            slice(&self.history);
         } else {
             self.air.iter().for_each(NodeAir::prefetch);
-            if let Some(last) = self.history.last() {
-                slice(last);
-            }
         }
     }
 
