@@ -43,13 +43,14 @@ pub struct EvalArgs {
     /// Print the statistics as JSON.
     #[arg(long)]
     pub json: bool,
-    /// Write the matchup table instead: every hunter policy (pursuit, game, random, the
-    /// untrained DQN and --model's) against every target (flee, random, game), per scenario
+    /// Write the matchup table instead: every hunter policy (pursuit, game, the game with
+    /// game.safety = "cbf" at the default and at a 10 s horizon, random, the untrained DQN and
+    /// --model's) against every target (flee, random, game), per scenario
     /// (the paper's and the presets in recordings/, or --config's alone) and delay model, as
     /// markdown (`docs/matchups.md` is this with the defaults). --episodes defaults to 200 and
     /// --seed to 1 in every scenario (a --config file's own run.seed is not used); --set
     /// applies to every scenario, and refuses the keys the table sets itself (run.seed,
-    /// run.episodes, delay.model, policy.hunters, policy.target).
+    /// run.episodes, delay.model, policy.hunters, policy.target, game.safety).
     #[arg(long, value_name = "OUT.md", conflicts_with_all = ["hunters", "target", "output", "untrained", "vs"])]
     pub table: Option<PathBuf>,
 }

@@ -12,12 +12,16 @@ use crate::experiment::matchups::{TableSpec, markdown, run_table};
 const DEFAULT_EPISODES: u32 = 200;
 
 /// The keys a table sets itself, per cell or for all: `--set` of one is refused.
-const TABLE_KEYS: [(&str, &str); 5] = [
+const TABLE_KEYS: [(&str, &str); 6] = [
     ("run.seed", "--seed"),
     ("run.episodes", "--episodes"),
     ("delay.model", "the table's delay models"),
     ("policy.hunters", "the table's hunters (--model adds one)"),
     ("policy.target", "the table's targets"),
+    (
+        "game.safety",
+        "the table's game rows (the paper's game and `game (cbf)`)",
+    ),
 ];
 
 pub fn run(scenario: &ScenarioArgs, out: &Path, threads: Option<usize>, json: bool) -> Result<()> {

@@ -158,6 +158,46 @@ pub enum GameSolver {
     Rk4,
 }
 
+/// Whether the game's hunters are kept apart (`game.safety`, issue 29).
+///
+/// The paper's game (SPEC 8) enters the hunters' separation g^d and g^c only as weights R_i on
+/// control effort, and the feedback law drops their state gradient: nothing in it steers a
+/// hunter away from a teammate, and game hunters collide in most episodes. `cbf` is a
+/// departure from the paper: each hunter's saddle-point velocity passes through a
+/// control-barrier-function filter on its separation from the teammates it believes in
+/// ([`crate::game::safety`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum GameSafety {
+    /// The paper's game, unfiltered.
+    #[default]
+    None,
+    /// The saddle-point velocity through the barrier filter.
+    Cbf,
+}
+
+impl GameSafety {
+    pub fn is_none(&self) -> bool {
+        *self == GameSafety::None
+    }
+}
+
+fn default_cbf_separation_m() -> f64 {
+    10.0
+}
+
+fn is_default_cbf_separation_m(x: &f64) -> bool {
+    *x == default_cbf_separation_m()
+}
+
+fn default_cbf_rate_per_s() -> f64 {
+    0.5
+}
+
+fn is_default_cbf_rate_per_s(x: &f64) -> bool {
+    *x == default_cbf_rate_per_s()
+}
+
 /// The differential game and its feedback policies (SPEC 8).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -174,6 +214,23 @@ pub struct GameCfg {
     pub blowup: f64,
     /// Past a conjugate point tau_c the policies use this fraction of tau_c as the horizon.
     pub fallback_fraction: f64,
+    /// The hunters' separation filter (left out of a config at `none`, so recordings made
+    /// before it read and write the same).
+    #[serde(default, skip_serializing_if = "GameSafety::is_none")]
+    pub safety: GameSafety,
+    /// The filter's barrier distance d: it keeps h = ||U_i - U_j||^2 - d^2 from falling
+    /// faster than the rate allows.
+    #[serde(
+        default = "default_cbf_separation_m",
+        skip_serializing_if = "is_default_cbf_separation_m"
+    )]
+    pub cbf_separation_m: f64,
+    /// The filter's rate gamma: each hunter keeps dh/dt >= -gamma h / 2 of its own motion.
+    #[serde(
+        default = "default_cbf_rate_per_s",
+        skip_serializing_if = "is_default_cbf_rate_per_s"
+    )]
+    pub cbf_rate_per_s: f64,
 }
 
 impl Default for GameCfg {
@@ -186,6 +243,9 @@ impl Default for GameCfg {
             rk4_step_s: 0.01,
             blowup: 1e9,
             fallback_fraction: 0.9,
+            safety: GameSafety::None,
+            cbf_separation_m: default_cbf_separation_m(),
+            cbf_rate_per_s: default_cbf_rate_per_s(),
         }
     }
 }

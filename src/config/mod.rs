@@ -432,6 +432,9 @@ mod tests {
             "rician_k",
             "# overhead_s",
             "# modulation",
+            "safety",
+            "cbf_separation_m",
+            "cbf_rate_per_s",
         ] {
             assert!(DEFAULT_TOML.contains(&format!("\n{key} =")), "{key}");
         }

@@ -271,6 +271,8 @@ fn game_and_dqn(c: &Config) -> Result<(), ConfigError> {
         |x| x > 0.0 && x < 1.0,
         "> 0 and < 1",
     )?;
+    within("game.cbf_separation_m", g.cbf_separation_m, 1e-3, 1e4)?;
+    within("game.cbf_rate_per_s", g.cbf_rate_per_s, 1e-3, 1e3)?;
 
     let d = &c.dqn;
     if d.hidden.is_empty() || d.hidden.len() > 8 {
@@ -429,6 +431,8 @@ mod tests {
             ("run.episodes=0", "run.episodes"),
             ("target.turn_range_rad=4", "target.turn_range_rad"),
             ("acoustics.overhead_s=-1", "acoustics.overhead_s"),
+            ("game.cbf_separation_m=0", "game.cbf_separation_m"),
+            ("game.cbf_rate_per_s=-0.5", "game.cbf_rate_per_s"),
         ] {
             let e = refused(set);
             assert_eq!(e.path(), Some(path), "{set}: {e}");

@@ -8,7 +8,9 @@
 //!   `acoustic`, in every scenario. Under `none` and `fixed` no packet is simulated, so the
 //!   modem scenarios' rows there differ from the paper's only where the scenario changes
 //!   something else (the crowded channel's four UUVs, the tidal current).
-//! - Hunters: pursuit, game, random, the DQN with its untrained network (the `net-init`
+//! - Hunters: pursuit, game (the paper's; `game (cbf)`, with the separation filter of
+//!   `game.safety = "cbf"`; `game (cbf, 10 s)`, the filter with `game.horizon_s = 10`), random,
+//!   the DQN with its untrained network (the `net-init`
 //!   weights of the seed: the reference a trained model stands beside) and, when given, a
 //!   trained model. Targets: flee, random, game.
 //! - Every cell runs the same seed and episode indices: within a scenario and delay model the
@@ -45,8 +47,23 @@ pub const SCENARIO_PRESETS: [(&str, &str); 3] = [
 
 /// The delay models of the table, in order.
 pub const DELAYS: [&str; 3] = ["none", "fixed", "acoustic"];
-/// The scripted hunter policies, in order (the untrained DQN and a model follow).
-pub const HUNTERS: [&str; 3] = ["pursuit", "game", "random"];
+/// The scripted hunter teams, in order (the untrained DQN and a model follow): (label, policy,
+/// the settings the team adds). The game plays three times: the paper's; with the hunters'
+/// separation filter (`game.safety = "cbf"`, issue 29, a departure from the paper); and with
+/// the filter and a 10 s horizon, short enough to close on a fleeing target (receding-horizon
+/// hunters trail a target at about horizon x its speed: 30 s x 1.03 m/s is 31 m, beyond the
+/// 15 m attack radius).
+pub const HUNTERS: [(&str, &str, &[&str]); 5] = [
+    ("pursuit", "pursuit", &[]),
+    ("game", "game", &[]),
+    ("game (cbf)", "game", &["game.safety=cbf"]),
+    (
+        "game (cbf, 10 s)",
+        "game",
+        &["game.safety=cbf", "game.horizon_s=10"],
+    ),
+    ("random", "random", &[]),
+];
 /// The target policies, in order.
 pub const TARGETS: [&str; 3] = ["flee", "random", "game"];
 
@@ -111,30 +128,33 @@ pub struct CellStats {
     pub lost_share: Option<f64>,
 }
 
-/// A cell's config: the scenario with the table's seed and episodes, the delay model and the
-/// two policies set.
+/// A cell's config: the scenario with the table's seed and episodes, the delay model, the two
+/// policies and the hunters' own settings set.
 fn cell_config(
     base: &Config,
     spec: &TableSpec,
     delay: &str,
-    hunters: &str,
+    hunters: &Hunters,
     target: &str,
 ) -> Result<Config, NotRun> {
     let mut c = base.clone();
     c.run.seed = spec.seed;
     c.run.episodes = spec.episodes;
-    let sets = [
+    let mut sets = vec![
         format!("delay.model={delay}"),
-        format!("policy.hunters={hunters}"),
+        format!("policy.hunters={}", hunters.policy()),
         format!("policy.target={target}"),
     ];
+    if let Hunters::Scripted(_, _, own) = hunters {
+        sets.extend(own.iter().map(|s| s.to_string()));
+    }
     Config::from_toml_with_overrides(&c.to_canonical_toml(), &sets).map_err(NotRun::Config)
 }
 
 /// The world of one cell: a scripted team, the untrained DQN, or the model.
 fn world(cfg: &Config, hunters: &Hunters) -> Result<World, NotRun> {
     match hunters {
-        Hunters::Scripted(_) => World::new(cfg, None).map_err(|e| NotRun::Model(e.to_string())),
+        Hunters::Scripted(..) => World::new(cfg, None).map_err(|e| NotRun::Model(e.to_string())),
         Hunters::Untrained => {
             let net = crate::learn::dqn::initial_network(cfg);
             let model = Model::from_training_with_target(cfg, &net, None, 0);
@@ -147,7 +167,8 @@ fn world(cfg: &Config, hunters: &Hunters) -> Result<World, NotRun> {
 }
 
 enum Hunters {
-    Scripted(&'static str),
+    /// (label, policy, settings).
+    Scripted(&'static str, &'static str, &'static [&'static str]),
     Untrained,
     Model(String, Arc<Model>),
 }
@@ -155,7 +176,7 @@ enum Hunters {
 impl Hunters {
     fn label(&self) -> String {
         match self {
-            Hunters::Scripted(h) => (*h).to_string(),
+            Hunters::Scripted(label, ..) => (*label).to_string(),
             Hunters::Untrained => "dqn (untrained)".into(),
             Hunters::Model(name, _) => format!("dqn ({name})"),
         }
@@ -163,7 +184,7 @@ impl Hunters {
 
     fn policy(&self) -> &'static str {
         match self {
-            Hunters::Scripted(h) => h,
+            Hunters::Scripted(_, policy, _) => policy,
             _ => "dqn",
         }
     }
@@ -176,7 +197,10 @@ pub fn run_table(
     threads: usize,
     mut progress: impl FnMut(usize, usize),
 ) -> Vec<Cell> {
-    let mut hunters: Vec<Hunters> = HUNTERS.iter().map(|h| Hunters::Scripted(h)).collect();
+    let mut hunters: Vec<Hunters> = HUNTERS
+        .iter()
+        .map(|&(label, policy, sets)| Hunters::Scripted(label, policy, sets))
+        .collect();
     hunters.push(Hunters::Untrained);
     if let Some((name, m)) = &spec.model {
         hunters.push(Hunters::Model(name.clone(), m.clone()));
@@ -187,7 +211,7 @@ pub fn run_table(
         for delay in DELAYS {
             for h in &hunters {
                 for target in TARGETS {
-                    let result = cell_config(base, spec, delay, h.policy(), target)
+                    let result = cell_config(base, spec, delay, h, target)
                         .and_then(|cfg| Ok((world(&cfg, h)?, cfg)))
                         .map(|(w, cfg)| cell_stats(&w, &cfg, threads));
                     cells.push(Cell {

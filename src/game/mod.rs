@@ -22,10 +22,15 @@
 //! for the exact form it is τ_c = 1 / (w_f |λ_min(S)|) when λ_min(S) < 0.
 //!
 //! Feedback saddle point (Eq. 24, 26): p_i* = (1/R_i) (P e)_i, q* = (1/R_T) Σ_i (P e)_i.
+//!
+//! The hunters' separation enters only through the frozen R_i, so the saddle point never
+//! steers a hunter away from a teammate: game hunters collide in most episodes ([`safety`]
+//! says why, and filters them apart under `game.safety = "cbf"`, a departure from the paper).
 
 use nalgebra::{DMatrix, DVector};
 
 pub mod policy;
+pub mod safety;
 
 /// The frozen weights of one game.
 #[derive(Debug, Clone, PartialEq)]

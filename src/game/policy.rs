@@ -1,8 +1,11 @@
 //! The `game` policies (SPEC 8-9): each node solves the game from its own beliefs at every
-//! decision and steers along its saddle-point velocity.
+//! decision and steers along its saddle-point velocity. The paper's game never steers a hunter
+//! away from a teammate (see [`super::safety`] for why, and for `game.safety = "cbf"`, which
+//! does).
 
+use super::safety::{Barrier, filter_hunter};
 use super::{GameWeights, saddle_point, solve_exact, solve_rk4, value};
-use crate::config::{Config, GameCfg, GameSolver, PayoffCfg};
+use crate::config::{Config, GameCfg, GameSafety, GameSolver, PayoffCfg};
 use crate::core::policy::{NodeView, Observation, Policy};
 use crate::core::rng::Stream;
 use crate::core::vehicle::{Command, VehicleParams, wrap_angle};
@@ -103,7 +106,10 @@ impl Policy for GamePolicy {
             value: value(&sol.p, &e),
         });
         let v = if obs.node < obs.num_uuvs {
-            hunters[obs.node]
+            match self.game.safety {
+                GameSafety::None => hunters[obs.node],
+                GameSafety::Cbf => filter_hunter(obs, hunters[obs.node], &Barrier::new(&self.game)),
+            }
         } else {
             target
         };

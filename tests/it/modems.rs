@@ -283,8 +283,9 @@ fn eval_table_covers_every_matchup_and_is_the_same_at_any_thread_count() {
         .collect();
     assert_eq!(
         rows.len(),
-        4 * 3 * 4 * 3,
-        "scenarios x delays x hunters x targets"
+        4 * 3 * 6 * 3,
+        "scenarios x delays x hunters (pursuit, game, game (cbf), game (cbf, 10 s), random, \
+         the untrained DQN) x targets"
     );
     for r in &rows {
         let cols: Vec<&str> = r.split('|').map(str::trim).collect();
@@ -344,15 +345,19 @@ fn eval_table_covers_every_matchup_and_is_the_same_at_any_thread_count() {
         "2",
     ]);
     let odd = std::fs::read_to_string(dir.join("odd.md")).unwrap();
-    assert_eq!(odd.matches("| fixed |").count(), 12, "{odd}");
+    assert_eq!(odd.matches("| fixed |").count(), 18, "{odd}");
     assert_eq!(
         odd.matches("not run: config key `delay.fixed_slots`")
             .count(),
-        12,
+        18,
         "{odd}"
     );
     // The keys the table sets itself are refused with --set (exit 2), naming what to use.
-    for (set, instead) in [("run.seed=5", "--seed"), ("policy.target=flee", "targets")] {
+    for (set, instead) in [
+        ("run.seed=5", "--seed"),
+        ("policy.target=flee", "targets"),
+        ("game.safety=cbf", "game rows"),
+    ] {
         let o = uwhunt(&["eval", "--table", "x.md", "--set", set], &dir);
         assert_eq!(o.status.code(), Some(2), "{set}");
         assert!(text(&o).contains(instead), "{set}: {}", text(&o));
