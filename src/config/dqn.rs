@@ -107,6 +107,13 @@ pub struct DqnCfg {
     /// observation never has it. false (the paper's): left out of the canonical form.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub agent_id: bool,
+    /// Train the target alone against fixed hunters (issue 29's exploitability): with
+    /// `policy.target = "dqn"`, `uwhunt train` keeps the configured scripted hunters
+    /// (`policy.hunters`: pursuit, game or random) instead of the learner, so the target
+    /// learns a best response to them. false (the default, left out of the canonical form):
+    /// the hunters are the learner.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub fixed_hunters: bool,
     /// Model selection (issue 26; a departure from Algorithm 1 when on, as Stable-Baselines3's
     /// `EvalCallback` keeps its best model): every this many training episodes, and at the
     /// run's end, the greedy network plays `select_episodes` validation episodes against the
@@ -215,6 +222,7 @@ impl Default for DqnCfg {
             age_scale_s: 10.0,
             uuv_position_scale_m: 0.0,
             agent_id: false,
+            fixed_hunters: false,
             select_every: 250,
             select_episodes: default_select_episodes(),
             shield_m: 10.0,

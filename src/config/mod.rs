@@ -433,6 +433,7 @@ mod tests {
             "# overhead_s",
             "# modulation",
             "safety",
+            "fixed_hunters",
             "cbf_separation_m",
             "cbf_rate_per_s",
         ] {

@@ -358,6 +358,18 @@ fn dqn_select_and_shield(c: &Config) -> Result<(), ConfigError> {
         ));
     }
     within("dqn.shield_m", d.shield_m, 0.0, 1000.0)?;
+    if d.fixed_hunters {
+        use super::{HunterPolicyKind as H, TargetPolicyKind as T};
+        let scripted = matches!(c.policy.hunters, H::Pursuit | H::Game | H::Random);
+        if !scripted || c.policy.target != T::Dqn {
+            return Err(range_err(
+                "dqn.fixed_hunters",
+                true,
+                "false, or true with policy.target = \"dqn\" and scripted hunters \
+                 (policy.hunters = pursuit, game or random)",
+            ));
+        }
+    }
     check(
         "dqn.shield_horizon_s",
         d.shield_horizon_s,
@@ -433,6 +445,7 @@ mod tests {
             ("acoustics.overhead_s=-1", "acoustics.overhead_s"),
             ("game.cbf_separation_m=0", "game.cbf_separation_m"),
             ("game.cbf_rate_per_s=-0.5", "game.cbf_rate_per_s"),
+            ("dqn.fixed_hunters=true", "dqn.fixed_hunters"),
         ] {
             let e = refused(set);
             assert_eq!(e.path(), Some(path), "{set}: {e}");

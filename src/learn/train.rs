@@ -77,9 +77,15 @@ impl TrainState {
 /// same run (simultaneous training: each side an independent DQN, the target's reward the
 /// negative of the hunters', so the game is zero-sum), the nearest to the paper's two-player
 /// game that independent learners give.
+///
+/// With `dqn.fixed_hunters` the hunters keep `cfg`'s scripted `policy.hunters` and only the
+/// target learns: a best response to a fixed team (issue 29), whose gain over the scripted
+/// target measures how exploitable the team is.
 pub fn training_config(cfg: &Config) -> Config {
     let mut c = cfg.clone();
-    c.policy.hunters = HunterPolicyKind::Dqn;
+    if !c.dqn.fixed_hunters {
+        c.policy.hunters = HunterPolicyKind::Dqn;
+    }
     c.run.episodes = c.dqn.episodes;
     c
 }
@@ -112,6 +118,14 @@ fn split(t: Option<Tau>) -> (Option<f64>, Option<f64>) {
 pub(super) fn scripted_target(cfg: &Config) -> Box<dyn crate::core::policy::Policy> {
     match crate::core::policy::BaselineTarget::of(cfg.policy.target) {
         Some(b) => b.build(),
+        None => Box::new(crate::game::policy::GamePolicy::new(cfg)),
+    }
+}
+
+/// The scripted hunters of `dqn.fixed_hunters` (validation admits pursuit, game or random).
+fn scripted_hunters(cfg: &Config) -> Box<dyn crate::core::policy::Policy> {
+    match crate::core::policy::BaselineHunters::of(cfg.policy.hunters) {
+        Some(b) => b.build(cfg),
         None => Box::new(crate::game::policy::GamePolicy::new(cfg)),
     }
 }
@@ -217,17 +231,25 @@ impl Trainer {
             Some(t) => t,
             None => scripted.insert(scripted_target(&self.sim.cfg)).as_mut(),
         };
+        // Fixed hunters (`dqn.fixed_hunters`): the scripted team plays, the learner only waits.
+        let mut fixed = self
+            .sim
+            .cfg
+            .dqn
+            .fixed_hunters
+            .then(|| scripted_hunters(&self.sim.cfg));
+        let hunters: &mut dyn crate::core::policy::Policy = match &mut fixed {
+            Some(h) => h.as_mut(),
+            None => &mut self.learner,
+        };
         let summary = if record_slots && sink.enabled() {
             self.sim
-                .run_episode_with_target(e, self.t0_ns, sink, &mut self.learner, target)?
+                .run_episode_with_target(e, self.t0_ns, sink, hunters, target)?
         } else {
-            match self.sim.run_episode_with_target(
-                e,
-                self.t0_ns,
-                &mut NullSink,
-                &mut self.learner,
-                target,
-            ) {
+            match self
+                .sim
+                .run_episode_with_target(e, self.t0_ns, &mut NullSink, hunters, target)
+            {
                 Ok(s) => s,
                 Err(never) => match never {},
             }

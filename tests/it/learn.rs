@@ -490,6 +490,80 @@ fn uwhunt_isa_forces_a_path_with_the_same_bytes_and_refuses_bad_names() {
     assert!(!dir.join("x.uwm").exists());
 }
 
+/// `dqn.fixed_hunters` (issue 29's exploitability): the target learns against the scripted
+/// hunters, the hunters' learner never steps, the training recording replays, and `eval` puts
+/// the trained target against the same hunters.
+#[test]
+fn a_target_learns_a_best_response_to_fixed_game_hunters() {
+    use uwhunt::core::world::NullSink;
+    use uwhunt::learn::train::Trainer;
+    let dir = scratch("learn-fixed-hunters");
+    let sets = [
+        SMALL,
+        &[
+            "policy.hunters=game",
+            "policy.target=dqn",
+            "dqn.fixed_hunters=true",
+        ],
+    ]
+    .concat();
+    let cfg = training_config(&config(&sets));
+    assert_eq!(cfg.policy.hunters, uwhunt::config::HunterPolicyKind::Game);
+    let mut t = Trainer::new(&cfg);
+    let mut target_steps = 0;
+    for _ in 0..4 {
+        let e = t.train_episode(&mut NullSink, false).expect("infallible");
+        assert_eq!(e.learn_steps, 0, "the hunters' learner never steps");
+        target_steps = e.target.expect("the target's record").learn_steps;
+    }
+    assert!(target_steps > 0, "the target learned");
+    // Without fixed hunters the same config trains the hunters.
+    let mut both = Trainer::new(&training_config(&config(&sets[..sets.len() - 1])));
+    let mut hunter_steps = 0;
+    for _ in 0..4 {
+        hunter_steps = both
+            .train_episode(&mut NullSink, false)
+            .expect("infallible")
+            .learn_steps;
+    }
+    assert!(hunter_steps > 0);
+    // The training recording replays; the model's target faces game hunters in eval.
+    let (m, _, _) = train(
+        &dir,
+        "br",
+        Start::Fresh {
+            cfg: cfg.clone(),
+            record_all_slots: false,
+        },
+    );
+    std::fs::write(dir.join("br.uwm"), &m).expect("write");
+    ok(&uwhunt(&["replay", "br.train.mcap"], &dir));
+    let eval = uwhunt(
+        &[
+            "eval",
+            "--hunters",
+            "game",
+            "--target",
+            "dqn",
+            "--model",
+            "br.uwm",
+            "--episodes",
+            "3",
+            "--set",
+            "scenario.max_slots=60",
+        ],
+        &dir,
+    );
+    ok(&eval);
+    // Refused where it means nothing: hunters that are the learner.
+    let bad = uwhunt(
+        &["train", "--set", "dqn.fixed_hunters=true", "-o", "x.uwm"],
+        &dir,
+    );
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("dqn.fixed_hunters"));
+}
+
 /// `policy.target = "dqn"` (issue 11): the target trains its own network beside the hunters'
 /// in the same run, on the negative of their reward; its model lives in the same file; a
 /// checkpoint resumes to the same bytes; `record --model` drives both networks and replay
