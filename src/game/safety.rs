@@ -110,13 +110,13 @@ pub fn filter(
         return desired;
     }
     let theta = heading(&constraints, want, speed_mps);
+    // The asked magnitude is kept (a tiny one where none was asked, so the heading counts).
     let keep = if magnitude > 0.0 {
         magnitude
     } else {
         f64::MIN_POSITIVE
     };
-    let (s, c) = libm::sincos(theta);
-    [keep * c, keep * s]
+    velocity(keep, theta)
 }
 
 /// The velocity of `speed_mps` along `theta`.
