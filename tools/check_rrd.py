@@ -84,8 +84,12 @@ def main(rerun: str, uwhunt: str, mcap: str, work: str, info_path: str) -> None:
     assert data_blocks, f"{a}: no data chunks in the listing"
     for blk in data_blocks:
         assert "log_time" not in blk, f"{a}: log_time should be off: {blk[:200]}"
-    steps = [blk for blk in data_blocks if " - /map/uuv/0 " in blk]
-    assert steps, f"{a}: no /map/uuv/0 chunk"
+    # A marker's size, colour and label are static (logged once, issue 30); its positions are
+    # the chunks on the timelines.
+    steps = [blk for blk in data_blocks if " - /map/uuv/0 " in blk and "Points2D:positions" in blk]
+    assert steps, f"{a}: no /map/uuv/0 chunk of positions"
+    marker = [blk for blk in data_blocks if " - /map/uuv/0 " in blk and "Points2D:labels" in blk]
+    assert marker, f"{a}: /map/uuv/0 has no label"
     for t in TIMELINES:
         assert re.search(rf"\b{t}\b", steps[0]), f"{a}: no timeline {t}"
     # Paths are revealed slot by slot (issue 15): a path segment has a row per slot, never one

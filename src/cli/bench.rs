@@ -12,8 +12,10 @@ use super::ScenarioArgs;
 use crate::core::world::NullSink;
 use crate::record::McapSink;
 
+mod export;
 mod nn;
 
+use export::{ExportFigures, export_figures};
 use nn::nn_figures;
 
 #[derive(Debug, Args)]
@@ -96,6 +98,7 @@ struct SimFigures {
     rk4_s: f64,
     game_rate: f64,
     delay_model: String,
+    exports: Vec<ExportFigures>,
 }
 
 fn sim_figures(cfg: &crate::config::Config, repeat: u32) -> Result<SimFigures> {
@@ -133,6 +136,7 @@ fn sim_figures(cfg: &crate::config::Config, repeat: u32) -> Result<SimFigures> {
     let overhead = median(ratios);
     let replay_rate = replay_rate(cfg, slots, repeat)?;
     let (exact_s, rk4_s, game_rate) = game_figures(cfg, repeat)?;
+    let exports = export_figures(cfg, slots, repeat)?;
     Ok(SimFigures {
         episodes: cfg.run.episodes,
         slots,
@@ -145,6 +149,7 @@ fn sim_figures(cfg: &crate::config::Config, repeat: u32) -> Result<SimFigures> {
         rk4_s,
         game_rate,
         delay_model: format!("{:?}", cfg.delay.model).to_lowercase(),
+        exports,
     })
 }
 
@@ -234,6 +239,7 @@ impl SimFigures {
             "game_cost_vs_pursuit": self.bare_rate / self.game_rate,
             "recording_bytes": self.bytes,
             "delay_model": self.delay_model,
+            "export": self.exports.iter().map(|e| (e.format.to_string(), e.json())).collect::<serde_json::Map<_, _>>(),
         })
     }
 
@@ -263,6 +269,12 @@ impl SimFigures {
             self.game_rate,
             self.bare_rate / self.game_rate
         )?;
+        for e in &self.exports {
+            outln!("{}", e.line())?;
+        }
+        if !cfg!(feature = "rerun") {
+            outln!("export (rrd): not in this build (feature `rerun`)")?;
+        }
         Ok(())
     }
 }

@@ -225,7 +225,7 @@ fn view(
         trained: 0,
     };
     log_messages(recording, &mut st, |_| true, &mut |_| {})?;
-    rr(rec.flush_blocking())?;
+    st.view.flush()?;
     Ok(m)
 }
 

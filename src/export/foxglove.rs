@@ -19,17 +19,19 @@
 //! `tools/foxglove-layout.json` opens it with a 3D panel and plots.
 
 use std::collections::BTreeMap;
-use std::io::{BufWriter, Seek, Write};
+use std::io::{BufWriter, Write};
 use std::ops::Range;
 use std::path::Path;
 
 use serde_json::{Value, json};
 
 use super::ExportError;
+use super::fox_writer::{FoxWriter, SendError};
 use crate::msg::{
     Channel, EpisodeEnd, EpisodeStart, Outcome, Packet, PacketEvent, SimStep, TrainEpisode,
     VehicleMsg,
 };
+use crate::record::mcapw::McapWriter;
 use crate::record::{AtomicFile, RawMessage, Recording};
 
 const SCHEMAS: [(&str, &str); 7] = [
@@ -84,70 +86,32 @@ pub struct FoxgloveExported {
     pub trained: u32,
 }
 
-fn time(t_ns: u64) -> Value {
-    json!({"sec": t_ns / 1_000_000_000, "nsec": t_ns % 1_000_000_000})
-}
-
-fn vec3(x: f64, y: f64, z: f64) -> Value {
-    json!({"x": x, "y": y, "z": z})
-}
-
-fn quat_z(psi_rad: f64) -> Value {
-    json!({"x": 0.0, "y": 0.0, "z": libm::sin(psi_rad / 2.0), "w": libm::cos(psi_rad / 2.0)})
-}
-
-fn pose(x: f64, y: f64) -> Value {
-    json!({"position": vec3(x, y, 0.0), "orientation": quat_z(0.0)})
-}
-
-fn rgba([r, g, b]: [u8; 3]) -> Value {
-    let c = |v: u8| f64::from(v) / 255.0;
-    json!({"r": c(r), "g": c(g), "b": c(b), "a": 1.0})
-}
-
+use super::fox_scene::{
+    Deletion, Entity, FrameTransforms, Json, SceneUpdate, Sphere, Text, Transform, entity, line,
+    pose, quat_z, rgba, time, vec3,
+};
 use super::{TARGET_COLOR, flat_name as name, node_rgb as node_color};
 
-/// A scene entity with every field Foxglove's schema requires (empty primitive lists).
-fn entity(t_ns: u64, id: String, lifetime_ns: u64) -> serde_json::Map<String, Value> {
-    let mut e = serde_json::Map::new();
-    e.insert("timestamp".into(), time(t_ns));
-    e.insert("frame_id".into(), json!("world"));
-    e.insert("id".into(), json!(id));
-    e.insert("lifetime".into(), time(lifetime_ns));
-    e.insert("frame_locked".into(), json!(false));
-    for list in [
-        "metadata",
-        "arrows",
-        "cubes",
-        "spheres",
-        "cylinders",
-        "lines",
-        "triangles",
-        "texts",
-        "models",
-    ] {
-        e.insert(list.into(), json!([]));
-    }
-    e
-}
-
-/// A line primitive through `points` (type 0 strip, 2 loop, 1 list).
-fn line(kind: u8, points: &[(f64, f64)], color: [u8; 3], thickness: f64) -> Value {
-    let pts: Vec<Value> = points.iter().map(|(x, y)| vec3(*x, *y, 0.0)).collect();
-    json!({
-        "type": kind, "pose": pose(0.0, 0.0), "thickness": thickness, "scale_invariant": false,
-        "points": pts, "color": rgba(color), "colors": [], "indices": [],
-    })
+/// A circle of radius `r` as 64 offsets from its centre (a loop closes it).
+fn circle_offsets(r: f64) -> Vec<(f64, f64)> {
+    (0..64)
+        .map(|k| {
+            let a = std::f64::consts::TAU * f64::from(k) / 64.0;
+            (r * libm::cos(a), r * libm::sin(a))
+        })
+        .collect()
 }
 
 /// The exporter's state: the writer, its channels and what is on screen.
-struct Fox<W: Write + Seek> {
-    w: mcap::Writer<W>,
-    ids: BTreeMap<&'static str, u16>,
-    counts: BTreeMap<String, u64>,
+struct Fox<W: Write + Send + 'static> {
+    w: FoxWriter<W>,
+    /// Each channel's id (by its place in [`CHANNELS`]) and messages so far.
+    ids: [u16; CHANNELS.len()],
+    counts: [u64; CHANNELS.len()],
     m: usize,
-    r1: f64,
-    r2: f64,
+    /// The sensing and attack circles' points as offsets from the target.
+    r1: Vec<(f64, f64)>,
+    r2: Vec<(f64, f64)>,
     slot_ns: u64,
     positions: Vec<(f64, f64)>,
     segments: super::segments::Segments<(f64, f64)>,
@@ -156,31 +120,62 @@ struct Fox<W: Write + Seek> {
     out: std::path::PathBuf,
 }
 
-/// An error of the MCAP writer: a write error is the OS's, named with the output's path.
-fn mcap_error(out: &Path) -> impl Fn(mcap::McapError) -> ExportError + use<> {
+/// A write error of the MCAP writer: the OS's, named with the output's path.
+fn mcap_error(out: &Path) -> impl Fn(std::io::Error) -> ExportError + use<> {
     let out = out.to_path_buf();
-    move |e| match e {
-        mcap::McapError::Io(error) => ExportError::Io(crate::record::IoError {
+    move |error| {
+        ExportError::Io(crate::record::IoError {
             what: "cannot write",
             path: out.clone(),
             error,
-        }),
-        e => ExportError::Foxglove(e.to_string()),
+        })
     }
 }
 
-impl<W: Write + Seek> Fox<W> {
-    fn send(&mut self, topic: &'static str, t_ns: u64, v: &Value) -> Result<(), ExportError> {
-        let data = serde_json::to_vec(v).map_err(|e| ExportError::Foxglove(e.to_string()))?;
-        let count = self.counts.entry(topic.to_string()).or_default();
-        let header = mcap::records::MessageHeader {
-            channel_id: self.ids[topic],
-            sequence: *count as u32,
-            log_time: t_ns,
-            publish_time: t_ns,
-        };
-        *count += 1;
-        (self.w.write_to_known_channel(&header, &data)).map_err(|e| mcap_error(&self.out)(e))
+/// The chunks' zstd level and uncompressed size: those of recordings (`record::writer`), which
+/// compress json about as well as zstd's default level at about twice its speed.
+const ZSTD_LEVEL: i32 = 1;
+const CHUNK_BYTES: usize = 1024 * 1024;
+
+impl<W: Write + Send + 'static> Fox<W> {
+    /// A scene or transform message, its json written by hand ([`Json`]).
+    fn send_json<T: Json>(
+        &mut self,
+        topic: &'static str,
+        t_ns: u64,
+        v: &T,
+    ) -> Result<(), ExportError> {
+        self.send_with(topic, t_ns, |buf| {
+            v.json(buf);
+            Ok::<(), std::convert::Infallible>(())
+        })
+    }
+
+    fn send<T: serde::Serialize>(
+        &mut self,
+        topic: &'static str,
+        t_ns: u64,
+        v: &T,
+    ) -> Result<(), ExportError> {
+        self.send_with(topic, t_ns, |buf| serde_json::to_writer(buf, v))
+    }
+
+    /// A message on `topic` whose bytes `encode` appends.
+    fn send_with<E: std::fmt::Display>(
+        &mut self,
+        topic: &'static str,
+        t_ns: u64,
+        encode: impl FnOnce(&mut Vec<u8>) -> Result<(), E>,
+    ) -> Result<(), ExportError> {
+        let k = (CHANNELS.iter().position(|(t, _)| *t == topic))
+            .expect("every topic sent is one of CHANNELS");
+        let sequence = self.counts[k] as u32;
+        self.counts[k] += 1;
+        let sent = (self.w).message((self.ids[k], sequence, t_ns), encode);
+        sent.map_err(|e| match e {
+            SendError::Encode(e) => ExportError::Foxglove(e.to_string()),
+            SendError::Write(e) => mcap_error(&self.out)(e),
+        })
     }
 
     fn log(&mut self, t_ns: u64, level: u8, message: String) -> Result<(), ExportError> {
@@ -197,63 +192,72 @@ impl<W: Write + Seek> Fox<W> {
         let m = self.m;
         let topic = if start { "/episode/start" } else { "/sim/step" };
         super::check_vehicles(topic, vs, m + 1)?;
-        let transforms: Vec<Value> = (vs.iter().enumerate())
-            .map(|(i, v)| {
-                json!({
-                    "timestamp": time(t_ns), "parent_frame_id": "world",
-                    "child_frame_id": name(i, m), "translation": vec3(v.x_m, v.y_m, 0.0),
-                    "rotation": quat_z(v.psi_rad),
-                })
+        let transforms = (vs.iter().enumerate())
+            .map(|(i, v)| Transform {
+                child_frame_id: name(i, m),
+                parent_frame_id: "world",
+                rotation: quat_z(v.psi_rad),
+                timestamp: time(t_ns),
+                translation: vec3(v.x_m, v.y_m, 0.0),
             })
             .collect();
-        self.send("/tf", t_ns, &json!({ "transforms": transforms }))?;
+        self.send_json("/tf", t_ns, &FrameTransforms { transforms })?;
         let mut entities = Vec::new();
         for (i, v) in vs.iter().enumerate() {
             self.positions[i] = (v.x_m, v.y_m);
             let mut e = entity(t_ns, format!("vehicle/{}", name(i, m)), 0);
-            let sphere = json!({"pose": pose(v.x_m, v.y_m), "size": vec3(2.0, 2.0, 2.0),
-                "color": rgba(node_color(i, m))});
-            let text = json!({"pose": pose(v.x_m, v.y_m + 3.0), "billboard": true,
-                "font_size": 12.0, "scale_invariant": true, "color": rgba(node_color(i, m)),
-                "text": name(i, m)});
-            e.insert("spheres".into(), json!([sphere]));
-            e.insert("texts".into(), json!([text]));
-            entities.push(Value::Object(e));
+            let color = rgba(node_color(i, m));
+            e.spheres.push(Sphere {
+                color,
+                pose: pose(v.x_m, v.y_m),
+                size: vec3(2.0, 2.0, 2.0),
+            });
+            e.texts.push(Text {
+                billboard: true,
+                color,
+                font_size: 12.0,
+                pose: pose(v.x_m, v.y_m + 3.0),
+                scale_invariant: true,
+                text: name(i, m),
+            });
+            entities.push(e);
             entities.push(self.path(t_ns, i, (v.x_m, v.y_m)));
         }
         let t = vs[m];
-        for (id, r, color) in [
-            ("r1", self.r1, [120, 120, 120]),
-            ("r2", self.r2, TARGET_COLOR),
+        for (id, offsets, color) in [
+            ("r1", &self.r1, [120, 120, 120]),
+            ("r2", &self.r2, TARGET_COLOR),
         ] {
-            let pts: Vec<(f64, f64)> = (0..64)
-                .map(|k| {
-                    let a = std::f64::consts::TAU * f64::from(k) / 64.0;
-                    (t.x_m + r * libm::cos(a), t.y_m + r * libm::sin(a))
-                })
+            // The same numbers as t + r (cos a, sin a) computed anew.
+            let pts: Vec<(f64, f64)> = (offsets.iter())
+                .map(|(dx, dy)| (t.x_m + dx, t.y_m + dy))
                 .collect();
             let mut e = entity(t_ns, format!("circle/{id}"), 0);
-            e.insert("lines".into(), json!([line(2, &pts, color, 0.3)]));
-            entities.push(Value::Object(e));
+            e.lines.push(line(2, &pts, color, 0.3));
+            entities.push(e);
         }
         let deletions = if start {
-            json!([{"timestamp": time(t_ns), "type": 1, "id": ""}])
+            vec![Deletion {
+                id: "",
+                timestamp: time(t_ns),
+                kind: 1,
+            }]
         } else {
-            json!([])
+            Vec::new()
         };
-        let update = json!({"deletions": deletions, "entities": entities});
-        self.send("/scene", t_ns, &update)
+        let update = SceneUpdate {
+            deletions,
+            entities,
+        };
+        self.send_json("/scene", t_ns, &update)
     }
 
     /// Node `i`'s current path segment with the point `p` added.
-    fn path(&mut self, t_ns: u64, i: usize, p: (f64, f64)) -> Value {
+    fn path(&mut self, t_ns: u64, i: usize, p: (f64, f64)) -> Entity {
         let (k, seg) = self.segments.push(i, p);
         let mut e = entity(t_ns, format!("path/{}/{k}", name(i, self.m)), 0);
-        e.insert(
-            "lines".into(),
-            json!([line(0, seg, node_color(i, self.m), 0.4)]),
-        );
-        Value::Object(e)
+        e.lines.push(line(0, seg, node_color(i, self.m), 0.4));
+        e
     }
 
     fn episode_start(&mut self, t_ns: u64, s: &EpisodeStart) -> Result<(), ExportError> {
@@ -294,9 +298,12 @@ impl<W: Write + Seek> Fox<W> {
         let id = format!("packet/{}/{}", name(s, m), name(r, m));
         let mut e = entity(t_ns, id, self.slot_ns);
         let pts = [self.positions[s], self.positions[r]];
-        e.insert("lines".into(), json!([line(0, &pts, color, 0.2)]));
-        let update = json!({"deletions": [], "entities": [Value::Object(e)]});
-        self.send("/scene/packets", t_ns, &update)?;
+        e.lines.push(line(0, &pts, color, 0.2));
+        let update = SceneUpdate {
+            deletions: Vec::new(),
+            entities: vec![e],
+        };
+        self.send_json("/scene/packets", t_ns, &update)?;
         if decoded {
             let v = json!({"episode": p.episode, "packet_id": p.packet_id,
                 "sender": name(s, m), "receiver": name(r, m), "delay_s": p.delay_s});
@@ -316,13 +323,7 @@ impl<W: Write + Seek> Fox<W> {
 
     fn episode_end(&mut self, t_ns: u64, e: &EpisodeEnd) -> Result<(), ExportError> {
         let level = if e.outcome == Outcome::Capture { 2 } else { 3 };
-        let text = format!(
-            "episode {}: {} after {} slots, P_E = {:.6}",
-            e.episode,
-            e.outcome.as_str(),
-            e.slots,
-            e.payoff_system
-        );
+        let text = super::outcome_text(e);
         self.log(t_ns, level, text)?;
         let v = json!({"episode": e.episode, "outcome": e.outcome.as_str(), "slots": e.slots,
             "reward_total": e.reward_total, "payoff_uuv": e.payoff_uuv,
@@ -365,37 +366,29 @@ pub fn export_foxglove(
         .map_err(|e| ExportError::Config(e.to_string()))?;
     let mut atomic = AtomicFile::create(out).map_err(io("cannot create", out))?;
     let fe = mcap_error(out);
-    // One compressing thread: the default (one per physical core) must not be able to change
-    // the bytes.
-    let opts = mcap::WriteOptions::new()
-        .compression(Some(mcap::Compression::Zstd))
-        .compression_threads(0)
-        .profile("")
-        .library(format!("uwhunt {}", crate::msg::PROGRAM_VERSION));
-    let mut w = opts.create(BufWriter::new(atomic.take())).map_err(&fe)?;
+    // uwhunt's own MCAP writer (record::mcapw): one zstd call per chunk on this thread, so the
+    // bytes depend on nothing but the recording.
+    let library = format!("uwhunt {}", crate::msg::PROGRAM_VERSION);
+    let out_file = BufWriter::new(atomic.take());
+    let mut w = McapWriter::new(out_file, "", &library, ZSTD_LEVEL, CHUNK_BYTES).map_err(&fe)?;
     let mut schema_ids = BTreeMap::new();
     for (name, text) in SCHEMAS {
-        schema_ids.insert(
-            name,
-            w.add_schema(name, "jsonschema", text.as_bytes())
-                .map_err(&fe)?,
-        );
+        let id = w.add_schema(name, "jsonschema", text.as_bytes());
+        schema_ids.insert(name, id.map_err(&fe)?);
     }
-    let mut ids = BTreeMap::new();
-    for (topic, schema) in CHANNELS {
-        let id = w
-            .add_channel(schema_ids[schema], topic, "json", &BTreeMap::new())
-            .map_err(&fe)?;
-        ids.insert(topic, id);
+    let mut ids = [0u16; CHANNELS.len()];
+    for (k, (topic, schema)) in CHANNELS.iter().enumerate() {
+        ids[k] =
+            (w.add_channel(schema_ids[schema], topic, "json", &BTreeMap::new())).map_err(&fe)?;
     }
     let m = cfg.scenario.num_uuvs as usize;
     let mut fox = Fox {
-        w,
+        w: FoxWriter::start(w).map_err(&fe)?,
         ids,
-        counts: BTreeMap::new(),
+        counts: [0; CHANNELS.len()],
         m,
-        r1: cfg.scenario.sensing_radius_m,
-        r2: cfg.scenario.attack_radius_m,
+        r1: circle_offsets(cfg.scenario.sensing_radius_m),
+        r2: circle_offsets(cfg.scenario.attack_radius_m),
         slot_ns: (cfg.time.slot_s * 1e9) as u64,
         positions: vec![(0.0, 0.0); m + 1],
         segments: super::segments::Segments::new(m + 1),
@@ -404,9 +397,11 @@ pub fn export_foxglove(
     };
     let wanted = |e: u32| episodes.as_ref().is_none_or(|r| r.contains(&e));
     let (done, trained) = write_all(recording, &mut fox, wanted, &mut on_episode)?;
-    fox.w.finish().map_err(fe)?;
-    let counts = fox.counts;
-    let f = fox.w.into_inner();
+    let counts = (CHANNELS.iter().zip(fox.counts))
+        .filter(|(_, n)| *n > 0)
+        .map(|((topic, _), n)| (topic.to_string(), n))
+        .collect();
+    let f = fox.w.finish().map_err(fe)?;
     let f = f
         .into_inner()
         .map_err(|e| io("cannot write", out)(e.into_error()))?;
@@ -419,7 +414,7 @@ pub fn export_foxglove(
 }
 
 /// Writes the wanted episodes' messages; returns the episodes and trained episodes written.
-fn write_all<R: std::io::Read, W: Write + Seek>(
+fn write_all<R: std::io::Read, W: Write + Send + 'static>(
     recording: Recording<R>,
     fox: &mut Fox<W>,
     wanted: impl Fn(u32) -> bool,

@@ -3,7 +3,11 @@
 //! MCAP file of json messages with Foxglove's published schemas ([`foxglove`], always built).
 
 #[cfg(feature = "rerun")]
+mod columns;
+#[cfg(feature = "rerun")]
 pub mod diff;
+mod fox_scene;
+mod fox_writer;
 pub mod foxglove;
 #[cfg(feature = "rerun")]
 pub mod layout;
@@ -34,6 +38,17 @@ use std::path::Path;
 
 use crate::msg::Channel;
 use crate::record::{ReadError, Recording};
+
+/// An episode's outcome line, as both viewers log it.
+pub(crate) fn outcome_text(e: &crate::msg::EpisodeEnd) -> String {
+    format!(
+        "episode {}: {} after {} slots, P_E = {:.6}",
+        e.episode,
+        e.outcome.as_str(),
+        e.slots,
+        e.payoff_system
+    )
+}
 
 /// The UUVs' colours, in turn, and the target's.
 pub(crate) const UUV_COLORS: [[u8; 3]; 6] = [

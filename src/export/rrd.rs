@@ -10,7 +10,7 @@
 //!
 //! | entity | what |
 //! |---|---|
-//! | `map/uuv/{i}`, `map/target` | positions every slot (points) |
+//! | `map/uuv/{i}`, `map/target` | positions every slot (points); each marker's size, colour and label static, logged once |
 //! | `map/paths/{node}/{k}` | the episode's path so far, in segments of [`run::PATH_SEGMENT_SLOTS`] slots (`{node}` is `uuv{i}` or `target`), cleared at each episode's start |
 //! | `map/target/r1`, `map/target/r2` | the sensing and attack circles around the target |
 //! | `map/packets/{sender}` | the sender's latest emission: a line to each receiver at its decode (green) or loss (red, labelled), cleared at each episode's end |
@@ -124,7 +124,7 @@ pub fn export(
     let wanted = |e: u32| episodes.as_ref().is_none_or(|r| r.contains(&e));
     let result = rr(st.view.rec.flush_blocking())
         .and_then(|()| log_messages(recording, &mut st, wanted, &mut on_episode));
-    let flushed = st.view.rec.flush_blocking();
+    let flushed = st.view.flush();
     let (slots, trained) = (st.view.slots, st.trained);
     // The stream closes its file; on an error the temporary file goes with `atomic`, and the
     // final name is never written.

@@ -16,11 +16,9 @@
 
 use std::time::Duration;
 
-use rerun::{
-    Clear, Color, LineStrips2D, Points2D, RecordingStream, Scalars, SeriesLines, SeriesPoints,
-    TextLog,
-};
+use rerun::{Color, Points2D, RecordingStream, SeriesLines, SeriesPoints};
 
+use super::columns::{Columns, Times};
 use super::{ExportError, flat_name, rr};
 use crate::msg::{EpisodeEnd, Packet, PacketEvent, SimStep, VehicleMsg};
 
@@ -42,15 +40,20 @@ pub fn color(node: usize, m: usize) -> Color {
     Color::from_rgb(r, g, b)
 }
 
-fn circle(cx: f64, cy: f64, r: f64) -> Vec<(f32, f32)> {
+/// A circle of radius `r` as 65 offsets from its centre (the last closes it).
+fn circle_offsets(r: f64) -> Vec<(f64, f64)> {
     (0..=64)
         .map(|k| {
             let a = std::f64::consts::TAU * f64::from(k) / 64.0;
-            (
-                (cx + r * libm::cos(a)) as f32,
-                (cy + r * libm::sin(a)) as f32,
-            )
+            (r * libm::cos(a), r * libm::sin(a))
         })
+        .collect()
+}
+
+/// The circle of `offsets` around (cx, cy): the same numbers as computing each point anew.
+fn circle(cx: f64, cy: f64, offsets: &[(f64, f64)]) -> Vec<(f32, f32)> {
+    (offsets.iter())
+        .map(|(dx, dy)| ((cx + dx) as f32, (cy + dy) as f32))
         .collect()
 }
 
@@ -64,12 +67,14 @@ struct Emission {
 }
 
 /// Chunks are cut at the first episode end after this many slots since the last cut (and at
-/// the export's end): a deterministic boundary that bounds the SDK's batch (so the export's
-/// memory) by these slots and one episode (a training recording's curves of episodes whose
+/// the export's end): a deterministic boundary that bounds the rows held ([`Columns`], so the
+/// export's memory) by these slots and one episode (a training recording's curves of episodes whose
 /// slots were not recorded are cut only with the next recorded one's). Cutting at every episode would multiply the
 /// chunks, and with them the `.rrd` footer's index, which the SDK holds in memory until the
-/// file closes (see [`super::rrd`]): about 2 KB per chunk.
-pub const FLUSH_SLOTS: u64 = 1024;
+/// file closes (see [`super::rrd`]): about 2 KB per chunk. 2048 (issue 30; was 1024): a
+/// 1000-episode export's peak memory is then 1.11x a 100-episode one's (1024: 1.47x; 4096:
+/// 1.04x, but with twice the memory of either).
+pub const FLUSH_SLOTS: u64 = 2048;
 
 /// The run's view: what is on screen and the timelines' position.
 pub struct RunView {
@@ -87,8 +92,13 @@ pub struct RunView {
     segments: Segments<(f32, f32)>,
     /// Each sender's latest emission and the lines of its outcomes so far.
     emissions: Vec<Emission>,
-    r1: f64,
-    r2: f64,
+    /// The sensing and attack circles' offsets from the target.
+    r1: Vec<(f64, f64)>,
+    r2: Vec<(f64, f64)>,
+    /// The rows since the last flush, sent as one chunk per entity at the next ([`columns`]).
+    cols: Columns,
+    /// The time point of the next row (what `set_times` and a packet last set).
+    now: Times,
     /// Prepended to every entity path (`a/`, `b/` in a diff's export; empty otherwise).
     prefix: &'static str,
     /// The `slot` timeline's value at each episode's start, when it is given (a diff's export
@@ -136,8 +146,10 @@ impl RunView {
             positions: vec![(0.0, 0.0); n],
             segments: Segments::new(n),
             emissions: vec![Emission::default(); n],
-            r1,
-            r2,
+            r1: circle_offsets(r1),
+            r2: circle_offsets(r2),
+            cols: Columns::default(),
+            now: [0; 3],
             prefix,
             bases,
             pale,
@@ -233,11 +245,26 @@ impl RunView {
                     .with_names([format!("packets from {name}")])
                     .with_colors([c]),
             ))?;
+            // A node's marker: its size, colour and label once; its position every slot.
+            rr(self.rec.log_static(
+                self.at(format!("map/{}", node_name(node, m))),
+                &Points2D::update_fields()
+                    .with_radii([1.0])
+                    .with_colors([c])
+                    .with_labels([node_name(node, m).replace('/', " ")]),
+            ))?;
         }
         Ok(())
     }
 
-    pub fn set_times(&self, log_time_ns: u64, slot: u64) {
+    /// Sends the rows gathered since the last flush and flushes the stream: a chunk boundary.
+    pub fn flush(&mut self) -> Result<(), ExportError> {
+        self.cols.send(&self.rec)?;
+        rr(self.rec.flush_blocking())
+    }
+
+    pub fn set_times(&mut self, log_time_ns: u64, slot: u64) {
+        self.now = [log_time_ns as i64, slot as i64, i64::from(self.episode)];
         self.rec
             .set_time("sim_time", Duration::from_nanos(log_time_ns));
         self.rec.set_time_sequence("slot", slot as i64);
@@ -257,7 +284,7 @@ impl RunView {
             self.slot_base = *base;
         }
         self.set_times(log_time_ns, self.slot_base);
-        rr(self.rec.log(self.at("map/paths"), &Clear::recursive()))?;
+        self.cols.clear(self.at("map/paths"), self.now);
         self.segments.clear();
         self.vehicles(vs)
     }
@@ -268,38 +295,29 @@ impl RunView {
             let p = (v.x_m as f32, v.y_m as f32);
             self.positions[node] = p;
             let name = node_name(node, self.m);
-            rr(self.rec.log(
-                self.at(format!("map/{name}")),
-                &Points2D::new([p])
-                    .with_radii([1.0])
-                    .with_colors([self.color(node)])
-                    .with_labels([name.replace('/', " ")]),
-            ))?;
-            self.extend_path(node, p)?;
+            self.cols.point(self.at(format!("map/{name}")), self.now, p);
+            self.extend_path(node, p);
         }
         let t = vs[self.m];
-        rr(self.rec.log(
-            self.at("map/target/r1"),
-            &LineStrips2D::new([circle(t.x_m, t.y_m, self.r1)])
-                .with_colors([Color::from_rgb(120, 120, 120)]),
-        ))?;
-        rr(self.rec.log(
-            self.at("map/target/r2"),
-            &LineStrips2D::new([circle(t.x_m, t.y_m, self.r2)]).with_colors([self.color(self.m)]),
-        ))?;
+        let (r1, r2) = (
+            circle(t.x_m, t.y_m, &self.r1),
+            circle(t.x_m, t.y_m, &self.r2),
+        );
+        let grey = [Color::from_rgb(120, 120, 120)];
+        (self.cols).strips(self.at("map/target/r1"), self.now, [r1], &grey, None);
+        let target = [self.color(self.m)];
+        (self.cols).strips(self.at("map/target/r2"), self.now, [r2], &target, None);
         Ok(())
     }
 
     /// Adds `p` to `node`'s path and logs its current segment (a full one starts the next,
     /// from its last point, so the segments join).
-    fn extend_path(&mut self, node: usize, p: (f32, f32)) -> Result<(), ExportError> {
+    fn extend_path(&mut self, node: usize, p: (f32, f32)) {
         let (entity, color) = (self.at("map/paths/"), self.color(node));
         let name = flat_name(node, self.m);
         let (k, seg) = self.segments.push(node, p);
-        rr(self.rec.log(
-            format!("{entity}{name}/{k}"),
-            &LineStrips2D::new([seg.to_vec()]).with_colors([color]),
-        ))
+        let entity = format!("{entity}{name}/{k}");
+        (self.cols).strips(entity, self.now, [seg.to_vec()], &[color], None);
     }
 
     pub fn step(&mut self, log_time_ns: u64, s: &SimStep) -> Result<(), ExportError> {
@@ -312,25 +330,29 @@ impl RunView {
                 ages[b.observer as usize] = b.age_ns as f64 / 1e9;
             }
         }
-        self.scalars("plots/belief_age".into(), ages)?;
-        self.scalars("plots/delta_paper".into(), vec![s.delta_paper_s])?;
+        self.scalars("plots/belief_age", &ages);
+        self.scalars("plots/delta_paper", &[s.delta_paper_s]);
         for (node, d) in s.disturbance.iter().enumerate() {
             let name = flat_name(node, m);
-            self.scalars(format!("plots/disturbance/{name}"), d.to_vec())?;
+            self.scalars(&format!("plots/disturbance/{name}"), d);
         }
         for (node, c) in s.commands.iter().enumerate() {
             let name = flat_name(node, m);
-            let v = vec![c.accel_mps2, c.dpsi_rad];
-            self.scalars(format!("plots/command/{name}"), v)?;
+            self.scalars(
+                &format!("plots/command/{name}"),
+                &[c.accel_mps2, c.dpsi_rad],
+            );
         }
-        self.scalars("plots/payoff/uuv".into(), s.running_uuv.clone())?;
-        self.scalars("plots/payoff/target".into(), s.running_target.clone())?;
-        self.scalars("plots/payoff/system".into(), vec![s.running_system])?;
-        self.scalars("plots/reward".into(), vec![s.reward])
+        self.scalars("plots/payoff/uuv", &s.running_uuv);
+        self.scalars("plots/payoff/target", &s.running_target);
+        self.scalars("plots/payoff/system", &[s.running_system]);
+        self.scalars("plots/reward", &[s.reward]);
+        Ok(())
     }
 
-    fn scalars(&self, entity: String, values: Vec<f64>) -> Result<(), ExportError> {
-        rr(self.rec.log(self.at(entity), &Scalars::new(values)))
+    fn scalars(&mut self, entity: &str, values: &[f64]) {
+        let entity = self.at(entity);
+        self.cols.scalars(entity, self.now, values);
     }
 
     pub fn substep(&mut self, vs: &[VehicleMsg]) -> Result<(), ExportError> {
@@ -350,6 +372,7 @@ impl RunView {
         }
         self.rec
             .set_time("sim_time", Duration::from_nanos(log_time_ns));
+        self.now[0] = log_time_ns as i64;
         let (color, label) = match p.event {
             PacketEvent::Decode => (Color::from_rgb(46, 204, 113), String::new()),
             _ => (
@@ -370,16 +393,12 @@ impl RunView {
         e.lines.push(line);
         e.colors.push(color);
         e.labels.push(label);
-        rr(self.rec.log(
-            entity,
-            &LineStrips2D::new(e.lines.clone())
-                .with_colors(e.colors.clone())
-                .with_labels(e.labels.clone()),
-        ))?;
+        let lines = e.lines.clone();
+        (self.cols).strips(entity, self.now, lines, &e.colors, Some(&e.labels));
         if p.event == PacketEvent::Decode
             && let Some(d) = p.delay_s
         {
-            self.scalars(format!("plots/delay/{name}"), vec![d])?;
+            self.scalars(&format!("plots/delay/{name}"), &[d]);
         }
         Ok(())
     }
@@ -392,23 +411,14 @@ impl RunView {
         } else {
             "WARN"
         };
-        rr(self.rec.log(
-            self.at("episode/outcome"),
-            &TextLog::new(format!(
-                "episode {}: {} after {} slots, P_E = {:.6}",
-                e.episode,
-                e.outcome.as_str(),
-                e.slots,
-                e.payoff_system
-            ))
-            .with_level(level),
-        ))?;
+        let text = super::outcome_text(e);
+        (self.cols).text(self.at("episode/outcome"), self.now, text, level);
         let mut payoffs = e.payoff_uuv.clone();
         payoffs.push(e.payoff_system);
-        self.scalars("episode/payoff".into(), payoffs)?;
-        self.scalars("episode/reward".into(), vec![e.reward_total])?;
-        self.scalars("episode/slots".into(), vec![f64::from(e.slots)])?;
-        rr(self.rec.log(self.at("map/packets"), &Clear::recursive()))?;
+        self.scalars("episode/payoff", &payoffs);
+        self.scalars("episode/reward", &[e.reward_total]);
+        self.scalars("episode/slots", &[f64::from(e.slots)]);
+        self.cols.clear(self.at("map/packets"), self.now);
         self.emissions.fill(Emission::default());
         // The next episode starts a slot later: its start (which clears the paths) does not
         // hide this episode's last slot.
@@ -419,7 +429,7 @@ impl RunView {
             // A deterministic chunk boundary: the SDK's memory bounded by FLUSH_SLOTS slots
             // and an episode.
             self.unflushed_slots = 0;
-            rr(self.rec.flush_blocking())?;
+            self.flush()?;
         }
         Ok(())
     }

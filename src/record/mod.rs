@@ -20,7 +20,7 @@ pub mod fault;
 pub mod frame;
 pub mod grid;
 pub mod info;
-mod mcapw;
+pub(crate) mod mcapw;
 mod pipe;
 pub mod replay;
 pub mod stop;

@@ -1,0 +1,144 @@
+//! `uwhunt bench`'s export figures (issue 30): the recording of the bench's run exported to a
+//! Rerun `.rrd` (feature `rerun`) and to a Foxglove MCAP, each timed beside a recording of the
+//! same run in the same loop, so a slow spell of a shared machine hits both sides of a pair.
+//! Files go to a directory of the system's temporary directory, removed afterwards.
+
+use std::io::Cursor;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+
+use super::{median, timed};
+use crate::record::McapSink;
+
+/// One exporter's figures.
+pub struct ExportFigures {
+    /// `rrd` or `foxglove`.
+    pub format: &'static str,
+    pub slots_per_s: f64,
+    /// The median of each pair's export speed over its recording speed.
+    pub of_record_speed: f64,
+    pub bytes_per_slot: f64,
+    /// The process's peak resident memory during one export (Linux: `VmHWM` after resetting
+    /// it through `/proc/self/clear_refs`), in bytes; `None` where that cannot be read.
+    pub peak_rss_bytes: Option<u64>,
+}
+
+impl ExportFigures {
+    pub fn json(&self) -> serde_json::Value {
+        serde_json::json!({
+            "slots_per_s": self.slots_per_s,
+            "of_record_speed": self.of_record_speed,
+            "bytes_per_slot": self.bytes_per_slot,
+            "peak_rss_bytes": self.peak_rss_bytes,
+        })
+    }
+
+    pub fn line(&self) -> String {
+        let peak = self
+            .peak_rss_bytes
+            .map_or("peak memory unknown".into(), |b| {
+                format!("peak memory {:.1} MB", b as f64 / 1e6)
+            });
+        format!(
+            "export ({}): {:>9.0} slots/s ({:.1} % of recording's), {:.0} bytes/slot, {peak}",
+            self.format,
+            self.slots_per_s,
+            self.of_record_speed * 100.0,
+            self.bytes_per_slot
+        )
+    }
+}
+
+/// A scratch directory, removed when dropped.
+struct Scratch(PathBuf);
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+/// The exporters' figures on `cfg`'s run of `slots` slots, `repeat` alternating pairs each.
+pub fn export_figures(
+    cfg: &crate::config::Config,
+    slots: u64,
+    repeat: u32,
+) -> Result<Vec<ExportFigures>> {
+    let sim = crate::policies::World::new(cfg, None)?;
+    let dir = Scratch(std::env::temp_dir().join(format!("uwhunt-bench-{}", std::process::id())));
+    std::fs::create_dir_all(&dir.0)
+        .with_context(|| format!("cannot create {}", dir.0.display()))?;
+    let src = dir.0.join("run.mcap");
+    let bytes = crate::record::record_run_to_vec(cfg, false, |_| {})
+        .context("recording failed")?
+        .0;
+    std::fs::write(&src, &bytes).with_context(|| format!("cannot write {}", src.display()))?;
+    let record = || {
+        timed(|| {
+            let mut sink = McapSink::new(Cursor::new(Vec::new()), cfg, false)?;
+            sim.run(&mut sink, |_| {})?;
+            sink.finish()?;
+            Ok(())
+        })
+    };
+    let mut out = Vec::new();
+    for (format, export) in exporters() {
+        let dst = dir.0.join(format!("run.{format}"));
+        let (mut rates, mut ratios) = (Vec::new(), Vec::new());
+        for _ in 0..repeat {
+            let rec_s = record()?;
+            let exp_s = timed(|| export(&src, &dst))?;
+            rates.push(slots as f64 / exp_s);
+            ratios.push(rec_s / exp_s);
+        }
+        reset_peak_rss();
+        export(&src, &dst)?;
+        let peak_rss_bytes = peak_rss();
+        let size = std::fs::metadata(&dst)
+            .with_context(|| format!("cannot read {}", dst.display()))?
+            .len();
+        out.push(ExportFigures {
+            format,
+            slots_per_s: median(rates),
+            of_record_speed: median(ratios),
+            bytes_per_slot: size as f64 / slots as f64,
+            peak_rss_bytes,
+        });
+    }
+    Ok(out)
+}
+
+type Exporter = fn(&Path, &Path) -> Result<()>;
+
+/// The exporters this build has: Foxglove always, Rerun with feature `rerun`.
+fn exporters() -> Vec<(&'static str, Exporter)> {
+    let fox: Exporter = |src, dst| {
+        crate::export::foxglove::export_foxglove(src, dst, None, |_| {})?;
+        Ok(())
+    };
+    #[allow(unused_mut)]
+    let mut v = vec![("foxglove", fox)];
+    #[cfg(feature = "rerun")]
+    {
+        let rrd: Exporter = |src, dst| {
+            crate::export::export(src, dst, None, true, |_| {})?;
+            Ok(())
+        };
+        v.insert(0, ("rrd", rrd));
+    }
+    v
+}
+
+/// Resets the process's peak resident memory to its current size (Linux; elsewhere nothing).
+fn reset_peak_rss() {
+    let _ = std::fs::write("/proc/self/clear_refs", "5");
+}
+
+/// The process's peak resident memory since the last reset, in bytes (Linux's `VmHWM`).
+fn peak_rss() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024)
+}
