@@ -221,7 +221,26 @@ macro_rules! json_scalar {
     };
 }
 
-json_scalar!(f64, u64, u8, bool, String, &'static str);
+json_scalar!(u64, u8, bool, String, &'static str);
+
+impl Json for f64 {
+    /// serde_json's formatting (`zmij`, `null` when not finite), without its writer's layers.
+    fn json(&self, out: &mut Vec<u8>) {
+        if *self == 0.0 {
+            // A third of the scene's numbers (every point's z, the unrotated poses): zmij's
+            // bytes for them without running it.
+            out.extend_from_slice(if self.is_sign_negative() {
+                b"-0.0"
+            } else {
+                b"0.0"
+            });
+        } else if self.is_finite() {
+            out.extend_from_slice(zmij::Buffer::new().format_finite(*self).as_bytes());
+        } else {
+            out.extend_from_slice(b"null");
+        }
+    }
+}
 
 impl Json for Empty {
     fn json(&self, out: &mut Vec<u8>) {
@@ -307,7 +326,7 @@ mod tests {
             .push(line(2, &[(1.5, -2.25), (f64::NAN, 1e300)], [1, 2, 3], 0.3));
         e.spheres.push(Sphere {
             color: rgba([255, 0, 7]),
-            pose: pose(-0.0, 3.0),
+            pose: pose(-0.0, 0.0),
             size: vec3(2.0, 2.0, 2.0),
         });
         e.texts.push(Text {

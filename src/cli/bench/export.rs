@@ -1,15 +1,16 @@
 //! `uwhunt bench`'s export figures (issue 30): the recording of the bench's run exported to a
 //! Rerun `.rrd` (feature `rerun`) and to a Foxglove MCAP, each timed beside a recording of the
 //! same run in the same loop, so a slow spell of a shared machine hits both sides of a pair.
-//! Files go to a directory of the system's temporary directory, removed afterwards.
+//! Both sides write files as `uwhunt record` and `uwhunt export` do (a temporary name, synced,
+//! renamed), so the ratio is what a user waits for each; the recording figures above them
+//! record into memory. Files go to a directory of the system's temporary directory, removed
+//! afterwards.
 
-use std::io::Cursor;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 
 use super::{median, timed};
-use crate::record::McapSink;
 
 /// One exporter's figures.
 pub struct ExportFigures {
@@ -74,11 +75,10 @@ pub fn export_figures(
         .context("recording failed")?
         .0;
     std::fs::write(&src, &bytes).with_context(|| format!("cannot write {}", src.display()))?;
+    let recorded = dir.0.join("again.mcap");
     let record = || {
         timed(|| {
-            let mut sink = McapSink::new(Cursor::new(Vec::new()), cfg, false)?;
-            sim.run(&mut sink, |_| {})?;
-            sink.finish()?;
+            crate::record::record_sim_to_path(&sim, &recorded, false, |_| {})?;
             Ok(())
         })
     };
