@@ -56,6 +56,7 @@ def timed(cmd):
     _, status, usage = os.wait4(p.pid, 0)
     if os.waitstatus_to_exitcode(status) != 0:
         return None
+    # ru_maxrss is in KB on Linux (bytes on macOS).
     return time.perf_counter() - t, usage.ru_maxrss / 1024
 
 rows = {(s, w): [] for s in bins for w in ("record", "rrd", "foxglove")}
@@ -92,7 +93,7 @@ for w, extra in (("rrd", []), ("foxglove", ["--format", "foxglove"])):
                 timed([b, "record", "--episodes", str(n), "-o", rec])
             e = timed([b, "export", *extra, rec, "-o", f"{out}/{side}-{n}.{w}"])
             m[n] = e[1] if e else None
-        cells += [f"{m[100]:.0f}", f"{m[1000]:.0f}", f"{m[1000] / m[100]:.2f}x"] if m[100] else ["-", "-", "-"]
+        cells += [f"{m[100]:.0f}", f"{m[1000]:.0f}", f"{m[1000] / m[100]:.2f}x"] if m[100] and m[1000] else ["-", "-", "-"]
     print(f"| {w} | " + " | ".join(cells) + " |")
 print(f"\n{runs} alternating runs each; JSON and files in {out}")
 PY

@@ -79,6 +79,8 @@ pub struct Columns {
 impl Columns {
     /// The entity's rows, a new row (its id taken now) at `t` appended; `empty` makes the data
     /// of a new entity.
+    /// An entity holds one archetype: logging another to it is a bug of the caller (caught in
+    /// debug builds; in release the chunk is refused at the flush, naming the entity).
     fn row(&mut self, entity: String, t: Times, empty: fn() -> Data) -> &mut Data {
         let i = match self.index.get(&entity) {
             Some(&i) => i,
@@ -95,6 +97,7 @@ impl Columns {
             }
         };
         let rows = &mut self.entities[i].1;
+        debug_assert_eq!(rows.data.kind(), empty().kind(), "one archetype per entity");
         rows.row_ids.push(RowId::new());
         rows.times.push(t);
         &mut rows.data
@@ -137,6 +140,8 @@ impl Columns {
                 points.extend(strip.into_iter().map(|(x, y)| [x, y]));
             }
             lengths.push(s.len() - before);
+            debug_assert_eq!(colors.len(), s.len() - before, "a colour per strip");
+            debug_assert!(labels.is_none_or(|g| g.len() == s.len() - before));
             c.extend_from_slice(colors);
             if let Some(given) = labels {
                 // The rows before the first labelled one had empty labels.

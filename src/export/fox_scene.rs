@@ -1,8 +1,9 @@
 //! The Foxglove export's scene and transform messages as typed values (issue 30). They were
 //! `serde_json::Value` trees: a map allocation per point and per field, most of the export's
 //! time. serde_json writes a `Value`'s map keys in sorted order, so each struct here declares its
-//! fields in that order and serialises to the same bytes as the tree did (a test compares the
-//! two on a recording).
+//! fields in that order and serialises to the same bytes as the tree did; [`Json`] writes those
+//! bytes by hand (the unit test compares the two on edge values; the whole of a 200-episode
+//! export was compared once, message by message, with the build before).
 
 use serde::Serialize;
 
@@ -199,7 +200,8 @@ pub struct FrameTransforms {
 }
 
 /// A value's json, written by hand: the bytes serde_json writes for its `Serialize` (keys in the
-/// declared, sorted order; numbers and strings through serde_json itself), without serde's
+/// declared, sorted order; floats through zmij as serde_json formats them, other numbers and
+/// strings through serde_json itself), without serde's
 /// per-field key escaping, which was a fifth of the export's time. `hand_written_json_is_serde_jsons`
 /// compares the two.
 pub trait Json {

@@ -35,6 +35,8 @@ pub struct FoxWriter<W: Write + Send + 'static> {
 impl<W: Write + Send + 'static> FoxWriter<W> {
     /// Starts the writer thread on `writer` (its schemas and channels already added).
     pub fn start(writer: McapWriter<W>) -> io::Result<Self> {
+        // Eight full batches in flight (about 2 MB) let the encoder run ahead of a slow
+        // write; the spares (two more) come back to be reused, as the recorder's pipe does.
         let (tx, rx) = sync_channel::<Vec<u8>>(8);
         let (spare_tx, spare) = sync_channel::<Vec<u8>>(10);
         let worker = std::thread::Builder::new()

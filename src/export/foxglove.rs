@@ -14,8 +14,9 @@
 //!
 //! The `foxglove.*` schemas are Foxglove's published files, pinned in `schemas/foxglove/`
 //! (foxglove-sdk `sdk/v0.26.0`); the `uwhunt.*` ones are ours, beside them. Log and publish
-//! times are the simulated clock; the file is a function of the recording only (the mcap
-//! crate's writer, zstd chunks), written under a temporary name and renamed when complete.
+//! times are the simulated clock; the file is a function of the recording only (uwhunt's own
+//! MCAP writer on a writer thread, [`super::fox_writer`], zstd chunks), written under a
+//! temporary name and renamed when complete.
 //! `tools/foxglove-layout.json` opens it with a 3D panel and plots.
 
 use std::collections::BTreeMap;
@@ -366,8 +367,8 @@ pub fn export_foxglove(
         .map_err(|e| ExportError::Config(e.to_string()))?;
     let mut atomic = AtomicFile::create(out).map_err(io("cannot create", out))?;
     let fe = mcap_error(out);
-    // uwhunt's own MCAP writer (record::mcapw): one zstd call per chunk on this thread, so the
-    // bytes depend on nothing but the recording.
+    // uwhunt's own MCAP writer (record::mcapw) on the writer thread: one zstd call per chunk,
+    // the messages in the order sent, so the bytes depend on nothing but the recording.
     let library = format!("uwhunt {}", crate::msg::PROGRAM_VERSION);
     let out_file = BufWriter::new(atomic.take());
     let mut w = McapWriter::new(out_file, "", &library, ZSTD_LEVEL, CHUNK_BYTES).map_err(&fe)?;

@@ -51,8 +51,29 @@ impl ExportFigures {
     }
 }
 
-/// A scratch directory, removed when dropped.
+/// A scratch directory, removed when dropped. `bench` installs no signal handler, so a
+/// Ctrl-C during the export figures leaves it (named `uwhunt-bench-*` in the temporary
+/// directory): scratch files, never under a name anything reads.
 struct Scratch(PathBuf);
+
+impl Scratch {
+    /// A new directory of its own (never one that exists already).
+    fn create() -> Result<Scratch> {
+        let base = std::env::temp_dir();
+        let mut last = None;
+        for k in 0..100 {
+            let p = base.join(format!("uwhunt-bench-{}-{k}", std::process::id()));
+            match std::fs::create_dir(&p) {
+                Ok(()) => return Ok(Scratch(p)),
+                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => last = Some(p),
+                Err(e) => {
+                    return Err(e).with_context(|| format!("cannot create {}", p.display()));
+                }
+            }
+        }
+        anyhow::bail!("cannot create a scratch directory beside {:?}", last)
+    }
+}
 
 impl Drop for Scratch {
     fn drop(&mut self) {
@@ -67,14 +88,9 @@ pub fn export_figures(
     repeat: u32,
 ) -> Result<Vec<ExportFigures>> {
     let sim = crate::policies::World::new(cfg, None)?;
-    let dir = Scratch(std::env::temp_dir().join(format!("uwhunt-bench-{}", std::process::id())));
-    std::fs::create_dir_all(&dir.0)
-        .with_context(|| format!("cannot create {}", dir.0.display()))?;
+    let dir = Scratch::create()?;
     let src = dir.0.join("run.mcap");
-    let bytes = crate::record::record_run_to_vec(cfg, false, |_| {})
-        .context("recording failed")?
-        .0;
-    std::fs::write(&src, &bytes).with_context(|| format!("cannot write {}", src.display()))?;
+    crate::record::record_sim_to_path(&sim, &src, false, |_| {}).context("recording failed")?;
     let recorded = dir.0.join("again.mcap");
     let record = || {
         timed(|| {
@@ -92,9 +108,9 @@ pub fn export_figures(
             rates.push(slots as f64 / exp_s);
             ratios.push(rec_s / exp_s);
         }
-        reset_peak_rss();
+        let reset = reset_peak_rss();
         export(&src, &dst)?;
-        let peak_rss_bytes = peak_rss();
+        let peak_rss_bytes = reset.then(peak_rss).flatten();
         let size = std::fs::metadata(&dst)
             .with_context(|| format!("cannot read {}", dst.display()))?
             .len();
@@ -130,9 +146,10 @@ fn exporters() -> Vec<(&'static str, Exporter)> {
     v
 }
 
-/// Resets the process's peak resident memory to its current size (Linux; elsewhere nothing).
-fn reset_peak_rss() {
-    let _ = std::fs::write("/proc/self/clear_refs", "5");
+/// Resets the process's peak resident memory to its current size (Linux); whether it could
+/// (without it the peak would be the whole process's, so none is reported).
+fn reset_peak_rss() -> bool {
+    std::fs::write("/proc/self/clear_refs", "5").is_ok()
 }
 
 /// The process's peak resident memory since the last reset, in bytes (Linux's `VmHWM`).
