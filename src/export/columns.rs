@@ -111,11 +111,11 @@ impl Columns {
     }
 
     /// A row of line strips, each with its colour and, when `labels` is given, its label.
-    pub fn strips(
+    pub fn strips<'a>(
         &mut self,
         entity: String,
         t: Times,
-        strips: impl IntoIterator<Item = Vec<(f32, f32)>>,
+        strips: impl IntoIterator<Item = &'a [(f32, f32)]>,
         colors: &[Color],
         labels: Option<&[String]>,
     ) {
@@ -137,7 +137,7 @@ impl Columns {
             let before = s.len();
             for strip in strips {
                 s.push(strip.len());
-                points.extend(strip.into_iter().map(|(x, y)| [x, y]));
+                points.extend(strip.iter().map(|&(x, y)| [x, y]));
             }
             lengths.push(s.len() - before);
             debug_assert_eq!(colors.len(), s.len() - before, "a colour per strip");

@@ -304,9 +304,9 @@ impl RunView {
             circle(t.x_m, t.y_m, &self.r2),
         );
         let grey = [Color::from_rgb(120, 120, 120)];
-        (self.cols).strips(self.at("map/target/r1"), self.now, [r1], &grey, None);
+        (self.cols).strips(self.at("map/target/r1"), self.now, [&r1[..]], &grey, None);
         let target = [self.color(self.m)];
-        (self.cols).strips(self.at("map/target/r2"), self.now, [r2], &target, None);
+        (self.cols).strips(self.at("map/target/r2"), self.now, [&r2[..]], &target, None);
         Ok(())
     }
 
@@ -317,7 +317,7 @@ impl RunView {
         let name = flat_name(node, self.m);
         let (k, seg) = self.segments.push(node, p);
         let entity = format!("{entity}{name}/{k}");
-        (self.cols).strips(entity, self.now, [seg.to_vec()], &[color], None);
+        (self.cols).strips(entity, self.now, [seg], &[color], None);
     }
 
     pub fn step(&mut self, log_time_ns: u64, s: &SimStep) -> Result<(), ExportError> {
@@ -393,7 +393,7 @@ impl RunView {
         e.lines.push(line);
         e.colors.push(color);
         e.labels.push(label);
-        let lines = e.lines.clone();
+        let lines = e.lines.iter().map(Vec::as_slice);
         (self.cols).strips(entity, self.now, lines, &e.colors, Some(&e.labels));
         if p.event == PacketEvent::Decode
             && let Some(d) = p.delay_s
