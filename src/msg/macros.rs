@@ -46,12 +46,13 @@ macro_rules! message {
         }
 
         impl $crate::msg::wire::Wire for $name {
-            fn size_hint(&self) -> usize {
-                3 $(+ 1 + stringify!($field).len() + $crate::msg::wire::Wire::size_hint(&self.$field))*
+            fn max_size(&self) -> usize {
+                $crate::msg::wire::MAX_HEADER
+                    $(+ 1 + stringify!($field).len() + $crate::msg::wire::Wire::max_size(&self.$field))*
             }
 
             #[inline]
-            fn wire(&self, out: &mut Vec<u8>) {
+            fn wire(&self, out: &mut $crate::msg::wire::Out<'_>) {
                 let n = 0usize $(+ usize::from(message!(@present &self.$field $(, $omit)?)))*;
                 $crate::msg::wire::map(out, n);
                 $(
@@ -112,11 +113,7 @@ macro_rules! channels {
             /// channel.
             pub fn encode(&self, out: &mut Vec<u8>) -> Channel {
                 match self {
-                    $(Message::$variant(m) => {
-                        // One reservation for the whole message.
-                        out.reserve(wire::Wire::size_hint(m));
-                        wire::Wire::wire(m, out)
-                    })*
+                    $(Message::$variant(m) => wire::append(m, out),)*
                 }
                 self.channel()
             }
