@@ -312,7 +312,7 @@ impl ConditionsSink {
 
 impl Sink for ConditionsSink {
     type Error = std::convert::Infallible;
-    fn record(&mut self, _t: u64, rec: Message) -> Result<(), Self::Error> {
+    fn record(&mut self, _t: u64, rec: &Message) -> Result<(), Self::Error> {
         match rec {
             Message::SimStep(s) => {
                 for b in s
@@ -339,11 +339,11 @@ impl Sink for ConditionsSink {
                 crate::msg::PacketEvent::Loss => {
                     *self
                         .lost
-                        .entry(p.reason.unwrap_or_else(|| "unknown".into()))
+                        .entry(p.reason.clone().unwrap_or_else(|| "unknown".into()))
                         .or_insert(0) += 1;
                 }
             },
-            Message::EpisodeEnd(e) => self.ends.push(e),
+            Message::EpisodeEnd(e) => self.ends.push(e.clone()),
             _ => {}
         }
         Ok(())

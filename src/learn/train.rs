@@ -268,7 +268,7 @@ impl Trainer {
             ));
         }
         if sink.enabled() {
-            sink.record(self.t0_ns, Message::TrainEpisode(msg.clone()))?;
+            sink.record(self.t0_ns, &Message::TrainEpisode(msg.clone()))?;
         }
         Ok(msg)
     }

@@ -83,6 +83,15 @@ impl Body {
     }
 }
 
+/// The start of a record whose body is `body_len` bytes, `first` the first of them.
+fn record_head(opcode: u8, body_len: usize, first: &[u8]) -> Vec<u8> {
+    let mut r = Vec::with_capacity(9 + first.len());
+    r.push(opcode);
+    r.extend_from_slice(&(body_len as u64).to_le_bytes());
+    r.extend_from_slice(first);
+    r
+}
+
 /// A record: opcode, u64 length, body.
 fn record(opcode: u8, body: &[u8]) -> Vec<u8> {
     let mut r = Vec::with_capacity(9 + body.len());
@@ -112,7 +121,8 @@ pub struct McapWriter<W: Write> {
     out: W,
     pos: u64,
     data_crc: crc32fast::Hasher,
-    zstd_level: i32,
+    compressor: zstd::bulk::Compressor<'static>,
+    compressed: Vec<u8>,
     chunk_target: usize,
     schemas: Vec<SchemaRec>,
     channels: Vec<ChannelRec>,
@@ -142,7 +152,8 @@ impl<W: Write> McapWriter<W> {
             out,
             pos: 0,
             data_crc: crc32fast::Hasher::new(),
-            zstd_level,
+            compressor: zstd::bulk::Compressor::new(zstd_level)?,
+            compressed: Vec::new(),
             chunk_target,
             schemas: Vec::new(),
             channels: Vec::new(),
@@ -286,7 +297,13 @@ impl<W: Write> McapWriter<W> {
             .take()
             .expect("a non-empty chunk has messages");
         let uncompressed_crc = crc32fast::hash(&self.chunk);
-        let compressed = zstd::bulk::compress(&self.chunk, self.zstd_level)?;
+        // One zstd context and one output buffer for every chunk (a new context's tables and
+        // a new buffer would be fresh pages each time); the same bytes as a one-off call.
+        let mut compressed = std::mem::take(&mut self.compressed);
+        compressed.clear();
+        compressed.reserve(zstd::zstd_safe::compress_bound(self.chunk.len()));
+        self.compressor
+            .compress_to_buffer(&self.chunk, &mut compressed)?;
         let mut b = Body::default();
         b.u64(start)
             .u64(end)
@@ -294,10 +311,13 @@ impl<W: Write> McapWriter<W> {
             .u32(uncompressed_crc)
             .str("zstd")
             .u64(compressed.len() as u64);
-        b.0.extend_from_slice(&compressed);
-        let chunk_rec = record(op::CHUNK, &b.0);
+        // The record (opcode, length, body) is written in two pieces, so the compressed bytes
+        // are not copied into it.
+        let head = record_head(op::CHUNK, b.0.len() + compressed.len(), &b.0);
+        let chunk_rec_len = head.len() + compressed.len();
         let chunk_start = self.pos;
-        self.data(&chunk_rec)?;
+        self.data(&head)?;
+        self.data(&compressed)?;
         let index_start = self.pos;
         let mut offsets = BTreeMap::new();
         for (&ch, entries) in &std::mem::take(&mut self.chunk_index_entries) {
@@ -314,7 +334,7 @@ impl<W: Write> McapWriter<W> {
         ci.u64(start)
             .u64(end)
             .u64(chunk_start)
-            .u64(chunk_rec.len() as u64)
+            .u64(chunk_rec_len as u64)
             .int_map(&offsets)
             .u64(self.pos - index_start)
             .str("zstd")
@@ -322,6 +342,7 @@ impl<W: Write> McapWriter<W> {
             .u64(self.chunk.len() as u64);
         self.chunk_indexes.push(record(op::CHUNK_INDEX, &ci.0));
         self.chunk.clear();
+        self.compressed = compressed;
         Ok(())
     }
 

@@ -102,9 +102,9 @@ impl Sink for ReplaySink {
         self.substeps
     }
 
-    fn record(&mut self, t: u64, rec: Message) -> Result<(), ReplayError> {
+    fn record(&mut self, t: u64, rec: &Message) -> Result<(), ReplayError> {
         self.pipe
-            .push(t, &rec)
+            .push(t, rec)
             .map_err(|Closed| ReplayError::Stopped)
     }
 }

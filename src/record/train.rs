@@ -107,7 +107,7 @@ struct TeeSink {
 
 impl Sink for TeeSink {
     type Error = RecordError;
-    fn record(&mut self, log_time_ns: u64, rec: Message) -> Result<(), RecordError> {
+    fn record(&mut self, log_time_ns: u64, rec: &Message) -> Result<(), RecordError> {
         let mut data = Vec::new();
         let channel = rec.encode(&mut data);
         super::frame::push(&mut self.frames, channel, log_time_ns, &data);
@@ -161,7 +161,7 @@ pub fn train_to_files(
     };
     let mut blobs = log;
     if resumed_from.is_none() {
-        sink.record(0, Message::RunStart(trainer.run_start()))?;
+        sink.record(0, &Message::RunStart(trainer.run_start()))?;
     } else {
         replay_log(&blobs, &mut sink)?;
     }
@@ -195,7 +195,7 @@ pub fn train_to_files(
     // before the last rename leaves neither under its name.
     let model = trainer.model();
     let model_file = AtomicFile::written(&paths.model, &model.to_bytes())?;
-    sink.record(run.sim_duration_ns, Message::RunEnd(run.clone()))?;
+    sink.record(run.sim_duration_ns, &Message::RunEnd(run.clone()))?;
     sink.out.commit()?;
     model_file
         .rename()

@@ -40,7 +40,7 @@ struct CompareSink<I: Iterator<Item = Result<RawMessage, ReadError>>> {
 impl<I: Iterator<Item = Result<RawMessage, ReadError>>> Sink for CompareSink<I> {
     type Error = ReplayError;
 
-    fn record(&mut self, t: u64, rec: Message) -> Result<(), ReplayError> {
+    fn record(&mut self, t: u64, rec: &Message) -> Result<(), ReplayError> {
         self.data.clear();
         let ch = rec.encode(&mut self.data);
         let next = self.recorded.next();
@@ -95,7 +95,7 @@ pub fn replay_training<R: Read>(
         data: Vec::new(),
     };
     if from == 0 {
-        sink.record(0, Message::RunStart(trainer.run_start()))?;
+        sink.record(0, &Message::RunStart(trainer.run_start()))?;
     }
     let mut slots = 0u64;
     while trainer.next_episode() < end {
@@ -108,7 +108,7 @@ pub fn replay_training<R: Read>(
     // To the training's end (from episode 0 or a checkpoint): its /run/end and nothing after.
     if end == total {
         let run = trainer.run_end();
-        sink.record(run.sim_duration_ns, Message::RunEnd(run))?;
+        sink.record(run.sim_duration_ns, &Message::RunEnd(run))?;
         if let Some(extra) = sink.recorded.next() {
             let m = extra?;
             return Err(mismatch(

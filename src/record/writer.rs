@@ -175,10 +175,8 @@ impl<W: Write + Seek + Send + 'static> Sink for McapSink<W> {
         self.substeps
     }
 
-    fn record(&mut self, t: u64, rec: Message) -> Result<(), RecordError> {
-        self.pipe
-            .push(t, &rec)
-            .map_err(|Closed| self.writer_error())
+    fn record(&mut self, t: u64, rec: &Message) -> Result<(), RecordError> {
+        self.pipe.push(t, rec).map_err(|Closed| self.writer_error())
     }
 }
 
@@ -267,7 +265,7 @@ impl<S: Sink<Error = RecordError>> Sink for Stoppable<'_, S> {
     fn substeps(&self) -> bool {
         self.0.substeps()
     }
-    fn record(&mut self, log_time_ns: u64, rec: Message) -> Result<(), RecordError> {
+    fn record(&mut self, log_time_ns: u64, rec: &Message) -> Result<(), RecordError> {
         super::stop::check()?;
         self.0.record(log_time_ns, rec)
     }

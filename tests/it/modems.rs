@@ -16,9 +16,9 @@ struct Tally(PacketTally);
 
 impl Sink for Tally {
     type Error = std::convert::Infallible;
-    fn record(&mut self, _: u64, rec: Message) -> Result<(), Self::Error> {
+    fn record(&mut self, _: u64, rec: &Message) -> Result<(), Self::Error> {
         if let Message::Packet(p) = rec {
-            self.0.add(&p);
+            self.0.add(p);
         }
         Ok(())
     }

@@ -109,11 +109,16 @@ impl Fleet {
 
     /// Every vehicle as recorded (state and ground velocity).
     pub fn vehicle_msgs(&self) -> Vec<VehicleMsg> {
+        let mut out = Vec::with_capacity(self.vehicles.len());
+        self.vehicle_msgs_into(&mut out);
+        out
+    }
+
+    /// [`Fleet::vehicle_msgs`] into `out`'s buffer (what it held is dropped).
+    pub fn vehicle_msgs_into(&self, out: &mut Vec<VehicleMsg>) {
         let c = self.current_mps();
-        self.vehicles
-            .iter()
-            .map(|v| vehicle_msg(&v.state, c))
-            .collect()
+        out.clear();
+        out.extend(self.vehicles.iter().map(|v| vehicle_msg(&v.state, c)));
     }
 
     /// Integrates every vehicle over one sub-step under the held disturbance.

@@ -56,7 +56,7 @@ pub trait Sink {
     fn substeps(&self) -> bool {
         false
     }
-    fn record(&mut self, log_time_ns: u64, rec: Message) -> Result<(), Self::Error>;
+    fn record(&mut self, log_time_ns: u64, rec: &Message) -> Result<(), Self::Error>;
 }
 
 /// A sink that wants nothing (benchmarks, evaluation).
@@ -68,7 +68,7 @@ impl Sink for NullSink {
     fn enabled(&self) -> bool {
         false
     }
-    fn record(&mut self, _: u64, _: Message) -> Result<(), Self::Error> {
+    fn record(&mut self, _: u64, _: &Message) -> Result<(), Self::Error> {
         Ok(())
     }
 }
@@ -188,7 +188,7 @@ impl Sim {
     ) -> Result<RunEnd, S::Error> {
         if sink.enabled() {
             let start = self.run_start(sink.substeps(), policies.model());
-            sink.record(0, Message::RunStart(start))?;
+            sink.record(0, &Message::RunStart(start))?;
         }
         let mut acc = RunAccumulator::default();
         let mut t0_ns = 0u64;
@@ -200,7 +200,7 @@ impl Sim {
         }
         let end = acc.finish(t0_ns);
         if sink.enabled() {
-            sink.record(t0_ns, Message::RunEnd(end.clone()))?;
+            sink.record(t0_ns, &Message::RunEnd(end.clone()))?;
         }
         Ok(end)
     }

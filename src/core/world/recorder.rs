@@ -20,7 +20,7 @@ pub(super) struct At {
     pub slot: u32,
 }
 
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 pub(super) struct Recorder {
     /// Records are wanted at all.
     pub on: bool,
@@ -28,6 +28,10 @@ pub(super) struct Recorder {
     substeps: bool,
     episode: u32,
     t0_ns: u64,
+    /// The last `/sim/step`, kept so the next one is written into its buffers (a sink reads
+    /// a message and lets it go; most of a slot's record would otherwise be a dozen new
+    /// vectors). Made at the first slot of a recorded episode.
+    step_msg: Option<Box<Message>>,
 }
 
 impl Recorder {
@@ -37,11 +41,12 @@ impl Recorder {
             substeps: on && substeps,
             episode,
             t0_ns,
+            step_msg: None,
         }
     }
 
     fn put<S: Sink>(&self, sink: &mut S, t: u64, msg: Message) -> Result<(), S::Error> {
-        sink.record(self.t0_ns + t, msg)
+        sink.record(self.t0_ns + t, &msg)
     }
 
     pub fn episode_start<S: Sink>(
@@ -165,7 +170,7 @@ impl Recorder {
     /// `/sim/step` of the slot `closed_at` closes (`slot` is the slot that ends at `t_ns`);
     /// takes the open slot's commands and beliefs.
     pub fn step<S: Sink>(
-        &self,
+        &mut self,
         sink: &mut S,
         closed_at: At,
         fleet: &Fleet,
@@ -177,28 +182,32 @@ impl Recorder {
             return Ok(());
         }
         let At { t_ns: t, slot } = closed_at;
-        let sp = &closed.payoff;
-        let msg = SimStep {
-            episode: self.episode,
-            slot,
-            t_ns: t,
-            vehicles: fleet.vehicle_msgs(),
-            commands: std::mem::take(&mut open.commands),
-            disturbance: fleet.dist.forces.clone(),
-            current: fleet.dist.current,
-            beliefs: std::mem::take(&mut open.beliefs),
-            g_d: sp.g_d.clone(),
-            g_c: sp.g_c.clone(),
-            running_uuv: sp.running_uuv.clone(),
-            running_target: sp.running_target.clone(),
-            running_system: sp.running_system,
-            delta_paper_s: open.delta_paper_s,
-            target_distance_m: check.e.clone(),
-            collided: check.collided,
-            reward: closed.reward,
-            reward_guarded: closed.reward_guarded,
+        let msg = self
+            .step_msg
+            .get_or_insert_with(|| Box::new(Message::SimStep(empty_step())));
+        let Message::SimStep(m) = &mut **msg else {
+            unreachable!("step_msg holds a /sim/step")
         };
-        self.put(sink, t, Message::SimStep(msg))
+        let sp = &closed.payoff;
+        m.episode = self.episode;
+        m.slot = slot;
+        m.t_ns = t;
+        fleet.vehicle_msgs_into(&mut m.vehicles);
+        m.commands = std::mem::take(&mut open.commands);
+        refill(&mut m.disturbance, &fleet.dist.forces);
+        m.current = fleet.dist.current;
+        m.beliefs = std::mem::take(&mut open.beliefs);
+        refill(&mut m.g_d, &sp.g_d);
+        refill(&mut m.g_c, &sp.g_c);
+        refill(&mut m.running_uuv, &sp.running_uuv);
+        refill(&mut m.running_target, &sp.running_target);
+        m.running_system = sp.running_system;
+        m.delta_paper_s = open.delta_paper_s;
+        refill(&mut m.target_distance_m, &check.e);
+        m.collided = check.collided;
+        m.reward = closed.reward;
+        m.reward_guarded = closed.reward_guarded;
+        sink.record(self.t0_ns + t, msg)
     }
 
     pub fn episode_end<S: Sink>(
@@ -211,6 +220,36 @@ impl Recorder {
             return Ok(());
         }
         self.put(sink, t, Message::EpisodeEnd(end.clone()))
+    }
+}
+
+/// `dst` set to a copy of `src`, in the buffer it has.
+fn refill<T: Copy>(dst: &mut Vec<T>, src: &[T]) {
+    dst.clear();
+    dst.extend_from_slice(src);
+}
+
+/// A `/sim/step` with nothing in it yet, for [`Recorder::step`] to fill.
+fn empty_step() -> SimStep {
+    SimStep {
+        episode: 0,
+        slot: 0,
+        t_ns: 0,
+        vehicles: Vec::new(),
+        commands: Vec::new(),
+        disturbance: Vec::new(),
+        current: Default::default(),
+        beliefs: Vec::new(),
+        g_d: Vec::new(),
+        g_c: Vec::new(),
+        running_uuv: Vec::new(),
+        running_target: Vec::new(),
+        running_system: 0.0,
+        delta_paper_s: 0.0,
+        target_distance_m: Vec::new(),
+        collided: false,
+        reward: 0.0,
+        reward_guarded: false,
     }
 }
 
@@ -251,8 +290,8 @@ mod tests {
         fn substeps(&self) -> bool {
             true
         }
-        fn record(&mut self, t: u64, m: Message) -> Result<(), Self::Error> {
-            self.0.push((t, m));
+        fn record(&mut self, t: u64, m: &Message) -> Result<(), Self::Error> {
+            self.0.push((t, m.clone()));
             Ok(())
         }
     }

@@ -94,7 +94,7 @@ impl Recorder {
         cfg.run.episodes = self.episodes;
         let mut file = AtomicRecording::create(&self.path, &cfg, false)?;
         let start = Sim::new(&cfg).run_start(false, None);
-        file.sink.record(0, Message::RunStart(start))?;
+        file.sink.record(0, &Message::RunStart(start))?;
         for blob in &self.blobs {
             let msgs = crate::record::frame::blob_messages(blob)
                 .map_err(|e| RecordError::Write(std::io::Error::other(e)))?;
@@ -104,7 +104,7 @@ impl Recorder {
             }
         }
         let run_end = self.totals.finish(t_end_ns);
-        file.sink.record(t_end_ns, Message::RunEnd(run_end))?;
+        file.sink.record(t_end_ns, &Message::RunEnd(run_end))?;
         file.commit()?;
         Ok(closed)
     }
@@ -121,7 +121,7 @@ impl Sink for EnvSink<'_> {
         self.0.is_some()
     }
 
-    fn record(&mut self, log_time_ns: u64, rec: Message) -> Result<(), RecordError> {
+    fn record(&mut self, log_time_ns: u64, rec: &Message) -> Result<(), RecordError> {
         if let Some(frames) = &mut self.0 {
             let mut data = Vec::new();
             let channel = rec.encode(&mut data);
