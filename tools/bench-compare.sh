@@ -12,7 +12,8 @@
 #
 #   tools/bench-compare.sh OLD_BINARY NEW_BINARY [RUNS=7] [REPEAT=5] [EPISODES=200]
 #
-# The JSON of every run is kept in $OUT (default: a new temporary directory).
+# The JSON of every run is kept in $OUT (default: a new temporary directory). BENCH_ARGS adds
+# arguments to every `bench` (e.g. "--episodes 200"); ONLY_BENCH=1 skips the CLI part.
 set -euo pipefail
 old=${1:?usage: bench-compare.sh OLD_BINARY NEW_BINARY [RUNS] [REPEAT] [EPISODES]}
 new=${2:?usage: bench-compare.sh OLD_BINARY NEW_BINARY [RUNS] [REPEAT] [EPISODES]}
@@ -24,7 +25,8 @@ mkdir -p "$out"
 for k in $(seq 1 "$runs"); do
   for side in old new; do
     bin=$old; [ "$side" = new ] && bin=$new
-    "$bin" bench --repeat "$repeat" --json > "$out/$side-$k.json"
+    # shellcheck disable=SC2086
+    "$bin" bench --repeat "$repeat" ${BENCH_ARGS:-} --json > "$out/$side-$k.json"
   done
   echo "run $k of $runs done" >&2
 done
@@ -34,6 +36,8 @@ out, runs, bins, episodes = sys.argv[1], int(sys.argv[2]), {"old": sys.argv[3], 
 keys = [("slots_per_s_no_recording", "no recording (slots/s)"),
         ("slots_per_s_recording", "recording (slots/s)"),
         ("recording_overhead", "recording overhead (median of pairs)"),
+        ("recording_overhead_running", "of which while running"),
+        ("recording_close_s", "closing the file (ms)"),
         ("slots_per_s_replay", "replay (slots/s)"),
         ("slots_per_s_game_vs_game", "game vs game (slots/s)"),
         ("train_slots_per_s", "DQN training (slots/s)"),
@@ -41,13 +45,22 @@ keys = [("slots_per_s_no_recording", "no recording (slots/s)"),
 data = {s: [json.load(open(f"{out}/{s}-{k}.json")) for k in range(1, runs + 1)] for s in ("old", "new")}
 print(f"| figure | old | new | change |\n|---|---|---|---|")
 for key, name in keys:
+    if not all(key in d for s in data for d in data[s]):
+        if all(key in d for d in data["new"]):
+            med = statistics.median(d[key] for d in data["new"])
+            v = f"{1e3 * med:.2f}" if key.endswith("_s") else f"{100 * med:.1f} %"
+            print(f"| {name} | not in this build | {v} | |")
+        continue
     med = {s: statistics.median(d[key] for d in data[s]) for s in data}
-    fmt = (lambda v: f"{100 * v:.1f} %") if key == "recording_overhead" else (lambda v: f"{v:.0f}")
+    fmt = (lambda v: f"{100 * v:.1f} %") if key.startswith("recording_overhead") else (lambda v: f"{v:.0f}")
     print(f"| {name} | {fmt(med['old'])} | {fmt(med['new'])} | {100 * (med['new'] / med['old'] - 1):+.1f} % |")
 for fmt_ in ("rrd", "foxglove"):
     if all(fmt_ in d.get("export", {}) for d in data["new"]):
         med = statistics.median(d["export"][fmt_]["of_record_speed"] for d in data["new"])
         print(f"| new's bench: export ({fmt_}) over recording speed | | {100 * med:.1f} % | |")
+
+if os.environ.get("ONLY_BENCH") == "1":
+    sys.exit(0)
 
 def timed(cmd):
     """Wall seconds and the process's own peak resident memory (MB), or None if it failed."""

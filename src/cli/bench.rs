@@ -92,6 +92,11 @@ struct SimFigures {
     bare_rate: f64,
     rec_rate: f64,
     overhead: f64,
+    /// The overhead while the run goes (up to its last message), without closing the file.
+    running_overhead: f64,
+    /// Seconds from the last message to the finished file: the writer's last chunk (up to
+    /// 1 MiB to compress) and the summary, a cost per file that a longer run spreads thinner.
+    close_s: f64,
     bytes: usize,
     replay_rate: f64,
     exact_s: f64,
@@ -113,6 +118,7 @@ fn sim_figures(cfg: &crate::config::Config, repeat: u32) -> Result<SimFigures> {
     // Bare and recorded runs alternate, and each pair gives one overhead ratio, so slow spells
     // of a shared machine hit both sides of a pair; the medians are reported.
     let (mut bare_s, mut rec_s, mut ratios) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut running, mut close_s) = (Vec::new(), Vec::new());
     let mut bytes = 0usize;
     for _ in 0..repeat {
         let bare = timed(|| {
@@ -120,20 +126,28 @@ fn sim_figures(cfg: &crate::config::Config, repeat: u32) -> Result<SimFigures> {
                 .expect("NullSink never fails");
             Ok(())
         })?;
+        let mut close = 0.0;
         let recorded = timed(|| {
             let mut sink = McapSink::new(Cursor::new(Vec::new()), cfg, false)?;
             sim.run(&mut sink, |_| {})?;
-            bytes = sink.finish()?.into_inner().len();
+            close = timed(|| {
+                bytes = sink.finish()?.into_inner().len();
+                Ok(())
+            })?;
             Ok(())
         })
         .context("recording into memory failed")?;
         bare_s.push(bare);
         rec_s.push(recorded);
         ratios.push(recorded / bare - 1.0);
+        running.push((recorded - close) / bare - 1.0);
+        close_s.push(close);
     }
     let bare = median(bare_s);
     let recorded = median(rec_s);
     let overhead = median(ratios);
+    let running_overhead = median(running);
+    let close_s = median(close_s);
     let replay_rate = replay_rate(cfg, slots, repeat)?;
     let (exact_s, rk4_s, game_rate) = game_figures(cfg, repeat)?;
     let exports = export_figures(cfg, slots, repeat)?;
@@ -143,6 +157,8 @@ fn sim_figures(cfg: &crate::config::Config, repeat: u32) -> Result<SimFigures> {
         bare_rate: slots as f64 / bare,
         rec_rate: slots as f64 / recorded,
         overhead,
+        running_overhead,
+        close_s,
         bytes,
         replay_rate,
         exact_s,
@@ -232,6 +248,8 @@ impl SimFigures {
             "slots_per_s_no_recording": self.bare_rate,
             "slots_per_s_recording": self.rec_rate,
             "recording_overhead": self.overhead,
+            "recording_overhead_running": self.running_overhead,
+            "recording_close_s": self.close_s,
             "slots_per_s_replay": self.replay_rate,
             "riccati_exact_solve_s": self.exact_s,
             "riccati_rk4_solve_s": self.rk4_s,
@@ -255,7 +273,12 @@ impl SimFigures {
             self.rec_rate,
             self.bytes
         )?;
-        outln!("recording costs {:.1} %", self.overhead * 100.0)?;
+        outln!(
+            "recording costs {:.1} % ({:.1} % while running, {:.1} ms to close the file)",
+            self.overhead * 100.0,
+            self.running_overhead * 100.0,
+            self.close_s * 1e3
+        )?;
         outln!("replay verifies: {:>12.0} slots/s", self.replay_rate)?;
         outln!(
             "Riccati solve (M = 3, H = {} s): exact {:.2} us, RK4 step {} s {:.2} ms",

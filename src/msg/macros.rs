@@ -94,8 +94,9 @@ macro_rules! channels {
         /// The JSON Schema text of each channel, in [`CHANNELS`] order, embedded at build time.
         pub const SCHEMAS: &[&str] = &[$(include_str!(concat!("../schemas/", $file)),)*];
 
-        /// One message handed to a sink (`core::world::Sink`), by value (a sink may keep it,
-        /// e.g. to encode it on another thread): one variant per recorded channel.
+        /// One message handed to a sink (`core::world::Sink`), by reference (the recorder
+        /// writes the next `/sim/step` into the same buffers; a sink that keeps one clones
+        /// it): one variant per recorded channel.
         #[derive(Debug, Clone, PartialEq)]
         pub enum Message {
             $($(#[$doc])* $variant($ty),)*

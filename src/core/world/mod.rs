@@ -56,6 +56,8 @@ pub trait Sink {
     fn substeps(&self) -> bool {
         false
     }
+    /// Takes one record. It is lent, not given: the recorder fills the next `/sim/step` into
+    /// the same buffers, so a sink that keeps a message clones it.
     fn record(&mut self, log_time_ns: u64, rec: &Message) -> Result<(), Self::Error>;
 }
 
