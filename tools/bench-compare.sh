@@ -52,7 +52,8 @@ for key, name in keys:
             print(f"| {name} | not in this build | {v} | |")
         continue
     med = {s: statistics.median(d[key] for d in data[s]) for s in data}
-    fmt = (lambda v: f"{100 * v:.1f} %") if key.startswith("recording_overhead") else (lambda v: f"{v:.0f}")
+    fmt = ((lambda v: f"{100 * v:.1f} %") if key.startswith("recording_overhead")
+           else (lambda v: f"{1e3 * v:.2f}") if key.endswith("_s") else (lambda v: f"{v:.0f}"))
     print(f"| {name} | {fmt(med['old'])} | {fmt(med['new'])} | {100 * (med['new'] / med['old'] - 1):+.1f} % |")
 for fmt_ in ("rrd", "foxglove"):
     if all(fmt_ in d.get("export", {}) for d in data["new"]):

@@ -15,9 +15,18 @@ pub trait Wire {
     fn wire(&self, out: &mut Out<'_>);
 
     /// At least as many bytes as the encoding takes (every header at its widest), so a
-    /// message is written after one reservation and no value checks for room;
-    /// O(elements), which the compiler folds to a multiplication for elements of one size.
+    /// message is written after one reservation (each write still checked against it: a
+    /// bound too small panics); O(elements), which the compiler folds to a multiplication
+    /// for elements of one size.
     fn max_size(&self) -> usize;
+
+    /// Writes `key` (a map key's bytes) and then the value: a fixed-size value overrides it
+    /// to check for room once for both.
+    #[inline(always)]
+    fn wire_field<const N: usize>(&self, key: &[u8; N], out: &mut Out<'_>) {
+        out.put(*key);
+        self.wire(out);
+    }
 
     /// The encoding alone.
     fn to_wire(&self) -> Vec<u8> {
@@ -73,6 +82,14 @@ impl Out<'_> {
             d.write(b);
         }
         self.at += bytes.len();
+    }
+
+    /// The next `n` bytes, to write them all (one check for room).
+    #[inline(always)]
+    pub fn take(&mut self, n: usize) -> &mut [MaybeUninit<u8>] {
+        let at = self.at;
+        self.at += n;
+        &mut self.buf[at..at + n]
     }
 
     /// Writes one byte.
@@ -194,6 +211,18 @@ impl Wire for f64 {
         let b = self.to_bits().to_be_bytes();
         out.put([0xcb, b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7]]);
     }
+    #[inline(always)]
+    fn wire_field<const N: usize>(&self, key: &[u8; N], out: &mut Out<'_>) {
+        let dst = out.take(N + 9);
+        let (k, v) = dst.split_at_mut(N);
+        for (d, &b) in k.iter_mut().zip(key) {
+            d.write(b);
+        }
+        v[0].write(0xcb);
+        for (d, b) in v[1..].iter_mut().zip(self.to_bits().to_be_bytes()) {
+            d.write(b);
+        }
+    }
 }
 
 impl Wire for f32 {
@@ -268,6 +297,16 @@ impl<T: Wire> Wire for Option<T> {
             None => out.byte(0xc0),
         }
     }
+    #[inline(always)]
+    fn wire_field<const N: usize>(&self, key: &[u8; N], out: &mut Out<'_>) {
+        match self {
+            Some(v) => v.wire_field(key, out),
+            None => {
+                out.put(*key);
+                out.byte(0xc0);
+            }
+        }
+    }
 }
 
 impl<T: Wire> Wire for [T] {
@@ -312,7 +351,10 @@ macro_rules! names {
             }
             #[inline]
             fn wire(&self, out: &mut Out<'_>) {
-                str(out, match self { $(<$ty>::$variant => $name,)* });
+                // Each name as a constant fixstr, one fixed-size copy.
+                match self {
+                    $(<$ty>::$variant => out.put(const { key_bytes::<{ $name.len() + 1 }>($name) }),)*
+                }
             }
         }
     };
@@ -331,8 +373,7 @@ names!(ObservationKind { DelayAware => "delay_aware", Baseline => "baseline" });
 macro_rules! field {
     ($out:expr, $name:expr, $value:expr) => {{
         const K: [u8; $name.len() + 1] = $crate::msg::wire::key_bytes::<{ $name.len() + 1 }>($name);
-        $out.put(K);
-        $crate::msg::wire::Wire::wire($value, $out);
+        $crate::msg::wire::Wire::wire_field($value, &K, $out);
     }};
 }
 pub(crate) use field;
