@@ -48,12 +48,12 @@ for key, name in keys:
     if not all(key in d for s in data for d in data[s]):
         if all(key in d for d in data["new"]):
             med = statistics.median(d[key] for d in data["new"])
-            v = f"{1e3 * med:.2f}" if key.endswith("_s") else f"{100 * med:.1f} %"
+            v = f"{1e3 * med:.2f}" if key == "recording_close_s" else f"{100 * med:.1f} %"
             print(f"| {name} | not in this build | {v} | |")
         continue
     med = {s: statistics.median(d[key] for d in data[s]) for s in data}
     fmt = ((lambda v: f"{100 * v:.1f} %") if key.startswith("recording_overhead")
-           else (lambda v: f"{1e3 * v:.2f}") if key.endswith("_s") else (lambda v: f"{v:.0f}"))
+           else (lambda v: f"{1e3 * v:.2f}") if key == "recording_close_s" else (lambda v: f"{v:.0f}"))
     print(f"| {name} | {fmt(med['old'])} | {fmt(med['new'])} | {100 * (med['new'] / med['old'] - 1):+.1f} % |")
 for fmt_ in ("rrd", "foxglove"):
     if all(fmt_ in d.get("export", {}) for d in data["new"]):

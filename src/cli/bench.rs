@@ -94,8 +94,9 @@ struct SimFigures {
     overhead: f64,
     /// The overhead while the run goes (up to its last message), without closing the file.
     running_overhead: f64,
-    /// Seconds from the last message to the finished file: the writer's last chunk (up to
-    /// 1 MiB to compress) and the summary, a cost per file that a longer run spreads thinner.
+    /// Seconds from the last message to the finished file: the writer catching up on what
+    /// it was handed (up to 8 batches of 256 KiB wait in the pipe), its last chunk (up to
+    /// 1 MiB to compress) and the summary; a cost per file that a longer run spreads thinner.
     close_s: f64,
     bytes: usize,
     replay_rate: f64,

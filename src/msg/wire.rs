@@ -51,6 +51,7 @@ pub fn append<T: Wire + ?Sized>(v: &T, vec: &mut Vec<u8>) {
     };
     v.wire(&mut out);
     let written = out.at;
+    assert!(written <= max, "an encoding passed its bound");
     // SAFETY: `Out` writes only at its cursor, every byte it passes, so the first `written`
     // bytes of the spare capacity are initialised (a bound too small panics, at the slice
     // index, before anything is written past it).
@@ -84,12 +85,15 @@ impl Out<'_> {
         self.at += bytes.len();
     }
 
-    /// The next `n` bytes, to write them all (one check for room).
+    /// The next `n` bytes, passed at once (one check for room): the caller must write every
+    /// one of them, which is why this is private to the module (`append` counts them as
+    /// written).
     #[inline(always)]
-    pub fn take(&mut self, n: usize) -> &mut [MaybeUninit<u8>] {
+    fn take(&mut self, n: usize) -> &mut [MaybeUninit<u8>] {
         let at = self.at;
-        self.at += n;
-        &mut self.buf[at..at + n]
+        let dst = &mut self.buf[at..at + n];
+        self.at = at + n;
+        dst
     }
 
     /// Writes one byte.
@@ -123,8 +127,8 @@ impl Omittable for f64 {
     }
 }
 
-/// A map key (every key is under 32 bytes) as msgpack: fixstr header and bytes, made at
-/// compile time so writing it is one fixed-size copy.
+/// A map key or an enum's name (every one is under 32 bytes) as msgpack: fixstr header and
+/// bytes, made at compile time so writing it is one fixed-size copy.
 pub const fn key_bytes<const N: usize>(s: &str) -> [u8; N] {
     let b = s.as_bytes();
     assert!(b.len() + 1 == N && b.len() < 32, "a fixstr key");
@@ -347,7 +351,7 @@ macro_rules! names {
     ($ty:ty { $($variant:ident => $name:literal),* $(,)? }) => {
         impl Wire for $ty {
             fn max_size(&self) -> usize {
-                1 + [$($name.len()),*][*self as usize]
+                match self { $(<$ty>::$variant => 1 + $name.len(),)* }
             }
             #[inline]
             fn wire(&self, out: &mut Out<'_>) {

@@ -448,6 +448,22 @@ mod tests {
         w.finish().unwrap()
     }
 
+    /// The one zstd context the writer keeps for every chunk gives each chunk the bytes a
+    /// fresh one-off call gives it.
+    #[test]
+    fn every_chunk_is_what_a_fresh_zstd_call_makes_of_it() {
+        let bytes = sample(1000, 8 * 1024);
+        let summary = mcap::Summary::read(&bytes).unwrap().expect("a summary");
+        assert!(summary.chunk_indexes.len() > 5, "several chunks");
+        for ci in &summary.chunk_indexes {
+            let end = (ci.chunk_start_offset + ci.chunk_length) as usize;
+            let compressed = &bytes[end - ci.compressed_size as usize..end];
+            let records = zstd::bulk::decompress(compressed, ci.uncompressed_size as usize)
+                .expect("the chunk decompresses");
+            assert_eq!(compressed, zstd::bulk::compress(&records, 1).unwrap());
+        }
+    }
+
     #[test]
     fn the_mcap_crate_reads_it_with_every_crc_checked() {
         let bytes = sample(1000, 8 * 1024);

@@ -29,8 +29,8 @@ pub(super) struct Recorder {
     episode: u32,
     t0_ns: u64,
     /// The last `/sim/step`, kept so the next one is written into its buffers (a sink reads
-    /// a message and lets it go; most of a slot's record would otherwise be a dozen new
-    /// vectors). Made at the first slot of a recorded episode.
+    /// a message and lets it go; seven of its vectors would otherwise be new every slot).
+    /// Made at the first slot of a recorded episode.
     step_msg: Option<Box<Message>>,
 }
 
@@ -189,24 +189,45 @@ impl Recorder {
             unreachable!("step_msg holds a /sim/step")
         };
         let sp = &closed.payoff;
-        m.episode = self.episode;
-        m.slot = slot;
-        m.t_ns = t;
-        fleet.vehicle_msgs_into(&mut m.vehicles);
-        m.commands = std::mem::take(&mut open.commands);
-        refill(&mut m.disturbance, &fleet.dist.forces);
-        m.current = fleet.dist.current;
-        m.beliefs = std::mem::take(&mut open.beliefs);
-        refill(&mut m.g_d, &sp.g_d);
-        refill(&mut m.g_c, &sp.g_c);
-        refill(&mut m.running_uuv, &sp.running_uuv);
-        refill(&mut m.running_target, &sp.running_target);
-        m.running_system = sp.running_system;
-        m.delta_paper_s = open.delta_paper_s;
-        refill(&mut m.target_distance_m, &check.e);
-        m.collided = check.collided;
-        m.reward = closed.reward;
-        m.reward_guarded = closed.reward_guarded;
+        // Every field by name, so a field added to the message cannot be left stale.
+        let SimStep {
+            episode,
+            slot: slot_field,
+            t_ns,
+            vehicles,
+            commands,
+            disturbance,
+            current,
+            beliefs,
+            g_d,
+            g_c,
+            running_uuv,
+            running_target,
+            running_system,
+            delta_paper_s,
+            target_distance_m,
+            collided,
+            reward,
+            reward_guarded,
+        } = m;
+        *episode = self.episode;
+        *slot_field = slot;
+        *t_ns = t;
+        fleet.vehicle_msgs_into(vehicles);
+        *commands = std::mem::take(&mut open.commands);
+        refill(disturbance, &fleet.dist.forces);
+        *current = fleet.dist.current;
+        *beliefs = std::mem::take(&mut open.beliefs);
+        refill(g_d, &sp.g_d);
+        refill(g_c, &sp.g_c);
+        refill(running_uuv, &sp.running_uuv);
+        refill(running_target, &sp.running_target);
+        *running_system = sp.running_system;
+        *delta_paper_s = open.delta_paper_s;
+        refill(target_distance_m, &check.e);
+        *collided = check.collided;
+        *reward = closed.reward;
+        *reward_guarded = closed.reward_guarded;
         sink.record(self.t0_ns + t, msg)
     }
 
