@@ -209,7 +209,7 @@ message! {
 
 message! {
     /// `/sim/step`: one decision slot, recorded at its end.
-    #[derive(Debug, Clone, PartialEq)]
+    #[derive(Debug, Clone, PartialEq, Default)]
     pub struct SimStep {
         pub episode: u32,
         pub slot: u32,

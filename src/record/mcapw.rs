@@ -94,11 +94,7 @@ fn record_head(opcode: u8, body_len: usize, first: &[u8]) -> Vec<u8> {
 
 /// A record: opcode, u64 length, body.
 fn record(opcode: u8, body: &[u8]) -> Vec<u8> {
-    let mut r = Vec::with_capacity(9 + body.len());
-    r.push(opcode);
-    r.extend_from_slice(&(body.len() as u64).to_le_bytes());
-    r.extend_from_slice(body);
-    r
+    record_head(opcode, body.len(), body)
 }
 
 struct SchemaRec {

@@ -184,7 +184,7 @@ impl Recorder {
         let At { t_ns: t, slot } = closed_at;
         let msg = self
             .step_msg
-            .get_or_insert_with(|| Box::new(Message::SimStep(empty_step())));
+            .get_or_insert_with(|| Box::new(Message::SimStep(SimStep::default())));
         let Message::SimStep(m) = &mut **msg else {
             unreachable!("step_msg holds a /sim/step")
         };
@@ -248,30 +248,6 @@ impl Recorder {
 fn refill<T: Copy>(dst: &mut Vec<T>, src: &[T]) {
     dst.clear();
     dst.extend_from_slice(src);
-}
-
-/// A `/sim/step` with nothing in it yet, for [`Recorder::step`] to fill.
-fn empty_step() -> SimStep {
-    SimStep {
-        episode: 0,
-        slot: 0,
-        t_ns: 0,
-        vehicles: Vec::new(),
-        commands: Vec::new(),
-        disturbance: Vec::new(),
-        current: Default::default(),
-        beliefs: Vec::new(),
-        g_d: Vec::new(),
-        g_c: Vec::new(),
-        running_uuv: Vec::new(),
-        running_target: Vec::new(),
-        running_system: 0.0,
-        delta_paper_s: 0.0,
-        target_distance_m: Vec::new(),
-        collided: false,
-        reward: 0.0,
-        reward_guarded: false,
-    }
 }
 
 /// The `/acoustic/packet` of a reception that ended at `t`.
