@@ -92,11 +92,50 @@ pub const STATE_FIELDS: [&str; 6] = ["x_m", "y_m", "psi_rad", "u_mps", "v_mps", 
 /// node order, then the target), as f32. No agent observes it (each sees its beliefs); it is
 /// the global state a centralised critic (MAPPO's, QMIX's mixer outside uwhunt) may take.
 pub fn true_state(at: &SlotResult) -> Vec<f32> {
-    at.true_states()
+    let mut out = vec![0.0; at.true_states().len() * STATE_FIELDS.len()];
+    write_true_state(at, &mut out);
+    out
+}
+
+/// [`true_state`] into `out`, of its length.
+fn write_true_state(at: &SlotResult, out: &mut [f32]) {
+    for (v, o) in at
+        .true_states()
         .iter()
-        .flat_map(|v| [v.x_m, v.y_m, v.psi_rad, v.u_mps, v.v_mps, v.r_radps])
-        .map(|x| x as f32)
-        .collect()
+        .zip(out.chunks_exact_mut(STATE_FIELDS.len()))
+    {
+        let fields = [v.x_m, v.y_m, v.psi_rad, v.u_mps, v.v_mps, v.r_radps];
+        for (o, x) in o.iter_mut().zip(fields) {
+            *o = x as f32;
+        }
+    }
+}
+
+/// The actions of one step: discrete (one per agent) or continuous (acceleration, turn).
+#[derive(Debug, Clone, Copy)]
+pub enum Actions<'a> {
+    Discrete(&'a [usize]),
+    Continuous(&'a [[f64; 2]]),
+}
+
+/// Where [`Env::step_into`] writes a step: every agent's observation one after another
+/// (agents x [`Env::observation_len`]), each agent's reward ([`Env::num_agents`]) and the true
+/// state ([`Env::state_len`]).
+pub struct StepInto<'a> {
+    pub observations: &'a mut [f32],
+    pub rewards: &'a mut [f64],
+    pub state: &'a mut [f32],
+}
+
+/// How a step [`Env::step_into`] wrote ended.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Ended {
+    /// Ended by capture, escape or collision.
+    pub terminated: bool,
+    /// Ended by the slot limit (`scenario.max_slots`).
+    pub truncated: bool,
+    /// The episode's end, when it ended.
+    pub end: Option<EpisodeEnd>,
 }
 
 /// The running episode: its state, the target's policy and the episode's `policy` stream.
@@ -120,6 +159,10 @@ pub struct Env {
     recording: Option<Recorder>,
     /// The recording is finished (its file in place) with this many episodes: no more.
     recording_done: Option<u32>,
+    /// The agents' commands of a step, reused from step to step.
+    raw: Vec<Command>,
+    /// One agent's observation, reused.
+    observation: Vec<f32>,
 }
 
 impl Env {
@@ -163,6 +206,8 @@ impl Env {
             running: None,
             recording,
             recording_done: None,
+            raw: Vec::new(),
+            observation: Vec::new(),
         })
     }
 
@@ -269,31 +314,87 @@ impl Env {
     /// negative of the hunters' team reward) and whether the episode ended. A refused step
     /// changes nothing.
     pub fn step(&mut self, actions: &[usize]) -> Result<EnvStep, EnvError> {
-        self.check_actions(ExternalActions::Discrete, actions.len())?;
-        if let Some((uuv, &action)) = actions.iter().enumerate().find(|(_, a)| **a >= NUM_ACTIONS) {
-            return Err(EnvError::Action { uuv, action });
-        }
-        let sim = &self.sim;
-        let raw = (actions.iter().enumerate())
-            .map(|(i, &a)| action_command(a, sim.params(i)))
-            .collect();
-        self.step_commands(raw)
+        self.step_owned(Actions::Discrete(actions))
     }
 
     /// [`Env::step`] with continuous actions (`policy.external_actions = "continuous"`):
     /// `actions[i]` is agent i's (acceleration, turn), each in [-1, 1] (refused outside it, and
     /// when not finite), as [`continuous_command`] maps them.
     pub fn step_continuous(&mut self, actions: &[[f64; 2]]) -> Result<EnvStep, EnvError> {
-        self.check_actions(ExternalActions::Continuous, actions.len())?;
-        let outside = |a: &[f64; 2]| a.iter().any(|x| !(-1.0..=1.0).contains(x));
-        if let Some((uuv, &action)) = actions.iter().enumerate().find(|(_, a)| outside(a)) {
-            return Err(EnvError::ContinuousAction { uuv, action });
-        }
+        self.step_owned(Actions::Continuous(actions))
+    }
+
+    /// [`Env::step_into`] into new arrays.
+    fn step_owned(&mut self, actions: Actions<'_>) -> Result<EnvStep, EnvError> {
+        let (agents, n) = (self.num_agents(), self.observation_len());
+        let mut observations = vec![0.0; agents * n];
+        let mut rewards = vec![0.0; agents];
+        let mut state = vec![0.0; self.state_len()];
+        let ended = self.step_into(
+            actions,
+            StepInto {
+                observations: &mut observations,
+                rewards: &mut rewards,
+                state: &mut state,
+            },
+        )?;
+        Ok(EnvStep {
+            observations: observations.chunks(n.max(1)).map(<[f32]>::to_vec).collect(),
+            rewards,
+            terminated: ended.terminated,
+            truncated: ended.truncated,
+            end: ended.end,
+            state,
+        })
+    }
+
+    /// The length of the true state ([`true_state`]): [`STATE_FIELDS`] of every vehicle.
+    pub fn state_len(&self) -> usize {
+        self.sim.num_nodes * STATE_FIELDS.len()
+    }
+
+    /// [`Env::step`] or [`Env::step_continuous`] (by the actions' kind) into the caller's
+    /// arrays, which must have [`StepInto`]'s lengths: what [`crate::experiment::vector`] steps
+    /// its worlds with. Besides its reused buffers, a step allocates only what the core does.
+    /// A refused step (a wrong count or kind, an action out of range) changes nothing.
+    pub fn step_into(
+        &mut self,
+        actions: Actions<'_>,
+        out: StepInto<'_>,
+    ) -> Result<Ended, EnvError> {
+        let mut raw = std::mem::take(&mut self.raw);
+        raw.clear();
+        let checked = self.commands(actions, &mut raw);
+        let result = checked.and_then(|()| self.step_commands(&mut raw, out));
+        self.raw = raw;
+        result
+    }
+
+    /// The agents' commands of checked `actions`, into `raw`.
+    fn commands(&self, actions: Actions<'_>, raw: &mut Vec<Command>) -> Result<(), EnvError> {
         let sim = &self.sim;
-        let raw = (actions.iter().enumerate())
-            .map(|(i, &a)| continuous_command(a, sim.params(i)))
-            .collect();
-        self.step_commands(raw)
+        match actions {
+            Actions::Discrete(actions) => {
+                self.check_actions(ExternalActions::Discrete, actions.len())?;
+                if let Some((uuv, &action)) =
+                    actions.iter().enumerate().find(|(_, a)| **a >= NUM_ACTIONS)
+                {
+                    return Err(EnvError::Action { uuv, action });
+                }
+                let command = |(i, &a): (usize, &usize)| action_command(a, sim.params(i));
+                raw.extend(actions.iter().enumerate().map(command));
+            }
+            Actions::Continuous(actions) => {
+                self.check_actions(ExternalActions::Continuous, actions.len())?;
+                let outside = |a: &[f64; 2]| a.iter().any(|x| !(-1.0..=1.0).contains(x));
+                if let Some((uuv, &action)) = actions.iter().enumerate().find(|(_, a)| outside(a)) {
+                    return Err(EnvError::ContinuousAction { uuv, action });
+                }
+                let command = |(i, &a): (usize, &[f64; 2])| continuous_command(a, sim.params(i));
+                raw.extend(actions.iter().enumerate().map(command));
+            }
+        }
+        Ok(())
     }
 
     /// Refuses the other action space's actions and a wrong count of them.
@@ -310,7 +411,11 @@ impl Env {
     }
 
     /// One decision slot with the agents' commands (the UUVs', then an external target's).
-    fn step_commands(&mut self, mut raw: Vec<Command>) -> Result<EnvStep, EnvError> {
+    fn step_commands(
+        &mut self,
+        raw: &mut Vec<Command>,
+        out: StepInto<'_>,
+    ) -> Result<Ended, EnvError> {
         let sim = &self.sim;
         let m = sim.num_uuvs;
         let external_target = self.cfg.policy.target == TargetPolicyKind::External;
@@ -332,38 +437,40 @@ impl Env {
                 }
                 run.target.after_decisions();
             }
-            run.episode.act(sim, &raw);
+            run.episode.act(sim, raw);
             run.at = run.episode.step(sim, &mut sink)?;
         }
         let at = &run.at;
-        let terminal = at.end.is_some();
-        let mut rewards = match &at.closed {
+        let end = at.end.clone();
+        let terminal = end.is_some();
+        let rewards = &mut out.rewards[..agents];
+        match &at.closed {
             Some(c) => {
                 if !external_target {
                     run.target.reward(c.reward, terminal);
                 }
-                c.uuv_rewards.clone().unwrap_or_else(|| vec![c.reward; m])
+                match &c.uuv_rewards {
+                    Some(own) => rewards[..m].copy_from_slice(own),
+                    None => rewards[..m].fill(c.reward),
+                }
+                if external_target {
+                    rewards[m] = -c.reward;
+                }
             }
-            None => vec![0.0; m],
-        };
-        if external_target {
-            rewards.push(at.closed.as_ref().map_or(0.0, |c| -c.reward));
+            None => rewards.fill(0.0),
         }
-        let end = at.end.clone();
-        let observations = observations(&self.sim, &self.scale, at, agents);
-        let state = true_state(at);
+        let scratch = &mut self.observation;
+        write_observations(&self.sim, &self.scale, at, scratch, out.observations);
+        write_true_state(at, out.state);
         if let Some(e) = &end {
             self.t0_ns += e.t_ns;
             self.running = None;
             self.recorded(e)?;
         }
-        Ok(EnvStep {
-            observations,
-            rewards,
+        Ok(Ended {
             terminated: end.as_ref().is_some_and(|e| e.outcome != Outcome::Timeout),
             truncated: end.as_ref().is_some_and(|e| e.outcome == Outcome::Timeout),
             end,
-            state,
         })
     }
 }
@@ -422,6 +529,22 @@ fn observations(sim: &Sim, scale: &ObsScale, at: &SlotResult, agents: usize) -> 
             v
         })
         .collect()
+}
+
+/// [`observations`] one after another into `out` (its length: a whole number of them),
+/// through `scratch`.
+fn write_observations(
+    sim: &Sim,
+    scale: &ObsScale,
+    at: &SlotResult,
+    scratch: &mut Vec<f32>,
+    out: &mut [f32],
+) {
+    let n = observation_len(scale.kind, sim.num_uuvs);
+    for (i, o) in out.chunks_exact_mut(n).enumerate() {
+        observe(&at.observation(i), scale, scratch);
+        o.copy_from_slice(scratch);
+    }
 }
 
 #[cfg(test)]

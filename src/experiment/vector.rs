@@ -19,7 +19,7 @@
 //! - A refused step (a wrong count, an action out of range) changes nothing: every action is
 //!   checked before any world moves.
 
-use super::env::{Env, EnvError, EnvStep};
+use super::env::{Env, EnvError, StepInto};
 use crate::config::{Config, ExternalActions, TargetPolicyKind};
 use crate::learn::dqn::NUM_ACTIONS;
 use crate::msg::Outcome;
@@ -62,12 +62,8 @@ pub enum VecError {
     },
 }
 
-/// The actions of one step: discrete (one per UUV) or continuous (acceleration, turn).
-#[derive(Debug, Clone, Copy)]
-pub enum Actions<'a> {
-    Discrete(&'a [usize]),
-    Continuous(&'a [[f64; 2]]),
-}
+/// The actions of one step (one per UUV, env-major): [`Env`]'s kinds.
+pub use super::env::Actions;
 
 /// When an env whose episode ended starts its next one (Gymnasium's `AutoresetMode`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -438,16 +434,19 @@ impl<'a> Block<'a> {
                 self.outcomes[i] = None;
                 continue;
             }
-            let s: EnvStep = match actions {
-                Actions::Discrete(a) => env.step(&a[k * m..(k + 1) * m]),
-                Actions::Continuous(a) => env.step_continuous(&a[k * m..(k + 1) * m]),
-            }
-            .map_err(at)?;
-            flatten(&s.observations, o);
-            w.copy_from_slice(&s.state);
-            self.uuv_rewards[i * m..(i + 1) * m].copy_from_slice(&s.rewards[..m]);
+            let mine = match actions {
+                Actions::Discrete(a) => Actions::Discrete(&a[k * m..(k + 1) * m]),
+                Actions::Continuous(a) => Actions::Continuous(&a[k * m..(k + 1) * m]),
+            };
+            let own = &mut self.uuv_rewards[i * m..(i + 1) * m];
+            let into = StepInto {
+                observations: o,
+                rewards: own,
+                state: w,
+            };
+            let s = env.step_into(mine, into).map_err(at)?;
             let mut sum = 0.0;
-            for r in &s.rewards[..m] {
+            for r in own.iter() {
                 sum += r;
             }
             self.rewards[i] = sum / m as f64;
