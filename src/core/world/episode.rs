@@ -18,13 +18,13 @@ use super::network::Network;
 use super::outcome;
 use super::recorder::{At, Recorder};
 use super::score::{Closed, OpenSlot, Score};
+use super::slot::SlotResult;
 use super::{Sim, Sink};
 use crate::config::DelayModel;
 use crate::core::acoustics;
-use crate::core::policy::{Diagnostics, NodeView, Observation, Policy};
+use crate::core::policy::{Diagnostics, NodeView, Policy};
 use crate::core::rng::Stream;
 use crate::core::sched::{Kind, Ranked, Scheduler};
-use crate::core::vehicle::VehicleState;
 use crate::msg::{BeliefMsg, Command, EpisodeEnd};
 
 /// The events of an episode, with what each acts on.
@@ -54,54 +54,6 @@ impl Ranked for Event {
     }
 }
 
-/// What one slot boundary gives back.
-#[derive(Debug, Clone, PartialEq)]
-pub struct SlotResult {
-    /// The slot that starts here (or would have: the number of slots when the episode ends).
-    pub slot: u32,
-    /// The boundary's episode time.
-    pub t_ns: u64,
-    /// The slot that ends here, with its reward (none at slot 0).
-    pub closed: Option<Closed>,
-    /// The episode ended at this boundary.
-    pub end: Option<EpisodeEnd>,
-    num_uuvs: usize,
-    /// Every node's own true state.
-    own: Vec<VehicleState>,
-    /// views[node * n + j]: what `node` knows of node j (its own entry the truth).
-    views: Vec<NodeView>,
-}
-
-impl SlotResult {
-    /// Asks for the states and views ([`crate::core::prefetch`]).
-    pub fn prefetch(&self) {
-        crate::core::prefetch::slice(&self.own);
-        crate::core::prefetch::slice(&self.views);
-    }
-
-    /// Nodes that observe at this boundary (and decide, unless the episode ended here).
-    pub fn num_nodes(&self) -> usize {
-        self.own.len()
-    }
-
-    /// Every node's true state at this boundary (the UUVs, then the target): what no node
-    /// observes, for a centralised critic outside the world.
-    pub fn true_states(&self) -> &[VehicleState] {
-        &self.own
-    }
-
-    /// What `node` (UUVs 0..M, the target M) decides from.
-    pub fn observation(&self, node: usize) -> Observation<'_> {
-        let n = self.own.len();
-        Observation {
-            node,
-            num_uuvs: self.num_uuvs,
-            own: &self.own[node],
-            views: &self.views[node * n..(node + 1) * n],
-        }
-    }
-}
-
 /// One episode of the world. Built by [`Episode::begin`], then `step`, `act`, `step`, ...
 /// until a [`SlotResult`] carries the end. It holds the episode's state only: every call
 /// takes the [`Sim`] (the run's constants) it began with, so an episode is a plain value its
@@ -117,6 +69,21 @@ pub struct Episode {
     /// The boundary waiting for its commands: (time, slot, the paper's delta, the beliefs).
     pending: Option<Pending>,
     ended: bool,
+    /// Buffers a slot reuses (their contents are a slot's only).
+    scratch: Scratch,
+}
+
+/// The buffers a slot fills and reads, kept from slot to slot so a slot allocates less. What
+/// they hold is written before it is read, at every use.
+#[derive(Debug, Default)]
+struct Scratch {
+    /// The true views at an instant ([`Fleet::true_views_into`]).
+    truth: Vec<NodeView>,
+    /// Every vehicle's position at a boundary.
+    positions: Vec<[f64; 2]>,
+    /// The UUVs' positions and velocities for the paper's delta.
+    uuv_pos: Vec<[f64; 2]>,
+    uuv_vel: Vec<[f64; 2]>,
 }
 
 #[derive(Debug)]
@@ -165,6 +132,7 @@ impl Episode {
             open: OpenSlot::default(),
             pending: None,
             ended: false,
+            scratch: Scratch::default(),
         };
         ep.recorder.episode_start(sink, sim, &ep.fleet)?;
         ep.sched.push(0, Event::Decision);
@@ -209,7 +177,8 @@ impl Episode {
                 Event::Decision => return self.boundary(sim, t, sink),
                 Event::Disturbance => self.fleet.resample(sim),
                 Event::Emission { node } => {
-                    let e = self.network.emit(sim, t, node, &self.fleet.true_views());
+                    self.fleet.true_views_into(&mut self.scratch.truth);
+                    let e = self.network.emit(sim, t, node, &self.scratch.truth);
                     self.recorder.emitted(sink, t, e.packet_id, node)?;
                     for idx in e.receptions {
                         let end_ns = self.network.reception(idx).interval.end_ns;
@@ -241,13 +210,18 @@ impl Episode {
         let slot = (t / sim.slot_ns) as u32;
         // The true views at t serve both the closed slot's record and this slot's decision
         // (the disturbance resample at t runs after the decision, so the current is the same).
-        let truth = self.fleet.true_views();
-        let check = outcome::check(&sim.cfg.scenario, &self.fleet.positions(), slot);
+        // The views are taken out of the scratch for the boundary (and put back at its end) as
+        // the boundary's methods borrow the episode whole.
+        let mut truth = std::mem::take(&mut self.scratch.truth);
+        self.fleet.true_views_into(&mut truth);
+        let positions = &mut self.scratch.positions;
+        positions.clear();
+        positions.extend(truth.iter().map(|v| [v.x_m, v.y_m]));
+        let check = outcome::check(&sim.cfg.scenario, positions, slot);
+        let own = self.fleet.states();
         let mut closed = None;
         if slot > 0 {
-            let c = self
-                .score
-                .close(sim, &self.open, &self.fleet.states(), &check);
+            let c = self.score.close(sim, &self.open, &own, &check);
             let at = At {
                 t_ns: t,
                 slot: slot - 1,
@@ -272,13 +246,14 @@ impl Episode {
             // summed up, so they count in nothing recorded.
             self.network.boundary(&truth);
             let (views, _) = self.views(sim, slot, t, &truth);
+            self.scratch.truth = truth;
             return Ok(SlotResult {
                 slot,
                 t_ns: t,
                 closed,
                 end: Some(end),
                 num_uuvs: m,
-                own: self.fleet.states(),
+                own,
                 views,
             });
         }
@@ -286,7 +261,8 @@ impl Episode {
         self.sched.push(t, Event::Disturbance);
         self.network.boundary(&truth);
         let (views, beliefs) = self.views(sim, slot, t, &truth);
-        let delta_paper_s = delta_paper_s(sim, &truth);
+        let delta_paper_s = delta_paper_s(sim, &truth, &mut self.scratch);
+        self.scratch.truth = truth;
         self.pending = Some(Pending {
             t_ns: t,
             slot,
@@ -299,7 +275,7 @@ impl Episode {
             closed,
             end: None,
             num_uuvs: m,
-            own: self.fleet.states(),
+            own,
             views,
         })
     }
@@ -362,30 +338,32 @@ impl Episode {
             .take()
             .expect("Episode::act without a pending boundary");
         assert_eq!(raw.len(), sim.num_nodes, "one command per node");
-        let commands: Vec<Command> = raw
-            .iter()
-            .enumerate()
-            .map(|(node, c)| self.fleet.command(sim.params(node), node, *c))
-            .collect();
-        self.open = OpenSlot {
-            start: self.fleet.states(),
-            commands,
-            beliefs: p.beliefs,
-            delta_paper_s: p.delta_paper_s,
-        };
+        // The last slot's buffers are filled again (the recorder hands back those it took).
+        let open = &mut self.open;
+        open.commands.clear();
+        for (node, c) in raw.iter().enumerate() {
+            open.commands
+                .push(self.fleet.command(sim.params(node), node, *c));
+        }
+        self.fleet.states_into(&mut open.start);
+        open.beliefs = p.beliefs;
+        open.delta_paper_s = p.delta_paper_s;
         self.sched.push(p.t_ns + sim.slot_ns, Event::Decision);
         &self.open.commands
     }
 }
 
 /// The paper's average delay (Eq. 7) for the true views at a boundary.
-fn delta_paper_s(sim: &Sim, truth: &[NodeView]) -> f64 {
+fn delta_paper_s(sim: &Sim, truth: &[NodeView], scratch: &mut Scratch) -> f64 {
     let m = sim.num_uuvs;
-    let uuv_pos: Vec<[f64; 2]> = truth[..m].iter().map(|v| [v.x_m, v.y_m]).collect();
-    let uuv_vel: Vec<[f64; 2]> = truth[..m].iter().map(|v| [v.vx_mps, v.vy_mps]).collect();
+    let (uuv_pos, uuv_vel) = (&mut scratch.uuv_pos, &mut scratch.uuv_vel);
+    uuv_pos.clear();
+    uuv_pos.extend(truth[..m].iter().map(|v| [v.x_m, v.y_m]));
+    uuv_vel.clear();
+    uuv_vel.extend(truth[..m].iter().map(|v| [v.vx_mps, v.vy_mps]));
     acoustics::delta_paper_s(
-        &uuv_pos,
-        &uuv_vel,
+        uuv_pos,
+        uuv_vel,
         [truth[m].x_m, truth[m].y_m],
         [truth[m].vx_mps, truth[m].vy_mps],
         sim.sound_speed_mps,

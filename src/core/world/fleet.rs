@@ -74,17 +74,25 @@ impl Fleet {
         self.dist.current.velocity_mps()
     }
 
+    #[cfg(test)]
     pub fn pos(&self, node: usize) -> [f64; 2] {
         let s = &self.vehicles[node].state;
         [s.x_m, s.y_m]
     }
 
+    #[cfg(test)]
     pub fn positions(&self) -> Vec<[f64; 2]> {
         (0..self.vehicles.len()).map(|i| self.pos(i)).collect()
     }
 
     pub fn states(&self) -> Vec<VehicleState> {
         self.vehicles.iter().map(|v| v.state).collect()
+    }
+
+    /// [`Fleet::states`] into `out` (its contents replaced).
+    pub fn states_into(&self, out: &mut Vec<VehicleState>) {
+        out.clear();
+        out.extend(self.vehicles.iter().map(|v| v.state));
     }
 
     /// The truth about `node` as a view of age 0 (its ground velocity under the current).
@@ -102,9 +110,15 @@ impl Fleet {
     }
 
     pub fn true_views(&self) -> Vec<NodeView> {
-        (0..self.vehicles.len())
-            .map(|i| self.true_view(i))
-            .collect()
+        let mut out = Vec::with_capacity(self.vehicles.len());
+        self.true_views_into(&mut out);
+        out
+    }
+
+    /// [`Fleet::true_views`] into `out` (its contents replaced).
+    pub fn true_views_into(&self, out: &mut Vec<NodeView>) {
+        out.clear();
+        out.extend((0..self.vehicles.len()).map(|i| self.true_view(i)));
     }
 
     /// Every vehicle as recorded (state and ground velocity).

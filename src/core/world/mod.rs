@@ -32,9 +32,11 @@ mod network;
 mod outcome;
 mod recorder;
 mod score;
+mod slot;
 
-pub use episode::{Episode, SlotResult, Team};
+pub use episode::{Episode, Team};
 pub use score::Closed;
+pub use slot::SlotResult;
 
 use super::acoustics::{self, LinkBudget, MacTiming};
 use super::policy::{Policy, PolicySource};

@@ -214,7 +214,9 @@ impl Recorder {
         *slot_field = slot;
         *t_ns = t;
         fleet.vehicle_msgs_into(vehicles);
-        *commands = std::mem::take(&mut open.commands);
+        // Swapped, not taken: the slot's commands go into the message and the message's last
+        // buffer back to the slot, which fills it again.
+        std::mem::swap(commands, &mut open.commands);
         refill(disturbance, &fleet.dist.forces);
         *current = fleet.dist.current;
         *beliefs = std::mem::take(&mut open.beliefs);

@@ -43,6 +43,18 @@ pub(super) struct Score {
     collision_slots: u32,
     reward_total: f64,
     reward_guard_count: u32,
+    /// A slot's working arrays, kept from slot to slot (written before they are read).
+    scratch: CloseScratch,
+}
+
+/// [`Score::close`]'s arrays: each UUV's control, start position, start distance to the
+/// target and end position.
+#[derive(Debug, Clone, Default)]
+struct CloseScratch {
+    p: Vec<[f64; 4]>,
+    start_pos: Vec<[f64; 2]>,
+    e_start: Vec<f64>,
+    end_pos: Vec<[f64; 2]>,
 }
 
 impl Score {
@@ -60,6 +72,7 @@ impl Score {
             collision_slots: 0,
             reward_total: 0.0,
             reward_guard_count: 0,
+            scratch: CloseScratch::default(),
         }
     }
 
@@ -91,37 +104,50 @@ impl Score {
                 open.commands[i].dpsi_rad,
             ]
         };
-        let p: Vec<[f64; 4]> = (0..m).map(control).collect();
+        let mut sc = std::mem::take(&mut self.scratch);
+        let CloseScratch {
+            p,
+            start_pos,
+            e_start,
+            end_pos,
+        } = &mut sc;
+        p.clear();
+        p.extend((0..m).map(control));
         let q = control(m);
-        let start_pos: Vec<[f64; 2]> = open.start[..m].iter().map(|s| [s.x_m, s.y_m]).collect();
+        start_pos.clear();
+        start_pos.extend(open.start[..m].iter().map(|s| [s.x_m, s.y_m]));
         let tstart = [open.start[m].x_m, open.start[m].y_m];
         let cfg = &sim.cfg;
         let sp = payoff::slot_payoff(
             &cfg.payoff,
             cfg.scenario.safe_radius_m,
             dt,
-            &start_pos,
+            start_pos,
             tstart,
-            &p,
+            p,
             &q,
         );
         self.totals.add(&sp, dt);
-        let e_start: Vec<f64> = start_pos.iter().map(|&p| dist(p, tstart)).collect();
+        e_start.clear();
+        e_start.extend(start_pos.iter().map(|&p| dist(p, tstart)));
         let (mut reward, reward_guarded) =
-            payoff::slot_reward(cfg, &e_start, &check.e, sp.running_system, check.outcome);
+            payoff::slot_reward(cfg, e_start, &check.e, sp.running_system, check.outcome);
         if cfg.reward.w_sep != 0.0 {
-            let end_pos: Vec<[f64; 2]> = end[..m].iter().map(|s| [s.x_m, s.y_m]).collect();
-            reward += payoff::separation_shaping(cfg, &start_pos, &end_pos);
+            end_pos.clear();
+            end_pos.extend(end[..m].iter().map(|s| [s.x_m, s.y_m]));
+            reward += payoff::separation_shaping(cfg, start_pos, end_pos);
         }
         self.reward_total += reward;
         self.reward_guard_count += u32::from(reward_guarded);
         let uuv_rewards = (cfg.reward.individual_progress && cfg.reward.kind == RewardKind::Shaped)
             .then(|| {
-                payoff::individual_progress(cfg, &e_start, &check.e)
-                    .into_iter()
-                    .map(|d| reward + d)
-                    .collect()
+                let mut own = payoff::individual_progress(cfg, e_start, &check.e);
+                for d in &mut own {
+                    *d += reward;
+                }
+                own
             });
+        self.scratch = sc;
         if check.collided {
             self.collision_slots += 1;
         }
