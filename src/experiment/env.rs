@@ -31,7 +31,9 @@ use crate::policies::Registry;
 mod arrays;
 mod recorder;
 
-pub use arrays::{Actions, Ended, EnvStep, STATE_FIELDS, StepInto, continuous_command, true_state};
+pub use arrays::{
+    Actions, Ended, EnvStep, STATE_FIELDS, StepInto, StepScratch, continuous_command, true_state,
+};
 use arrays::{observations, write_observations, write_true_state};
 
 pub use recorder::Closed;
@@ -92,10 +94,8 @@ pub struct Env {
     recording: Option<Recorder>,
     /// The recording is finished (its file in place) with this many episodes: no more.
     recording_done: Option<u32>,
-    /// The agents' commands of a step, reused from step to step.
-    raw: Vec<Command>,
-    /// One agent's observation, reused.
-    observation: Vec<f32>,
+    /// The working arrays of [`Env::step`].
+    scratch: StepScratch,
 }
 
 impl Env {
@@ -139,8 +139,7 @@ impl Env {
             running: None,
             recording,
             recording_done: None,
-            raw: Vec::new(),
-            observation: Vec::new(),
+            scratch: StepScratch::default(),
         })
     }
 
@@ -263,14 +262,15 @@ impl Env {
         let mut observations = vec![0.0; agents * n];
         let mut rewards = vec![0.0; agents];
         let mut state = vec![0.0; self.state_len()];
-        let ended = self.step_into(
-            actions,
-            StepInto {
-                observations: &mut observations,
-                rewards: &mut rewards,
-                state: &mut state,
-            },
-        )?;
+        let into = StepInto {
+            observations: &mut observations,
+            rewards: &mut rewards,
+            state: &mut state,
+        };
+        let mut scratch = std::mem::take(&mut self.scratch);
+        let ended = self.step_into(actions, into, &mut scratch);
+        self.scratch = scratch;
+        let ended = ended?;
         Ok(EnvStep {
             observations: observations.chunks(n.max(1)).map(<[f32]>::to_vec).collect(),
             rewards,
@@ -287,20 +287,19 @@ impl Env {
     }
 
     /// [`Env::step`] or [`Env::step_continuous`] (by the actions' kind) into the caller's
-    /// arrays, which must have [`StepInto`]'s lengths: what [`crate::experiment::vector`] steps
-    /// its worlds with. Besides its reused buffers, a step allocates only what the core does.
-    /// A refused step (a wrong count or kind, an action out of range) changes nothing.
+    /// arrays, which must have [`StepInto`]'s lengths, with the caller's working arrays
+    /// ([`StepScratch`]; one serves any number of environments stepped in turn): what
+    /// [`crate::experiment::vector`] steps its worlds with. A refused step (a wrong count or
+    /// kind, an action out of range) changes nothing.
     pub fn step_into(
         &mut self,
         actions: Actions<'_>,
         out: StepInto<'_>,
+        scratch: &mut StepScratch,
     ) -> Result<Ended, EnvError> {
-        let mut raw = std::mem::take(&mut self.raw);
-        raw.clear();
-        let checked = self.commands(actions, &mut raw);
-        let result = checked.and_then(|()| self.step_commands(&mut raw, out));
-        self.raw = raw;
-        result
+        scratch.raw.clear();
+        self.commands(actions, &mut scratch.raw)?;
+        self.step_commands(scratch, out)
     }
 
     /// The agents' commands of checked `actions`, into `raw`.
@@ -346,9 +345,14 @@ impl Env {
     /// One decision slot with the agents' commands (the UUVs', then an external target's).
     fn step_commands(
         &mut self,
-        raw: &mut Vec<Command>,
+        scratch: &mut StepScratch,
         out: StepInto<'_>,
     ) -> Result<Ended, EnvError> {
+        let StepScratch {
+            world,
+            raw,
+            observation,
+        } = scratch;
         let sim = &self.sim;
         let m = sim.num_uuvs;
         let external_target = self.cfg.policy.target == TargetPolicyKind::External;
@@ -371,7 +375,7 @@ impl Env {
                 run.target.after_decisions();
             }
             run.episode.act(sim, raw);
-            run.at = run.episode.step(sim, &mut sink)?;
+            run.at = run.episode.step_with(sim, &mut sink, world)?;
         }
         let at = &run.at;
         let end = at.end.clone();
@@ -392,8 +396,7 @@ impl Env {
             }
             None => rewards.fill(0.0),
         }
-        let scratch = &mut self.observation;
-        write_observations(&self.sim, &self.scale, at, scratch, out.observations);
+        write_observations(&self.sim, &self.scale, at, observation, out.observations);
         write_true_state(at, out.state);
         if let Some(e) = &end {
             self.t0_ns += e.t_ns;

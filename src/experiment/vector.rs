@@ -19,7 +19,7 @@
 //! - A refused step (a wrong count, an action out of range) changes nothing: every action is
 //!   checked before any world moves.
 
-use super::env::{Env, EnvError, StepInto};
+use super::env::{Env, EnvError, StepInto, StepScratch};
 use crate::config::{Config, ExternalActions, TargetPolicyKind};
 use crate::learn::dqn::NUM_ACTIONS;
 use crate::msg::Outcome;
@@ -105,6 +105,8 @@ pub struct VecEnv {
     autoreset: Autoreset,
     /// The last step's arrays (see [`VecEnv::step`]).
     out: VecStep,
+    /// Each block's working arrays, which its worlds share (see [`StepScratch`]).
+    scratch: Vec<StepScratch>,
 }
 
 impl VecEnv {
@@ -137,6 +139,7 @@ impl VecEnv {
             n,
             autoreset: Autoreset::NextStep,
             out: VecStep::default(),
+            scratch: Vec::new(),
         };
         v.out = v.arrays();
         Ok(v)
@@ -255,6 +258,7 @@ impl VecEnv {
     fn step_into(&mut self, out: &mut VecStep, actions: Actions<'_>) -> Result<(), VecError> {
         let (m, per, sl) = (self.m, self.m * self.n, self.state_len());
         let blocks = self.blocks();
+        self.scratch.resize_with(blocks.len(), StepScratch::default);
         let mut rest = Block {
             envs: &mut self.envs[..],
             ended: &mut self.ended[..],
@@ -269,17 +273,18 @@ impl VecEnv {
         };
         if blocks.len() == 1 {
             // One thread: on this one (a thread's start costs more than a small step).
-            return rest.step(0, (m, per, sl), actions);
+            return rest.step(0, (m, per, sl), actions, &mut self.scratch[0]);
         }
         let results: Vec<Result<(), VecError>> = std::thread::scope(|s| {
             let mut handles = Vec::new();
             let mut first = 0;
-            for len in blocks {
+            for (len, scratch) in blocks.into_iter().zip(&mut self.scratch) {
                 let (block, tail) = rest.split(len, (m, per, sl));
                 rest = tail;
                 let base = first;
                 first += len;
-                handles.push(s.spawn(move || block.step(base, (m, per, sl), actions)));
+                let dims = (m, per, sl);
+                handles.push(s.spawn(move || block.step(base, dims, actions, scratch)));
             }
             handles
                 .into_iter()
@@ -408,6 +413,7 @@ impl<'a> Block<'a> {
         base: usize,
         (m, per, sl): (usize, usize, usize),
         actions: Actions<'_>,
+        scratch: &mut StepScratch,
     ) -> Result<(), VecError> {
         for i in 0..self.envs.len() {
             // The worlds ahead are asked for, one pointer level per world ([`Env::prefetch`]).
@@ -444,7 +450,7 @@ impl<'a> Block<'a> {
                 rewards: own,
                 state: w,
             };
-            let s = env.step_into(mine, into).map_err(at)?;
+            let s = env.step_into(mine, into, scratch).map_err(at)?;
             let mut sum = 0.0;
             for r in own.iter() {
                 sum += r;

@@ -17,7 +17,7 @@ use super::fleet::Fleet;
 use super::network::Network;
 use super::outcome;
 use super::recorder::{At, Recorder};
-use super::score::{Closed, OpenSlot, Score};
+use super::score::{CloseScratch, Closed, OpenSlot, Score};
 use super::slot::SlotResult;
 use super::{Sim, Sink};
 use crate::config::DelayModel;
@@ -69,14 +69,15 @@ pub struct Episode {
     /// The boundary waiting for its commands: (time, slot, the paper's delta, the beliefs).
     pending: Option<Pending>,
     ended: bool,
-    /// Buffers a slot reuses (their contents are a slot's only).
-    scratch: Scratch,
 }
 
-/// The buffers a slot fills and reads, kept from slot to slot so a slot allocates less. What
-/// they hold is written before it is read, at every use.
+/// The working arrays of [`Episode::step_with`]: what a slot fills and reads and nothing after
+/// it (each is written before it is read, at every use), so one `Scratch` serves every episode
+/// its owner steps in turn. A caller stepping many worlds on a thread keeps one for all of
+/// them: a step then allocates less, and its arrays are the ones the last world's step left in
+/// cache.
 #[derive(Debug, Default)]
-struct Scratch {
+pub struct Scratch {
     /// The true views at an instant ([`Fleet::true_views_into`]).
     truth: Vec<NodeView>,
     /// Every vehicle's position at a boundary.
@@ -84,6 +85,8 @@ struct Scratch {
     /// The UUVs' positions and velocities for the paper's delta.
     uuv_pos: Vec<[f64; 2]>,
     uuv_vel: Vec<[f64; 2]>,
+    /// [`Score::close`]'s.
+    close: CloseScratch,
 }
 
 #[derive(Debug)]
@@ -105,6 +108,9 @@ impl Episode {
             self.fleet.prefetch();
             self.sched.prefetch();
             self.score.prefetch();
+            // The open slot's arrays, which the next boundary reads and `act` fills again.
+            crate::core::prefetch::slice(&self.open.start);
+            crate::core::prefetch::slice(&self.open.commands);
             if let Some(p) = &self.pending {
                 crate::core::prefetch::slice(&p.beliefs);
             }
@@ -132,7 +138,6 @@ impl Episode {
             open: OpenSlot::default(),
             pending: None,
             ended: false,
-            scratch: Scratch::default(),
         };
         ep.recorder.episode_start(sink, sim, &ep.fleet)?;
         ep.sched.push(0, Event::Decision);
@@ -157,6 +162,16 @@ impl Episode {
     /// When called again before [`Episode::act`] answered a boundary, or after the end: the
     /// protocol is step, act, step, ... and nothing after an end.
     pub fn step<S: Sink>(&mut self, sim: &Sim, sink: &mut S) -> Result<SlotResult, S::Error> {
+        self.step_with(sim, sink, &mut Scratch::default())
+    }
+
+    /// [`Episode::step`] with the caller's working arrays (see [`Scratch`]); the same result.
+    pub fn step_with<S: Sink>(
+        &mut self,
+        sim: &Sim,
+        sink: &mut S,
+        scratch: &mut Scratch,
+    ) -> Result<SlotResult, S::Error> {
         assert!(
             self.pending.is_none(),
             "Episode::step before act answered the last slot"
@@ -174,11 +189,11 @@ impl Episode {
                     let r = self.network.reception(reception);
                     self.recorder.received(sink, t, r, reason)?;
                 }
-                Event::Decision => return self.boundary(sim, t, sink),
+                Event::Decision => return self.boundary(sim, t, sink, scratch),
                 Event::Disturbance => self.fleet.resample(sim),
                 Event::Emission { node } => {
-                    self.fleet.true_views_into(&mut self.scratch.truth);
-                    let e = self.network.emit(sim, t, node, &self.scratch.truth);
+                    self.fleet.true_views_into(&mut scratch.truth);
+                    let e = self.network.emit(sim, t, node, &scratch.truth);
                     self.recorder.emitted(sink, t, e.packet_id, node)?;
                     for idx in e.receptions {
                         let end_ns = self.network.reception(idx).interval.end_ns;
@@ -205,23 +220,24 @@ impl Episode {
         sim: &Sim,
         t: u64,
         sink: &mut S,
+        scratch: &mut Scratch,
     ) -> Result<SlotResult, S::Error> {
         let m = sim.num_uuvs;
         let slot = (t / sim.slot_ns) as u32;
         // The true views at t serve both the closed slot's record and this slot's decision
         // (the disturbance resample at t runs after the decision, so the current is the same).
-        // The views are taken out of the scratch for the boundary (and put back at its end) as
-        // the boundary's methods borrow the episode whole.
-        let mut truth = std::mem::take(&mut self.scratch.truth);
-        self.fleet.true_views_into(&mut truth);
-        let positions = &mut self.scratch.positions;
+        let truth = &mut scratch.truth;
+        self.fleet.true_views_into(truth);
+        let positions = &mut scratch.positions;
         positions.clear();
         positions.extend(truth.iter().map(|v| [v.x_m, v.y_m]));
         let check = outcome::check(&sim.cfg.scenario, positions, slot);
         let own = self.fleet.states();
         let mut closed = None;
         if slot > 0 {
-            let c = self.score.close(sim, &self.open, &own, &check);
+            let c = self
+                .score
+                .close(sim, &self.open, &own, &check, &mut scratch.close);
             let at = At {
                 t_ns: t,
                 slot: slot - 1,
@@ -244,9 +260,8 @@ impl Episode {
             self.ended = true;
             // The final state's observations (a terminal observation), after the end is
             // summed up, so they count in nothing recorded.
-            self.network.boundary(&truth);
-            let (views, _) = self.views(sim, slot, t, &truth);
-            self.scratch.truth = truth;
+            self.network.boundary(truth);
+            let (views, _) = self.views(sim, slot, t, truth);
             return Ok(SlotResult {
                 slot,
                 t_ns: t,
@@ -259,10 +274,9 @@ impl Episode {
         }
         // The slot goes on: resample the disturbance at this instant, after the decision.
         self.sched.push(t, Event::Disturbance);
-        self.network.boundary(&truth);
-        let (views, beliefs) = self.views(sim, slot, t, &truth);
-        let delta_paper_s = delta_paper_s(sim, &truth, &mut self.scratch);
-        self.scratch.truth = truth;
+        self.network.boundary(&scratch.truth);
+        let (views, beliefs) = self.views(sim, slot, t, &scratch.truth);
+        let delta_paper_s = delta_paper_s(sim, scratch);
         self.pending = Some(Pending {
             t_ns: t,
             slot,
@@ -354,8 +368,9 @@ impl Episode {
 }
 
 /// The paper's average delay (Eq. 7) for the true views at a boundary.
-fn delta_paper_s(sim: &Sim, truth: &[NodeView], scratch: &mut Scratch) -> f64 {
+fn delta_paper_s(sim: &Sim, scratch: &mut Scratch) -> f64 {
     let m = sim.num_uuvs;
+    let truth = &scratch.truth;
     let (uuv_pos, uuv_vel) = (&mut scratch.uuv_pos, &mut scratch.uuv_vel);
     uuv_pos.clear();
     uuv_pos.extend(truth[..m].iter().map(|v| [v.x_m, v.y_m]));
@@ -412,8 +427,9 @@ impl<'p> Team<'p> {
         ep: &mut Episode,
         sink: &mut S,
     ) -> Result<EpisodeEnd, S::Error> {
+        let mut scratch = Scratch::default();
         loop {
-            let r = ep.step(sim, sink)?;
+            let r = ep.step_with(sim, sink, &mut scratch)?;
             if let Some(c) = &r.closed {
                 self.reward(c, r.end.is_some());
             }

@@ -34,7 +34,7 @@ mod recorder;
 mod score;
 mod slot;
 
-pub use episode::{Episode, Team};
+pub use episode::{Episode, Scratch, Team};
 pub use score::Closed;
 pub use slot::SlotResult;
 

@@ -43,14 +43,12 @@ pub(super) struct Score {
     collision_slots: u32,
     reward_total: f64,
     reward_guard_count: u32,
-    /// A slot's working arrays, kept from slot to slot (written before they are read).
-    scratch: CloseScratch,
 }
 
 /// [`Score::close`]'s arrays: each UUV's control, start position, start distance to the
 /// target and end position.
 #[derive(Debug, Clone, Default)]
-struct CloseScratch {
+pub(super) struct CloseScratch {
     p: Vec<[f64; 4]>,
     start_pos: Vec<[f64; 2]>,
     e_start: Vec<f64>,
@@ -72,7 +70,6 @@ impl Score {
             collision_slots: 0,
             reward_total: 0.0,
             reward_guard_count: 0,
-            scratch: CloseScratch::default(),
         }
     }
 
@@ -90,6 +87,7 @@ impl Score {
         open: &OpenSlot,
         end: &[VehicleState],
         check: &Check,
+        sc: &mut CloseScratch,
     ) -> Closed {
         let m = sim.num_uuvs;
         let dt = sim.slot_s;
@@ -104,13 +102,12 @@ impl Score {
                 open.commands[i].dpsi_rad,
             ]
         };
-        let mut sc = std::mem::take(&mut self.scratch);
         let CloseScratch {
             p,
             start_pos,
             e_start,
             end_pos,
-        } = &mut sc;
+        } = sc;
         p.clear();
         p.extend((0..m).map(control));
         let q = control(m);
@@ -147,7 +144,6 @@ impl Score {
                 }
                 own
             });
-        self.scratch = sc;
         if check.collided {
             self.collision_slots += 1;
         }
@@ -252,17 +248,21 @@ mod tests {
         let mut score = Score::new(2);
         let start = vec![state(0.0, 1.0), state(10.0, 1.0), state(50.0, 1.0)];
         let end = vec![state(2.0, 1.5), state(12.0, 1.5), state(51.0, 1.0)];
+        // One scratch for both: what the first close left in it changes nothing.
+        let mut sc = CloseScratch::default();
         let a = score.close(
             &sim,
             &slot(&sim, start.clone()),
             &end,
             &check(vec![49.0, 39.0], false, None),
+            &mut sc,
         );
         let b = score.close(
             &sim,
             &slot(&sim, start),
             &end,
             &check(vec![49.0, 39.0], true, None),
+            &mut sc,
         );
         assert_eq!(a, b, "a slot's terms depend on the slot only");
         score.belief_age(1_000_000_000);
@@ -299,11 +299,12 @@ mod tests {
         let c = check(vec![48.0, 40.0], false, None);
         cfg.reward.individual_progress = false;
         let sim = Sim::new(&cfg);
-        let plain = Score::new(2).close(&sim, &slot(&sim, start.clone()), &end, &c);
+        let mut sc = CloseScratch::default();
+        let plain = Score::new(2).close(&sim, &slot(&sim, start.clone()), &end, &c, &mut sc);
         assert_eq!(plain.uuv_rewards, None);
         cfg.reward.individual_progress = true;
         let sim = Sim::new(&cfg);
-        let each = Score::new(2).close(&sim, &slot(&sim, start), &end, &c);
+        let each = Score::new(2).close(&sim, &slot(&sim, start), &end, &c, &mut sc);
         let per = each.uuv_rewards.expect("individual rewards");
         assert_eq!(per.len(), 2);
         assert!(per[0] > per[1], "UUV 0 closed in, UUV 1 did not");

@@ -1,7 +1,7 @@
 //! The arrays of an [`Env`](super::Env) step: the actions it takes, where it writes the
 //! observations, rewards and true state, and how those are made from a boundary.
 
-use crate::core::world::{Sim, SlotResult};
+use crate::core::world::{Scratch, Sim, SlotResult};
 use crate::learn::dqn::{ObsScale, observation_len, observe};
 use crate::msg::{Command, EpisodeEnd};
 
@@ -63,6 +63,17 @@ pub struct StepInto<'a> {
     pub observations: &'a mut [f32],
     pub rewards: &'a mut [f64],
     pub state: &'a mut [f32],
+}
+
+/// The working arrays of [`Env::step_into`](super::Env::step_into): the world's
+/// ([`Scratch`]), the agents' commands and one agent's observation. What they hold is a step's
+/// only, so one serves every environment a thread steps in turn, and its arrays stay in cache
+/// from one world to the next.
+#[derive(Debug, Default)]
+pub struct StepScratch {
+    pub(super) world: Scratch,
+    pub(super) raw: Vec<Command>,
+    pub(super) observation: Vec<f32>,
 }
 
 /// How a step [`Env::step_into`](super::Env::step_into) wrote ended.
