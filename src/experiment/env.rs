@@ -34,7 +34,7 @@ mod recorder;
 pub use arrays::{
     Actions, Ended, EnvStep, STATE_FIELDS, StepInto, StepScratch, continuous_command, true_state,
 };
-use arrays::{observations, write_observations, write_true_state};
+use arrays::{observations, per_agent, write_observations, write_true_state};
 
 pub use recorder::Closed;
 use recorder::{EnvSink, Recorder};
@@ -272,7 +272,7 @@ impl Env {
         self.scratch = scratch;
         let ended = ended?;
         Ok(EnvStep {
-            observations: observations.chunks(n.max(1)).map(<[f32]>::to_vec).collect(),
+            observations: per_agent(&observations, n),
             rewards,
             terminated: ended.terminated,
             truncated: ended.truncated,

@@ -197,7 +197,7 @@ impl VecEnv {
 
     /// The length of a world's true state: [`super::env::STATE_FIELDS`] of every vehicle.
     pub fn state_len(&self) -> usize {
-        (self.m + 1) * super::env::STATE_FIELDS.len()
+        self.envs[0].state_len()
     }
 
     /// Starts an episode in every env: env k seeded `seed + k`, or without a seed each env's

@@ -86,7 +86,9 @@ impl Fleet {
     }
 
     pub fn states(&self) -> Vec<VehicleState> {
-        self.vehicles.iter().map(|v| v.state).collect()
+        let mut out = Vec::with_capacity(self.vehicles.len());
+        self.states_into(&mut out);
+        out
     }
 
     /// [`Fleet::states`] into `out` (its contents replaced).

@@ -97,24 +97,27 @@ pub fn continuous_command(action: [f64; 2], p: &crate::core::vehicle::VehiclePar
     }
 }
 
-/// Each agent's observation at the boundary `at` (the first `agents` nodes).
+/// Each agent's observation at the boundary `at` (the first `agents` nodes):
+/// [`write_observations`] split per agent.
 pub(super) fn observations(
     sim: &Sim,
     scale: &ObsScale,
     at: &SlotResult,
     agents: usize,
 ) -> Vec<Vec<f32>> {
-    (0..agents)
-        .map(|i| {
-            let mut v = Vec::with_capacity(observation_len(scale.kind, sim.num_uuvs));
-            observe(&at.observation(i), scale, &mut v);
-            v
-        })
-        .collect()
+    let n = observation_len(scale.kind, sim.num_uuvs);
+    let mut flat = vec![0.0; agents * n];
+    write_observations(sim, scale, at, &mut Vec::new(), &mut flat);
+    per_agent(&flat, n)
 }
 
-/// [`observations`] one after another into `out` (its length: a whole number of them),
-/// through `scratch`.
+/// Flat observations, `n` per agent, as one vector per agent.
+pub(super) fn per_agent(flat: &[f32], n: usize) -> Vec<Vec<f32>> {
+    flat.chunks_exact(n).map(<[f32]>::to_vec).collect()
+}
+
+/// Each agent's observation, one after another, into `out` (its length: a whole number of
+/// them), through `scratch`.
 pub(super) fn write_observations(
     sim: &Sim,
     scale: &ObsScale,
