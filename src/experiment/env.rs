@@ -27,6 +27,7 @@ use crate::core::world::{Episode, Sim, Sink, SlotResult};
 use crate::learn::dqn::{ModelError, NUM_ACTIONS, ObsScale, action_command, observation_len};
 use crate::msg::{Command, EpisodeEnd, Outcome};
 use crate::policies::Registry;
+use std::sync::Arc;
 
 mod arrays;
 mod recorder;
@@ -84,8 +85,12 @@ struct Running {
 
 /// The environment: a config's world, its target's policy and the episode being stepped.
 pub struct Env {
+    /// The config, its `run.seed` the last seeded reset's: the seed of the episodes.
     cfg: Config,
-    sim: Sim,
+    /// The run's constants, which do not depend on the seed ([`Episode::begin_seeded`]): the
+    /// worlds of a vector share one ([`Env::sharing`]), so each world's memory is its own
+    /// state alone.
+    sim: Arc<Sim>,
     target: Registry,
     scale: ObsScale,
     next_episode: u32,
@@ -125,7 +130,7 @@ impl Env {
         let recording = record_to.map(Recorder::create).transpose()?;
         Ok(Env {
             target: Registry::new(&scripted, None)?,
-            sim: Sim::new(&cfg),
+            sim: Arc::new(Sim::new(&cfg)),
             // The environment's observation is the paper's, never with `dqn.agent_id`'s
             // one-hot: that is a feature of uwhunt's learner, and an external learner adds its
             // own (the agent's name says which UUV it is).
@@ -141,6 +146,25 @@ impl Env {
             recording_done: None,
             scratch: StepScratch::default(),
         })
+    }
+
+    /// Another environment of this one's config ([`Env::config`]), not recording, that shares
+    /// its run's constants (`Sim`) instead of holding a copy: what [`Env::new`] of that config
+    /// gives, with the same episodes for a seed (the vector's tests assert it against
+    /// `Env::new`). A vector's worlds are made so.
+    pub fn sharing(&self) -> Env {
+        Env {
+            cfg: self.cfg.clone(),
+            sim: Arc::clone(&self.sim),
+            target: self.target.clone(),
+            scale: self.scale,
+            next_episode: 0,
+            t0_ns: 0,
+            running: None,
+            recording: None,
+            recording_done: None,
+            scratch: StepScratch::default(),
+        }
     }
 
     /// The config, its `run.seed` the last seeded reset's.
@@ -185,10 +209,9 @@ impl Env {
             }
         }
         if let Some(seed) = seed {
-            // What reads the seed is made again; the target's registry and the observation
-            // scale read only the policy, scenario and dqn sections.
+            // The episodes read the seed from here; the run's constants, the target's
+            // registry and the observation scale do not read it.
             self.cfg.run.seed = seed;
-            self.sim = Sim::new(&self.cfg);
             self.next_episode = 0;
             self.t0_ns = 0;
         }
@@ -200,7 +223,7 @@ impl Env {
             r.started = true;
         }
         let mut sink = EnvSink(self.recording.as_mut().map(|r| r.frames()));
-        let mut episode = Episode::begin(sim, e, self.t0_ns, &mut sink)?;
+        let mut episode = Episode::begin_seeded(sim, self.cfg.run.seed, e, self.t0_ns, &mut sink)?;
         let at = episode.step(sim, &mut sink)?;
         let observations = observations(&self.sim, &self.scale, &at, self.num_agents());
         self.running = Some(Running {

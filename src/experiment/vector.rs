@@ -120,9 +120,10 @@ impl VecEnv {
         if cfg.policy.target == TargetPolicyKind::External {
             return Err(VecError::ExternalTarget);
         }
-        let envs = (0..num_envs)
-            .map(|_| Env::new(cfg))
-            .collect::<Result<Vec<_>, _>>()?;
+        // One `Sim` for every world (Env::sharing): 1.4 KB less of each world's memory to
+        // bring back to the cache at its turn.
+        let first = Env::new(cfg)?;
+        let envs: Vec<Env> = (0..num_envs).map(|_| first.sharing()).collect();
         let threads = match threads {
             0 => std::thread::available_parallelism()
                 .map_or(1, |n| n.get())

@@ -118,16 +118,30 @@ impl Episode {
         self.network.prefetch(level);
     }
 
-    /// Spawns episode `episode`, starting at global time `t0_ns`, and records its
-    /// `/episode/start` when `sink` wants records.
+    /// Spawns episode `episode` of the run's seed (`sim.cfg.run.seed`), starting at global
+    /// time `t0_ns`, and records its `/episode/start` when `sink` wants records.
     pub fn begin<S: Sink>(
         sim: &Sim,
         episode: u32,
         t0_ns: u64,
         sink: &mut S,
     ) -> Result<Episode, S::Error> {
-        let fleet = Fleet::spawn(sim, episode);
-        let network = Network::new(sim, episode, &fleet.true_views());
+        Episode::begin_seeded(sim, sim.cfg.run.seed, episode, t0_ns, sink)
+    }
+
+    /// [`Episode::begin`] with the streams of `seed` instead of `sim.cfg.run.seed`: the same
+    /// episode as `begin` on the `Sim` of the config with `run.seed = seed`, since nothing
+    /// else in a `Sim` depends on the seed. So worlds of different seeds share one `Sim`
+    /// ([`crate::experiment::vector`]).
+    pub fn begin_seeded<S: Sink>(
+        sim: &Sim,
+        seed: u64,
+        episode: u32,
+        t0_ns: u64,
+        sink: &mut S,
+    ) -> Result<Episode, S::Error> {
+        let fleet = Fleet::spawn(sim, seed, episode);
+        let network = Network::new(sim, seed, episode, &fleet.true_views());
         let mut ep = Episode {
             episode,
             recorder: Recorder::new(sink.enabled(), sink.substeps(), episode, t0_ns),
@@ -495,6 +509,41 @@ mod tests {
 
     fn no_sink() -> NullSink {
         NullSink
+    }
+
+    /// `begin_seeded` on one seed's `Sim` is `begin` on another seed's: a `Sim` holds
+    /// nothing that depends on the seed but its config's copy of it, so the vector's worlds
+    /// can share one. This would fail if a seed-dependent constant were added to `Sim`, or if
+    /// an episode read `sim.cfg.run.seed` instead of its own.
+    #[test]
+    fn a_sim_of_one_seed_runs_every_seeds_episodes() {
+        let shared = sim();
+        let mut cfg = shared.cfg.clone();
+        cfg.run.seed = 9;
+        let own = Sim::new(&cfg);
+        let mut relabelled = own.clone();
+        relabelled.cfg.run.seed = shared.cfg.run.seed;
+        assert_eq!(format!("{relabelled:?}"), format!("{shared:?}"));
+        let mut sink = no_sink();
+        let mut a = Episode::begin_seeded(&shared, 9, 2, 0, &mut sink).unwrap();
+        let mut b = Episode::begin(&own, 2, 0, &mut sink).unwrap();
+        let mut c = Episode::begin(&shared, 2, 0, &mut sink).unwrap();
+        let commands = vec![Command::default(); shared.num_nodes];
+        let (mut same, mut differs) = (true, false);
+        for _ in 0..10 {
+            let (ra, rb) = (
+                a.step(&shared, &mut sink).unwrap(),
+                b.step(&own, &mut sink).unwrap(),
+            );
+            let rc = c.step(&shared, &mut sink).unwrap();
+            same &= format!("{ra:?}") == format!("{rb:?}");
+            differs |= format!("{ra:?}") != format!("{rc:?}");
+            a.act(&shared, &commands);
+            b.act(&own, &commands);
+            c.act(&shared, &commands);
+        }
+        assert!(same, "seed 9's episode on the shared Sim is its own");
+        assert!(differs, "and not the shared Sim's seed's");
     }
 
     #[test]

@@ -25,11 +25,11 @@ impl Fleet {
 
     /// Spawn (SPEC 2): UUVs on a ring around O from a seeded angle, the target at a seeded
     /// bearing, UUVs heading at the target, the target at a seeded heading; then the
-    /// disturbances' initial state. Draws from the episode's `spawn` and `disturbance` streams.
-    pub fn spawn(sim: &Sim, episode: u32) -> Fleet {
+    /// disturbances' initial state. Draws from the `spawn` and `disturbance` streams of
+    /// `seed`'s episode `episode`.
+    pub fn spawn(sim: &Sim, seed: u64, episode: u32) -> Fleet {
         use std::f64::consts::{PI, TAU};
         let cfg = &sim.cfg;
-        let seed = cfg.run.seed;
         let scope = u64::from(episode);
         let mut rng_spawn = Stream::new(seed, scope, "spawn");
         let mut rng_dist = Stream::new(seed, scope, "disturbance");
@@ -200,7 +200,7 @@ mod tests {
     fn spawn_puts_the_uuvs_on_the_ring_heading_at_the_target() {
         let sim = sim();
         let sc = &sim.cfg.scenario;
-        let fleet = Fleet::spawn(&sim, 3);
+        let fleet = Fleet::spawn(&sim, sim.cfg.run.seed, 3);
         let m = sim.num_uuvs;
         assert_eq!(fleet.vehicles.len(), m + 1);
         let centre = [sc.center_x_m, sc.center_y_m];
@@ -217,12 +217,12 @@ mod tests {
     #[test]
     fn spawn_is_a_function_of_seed_and_episode() {
         let sim = sim();
-        let a = Fleet::spawn(&sim, 0).states();
-        assert_eq!(a, Fleet::spawn(&sim, 0).states());
-        assert_ne!(a, Fleet::spawn(&sim, 1).states());
+        let a = Fleet::spawn(&sim, sim.cfg.run.seed, 0).states();
+        assert_eq!(a, Fleet::spawn(&sim, sim.cfg.run.seed, 0).states());
+        assert_ne!(a, Fleet::spawn(&sim, sim.cfg.run.seed, 1).states());
         let mut other = sim.cfg.clone();
         other.run.seed += 1;
-        assert_ne!(a, Fleet::spawn(&Sim::new(&other), 0).states());
+        assert_ne!(a, Fleet::spawn(&sim, other.run.seed, 0).states());
     }
 
     #[test]
@@ -230,7 +230,7 @@ mod tests {
         let mut cfg = Config::default();
         cfg.disturbance.tau_max_n = 10.0;
         let sim = Sim::new(&cfg);
-        let mut fleet = Fleet::spawn(&sim, 0);
+        let mut fleet = Fleet::spawn(&sim, sim.cfg.run.seed, 0);
         let before = fleet.positions();
         fleet.substep(&sim);
         for (a, b) in before.iter().zip(fleet.positions()) {
@@ -244,7 +244,7 @@ mod tests {
     #[test]
     fn a_command_is_clamped_to_the_vehicle_limits() {
         let sim = sim();
-        let mut fleet = Fleet::spawn(&sim, 0);
+        let mut fleet = Fleet::spawn(&sim, sim.cfg.run.seed, 0);
         let p = sim.params(0);
         let applied = fleet.command(
             p,

@@ -94,8 +94,9 @@ impl Network {
         }
     }
 
-    /// Every belief starts at the initial state ("waking with initial settings").
-    pub fn new(sim: &Sim, episode: u32, initial: &[NodeView]) -> Network {
+    /// Every belief starts at the initial state ("waking with initial settings"); the
+    /// channel's streams are `seed`'s episode `episode`'s.
+    pub fn new(sim: &Sim, seed: u64, episode: u32, initial: &[NodeView]) -> Network {
         let n = sim.num_nodes;
         Network {
             model: sim.cfg.delay.model,
@@ -114,8 +115,8 @@ impl Network {
             next_reception_id: 0,
             next_packet_id: 0,
             counts: PacketCounts::default(),
-            rng: Stream::new(sim.cfg.run.seed, u64::from(episode), "acoustic"),
-            fading: Stream::new(sim.cfg.run.seed, u64::from(episode), "fading"),
+            rng: Stream::new(seed, u64::from(episode), "acoustic"),
+            fading: Stream::new(seed, u64::from(episode), "fading"),
         }
     }
 
@@ -351,7 +352,7 @@ mod tests {
     #[test]
     fn an_emission_reaches_every_other_node_after_the_propagation_delay() {
         let sim = sim(|c| c.acoustics.drop_probability = 0.0);
-        let mut net = Network::new(&sim, 0, &truth());
+        let mut net = Network::new(&sim, sim.cfg.run.seed, 0, &truth());
         let e = net.emit(&sim, 1_000, 0, &truth());
         assert_eq!(e.packet_id, 0);
         assert_eq!(e.receptions, 0..2);
@@ -372,7 +373,7 @@ mod tests {
     #[test]
     fn the_reception_store_holds_what_is_in_flight_and_ids_stay_unique() {
         let sim = sim(|c| c.acoustics.drop_probability = 0.0);
-        let mut net = Network::new(&sim, 0, &truth());
+        let mut net = Network::new(&sim, sim.cfg.run.seed, 0, &truth());
         let mut ids = Vec::new();
         let mut pending: Vec<usize> = Vec::new();
         for k in 0..200u64 {
@@ -397,7 +398,7 @@ mod tests {
     #[test]
     fn a_decoded_packet_updates_the_belief_and_an_older_one_does_not() {
         let sim = sim(|c| c.acoustics.drop_probability = 0.0);
-        let mut net = Network::new(&sim, 0, &truth());
+        let mut net = Network::new(&sim, sim.cfg.run.seed, 0, &truth());
         let mut moved = truth();
         moved[0].x_m = -7.0;
         let newer = net.emit(&sim, 2_000_000_000, 0, &moved);
@@ -419,7 +420,7 @@ mod tests {
     #[test]
     fn overlapping_receptions_collide_and_every_reception_draws_twice() {
         let sim = sim(|c| c.acoustics.drop_probability = 0.0);
-        let mut net = Network::new(&sim, 0, &truth());
+        let mut net = Network::new(&sim, sim.cfg.run.seed, 0, &truth());
         // Nodes 0 and 2 emit at once: node 1, midway, hears both at the same time.
         let a = net.emit(&sim, 0, 0, &truth());
         let b = net.emit(&sim, 0, 2, &truth());
@@ -444,7 +445,7 @@ mod tests {
     #[test]
     fn a_dropped_packet_leaves_the_belief_at_its_initial_value() {
         let sim = sim(|c| c.acoustics.drop_probability = 1.0);
-        let mut net = Network::new(&sim, 0, &truth());
+        let mut net = Network::new(&sim, sim.cfg.run.seed, 0, &truth());
         let mut moved = truth();
         moved[0].x_m = -7.0;
         let e = net.emit(&sim, 0, 0, &moved);
@@ -462,7 +463,7 @@ mod tests {
             c.delay.model = DelayModel::Fixed;
             c.delay.fixed_slots = 2;
         });
-        let mut net = Network::new(&sim, 0, &truth());
+        let mut net = Network::new(&sim, sim.cfg.run.seed, 0, &truth());
         for k in 0..4 {
             let mut at_k = truth();
             at_k[2].x_m = 300.0 + f64::from(k);
@@ -473,7 +474,7 @@ mod tests {
         assert_eq!(v[2].age_ns, 2 * sim.slot_ns);
         assert_eq!(v[0], truth()[0], "a node's own view is its truth");
         let none = self::sim(|c| c.delay.model = DelayModel::None);
-        let net = Network::new(&none, 0, &truth());
+        let net = Network::new(&none, none.cfg.run.seed, 0, &truth());
         assert_eq!(views(&net, &none, 0, 5, 7), truth());
     }
 }

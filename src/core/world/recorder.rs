@@ -298,7 +298,7 @@ mod tests {
     #[test]
     fn records_are_at_the_run_clock_and_name_their_slot() {
         let sim = Sim::new(&Config::default());
-        let fleet = Fleet::spawn(&sim, 2);
+        let fleet = Fleet::spawn(&sim, sim.cfg.run.seed, 2);
         let rec = Recorder::new(true, true, 2, 1_000);
         let mut sink = Keep::default();
         let t = sim.slot_ns + 3 * sim.substep_ns;
@@ -317,7 +317,7 @@ mod tests {
     #[test]
     fn an_off_recorder_records_nothing_and_substeps_need_both_flags() {
         let sim = Sim::new(&Config::default());
-        let fleet = Fleet::spawn(&sim, 0);
+        let fleet = Fleet::spawn(&sim, sim.cfg.run.seed, 0);
         let mut sink = Keep::default();
         let t = 2 * sim.substep_ns;
         Recorder::new(false, true, 0, 0)
