@@ -84,14 +84,24 @@ struct Running {
 }
 
 /// The environment: a config's world, its target's policy and the episode being stepped.
+///
+/// What a step reads sits in the value itself or behind one pointer (the episode's arrays);
+/// what it does not read is kept out of line (the config) or shared (the run's constants and
+/// the target's registry), so a vector's world is a small value and its turn brings few lines
+/// back to the cache.
 pub struct Env {
-    /// The config, its `run.seed` the last seeded reset's: the seed of the episodes.
-    cfg: Config,
+    /// The config, its `run.seed` the last seeded reset's: the seed of the episodes. Read at
+    /// resets only (a step reads the two fields below).
+    cfg: Box<Config>,
+    /// `cfg.policy.external_actions`.
+    actions_kind: ExternalActions,
+    /// `cfg.policy.target` is `external`.
+    external_target: bool,
     /// The run's constants, which do not depend on the seed ([`Episode::begin_seeded`]): the
-    /// worlds of a vector share one ([`Env::sharing`]), so each world's memory is its own
-    /// state alone.
+    /// worlds of a vector share one ([`Env::sharing`]).
     sim: Arc<Sim>,
-    target: Registry,
+    /// The target's policies, read at resets (shared as `sim` is).
+    target: Arc<Registry>,
     scale: ObsScale,
     next_episode: u32,
     t0_ns: u64,
@@ -129,7 +139,9 @@ impl Env {
         cfg.policy.hunters = HunterPolicyKind::External;
         let recording = record_to.map(Recorder::create).transpose()?;
         Ok(Env {
-            target: Registry::new(&scripted, None)?,
+            target: Arc::new(Registry::new(&scripted, None)?),
+            actions_kind: cfg.policy.external_actions,
+            external_target: cfg.policy.target == TargetPolicyKind::External,
             sim: Arc::new(Sim::new(&cfg)),
             // The environment's observation is the paper's, never with `dqn.agent_id`'s
             // one-hot: that is a feature of uwhunt's learner, and an external learner adds its
@@ -138,7 +150,7 @@ impl Env {
                 agent_id: false,
                 ..ObsScale::new(&cfg)
             },
-            cfg,
+            cfg: Box::new(cfg),
             next_episode: 0,
             t0_ns: 0,
             running: None,
@@ -156,7 +168,9 @@ impl Env {
         Env {
             cfg: self.cfg.clone(),
             sim: Arc::clone(&self.sim),
-            target: self.target.clone(),
+            target: Arc::clone(&self.target),
+            actions_kind: self.actions_kind,
+            external_target: self.external_target,
             scale: self.scale,
             next_episode: 0,
             t0_ns: 0,
@@ -180,7 +194,7 @@ impl Env {
     /// Whether the caller drives the target too (`policy.target = "external"`): then it is
     /// an agent after the UUVs, with the same actions and observations.
     pub fn external_target(&self) -> bool {
-        self.cfg.policy.target == TargetPolicyKind::External
+        self.external_target
     }
 
     /// The agents: the UUVs, and the target when it is external.
@@ -228,7 +242,7 @@ impl Env {
         let observations = observations(&self.sim, &self.scale, &at, self.num_agents());
         self.running = Some(Running {
             episode,
-            target: crate::core::policy::PolicySource::target(&self.target),
+            target: crate::core::policy::PolicySource::target(&*self.target),
             rng: Stream::new(self.cfg.run.seed, u64::from(e), "policy"),
             at,
         });
@@ -260,7 +274,7 @@ impl Env {
     /// Which actions [`Env::step`] and [`Env::step_continuous`] take: the config's
     /// `policy.external_actions`.
     pub fn external_actions(&self) -> ExternalActions {
-        self.cfg.policy.external_actions
+        self.actions_kind
     }
 
     /// One decision slot with the DQN's actions (`policy.external_actions = "discrete"`):
@@ -354,7 +368,7 @@ impl Env {
 
     /// Refuses the other action space's actions and a wrong count of them.
     fn check_actions(&self, given: ExternalActions, count: usize) -> Result<(), EnvError> {
-        let configured = self.cfg.policy.external_actions;
+        let configured = self.actions_kind;
         if given != configured {
             return Err(EnvError::ActionSpace { configured });
         }
@@ -378,7 +392,7 @@ impl Env {
         } = scratch;
         let sim = &self.sim;
         let m = sim.num_uuvs;
-        let external_target = self.cfg.policy.target == TargetPolicyKind::External;
+        let external_target = self.external_target;
         let agents = m + usize::from(external_target);
         let run = self.running.as_mut().ok_or(EnvError::NotRunning)?;
         let mut sink = EnvSink(self.recording.as_mut().map(|r| r.frames()));
