@@ -276,21 +276,28 @@ impl VecEnv {
             // One thread: on this one (a thread's start costs more than a small step).
             return rest.step(0, (m, per, sl), actions, &mut self.scratch[0]);
         }
+        // Every block but the last on a thread of its own, the last on this one, which would
+        // otherwise wait: one thread's start fewer per step.
+        let dims = (m, per, sl);
+        let others = &blocks[..blocks.len() - 1];
+        let (last_scratch, scratches) = self.scratch.split_last_mut().expect("a scratch per block");
         let results: Vec<Result<(), VecError>> = std::thread::scope(|s| {
             let mut handles = Vec::new();
             let mut first = 0;
-            for (len, scratch) in blocks.into_iter().zip(&mut self.scratch) {
-                let (block, tail) = rest.split(len, (m, per, sl));
+            for (&len, scratch) in others.iter().zip(scratches) {
+                let (block, tail) = rest.split(len, dims);
                 rest = tail;
                 let base = first;
                 first += len;
-                let dims = (m, per, sl);
                 handles.push(s.spawn(move || block.step(base, dims, actions, scratch)));
             }
-            handles
+            let mine = rest.step(first, dims, actions, last_scratch);
+            let mut results: Vec<_> = handles
                 .into_iter()
                 .map(|h| h.join().expect("a world's thread does not panic"))
-                .collect()
+                .collect();
+            results.push(mine);
+            results
         });
         results.into_iter().collect::<Result<(), _>>()
     }
