@@ -276,14 +276,12 @@ impl VecEnv {
             // One thread: on this one (a thread's start costs more than a small step).
             return rest.step(0, (m, per, sl), actions, &mut self.scratch[0]);
         }
-        // Every block but the last on a thread of its own, the last on this one, which would
-        // otherwise wait: one thread's start fewer per step.
-        let dims = (m, per, sl);
-        let others = &blocks[..blocks.len() - 1];
+        // Every block but the last on a thread of its own, the last on this one (which would
+        // otherwise wait): one thread's start fewer per step.
+        let (dims, others) = ((m, per, sl), &blocks[..blocks.len() - 1]);
         let (last_scratch, scratches) = self.scratch.split_last_mut().expect("a scratch per block");
         let results: Vec<Result<(), VecError>> = std::thread::scope(|s| {
-            let mut handles = Vec::new();
-            let mut first = 0;
+            let (mut handles, mut first) = (Vec::new(), 0);
             for (&len, scratch) in others.iter().zip(scratches) {
                 let (block, tail) = rest.split(len, dims);
                 rest = tail;
