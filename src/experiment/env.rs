@@ -85,20 +85,21 @@ struct Running {
 
 /// The environment: a config's world, its target's policy and the episode being stepped.
 ///
-/// What a step reads sits in the value itself or behind one pointer (the episode's arrays);
-/// what it does not read is kept out of line (the config) or shared (the run's constants and
-/// the target's registry), so a vector's world is a small value and its turn brings few lines
-/// back to the cache.
+/// What every world reads alike (the run's constants) or reads at resets only (the target's
+/// registry) is shared behind one pointer; what a step does not read (the config) is out of
+/// line; the rest, a step's own state, sits in the value or behind the episode's arrays. So a
+/// vector's world is a small value and its turn brings few lines back to the cache.
 pub struct Env {
     /// The config, its `run.seed` the last seeded reset's: the seed of the episodes. Read at
-    /// resets only (a step reads the two fields below).
+    /// resets and by the recording (a step reads the two fields below).
     cfg: Box<Config>,
     /// `cfg.policy.external_actions`.
     actions_kind: ExternalActions,
     /// `cfg.policy.target` is `external`.
     external_target: bool,
     /// The run's constants, which do not depend on the seed ([`Episode::begin_seeded`]): the
-    /// worlds of a vector share one ([`Env::sharing`]).
+    /// worlds of a vector share one ([`Env::sharing`]). Its `cfg.run.seed` is the first
+    /// config's and is never read here: the episodes take `cfg.run.seed` above.
     sim: Arc<Sim>,
     /// The target's policies, read at resets (shared as `sim` is).
     target: Arc<Registry>,
@@ -160,10 +161,11 @@ impl Env {
         })
     }
 
-    /// Another environment of this one's config ([`Env::config`]), not recording, that shares
-    /// its run's constants (`Sim`) instead of holding a copy: what [`Env::new`] of that config
-    /// gives, with the same episodes for a seed (the vector's tests assert it against
-    /// `Env::new`). A vector's worlds are made so.
+    /// Another environment of this one's config ([`Env::config`], with the last seeded
+    /// reset's seed), not recording, that shares its run's constants (`Sim`) and its target's
+    /// registry instead of holding copies: what [`Env::new`] of that config gives, with the
+    /// same episodes for a seed (the vector's tests assert it against `Env::new`). A vector's
+    /// worlds are made so.
     pub fn sharing(&self) -> Env {
         Env {
             cfg: self.cfg.clone(),

@@ -25,8 +25,8 @@ use crate::learn::dqn::NUM_ACTIONS;
 use crate::msg::Outcome;
 
 /// The default thread count gives each thread at least this many worlds: a smaller block costs
-/// more in the thread's start (one per step) than it saves, and a second thread competes with
-/// the learner's own (torch's) for the cores. Measured: 8 worlds under a PPO trained 2.3 times
+/// more in the thread's start (one per step, for each block but the caller's) than it saves,
+/// and a second thread competes with the learner's own (torch's) for the cores. Measured: 8 worlds under a PPO trained 2.3 times
 /// faster on one thread than on two in one measurement (`examples/cleanrl_ppo.py`, a shared
 /// 2-core machine).
 pub const WORLDS_PER_DEFAULT_THREAD: usize = 32;

@@ -421,6 +421,8 @@ pub struct Team<'p> {
 }
 
 impl<'p> Team<'p> {
+    /// The team of `sim`'s episode `episode`: its `policy` stream is `sim.cfg.run.seed`'s, so
+    /// it plays the episodes of [`Episode::begin`], not of another seed's `begin_seeded`.
     pub fn new(
         sim: &Sim,
         episode: u32,

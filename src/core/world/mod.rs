@@ -86,6 +86,9 @@ pub struct EpisodeSummary {
 /// Quantities derived once from a validated config.
 #[derive(Debug, Clone)]
 pub struct Sim {
+    /// The config. Its `run.seed` is read by [`Episode::begin`], [`Team::new`] and
+    /// [`Sim::run_start`] alone; nothing else here depends on it, so worlds of other seeds
+    /// share one `Sim` through [`Episode::begin_seeded`] (whose seed is then the one read).
     pub cfg: Config,
     pub slot_ns: u64,
     pub substep_ns: u64,
