@@ -139,11 +139,23 @@ impl Env {
         let mut cfg = cfg.clone();
         cfg.policy.hunters = HunterPolicyKind::External;
         let recording = record_to.map(Recorder::create).transpose()?;
-        Ok(Env {
-            target: Arc::new(Registry::new(&scripted, None)?),
+        let (sim, target) = (Sim::new(&cfg), Registry::new(&scripted, None)?);
+        Ok(Env::fresh(cfg, Arc::new(sim), Arc::new(target), recording))
+    }
+
+    /// An environment of `cfg` (its hunters external) before its first reset, over the run's
+    /// constants and the target's registry of that config: the one place its fields are made.
+    fn fresh(
+        cfg: Config,
+        sim: Arc<Sim>,
+        target: Arc<Registry>,
+        recording: Option<Recorder>,
+    ) -> Env {
+        Env {
+            target,
             actions_kind: cfg.policy.external_actions,
             external_target: cfg.policy.target == TargetPolicyKind::External,
-            sim: Arc::new(Sim::new(&cfg)),
+            sim,
             // The environment's observation is the paper's, never with `dqn.agent_id`'s
             // one-hot: that is a feature of uwhunt's learner, and an external learner adds its
             // own (the agent's name says which UUV it is).
@@ -158,7 +170,7 @@ impl Env {
             recording,
             recording_done: None,
             scratch: StepScratch::default(),
-        })
+        }
     }
 
     /// Another environment of this one's config ([`Env::config`], with the last seeded
@@ -167,20 +179,8 @@ impl Env {
     /// same episodes for a seed (the vector's tests assert it against `Env::new`). A vector's
     /// worlds are made so.
     pub fn sharing(&self) -> Env {
-        Env {
-            cfg: self.cfg.clone(),
-            sim: Arc::clone(&self.sim),
-            target: Arc::clone(&self.target),
-            actions_kind: self.actions_kind,
-            external_target: self.external_target,
-            scale: self.scale,
-            next_episode: 0,
-            t0_ns: 0,
-            running: None,
-            recording: None,
-            recording_done: None,
-            scratch: StepScratch::default(),
-        }
+        let (sim, target) = (Arc::clone(&self.sim), Arc::clone(&self.target));
+        Env::fresh((*self.cfg).clone(), sim, target, None)
     }
 
     /// The config, its `run.seed` the last seeded reset's.

@@ -26,9 +26,9 @@ use crate::msg::Outcome;
 
 /// The default thread count gives each thread at least this many worlds: a smaller block costs
 /// more in the thread's start (one per step, for each block but the caller's) than it saves,
-/// and a second thread competes with the learner's own (torch's) for the cores. Measured: 8 worlds under a PPO trained 2.3 times
-/// faster on one thread than on two in one measurement (`examples/cleanrl_ppo.py`, a shared
-/// 2-core machine).
+/// and a second thread competes with the learner's own (torch's) for the cores. Measured: 8
+/// worlds under a PPO trained 2.3 times faster on one thread than on two in one measurement
+/// (`examples/cleanrl_ppo.py`, a shared 2-core machine).
 pub const WORLDS_PER_DEFAULT_THREAD: usize = 32;
 
 /// While a block steps its world i, the state of world i + ahead is asked for at `level`
@@ -120,8 +120,8 @@ impl VecEnv {
         if cfg.policy.target == TargetPolicyKind::External {
             return Err(VecError::ExternalTarget);
         }
-        // One `Sim` for every world (Env::sharing): 1.4 KB less of each world's memory to
-        // bring back to the cache at its turn.
+        // One `Sim` and target registry for every world (Env::sharing): 2.8 KB less of each
+        // world's memory to bring back to the cache at its turn.
         let first = Env::new(cfg)?;
         let envs: Vec<Env> = (0..num_envs).map(|_| first.sharing()).collect();
         let threads = match threads {
