@@ -3,6 +3,7 @@
 
 pub mod acoustics;
 pub mod disturbance;
+pub mod lanes;
 pub mod payoff;
 pub mod policy;
 pub mod prefetch;

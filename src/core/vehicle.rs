@@ -134,14 +134,13 @@ impl Vehicle {
 
     /// Advances one sub-step of `h_s` seconds in a slot of `slot_s` seconds.
     pub fn substep(&mut self, p: &VehicleParams, env: &Environment, h_s: f64, slot_s: f64) {
-        self.u_ref_mps =
-            (self.u_ref_mps + self.command.accel_mps2 * h_s).clamp(0.0, p.max_speed_mps);
         match p.model {
             VehicleModel::Fossen3dof => {
-                let act = autopilot(p, &self.state, self.u_ref_mps, self.psi_ref_rad);
-                self.state = rk4(&self.state, h_s, |s| fossen_derivative(p, s, &act, env));
+                let act = self.begin_fossen_substep(p, h_s);
+                self.state = fossen_step(p, &self.state, &act, env, h_s);
             }
             VehicleModel::Kinematic => {
+                self.advance_reference(p, h_s);
                 let kin = Kinematic {
                     u_target_mps: self.u_ref_mps,
                     u_start_mps: self.state.u_mps,
@@ -158,10 +157,38 @@ impl Vehicle {
                 next.v_mps = 0.0;
                 next.r_radps = kin.yaw_rate_radps;
                 self.state = next;
+                limit_speed(&mut self.state, p.max_speed_mps);
             }
         }
-        limit_speed(&mut self.state, p.max_speed_mps);
     }
+
+    /// The speed reference's ramp over one sub-step of `h_s` seconds.
+    fn advance_reference(&mut self, p: &VehicleParams, h_s: f64) {
+        self.u_ref_mps =
+            (self.u_ref_mps + self.command.accel_mps2 * h_s).clamp(0.0, p.max_speed_mps);
+    }
+
+    /// A Fossen sub-step's first part: the reference's ramp, then the autopilot's actuation,
+    /// held over the sub-step. [`fossen_step`] from [`Vehicle::state`] under it follows, here
+    /// or four vehicles at once ([`crate::core::lanes::fossen_step`]).
+    pub fn begin_fossen_substep(&mut self, p: &VehicleParams, h_s: f64) -> Actuation {
+        self.advance_reference(p, h_s);
+        autopilot(p, &self.state, self.u_ref_mps, self.psi_ref_rad)
+    }
+}
+
+/// The Fossen model's sub-step of `h_s` seconds from `s` under `act` and `env`: one RK4 step,
+/// then the speed limit.
+pub fn fossen_step(
+    p: &VehicleParams,
+    s: &VehicleState,
+    act: &Actuation,
+    env: &Environment,
+    h_s: f64,
+) -> VehicleState {
+    let mut next = rk4(s, h_s, |s| fossen_derivative(p, s, act, env));
+    limit_speed(&mut next, p.max_speed_mps);
+    next
 }
 
 /// Earth-frame ground velocity of a state under a current.

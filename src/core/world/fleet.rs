@@ -2,10 +2,13 @@
 //! true state as the other stages read it.
 
 use super::Sim;
+use crate::config::VehicleModel;
 use crate::core::disturbance::Disturbances;
+use crate::core::lanes::{self, LANES, Lane};
 use crate::core::policy::NodeView;
 use crate::core::rng::Stream;
-use crate::core::vehicle::{Environment, Vehicle, VehicleParams, VehicleState, ground_velocity};
+use crate::core::vehicle::{Actuation, Environment, Vehicle, VehicleParams};
+use crate::core::vehicle::{VehicleState, ground_velocity};
 use crate::msg::VehicleMsg;
 
 /// Every vehicle (UUVs 0..M, the target M) and the disturbance model with its stream.
@@ -137,15 +140,64 @@ impl Fleet {
         out.extend(self.vehicles.iter().map(|v| vehicle_msg(&v.state, c)));
     }
 
-    /// Integrates every vehicle over one sub-step under the held disturbance.
+    /// Integrates every vehicle over one sub-step under the held disturbance: the Fossen
+    /// vehicles [`LANES`] at a time ([`lanes::fossen_step`], the same bits as one at a time;
+    /// a last group of fewer is filled with copies of its first, whose results are dropped),
+    /// the others one by one.
     pub fn substep(&mut self, sim: &Sim) {
         let current = self.current_mps();
-        for (i, vehicle) in self.vehicles.iter_mut().enumerate() {
-            let env = Environment {
-                tau_d: self.dist.forces[i],
-                current_mps: current,
-            };
-            vehicle.substep(sim.params(i), &env, sim.substep_s, sim.slot_s);
+        let h_s = sim.substep_s;
+        let mut batch = [0usize; LANES];
+        let mut acts = [Actuation::default(); LANES];
+        let mut k = 0;
+        for i in 0..self.vehicles.len() {
+            let p = sim.params(i);
+            if p.model == VehicleModel::Fossen3dof {
+                acts[k] = self.vehicles[i].begin_fossen_substep(p, h_s);
+                batch[k] = i;
+                k += 1;
+                if k == LANES {
+                    self.fossen_lanes(sim, &batch, &acts, k, current);
+                    k = 0;
+                }
+            } else {
+                let env = Environment {
+                    tau_d: self.dist.forces[i],
+                    current_mps: current,
+                };
+                self.vehicles[i].substep(p, &env, h_s, sim.slot_s);
+            }
+        }
+        if k > 0 {
+            self.fossen_lanes(sim, &batch, &acts, k, current);
+        }
+    }
+
+    /// The sub-steps of the first `k` Fossen vehicles in `batch` under `acts`, at once.
+    fn fossen_lanes(
+        &mut self,
+        sim: &Sim,
+        batch: &[usize; LANES],
+        acts: &[Actuation; LANES],
+        k: usize,
+        current: [f64; 2],
+    ) {
+        let lanes: [Lane<'_>; LANES] = std::array::from_fn(|l| {
+            let l = if l < k { l } else { 0 };
+            let i = batch[l];
+            Lane {
+                state: self.vehicles[i].state,
+                params: sim.params(i),
+                act: acts[l],
+                env: Environment {
+                    tau_d: self.dist.forces[i],
+                    current_mps: current,
+                },
+            }
+        });
+        let next = lanes::fossen_step(&lanes, sim.substep_s);
+        for l in 0..k {
+            self.vehicles[batch[l]].state = next[l];
         }
     }
 

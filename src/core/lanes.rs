@@ -1,0 +1,116 @@
+//! Four vehicles' RK4 sub-step at once, with the same bits as one at a time (issue 28).
+//!
+//! A slot integrates every vehicle with RK4 (SPEC 1), and each RK4 stage takes the sine and
+//! cosine of the stage's heading: about half of a slot's time is `libm::sincos` and the
+//! arithmetic around it, one vehicle after another. [`fossen_step`] runs the same operations
+//! ([`fossen_step`]: RK4, then the speed limit) for [`LANES`] vehicles side by side in one AVX register when the CPU has AVX, and one
+//! vehicle after another (the scalar code itself) when it has not.
+//!
+//! **Same bits on every path.** Each lane performs exactly the IEEE operations, in exactly
+//! the order, that the scalar code performs for that vehicle:
+//! [`super::vehicle::fossen_derivative`], [`super::vehicle::rk4`] and the speed limit
+//! expression for expression (a square root is correctly rounded on every path), and for the sine and cosine the operations of `libm::sincos` (0.2, the
+//! FreeBSD/musl algorithm) on the path that lane's argument takes there. Vector multiply, add,
+//! subtract, divide and compare round exactly as their scalar forms, and nothing is fused
+//! (Rust contracts no `a * b + c`, and no FMA instruction is used). A lane whose argument
+//! takes a path the AVX code does not repeat (tiny, large or non-finite arguments, and a
+//! medium reduction that needs libm's second round) is computed by `libm::sincos` itself.
+//! The tests force each path ([`Path`]) and compare it bit for bit with `libm::sincos` and
+//! with the scalar sub-step; the goldens and pinned hashes check whole runs.
+
+#[cfg(target_arch = "x86_64")]
+mod avx;
+#[cfg(test)]
+mod tests;
+
+use super::vehicle;
+use super::vehicle::{Actuation, Environment, VehicleParams, VehicleState};
+
+/// Vehicles per call.
+pub const LANES: usize = 4;
+
+/// One vehicle of a [`fossen_step`] call: its state, parameters, held actuation and
+/// environment over the sub-step.
+#[derive(Debug, Clone, Copy)]
+pub struct Lane<'a> {
+    pub state: VehicleState,
+    pub params: &'a VehicleParams,
+    pub act: Actuation,
+    pub env: Environment,
+}
+
+/// The code that computes the lanes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Path {
+    /// One lane after another: `libm::sincos` and the scalar RK4 themselves (every CPU).
+    Scalar,
+    /// Four lanes in one AVX register (x86_64 CPUs with AVX).
+    Avx,
+}
+
+impl Path {
+    /// The fastest path this CPU runs. The choice cannot change a number: every path gives
+    /// the same bits (see the module's docs).
+    pub fn best() -> Path {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx") {
+            return Path::Avx;
+        }
+        Path::Scalar
+    }
+
+    /// Whether this CPU runs `self`.
+    pub fn available(self) -> bool {
+        match self {
+            Path::Scalar => true,
+            #[cfg(target_arch = "x86_64")]
+            Path::Avx => std::arch::is_x86_feature_detected!("avx"),
+            #[cfg(not(target_arch = "x86_64"))]
+            Path::Avx => false,
+        }
+    }
+}
+
+/// The Fossen sub-step of `h_s` seconds of [`LANES`] vehicles (RK4, then the speed limit):
+/// for each lane what [`vehicle::fossen_step`] gives, bit for bit, on [`Path::best`].
+pub fn fossen_step(lanes: &[Lane<'_>; LANES], h_s: f64) -> [VehicleState; LANES] {
+    fossen_step_on(Path::best(), lanes, h_s)
+}
+
+/// [`fossen_step`] on `path`.
+///
+/// # Panics
+/// If this CPU does not run `path` ([`Path::available`]).
+pub fn fossen_step_on(path: Path, lanes: &[Lane<'_>; LANES], h_s: f64) -> [VehicleState; LANES] {
+    match path {
+        #[cfg(target_arch = "x86_64")]
+        Path::Avx => {
+            assert!(path.available(), "this CPU has no AVX");
+            // SAFETY: the CPU has AVX (checked above).
+            unsafe { avx::fossen_step(lanes, h_s) }
+        }
+        _ => std::array::from_fn(|l| {
+            let ln = &lanes[l];
+            vehicle::fossen_step(ln.params, &ln.state, &ln.act, &ln.env, h_s)
+        }),
+    }
+}
+
+/// `libm::sincos` of each of four arguments on `path`, bit for bit: `(sines, cosines)`.
+///
+/// # Panics
+/// If this CPU does not run `path` ([`Path::available`]).
+pub fn sincos_on(path: Path, x: &[f64; LANES]) -> ([f64; LANES], [f64; LANES]) {
+    match path {
+        #[cfg(target_arch = "x86_64")]
+        Path::Avx => {
+            assert!(path.available(), "this CPU has no AVX");
+            // SAFETY: the CPU has AVX (checked above).
+            unsafe { avx::sincos4(x) }
+        }
+        _ => {
+            let both: [(f64, f64); LANES] = std::array::from_fn(|l| libm::sincos(x[l]));
+            (both.map(|b| b.0), both.map(|b| b.1))
+        }
+    }
+}

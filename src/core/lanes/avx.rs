@@ -1,0 +1,356 @@
+//! The AVX path of [`super`]: four `f64` lanes in one 256-bit register. Every arithmetic
+//! operation here is one IEEE operation per lane (`vaddpd`, `vsubpd`, `vmulpd`, `vdivpd`,
+//! rounded to nearest as their scalar forms are; nothing is fused), and sign, abs and select
+//! are bit operations, as Rust's `-x` and `f64::abs` are. Only functions marked
+//! `#[target_feature(enable = "avx")]` call into here, after the CPU was checked
+//! ([`super::Path::Avx`]); the small helpers are `#[inline(always)]` so they are compiled
+//! inside those.
+
+use super::{LANES, Lane};
+use crate::core::vehicle::VehicleState;
+use std::arch::x86_64::*;
+use std::ops::{Add, BitAnd, BitOr, Div, Mul, Not, Sub};
+
+/// Four lanes.
+#[derive(Clone, Copy)]
+pub(super) struct F4(__m256d);
+
+macro_rules! binary {
+    ($trait:ident, $f:ident, $op:ident) => {
+        impl $trait for F4 {
+            type Output = F4;
+            #[inline(always)]
+            fn $f(self, o: F4) -> F4 {
+                // SAFETY: only reached inside an `avx` function (see the module's docs).
+                F4(unsafe { $op(self.0, o.0) })
+            }
+        }
+    };
+}
+binary!(Add, add, _mm256_add_pd);
+binary!(Sub, sub, _mm256_sub_pd);
+binary!(Mul, mul, _mm256_mul_pd);
+binary!(Div, div, _mm256_div_pd);
+binary!(BitAnd, bitand, _mm256_and_pd);
+binary!(BitOr, bitor, _mm256_or_pd);
+
+impl Not for F4 {
+    type Output = F4;
+    #[inline(always)]
+    fn not(self) -> F4 {
+        F4(unsafe { _mm256_xor_pd(self.0, _mm256_castsi256_pd(_mm256_set1_epi64x(-1))) })
+    }
+}
+
+const SIGN: u64 = 1 << 63;
+
+impl F4 {
+    #[inline(always)]
+    pub(super) fn splat(x: f64) -> F4 {
+        F4(unsafe { _mm256_set1_pd(x) })
+    }
+    #[inline(always)]
+    fn bits(b: u64) -> F4 {
+        F4::splat(f64::from_bits(b))
+    }
+    #[inline(always)]
+    pub(super) fn load(x: &[f64; LANES]) -> F4 {
+        F4(unsafe { _mm256_loadu_pd(x.as_ptr()) })
+    }
+    #[inline(always)]
+    pub(super) fn store(self) -> [f64; LANES] {
+        let mut out = [0.0; LANES];
+        unsafe { _mm256_storeu_pd(out.as_mut_ptr(), self.0) };
+        out
+    }
+    /// `|x|`: the sign bit cleared.
+    #[inline(always)]
+    fn abs(self) -> F4 {
+        F4(unsafe { _mm256_andnot_pd(F4::bits(SIGN).0, self.0) })
+    }
+    /// The sign bit flipped where `mask` is all ones.
+    #[inline(always)]
+    fn neg_where(self, mask: F4) -> F4 {
+        F4(unsafe { _mm256_xor_pd(self.0, (mask & F4::bits(SIGN)).0) })
+    }
+    /// `a` where `mask` is all ones, `b` where it is zero.
+    #[inline(always)]
+    fn select(mask: F4, a: F4, b: F4) -> F4 {
+        F4(unsafe { _mm256_blendv_pd(b.0, a.0, mask.0) })
+    }
+    /// The correctly rounded square root of each lane (as `f64::sqrt` and `libm::sqrt`).
+    #[inline(always)]
+    fn sqrt(self) -> F4 {
+        F4(unsafe { _mm256_sqrt_pd(self.0) })
+    }
+    /// All ones where `self < o` (ordered: false for NaN).
+    #[inline(always)]
+    fn lt(self, o: F4) -> F4 {
+        F4(unsafe { _mm256_cmp_pd::<_CMP_LT_OQ>(self.0, o.0) })
+    }
+    #[inline(always)]
+    fn ge(self, o: F4) -> F4 {
+        F4(unsafe { _mm256_cmp_pd::<_CMP_GE_OQ>(self.0, o.0) })
+    }
+    #[inline(always)]
+    fn eq(self, o: F4) -> F4 {
+        F4(unsafe { _mm256_cmp_pd::<_CMP_EQ_OQ>(self.0, o.0) })
+    }
+    #[inline(always)]
+    fn floor(self) -> F4 {
+        F4(unsafe { _mm256_floor_pd(self.0) })
+    }
+    /// One bit per lane, lane 0 lowest: the mask's sign bits.
+    #[inline(always)]
+    fn mask_bits(self) -> i32 {
+        unsafe { _mm256_movemask_pd(self.0) }
+    }
+}
+
+/// The smallest `f64` whose high word is `hi` (so `|x| < bound(h)` is libm's `ix < h`).
+#[inline(always)]
+fn bound(hi: u32) -> F4 {
+    F4::bits(u64::from(hi) << 32)
+}
+
+/// All ones where `|x|`'s high word is `hi`.
+#[inline(always)]
+fn high_word_is(ax: F4, hi: u32) -> F4 {
+    ax.ge(bound(hi)) & ax.lt(bound(hi + 1))
+}
+
+const TO_INT: f64 = 1.5 / f64::EPSILON;
+const INV_PIO2: f64 = 6.36619772367581382433e-01;
+const PIO2_1: f64 = 1.57079632673412561417e+00;
+const PIO2_1T: f64 = 6.07710050650619224932e-11;
+
+const S1: f64 = -1.66666666666666324348e-01;
+const S2: f64 = 8.33333333332248946124e-03;
+const S3: f64 = -1.98412698298579493134e-04;
+const S4: f64 = 2.75573137070700676789e-06;
+const S5: f64 = -2.50507602534068634195e-08;
+const S6: f64 = 1.58969099521155010221e-10;
+const C1: f64 = 4.16666666666666019037e-02;
+const C2: f64 = -1.38888888888741095749e-03;
+const C3: f64 = 2.48015872894767294178e-05;
+const C4: f64 = -2.75573143513906633035e-07;
+const C5: f64 = 2.08757232129817482790e-09;
+const C6: f64 = -1.13596475577881948265e-11;
+
+/// `libm::sincos` of each lane, bit for bit (see [`super`] for the argument).
+///
+/// libm first sorts `x` by its high word: tiny (returned as is), |x| ~<= pi/4 (the kernels on
+/// x), up to 9pi/4 a fixed multiple k of pi/2 unless x is within libm's test of a multiple,
+/// then the "medium" reduction by rint(x / (pi/2)) with a second round when it cancels, and
+/// the large and non-finite arguments. Here every lane computes the one reduction
+/// `r = x - f * PIO2_1, w = f * PIO2_1T`, which is libm's fixed case with `f = k` (k * PIO2_1
+/// is exact, PIO2_1 having 33 bits), its medium case with `f = rint(...)`, and the kernels'
+/// direct case with `f = 0`; the high-word tests become compares of |x| with the smallest
+/// `f64` of each high word. A lane that is tiny, large, not finite, or whose medium reduction
+/// needs libm's second round is computed by `libm::sincos` itself.
+#[inline(always)]
+pub(super) fn sincos(x: F4) -> (F4, F4) {
+    let ax = x.abs();
+    let direct = ax.lt(bound(0x3fe9_21fc));
+    let special = high_word_is(ax, 0x3ff9_21fb)
+        | high_word_is(ax, 0x4009_21fb)
+        | high_word_is(ax, 0x4012_d97c)
+        | high_word_is(ax, 0x4019_21fb);
+    let fixed = ax.lt(bound(0x401c_463c)) & !direct & !special;
+    let k = F4::select(
+        ax.lt(bound(0x4002_d97d)),
+        F4::splat(1.0),
+        F4::select(
+            ax.lt(bound(0x400f_6a7b)),
+            F4::splat(2.0),
+            F4::select(ax.lt(bound(0x4015_fdbd)), F4::splat(3.0), F4::splat(4.0)),
+        ),
+    ) | (x & F4::bits(SIGN));
+    let rint = (x * F4::splat(INV_PIO2) + F4::splat(TO_INT)) - F4::splat(TO_INT);
+    let f = F4::select(direct, F4::splat(0.0), F4::select(fixed, k, rint));
+    let r = x - f * F4::splat(PIO2_1);
+    let w = f * F4::splat(PIO2_1T);
+    let y0 = r - w;
+    let y1 = (r - y0) - w;
+    // libm's `ex - ey > 16` on the medium lanes: y0 below 2^-16 of x's power of two.
+    let pow2 = ax & F4::bits(0x7ff0_0000_0000_0000);
+    let medium = !(direct | fixed);
+    let second = medium & y0.abs().lt(pow2 * F4::splat(1.0 / 65536.0));
+    let scalar = ax.lt(bound(0x3e46_a09e)) | !ax.lt(bound(0x4139_21fb)) | second;
+    // The quadrant, n & 3, as f - 4 floor(f / 4).
+    let q = f - F4::splat(4.0) * (f * F4::splat(0.25)).floor();
+    let (q1, q2, q3) = (
+        q.eq(F4::splat(1.0)),
+        q.eq(F4::splat(2.0)),
+        q.eq(F4::splat(3.0)),
+    );
+    let (s, c) = kernels(y0, y1, direct);
+    let swap = q1 | q3;
+    let sin = F4::select(swap, c, s).neg_where(q2 | q3);
+    let cos = F4::select(swap, s, c).neg_where(q1 | q2);
+    let bits = scalar.mask_bits();
+    if bits == 0 {
+        return (sin, cos);
+    }
+    let (xs, mut ss, mut cs) = (x.store(), sin.store(), cos.store());
+    for l in 0..LANES {
+        if bits & (1 << l) != 0 {
+            (ss[l], cs[l]) = libm::sincos(xs[l]);
+        }
+    }
+    (F4::load(&ss), F4::load(&cs))
+}
+
+/// libm's `k_sin(x, y, iy)` (iy = 0 on the `direct` lanes, 1 on the others) and `k_cos(x, y)`.
+#[inline(always)]
+fn kernels(x: F4, y: F4, direct: F4) -> (F4, F4) {
+    let k = F4::splat;
+    let z = x * x;
+    let w = z * z;
+    let r = k(S2) + z * (k(S3) + z * k(S4)) + z * w * (k(S5) + z * k(S6));
+    let v = z * x;
+    let s0 = x + v * (k(S1) + z * r);
+    let s1 = x - ((z * (k(0.5) * y - v * r) - y) - v * k(S1));
+    let rc = z * (k(C1) + z * (k(C2) + z * k(C3))) + w * w * (k(C4) + z * (k(C5) + z * k(C6)));
+    let hz = k(0.5) * z;
+    let wc = k(1.0) - hz;
+    let c = wc + (((k(1.0) - wc) - hz) + (z * rc - x * y));
+    (F4::select(direct, s0, s1), c)
+}
+
+/// [`super::sincos_on`]'s AVX path.
+///
+/// # Safety
+/// The CPU must have AVX.
+#[target_feature(enable = "avx")]
+pub(super) unsafe fn sincos4(x: &[f64; LANES]) -> ([f64; LANES], [f64; LANES]) {
+    let (s, c) = sincos(F4::load(x));
+    (s.store(), c.store())
+}
+
+/// Lanes of vehicle states.
+#[derive(Clone, Copy)]
+struct States {
+    x: F4,
+    y: F4,
+    psi: F4,
+    u: F4,
+    v: F4,
+    r: F4,
+}
+
+/// What a lane's derivative reads besides its state.
+#[derive(Clone, Copy)]
+struct Inputs {
+    m11: F4,
+    m22: F4,
+    m33: F4,
+    d11: [F4; 2],
+    d22: [F4; 2],
+    d33: [F4; 2],
+    tau_u: F4,
+    tau_r: F4,
+    tau_d: [F4; 3],
+    current: [F4; 2],
+}
+
+/// [`crate::core::vehicle::fossen_derivative`] on every lane, expression for expression.
+#[inline(always)]
+fn derivative(p: &Inputs, s: &States) -> States {
+    let (sn, cs) = sincos(s.psi);
+    let (u, v, r) = (s.u, s.v, s.r);
+    let d11 = p.d11[0] + p.d11[1] * u.abs();
+    let d22 = p.d22[0] + p.d22[1] * v.abs();
+    let d33 = p.d33[0] + p.d33[1] * r.abs();
+    let (m11, m22, m33) = (p.m11, p.m22, p.m33);
+    States {
+        x: u * cs - v * sn + p.current[0],
+        y: u * sn + v * cs + p.current[1],
+        psi: r,
+        u: (p.tau_u + p.tau_d[0] + m22 * v * r - d11 * u) / m11,
+        v: (p.tau_d[1] - m11 * u * r - d22 * v) / m22,
+        r: (p.tau_r + p.tau_d[2] - (m22 - m11) * u * v - d33 * r) / m33,
+    }
+}
+
+/// The scalar `axpy`: `s + h * d` on every lane.
+#[inline(always)]
+fn axpy(s: &States, h: F4, d: &States) -> States {
+    States {
+        x: s.x + h * d.x,
+        y: s.y + h * d.y,
+        psi: s.psi + h * d.psi,
+        u: s.u + h * d.u,
+        v: s.v + h * d.v,
+        r: s.r + h * d.r,
+    }
+}
+
+/// [`super::fossen_step_on`]'s AVX path: [`crate::core::vehicle::fossen_step`] on every
+/// lane (RK4, then the speed limit).
+///
+/// # Safety
+/// The CPU must have AVX.
+#[target_feature(enable = "avx")]
+pub(super) unsafe fn fossen_step(lanes: &[Lane<'_>; LANES], h_s: f64) -> [VehicleState; LANES] {
+    // Each field of the four lanes into one register.
+    macro_rules! g {
+        ($($f:tt)+) => {
+            F4::load(&[lanes[0].$($f)+, lanes[1].$($f)+, lanes[2].$($f)+, lanes[3].$($f)+])
+        };
+    }
+    let s = States {
+        x: g!(state.x_m),
+        y: g!(state.y_m),
+        psi: g!(state.psi_rad),
+        u: g!(state.u_mps),
+        v: g!(state.v_mps),
+        r: g!(state.r_radps),
+    };
+    let p = Inputs {
+        m11: g!(params.m11),
+        m22: g!(params.m22),
+        m33: g!(params.m33),
+        d11: [g!(params.d11_lin), g!(params.d11_quad)],
+        d22: [g!(params.d22_lin), g!(params.d22_quad)],
+        d33: [g!(params.d33_lin), g!(params.d33_quad)],
+        tau_u: g!(act.tau_u_n),
+        tau_r: g!(act.tau_r_nm),
+        tau_d: [g!(env.tau_d[0]), g!(env.tau_d[1]), g!(env.tau_d[2])],
+        current: [g!(env.current_mps[0]), g!(env.current_mps[1])],
+    };
+    let h = F4::splat(h_s);
+    let half = F4::splat(0.5 * h_s);
+    let k1 = derivative(&p, &s);
+    let k2 = derivative(&p, &axpy(&s, half, &k1));
+    let k3 = derivative(&p, &axpy(&s, half, &k2));
+    let k4 = derivative(&p, &axpy(&s, h, &k3));
+    let c = F4::splat(h_s / 6.0);
+    let two = F4::splat(2.0);
+    let comb = |a: F4, b1: F4, b2: F4, b3: F4, b4: F4| a + c * (b1 + two * b2 + two * b3 + b4);
+    let (u, v) = (
+        comb(s.u, k1.u, k2.u, k3.u, k4.u),
+        comb(s.v, k1.v, k2.v, k3.v, k4.v),
+    );
+    // The speed limit: `if speed > max { k = max / speed; u *= k; v *= k }`.
+    let max = g!(params.max_speed_mps);
+    let speed = (u * u + v * v).sqrt();
+    let over = max.lt(speed);
+    let k = max / speed;
+    let out = [
+        comb(s.x, k1.x, k2.x, k3.x, k4.x).store(),
+        comb(s.y, k1.y, k2.y, k3.y, k4.y).store(),
+        comb(s.psi, k1.psi, k2.psi, k3.psi, k4.psi).store(),
+        F4::select(over, u * k, u).store(),
+        F4::select(over, v * k, v).store(),
+        comb(s.r, k1.r, k2.r, k3.r, k4.r).store(),
+    ];
+    std::array::from_fn(|l| VehicleState {
+        x_m: out[0][l],
+        y_m: out[1][l],
+        psi_rad: out[2][l],
+        u_mps: out[3][l],
+        v_mps: out[4][l],
+        r_radps: out[5][l],
+    })
+}

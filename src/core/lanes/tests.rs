@@ -1,0 +1,202 @@
+use super::*;
+use crate::config::VehicleCfg;
+use crate::core::rng::Stream;
+use crate::core::vehicle::{fossen_derivative, rk4};
+
+/// The paths this CPU runs; the AVX one is asserted where the CPU has it, so a machine that
+/// has AVX cannot skip it.
+fn paths() -> Vec<Path> {
+    let all = [Path::Scalar, Path::Avx];
+    #[cfg(target_arch = "x86_64")]
+    assert_eq!(
+        Path::Avx.available(),
+        std::arch::is_x86_feature_detected!("avx")
+    );
+    all.into_iter().filter(|p| p.available()).collect()
+}
+
+/// Where libm's `sincos` sends `x` (the classes the AVX path treats apart).
+fn class(x: f64) -> usize {
+    let ix = (x.to_bits() >> 32) as u32 & 0x7fff_ffff;
+    match ix {
+        0..0x3e46_a09e => 0,                                        // tiny: x itself
+        0x3e46_a09e..=0x3fe9_21fb => 1,                             // the kernels on x
+        0x3ff9_21fb | 0x4009_21fb | 0x4012_d97c | 0x4019_21fb => 3, // medium, near a multiple
+        0x3fe9_21fc..=0x401c_463b => 2,                             // a fixed multiple of pi/2
+        0x401c_463c..0x4139_21fb => 3,                              // medium
+        _ => 4,                                                     // large, infinite, NaN
+    }
+}
+
+fn arguments() -> Vec<f64> {
+    let mut rng = Stream::new(7, 0, "lanes-test");
+    let mut xs = vec![];
+    // Headings as the simulator sees them, and wider.
+    for &w in &[1e-8, 1.0, 4.0, 8.0, 40.0, 1e3, 1e6, 1.7e6, 1e7] {
+        xs.extend((0..4000).map(|_| rng.uniform(-w, w)));
+    }
+    // Every high-word boundary of libm's decision tree, with neighbours and several low words.
+    for &hw in &[
+        0x3e46_a09e_u64,
+        0x3e50_0000,
+        0x3fe9_21fb,
+        0x3ff9_21fb,
+        0x4002_d97c,
+        0x4009_21fb,
+        0x400f_6a7a,
+        0x4012_d97c,
+        0x4015_fdbc,
+        0x4019_21fb,
+        0x401c_463b,
+        0x4139_21fb,
+    ] {
+        for d in [-1i64, 0, 1] {
+            let hi = (hw as i64 + d) as u64;
+            for lo in [0u64, 1, 0x5444_2d18, 0x7fff_ffff, 0xffff_ffff] {
+                let b = (hi << 32) | lo;
+                xs.push(f64::from_bits(b));
+                xs.push(-f64::from_bits(b));
+            }
+        }
+    }
+    // Near multiples of pi/2, where libm's reduction takes its second and third rounds, and
+    // where its fixed cases and rint(x / (pi/2)) part (3pi/4, 5pi/4, 7pi/4, 9pi/4).
+    for k in 1..200 {
+        for m in [
+            f64::from(k) * std::f64::consts::FRAC_PI_2,
+            f64::from(k) * 0.5 * std::f64::consts::FRAC_PI_2,
+        ] {
+            for d in -3i64..=3 {
+                let b = (m.to_bits() as i64 + d) as u64;
+                xs.push(f64::from_bits(b));
+                xs.push(-f64::from_bits(b));
+            }
+        }
+    }
+    // Every distance from a multiple of pi/2 in powers of two, so libm's medium reduction
+    // takes or skips its second round at each exponent gap around its threshold (16).
+    for k in 1..60 {
+        let m = f64::from(k) * std::f64::consts::FRAC_PI_2;
+        for e in 8..=40 {
+            let d = m * libm::ldexp(1.0, -e);
+            xs.extend([m + d, m - d, -(m + d), -(m - d), m + 1.5 * d, m - 1.5 * d]);
+        }
+    }
+    xs.extend([
+        0.0,
+        -0.0,
+        1e-300,
+        -5e-324,
+        1e-9,
+        3e-8,
+        1e300,
+        -1e20,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::NAN,
+        f64::MIN_POSITIVE,
+    ]);
+    while xs.len() % LANES != 0 {
+        xs.push(0.5);
+    }
+    xs
+}
+
+#[test]
+fn sincos_has_libms_bits_on_every_path_and_every_argument_class() {
+    let xs = arguments();
+    let mut seen = [0usize; 5];
+    for &x in &xs {
+        seen[class(x)] += 1;
+    }
+    assert!(
+        seen.iter().all(|&n| n >= 40),
+        "every class of argument: {seen:?}"
+    );
+    let paths = paths();
+    for &path in &paths {
+        for chunk in xs.chunks_exact(LANES) {
+            let x: [f64; LANES] = chunk.try_into().expect("four");
+            let (s, c) = sincos_on(path, &x);
+            for l in 0..LANES {
+                let (es, ec) = libm::sincos(x[l]);
+                assert_eq!(
+                    [s[l], c[l]].map(f64::to_bits),
+                    [es, ec].map(f64::to_bits),
+                    "{path:?}: sincos({:e} = {:#x}) in lane {l}",
+                    x[l],
+                    x[l].to_bits()
+                );
+            }
+        }
+    }
+    // The AVX path's lanes are independent: the same argument in another lane, beside other
+    // classes, gives the same bits.
+    for &path in &paths {
+        for w in xs.windows(LANES).step_by(3).take(5000) {
+            let mut x: [f64; LANES] = w.try_into().expect("four");
+            x.rotate_left(1);
+            let (s, c) = sincos_on(path, &x);
+            let (es, ec) = libm::sincos(x[0]);
+            assert_eq!([s[0], c[0]].map(f64::to_bits), [es, ec].map(f64::to_bits));
+        }
+    }
+}
+
+#[test]
+fn fossen_step_has_the_scalar_steps_bits_on_every_path() {
+    let uuv = VehicleParams::from(&VehicleCfg::uuv_default());
+    let target = VehicleParams::from(&VehicleCfg::target_default());
+    let mut rng = Stream::new(11, 0, "lanes-test");
+    let paths = paths();
+    for round in 0..4000 {
+        // Wide headings reach every reduction; a few rounds put a lane near a multiple of pi/2.
+        let w = [3.0, 12.0, 1e3][round % 3];
+        let lanes: [Lane<'_>; LANES] = std::array::from_fn(|l| Lane {
+            state: VehicleState {
+                x_m: rng.uniform(-500.0, 500.0),
+                y_m: rng.uniform(-500.0, 500.0),
+                psi_rad: if round % 7 == 0 && l == 1 {
+                    std::f64::consts::FRAC_PI_2 * f64::from(round as u32 % 9)
+                } else {
+                    rng.uniform(-w, w)
+                },
+                u_mps: rng.uniform(-1.0, 4.0),
+                v_mps: rng.uniform(-1.0, 1.0),
+                r_radps: rng.uniform(-0.5, 0.5),
+            },
+            params: if l % 2 == 0 { &uuv } else { &target },
+            act: Actuation {
+                tau_u_n: rng.uniform(-300.0, 300.0),
+                tau_r_nm: rng.uniform(-80.0, 80.0),
+            },
+            env: Environment {
+                tau_d: [rng.normal(), rng.normal(), rng.normal()],
+                current_mps: [rng.uniform(-0.3, 0.3), rng.uniform(-0.3, 0.3)],
+            },
+        });
+        let h_s = [0.05, 0.025, 0.1][round % 3];
+        for &path in &paths {
+            let got = fossen_step_on(path, &lanes, h_s);
+            for (l, ln) in lanes.iter().enumerate() {
+                let mut want = rk4(&ln.state, h_s, |s| {
+                    fossen_derivative(ln.params, s, &ln.act, &ln.env)
+                });
+                let speed = libm::sqrt(want.u_mps * want.u_mps + want.v_mps * want.v_mps);
+                if speed > ln.params.max_speed_mps {
+                    let k = ln.params.max_speed_mps / speed;
+                    want.u_mps *= k;
+                    want.v_mps *= k;
+                }
+                let bits = |s: &VehicleState| {
+                    [s.x_m, s.y_m, s.psi_rad, s.u_mps, s.v_mps, s.r_radps].map(f64::to_bits)
+                };
+                assert_eq!(
+                    bits(&got[l]),
+                    bits(&want),
+                    "{path:?}: round {round}, lane {l}"
+                );
+            }
+        }
+    }
+}
