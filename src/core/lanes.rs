@@ -1,41 +1,43 @@
-//! Four vehicles' RK4 sub-step at once, with the same bits as one at a time (issue 28).
+//! Four vehicles' Fossen sub-step at once, with the same bits as one at a time (issue 28).
 //!
 //! A slot integrates every vehicle with RK4 (SPEC 1), and each RK4 stage takes the sine and
-//! cosine of the stage's heading: about half of a slot's time is `libm::sincos` and the
-//! arithmetic around it, one vehicle after another. [`fossen_step`] runs the same operations
-//! ([`fossen_step`]: RK4, then the speed limit) for [`LANES`] vehicles side by side in one AVX register when the CPU has AVX, and one
-//! vehicle after another (the scalar code itself) when it has not.
+//! cosine of the stage's heading: about half of a slot's time was `libm::sincos` and the
+//! arithmetic around it, one vehicle after another. [`fossen_substep`] runs the same
+//! operations (the reference ramp, the autopilot, RK4 and the speed limit) for [`LANES`]
+//! vehicles side by side in one AVX register when the CPU has AVX, and one vehicle after
+//! another (the scalar code itself) when it has not.
 //!
 //! **Same bits on every path.** Each lane performs exactly the IEEE operations, in exactly
-//! the order, that the scalar code performs for that vehicle:
-//! [`super::vehicle::fossen_derivative`], [`super::vehicle::rk4`] and the speed limit
-//! expression for expression (a square root is correctly rounded on every path), and for the sine and cosine the operations of `libm::sincos` (0.2, the
-//! FreeBSD/musl algorithm) on the path that lane's argument takes there. Vector multiply, add,
-//! subtract, divide and compare round exactly as their scalar forms, and nothing is fused
-//! (Rust contracts no `a * b + c`, and no FMA instruction is used). A lane whose argument
-//! takes a path the AVX code does not repeat (tiny, large or non-finite arguments, and a
-//! medium reduction that needs libm's second round) is computed by `libm::sincos` itself.
-//! The tests force each path ([`Path`]) and compare it bit for bit with `libm::sincos` and
-//! with the scalar sub-step; the goldens and pinned hashes check whole runs.
+//! the order, that the scalar code performs for that vehicle: [`Vehicle::fossen_substep`]
+//! (the ramp, [`super::vehicle::autopilot`] with its angle wrap,
+//! [`super::vehicle::fossen_derivative`], [`super::vehicle::rk4`] and the speed limit)
+//! expression for expression, and for the sine and cosine the operations of `libm::sincos`
+//! (0.2, the FreeBSD/musl algorithm) on the path that lane's argument takes there. Vector
+//! multiply, add, subtract, divide, square root and compare round exactly as their scalar
+//! forms (ceil and square root are exact or correctly rounded on every path), and nothing is
+//! fused (Rust contracts no `a * b + c`, and no FMA instruction is used). A lane whose
+//! argument takes a path the AVX code does not repeat (tiny, large or non-finite arguments,
+//! and a medium reduction that needs libm's second round) is computed by `libm::sincos`
+//! itself. The tests force each path ([`Path`]) and compare it bit for bit with
+//! `libm::sincos` and with the scalar sub-step; the goldens and pinned hashes check whole
+//! runs.
 
 #[cfg(target_arch = "x86_64")]
 mod avx;
 #[cfg(test)]
 mod tests;
 
-use super::vehicle;
-use super::vehicle::{Actuation, Environment, VehicleParams, VehicleState};
+use super::vehicle::{Environment, Vehicle, VehicleParams};
 
 /// Vehicles per call.
 pub const LANES: usize = 4;
 
-/// One vehicle of a [`fossen_step`] call: its state, parameters, held actuation and
-/// environment over the sub-step.
+/// One vehicle of a [`fossen_substep`] call: the vehicle, its parameters and the environment
+/// over the sub-step.
 #[derive(Debug, Clone, Copy)]
 pub struct Lane<'a> {
-    pub state: VehicleState,
+    pub vehicle: Vehicle,
     pub params: &'a VehicleParams,
-    pub act: Actuation,
     pub env: Environment,
 }
 
@@ -71,27 +73,29 @@ impl Path {
     }
 }
 
-/// The Fossen sub-step of `h_s` seconds of [`LANES`] vehicles (RK4, then the speed limit):
-/// for each lane what [`vehicle::fossen_step`] gives, bit for bit, on [`Path::best`].
-pub fn fossen_step(lanes: &[Lane<'_>; LANES], h_s: f64) -> [VehicleState; LANES] {
-    fossen_step_on(Path::best(), lanes, h_s)
+/// The Fossen sub-step of `h_s` seconds of [`LANES`] vehicles (the reference's ramp, the
+/// autopilot, RK4 and the speed limit): for each lane the vehicle
+/// [`Vehicle::fossen_substep`] leaves, bit for bit, on [`Path::best`].
+pub fn fossen_substep(lanes: &[Lane<'_>; LANES], h_s: f64) -> [Vehicle; LANES] {
+    fossen_substep_on(Path::best(), lanes, h_s)
 }
 
-/// [`fossen_step`] on `path`.
+/// [`fossen_substep`] on `path`.
 ///
 /// # Panics
 /// If this CPU does not run `path` ([`Path::available`]).
-pub fn fossen_step_on(path: Path, lanes: &[Lane<'_>; LANES], h_s: f64) -> [VehicleState; LANES] {
+pub fn fossen_substep_on(path: Path, lanes: &[Lane<'_>; LANES], h_s: f64) -> [Vehicle; LANES] {
     match path {
         #[cfg(target_arch = "x86_64")]
         Path::Avx => {
             assert!(path.available(), "this CPU has no AVX");
             // SAFETY: the CPU has AVX (checked above).
-            unsafe { avx::fossen_step(lanes, h_s) }
+            unsafe { avx::fossen_substep(lanes, h_s) }
         }
-        _ => std::array::from_fn(|l| {
-            let ln = &lanes[l];
-            vehicle::fossen_step(ln.params, &ln.state, &ln.act, &ln.env, h_s)
+        _ => lanes.map(|ln| {
+            let mut v = ln.vehicle;
+            v.fossen_substep(ln.params, &ln.env, h_s);
+            v
         }),
     }
 }

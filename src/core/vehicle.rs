@@ -135,10 +135,7 @@ impl Vehicle {
     /// Advances one sub-step of `h_s` seconds in a slot of `slot_s` seconds.
     pub fn substep(&mut self, p: &VehicleParams, env: &Environment, h_s: f64, slot_s: f64) {
         match p.model {
-            VehicleModel::Fossen3dof => {
-                let act = self.begin_fossen_substep(p, h_s);
-                self.state = fossen_step(p, &self.state, &act, env, h_s);
-            }
+            VehicleModel::Fossen3dof => self.fossen_substep(p, env, h_s),
             VehicleModel::Kinematic => {
                 self.advance_reference(p, h_s);
                 let kin = Kinematic {
@@ -168,12 +165,14 @@ impl Vehicle {
             (self.u_ref_mps + self.command.accel_mps2 * h_s).clamp(0.0, p.max_speed_mps);
     }
 
-    /// A Fossen sub-step's first part: the reference's ramp, then the autopilot's actuation,
-    /// held over the sub-step. [`fossen_step`] from [`Vehicle::state`] under it follows, here
-    /// or four vehicles at once ([`crate::core::lanes::fossen_step`]).
-    pub fn begin_fossen_substep(&mut self, p: &VehicleParams, h_s: f64) -> Actuation {
+    /// A Fossen sub-step of `h_s` seconds: the reference's ramp, the autopilot's actuation
+    /// held over the sub-step, then [`fossen_step`] under it.
+    /// [`crate::core::lanes::fossen_substep`] does this for four vehicles at once, with the
+    /// same bits.
+    pub fn fossen_substep(&mut self, p: &VehicleParams, env: &Environment, h_s: f64) {
         self.advance_reference(p, h_s);
-        autopilot(p, &self.state, self.u_ref_mps, self.psi_ref_rad)
+        let act = autopilot(p, &self.state, self.u_ref_mps, self.psi_ref_rad);
+        self.state = fossen_step(p, &self.state, &act, env, h_s);
     }
 }
 

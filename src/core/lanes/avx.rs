@@ -7,7 +7,7 @@
 //! inside those.
 
 use super::{LANES, Lane};
-use crate::core::vehicle::VehicleState;
+use crate::core::vehicle::{Vehicle, VehicleState};
 use std::arch::x86_64::*;
 use std::ops::{Add, BitAnd, BitOr, Div, Mul, Not, Sub};
 
@@ -68,6 +68,11 @@ impl F4 {
     fn abs(self) -> F4 {
         F4(unsafe { _mm256_andnot_pd(F4::bits(SIGN).0, self.0) })
     }
+    /// `-self`: the sign bit flipped.
+    #[inline(always)]
+    fn neg(self) -> F4 {
+        F4(unsafe { _mm256_xor_pd(self.0, F4::bits(SIGN).0) })
+    }
     /// The sign bit flipped where `mask` is all ones.
     #[inline(always)]
     fn neg_where(self, mask: F4) -> F4 {
@@ -89,6 +94,10 @@ impl F4 {
         F4(unsafe { _mm256_cmp_pd::<_CMP_LT_OQ>(self.0, o.0) })
     }
     #[inline(always)]
+    fn le(self, o: F4) -> F4 {
+        F4(unsafe { _mm256_cmp_pd::<_CMP_LE_OQ>(self.0, o.0) })
+    }
+    #[inline(always)]
     fn ge(self, o: F4) -> F4 {
         F4(unsafe { _mm256_cmp_pd::<_CMP_GE_OQ>(self.0, o.0) })
     }
@@ -99,6 +108,11 @@ impl F4 {
     #[inline(always)]
     fn floor(self) -> F4 {
         F4(unsafe { _mm256_floor_pd(self.0) })
+    }
+    /// Exact, as `libm::ceil` (the sign of a zero result kept).
+    #[inline(always)]
+    fn ceil(self) -> F4 {
+        F4(unsafe { _mm256_ceil_pd(self.0) })
     }
     /// One bit per lane, lane 0 lowest: the mask's sign bits.
     #[inline(always)]
@@ -286,13 +300,28 @@ fn axpy(s: &States, h: F4, d: &States) -> States {
     }
 }
 
-/// [`super::fossen_step_on`]'s AVX path: [`crate::core::vehicle::fossen_step`] on every
-/// lane (RK4, then the speed limit).
+/// `x.clamp(lo, hi)` on every lane (`f64::clamp`: below `lo` gives `lo`, above `hi` gives
+/// `hi`, NaN stays).
+#[inline(always)]
+fn clamp(x: F4, lo: F4, hi: F4) -> F4 {
+    let x = F4::select(x.lt(lo), lo, x);
+    F4::select(hi.lt(x), hi, x)
+}
+
+/// [`crate::core::vehicle::wrap_angle`] on every lane.
+#[inline(always)]
+fn wrap_angle(a: F4) -> F4 {
+    use std::f64::consts::{PI, TAU};
+    let w = a - F4::splat(TAU) * ((a - F4::splat(PI)) / F4::splat(TAU)).ceil();
+    F4::select(w.le(F4::splat(-PI)), w + F4::splat(TAU), w)
+}
+
+/// [`super::fossen_substep_on`]'s AVX path: [`Vehicle::fossen_substep`] on every lane.
 ///
 /// # Safety
 /// The CPU must have AVX.
 #[target_feature(enable = "avx")]
-pub(super) unsafe fn fossen_step(lanes: &[Lane<'_>; LANES], h_s: f64) -> [VehicleState; LANES] {
+pub(super) unsafe fn fossen_substep(lanes: &[Lane<'_>; LANES], h_s: f64) -> [Vehicle; LANES] {
     // Each field of the four lanes into one register.
     macro_rules! g {
         ($($f:tt)+) => {
@@ -300,31 +329,67 @@ pub(super) unsafe fn fossen_step(lanes: &[Lane<'_>; LANES], h_s: f64) -> [Vehicl
         };
     }
     let s = States {
-        x: g!(state.x_m),
-        y: g!(state.y_m),
-        psi: g!(state.psi_rad),
-        u: g!(state.u_mps),
-        v: g!(state.v_mps),
-        r: g!(state.r_radps),
+        x: g!(vehicle.state.x_m),
+        y: g!(vehicle.state.y_m),
+        psi: g!(vehicle.state.psi_rad),
+        u: g!(vehicle.state.u_mps),
+        v: g!(vehicle.state.v_mps),
+        r: g!(vehicle.state.r_radps),
     };
+    let h = F4::splat(h_s);
+    let (m11, m22, m33) = (g!(params.m11), g!(params.m22), g!(params.m33));
+    let d11 = [g!(params.d11_lin), g!(params.d11_quad)];
+    let max_speed = g!(params.max_speed_mps);
+    // The reference's ramp: (u_ref + accel h).clamp(0, max speed).
+    let u_ref = clamp(
+        g!(vehicle.u_ref_mps) + g!(vehicle.command.accel_mps2) * h,
+        F4::splat(0.0),
+        max_speed,
+    );
+    // The autopilot, held over the sub-step.
+    let d11_now = d11[0] + d11[1] * s.u.abs();
+    let tau_u = m11 * g!(params.speed_gain_per_s) * (u_ref - s.u) - m22 * s.v * s.r + d11_now * s.u;
+    let err = wrap_angle(g!(vehicle.psi_ref_rad) - s.psi);
+    let tau_r = g!(params.kp) * err - g!(params.kd) * s.r;
+    let (max_u, max_r) = (g!(params.max_tau_u_n), g!(params.max_tau_r_nm));
     let p = Inputs {
-        m11: g!(params.m11),
-        m22: g!(params.m22),
-        m33: g!(params.m33),
-        d11: [g!(params.d11_lin), g!(params.d11_quad)],
+        m11,
+        m22,
+        m33,
+        d11,
         d22: [g!(params.d22_lin), g!(params.d22_quad)],
         d33: [g!(params.d33_lin), g!(params.d33_quad)],
-        tau_u: g!(act.tau_u_n),
-        tau_r: g!(act.tau_r_nm),
+        tau_u: clamp(tau_u, max_u.neg(), max_u),
+        tau_r: clamp(tau_r, max_r.neg(), max_r),
         tau_d: [g!(env.tau_d[0]), g!(env.tau_d[1]), g!(env.tau_d[2])],
         current: [g!(env.current_mps[0]), g!(env.current_mps[1])],
     };
+    let next = rk4(&p, &s, h_s, max_speed);
+    let u_ref = u_ref.store();
+    std::array::from_fn(|l| Vehicle {
+        state: VehicleState {
+            x_m: next[0][l],
+            y_m: next[1][l],
+            psi_rad: next[2][l],
+            u_mps: next[3][l],
+            v_mps: next[4][l],
+            r_radps: next[5][l],
+        },
+        u_ref_mps: u_ref[l],
+        ..lanes[l].vehicle
+    })
+}
+
+/// [`crate::core::vehicle::fossen_step`] on every lane: RK4, then the speed limit. Returns
+/// x, y, psi, u, v, r by lane.
+#[inline(always)]
+fn rk4(p: &Inputs, s: &States, h_s: f64, max_speed: F4) -> [[f64; LANES]; 6] {
     let h = F4::splat(h_s);
     let half = F4::splat(0.5 * h_s);
-    let k1 = derivative(&p, &s);
-    let k2 = derivative(&p, &axpy(&s, half, &k1));
-    let k3 = derivative(&p, &axpy(&s, half, &k2));
-    let k4 = derivative(&p, &axpy(&s, h, &k3));
+    let k1 = derivative(p, s);
+    let k2 = derivative(p, &axpy(s, half, &k1));
+    let k3 = derivative(p, &axpy(s, half, &k2));
+    let k4 = derivative(p, &axpy(s, h, &k3));
     let c = F4::splat(h_s / 6.0);
     let two = F4::splat(2.0);
     let comb = |a: F4, b1: F4, b2: F4, b3: F4, b4: F4| a + c * (b1 + two * b2 + two * b3 + b4);
@@ -333,24 +398,15 @@ pub(super) unsafe fn fossen_step(lanes: &[Lane<'_>; LANES], h_s: f64) -> [Vehicl
         comb(s.v, k1.v, k2.v, k3.v, k4.v),
     );
     // The speed limit: `if speed > max { k = max / speed; u *= k; v *= k }`.
-    let max = g!(params.max_speed_mps);
     let speed = (u * u + v * v).sqrt();
-    let over = max.lt(speed);
-    let k = max / speed;
-    let out = [
+    let over = max_speed.lt(speed);
+    let k = max_speed / speed;
+    [
         comb(s.x, k1.x, k2.x, k3.x, k4.x).store(),
         comb(s.y, k1.y, k2.y, k3.y, k4.y).store(),
         comb(s.psi, k1.psi, k2.psi, k3.psi, k4.psi).store(),
         F4::select(over, u * k, u).store(),
         F4::select(over, v * k, v).store(),
         comb(s.r, k1.r, k2.r, k3.r, k4.r).store(),
-    ];
-    std::array::from_fn(|l| VehicleState {
-        x_m: out[0][l],
-        y_m: out[1][l],
-        psi_rad: out[2][l],
-        u_mps: out[3][l],
-        v_mps: out[4][l],
-        r_radps: out[5][l],
-    })
+    ]
 }

@@ -1,7 +1,7 @@
 use super::*;
 use crate::config::VehicleCfg;
 use crate::core::rng::Stream;
-use crate::core::vehicle::{fossen_derivative, rk4};
+use crate::core::vehicle::{Vehicle, VehicleState, autopilot, fossen_derivative, rk4};
 
 /// The paths this CPU runs; the AVX one is asserted where the CPU has it, so a machine that
 /// has AVX cannot skip it.
@@ -144,59 +144,102 @@ fn sincos_has_libms_bits_on_every_path_and_every_argument_class() {
 }
 
 #[test]
-fn fossen_step_has_the_scalar_steps_bits_on_every_path() {
+fn fossen_substep_has_the_scalar_substeps_bits_on_every_path() {
     let uuv = VehicleParams::from(&VehicleCfg::uuv_default());
     let target = VehicleParams::from(&VehicleCfg::target_default());
     let mut rng = Stream::new(11, 0, "lanes-test");
     let paths = paths();
+    let mut limited = 0;
     for round in 0..4000 {
         // Wide headings reach every reduction; a few rounds put a lane near a multiple of pi/2.
         let w = [3.0, 12.0, 1e3][round % 3];
-        let lanes: [Lane<'_>; LANES] = std::array::from_fn(|l| Lane {
-            state: VehicleState {
-                x_m: rng.uniform(-500.0, 500.0),
-                y_m: rng.uniform(-500.0, 500.0),
-                psi_rad: if round % 7 == 0 && l == 1 {
-                    std::f64::consts::FRAC_PI_2 * f64::from(round as u32 % 9)
-                } else {
-                    rng.uniform(-w, w)
+        let lanes: [Lane<'_>; LANES] = std::array::from_fn(|l| {
+            let params = if l % 2 == 0 { &uuv } else { &target };
+            let psi_rad = if round % 7 == 0 && l == 1 {
+                std::f64::consts::FRAC_PI_2 * f64::from(round as u32 % 9)
+            } else {
+                rng.uniform(-w, w)
+            };
+            Lane {
+                vehicle: Vehicle {
+                    state: VehicleState {
+                        x_m: rng.uniform(-500.0, 500.0),
+                        y_m: rng.uniform(-500.0, 500.0),
+                        psi_rad,
+                        u_mps: rng.uniform(-1.0, 4.0),
+                        v_mps: rng.uniform(-1.0, 1.0),
+                        r_radps: rng.uniform(-0.5, 0.5),
+                    },
+                    u_ref_mps: rng.uniform(-0.5, params.max_speed_mps + 0.5),
+                    // Heading errors past +-pi, and exactly pi, exercise the wrap.
+                    psi_ref_rad: if round % 11 == 0 {
+                        psi_rad + std::f64::consts::PI
+                    } else {
+                        psi_rad + rng.uniform(-8.0, 8.0)
+                    },
+                    command: crate::msg::Command {
+                        accel_mps2: rng.uniform(-3.0, 3.0),
+                        dpsi_rad: 0.0,
+                    },
                 },
-                u_mps: rng.uniform(-1.0, 4.0),
-                v_mps: rng.uniform(-1.0, 1.0),
-                r_radps: rng.uniform(-0.5, 0.5),
-            },
-            params: if l % 2 == 0 { &uuv } else { &target },
-            act: Actuation {
-                tau_u_n: rng.uniform(-300.0, 300.0),
-                tau_r_nm: rng.uniform(-80.0, 80.0),
-            },
-            env: Environment {
-                tau_d: [rng.normal(), rng.normal(), rng.normal()],
-                current_mps: [rng.uniform(-0.3, 0.3), rng.uniform(-0.3, 0.3)],
-            },
+                params,
+                env: Environment {
+                    tau_d: [rng.normal(), rng.normal(), rng.normal()],
+                    current_mps: [rng.uniform(-0.3, 0.3), rng.uniform(-0.3, 0.3)],
+                },
+            }
         });
         let h_s = [0.05, 0.025, 0.1][round % 3];
+        let want = lanes.map(|ln| {
+            let mut v = ln.vehicle;
+            v.fossen_substep(ln.params, &ln.env, h_s);
+            v
+        });
+        // The scalar sub-step, written out here, so the scalar path is checked as well.
+        for (l, ln) in lanes.iter().enumerate() {
+            let v = &ln.vehicle;
+            let p = ln.params;
+            let u_ref = (v.u_ref_mps + v.command.accel_mps2 * h_s).clamp(0.0, p.max_speed_mps);
+            let act = autopilot(p, &v.state, u_ref, v.psi_ref_rad);
+            let mut s = rk4(&v.state, h_s, |s| fossen_derivative(p, s, &act, &ln.env));
+            let speed = libm::sqrt(s.u_mps * s.u_mps + s.v_mps * s.v_mps);
+            if speed > p.max_speed_mps {
+                limited += 1;
+                let k = p.max_speed_mps / speed;
+                s.u_mps *= k;
+                s.v_mps *= k;
+            }
+            assert_eq!(
+                (want[l].state, want[l].u_ref_mps),
+                (s, u_ref),
+                "round {round}"
+            );
+        }
         for &path in &paths {
-            let got = fossen_step_on(path, &lanes, h_s);
-            for (l, ln) in lanes.iter().enumerate() {
-                let mut want = rk4(&ln.state, h_s, |s| {
-                    fossen_derivative(ln.params, s, &ln.act, &ln.env)
-                });
-                let speed = libm::sqrt(want.u_mps * want.u_mps + want.v_mps * want.v_mps);
-                if speed > ln.params.max_speed_mps {
-                    let k = ln.params.max_speed_mps / speed;
-                    want.u_mps *= k;
-                    want.v_mps *= k;
-                }
-                let bits = |s: &VehicleState| {
-                    [s.x_m, s.y_m, s.psi_rad, s.u_mps, s.v_mps, s.r_radps].map(f64::to_bits)
+            let got = fossen_substep_on(path, &lanes, h_s);
+            for l in 0..LANES {
+                let bits = |v: &Vehicle| {
+                    let s = &v.state;
+                    [
+                        s.x_m,
+                        s.y_m,
+                        s.psi_rad,
+                        s.u_mps,
+                        s.v_mps,
+                        s.r_radps,
+                        v.u_ref_mps,
+                    ]
+                    .map(f64::to_bits)
                 };
                 assert_eq!(
                     bits(&got[l]),
-                    bits(&want),
+                    bits(&want[l]),
                     "{path:?}: round {round}, lane {l}"
                 );
+                assert_eq!(got[l].command, want[l].command);
+                assert_eq!(got[l].psi_ref_rad.to_bits(), want[l].psi_ref_rad.to_bits());
             }
         }
     }
+    assert!(limited > 100, "the speed limit acted {limited} times");
 }

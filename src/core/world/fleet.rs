@@ -7,7 +7,7 @@ use crate::core::disturbance::Disturbances;
 use crate::core::lanes::{self, LANES, Lane};
 use crate::core::policy::NodeView;
 use crate::core::rng::Stream;
-use crate::core::vehicle::{Actuation, Environment, Vehicle, VehicleParams};
+use crate::core::vehicle::{Environment, Vehicle, VehicleParams};
 use crate::core::vehicle::{VehicleState, ground_velocity};
 use crate::msg::VehicleMsg;
 
@@ -141,23 +141,20 @@ impl Fleet {
     }
 
     /// Integrates every vehicle over one sub-step under the held disturbance: the Fossen
-    /// vehicles [`LANES`] at a time ([`lanes::fossen_step`], the same bits as one at a time;
-    /// a last group of fewer is filled with copies of its first, whose results are dropped),
-    /// the others one by one.
+    /// vehicles [`LANES`] at a time ([`lanes::fossen_substep`], the same bits as one at a
+    /// time; a last group of fewer is filled with copies of its first, whose results are
+    /// dropped), the others one by one.
     pub fn substep(&mut self, sim: &Sim) {
         let current = self.current_mps();
-        let h_s = sim.substep_s;
         let mut batch = [0usize; LANES];
-        let mut acts = [Actuation::default(); LANES];
         let mut k = 0;
         for i in 0..self.vehicles.len() {
             let p = sim.params(i);
             if p.model == VehicleModel::Fossen3dof {
-                acts[k] = self.vehicles[i].begin_fossen_substep(p, h_s);
                 batch[k] = i;
                 k += 1;
                 if k == LANES {
-                    self.fossen_lanes(sim, &batch, &acts, k, current);
+                    self.fossen_lanes(sim, &batch, k, current);
                     k = 0;
                 }
             } else {
@@ -165,39 +162,30 @@ impl Fleet {
                     tau_d: self.dist.forces[i],
                     current_mps: current,
                 };
-                self.vehicles[i].substep(p, &env, h_s, sim.slot_s);
+                self.vehicles[i].substep(p, &env, sim.substep_s, sim.slot_s);
             }
         }
         if k > 0 {
-            self.fossen_lanes(sim, &batch, &acts, k, current);
+            self.fossen_lanes(sim, &batch, k, current);
         }
     }
 
-    /// The sub-steps of the first `k` Fossen vehicles in `batch` under `acts`, at once.
-    fn fossen_lanes(
-        &mut self,
-        sim: &Sim,
-        batch: &[usize; LANES],
-        acts: &[Actuation; LANES],
-        k: usize,
-        current: [f64; 2],
-    ) {
+    /// The sub-steps of the first `k` (Fossen) vehicles in `batch`, at once.
+    fn fossen_lanes(&mut self, sim: &Sim, batch: &[usize; LANES], k: usize, current: [f64; 2]) {
         let lanes: [Lane<'_>; LANES] = std::array::from_fn(|l| {
-            let l = if l < k { l } else { 0 };
-            let i = batch[l];
+            let i = batch[if l < k { l } else { 0 }];
             Lane {
-                state: self.vehicles[i].state,
+                vehicle: self.vehicles[i],
                 params: sim.params(i),
-                act: acts[l],
                 env: Environment {
                     tau_d: self.dist.forces[i],
                     current_mps: current,
                 },
             }
         });
-        let next = lanes::fossen_step(&lanes, sim.substep_s);
+        let next = lanes::fossen_substep(&lanes, sim.substep_s);
         for l in 0..k {
-            self.vehicles[batch[l]].state = next[l];
+            self.vehicles[batch[l]] = next[l];
         }
     }
 
