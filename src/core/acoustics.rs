@@ -89,6 +89,18 @@ pub fn noise_level_db(cfg: &AcousticsCfg) -> f64 {
         + 10.0 * libm::log10(cfg.bandwidth_khz * 1000.0)
 }
 
+/// An SNR in dB from which `modulation`'s bit error rate in f64 is exactly 0 (issue 28's
+/// shortcut in [`LinkBudget::per`]). BPSK: libm's `erfc(x)` is 0 for x >= 28, and
+/// 10^(29/10) = 794 > 28^2 = 784. FSK: libm's `exp(x)` is 0 below -745.14, and
+/// 0.5 * 10^(32/10) = 792 > 745.14. Each bound has a margin of at least 0.1 dB, far above
+/// `pow`'s error of under one ulp.
+pub fn zero_ber_snr_db(modulation: Modulation) -> f64 {
+    match modulation {
+        Modulation::Bpsk => 29.0,
+        Modulation::Fsk => 32.0,
+    }
+}
+
 /// BPSK bit error rate at a linear SNR: 0.5 erfc(sqrt(snr)).
 pub fn bpsk_ber(snr_linear: f64) -> f64 {
     0.5 * libm::erfc(libm::sqrt(snr_linear.max(0.0)))
@@ -164,7 +176,14 @@ impl LinkBudget {
     }
 
     /// Packet error rate at an SNR in dB.
+    ///
+    /// Above [`zero_ber_snr_db`] the bit error rate is exactly 0 (and so the PER +0.0), so
+    /// the PER is returned without its `pow` and `erfc`/`exp`: the same bits (tested), in
+    /// the regime most receptions of a short-range team are in.
     pub fn per(&self, snr_db: f64) -> f64 {
+        if snr_db >= zero_ber_snr_db(self.modulation) {
+            return 0.0;
+        }
         packet_error_rate(
             ber(self.modulation, libm::pow(10.0, snr_db / 10.0)),
             self.bits,
@@ -336,6 +355,41 @@ pub fn delta_paper_s(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The shortcut in `LinkBudget::per` gives the full formula's bits at every SNR, on
+    /// both sides of its bound, for both modulations.
+    #[test]
+    fn the_zero_ber_shortcut_changes_no_bit() {
+        let mut rng = crate::core::rng::Stream::new(5, 0, "per-test");
+        for modulation in [Modulation::Bpsk, Modulation::Fsk] {
+            let mut cfg = crate::config::AcousticsCfg::default();
+            cfg.modulation = modulation;
+            let lb = LinkBudget::new(&cfg);
+            let bound = zero_ber_snr_db(modulation);
+            let mut snrs: Vec<f64> = (0..20_000).map(|_| rng.uniform(-40.0, 400.0)).collect();
+            snrs.extend((0..20_000).map(|_| rng.uniform(bound - 4.0, bound + 1.0)));
+            let mut b = bound;
+            for _ in 0..1000 {
+                b = b.next_down();
+                snrs.push(b);
+            }
+            snrs.extend([bound, bound.next_up(), 1e6, f64::INFINITY]);
+            let (mut zero_below, mut shortcut) = (false, 0);
+            for snr_db in snrs {
+                let full =
+                    packet_error_rate(ber(modulation, libm::pow(10.0, snr_db / 10.0)), lb.bits);
+                assert_eq!(
+                    lb.per(snr_db).to_bits(),
+                    full.to_bits(),
+                    "{modulation:?} at {snr_db} dB"
+                );
+                zero_below |= snr_db < bound && full == 0.0;
+                shortcut += usize::from(snr_db >= bound);
+            }
+            // The bound is not far above where the PER reaches 0, and the shortcut ran.
+            assert!(zero_below && shortcut > 1000, "{modulation:?}");
+        }
+    }
 
     #[test]
     fn paper_sound_speed_at_the_defaults() {

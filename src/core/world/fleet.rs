@@ -281,6 +281,57 @@ mod tests {
         assert_ne!(forces, fleet.dist.forces);
     }
 
+    /// Every team size, with Fossen and kinematic vehicles mixed, so groups of four, a last
+    /// group of fewer and the vehicles beside them all occur: the fleet's sub-step equals
+    /// each vehicle's own [`Vehicle::substep`], bit for bit.
+    #[test]
+    fn a_substep_in_lanes_is_every_vehicles_own_substep() {
+        for m in 2..=9u32 {
+            for kinematic_target in [false, true] {
+                let mut cfg = Config::default();
+                cfg.scenario.num_uuvs = m;
+                cfg.disturbance.tau_max_n = 10.0;
+                if kinematic_target {
+                    cfg.target.model = VehicleModel::Kinematic;
+                }
+                let sim = Sim::new(&cfg);
+                let mut fleet = Fleet::spawn(&sim, sim.cfg.run.seed, 1);
+                for (i, dpsi_rad) in [0.4, -0.3, 1.0, 0.0, -1.2]
+                    .iter()
+                    .cycle()
+                    .take(m as usize + 1)
+                    .enumerate()
+                {
+                    let p = sim.params(i);
+                    let cmd = crate::msg::Command {
+                        accel_mps2: 0.3,
+                        dpsi_rad: *dpsi_rad,
+                    };
+                    fleet.command(p, i, cmd);
+                }
+                fleet.resample(&sim);
+                for _ in 0..sim.substeps_per_slot {
+                    let mut want = fleet.vehicles.clone();
+                    let current = fleet.current_mps();
+                    for (i, v) in want.iter_mut().enumerate() {
+                        let env = Environment {
+                            tau_d: fleet.dist.forces[i],
+                            current_mps: current,
+                        };
+                        v.substep(sim.params(i), &env, sim.substep_s, sim.slot_s);
+                    }
+                    fleet.substep(&sim);
+                    // Debug prints every f64 exactly (-0.0 too), so equal text is equal bits.
+                    assert_eq!(
+                        format!("{:?}", fleet.vehicles),
+                        format!("{want:?}"),
+                        "m {m}, kinematic target {kinematic_target}"
+                    );
+                }
+            }
+        }
+    }
+
     #[test]
     fn a_command_is_clamped_to_the_vehicle_limits() {
         let sim = sim();
