@@ -39,17 +39,35 @@ pub struct Scheduled<E> {
     pub event: E,
 }
 
+/// A queued event with its order key packed into one integer: the time in the high 64 bits,
+/// then the kind's rank (8 bits), then the sequence number (56 bits), so comparing keys is
+/// comparing (time, kind rank, sequence number) lexicographically, in one `u128` compare.
+/// [`Scheduler::push`] refuses a sequence number of 2^56 or more.
 #[derive(Debug, Clone, Copy)]
 struct Entry<E> {
-    t_ns: u64,
-    kind: Kind,
-    seq: u64,
+    key: u128,
     event: E,
 }
 
+const SEQ_BITS: u32 = 56;
+
 impl<E> Entry<E> {
-    fn key(&self) -> (u64, Kind, u64) {
-        (self.t_ns, self.kind, self.seq)
+    fn new(t_ns: u64, kind: Kind, seq: u64, event: E) -> Entry<E> {
+        assert!(seq < 1 << SEQ_BITS, "scheduler sequence numbers exhausted");
+        let key = (u128::from(t_ns) << 64) | (u128::from(kind as u8) << SEQ_BITS) | u128::from(seq);
+        Entry { key, event }
+    }
+
+    fn key(&self) -> u128 {
+        self.key
+    }
+
+    fn t_ns(&self) -> u64 {
+        (self.key >> 64) as u64
+    }
+
+    fn seq(&self) -> u64 {
+        (self.key as u64) & ((1 << SEQ_BITS) - 1)
     }
 }
 
@@ -99,20 +117,16 @@ impl<E: Ranked> Scheduler<E> {
     pub fn push(&mut self, t_ns: u64, event: E) -> u64 {
         let seq = self.next_seq;
         self.next_seq += 1;
-        self.heap.push(Reverse(Entry {
-            t_ns,
-            kind: event.kind(),
-            seq,
-            event,
-        }));
+        self.heap
+            .push(Reverse(Entry::new(t_ns, event.kind(), seq, event)));
         seq
     }
 
     /// Removes and returns the earliest event.
     pub fn pop(&mut self) -> Option<Scheduled<E>> {
         self.heap.pop().map(|Reverse(e)| Scheduled {
-            t_ns: e.t_ns,
-            seq: e.seq,
+            t_ns: e.t_ns(),
+            seq: e.seq(),
             event: e.event,
         })
     }
