@@ -362,8 +362,10 @@ mod tests {
     fn the_zero_ber_shortcut_changes_no_bit() {
         let mut rng = crate::core::rng::Stream::new(5, 0, "per-test");
         for modulation in [Modulation::Bpsk, Modulation::Fsk] {
-            let mut cfg = crate::config::AcousticsCfg::default();
-            cfg.modulation = modulation;
+            let cfg = crate::config::AcousticsCfg {
+                modulation,
+                ..Default::default()
+            };
             let lb = LinkBudget::new(&cfg);
             let bound = zero_ber_snr_db(modulation);
             let mut snrs: Vec<f64> = (0..20_000).map(|_| rng.uniform(-40.0, 400.0)).collect();
