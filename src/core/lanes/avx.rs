@@ -302,7 +302,8 @@ fn axpy(s: &States, h: F4, d: &States) -> States {
 }
 
 /// `x.clamp(lo, hi)` on every lane (`f64::clamp`: below `lo` gives `lo`, above `hi` gives
-/// `hi`, NaN stays).
+/// `hi`, NaN stays). `f64::clamp` panics when `lo > hi`; this cannot, and the bounds it gets
+/// (0 and a maximum speed, plus and minus an actuator limit) are validated positive.
 #[inline(always)]
 fn clamp(x: F4, lo: F4, hi: F4) -> F4 {
     let x = F4::select(x.lt(lo), lo, x);
