@@ -92,8 +92,8 @@ pub fn noise_level_db(cfg: &AcousticsCfg) -> f64 {
 /// An SNR in dB from which `modulation`'s bit error rate in f64 is exactly 0 (issue 28's
 /// shortcut in [`LinkBudget::per`]). BPSK: libm's `erfc(x)` is 0 for x >= 28, and
 /// 10^(29/10) = 794 > 28^2 = 784. FSK: libm's `exp(x)` is 0 below -745.14, and
-/// 0.5 * 10^(32/10) = 792 > 745.14. Each bound has a margin of at least 0.1 dB, far above
-/// `pow`'s error of under one ulp.
+/// 0.5 * 10^(32/10) = 792 > 745.14. The margins (0.057 dB above 10 log10(784) = 28.943 dB,
+/// 0.27 dB above 10 log10(1490.3) = 31.73 dB) are far above `pow`'s error of under one ulp.
 pub fn zero_ber_snr_db(modulation: Modulation) -> f64 {
     match modulation {
         Modulation::Bpsk => 29.0,
@@ -388,7 +388,8 @@ mod tests {
                 zero_below |= snr_db < bound && full == 0.0;
                 shortcut += usize::from(snr_db >= bound);
             }
-            // The bound is not far above where the PER reaches 0, and the shortcut ran.
+            // The full formula reaches 0 below the bound too (the bound is safe, not exact),
+            // and the shortcut ran.
             assert!(zero_below && shortcut > 1000, "{modulation:?}");
         }
     }

@@ -27,6 +27,19 @@ mod avx;
 #[cfg(test)]
 mod tests;
 
+/// Which of four arguments the AVX path hands to `libm::sincos` (bit l for lane l); `None`
+/// where the CPU has no AVX.
+#[cfg(test)]
+fn avx_fallback_lanes(x: &[f64; LANES]) -> Option<i32> {
+    #[cfg(target_arch = "x86_64")]
+    if Path::Avx.available() {
+        // SAFETY: the CPU has AVX (checked above).
+        return Some(unsafe { avx::fallback_lanes(x) });
+    }
+    let _ = x;
+    None
+}
+
 use super::vehicle::{Environment, Vehicle, VehicleParams};
 
 /// Vehicles per call.
@@ -92,7 +105,9 @@ pub fn fossen_substep_on(path: Path, lanes: &[Lane<'_>; LANES], h_s: f64) -> [Ve
             // SAFETY: the CPU has AVX (checked above).
             unsafe { avx::fossen_substep(lanes, h_s) }
         }
-        _ => lanes.map(|ln| {
+        #[cfg(not(target_arch = "x86_64"))]
+        Path::Avx => panic!("this CPU has no AVX"),
+        Path::Scalar => lanes.map(|ln| {
             let mut v = ln.vehicle;
             v.fossen_substep(ln.params, &ln.env, h_s);
             v
@@ -112,7 +127,9 @@ pub fn sincos_on(path: Path, x: &[f64; LANES]) -> ([f64; LANES], [f64; LANES]) {
             // SAFETY: the CPU has AVX (checked above).
             unsafe { avx::sincos4(x) }
         }
-        _ => {
+        #[cfg(not(target_arch = "x86_64"))]
+        Path::Avx => panic!("this CPU has no AVX"),
+        Path::Scalar => {
             let both: [(f64, f64); LANES] = std::array::from_fn(|l| libm::sincos(x[l]));
             (both.map(|b| b.0), both.map(|b| b.1))
         }

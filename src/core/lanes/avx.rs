@@ -1,10 +1,14 @@
 //! The AVX path of [`super`]: four `f64` lanes in one 256-bit register. Every arithmetic
 //! operation here is one IEEE operation per lane (`vaddpd`, `vsubpd`, `vmulpd`, `vdivpd`,
-//! rounded to nearest as their scalar forms are; nothing is fused), and sign, abs and select
-//! are bit operations, as Rust's `-x` and `f64::abs` are. Only functions marked
-//! `#[target_feature(enable = "avx")]` call into here, after the CPU was checked
-//! ([`super::Path::Avx`]); the small helpers are `#[inline(always)]` so they are compiled
-//! inside those.
+//! `vsqrtpd`, rounded to nearest as their scalar forms are; nothing is fused), and sign, abs
+//! and select are bit operations, as Rust's `-x` and `f64::abs` are.
+//!
+//! SAFETY, for every `unsafe` block in this file: each is an AVX intrinsic (or a load or store
+//! of exactly four `f64` through an array's pointer). Nothing outside this file can reach
+//! them: [`F4`] and every helper are private, and the only entry points are the `unsafe`
+//! functions [`sincos4`] and [`fossen_substep`], marked `#[target_feature(enable = "avx")]`,
+//! whose callers check the CPU first ([`super::Path::available`]). The helpers are
+//! `#[inline(always)]`, so they are compiled inside those two.
 
 use super::{LANES, Lane};
 use crate::core::vehicle::{Vehicle, VehicleState};
@@ -13,7 +17,7 @@ use std::ops::{Add, BitAnd, BitOr, Div, Mul, Not, Sub};
 
 /// Four lanes.
 #[derive(Clone, Copy)]
-pub(super) struct F4(__m256d);
+struct F4(__m256d);
 
 macro_rules! binary {
     ($trait:ident, $f:ident, $op:ident) => {
@@ -21,7 +25,7 @@ macro_rules! binary {
             type Output = F4;
             #[inline(always)]
             fn $f(self, o: F4) -> F4 {
-                // SAFETY: only reached inside an `avx` function (see the module's docs).
+                // SAFETY: see the module's docs.
                 F4(unsafe { $op(self.0, o.0) })
             }
         }
@@ -46,7 +50,7 @@ const SIGN: u64 = 1 << 63;
 
 impl F4 {
     #[inline(always)]
-    pub(super) fn splat(x: f64) -> F4 {
+    fn splat(x: f64) -> F4 {
         F4(unsafe { _mm256_set1_pd(x) })
     }
     #[inline(always)]
@@ -54,11 +58,11 @@ impl F4 {
         F4::splat(f64::from_bits(b))
     }
     #[inline(always)]
-    pub(super) fn load(x: &[f64; LANES]) -> F4 {
+    fn load(x: &[f64; LANES]) -> F4 {
         F4(unsafe { _mm256_loadu_pd(x.as_ptr()) })
     }
     #[inline(always)]
-    pub(super) fn store(self) -> [f64; LANES] {
+    fn store(self) -> [f64; LANES] {
         let mut out = [0.0; LANES];
         unsafe { _mm256_storeu_pd(out.as_mut_ptr(), self.0) };
         out
@@ -164,7 +168,53 @@ const C6: f64 = f64::from_bits(0xbda8_fae9_be88_38d4); // -1.1359647557788194826
 /// `f64` of each high word. A lane that is tiny, large, not finite, or whose medium reduction
 /// needs libm's second round is computed by `libm::sincos` itself.
 #[inline(always)]
-pub(super) fn sincos(x: F4) -> (F4, F4) {
+fn sincos(x: F4) -> (F4, F4) {
+    let Reduced {
+        f,
+        y0,
+        y1,
+        direct,
+        scalar,
+    } = reduce(x);
+    // The quadrant, n & 3, as f - 4 floor(f / 4).
+    let q = f - F4::splat(4.0) * (f * F4::splat(0.25)).floor();
+    let (q1, q2, q3) = (
+        q.eq(F4::splat(1.0)),
+        q.eq(F4::splat(2.0)),
+        q.eq(F4::splat(3.0)),
+    );
+    let (s, c) = kernels(y0, y1, direct);
+    let swap = q1 | q3;
+    let sin = F4::select(swap, c, s).neg_where(q2 | q3);
+    let cos = F4::select(swap, s, c).neg_where(q1 | q2);
+    let bits = scalar.mask_bits();
+    if bits == 0 {
+        return (sin, cos);
+    }
+    let (xs, mut ss, mut cs) = (x.store(), sin.store(), cos.store());
+    for l in 0..LANES {
+        if bits & (1 << l) != 0 {
+            (ss[l], cs[l]) = libm::sincos(xs[l]);
+        }
+    }
+    (F4::load(&ss), F4::load(&cs))
+}
+
+/// libm's argument reduction of each lane, as far as [`sincos`] repeats it.
+struct Reduced {
+    /// The multiple of pi/2 taken off: 0 on the direct lanes, the fixed k, or rint(x / (pi/2)).
+    f: F4,
+    /// x - f pi/2 as libm's two-part `(y0, y1)`.
+    y0: F4,
+    y1: F4,
+    /// The lanes whose kernels run on x itself (k_sin's iy = 0).
+    direct: F4,
+    /// The lanes `libm::sincos` computes instead.
+    scalar: F4,
+}
+
+#[inline(always)]
+fn reduce(x: F4) -> Reduced {
     let ax = x.abs();
     let direct = ax.lt(bound(0x3fe9_21fc));
     let special = high_word_is(ax, 0x3ff9_21fb)
@@ -192,28 +242,13 @@ pub(super) fn sincos(x: F4) -> (F4, F4) {
     let medium = !(direct | fixed);
     let second = medium & y0.abs().lt(pow2 * F4::splat(1.0 / 65536.0));
     let scalar = ax.lt(bound(0x3e46_a09e)) | !ax.lt(bound(0x4139_21fb)) | second;
-    // The quadrant, n & 3, as f - 4 floor(f / 4).
-    let q = f - F4::splat(4.0) * (f * F4::splat(0.25)).floor();
-    let (q1, q2, q3) = (
-        q.eq(F4::splat(1.0)),
-        q.eq(F4::splat(2.0)),
-        q.eq(F4::splat(3.0)),
-    );
-    let (s, c) = kernels(y0, y1, direct);
-    let swap = q1 | q3;
-    let sin = F4::select(swap, c, s).neg_where(q2 | q3);
-    let cos = F4::select(swap, s, c).neg_where(q1 | q2);
-    let bits = scalar.mask_bits();
-    if bits == 0 {
-        return (sin, cos);
+    Reduced {
+        f,
+        y0,
+        y1,
+        direct,
+        scalar,
     }
-    let (xs, mut ss, mut cs) = (x.store(), sin.store(), cos.store());
-    for l in 0..LANES {
-        if bits & (1 << l) != 0 {
-            (ss[l], cs[l]) = libm::sincos(xs[l]);
-        }
-    }
-    (F4::load(&ss), F4::load(&cs))
 }
 
 /// libm's `k_sin(x, y, iy)` (iy = 0 on the `direct` lanes, 1 on the others) and `k_cos(x, y)`.
@@ -231,6 +266,17 @@ fn kernels(x: F4, y: F4, direct: F4) -> (F4, F4) {
     let wc = k(1.0) - hz;
     let c = wc + (((k(1.0) - wc) - hz) + (z * rc - x * y));
     (F4::select(direct, s0, s1), c)
+}
+
+/// Which of `x`'s lanes the AVX path hands to `libm::sincos` (bit l for lane l), for the
+/// tests: they assert the vector code itself computes every argument it claims.
+///
+/// # Safety
+/// The CPU must have AVX.
+#[cfg(test)]
+#[target_feature(enable = "avx")]
+pub(super) unsafe fn fallback_lanes(x: &[f64; LANES]) -> i32 {
+    reduce(F4::load(x)).scalar.mask_bits()
 }
 
 /// [`super::sincos_on`]'s AVX path.

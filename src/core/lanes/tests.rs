@@ -3,16 +3,12 @@ use crate::config::VehicleCfg;
 use crate::core::rng::Stream;
 use crate::core::vehicle::{Vehicle, VehicleState, autopilot, fossen_derivative, rk4};
 
-/// The paths this CPU runs; the AVX one is asserted where the CPU has it, so a machine that
-/// has AVX cannot skip it.
+/// The paths this CPU runs (the AVX one wherever the CPU has AVX, as CI's machines do).
 fn paths() -> Vec<Path> {
-    let all = [Path::Scalar, Path::Avx];
-    #[cfg(target_arch = "x86_64")]
-    assert_eq!(
-        Path::Avx.available(),
-        std::arch::is_x86_feature_detected!("avx")
-    );
-    all.into_iter().filter(|p| p.available()).collect()
+    [Path::Scalar, Path::Avx]
+        .into_iter()
+        .filter(|p| p.available())
+        .collect()
 }
 
 /// Where libm's `sincos` sends `x` (the classes the AVX path treats apart).
@@ -26,6 +22,19 @@ fn class(x: f64) -> usize {
         0x401c_463c..0x4139_21fb => 3,                              // medium
         _ => 4,                                                     // large, infinite, NaN
     }
+}
+
+/// Whether libm's medium reduction of `x` takes its second round (rem_pio2.rs: after the
+/// first round, `ex - ey > 16`).
+fn second_round(x: f64) -> bool {
+    let inv_pio2 = f64::from_bits(0x3fe4_5f30_6dc9_c883);
+    let pio2_1 = f64::from_bits(0x3ff9_21fb_5440_0000);
+    let pio2_1t = f64::from_bits(0x3dd0_b461_1a62_6331);
+    let to_int = 1.5 / f64::EPSILON;
+    let f = (x * inv_pio2 + to_int) - to_int;
+    let y0 = (x - f * pio2_1) - f * pio2_1t;
+    let exponent = |v: f64| ((v.to_bits() >> 52) & 0x7ff) as i32;
+    exponent(x) - exponent(y0) > 16
 }
 
 fn arguments() -> Vec<f64> {
@@ -130,6 +139,38 @@ fn sincos_has_libms_bits_on_every_path_and_every_argument_class() {
             }
         }
     }
+    // The AVX path computes the classes it claims itself, and hands libm the others: tiny,
+    // large and non-finite arguments always, medium ones only for libm's second round. (A
+    // path that handed every lane to libm would pass the comparisons above.)
+    let mut by_class = [[0usize; 2]; 5];
+    for &x in &xs {
+        if let Some(bits) = avx_fallback_lanes(&[x; LANES]) {
+            assert!(bits == 0 || bits == 0b1111, "lanes of one argument agree");
+            let fallback = bits != 0;
+            by_class[class(x)][usize::from(fallback)] += 1;
+            if class(x) == 3 {
+                assert_eq!(
+                    fallback,
+                    second_round(x),
+                    "medium {x:e}: libm only for round two"
+                );
+            }
+        }
+    }
+    if Path::Avx.available() {
+        let [tiny, direct, fixed, medium, large] = by_class;
+        assert_eq!(
+            (tiny[0], large[0]),
+            (0, 0),
+            "tiny and large go to libm: {by_class:?}"
+        );
+        assert_eq!(
+            (direct[1], fixed[1]),
+            (0, 0),
+            "direct and fixed stay: {by_class:?}"
+        );
+        assert!(medium[0] > 1000 && medium[1] > 1000, "{by_class:?}");
+    }
     // The AVX path's lanes are independent: the same argument in another lane, beside other
     // classes, gives the same bits.
     for &path in &paths {
@@ -171,7 +212,7 @@ fn fossen_substep_has_the_scalar_substeps_bits_on_every_path() {
                         r_radps: rng.uniform(-0.5, 0.5),
                     },
                     u_ref_mps: rng.uniform(-0.5, params.max_speed_mps + 0.5),
-                    // Heading errors past +-pi, and exactly pi, exercise the wrap.
+                    // Heading errors past +-pi, and near pi, exercise the wrap.
                     psi_ref_rad: if round % 11 == 0 {
                         psi_rad + std::f64::consts::PI
                     } else {

@@ -281,18 +281,21 @@ mod tests {
         assert_ne!(forces, fleet.dist.forces);
     }
 
-    /// Every team size, with Fossen and kinematic vehicles mixed, so groups of four, a last
-    /// group of fewer and the vehicles beside them all occur: the fleet's sub-step equals
+    /// Every team size, all Fossen, with kinematic UUVs or with a kinematic target, so groups
+    /// of four, a last group of fewer and the vehicles beside them all occur: the fleet's sub-step equals
     /// each vehicle's own [`Vehicle::substep`], bit for bit.
     #[test]
     fn a_substep_in_lanes_is_every_vehicles_own_substep() {
         for m in 2..=9u32 {
-            for kinematic_target in [false, true] {
+            for kinematic in [None, Some(false), Some(true)] {
                 let mut cfg = Config::default();
                 cfg.scenario.num_uuvs = m;
                 cfg.disturbance.tau_max_n = 10.0;
-                if kinematic_target {
-                    cfg.target.model = VehicleModel::Kinematic;
+                // Kinematic UUVs (a Fossen target alone in its group), or a kinematic target.
+                match kinematic {
+                    Some(false) => cfg.uuv.model = VehicleModel::Kinematic,
+                    Some(true) => cfg.target.model = VehicleModel::Kinematic,
+                    None => {}
                 }
                 let sim = Sim::new(&cfg);
                 let mut fleet = Fleet::spawn(&sim, sim.cfg.run.seed, 1);
@@ -325,7 +328,7 @@ mod tests {
                     assert_eq!(
                         format!("{:?}", fleet.vehicles),
                         format!("{want:?}"),
-                        "m {m}, kinematic target {kinematic_target}"
+                        "m {m}, kinematic {kinematic:?}"
                     );
                 }
             }
