@@ -241,14 +241,6 @@ fn game_figures(cfg: &crate::config::Config, repeat: u32) -> Result<(f64, f64, f
     Ok((exact_s, rk4_s, game_slots as f64 / median(game_s)))
 }
 
-/// A lane path's name in `bench`'s output.
-fn lanes_name(p: crate::core::lanes::Path) -> &'static str {
-    match p {
-        crate::core::lanes::Path::Scalar => "scalar",
-        crate::core::lanes::Path::Avx => "avx",
-    }
-}
-
 impl SimFigures {
     fn json(&self) -> serde_json::Value {
         serde_json::json!({
@@ -266,7 +258,7 @@ impl SimFigures {
             "game_cost_vs_pursuit": self.bare_rate / self.game_rate,
             "recording_bytes": self.bytes,
             "delay_model": self.delay_model,
-            "vehicle_lanes": lanes_name(crate::core::lanes::Path::best()),
+            "vehicle_lanes": crate::core::lanes::Path::best().name(),
             "export": self.exports.iter().map(|e| (e.format.to_string(), e.json())).collect::<serde_json::Map<_, _>>(),
         })
     }
@@ -280,7 +272,7 @@ impl SimFigures {
         outln!("without recording: {:>12.0} slots/s", self.bare_rate)?;
         outln!(
             "  vehicle sub-steps: {}, four at a time where the CPU has AVX (every path the same bits)",
-            lanes_name(crate::core::lanes::Path::best())
+            crate::core::lanes::Path::best().name()
         )?;
         outln!(
             "with recording:    {:>12.0} slots/s ({} bytes)",

@@ -74,6 +74,14 @@ impl Path {
         Path::Scalar
     }
 
+    /// The path's name, as `uwhunt bench` prints it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Path::Scalar => "scalar",
+            Path::Avx => "avx",
+        }
+    }
+
     /// Whether this CPU runs `self`.
     pub fn available(self) -> bool {
         match self {
