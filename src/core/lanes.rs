@@ -45,13 +45,103 @@ use super::vehicle::{Environment, Vehicle, VehicleParams};
 /// Vehicles per call.
 pub const LANES: usize = 4;
 
-/// One vehicle of a [`fossen_substep`] call: the vehicle, its parameters and the environment
-/// over the sub-step.
+/// Up to [`LANES`] Fossen vehicles of a fleet, stepped together by [`fossen_substep`]: their
+/// nodes and their parameters, also laid out lane by lane, so a sub-step loads each
+/// parameter of all four lanes at once instead of gathering it. Built once per config
+/// ([`crate::core::world::Sim`]); a group of fewer than [`LANES`] fills its other lanes with
+/// copies of its first, whose results are dropped.
+#[derive(Debug, Clone)]
+pub struct Group {
+    nodes: [usize; LANES],
+    len: usize,
+    /// Each lane's parameters, for the scalar path.
+    params: [VehicleParams; LANES],
+    /// The same, lane by lane, for the vector path.
+    lanes: LaneParams,
+}
+
+/// [`VehicleParams`]' fields that a Fossen sub-step reads, one array of lanes each.
 #[derive(Debug, Clone, Copy)]
-pub struct Lane<'a> {
-    pub vehicle: Vehicle,
-    pub params: &'a VehicleParams,
-    pub env: Environment,
+#[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
+struct LaneParams {
+    m11: [f64; LANES],
+    m22: [f64; LANES],
+    m33: [f64; LANES],
+    d11_lin: [f64; LANES],
+    d11_quad: [f64; LANES],
+    d22_lin: [f64; LANES],
+    d22_quad: [f64; LANES],
+    d33_lin: [f64; LANES],
+    d33_quad: [f64; LANES],
+    max_speed_mps: [f64; LANES],
+    speed_gain_per_s: [f64; LANES],
+    kp: [f64; LANES],
+    kd: [f64; LANES],
+    max_tau_u_n: [f64; LANES],
+    max_tau_r_nm: [f64; LANES],
+}
+
+impl Group {
+    /// The group of `members` (node, parameters), 1 to [`LANES`] of them.
+    ///
+    /// # Panics
+    /// If `members` is empty or longer than [`LANES`].
+    pub fn new(members: &[(usize, &VehicleParams)]) -> Group {
+        assert!(
+            (1..=LANES).contains(&members.len()),
+            "{} vehicles in a group of at most {LANES}",
+            members.len()
+        );
+        let lane = |l: usize| members[if l < members.len() { l } else { 0 }];
+        let params: [VehicleParams; LANES] = std::array::from_fn(|l| lane(l).1.clone());
+        let by = |f: fn(&VehicleParams) -> f64| std::array::from_fn(|l| f(&params[l]));
+        let lanes = LaneParams {
+            m11: by(|p| p.m11),
+            m22: by(|p| p.m22),
+            m33: by(|p| p.m33),
+            d11_lin: by(|p| p.d11_lin),
+            d11_quad: by(|p| p.d11_quad),
+            d22_lin: by(|p| p.d22_lin),
+            d22_quad: by(|p| p.d22_quad),
+            d33_lin: by(|p| p.d33_lin),
+            d33_quad: by(|p| p.d33_quad),
+            max_speed_mps: by(|p| p.max_speed_mps),
+            speed_gain_per_s: by(|p| p.speed_gain_per_s),
+            kp: by(|p| p.kp),
+            kd: by(|p| p.kd),
+            max_tau_u_n: by(|p| p.max_tau_u_n),
+            max_tau_r_nm: by(|p| p.max_tau_r_nm),
+        };
+        Group {
+            nodes: std::array::from_fn(|l| lane(l).0),
+            len: members.len(),
+            params,
+            lanes,
+        }
+    }
+
+    /// The group's nodes.
+    pub fn nodes(&self) -> &[usize] {
+        &self.nodes[..self.len]
+    }
+}
+
+/// What acts on a fleet's vehicles over a sub-step: each node's disturbance force (indexed by
+/// node) and the current, the same for every vehicle.
+#[derive(Debug, Clone, Copy)]
+pub struct Forces<'a> {
+    pub tau_d: &'a [[f64; 3]],
+    pub current_mps: [f64; 2],
+}
+
+impl Forces<'_> {
+    /// `node`'s environment over the sub-step.
+    pub fn env(&self, node: usize) -> Environment {
+        Environment {
+            tau_d: self.tau_d[node],
+            current_mps: self.current_mps,
+        }
+    }
 }
 
 /// The code that computes the lanes.
@@ -94,32 +184,42 @@ impl Path {
     }
 }
 
-/// The Fossen sub-step of `h_s` seconds of [`LANES`] vehicles (the reference's ramp, the
-/// autopilot, RK4 and the speed limit): for each lane the vehicle
-/// [`Vehicle::fossen_substep`] leaves, bit for bit, on [`Path::best`].
-pub fn fossen_substep(lanes: &[Lane<'_>; LANES], h_s: f64) -> [Vehicle; LANES] {
-    fossen_substep_on(Path::best(), lanes, h_s)
+/// The Fossen sub-step of `h_s` seconds of `group`'s vehicles in `vehicles` (indexed by
+/// node) under `forces` (the reference's ramp, the autopilot, RK4 and the speed limit): each
+/// vehicle becomes what [`Vehicle::fossen_substep`] makes of it, bit for bit, on
+/// [`Path::best`].
+///
+/// # Panics
+/// If a node of `group` is out of `vehicles`' or `forces.tau_d`'s range.
+pub fn fossen_substep(group: &Group, vehicles: &mut [Vehicle], forces: &Forces<'_>, h_s: f64) {
+    fossen_substep_on(Path::best(), group, vehicles, forces, h_s)
 }
 
 /// [`fossen_substep`] on `path`.
 ///
 /// # Panics
-/// If this CPU does not run `path` ([`Path::available`]).
-pub fn fossen_substep_on(path: Path, lanes: &[Lane<'_>; LANES], h_s: f64) -> [Vehicle; LANES] {
+/// If this CPU does not run `path` ([`Path::available`]), or as [`fossen_substep`].
+pub fn fossen_substep_on(
+    path: Path,
+    group: &Group,
+    vehicles: &mut [Vehicle],
+    forces: &Forces<'_>,
+    h_s: f64,
+) {
     match path {
         #[cfg(target_arch = "x86_64")]
         Path::Avx => {
             assert!(path.available(), "this CPU has no AVX");
             // SAFETY: the CPU has AVX (checked above).
-            unsafe { avx::fossen_substep(lanes, h_s) }
+            unsafe { avx::fossen_substep(group, vehicles, forces, h_s) }
         }
         #[cfg(not(target_arch = "x86_64"))]
         Path::Avx => panic!("this CPU has no AVX"),
-        Path::Scalar => lanes.map(|ln| {
-            let mut v = ln.vehicle;
-            v.fossen_substep(ln.params, &ln.env, h_s);
-            v
-        }),
+        Path::Scalar => {
+            for (l, &node) in group.nodes().iter().enumerate() {
+                vehicles[node].fossen_substep(&group.params[l], &forces.env(node), h_s);
+            }
+        }
     }
 }
 

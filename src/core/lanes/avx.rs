@@ -10,7 +10,7 @@
 //! whose callers check the CPU first ([`super::Path::available`]). The helpers are
 //! `#[inline(always)]`, so they are compiled inside those two.
 
-use super::{LANES, Lane};
+use super::{Forces, Group, LANES};
 use crate::core::vehicle::{Vehicle, VehicleState};
 use std::arch::x86_64::*;
 use std::ops::{Add, BitAnd, BitOr, Div, Mul, Not, Sub};
@@ -369,63 +369,75 @@ fn wrap_angle(a: F4) -> F4 {
 /// # Safety
 /// The CPU must have AVX.
 #[target_feature(enable = "avx")]
-pub(super) unsafe fn fossen_substep(lanes: &[Lane<'_>; LANES], h_s: f64) -> [Vehicle; LANES] {
-    // Each field of the four lanes into one register.
-    macro_rules! g {
-        ($($f:tt)+) => {
-            F4::load(&[lanes[0].$($f)+, lanes[1].$($f)+, lanes[2].$($f)+, lanes[3].$($f)+])
+pub(super) unsafe fn fossen_substep(
+    group: &Group,
+    vehicles: &mut [Vehicle],
+    forces: &Forces<'_>,
+    h_s: f64,
+) {
+    let nodes = group.nodes;
+    let (next, u_ref) = {
+        let v: [&Vehicle; LANES] = nodes.map(|i| &vehicles[i]);
+        let tau: [&[f64; 3]; LANES] = nodes.map(|i| &forces.tau_d[i]);
+        // Each field of the four lanes' vehicles into one register.
+        macro_rules! g {
+            ($($f:tt)+) => {
+                F4::load(&[v[0].$($f)+, v[1].$($f)+, v[2].$($f)+, v[3].$($f)+])
+            };
+        }
+        let t = |k: usize| F4::load(&[tau[0][k], tau[1][k], tau[2][k], tau[3][k]]);
+        let lp = &group.lanes;
+        let s = States {
+            x: g!(state.x_m),
+            y: g!(state.y_m),
+            psi: g!(state.psi_rad),
+            u: g!(state.u_mps),
+            v: g!(state.v_mps),
+            r: g!(state.r_radps),
         };
-    }
-    let s = States {
-        x: g!(vehicle.state.x_m),
-        y: g!(vehicle.state.y_m),
-        psi: g!(vehicle.state.psi_rad),
-        u: g!(vehicle.state.u_mps),
-        v: g!(vehicle.state.v_mps),
-        r: g!(vehicle.state.r_radps),
+        let h = F4::splat(h_s);
+        let (m11, m22, m33) = (F4::load(&lp.m11), F4::load(&lp.m22), F4::load(&lp.m33));
+        let d11 = [F4::load(&lp.d11_lin), F4::load(&lp.d11_quad)];
+        let max_speed = F4::load(&lp.max_speed_mps);
+        // The reference's ramp: (u_ref + accel h).clamp(0, max speed).
+        let u_ref = clamp(
+            g!(u_ref_mps) + g!(command.accel_mps2) * h,
+            F4::splat(0.0),
+            max_speed,
+        );
+        // The autopilot, held over the sub-step.
+        let d11_now = d11[0] + d11[1] * s.u.abs();
+        let tau_u =
+            m11 * F4::load(&lp.speed_gain_per_s) * (u_ref - s.u) - m22 * s.v * s.r + d11_now * s.u;
+        let err = wrap_angle(g!(psi_ref_rad) - s.psi);
+        let tau_r = F4::load(&lp.kp) * err - F4::load(&lp.kd) * s.r;
+        let (max_u, max_r) = (F4::load(&lp.max_tau_u_n), F4::load(&lp.max_tau_r_nm));
+        let p = Inputs {
+            m11,
+            m22,
+            m33,
+            d11,
+            d22: [F4::load(&lp.d22_lin), F4::load(&lp.d22_quad)],
+            d33: [F4::load(&lp.d33_lin), F4::load(&lp.d33_quad)],
+            tau_u: clamp(tau_u, max_u.neg(), max_u),
+            tau_r: clamp(tau_r, max_r.neg(), max_r),
+            tau_d: [t(0), t(1), t(2)],
+            current: forces.current_mps.map(F4::splat),
+        };
+        (rk4(&p, &s, h_s, max_speed), u_ref.store())
     };
-    let h = F4::splat(h_s);
-    let (m11, m22, m33) = (g!(params.m11), g!(params.m22), g!(params.m33));
-    let d11 = [g!(params.d11_lin), g!(params.d11_quad)];
-    let max_speed = g!(params.max_speed_mps);
-    // The reference's ramp: (u_ref + accel h).clamp(0, max speed).
-    let u_ref = clamp(
-        g!(vehicle.u_ref_mps) + g!(vehicle.command.accel_mps2) * h,
-        F4::splat(0.0),
-        max_speed,
-    );
-    // The autopilot, held over the sub-step.
-    let d11_now = d11[0] + d11[1] * s.u.abs();
-    let tau_u = m11 * g!(params.speed_gain_per_s) * (u_ref - s.u) - m22 * s.v * s.r + d11_now * s.u;
-    let err = wrap_angle(g!(vehicle.psi_ref_rad) - s.psi);
-    let tau_r = g!(params.kp) * err - g!(params.kd) * s.r;
-    let (max_u, max_r) = (g!(params.max_tau_u_n), g!(params.max_tau_r_nm));
-    let p = Inputs {
-        m11,
-        m22,
-        m33,
-        d11,
-        d22: [g!(params.d22_lin), g!(params.d22_quad)],
-        d33: [g!(params.d33_lin), g!(params.d33_quad)],
-        tau_u: clamp(tau_u, max_u.neg(), max_u),
-        tau_r: clamp(tau_r, max_r.neg(), max_r),
-        tau_d: [g!(env.tau_d[0]), g!(env.tau_d[1]), g!(env.tau_d[2])],
-        current: [g!(env.current_mps[0]), g!(env.current_mps[1])],
-    };
-    let next = rk4(&p, &s, h_s, max_speed);
-    let u_ref = u_ref.store();
-    std::array::from_fn(|l| Vehicle {
-        state: VehicleState {
+    for (l, &node) in nodes[..group.len].iter().enumerate() {
+        let ve = &mut vehicles[node];
+        ve.state = VehicleState {
             x_m: next[0][l],
             y_m: next[1][l],
             psi_rad: next[2][l],
             u_mps: next[3][l],
             v_mps: next[4][l],
             r_radps: next[5][l],
-        },
-        u_ref_mps: u_ref[l],
-        ..lanes[l].vehicle
-    })
+        };
+        ve.u_ref_mps = u_ref[l];
+    }
 }
 
 /// [`crate::core::vehicle::fossen_step`] on every lane: RK4, then the speed limit. Returns

@@ -194,15 +194,27 @@ fn fossen_substep_has_the_scalar_substeps_bits_on_every_path() {
     for round in 0..4000 {
         // Wide headings reach every reduction; a few rounds put a lane near a multiple of pi/2.
         let w = [3.0, 12.0, 1e3][round % 3];
-        let lanes: [Lane<'_>; LANES] = std::array::from_fn(|l| {
-            let params = if l % 2 == 0 { &uuv } else { &target };
-            let psi_rad = if round % 7 == 0 && l == 1 {
-                std::f64::consts::FRAC_PI_2 * f64::from(round as u32 % 9)
-            } else {
-                rng.uniform(-w, w)
-            };
-            Lane {
-                vehicle: Vehicle {
+        let params: [&VehicleParams; LANES] =
+            std::array::from_fn(|l| if l % 2 == 0 { &uuv } else { &target });
+        // Groups of 4, 3, 2 and 1 vehicles over 5 nodes (the others are not stepped), so a
+        // lane's node need not be its index and a short group's padding lanes are dropped.
+        let len = LANES - round % LANES;
+        let nodes: Vec<usize> = (0..len).map(|l| (l + round) % 5).collect();
+        let members: Vec<(usize, &VehicleParams)> = nodes
+            .iter()
+            .enumerate()
+            .map(|(l, &i)| (i, params[l]))
+            .collect();
+        let group = Group::new(&members);
+        let vehicles: Vec<Vehicle> = (0..5)
+            .map(|l| {
+                let params = params[l % LANES];
+                let psi_rad = if round % 7 == 0 && l == 1 {
+                    std::f64::consts::FRAC_PI_2 * f64::from(round as u32 % 9)
+                } else {
+                    rng.uniform(-w, w)
+                };
+                Vehicle {
                     state: VehicleState {
                         x_m: rng.uniform(-500.0, 500.0),
                         y_m: rng.uniform(-500.0, 500.0),
@@ -222,27 +234,29 @@ fn fossen_substep_has_the_scalar_substeps_bits_on_every_path() {
                         accel_mps2: rng.uniform(-3.0, 3.0),
                         dpsi_rad: 0.0,
                     },
-                },
-                params,
-                env: Environment {
-                    tau_d: [rng.normal(), rng.normal(), rng.normal()],
-                    current_mps: [rng.uniform(-0.3, 0.3), rng.uniform(-0.3, 0.3)],
-                },
-            }
-        });
+                }
+            })
+            .collect();
+        let tau_d: Vec<[f64; 3]> = (0..5)
+            .map(|_| [rng.normal(), rng.normal(), rng.normal()])
+            .collect();
+        let forces = Forces {
+            tau_d: &tau_d,
+            current_mps: [rng.uniform(-0.3, 0.3), rng.uniform(-0.3, 0.3)],
+        };
         let h_s = [0.05, 0.025, 0.1][round % 3];
-        let want = lanes.map(|ln| {
-            let mut v = ln.vehicle;
-            v.fossen_substep(ln.params, &ln.env, h_s);
-            v
-        });
+        let mut want = vehicles.clone();
+        for (l, &i) in nodes.iter().enumerate() {
+            want[i].fossen_substep(params[l], &forces.env(i), h_s);
+        }
         // The scalar sub-step, written out here, so the scalar path is checked as well.
-        for (l, ln) in lanes.iter().enumerate() {
-            let v = &ln.vehicle;
-            let p = ln.params;
+        for (l, &i) in nodes.iter().enumerate() {
+            let v = &vehicles[i];
+            let p = params[l];
+            let env = forces.env(i);
             let u_ref = (v.u_ref_mps + v.command.accel_mps2 * h_s).clamp(0.0, p.max_speed_mps);
             let act = autopilot(p, &v.state, u_ref, v.psi_ref_rad);
-            let mut s = rk4(&v.state, h_s, |s| fossen_derivative(p, s, &act, &ln.env));
+            let mut s = rk4(&v.state, h_s, |s| fossen_derivative(p, s, &act, &env));
             let speed = libm::sqrt(s.u_mps * s.u_mps + s.v_mps * s.v_mps);
             if speed > p.max_speed_mps {
                 limited += 1;
@@ -251,35 +265,21 @@ fn fossen_substep_has_the_scalar_substeps_bits_on_every_path() {
                 s.v_mps *= k;
             }
             assert_eq!(
-                (want[l].state, want[l].u_ref_mps),
+                (want[i].state, want[i].u_ref_mps),
                 (s, u_ref),
                 "round {round}"
             );
         }
         for &path in &paths {
-            let got = fossen_substep_on(path, &lanes, h_s);
-            for l in 0..LANES {
-                let bits = |v: &Vehicle| {
-                    let s = &v.state;
-                    [
-                        s.x_m,
-                        s.y_m,
-                        s.psi_rad,
-                        s.u_mps,
-                        s.v_mps,
-                        s.r_radps,
-                        v.u_ref_mps,
-                    ]
-                    .map(f64::to_bits)
-                };
-                assert_eq!(
-                    bits(&got[l]),
-                    bits(&want[l]),
-                    "{path:?}: round {round}, lane {l}"
-                );
-                assert_eq!(got[l].command, want[l].command);
-                assert_eq!(got[l].psi_ref_rad.to_bits(), want[l].psi_ref_rad.to_bits());
-            }
+            let mut got = vehicles.clone();
+            fossen_substep_on(path, &group, &mut got, &forces, h_s);
+            // Debug prints every f64 exactly (-0.0 too), so equal text is equal bits; the
+            // vehicles outside the group are unchanged.
+            assert_eq!(
+                format!("{got:?}"),
+                format!("{want:?}"),
+                "{path:?}: round {round}, nodes {nodes:?}"
+            );
         }
     }
     assert!(limited > 100, "the speed limit acted {limited} times");

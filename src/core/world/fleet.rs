@@ -2,12 +2,11 @@
 //! true state as the other stages read it.
 
 use super::Sim;
-use crate::config::VehicleModel;
 use crate::core::disturbance::Disturbances;
-use crate::core::lanes::{self, LANES, Lane};
+use crate::core::lanes::{self, Forces};
 use crate::core::policy::NodeView;
 use crate::core::rng::Stream;
-use crate::core::vehicle::{Environment, Vehicle, VehicleParams};
+use crate::core::vehicle::{Vehicle, VehicleParams};
 use crate::core::vehicle::{VehicleState, ground_velocity};
 use crate::msg::VehicleMsg;
 
@@ -141,51 +140,20 @@ impl Fleet {
     }
 
     /// Integrates every vehicle over one sub-step under the held disturbance: the Fossen
-    /// vehicles [`LANES`] at a time ([`lanes::fossen_substep`], the same bits as one at a
-    /// time; a last group of fewer is filled with copies of its first, whose results are
-    /// dropped), the others one by one.
+    /// vehicles in [`Sim::fossen_groups`] of [`lanes::LANES`] ([`lanes::fossen_substep`], the
+    /// same bits as one at a time), the others one by one. Each vehicle's sub-step reads only
+    /// its own state and forces, so the order cannot change a number.
     pub fn substep(&mut self, sim: &Sim) {
-        let current = self.current_mps();
-        let mut batch = [0usize; LANES];
-        let mut k = 0;
-        for i in 0..self.vehicles.len() {
-            let p = sim.params(i);
-            if p.model == VehicleModel::Fossen3dof {
-                batch[k] = i;
-                k += 1;
-                if k == LANES {
-                    self.fossen_lanes(sim, &batch, k, current);
-                    k = 0;
-                }
-            } else {
-                let env = Environment {
-                    tau_d: self.dist.forces[i],
-                    current_mps: current,
-                };
-                self.vehicles[i].substep(p, &env, sim.substep_s, sim.slot_s);
-            }
+        let forces = Forces {
+            tau_d: &self.dist.forces,
+            current_mps: self.current_mps(),
+        };
+        for group in &sim.fossen_groups {
+            lanes::fossen_substep(group, &mut self.vehicles, &forces, sim.substep_s);
         }
-        if k > 0 {
-            self.fossen_lanes(sim, &batch, k, current);
-        }
-    }
-
-    /// The sub-steps of the first `k` (Fossen) vehicles in `batch`, at once.
-    fn fossen_lanes(&mut self, sim: &Sim, batch: &[usize; LANES], k: usize, current: [f64; 2]) {
-        let lanes: [Lane<'_>; LANES] = std::array::from_fn(|l| {
-            let i = batch[if l < k { l } else { 0 }];
-            Lane {
-                vehicle: self.vehicles[i],
-                params: sim.params(i),
-                env: Environment {
-                    tau_d: self.dist.forces[i],
-                    current_mps: current,
-                },
-            }
-        });
-        let next = lanes::fossen_substep(&lanes, sim.substep_s);
-        for l in 0..k {
-            self.vehicles[batch[l]] = next[l];
+        for &i in &sim.other_nodes {
+            let env = forces.env(i);
+            self.vehicles[i].substep(sim.params(i), &env, sim.substep_s, sim.slot_s);
         }
     }
 
@@ -230,7 +198,8 @@ pub(super) fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::config::Config;
+    use crate::config::{Config, VehicleModel};
+    use crate::core::vehicle::Environment;
 
     fn sim() -> Sim {
         Sim::new(&Config::default())

@@ -42,7 +42,7 @@ use super::acoustics::{self, LinkBudget, MacTiming};
 use super::policy::{Policy, PolicySource};
 use super::rng::STREAM_DERIVATION_VERSION;
 use super::vehicle::VehicleParams;
-use crate::config::Config;
+use crate::config::{Config, VehicleModel};
 use crate::msg::{
     EpisodeEnd, FORMAT_VERSION, Message, Outcome, PROGRAM, PROGRAM_VERSION, RunEnd, RunStart,
 };
@@ -102,6 +102,11 @@ pub struct Sim {
     pub target: VehicleParams,
     pub num_uuvs: usize,
     pub num_nodes: usize,
+    /// The Fossen vehicles' nodes in groups of [`crate::core::lanes::LANES`], in node order
+    /// (the last may hold fewer), for [`crate::core::lanes::fossen_substep`].
+    pub fossen_groups: Vec<crate::core::lanes::Group>,
+    /// The other (kinematic) vehicles' nodes.
+    pub other_nodes: Vec<usize>,
 }
 
 impl Sim {
@@ -112,6 +117,19 @@ impl Sim {
         let c = acoustics::sound_speed(&cfg.acoustics, cfg.scenario.depth_m);
         let num_uuvs = cfg.scenario.num_uuvs as usize;
         let num_nodes = num_uuvs + 1;
+        let uuv = VehicleParams::from(&cfg.uuv);
+        let target = VehicleParams::from(&cfg.target);
+        let params = |i: usize| if i < num_uuvs { &uuv } else { &target };
+        let (fossen, other_nodes): (Vec<usize>, Vec<usize>) =
+            (0..num_nodes).partition(|&i| params(i).model == VehicleModel::Fossen3dof);
+        let fossen_groups = fossen
+            .chunks(crate::core::lanes::LANES)
+            .map(|c| {
+                let members: Vec<(usize, &VehicleParams)> =
+                    c.iter().map(|&i| (i, params(i))).collect();
+                crate::core::lanes::Group::new(&members)
+            })
+            .collect();
         Sim {
             slot_ns,
             substep_ns,
@@ -122,10 +140,12 @@ impl Sim {
             sound_speed_mps: c,
             link: LinkBudget::new(&cfg.acoustics),
             mac: MacTiming::new(&cfg.acoustics, num_nodes, cfg.scenario.sensing_radius_m, c),
-            uuv: VehicleParams::from(&cfg.uuv),
-            target: VehicleParams::from(&cfg.target),
+            uuv,
+            target,
             num_uuvs,
             num_nodes,
+            fossen_groups,
+            other_nodes,
             cfg: cfg.clone(),
         }
     }
