@@ -51,6 +51,23 @@ pub fn slot_payoff(
         running_system: 0.0,
     };
     let qq = dot4(q);
+    // Each pair's squared distance and its G_d term, once: dist2(a, b) and dist2(b, a) are
+    // the same bits (a - b is -(b - a) exactly), so the pow of pair (i, j) is the pow of
+    // (j, i). The sums below take them in the order they always did.
+    let mut pair = vec![(0.0, 0.0); m * m];
+    for i in 0..m {
+        for j in i + 1..m {
+            let d2 = dist2(uuv_pos[i], uuv_pos[j]);
+            let excess = d2 - r2;
+            let term = if excess > 0.0 {
+                libm::pow(excess, -cfg.c)
+            } else {
+                f64::INFINITY
+            };
+            pair[i * m + j] = (d2, term);
+            pair[j * m + i] = (d2, term);
+        }
+    }
     let mut system = 0.0;
     for i in 0..m {
         let mut gd = 0.0;
@@ -59,13 +76,8 @@ pub fn slot_payoff(
             if j == i {
                 continue;
             }
-            let d2 = dist2(uuv_pos[i], uuv_pos[j]);
-            let excess = d2 - r2;
-            gd += if excess > 0.0 {
-                libm::pow(excess, -cfg.c)
-            } else {
-                f64::INFINITY
-            };
+            let (d2, term) = pair[i * m + j];
+            gd += term;
             gc += d2;
         }
         let li = 0.5 * dot4(&p[i]) * (cfg.alpha_d * gd + cfg.beta_c * gc);
@@ -259,6 +271,50 @@ mod tests {
             &[0.0; 4],
         );
         assert!(sp.g_d[0].is_infinite());
+    }
+
+    /// G_d and G_c of every UUV are the sums over its partners, in partner order, each pair's
+    /// pow taken once for both (the same bits as each UUV's own), at team sizes 2 to 7 with
+    /// random positions and, in some rounds, a pair inside the safe radius.
+    #[test]
+    fn each_pairs_terms_are_each_uuvs_own_sums_bit_for_bit() {
+        let cfg = PayoffCfg::default();
+        let mut rng = crate::core::rng::Stream::new(3, 0, "payoff-test");
+        for round in 0..600 {
+            let m = 2 + round % 6;
+            let mut pos: Vec<[f64; 2]> = (0..m)
+                .map(|_| [rng.uniform(-80.0, 80.0), rng.uniform(-80.0, 80.0)])
+                .collect();
+            if round % 5 == 0 {
+                pos[1] = [pos[0][0] + 1.0, pos[0][1]];
+            }
+            let sp = slot_payoff(
+                &cfg,
+                5.0,
+                1.0,
+                &pos,
+                [40.0, 0.0],
+                &vec![[1.0; 4]; m],
+                &[0.0; 4],
+            );
+            for i in 0..m {
+                let (mut gd, mut gc) = (0.0, 0.0);
+                for j in (0..m).filter(|&j| j != i) {
+                    let d2 = dist2(pos[i], pos[j]);
+                    gd += if d2 - 25.0 > 0.0 {
+                        libm::pow(d2 - 25.0, -cfg.c)
+                    } else {
+                        f64::INFINITY
+                    };
+                    gc += d2;
+                }
+                assert_eq!(
+                    (sp.g_d[i].to_bits(), sp.g_c[i].to_bits()),
+                    (gd.to_bits(), gc.to_bits()),
+                    "round {round}, UUV {i}"
+                );
+            }
+        }
     }
 
     /// The separation term pays for moving apart inside separation_m, nothing beyond it, and is

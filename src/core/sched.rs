@@ -93,8 +93,15 @@ impl<E> Ord for Entry<E> {
 
 /// The queue. Sequence numbers increase with every push (they are unique), so equal
 /// (time, kind) pairs run in insertion order.
+///
+/// The earliest event may wait outside the heap, in `front`: an event pushed while it is
+/// earlier than every queued one goes there, and the next pop takes it without touching the
+/// heap. A world's sub-steps are this case (each pushes the next, which is usually the
+/// earliest event), so most of a slot's events never enter the heap. The order is the keys'
+/// either way: `front`, when set, is earlier than every entry of the heap.
 #[derive(Debug)]
 pub struct Scheduler<E> {
+    front: Option<Entry<E>>,
     heap: BinaryHeap<Reverse<Entry<E>>>,
     next_seq: u64,
 }
@@ -102,6 +109,7 @@ pub struct Scheduler<E> {
 impl<E> Default for Scheduler<E> {
     fn default() -> Self {
         Scheduler {
+            front: None,
             heap: BinaryHeap::new(),
             next_seq: 0,
         }
@@ -117,14 +125,28 @@ impl<E: Ranked> Scheduler<E> {
     pub fn push(&mut self, t_ns: u64, event: E) -> u64 {
         let seq = self.next_seq;
         self.next_seq += 1;
-        self.heap
-            .push(Reverse(Entry::new(t_ns, event.kind(), seq, event)));
+        let e = Entry::new(t_ns, event.kind(), seq, event);
+        let earliest = match &self.front {
+            Some(f) => e.key() < f.key(),
+            None => self.heap.peek().is_none_or(|Reverse(h)| e.key() < h.key()),
+        };
+        if earliest {
+            if let Some(f) = self.front.replace(e) {
+                self.heap.push(Reverse(f));
+            }
+        } else {
+            self.heap.push(Reverse(e));
+        }
         seq
     }
 
     /// Removes and returns the earliest event.
     pub fn pop(&mut self) -> Option<Scheduled<E>> {
-        self.heap.pop().map(|Reverse(e)| Scheduled {
+        let e = match self.front.take() {
+            Some(f) => f,
+            None => self.heap.pop()?.0,
+        };
+        Some(Scheduled {
             t_ns: e.t_ns(),
             seq: e.seq(),
             event: e.event,
@@ -132,7 +154,7 @@ impl<E: Ranked> Scheduler<E> {
     }
 
     pub fn len(&self) -> usize {
-        self.heap.len()
+        self.heap.len() + usize::from(self.front.is_some())
     }
 
     /// Asks for the queue's entries ([`crate::core::prefetch`]).
@@ -141,11 +163,12 @@ impl<E: Ranked> Scheduler<E> {
     }
 
     pub fn is_empty(&self) -> bool {
-        self.heap.is_empty()
+        self.front.is_none() && self.heap.is_empty()
     }
 
     /// Drops every pending event (sequence numbers keep increasing).
     pub fn clear(&mut self) {
+        self.front = None;
         self.heap.clear();
     }
 }
@@ -186,6 +209,50 @@ mod tests {
         s.push(7, Tagged(Kind::Decode, 1));
         let order: Vec<u64> = std::iter::from_fn(|| s.pop()).map(|e| e.event.1).collect();
         assert_eq!(order, vec![99, 1]);
+    }
+
+    /// Any interleaving of pushes and pops pops the pending events in (time, rank, sequence)
+    /// order, whether an event waited in `front` or in the heap: checked against a sorted list
+    /// over 20 000 random operations, many at equal times, with sub-step-like pushes of the
+    /// next earliest event.
+    #[test]
+    fn any_interleaving_pops_in_key_order() {
+        let mut rng = crate::core::rng::Stream::new(5, 0, "sched-test");
+        let kinds = [
+            Kind::Decode,
+            Kind::Decision,
+            Kind::Disturbance,
+            Kind::Emission,
+            Kind::Substep,
+        ];
+        let mut s = Scheduler::new();
+        let mut model: Vec<(u64, Kind, u64)> = Vec::new();
+        let mut now = 0u64;
+        let (mut fronts, mut pops) = (0, 0);
+        for op in 0..20_000u64 {
+            let r = rng.uniform(0.0, 1.0);
+            if r < 0.55 || model.is_empty() {
+                let t = now + (rng.uniform(0.0, 4.0) as u64) * 10;
+                let kind = kinds[(rng.uniform(0.0, 5.0) as usize).min(4)];
+                fronts += usize::from(model.iter().all(|&(mt, mk, _)| (t, kind) < (mt, mk)));
+                let seq = s.push(t, Tagged(kind, op));
+                model.push((t, kind, seq));
+                assert_eq!(s.len(), model.len());
+            } else {
+                model.sort();
+                let (t, kind, seq) = model.remove(0);
+                let e = s.pop().expect("an event is pending");
+                assert_eq!((e.t_ns, e.event.0, e.seq), (t, kind, seq), "op {op}");
+                now = t;
+                pops += 1;
+            }
+        }
+        assert!(
+            fronts > 1000 && pops > 5000,
+            "{fronts} earliest pushes, {pops} pops"
+        );
+        s.clear();
+        assert!(s.is_empty() && s.pop().is_none());
     }
 
     #[test]
