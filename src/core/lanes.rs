@@ -17,8 +17,8 @@
 //! forms (ceil and square root are exact or correctly rounded on every path), and nothing is
 //! fused (Rust contracts no `a * b + c`, and no FMA instruction is used). A lane whose
 //! argument takes a path the AVX code does not repeat (tiny, large or non-finite arguments,
-//! and a medium reduction that needs libm's second round) is computed by `libm::sincos`
-//! itself. The tests force each path ([`Path`]) and compare it bit for bit with
+//! a reduction that would need libm's second round, and the few high words where libm's fixed
+//! multiple of pi/2 is not the nearest one) is computed by `libm::sincos` itself. The tests force each path ([`Path`]) and compare it bit for bit with
 //! `libm::sincos` and with the scalar sub-step; the goldens and pinned hashes check whole
 //! runs.
 

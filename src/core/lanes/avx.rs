@@ -77,6 +77,11 @@ impl F4 {
     fn neg(self) -> F4 {
         F4(unsafe { _mm256_xor_pd(self.0, F4::bits(SIGN).0) })
     }
+    /// `self` where `mask` is zero, zero where it is all ones (`self & !mask`).
+    #[inline(always)]
+    fn unless(self, mask: F4) -> F4 {
+        F4(unsafe { _mm256_andnot_pd(mask.0, self.0) })
+    }
     /// The sign bit flipped where `mask` is all ones.
     #[inline(always)]
     fn neg_where(self, mask: F4) -> F4 {
@@ -96,6 +101,11 @@ impl F4 {
     #[inline(always)]
     fn lt(self, o: F4) -> F4 {
         F4(unsafe { _mm256_cmp_pd::<_CMP_LT_OQ>(self.0, o.0) })
+    }
+    /// All ones where `self < o` is false (unordered: true for NaN).
+    #[inline(always)]
+    fn not_lt(self, o: F4) -> F4 {
+        F4(unsafe { _mm256_cmp_pd::<_CMP_NLT_UQ>(self.0, o.0) })
     }
     #[inline(always)]
     fn le(self, o: F4) -> F4 {
@@ -131,12 +141,6 @@ fn bound(hi: u32) -> F4 {
     F4::bits(u64::from(hi) << 32)
 }
 
-/// All ones where `|x|`'s high word is `hi`.
-#[inline(always)]
-fn high_word_is(ax: F4, hi: u32) -> F4 {
-    ax.ge(bound(hi)) & ax.lt(bound(hi + 1))
-}
-
 // libm's constants (rem_pio2.rs, k_sin.rs, k_cos.rs), by their bits.
 const TO_INT: f64 = 1.5 / f64::EPSILON;
 const INV_PIO2: f64 = f64::from_bits(0x3fe4_5f30_6dc9_c883); // 6.36619772367581382433e-01
@@ -159,14 +163,18 @@ const C6: f64 = f64::from_bits(0xbda8_fae9_be88_38d4); // -1.1359647557788194826
 /// `libm::sincos` of each lane, bit for bit (see [`super`] for the argument).
 ///
 /// libm first sorts `x` by its high word: tiny (returned as is), |x| ~<= pi/4 (the kernels on
-/// x), up to 9pi/4 a fixed multiple k of pi/2 unless x is within libm's test of a multiple,
-/// then the "medium" reduction by rint(x / (pi/2)) with a second round when it cancels, and
-/// the large and non-finite arguments. Here every lane computes the one reduction
-/// `r = x - f * PIO2_1, w = f * PIO2_1T`, which is libm's fixed case with `f = k` (k * PIO2_1
-/// is exact, PIO2_1 having 33 bits), its medium case with `f = rint(...)`, and the kernels'
-/// direct case with `f = 0`; the high-word tests become compares of |x| with the smallest
-/// `f64` of each high word. A lane that is tiny, large, not finite, or whose medium reduction
-/// needs libm's second round is computed by `libm::sincos` itself.
+/// x), up to 9pi/4 a fixed multiple k of pi/2 (chosen by high-word thresholds) unless x is
+/// within libm's test of a multiple, then the "medium" reduction by rint(x / (pi/2)) with a
+/// second round when it cancels, and the large and non-finite arguments. Here every lane but
+/// the direct ones takes `f = rint(x / (pi/2))` and computes the one reduction
+/// `r = x - f * PIO2_1, w = f * PIO2_1T`: that is libm's medium case, and its fixed case too
+/// wherever k = rint (k * PIO2_1 is exact, PIO2_1 having 33 bits, and libm's fixed case
+/// computes the same expressions with k). k differs from rint only beside the odd multiples
+/// of pi/4 that separate libm's thresholds, so a lane whose high word is one of those
+/// ([`reduce`]'s `window`) is computed by `libm::sincos` itself, as are lanes that are tiny,
+/// large or not finite, and every non-direct lane that passes libm's test for a second round
+/// (`ex - ey > 16`; in libm's fixed case this only costs a call, since libm gives the same
+/// bits either way). The direct lanes (`f = 0`) run the kernels on x itself.
 #[inline(always)]
 fn sincos(x: F4) -> (F4, F4) {
     let Reduced {
@@ -213,35 +221,36 @@ struct Reduced {
     scalar: F4,
 }
 
+/// All ones where `|x|`'s high word is in `lo..=hi`.
+#[inline(always)]
+fn high_word_in(ax: F4, lo: u32, hi: u32) -> F4 {
+    ax.ge(bound(lo)) & ax.lt(bound(hi + 1))
+}
+
 #[inline(always)]
 fn reduce(x: F4) -> Reduced {
     let ax = x.abs();
     let direct = ax.lt(bound(0x3fe9_21fc));
-    let special = high_word_is(ax, 0x3ff9_21fb)
-        | high_word_is(ax, 0x4009_21fb)
-        | high_word_is(ax, 0x4012_d97c)
-        | high_word_is(ax, 0x4019_21fb);
-    let fixed = ax.lt(bound(0x401c_463c)) & !direct & !special;
-    let k = F4::select(
-        ax.lt(bound(0x4002_d97d)),
-        F4::splat(1.0),
-        F4::select(
-            ax.lt(bound(0x400f_6a7b)),
-            F4::splat(2.0),
-            F4::select(ax.lt(bound(0x4015_fdbd)), F4::splat(3.0), F4::splat(4.0)),
-        ),
-    ) | (x & F4::bits(SIGN));
     let rint = (x * F4::splat(INV_PIO2) + F4::splat(TO_INT)) - F4::splat(TO_INT);
-    let f = F4::select(direct, F4::splat(0.0), F4::select(fixed, k, rint));
+    let f = F4::select(direct, F4::splat(0.0), rint);
     let r = x - f * F4::splat(PIO2_1);
     let w = f * F4::splat(PIO2_1T);
     let y0 = r - w;
     let y1 = (r - y0) - w;
-    // libm's `ex - ey > 16` on the medium lanes: y0 below 2^-16 of x's power of two.
+    // libm's fixed multiples k are 1 below 3pi/4, 2 below 5pi/4, 3 below 7pi/4 and 4 below
+    // 9pi/4, each threshold a high word: k = rint everywhere but in the high words from each
+    // odd multiple of pi/4 to its threshold (3pi/4 = 0x4002d97c_7f3321d2 and libm's
+    // threshold 0x4002d97c; 5pi/4 0x400f6a7a_2955385e, 0x400f6a7a; 7pi/4 0x4015fdbb_e9bba775,
+    // 0x4015fdbc; 9pi/4 0x401c463a_beccb2bb, 0x401c463b).
+    let window = high_word_in(ax, 0x4002_d97c, 0x4002_d97c)
+        | high_word_in(ax, 0x400f_6a7a, 0x400f_6a7a)
+        | high_word_in(ax, 0x4015_fdbb, 0x4015_fdbc)
+        | high_word_in(ax, 0x401c_463a, 0x401c_463b);
+    // libm's `ex - ey > 16`: y0 below 2^-16 of x's power of two.
     let pow2 = ax & F4::bits(0x7ff0_0000_0000_0000);
-    let medium = !(direct | fixed);
-    let second = medium & y0.abs().lt(pow2 * F4::splat(1.0 / 65536.0));
-    let scalar = ax.lt(bound(0x3e46_a09e)) | !ax.lt(bound(0x4139_21fb)) | second;
+    let second = y0.abs().lt(pow2 * F4::splat(1.0 / 65536.0)).unless(direct);
+    // Tiny, or not below libm's medium bound (large, infinite, NaN).
+    let scalar = ax.lt(bound(0x3e46_a09e)) | ax.not_lt(bound(0x4139_21fb)) | second | window;
     Reduced {
         f,
         y0,

@@ -37,6 +37,16 @@ fn second_round(x: f64) -> bool {
     exponent(x) - exponent(y0) > 16
 }
 
+/// Whether `|x|`'s high word lies between an odd multiple of pi/4 and libm's fixed-case
+/// threshold above it (where libm's fixed multiple of pi/2 is not rint(x / (pi/2))).
+fn beside_a_threshold(x: f64) -> bool {
+    let ix = (x.to_bits() >> 32) as u32 & 0x7fff_ffff;
+    matches!(
+        ix,
+        0x4002_d97c | 0x400f_6a7a | 0x4015_fdbb | 0x4015_fdbc | 0x401c_463a | 0x401c_463b
+    )
+}
+
 fn arguments() -> Vec<f64> {
     let mut rng = Stream::new(7, 0, "lanes-test");
     let mut xs = vec![];
@@ -54,8 +64,10 @@ fn arguments() -> Vec<f64> {
         0x4009_21fb,
         0x400f_6a7a,
         0x4012_d97c,
+        0x4015_fdbb,
         0x4015_fdbc,
         0x4019_21fb,
+        0x401c_463a,
         0x401c_463b,
         0x4139_21fb,
     ] {
@@ -140,19 +152,22 @@ fn sincos_has_libms_bits_on_every_path_and_every_argument_class() {
         }
     }
     // The AVX path computes the classes it claims itself, and hands libm the others: tiny,
-    // large and non-finite arguments always, medium ones only for libm's second round. (A
-    // path that handed every lane to libm would pass the comparisons above.)
+    // large and non-finite arguments always; fixed and medium ones only where its rint
+    // reduction would take libm's second round, or where libm's fixed multiple is not rint
+    // (the high words beside 3pi/4, 5pi/4, 7pi/4 and 9pi/4); direct ones never. (A path that
+    // handed every lane to libm would pass the comparisons above.)
     let mut by_class = [[0usize; 2]; 5];
     for &x in &xs {
         if let Some(bits) = avx_fallback_lanes(&[x; LANES]) {
             assert!(bits == 0 || bits == 0b1111, "lanes of one argument agree");
             let fallback = bits != 0;
             by_class[class(x)][usize::from(fallback)] += 1;
-            if class(x) == 3 {
+            if class(x) == 2 || class(x) == 3 {
                 assert_eq!(
                     fallback,
-                    second_round(x),
-                    "medium {x:e}: libm only for round two"
+                    second_round(x) || beside_a_threshold(x),
+                    "{x:e} ({:#x}): libm only for round two or beside a threshold",
+                    x.to_bits()
                 );
             }
         }
@@ -160,15 +175,11 @@ fn sincos_has_libms_bits_on_every_path_and_every_argument_class() {
     if Path::Avx.available() {
         let [tiny, direct, fixed, medium, large] = by_class;
         assert_eq!(
-            (tiny[0], large[0]),
-            (0, 0),
-            "tiny and large go to libm: {by_class:?}"
+            (tiny[0], large[0], direct[1]),
+            (0, 0, 0),
+            "tiny and large go to libm, direct stays: {by_class:?}"
         );
-        assert_eq!(
-            (direct[1], fixed[1]),
-            (0, 0),
-            "direct and fixed stay: {by_class:?}"
-        );
+        assert!(fixed[0] > 1000 && fixed[1] > 40, "{by_class:?}");
         assert!(medium[0] > 1000 && medium[1] > 1000, "{by_class:?}");
     }
     // The AVX path's lanes are independent: the same argument in another lane, beside other
