@@ -223,6 +223,12 @@ pub fn fossen_substep_on(
     }
 }
 
+/// `libm::sincos` of each of four arguments, bit for bit, on [`Path::best`]: `(sines,
+/// cosines)`.
+pub fn sincos(x: &[f64; LANES]) -> ([f64; LANES], [f64; LANES]) {
+    sincos_on(Path::best(), x)
+}
+
 /// `libm::sincos` of each of four arguments on `path`, bit for bit: `(sines, cosines)`.
 ///
 /// # Panics

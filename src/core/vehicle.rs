@@ -192,7 +192,16 @@ pub fn fossen_step(
 
 /// Earth-frame ground velocity of a state under a current.
 pub fn ground_velocity(s: &VehicleState, current_mps: [f64; 2]) -> [f64; 2] {
-    let (sn, cs) = libm::sincos(s.psi_rad);
+    ground_velocity_from(s, libm::sincos(s.psi_rad), current_mps)
+}
+
+/// [`ground_velocity`] with `libm::sincos(s.psi_rad)` given (as
+/// [`crate::core::lanes::sincos`] computes it for four headings at once).
+pub fn ground_velocity_from(
+    s: &VehicleState,
+    (sn, cs): (f64, f64),
+    current_mps: [f64; 2],
+) -> [f64; 2] {
     [
         s.u_mps * cs - s.v_mps * sn + current_mps[0],
         s.u_mps * sn + s.v_mps * cs + current_mps[1],

@@ -7,7 +7,7 @@ use crate::core::lanes::{self, Forces};
 use crate::core::policy::NodeView;
 use crate::core::rng::Stream;
 use crate::core::vehicle::{Vehicle, VehicleParams};
-use crate::core::vehicle::{VehicleState, ground_velocity};
+use crate::core::vehicle::{VehicleState, ground_velocity_from};
 use crate::msg::VehicleMsg;
 
 /// Every vehicle (UUVs 0..M, the target M) and the disturbance model with its stream.
@@ -99,10 +99,12 @@ impl Fleet {
         out.extend(self.vehicles.iter().map(|v| v.state));
     }
 
-    /// The truth about `node` as a view of age 0 (its ground velocity under the current).
+    /// The truth about `node` as a view of age 0 (its ground velocity under the current): what
+    /// [`Fleet::true_views_into`] gives for it.
+    #[cfg(test)]
     pub fn true_view(&self, node: usize) -> NodeView {
         let s = &self.vehicles[node].state;
-        let v = ground_velocity(s, self.current_mps());
+        let v = crate::core::vehicle::ground_velocity(s, self.current_mps());
         NodeView {
             x_m: s.x_m,
             y_m: s.y_m,
@@ -120,9 +122,23 @@ impl Fleet {
     }
 
     /// [`Fleet::true_views`] into `out` (its contents replaced).
+    /// The headings' sines and cosines are taken four at a time ([`lanes::sincos`], the bits
+    /// of `libm::sincos`), so each view is [`Fleet::true_view`]'s.
     pub fn true_views_into(&self, out: &mut Vec<NodeView>) {
         out.clear();
-        out.extend((0..self.vehicles.len()).map(|i| self.true_view(i)));
+        let c = self.current_mps();
+        for_each_sincos(&self.vehicles, |v, sc| {
+            let s = &v.state;
+            let g = ground_velocity_from(s, sc, c);
+            out.push(NodeView {
+                x_m: s.x_m,
+                y_m: s.y_m,
+                psi_rad: s.psi_rad,
+                vx_mps: g[0],
+                vy_mps: g[1],
+                age_ns: 0,
+            });
+        });
     }
 
     /// Every vehicle as recorded (state and ground velocity).
@@ -136,7 +152,9 @@ impl Fleet {
     pub fn vehicle_msgs_into(&self, out: &mut Vec<VehicleMsg>) {
         let c = self.current_mps();
         out.clear();
-        out.extend(self.vehicles.iter().map(|v| vehicle_msg(&v.state, c)));
+        for_each_sincos(&self.vehicles, |v, sc| {
+            out.push(vehicle_msg_from(&v.state, sc, c))
+        });
     }
 
     /// Integrates every vehicle over one sub-step under the held disturbance: the Fossen
@@ -173,9 +191,30 @@ impl Fleet {
     }
 }
 
-/// A vehicle's state as recorded, with its ground velocity under `current`.
-pub(super) fn vehicle_msg(s: &VehicleState, current: [f64; 2]) -> VehicleMsg {
-    let v = ground_velocity(s, current);
+/// Calls `f` with each vehicle, in order, and `libm::sincos` of its heading, taken four
+/// headings at a time ([`lanes::sincos`]; a last group of fewer is filled with zeros, whose
+/// results are dropped).
+fn for_each_sincos(vehicles: &[Vehicle], mut f: impl FnMut(&Vehicle, (f64, f64))) {
+    for group in vehicles.chunks(lanes::LANES) {
+        let psi: [f64; lanes::LANES] =
+            std::array::from_fn(|l| group.get(l).map_or(0.0, |v| v.state.psi_rad));
+        let (sn, cs) = lanes::sincos(&psi);
+        for (l, v) in group.iter().enumerate() {
+            f(v, (sn[l], cs[l]));
+        }
+    }
+}
+
+/// A vehicle's state as recorded, with its ground velocity under `current`: what
+/// [`Fleet::vehicle_msgs_into`] gives for it.
+#[cfg(test)]
+fn vehicle_msg(s: &VehicleState, current: [f64; 2]) -> VehicleMsg {
+    vehicle_msg_from(s, libm::sincos(s.psi_rad), current)
+}
+
+/// [`vehicle_msg`] with `libm::sincos(s.psi_rad)` given.
+fn vehicle_msg_from(s: &VehicleState, sc: (f64, f64), current: [f64; 2]) -> VehicleMsg {
+    let v = ground_velocity_from(s, sc, current);
     VehicleMsg {
         x_m: s.x_m,
         y_m: s.y_m,
@@ -300,6 +339,44 @@ mod tests {
                         "m {m}, kinematic {kinematic:?}"
                     );
                 }
+            }
+        }
+    }
+
+    /// The views and records, whose headings' sines and cosines are taken four at a time, are
+    /// each vehicle's own, bit for bit, at every team size from 2 to 9 (groups of four and a
+    /// last one of fewer) with headings of every size.
+    #[test]
+    fn views_and_records_of_four_headings_at_once_are_each_vehicles_own() {
+        let mut rng = Stream::new(9, 0, "fleet-test");
+        for m in 2..=9u32 {
+            let mut cfg = Config::default();
+            cfg.scenario.num_uuvs = m;
+            let sim = Sim::new(&cfg);
+            let mut fleet = Fleet::spawn(&sim, sim.cfg.run.seed, 0);
+            for round in 0..50 {
+                let w = [3.0, 10.0, 1e4][round % 3];
+                for v in &mut fleet.vehicles {
+                    v.state.psi_rad = rng.uniform(-w, w);
+                    v.state.v_mps = rng.uniform(-1.0, 1.0);
+                }
+                let mut views = vec![];
+                fleet.true_views_into(&mut views);
+                let mut msgs = vec![];
+                fleet.vehicle_msgs_into(&mut msgs);
+                let c = fleet.current_mps();
+                for (i, v) in fleet.vehicles.iter().enumerate() {
+                    // Debug prints every f64 exactly, so equal text is equal bits.
+                    assert_eq!(
+                        format!("{:?}", views[i]),
+                        format!("{:?}", fleet.true_view(i))
+                    );
+                    assert_eq!(
+                        format!("{:?}", msgs[i]),
+                        format!("{:?}", vehicle_msg(&v.state, c))
+                    );
+                }
+                assert_eq!((views.len(), msgs.len()), (m as usize + 1, m as usize + 1));
             }
         }
     }
