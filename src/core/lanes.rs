@@ -18,9 +18,9 @@
 //! fused (Rust contracts no `a * b + c`, and no FMA instruction is used). A lane whose
 //! argument takes a path the AVX code does not repeat (tiny, large or non-finite arguments,
 //! a reduction that would need libm's second round, and the few high words where libm's fixed
-//! multiple of pi/2 is not the nearest one) is computed by `libm::sincos` itself. The tests force each path ([`Path`]) and compare it bit for bit with
-//! `libm::sincos` and with the scalar sub-step; the goldens and pinned hashes check whole
-//! runs.
+//! multiple of pi/2 is not the nearest one) is computed by `libm::sincos` itself. The tests
+//! force each path ([`Path`]) and compare it bit for bit with `libm::sincos` and with the
+//! scalar sub-step; the goldens and pinned hashes check whole runs.
 
 #[cfg(target_arch = "x86_64")]
 mod avx;
@@ -57,6 +57,7 @@ pub struct Group {
     /// Each lane's parameters, for the scalar path.
     params: [VehicleParams; LANES],
     /// The same, lane by lane, for the vector path.
+    #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
     lanes: LaneParams,
 }
 
@@ -82,16 +83,25 @@ struct LaneParams {
 }
 
 impl Group {
-    /// The group of `members` (node, parameters), 1 to [`LANES`] of them.
+    /// The group of `members` (node, parameters), 1 to [`LANES`] of them, with distinct nodes
+    /// (a sub-step reads every lane before it writes any, so a node twice would be stepped
+    /// once on the vector path and twice on the scalar one).
     ///
     /// # Panics
-    /// If `members` is empty or longer than [`LANES`].
+    /// If `members` is empty, longer than [`LANES`], or names a node twice.
     pub fn new(members: &[(usize, &VehicleParams)]) -> Group {
         assert!(
             (1..=LANES).contains(&members.len()),
             "{} vehicles in a group of at most {LANES}",
             members.len()
         );
+        for (k, a) in members.iter().enumerate() {
+            assert!(
+                members[..k].iter().all(|b| b.0 != a.0),
+                "node {} twice in a group",
+                a.0
+            );
+        }
         let lane = |l: usize| members[if l < members.len() { l } else { 0 }];
         let params: [VehicleParams; LANES] = std::array::from_fn(|l| lane(l).1.clone());
         let by = |f: fn(&VehicleParams) -> f64| std::array::from_fn(|l| f(&params[l]));

@@ -13,7 +13,7 @@
 use super::{Forces, Group, LANES};
 use crate::core::vehicle::{Vehicle, VehicleState};
 use std::arch::x86_64::*;
-use std::ops::{Add, BitAnd, BitOr, Div, Mul, Not, Sub};
+use std::ops::{Add, BitAnd, BitOr, Div, Mul, Sub};
 
 /// Four lanes.
 #[derive(Clone, Copy)]
@@ -37,14 +37,6 @@ binary!(Mul, mul, _mm256_mul_pd);
 binary!(Div, div, _mm256_div_pd);
 binary!(BitAnd, bitand, _mm256_and_pd);
 binary!(BitOr, bitor, _mm256_or_pd);
-
-impl Not for F4 {
-    type Output = F4;
-    #[inline(always)]
-    fn not(self) -> F4 {
-        F4(unsafe { _mm256_xor_pd(self.0, _mm256_castsi256_pd(_mm256_set1_epi64x(-1))) })
-    }
-}
 
 const SIGN: u64 = 1 << 63;
 
@@ -210,7 +202,7 @@ fn sincos(x: F4) -> (F4, F4) {
 
 /// libm's argument reduction of each lane, as far as [`sincos`] repeats it.
 struct Reduced {
-    /// The multiple of pi/2 taken off: 0 on the direct lanes, the fixed k, or rint(x / (pi/2)).
+    /// The multiple of pi/2 taken off: 0 on the direct lanes, rint(x / (pi/2)) on the others.
     f: F4,
     /// x - f pi/2 as libm's two-part `(y0, y1)`.
     y0: F4,

@@ -295,3 +295,10 @@ fn fossen_substep_has_the_scalar_substeps_bits_on_every_path() {
     }
     assert!(limited > 100, "the speed limit acted {limited} times");
 }
+
+#[test]
+#[should_panic(expected = "node 2 twice in a group")]
+fn a_group_refuses_a_node_twice() {
+    let uuv = VehicleParams::from(&VehicleCfg::uuv_default());
+    Group::new(&[(2, &uuv), (0, &uuv), (2, &uuv)]);
+}

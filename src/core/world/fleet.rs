@@ -123,7 +123,8 @@ impl Fleet {
 
     /// [`Fleet::true_views`] into `out` (its contents replaced).
     /// The headings' sines and cosines are taken four at a time ([`lanes::sincos`], the bits
-    /// of `libm::sincos`), so each view is [`Fleet::true_view`]'s.
+    /// of `libm::sincos`), so each view is the one `ground_velocity` gives (a test compares
+    /// them).
     pub fn true_views_into(&self, out: &mut Vec<NodeView>) {
         out.clear();
         let c = self.current_mps();
@@ -192,12 +193,12 @@ impl Fleet {
 }
 
 /// Calls `f` with each vehicle, in order, and `libm::sincos` of its heading, taken four
-/// headings at a time ([`lanes::sincos`]; a last group of fewer is filled with zeros, whose
-/// results are dropped).
+/// headings at a time ([`lanes::sincos`]; a last group of fewer is filled with copies of its
+/// first heading, whose results are dropped).
 fn for_each_sincos(vehicles: &[Vehicle], mut f: impl FnMut(&Vehicle, (f64, f64))) {
     for group in vehicles.chunks(lanes::LANES) {
         let psi: [f64; lanes::LANES] =
-            std::array::from_fn(|l| group.get(l).map_or(0.0, |v| v.state.psi_rad));
+            std::array::from_fn(|l| group.get(l).unwrap_or(&group[0]).state.psi_rad);
         let (sn, cs) = lanes::sincos(&psi);
         for (l, v) in group.iter().enumerate() {
             f(v, (sn[l], cs[l]));
@@ -212,7 +213,7 @@ fn vehicle_msg(s: &VehicleState, current: [f64; 2]) -> VehicleMsg {
     vehicle_msg_from(s, libm::sincos(s.psi_rad), current)
 }
 
-/// [`vehicle_msg`] with `libm::sincos(s.psi_rad)` given.
+/// A vehicle's record with `libm::sincos(s.psi_rad)` given.
 fn vehicle_msg_from(s: &VehicleState, sc: (f64, f64), current: [f64; 2]) -> VehicleMsg {
     let v = ground_velocity_from(s, sc, current);
     VehicleMsg {
