@@ -117,19 +117,6 @@ impl Sim {
         let c = acoustics::sound_speed(&cfg.acoustics, cfg.scenario.depth_m);
         let num_uuvs = cfg.scenario.num_uuvs as usize;
         let num_nodes = num_uuvs + 1;
-        let uuv = VehicleParams::from(&cfg.uuv);
-        let target = VehicleParams::from(&cfg.target);
-        let params = |i: usize| if i < num_uuvs { &uuv } else { &target };
-        let (fossen, other_nodes): (Vec<usize>, Vec<usize>) =
-            (0..num_nodes).partition(|&i| params(i).model == VehicleModel::Fossen3dof);
-        let fossen_groups = fossen
-            .chunks(crate::core::lanes::LANES)
-            .map(|c| {
-                let members: Vec<(usize, &VehicleParams)> =
-                    c.iter().map(|&i| (i, params(i))).collect();
-                crate::core::lanes::Group::new(&members)
-            })
-            .collect();
         Sim {
             slot_ns,
             substep_ns,
@@ -140,14 +127,32 @@ impl Sim {
             sound_speed_mps: c,
             link: LinkBudget::new(&cfg.acoustics),
             mac: MacTiming::new(&cfg.acoustics, num_nodes, cfg.scenario.sensing_radius_m, c),
-            uuv,
-            target,
+            uuv: VehicleParams::from(&cfg.uuv),
+            target: VehicleParams::from(&cfg.target),
             num_uuvs,
             num_nodes,
-            fossen_groups,
-            other_nodes,
+            fossen_groups: Vec::new(),
+            other_nodes: Vec::new(),
             cfg: cfg.clone(),
         }
+        .with_groups()
+    }
+
+    /// Fills [`Sim::fossen_groups`] and [`Sim::other_nodes`] from [`Sim::params`].
+    fn with_groups(mut self) -> Sim {
+        let (fossen, other): (Vec<usize>, Vec<usize>) =
+            (0..self.num_nodes).partition(|&i| self.params(i).model == VehicleModel::Fossen3dof);
+        let groups = fossen
+            .chunks(crate::core::lanes::LANES)
+            .map(|c| {
+                let members: Vec<(usize, &VehicleParams)> =
+                    c.iter().map(|&i| (i, self.params(i))).collect();
+                crate::core::lanes::Group::new(&members)
+            })
+            .collect();
+        self.fossen_groups = groups;
+        self.other_nodes = other;
+        self
     }
 
     /// The limits of `node`'s vehicle (UUVs 0..M, the target M).
