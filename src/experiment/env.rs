@@ -414,13 +414,18 @@ impl Env {
                 run.target.after_decisions();
             }
             run.episode.act(sim, raw);
-            run.at = run.episode.step_with(sim, &mut sink, world)?;
+            // Into the last boundary's result: its arrays are filled again where they are.
+            run.episode.step_into(sim, &mut sink, world, &mut run.at)?;
         }
+        // The closed slot is read here only: taken, so its arrays are freed at the end of this
+        // step, while in cache, and not at the next step's, a world's turn later (in a vector
+        // of many worlds, when they have left the core's caches).
+        let closed = run.at.closed.take();
         let at = &run.at;
         let end = at.end.clone();
         let terminal = end.is_some();
         let rewards = &mut out.rewards[..agents];
-        match &at.closed {
+        match &closed {
             Some(c) => {
                 if !external_target {
                     run.target.reward(c.reward, terminal);

@@ -17,8 +17,8 @@ use super::fleet::Fleet;
 use super::network::Network;
 use super::outcome;
 use super::recorder::{At, Recorder};
-use super::score::{CloseScratch, Closed, OpenSlot, Score};
-use super::slot::SlotResult;
+use super::score::{Closed, OpenSlot, Score};
+use super::slot::{Scratch, SlotResult};
 use super::{Sim, Sink};
 use crate::config::DelayModel;
 use crate::core::acoustics;
@@ -69,24 +69,6 @@ pub struct Episode {
     /// The boundary waiting for its commands: (time, slot, the paper's delta, the beliefs).
     pending: Option<Pending>,
     ended: bool,
-}
-
-/// The working arrays of [`Episode::step_with`]: what a slot fills and reads and nothing after
-/// it (each is written before it is read, at every use), so one `Scratch` serves every episode
-/// its owner steps in turn. A caller stepping many worlds on a thread keeps one for all of
-/// them: a step then allocates less, and its arrays are the ones the last world's step left in
-/// cache.
-#[derive(Debug, Default)]
-pub struct Scratch {
-    /// The true views at an instant ([`Fleet::true_views_into`]).
-    truth: Vec<NodeView>,
-    /// Every vehicle's position at a boundary.
-    positions: Vec<[f64; 2]>,
-    /// The UUVs' positions and velocities for the paper's delta.
-    uuv_pos: Vec<[f64; 2]>,
-    uuv_vel: Vec<[f64; 2]>,
-    /// [`Score::close`]'s.
-    close: CloseScratch,
 }
 
 #[derive(Debug)]
@@ -186,6 +168,25 @@ impl Episode {
         sink: &mut S,
         scratch: &mut Scratch,
     ) -> Result<SlotResult, S::Error> {
+        let mut out = SlotResult::empty();
+        self.step_into(sim, sink, scratch, &mut out)?;
+        Ok(out)
+    }
+
+    /// [`Episode::step_with`] into `out` (the last boundary's result, say), whose arrays are
+    /// filled again rather than allocated: the same result. `out` is written only once nothing
+    /// can fail, so after an error it holds what it held.
+    ///
+    /// A driver that keeps each world's last result (an environment stepped from outside,
+    /// many worlds in turn) steps into it: its arrays are reused where they are, not freed a
+    /// world's turn later, when they have left the core's caches, and allocated anew.
+    pub fn step_into<S: Sink>(
+        &mut self,
+        sim: &Sim,
+        sink: &mut S,
+        scratch: &mut Scratch,
+        out: &mut SlotResult,
+    ) -> Result<(), S::Error> {
         assert!(
             self.pending.is_none(),
             "Episode::step before act answered the last slot"
@@ -203,7 +204,7 @@ impl Episode {
                     let r = self.network.reception(reception);
                     self.recorder.received(sink, t, r, reason)?;
                 }
-                Event::Decision => return self.boundary(sim, t, sink, scratch),
+                Event::Decision => return self.boundary(sim, t, sink, scratch, out),
                 Event::Disturbance => self.fleet.resample(sim),
                 Event::Emission { node } => {
                     self.fleet.true_views_into(&mut scratch.truth);
@@ -235,7 +236,8 @@ impl Episode {
         t: u64,
         sink: &mut S,
         scratch: &mut Scratch,
-    ) -> Result<SlotResult, S::Error> {
+        out: &mut SlotResult,
+    ) -> Result<(), S::Error> {
         let m = sim.num_uuvs;
         let slot = (t / sim.slot_ns) as u32;
         // The true views at t serve both the closed slot's record and this slot's decision
@@ -246,12 +248,13 @@ impl Episode {
         positions.clear();
         positions.extend(truth.iter().map(|v| [v.x_m, v.y_m]));
         let check = outcome::check(&sim.cfg.scenario, positions, slot);
-        let own = self.fleet.states();
+        self.fleet.states_into(&mut scratch.own);
+        let own = &scratch.own;
         let mut closed = None;
         if slot > 0 {
             let c = self
                 .score
-                .close(sim, &self.open, &own, &check, &mut scratch.close);
+                .close(sim, &self.open, own, &check, &mut scratch.close);
             let at = At {
                 t_ns: t,
                 slot: slot - 1,
@@ -275,21 +278,14 @@ impl Episode {
             // The final state's observations (a terminal observation), after the end is
             // summed up, so they count in nothing recorded.
             self.network.boundary(truth);
-            let (views, _) = self.views(sim, slot, t, truth);
-            return Ok(SlotResult {
-                slot,
-                t_ns: t,
-                closed,
-                end: Some(end),
-                num_uuvs: m,
-                own,
-                views,
-            });
+            self.views_into(sim, slot, t, truth, &mut out.views);
+            out.fill(slot, t, closed, Some(end), m, own);
+            return Ok(());
         }
         // The slot goes on: resample the disturbance at this instant, after the decision.
         self.sched.push(t, Event::Disturbance);
         self.network.boundary(&scratch.truth);
-        let (views, beliefs) = self.views(sim, slot, t, &scratch.truth);
+        let beliefs = self.views_into(sim, slot, t, &scratch.truth, &mut out.views);
         let delta_paper_s = delta_paper_s(sim, scratch);
         self.pending = Some(Pending {
             t_ns: t,
@@ -297,33 +293,27 @@ impl Episode {
             delta_paper_s,
             beliefs,
         });
-        Ok(SlotResult {
-            slot,
-            t_ns: t,
-            closed,
-            end: None,
-            num_uuvs: m,
-            own,
-            views,
-        })
+        out.fill(slot, t, closed, None, m, &scratch.own);
+        Ok(())
     }
 
-    /// Every node's views at the boundary (views[node * n + j]), their ages counted, and
-    /// what each believed of every other for the record (when recording).
-    fn views(
+    /// Every node's views at the boundary into `views` (its contents replaced; views[node * n
+    /// + j]), their ages counted; returns what each believed of every other for the record
+    /// (when recording).
+    fn views_into(
         &mut self,
         sim: &Sim,
         slot: u32,
         t: u64,
         truth: &[NodeView],
-    ) -> (Vec<NodeView>, Vec<BeliefMsg>) {
+        views: &mut Vec<NodeView>,
+    ) -> Vec<BeliefMsg> {
         let n = sim.num_nodes;
-        let mut views = Vec::with_capacity(n * n);
+        views.clear();
         let mut beliefs = Vec::with_capacity(if self.recording() { n * (n - 1) } else { 0 });
         for node in 0..n {
             let first = views.len();
-            self.network
-                .views_for(sim, node, slot, t, truth, &mut views);
+            self.network.views_for(sim, node, slot, t, truth, views);
             for (j, v) in views[first..].iter().enumerate() {
                 if j != node {
                     self.score.belief_age(v.age_ns);
@@ -333,7 +323,7 @@ impl Episode {
                 }
             }
         }
-        (views, beliefs)
+        beliefs
     }
 
     /// Records what a game policy's decision for `node` at the pending boundary used.

@@ -87,6 +87,7 @@ impl Fleet {
         (0..self.vehicles.len()).map(|i| self.pos(i)).collect()
     }
 
+    #[cfg(test)]
     pub fn states(&self) -> Vec<VehicleState> {
         let mut out = Vec::with_capacity(self.vehicles.len());
         self.states_into(&mut out);

@@ -34,9 +34,9 @@ mod recorder;
 mod score;
 mod slot;
 
-pub use episode::{Episode, Scratch, Team};
+pub use episode::{Episode, Team};
 pub use score::Closed;
-pub use slot::SlotResult;
+pub use slot::{Scratch, SlotResult};
 
 use super::acoustics::{self, LinkBudget, MacTiming};
 use super::policy::{Policy, PolicySource};

@@ -1,6 +1,6 @@
 //! What one slot boundary gives back: the slot closed there and what every node observes.
 
-use super::score::Closed;
+use super::score::{CloseScratch, Closed};
 use crate::core::policy::{NodeView, Observation};
 use crate::core::vehicle::VehicleState;
 use crate::msg::EpisodeEnd;
@@ -24,6 +24,35 @@ pub struct SlotResult {
 }
 
 impl SlotResult {
+    /// A result with nothing in it, for [`super::Episode::step_into`] to fill.
+    pub fn empty() -> SlotResult {
+        SlotResult {
+            slot: 0,
+            t_ns: 0,
+            closed: None,
+            end: None,
+            num_uuvs: 0,
+            own: Vec::new(),
+            views: Vec::new(),
+        }
+    }
+
+    /// Sets every field but the views (which the episode writes in place).
+    pub(super) fn fill(
+        &mut self,
+        slot: u32,
+        t_ns: u64,
+        closed: Option<Closed>,
+        end: Option<EpisodeEnd>,
+        num_uuvs: usize,
+        own: &[VehicleState],
+    ) {
+        (self.slot, self.t_ns, self.closed, self.end) = (slot, t_ns, closed, end);
+        self.num_uuvs = num_uuvs;
+        self.own.clear();
+        self.own.extend_from_slice(own);
+    }
+
     /// Asks for the states and views ([`crate::core::prefetch`]).
     pub fn prefetch(&self) {
         crate::core::prefetch::slice(&self.own);
@@ -51,4 +80,24 @@ impl SlotResult {
             views: &self.views[node * n..(node + 1) * n],
         }
     }
+}
+
+/// The working arrays of [`super::Episode::step_with`]: what a slot fills and reads and
+/// nothing after it (each is written before it is read, at every use), so one `Scratch` serves
+/// every episode its owner steps in turn. A caller stepping many worlds on a thread keeps one
+/// for all of them: a step then allocates less, and its arrays are the ones the last world's
+/// step left in cache.
+#[derive(Debug, Default)]
+pub struct Scratch {
+    /// The true views at an instant ([`super::fleet::Fleet::true_views_into`]).
+    pub(super) truth: Vec<NodeView>,
+    /// Every vehicle's position at a boundary.
+    pub(super) positions: Vec<[f64; 2]>,
+    /// The UUVs' positions and velocities for the paper's delta.
+    pub(super) uuv_pos: Vec<[f64; 2]>,
+    pub(super) uuv_vel: Vec<[f64; 2]>,
+    /// Every node's own state at a boundary (copied into the [`SlotResult`] last).
+    pub(super) own: Vec<VehicleState>,
+    /// [`super::score::Score::close`]'s.
+    pub(super) close: CloseScratch,
 }
