@@ -19,27 +19,21 @@
 //! - A refused step (a wrong count, an action out of range) changes nothing: every action is
 //!   checked before any world moves.
 
-use super::env::{Env, EnvError, StepInto, StepScratch};
+mod block;
+
+use self::block::{Block, begin, on_workers};
+use super::env::{Env, EnvError, StepScratch};
 use crate::config::{Config, ExternalActions, TargetPolicyKind};
 use crate::learn::dqn::NUM_ACTIONS;
 use crate::msg::Outcome;
 
 /// The default thread count gives each thread at least this many worlds: a smaller block costs
-/// more in the thread's start (one per step, for each block but the caller's) than it saves,
-/// and a second thread competes with the learner's own (torch's) for the cores. Measured: 8
+/// more in the hand-over to the vector's pool (a wake-up of each worker and a wait for the
+/// last, every step) than it saves, and a second thread competes with the learner's own
+/// (torch's) for the cores. Measured: 8
 /// worlds under a PPO trained 2.3 times faster on one thread than on two in one measurement
 /// (`examples/cleanrl_ppo.py`, a shared 2-core machine).
 pub const WORLDS_PER_DEFAULT_THREAD: usize = 32;
-
-/// While a block steps its world i, the state of world i + ahead is asked for at `level`
-/// ([`Env::prefetch`]): each pointer level two worlds before the next one reads it, so its
-/// pointers are in cache when they are read, and a world's state arrives some 25 µs of work
-/// before its step. Measured with a Rust loop over [`VecEnv::step`] (1024 worlds, one thread,
-/// random actions, a shared 2-core AMD EPYC; medians of eight alternating runs): 67 k
-/// world-steps/s without, 74 k with (3, 0), (2, 1), (1, 2), 77 k with these. It changes no
-/// number (the pinned digest; the thread-count test steps 8 worlds on one thread, every
-/// level).
-const AHEAD: [(usize, u8); 3] = [(6, 0), (4, 1), (2, 2)];
 
 /// Why a vector step was refused.
 #[derive(Debug, thiserror::Error)]
@@ -54,6 +48,8 @@ pub enum VecError {
     ExternalTarget,
     #[error("{got} actions: num_envs x num_uuvs = {want} ({per} per env)")]
     ActionCount { got: usize, want: usize, per: usize },
+    #[error("cannot start the vector's {threads} threads: {reason}")]
+    Threads { threads: usize, reason: String },
     #[error("env {env}: {source}")]
     At {
         env: usize,
@@ -107,6 +103,11 @@ pub struct VecEnv {
     out: VecStep,
     /// Each block's working arrays, which its worlds share (see [`StepScratch`]).
     scratch: Vec<StepScratch>,
+    /// With more than one thread: one worker per block, living with the vector. Worker i
+    /// always steps block i, so a block's worlds stay in the caches of the core its worker
+    /// runs on (threads started for each step, as before, left them on either core), and a
+    /// step starts no thread.
+    pool: Option<rayon::ThreadPool>,
 }
 
 impl VecEnv {
@@ -132,6 +133,19 @@ impl VecEnv {
         }
         .min(num_envs);
         let (m, n) = (envs[0].num_uuvs(), envs[0].observation_len());
+        let pool = match threads {
+            1 => None,
+            _ => Some(
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(threads)
+                    .thread_name(|i| format!("uwhunt-worlds-{i}"))
+                    .build()
+                    .map_err(|e| VecError::Threads {
+                        threads,
+                        reason: e.to_string(),
+                    })?,
+            ),
+        };
         let mut v = VecEnv {
             ended: vec![false; num_envs],
             envs,
@@ -141,6 +155,7 @@ impl VecEnv {
             autoreset: Autoreset::NextStep,
             out: VecStep::default(),
             scratch: Vec::new(),
+            pool,
         };
         v.out = v.arrays();
         Ok(v)
@@ -208,38 +223,26 @@ impl VecEnv {
         let sl = self.state_len();
         let mut obs = vec![0.0f32; self.envs.len() * per];
         let mut states = vec![0.0f32; self.envs.len() * sl];
+        let (mut parts, mut first) = (Vec::new(), 0);
         let blocks = self.blocks();
-        let results: Vec<Result<(), VecError>> = std::thread::scope(|s| {
-            let mut handles = Vec::new();
-            let mut envs = &mut self.envs[..];
-            let mut out = &mut obs[..];
-            let mut st = &mut states[..];
-            let mut first = 0;
-            for len in blocks {
-                let (e, rest) = envs.split_at_mut(len);
-                let (o, orest) = out.split_at_mut(len * per);
-                let (w, wrest) = st.split_at_mut(len * sl);
-                (envs, out, st) = (rest, orest, wrest);
-                let base = first;
-                first += len;
-                handles.push(s.spawn(move || {
-                    for (i, env) in e.iter_mut().enumerate() {
-                        let k = base + i;
-                        let sd = seed.map(|s| s.wrapping_add(k as u64));
-                        let (o_k, w_k) =
-                            (&mut o[i * per..(i + 1) * per], &mut w[i * sl..(i + 1) * sl]);
-                        begin(env, sd, o_k, w_k)
-                            .map_err(|source| VecError::At { env: k, source })?;
-                    }
-                    Ok(())
-                }));
+        let (mut envs, mut out, mut st) = (&mut self.envs[..], &mut obs[..], &mut states[..]);
+        for len in blocks {
+            let (e, rest) = envs.split_at_mut(len);
+            let (o, orest) = out.split_at_mut(len * per);
+            let (w, wrest) = st.split_at_mut(len * sl);
+            (envs, out, st) = (rest, orest, wrest);
+            parts.push((first, e, o, w));
+            first += len;
+        }
+        on_workers(self.pool.as_ref(), parts, |(base, e, o, w)| {
+            for (i, env) in e.iter_mut().enumerate() {
+                let k = base + i;
+                let sd = seed.map(|s| s.wrapping_add(k as u64));
+                let (o_k, w_k) = (&mut o[i * per..(i + 1) * per], &mut w[i * sl..(i + 1) * sl]);
+                begin(env, sd, o_k, w_k).map_err(|source| VecError::At { env: k, source })?;
             }
-            handles
-                .into_iter()
-                .map(|h| h.join().expect("a world's thread does not panic"))
-                .collect()
-        });
-        results.into_iter().collect::<Result<(), _>>()?;
+            Ok(())
+        })?;
         self.ended.iter_mut().for_each(|e| *e = false);
         Ok((obs, states))
     }
@@ -272,32 +275,17 @@ impl VecEnv {
             outcomes: &mut out.outcomes[..],
             finals: &mut out.final_observations[..],
         };
-        if blocks.len() == 1 {
-            // One thread: on this one (a thread's start costs more than a small step).
-            return rest.step(0, (m, per, sl), actions, &mut self.scratch[0]);
+        let dims = (m, per, sl);
+        let (mut parts, mut first) = (Vec::with_capacity(blocks.len()), 0);
+        for (&len, scratch) in blocks.iter().zip(self.scratch.iter_mut()) {
+            let (block, tail) = rest.split(len, dims);
+            rest = tail;
+            parts.push((first, block, scratch));
+            first += len;
         }
-        // Every block but the last on a thread of its own, the last on this one (which would
-        // otherwise wait): one thread's start fewer per step.
-        let (dims, others) = ((m, per, sl), &blocks[..blocks.len() - 1]);
-        let (last_scratch, scratches) = self.scratch.split_last_mut().expect("a scratch per block");
-        let results: Vec<Result<(), VecError>> = std::thread::scope(|s| {
-            let (mut handles, mut first) = (Vec::new(), 0);
-            for (&len, scratch) in others.iter().zip(scratches) {
-                let (block, tail) = rest.split(len, dims);
-                rest = tail;
-                let base = first;
-                first += len;
-                handles.push(s.spawn(move || block.step(base, dims, actions, scratch)));
-            }
-            let mine = rest.step(first, dims, actions, last_scratch);
-            let mut results: Vec<_> = handles
-                .into_iter()
-                .map(|h| h.join().expect("a world's thread does not panic"))
-                .collect();
-            results.push(mine);
-            results
-        });
-        results.into_iter().collect::<Result<(), _>>()
+        on_workers(self.pool.as_ref(), parts, |(base, block, scratch)| {
+            block.step(base, dims, actions, scratch)
+        })
     }
 
     /// Every action checked before any world moves.
@@ -352,149 +340,6 @@ impl VecEnv {
             .map(|i| k / t + usize::from(i < k % t))
             .filter(|&l| l > 0)
             .collect()
-    }
-}
-
-/// One thread's envs and their slices of the outputs.
-struct Block<'a> {
-    envs: &'a mut [Env],
-    ended: &'a mut [bool],
-    obs: &'a mut [f32],
-    rewards: &'a mut [f64],
-    uuv_rewards: &'a mut [f64],
-    states: &'a mut [f32],
-    terminated: &'a mut [bool],
-    truncated: &'a mut [bool],
-    outcomes: &'a mut [Option<Outcome>],
-    /// Empty in `NextStep` mode.
-    finals: &'a mut [f32],
-}
-
-impl<'a> Block<'a> {
-    fn split(self, len: usize, (m, per, sl): (usize, usize, usize)) -> (Block<'a>, Block<'a>) {
-        let (e, e2) = self.envs.split_at_mut(len);
-        let (d, d2) = self.ended.split_at_mut(len);
-        let (o, o2) = self.obs.split_at_mut(len * per);
-        let (r, r2) = self.rewards.split_at_mut(len);
-        let (q, q2) = self.uuv_rewards.split_at_mut(len * m);
-        let (w, w2) = self.states.split_at_mut(len * sl);
-        let (t, t2) = self.terminated.split_at_mut(len);
-        let (u, u2) = self.truncated.split_at_mut(len);
-        let (c, c2) = self.outcomes.split_at_mut(len);
-        let (f, f2) = self
-            .finals
-            .split_at_mut(if self.finals.is_empty() { 0 } else { len * per });
-        (
-            Block {
-                envs: e,
-                ended: d,
-                obs: o,
-                rewards: r,
-                uuv_rewards: q,
-                states: w,
-                terminated: t,
-                truncated: u,
-                outcomes: c,
-                finals: f,
-            },
-            Block {
-                envs: e2,
-                ended: d2,
-                obs: o2,
-                rewards: r2,
-                uuv_rewards: q2,
-                states: w2,
-                terminated: t2,
-                truncated: u2,
-                outcomes: c2,
-                finals: f2,
-            },
-        )
-    }
-
-    /// Steps (or, after an ended episode, resets) each env of the block; `base` is the first
-    /// env's index.
-    fn step(
-        self,
-        base: usize,
-        (m, per, sl): (usize, usize, usize),
-        actions: Actions<'_>,
-        scratch: &mut StepScratch,
-    ) -> Result<(), VecError> {
-        for i in 0..self.envs.len() {
-            // The worlds ahead are asked for, one pointer level per world ([`Env::prefetch`]).
-            for (ahead, level) in AHEAD {
-                if let Some(next) = self.envs.get(i + ahead) {
-                    next.prefetch(level);
-                }
-            }
-            let env = &mut self.envs[i];
-            let k = base + i;
-            let at = |source| VecError::At { env: k, source };
-            let o = &mut self.obs[i * per..(i + 1) * per];
-            let w = &mut self.states[i * sl..(i + 1) * sl];
-            if !self.finals.is_empty() {
-                self.finals[i * per..(i + 1) * per].fill(0.0);
-            }
-            if self.ended[i] {
-                // NEXT_STEP: this step starts the next episode (reward 0, no flag).
-                begin(env, None, o, w).map_err(at)?;
-                self.ended[i] = false;
-                self.uuv_rewards[i * m..(i + 1) * m].fill(0.0);
-                self.rewards[i] = 0.0;
-                (self.terminated[i], self.truncated[i]) = (false, false);
-                self.outcomes[i] = None;
-                continue;
-            }
-            let mine = match actions {
-                Actions::Discrete(a) => Actions::Discrete(&a[k * m..(k + 1) * m]),
-                Actions::Continuous(a) => Actions::Continuous(&a[k * m..(k + 1) * m]),
-            };
-            let own = &mut self.uuv_rewards[i * m..(i + 1) * m];
-            let into = StepInto {
-                observations: o,
-                rewards: own,
-                state: w,
-            };
-            let s = env.step_into(mine, into, scratch).map_err(at)?;
-            let mut sum = 0.0;
-            for r in own.iter() {
-                sum += r;
-            }
-            self.rewards[i] = sum / m as f64;
-            self.terminated[i] = s.terminated;
-            self.truncated[i] = s.truncated;
-            self.outcomes[i] = s.end.as_ref().map(|e| e.outcome);
-            self.ended[i] = s.end.is_some();
-            if self.ended[i] && !self.finals.is_empty() {
-                // SAME_STEP: the next episode starts now; the ended one's view is kept.
-                self.finals[i * per..(i + 1) * per].copy_from_slice(o);
-                begin(env, None, o, w).map_err(at)?;
-                self.ended[i] = false;
-            }
-        }
-        Ok(())
-    }
-}
-
-/// Starts `env`'s episode (`seed`'s first, or its next) and writes its first observations into
-/// `obs` and its true state into `state`.
-fn begin(
-    env: &mut Env,
-    seed: Option<u64>,
-    obs: &mut [f32],
-    state: &mut [f32],
-) -> Result<(), EnvError> {
-    flatten(&env.reset(seed)?, obs);
-    state.copy_from_slice(&env.state().expect("an episode has begun"));
-    Ok(())
-}
-
-/// Each UUV's observation, one after another, into `out`.
-fn flatten(observations: &[Vec<f32>], out: &mut [f32]) {
-    let n = out.len() / observations.len().max(1);
-    for (u, o) in observations.iter().enumerate() {
-        out[u * n..(u + 1) * n].copy_from_slice(o);
     }
 }
 

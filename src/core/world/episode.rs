@@ -297,9 +297,9 @@ impl Episode {
         Ok(())
     }
 
-    /// Every node's views at the boundary into `views` (its contents replaced; views[node * n
-    /// + j]), their ages counted; returns what each believed of every other for the record
-    /// (when recording).
+    /// Every node's views at the boundary into `views` (its contents replaced; node `node`'s
+    /// view of `j` at `node * n + j`), their ages counted; returns what each believed of every
+    /// other for the record (when recording).
     fn views_into(
         &mut self,
         sim: &Sim,

@@ -1,0 +1,229 @@
+//! A block of a vector's worlds, stepped in turn on one thread, and how blocks are handed to
+//! the vector's workers.
+
+use std::sync::{Mutex, PoisonError};
+
+use super::VecError;
+use crate::experiment::env::{Actions, Env, EnvError, StepInto, StepScratch};
+use crate::msg::Outcome;
+
+/// While a block steps its world i, the state of world i + ahead is asked for at `level`
+/// ([`Env::prefetch`]): each pointer level two worlds before the next one reads it, so its
+/// pointers are in cache when they are read, and a world's state arrives some 25 µs of work
+/// before its step. Measured with a Rust loop over [`VecEnv::step`] (1024 worlds, one thread,
+/// random actions, a shared 2-core AMD EPYC; medians of eight alternating runs): 67 k
+/// world-steps/s without, 74 k with (3, 0), (2, 1), (1, 2), 77 k with these. It changes no
+/// number (the pinned digest; the thread-count test steps 8 worlds on one thread, every
+/// level).
+const AHEAD: [(usize, u8); 3] = [(6, 0), (4, 1), (2, 2)];
+
+/// `f` of every part: part i on the pool's worker i (a broadcast runs once on each worker, with
+/// its index), or all on this thread without a pool. A vector has as many parts as workers; were
+/// there more, worker w would take parts w, w + workers, ... in turn, so none is skipped. The
+/// first error by worker is returned.
+pub(super) fn on_workers<P: Send>(
+    pool: Option<&rayon::ThreadPool>,
+    parts: Vec<P>,
+    f: impl Fn(P) -> Result<(), VecError> + Sync,
+) -> Result<(), VecError> {
+    let Some(pool) = pool else {
+        return parts.into_iter().try_for_each(f);
+    };
+    let parts: Vec<Mutex<Option<P>>> = parts.into_iter().map(|p| Mutex::new(Some(p))).collect();
+    let results = pool.broadcast(|ctx| {
+        let mine = parts.iter().skip(ctx.index()).step_by(ctx.num_threads());
+        for part in mine {
+            if let Some(p) = part.lock().unwrap_or_else(PoisonError::into_inner).take() {
+                f(p)?;
+            }
+        }
+        Ok(())
+    });
+    results.into_iter().collect()
+}
+
+/// One thread's envs and their slices of the outputs.
+pub(super) struct Block<'a> {
+    pub(super) envs: &'a mut [Env],
+    pub(super) ended: &'a mut [bool],
+    pub(super) obs: &'a mut [f32],
+    pub(super) rewards: &'a mut [f64],
+    pub(super) uuv_rewards: &'a mut [f64],
+    pub(super) states: &'a mut [f32],
+    pub(super) terminated: &'a mut [bool],
+    pub(super) truncated: &'a mut [bool],
+    pub(super) outcomes: &'a mut [Option<Outcome>],
+    /// Empty in `NextStep` mode.
+    pub(super) finals: &'a mut [f32],
+}
+
+impl<'a> Block<'a> {
+    pub(super) fn split(
+        self,
+        len: usize,
+        (m, per, sl): (usize, usize, usize),
+    ) -> (Block<'a>, Block<'a>) {
+        let (e, e2) = self.envs.split_at_mut(len);
+        let (d, d2) = self.ended.split_at_mut(len);
+        let (o, o2) = self.obs.split_at_mut(len * per);
+        let (r, r2) = self.rewards.split_at_mut(len);
+        let (q, q2) = self.uuv_rewards.split_at_mut(len * m);
+        let (w, w2) = self.states.split_at_mut(len * sl);
+        let (t, t2) = self.terminated.split_at_mut(len);
+        let (u, u2) = self.truncated.split_at_mut(len);
+        let (c, c2) = self.outcomes.split_at_mut(len);
+        let (f, f2) = self
+            .finals
+            .split_at_mut(if self.finals.is_empty() { 0 } else { len * per });
+        (
+            Block {
+                envs: e,
+                ended: d,
+                obs: o,
+                rewards: r,
+                uuv_rewards: q,
+                states: w,
+                terminated: t,
+                truncated: u,
+                outcomes: c,
+                finals: f,
+            },
+            Block {
+                envs: e2,
+                ended: d2,
+                obs: o2,
+                rewards: r2,
+                uuv_rewards: q2,
+                states: w2,
+                terminated: t2,
+                truncated: u2,
+                outcomes: c2,
+                finals: f2,
+            },
+        )
+    }
+
+    /// Steps (or, after an ended episode, resets) each env of the block; `base` is the first
+    /// env's index.
+    pub(super) fn step(
+        self,
+        base: usize,
+        (m, per, sl): (usize, usize, usize),
+        actions: Actions<'_>,
+        scratch: &mut StepScratch,
+    ) -> Result<(), VecError> {
+        for i in 0..self.envs.len() {
+            // The worlds ahead are asked for, one pointer level per world ([`Env::prefetch`]).
+            for (ahead, level) in AHEAD {
+                if let Some(next) = self.envs.get(i + ahead) {
+                    next.prefetch(level);
+                }
+            }
+            let env = &mut self.envs[i];
+            let k = base + i;
+            let at = |source| VecError::At { env: k, source };
+            let o = &mut self.obs[i * per..(i + 1) * per];
+            let w = &mut self.states[i * sl..(i + 1) * sl];
+            if !self.finals.is_empty() {
+                self.finals[i * per..(i + 1) * per].fill(0.0);
+            }
+            if self.ended[i] {
+                // NEXT_STEP: this step starts the next episode (reward 0, no flag).
+                begin(env, None, o, w).map_err(at)?;
+                self.ended[i] = false;
+                self.uuv_rewards[i * m..(i + 1) * m].fill(0.0);
+                self.rewards[i] = 0.0;
+                (self.terminated[i], self.truncated[i]) = (false, false);
+                self.outcomes[i] = None;
+                continue;
+            }
+            let mine = match actions {
+                Actions::Discrete(a) => Actions::Discrete(&a[k * m..(k + 1) * m]),
+                Actions::Continuous(a) => Actions::Continuous(&a[k * m..(k + 1) * m]),
+            };
+            let own = &mut self.uuv_rewards[i * m..(i + 1) * m];
+            let into = StepInto {
+                observations: o,
+                rewards: own,
+                state: w,
+            };
+            let s = env.step_into(mine, into, scratch).map_err(at)?;
+            let mut sum = 0.0;
+            for r in own.iter() {
+                sum += r;
+            }
+            self.rewards[i] = sum / m as f64;
+            self.terminated[i] = s.terminated;
+            self.truncated[i] = s.truncated;
+            self.outcomes[i] = s.end.as_ref().map(|e| e.outcome);
+            self.ended[i] = s.end.is_some();
+            if self.ended[i] && !self.finals.is_empty() {
+                // SAME_STEP: the next episode starts now; the ended one's view is kept.
+                self.finals[i * per..(i + 1) * per].copy_from_slice(o);
+                begin(env, None, o, w).map_err(at)?;
+                self.ended[i] = false;
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Starts `env`'s episode (`seed`'s first, or its next) and writes its first observations into
+/// `obs` and its true state into `state`.
+pub(super) fn begin(
+    env: &mut Env,
+    seed: Option<u64>,
+    obs: &mut [f32],
+    state: &mut [f32],
+) -> Result<(), EnvError> {
+    flatten(&env.reset(seed)?, obs);
+    state.copy_from_slice(&env.state().expect("an episode has begun"));
+    Ok(())
+}
+
+/// Each UUV's observation, one after another, into `out`.
+fn flatten(observations: &[Vec<f32>], out: &mut [f32]) {
+    let n = out.len() / observations.len().max(1);
+    for (u, o) in observations.iter().enumerate() {
+        out[u * n..(u + 1) * n].copy_from_slice(o);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::sync::atomic::{AtomicUsize, Ordering};
+
+    use super::*;
+
+    fn pool(threads: usize) -> rayon::ThreadPool {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .expect("a test pool")
+    }
+
+    #[test]
+    fn every_part_runs_once_whatever_the_workers() {
+        for (workers, parts) in [(None, 5), (Some(2), 2), (Some(2), 5), (Some(3), 1)] {
+            let p = workers.map(pool);
+            let seen: Vec<AtomicUsize> = (0..parts).map(|_| AtomicUsize::new(0)).collect();
+            on_workers(p.as_ref(), (0..parts).collect(), |i: usize| {
+                seen[i].fetch_add(1, Ordering::Relaxed);
+                Ok(())
+            })
+            .expect("no part fails");
+            let counts: Vec<usize> = seen.iter().map(|c| c.load(Ordering::Relaxed)).collect();
+            assert_eq!(counts, vec![1; parts], "{workers:?} workers, {parts} parts");
+        }
+    }
+
+    #[test]
+    fn a_part_error_is_returned() {
+        let p = pool(2);
+        let r = on_workers(Some(&p), vec![0usize, 1], |i| match i {
+            1 => Err(VecError::NoEnvs(i)),
+            _ => Ok(()),
+        });
+        assert!(matches!(r, Err(VecError::NoEnvs(1))), "{r:?}");
+    }
+}
