@@ -21,7 +21,7 @@
 
 mod block;
 
-use self::block::{Block, begin, on_workers};
+use self::block::{Block, Own, begin, on_workers};
 use super::env::{Env, EnvError, StepScratch};
 use crate::config::{Config, ExternalActions, TargetPolicyKind};
 use crate::learn::dqn::NUM_ACTIONS;
@@ -101,12 +101,14 @@ pub struct VecEnv {
     autoreset: Autoreset,
     /// The last step's arrays (see [`VecEnv::step`]).
     out: VecStep,
-    /// Each block's working arrays, which its worlds share (see [`StepScratch`]).
-    scratch: Vec<StepScratch>,
-    /// With more than one thread: one worker per block, living with the vector. Worker i
-    /// always steps block i, so a block's worlds stay in the caches of the core its worker
-    /// runs on (threads started for each step, as before, left them on either core), and a
-    /// step starts no thread.
+    /// Each block's working arrays, which its worlds share (see [`StepScratch`]), each on
+    /// cache lines of its own ([`Own`]).
+    scratch: Vec<Own<StepScratch>>,
+    /// With more than one thread: one worker per block but the first, living with the
+    /// vector; the caller's thread steps block 0 while worker i steps block i + 1, always the
+    /// same, so a block's worlds stay in the caches of the core its worker runs on (threads
+    /// started for each step, as before, left them on either core), and a step starts no
+    /// thread.
     pool: Option<rayon::ThreadPool>,
 }
 
@@ -137,8 +139,8 @@ impl VecEnv {
             1 => None,
             _ => Some(
                 rayon::ThreadPoolBuilder::new()
-                    .num_threads(threads)
-                    .thread_name(|i| format!("uwhunt-worlds-{i}"))
+                    .num_threads(threads - 1)
+                    .thread_name(|i| format!("uwhunt-worlds-{}", i + 1))
                     .build()
                     .map_err(|e| VecError::Threads {
                         threads,
@@ -262,7 +264,7 @@ impl VecEnv {
     fn step_into(&mut self, out: &mut VecStep, actions: Actions<'_>) -> Result<(), VecError> {
         let (m, per, sl) = (self.m, self.m * self.n, self.state_len());
         let blocks = self.blocks();
-        self.scratch.resize_with(blocks.len(), StepScratch::default);
+        self.scratch.resize_with(blocks.len(), Own::default);
         let mut rest = Block {
             envs: &mut self.envs[..],
             ended: &mut self.ended[..],
@@ -280,7 +282,7 @@ impl VecEnv {
         for (&len, scratch) in blocks.iter().zip(self.scratch.iter_mut()) {
             let (block, tail) = rest.split(len, dims);
             rest = tail;
-            parts.push((first, block, scratch));
+            parts.push((first, block, &mut scratch.0));
             first += len;
         }
         on_workers(self.pool.as_ref(), parts, |(base, block, scratch)| {

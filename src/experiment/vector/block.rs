@@ -17,10 +17,11 @@ use crate::msg::Outcome;
 /// level).
 const AHEAD: [(usize, u8); 3] = [(6, 0), (4, 1), (2, 2)];
 
-/// `f` of every part: part i on the pool's worker i (a broadcast runs once on each worker, with
-/// its index), or all on this thread without a pool. A vector has as many parts as workers; were
-/// there more, worker w would take parts w, w + workers, ... in turn, so none is skipped. The
-/// first error by worker is returned.
+/// `f` of every part: part 0 on this thread, and with a pool, part i > 0 on its worker i - 1 (a
+/// broadcast runs once on each worker, with its index) while this one runs; without a pool,
+/// every part on this thread in turn. A vector has one part more than its pool has workers;
+/// were there more, worker w would take parts w + 1, w + 1 + workers, ... in turn, so none is
+/// skipped. The error of the first part that failed, by index, is returned.
 pub(super) fn on_workers<P: Send>(
     pool: Option<&rayon::ThreadPool>,
     parts: Vec<P>,
@@ -29,18 +30,39 @@ pub(super) fn on_workers<P: Send>(
     let Some(pool) = pool else {
         return parts.into_iter().try_for_each(f);
     };
-    let parts: Vec<Mutex<Option<P>>> = parts.into_iter().map(|p| Mutex::new(Some(p))).collect();
-    let results = pool.broadcast(|ctx| {
-        let mine = parts.iter().skip(ctx.index()).step_by(ctx.num_threads());
-        for part in mine {
-            if let Some(p) = part.lock().unwrap_or_else(PoisonError::into_inner).take() {
-                f(p)?;
+    let mut parts = parts.into_iter();
+    let Some(first) = parts.next() else {
+        return Ok(());
+    };
+    let rest: Vec<Mutex<Option<P>>> = parts.map(|p| Mutex::new(Some(p))).collect();
+    let failed: Mutex<Vec<(usize, VecError)>> = Mutex::new(Vec::new());
+    let mine = pool.in_place_scope(|s| {
+        s.spawn_broadcast(|_, ctx| {
+            let theirs = rest.iter().enumerate().skip(ctx.index());
+            for (i, part) in theirs.step_by(ctx.num_threads()) {
+                let taken = part.lock().unwrap_or_else(PoisonError::into_inner).take();
+                if let Some(Err(e)) = taken.map(&f) {
+                    let mut failed = failed.lock().unwrap_or_else(PoisonError::into_inner);
+                    failed.push((i + 1, e));
+                    break;
+                }
             }
-        }
-        Ok(())
+        });
+        f(first)
     });
-    results.into_iter().collect()
+    mine?;
+    let mut failed = failed.into_inner().unwrap_or_else(PoisonError::into_inner);
+    failed.sort_by_key(|(i, _)| *i);
+    failed.into_iter().next().map_or(Ok(()), |(_, e)| Err(e))
 }
+
+/// A value on cache lines of its own (128 bytes: a line pair, which x86's adjacent-line
+/// prefetcher fetches together): the blocks' working arrays sit side by side in one `Vec`, and
+/// their headers (each `Vec`'s length, written at every push) would otherwise share a line that
+/// two workers write at once.
+#[derive(Debug, Default)]
+#[repr(align(128))]
+pub(super) struct Own<T>(pub(super) T);
 
 /// One thread's envs and their slices of the outputs.
 pub(super) struct Block<'a> {
@@ -204,7 +226,13 @@ mod tests {
 
     #[test]
     fn every_part_runs_once_whatever_the_workers() {
-        for (workers, parts) in [(None, 5), (Some(2), 2), (Some(2), 5), (Some(3), 1)] {
+        for (workers, parts) in [
+            (None, 5),
+            (Some(1), 2),
+            (Some(2), 5),
+            (Some(3), 1),
+            (Some(2), 0),
+        ] {
             let p = workers.map(pool);
             let seen: Vec<AtomicUsize> = (0..parts).map(|_| AtomicUsize::new(0)).collect();
             on_workers(p.as_ref(), (0..parts).collect(), |i: usize| {
@@ -220,10 +248,17 @@ mod tests {
     #[test]
     fn a_part_error_is_returned() {
         let p = pool(2);
-        let r = on_workers(Some(&p), vec![0usize, 1], |i| match i {
-            1 => Err(VecError::NoEnvs(i)),
-            _ => Ok(()),
-        });
-        assert!(matches!(r, Err(VecError::NoEnvs(1))), "{r:?}");
+        for bad in [[0, 2], [1, 2], [2, 3], [3, 3]] {
+            let r = on_workers(Some(&p), vec![0usize, 1, 2, 3], |i| {
+                match bad.contains(&i) {
+                    true => Err(VecError::NoEnvs(i)),
+                    false => Ok(()),
+                }
+            });
+            assert!(
+                matches!(r, Err(VecError::NoEnvs(k)) if k == bad[0]),
+                "{bad:?}: {r:?}"
+            );
+        }
     }
 }
