@@ -10,11 +10,11 @@ use crate::msg::Outcome;
 /// While a block steps its world i, the state of world i + ahead is asked for at `level`
 /// ([`Env::prefetch`]): each pointer level two worlds before the next one reads it, so its
 /// pointers are in cache when they are read, and a world's state arrives some 25 µs of work
-/// before its step. Measured with a Rust loop over [`VecEnv::step`] (1024 worlds, one thread,
-/// random actions, a shared 2-core AMD EPYC; medians of eight alternating runs): 67 k
-/// world-steps/s without, 74 k with (3, 0), (2, 1), (1, 2), 77 k with these. It changes no
-/// number (the pinned digest; the thread-count test steps 8 worlds on one thread, every
-/// level).
+/// before its step. Measured with a Rust loop over [`VecEnv::step`](super::VecEnv::step)
+/// (1024 worlds, one thread, random actions, a shared 2-core AMD EPYC; medians of eight
+/// alternating runs): 67 k world-steps/s without, 74 k with (3, 0), (2, 1), (1, 2), 77 k with
+/// these. It changes no number (the pinned digest; the thread-count test steps 8 worlds on one
+/// thread, every level).
 const AHEAD: [(usize, u8); 3] = [(6, 0), (4, 1), (2, 2)];
 
 /// `f` of every part: part 0 on this thread, and with a pool, part i > 0 on its worker i - 1 (a
@@ -59,7 +59,9 @@ pub(super) fn on_workers<P: Send>(
 /// A value on cache lines of its own (128 bytes: a line pair, which x86's adjacent-line
 /// prefetcher fetches together): the blocks' working arrays sit side by side in one `Vec`, and
 /// their headers (each `Vec`'s length, written at every push) would otherwise share a line that
-/// two workers write at once.
+/// two workers write at once. Measured within the machine's noise (medians of alternating
+/// runs, 2 threads: 1.08 at 64 worlds, 1.01 at 1024); it is kept because the sharing it rules
+/// out costs a line's round trip between cores at each write.
 #[derive(Debug, Default)]
 #[repr(align(128))]
 pub(super) struct Own<T>(pub(super) T);
