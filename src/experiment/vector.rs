@@ -106,9 +106,8 @@ pub struct VecEnv {
     scratch: Vec<Own<StepScratch>>,
     /// With more than one thread: one worker per block but the first, living with the
     /// vector; the caller's thread steps block 0 while worker i steps block i + 1, always the
-    /// same, so a block's worlds stay in the caches of the core its worker runs on (threads
-    /// started for each step, as before, left them on either core), and a step starts no
-    /// thread.
+    /// same, so a block's worlds stay in the caches of the core its worker runs on, and a
+    /// step starts no thread.
     pool: Option<rayon::ThreadPool>,
 }
 

@@ -168,7 +168,7 @@ impl Episode {
         sink: &mut S,
         scratch: &mut Scratch,
     ) -> Result<SlotResult, S::Error> {
-        let mut out = SlotResult::empty();
+        let mut out = SlotResult::default();
         self.step_into(sim, sink, scratch, &mut out)?;
         Ok(out)
     }

@@ -6,7 +6,9 @@ use crate::core::vehicle::VehicleState;
 use crate::msg::EpisodeEnd;
 
 /// What one slot boundary gives back.
-#[derive(Debug, Clone, PartialEq)]
+///
+/// `Default` is a result with nothing in it, for [`super::Episode::step_into`] to fill.
+#[derive(Debug, Clone, PartialEq, Default)]
 pub struct SlotResult {
     /// The slot that starts here (or would have: the number of slots when the episode ends).
     pub slot: u32,
@@ -24,19 +26,6 @@ pub struct SlotResult {
 }
 
 impl SlotResult {
-    /// A result with nothing in it, for [`super::Episode::step_into`] to fill.
-    pub fn empty() -> SlotResult {
-        SlotResult {
-            slot: 0,
-            t_ns: 0,
-            closed: None,
-            end: None,
-            num_uuvs: 0,
-            own: Vec::new(),
-            views: Vec::new(),
-        }
-    }
-
     /// Sets every field but the views (which the episode writes in place).
     pub(super) fn fill(
         &mut self,

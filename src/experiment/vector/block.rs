@@ -51,9 +51,9 @@ pub(super) fn on_workers<P: Send>(
         f(first)
     });
     mine?;
-    let mut failed = failed.into_inner().unwrap_or_else(PoisonError::into_inner);
-    failed.sort_by_key(|(i, _)| *i);
-    failed.into_iter().next().map_or(Ok(()), |(_, e)| Err(e))
+    let failed = failed.into_inner().unwrap_or_else(PoisonError::into_inner);
+    let first_failed = failed.into_iter().min_by_key(|(i, _)| *i);
+    first_failed.map_or(Ok(()), |(_, e)| Err(e))
 }
 
 /// A value on cache lines of its own (128 bytes: a line pair, which x86's adjacent-line
