@@ -35,6 +35,26 @@ use crate::msg::Outcome;
 /// (`examples/cleanrl_ppo.py`, a shared 2-core machine).
 pub const WORLDS_PER_DEFAULT_THREAD: usize = 32;
 
+/// How a vector's worlds are split over its threads ([`VecEnv::blocks`]): with more than one
+/// thread and at least `from` worlds per thread, into chunks of `len` worlds that the threads
+/// take as they finish (block.rs's `on_workers`), so no thread waits for a slower one at the
+/// end of a step; otherwise one contiguous block per thread, which stays on its thread.
+/// - `from` is 128: so many worlds (about 9 KB each) overflow a core's 1 MB L2, so a block's
+///   worlds come back from L3 at every step whichever core steps them, and moving a chunk to
+///   the other core costs nothing a block did not already pay. Fewer stay on their core, whose
+///   caches hold them (64 worlds: 32 per thread in L2).
+/// - `len` is 32 worlds (about 0.2 ms of work): the wait at the end is at most about one
+///   chunk, a twentieth of a step at 1024 worlds on two threads, and a chunk's first two
+///   worlds, which the one before cannot ask the cache for (the prefetch stays inside its
+///   chunk), are a sixteenth of it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Chunking {
+    from: usize,
+    len: usize,
+}
+
+const CHUNKING: Chunking = Chunking { from: 128, len: 32 };
+
 /// Why a vector step was refused.
 #[derive(Debug, thiserror::Error)]
 pub enum VecError {
@@ -101,14 +121,15 @@ pub struct VecEnv {
     autoreset: Autoreset,
     /// The last step's arrays (see [`VecEnv::step`]).
     out: VecStep,
-    /// Each block's working arrays, which its worlds share (see [`StepScratch`]), each on
-    /// cache lines of its own ([`Own`]).
+    /// Each thread's working arrays, which the worlds it steps share (see [`StepScratch`]),
+    /// each on cache lines of its own ([`Own`]).
     scratch: Vec<Own<StepScratch>>,
-    /// With more than one thread: one worker per block but the first, living with the
-    /// vector; the caller's thread steps block 0 while worker i steps block i + 1, always the
-    /// same, so a block's worlds stay in the caches of the core its worker runs on, and a
-    /// step starts no thread.
+    /// With more than one thread: one worker per thread but the caller's, living with the
+    /// vector, so a step starts no thread. The caller's thread steps part 0 while worker i
+    /// steps part i + 1; one block per thread stays on its thread, in its core's caches
+    /// ([`Chunking`]).
     pool: Option<rayon::ThreadPool>,
+    chunking: Chunking,
 }
 
 impl VecEnv {
@@ -155,8 +176,9 @@ impl VecEnv {
             n,
             autoreset: Autoreset::NextStep,
             out: VecStep::default(),
-            scratch: Vec::new(),
+            scratch: (0..threads).map(|_| Own::default()).collect(),
             pool,
+            chunking: CHUNKING,
         };
         v.out = v.arrays();
         Ok(v)
@@ -235,15 +257,21 @@ impl VecEnv {
             parts.push((first, e, o, w));
             first += len;
         }
-        on_workers(self.pool.as_ref(), parts, |(base, e, o, w)| {
-            for (i, env) in e.iter_mut().enumerate() {
-                let k = base + i;
-                let sd = seed.map(|s| s.wrapping_add(k as u64));
-                let (o_k, w_k) = (&mut o[i * per..(i + 1) * per], &mut w[i * sl..(i + 1) * sl]);
-                begin(env, sd, o_k, w_k).map_err(|source| VecError::At { env: k, source })?;
-            }
-            Ok(())
-        })?;
+        let mut none = vec![(); self.threads];
+        on_workers(
+            self.pool.as_ref(),
+            parts,
+            &mut none,
+            |(base, e, o, w), _, ()| {
+                for (i, env) in e.iter_mut().enumerate() {
+                    let k = base + i;
+                    let sd = seed.map(|s| s.wrapping_add(k as u64));
+                    let (o_k, w_k) = (&mut o[i * per..(i + 1) * per], &mut w[i * sl..(i + 1) * sl]);
+                    begin(env, sd, o_k, w_k).map_err(|source| VecError::At { env: k, source })?;
+                }
+                Ok(())
+            },
+        )?;
         self.ended.iter_mut().for_each(|e| *e = false);
         Ok((obs, states))
     }
@@ -263,7 +291,6 @@ impl VecEnv {
     fn step_into(&mut self, out: &mut VecStep, actions: Actions<'_>) -> Result<(), VecError> {
         let (m, per, sl) = (self.m, self.m * self.n, self.state_len());
         let blocks = self.blocks();
-        self.scratch.resize_with(blocks.len(), Own::default);
         let mut rest = Block {
             envs: &mut self.envs[..],
             ended: &mut self.ended[..],
@@ -278,14 +305,16 @@ impl VecEnv {
         };
         let dims = (m, per, sl);
         let (mut parts, mut first) = (Vec::with_capacity(blocks.len()), 0);
-        for (&len, scratch) in blocks.iter().zip(self.scratch.iter_mut()) {
+        for len in blocks {
             let (block, tail) = rest.split(len, dims);
             rest = tail;
-            parts.push((first, block, &mut scratch.0));
+            parts.push((first, block));
             first += len;
         }
-        on_workers(self.pool.as_ref(), parts, |(base, block, scratch)| {
-            block.step(base, dims, actions, scratch)
+        let pool = self.pool.as_ref();
+        on_workers(pool, parts, &mut self.scratch, |(base, block), after, s| {
+            let after = after.map_or(&[][..], |(_, next)| &*next.envs);
+            block.step(base, dims, actions, after, &mut s.0)
         })
     }
 
@@ -334,9 +363,14 @@ impl VecEnv {
         Ok(())
     }
 
-    /// The block lengths: the envs split as evenly as possible over the threads.
+    /// The parts' lengths, in env order: chunks ([`Chunking`]), or the envs split as evenly
+    /// as possible over the threads.
     fn blocks(&self) -> Vec<usize> {
         let (k, t) = (self.envs.len(), self.threads.max(1));
+        let Chunking { from, len } = self.chunking;
+        if t > 1 && k >= from * t {
+            return (0..k.div_ceil(len)).map(|c| len.min(k - c * len)).collect();
+        }
         (0..t)
             .map(|i| k / t + usize::from(i < k % t))
             .filter(|&l| l > 0)
@@ -355,7 +389,18 @@ mod tests {
 
     /// A run of `steps` steps with actions drawn from a fixed rule; every array, in order.
     fn run(threads: usize, num_envs: usize, steps: usize) -> Vec<VecStep> {
+        run_chunked(threads, num_envs, steps, CHUNKING)
+    }
+
+    fn run_chunked(threads: usize, k: usize, steps: usize, c: Chunking) -> Vec<VecStep> {
+        let num_envs = k;
         let mut v = VecEnv::new(&cfg(), num_envs, threads).expect("builds");
+        v.chunking = c;
+        let parts = v.blocks();
+        assert_eq!(parts.iter().sum::<usize>(), k);
+        if threads > 1 && k >= c.from * threads {
+            assert!(parts.iter().all(|&l| l <= c.len) && parts.len() >= threads);
+        }
         let (first, states) = v.reset(Some(40)).expect("resets");
         let m = v.num_uuvs();
         let mut out = vec![VecStep {
@@ -382,6 +427,12 @@ mod tests {
         let one = run(1, 8, 70);
         assert_eq!(run(2, 8, 70), one);
         assert_eq!(run(3, 8, 70), one);
+        // Chunks that the threads take as they finish (3, 3 and 2 worlds; 1 and 2).
+        for len in [3, 1] {
+            let c = Chunking { from: 2, len };
+            assert_eq!(run_chunked(2, 8, 70, c), one, "chunks of {len}");
+            assert_eq!(run_chunked(3, 8, 70, c), one, "chunks of {len}");
+        }
         assert!(
             one.iter().any(|s| s.outcomes.iter().any(Option::is_some)),
             "episodes end"

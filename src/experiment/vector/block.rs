@@ -1,6 +1,7 @@
 //! A block of a vector's worlds, stepped in turn on one thread, and how blocks are handed to
 //! the vector's workers.
 
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Mutex, PoisonError};
 
 use super::VecError;
@@ -17,40 +18,69 @@ use crate::msg::Outcome;
 /// thread, every level).
 const AHEAD: [(usize, u8); 3] = [(6, 0), (4, 1), (2, 2)];
 
-/// `f` of every part: part 0 on this thread, and with a pool, part i > 0 on its worker i - 1 (a
-/// broadcast runs once on each worker, with its index) while this one runs; without a pool,
-/// every part on this thread in turn. A vector has one part more than its pool has workers;
-/// were there more, worker w would take parts w + 1, w + 1 + workers, ... in turn, so none is
-/// skipped. The error of the first part that failed, by index, is returned.
-pub(super) fn on_workers<P: Send>(
+/// `f` of every part, each with the part its thread steps next, if any (to ask the cache for
+/// its first worlds), and the working value of that thread (`scratch`, one per thread: this
+/// one's first, then each worker's). Without a pool, every part on this thread in turn, up to
+/// the first that fails. With a pool, part 0 on this thread and part i + 1 on worker i (a
+/// broadcast runs once on each worker, with its index) while this one runs; each thread takes
+/// its next part (the next not yet taken: one counter) as it starts one, so a thread that was
+/// slowed waits for no other. One part per thread keeps every block on its
+/// thread, in its core's caches; more parts (the vector's chunks) balance the threads. Which
+/// thread steps a part changes no number: a part's worlds are its own, and a working value is
+/// refilled before it is read. Every part runs, up to its own first failure (so which worlds
+/// moved does not depend on timing), and the error of the first part that failed, by index, is
+/// returned.
+pub(super) fn on_workers<P: Send, S: Send>(
     pool: Option<&rayon::ThreadPool>,
     parts: Vec<P>,
-    f: impl Fn(P) -> Result<(), VecError> + Sync,
+    scratch: &mut [S],
+    f: impl Fn(P, Option<&P>, &mut S) -> Result<(), VecError> + Sync,
 ) -> Result<(), VecError> {
+    let (mine, theirs) = scratch
+        .split_first_mut()
+        .expect("a working value for this thread");
     let Some(pool) = pool else {
-        return parts.into_iter().try_for_each(f);
-    };
-    let mut parts = parts.into_iter();
-    let Some(first) = parts.next() else {
+        let mut parts = parts.into_iter().peekable();
+        while let Some(p) = parts.next() {
+            f(p, parts.peek(), mine)?;
+        }
         return Ok(());
     };
-    let rest: Vec<Mutex<Option<P>>> = parts.map(|p| Mutex::new(Some(p))).collect();
+    assert_eq!(
+        theirs.len(),
+        pool.current_num_threads(),
+        "one working value per worker"
+    );
+    let parts: Vec<Mutex<Option<P>>> = parts.into_iter().map(|p| Mutex::new(Some(p))).collect();
+    let theirs: Vec<Mutex<&mut S>> = theirs.iter_mut().map(Mutex::new).collect();
+    // Parts 0 to `workers` are each thread's first; the counter hands out the rest.
+    let next = AtomicUsize::new(theirs.len() + 1);
     let failed: Mutex<Vec<(usize, VecError)>> = Mutex::new(Vec::new());
-    let mine = pool.in_place_scope(|s| {
-        s.spawn_broadcast(|_, ctx| {
-            let theirs = rest.iter().enumerate().skip(ctx.index());
-            for (i, part) in theirs.step_by(ctx.num_threads()) {
-                let taken = part.lock().unwrap_or_else(PoisonError::into_inner).take();
-                if let Some(Err(e)) = taken.map(&f) {
-                    let mut failed = failed.lock().unwrap_or_else(PoisonError::into_inner);
-                    failed.push((i + 1, e));
-                    break;
-                }
+    let take = |i: usize| {
+        let part = parts.get(i)?;
+        part.lock().unwrap_or_else(PoisonError::into_inner).take()
+    };
+    let run = |first: usize, s: &mut S| {
+        let (mut i, mut part) = (first, take(first));
+        while let Some(p) = part {
+            let j = next.fetch_add(1, Ordering::Relaxed);
+            let after = take(j);
+            if let Err(e) = f(p, after.as_ref(), s) {
+                let mut failed = failed.lock().unwrap_or_else(PoisonError::into_inner);
+                failed.push((i, e));
             }
+            (i, part) = (j, after);
+        }
+    };
+    pool.in_place_scope(|sc| {
+        sc.spawn_broadcast(|_, ctx| {
+            let mut s = theirs[ctx.index()]
+                .lock()
+                .unwrap_or_else(PoisonError::into_inner);
+            run(ctx.index() + 1, &mut s);
         });
-        f(first)
+        run(0, mine);
     });
-    mine?;
     let failed = failed.into_inner().unwrap_or_else(PoisonError::into_inner);
     let first_failed = failed.into_iter().min_by_key(|(i, _)| *i);
     first_failed.map_or(Ok(()), |(_, e)| Err(e))
@@ -128,18 +158,23 @@ impl<'a> Block<'a> {
     }
 
     /// Steps (or, after an ended episode, resets) each env of the block; `base` is the first
-    /// env's index.
+    /// env's index, `after` the envs this thread steps next (whose first ones are asked for
+    /// while the block's last ones step).
     pub(super) fn step(
         self,
         base: usize,
         (m, per, sl): (usize, usize, usize),
         actions: Actions<'_>,
+        after: &[Env],
         scratch: &mut StepScratch,
     ) -> Result<(), VecError> {
-        for i in 0..self.envs.len() {
+        let len = self.envs.len();
+        for i in 0..len {
             // The worlds ahead are asked for, one pointer level per world ([`Env::prefetch`]).
             for (ahead, level) in AHEAD {
-                if let Some(next) = self.envs.get(i + ahead) {
+                let j = i + ahead;
+                let next = self.envs.get(j).or_else(|| after.get(j - len));
+                if let Some(next) = next {
                     next.prefetch(level);
                 }
             }
@@ -234,24 +269,73 @@ mod tests {
             (Some(2), 5),
             (Some(3), 1),
             (Some(2), 0),
+            (Some(1), 9),
         ] {
             let p = workers.map(pool);
+            let mut scratch = vec![0usize; 1 + workers.unwrap_or(0)];
             let seen: Vec<AtomicUsize> = (0..parts).map(|_| AtomicUsize::new(0)).collect();
-            on_workers(p.as_ref(), (0..parts).collect(), |i: usize| {
-                seen[i].fetch_add(1, Ordering::Relaxed);
-                Ok(())
-            })
+            on_workers(
+                p.as_ref(),
+                (0..parts).collect(),
+                &mut scratch,
+                |i: usize, _, s| {
+                    seen[i].fetch_add(1, Ordering::Relaxed);
+                    *s += 1;
+                    Ok(())
+                },
+            )
             .expect("no part fails");
             let counts: Vec<usize> = seen.iter().map(|c| c.load(Ordering::Relaxed)).collect();
             assert_eq!(counts, vec![1; parts], "{workers:?} workers, {parts} parts");
+            assert_eq!(
+                scratch.iter().sum::<usize>(),
+                parts,
+                "each run had one value"
+            );
         }
+    }
+
+    /// A thread held up in its first part leaves every other part to the others but the one
+    /// it took next: worker 0's first part (1) waits until six others have run, which a fixed
+    /// share of parts per thread (1, 3, 5, 7 for worker 0) would never let happen.
+    #[test]
+    fn a_held_thread_leaves_the_rest_to_the_others() {
+        let p = pool(2);
+        let done = AtomicUsize::new(0);
+        let mut scratch = vec![(); 3];
+        let r = on_workers(
+            Some(&p),
+            (0..8).collect(),
+            &mut scratch,
+            |i: usize, _, _| {
+                if i == 1 {
+                    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(20);
+                    while done.load(Ordering::Acquire) < 6 {
+                        if std::time::Instant::now() > deadline {
+                            return Err(VecError::NoEnvs(i));
+                        }
+                        std::thread::yield_now();
+                    }
+                } else {
+                    done.fetch_add(1, Ordering::Release);
+                }
+                Ok(())
+            },
+        );
+        assert!(
+            r.is_ok(),
+            "the others took six of parts 0 and 2 to 7: {r:?}"
+        );
     }
 
     #[test]
     fn a_part_error_is_returned() {
         let p = pool(2);
         for bad in [[0, 2], [1, 2], [2, 3], [3, 3]] {
-            let r = on_workers(Some(&p), vec![0usize, 1, 2, 3], |i| {
+            let mut scratch = vec![(); 3];
+            let ran = AtomicUsize::new(0);
+            let r = on_workers(Some(&p), vec![0usize, 1, 2, 3], &mut scratch, |i, _, _| {
+                ran.fetch_add(1, Ordering::Relaxed);
                 match bad.contains(&i) {
                     true => Err(VecError::NoEnvs(i)),
                     false => Ok(()),
@@ -261,6 +345,7 @@ mod tests {
                 matches!(r, Err(VecError::NoEnvs(k)) if k == bad[0]),
                 "{bad:?}: {r:?}"
             );
+            assert_eq!(ran.load(Ordering::Relaxed), 4, "{bad:?}: every part ran");
         }
     }
 }
