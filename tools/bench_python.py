@@ -20,9 +20,12 @@ two-thread figure's share per thread, under 100 % on a shared 2-core VM).
 
 import argparse
 import json
+import os
 import time
 
 import numpy as np
+
+ALL_CPUS = sorted(os.sched_getaffinity(0))
 
 
 def rate(env, steps, seed):
@@ -90,16 +93,37 @@ def native_binary():
 
 
 def native_rates(copies):
-    """`uwhunt bench`'s slots/s without recording, of `copies` processes started together,
-    one figure per process. Every process is waited for before a failure is raised."""
+    """`uwhunt bench --bare`'s slots/s (no recording; the median of 15 runs of the default 50
+    episodes, about half a second), of `copies` processes started together, one figure per
+    process. A child inherits the calling thread's CPU affinity. Every process is waited for
+    before a failure is raised."""
     import subprocess
 
-    cmd = [native_binary(), "bench", "--repeat", "3", "--json"]
+    cmd = [native_binary(), "bench", "--bare", "--repeat", "15", "--json"]
     procs = [subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True) for _ in range(copies)]
     outs = [proc.communicate()[0] for proc in procs]
     if any(proc.returncode != 0 for proc in procs):
         raise RuntimeError(f"{' '.join(cmd)} exited with {[proc.returncode for proc in procs]}")
     return [json.loads(out)["slots_per_s_no_recording"] for out in outs]
+
+
+def pinned(cpu):
+    """Pins the calling thread (and so the children it starts) to `cpu`, or to every CPU the
+    process began with when `cpu` is None. A one-thread vector case steps on the calling thread."""
+    import os
+
+    os.sched_setaffinity(0, ALL_CPUS if cpu is None else {cpu})
+
+
+def median_interval(ratios, seed=0, draws=2000):
+    """The median of `ratios` and a 95 % percentile-bootstrap interval of it (inside the
+    ratios' own range)."""
+    r = np.asarray(ratios, dtype=float)
+    if len(r) < 3:
+        return float(np.median(r)), None
+    rng = np.random.default_rng(seed)
+    meds = np.median(r[rng.integers(0, len(r), size=(draws, len(r)))], axis=1)
+    return float(np.median(r)), (float(np.quantile(meds, 0.025)), float(np.quantile(meds, 0.975)))
 
 
 def two_threads(case):
@@ -134,28 +158,38 @@ def vector_main(args):
     runs = {k: [] for k in cases}
     shares = {k: [] for k in cases if k.startswith("vector_env")}
     native, pair = [], []
+    ones = 0
     for _ in range(args.repeat):
         for k, f in cases.items():
-            v = f()
-            runs[k].append(v)
-            if k in shares and have_native:
-                if two_threads(k):
-                    each = float(np.mean(native_rates(2)))
-                    pair.append(each)
-                    shares[k].append(v / 2 / each)
-                else:
-                    one = native_rates(1)[0]
-                    native.append(one)
-                    shares[k].append(v / one)
+            # A one-thread vector case and its native partner run on the same CPU, the CPUs
+            # taken in turn from pair to pair (--no-pin: wherever the kernel puts them).
+            one = k in shares and have_native and not two_threads(k)
+            pinned(ALL_CPUS[ones % len(ALL_CPUS)] if one and args.pin else None)
+            try:
+                v = f()
+                runs[k].append(v)
+                if k in shares and have_native:
+                    if two_threads(k):
+                        each = float(np.mean(native_rates(2)))
+                        pair.append(each)
+                        shares[k].append(v / 2 / each)
+                    else:
+                        alone = native_rates(1)[0]
+                        native.append(alone)
+                        shares[k].append(v / alone)
+                        ones += 1
+            finally:
+                pinned(None)
     med = {k: float(np.median(v)) for k, v in runs.items()}
     nat = float(np.median(native)) if native else None
     two = float(np.median(pair)) if pair else None
-    print("| environment | world-steps/s | per thread, of the native simulator beside it (median of pairs) | of VMAS at the same worlds and threads |")
+    print("| environment | world-steps/s | per thread, of the native simulator beside it (median of pairs [95 % bootstrap]) | of VMAS at the same worlds and threads |")
     print("|---|---|---|---|")
     for k, v in med.items():
         share = ""
         if shares.get(k):
-            share = f"{np.median(shares[k]) * 100:.0f} %"
+            mid, ci = median_interval(shares[k])
+            share = f"{mid * 100:.0f} %" + (f" [{ci[0] * 100:.0f}, {ci[1] * 100:.0f}]" if ci else "")
             if two_threads(k):
                 share += " of two processes' each"
         peer = k.replace("vector_env", "VMAS simple_tag") + " (CPU)"
@@ -171,6 +205,9 @@ def vector_main(args):
                 "native_slots_per_s": nat,
                 "native_two_processes_slots_per_s_each": two,
                 "per_thread_share_of_native": {k: float(np.median(v)) for k, v in shares.items() if v},
+                "per_thread_share_interval_95": {k: median_interval(v)[1] for k, v in shares.items() if v},
+                "per_thread_share_runs": shares,
+                "pinned": args.pin,
                 "runs": runs,
                 "native_runs": native,
                 "native_two_process_runs": pair,
@@ -184,6 +221,7 @@ def main():
     p.add_argument("--steps", type=int, default=20000)
     p.add_argument("--repeat", type=int, default=3)
     p.add_argument("--vector", action="store_true")
+    p.add_argument("--no-pin", dest="pin", action="store_false", help="--vector: leave a one-thread case and its native partner wherever the kernel puts them")
     args = p.parse_args()
     if args.vector:
         return vector_main(args)

@@ -31,6 +31,11 @@ pub struct BenchArgs {
     /// Only the network's figures (gradient step on every path, acting, DQN training).
     #[arg(long)]
     pub nn: bool,
+    /// Only the simulator's slots per second without recording (`repeat` runs, the median):
+    /// seconds instead of the whole bench, for a peer measured beside it (tools/bench_python.py
+    /// --vector pairs each vector case with one of these).
+    #[arg(long, conflicts_with = "nn")]
+    pub bare: bool,
 }
 
 /// Wall time of one call of `f`, in seconds.
@@ -58,6 +63,9 @@ pub fn run(args: BenchArgs) -> Result<()> {
     }
     let cfg = scenario.load()?;
     let repeat = args.repeat.max(1);
+    if args.bare {
+        return bare_only(&cfg, repeat, args.json);
+    }
     let sim = if args.nn {
         None
     } else {
@@ -81,6 +89,44 @@ pub fn run(args: BenchArgs) -> Result<()> {
             s.print(&cfg, repeat)?;
         }
         nn.print()?;
+    }
+    Ok(())
+}
+
+/// `--bare`: a warm-up run, then `repeat` timed runs without recording; the median's slots/s.
+fn bare_only(cfg: &crate::config::Config, repeat: u32, json: bool) -> Result<()> {
+    let sim =
+        crate::policies::World::new(cfg, None).context("uwhunt bench runs scripted policies")?;
+    let run = || {
+        sim.run(&mut NullSink, |_| {})
+            .expect("NullSink never fails")
+    };
+    let slots = run().total_slots;
+    let mut bare_s = Vec::new();
+    for _ in 0..repeat {
+        bare_s.push(timed(|| {
+            run();
+            Ok(())
+        })?);
+    }
+    let rate = slots as f64 / median(bare_s);
+    if json {
+        let v = serde_json::json!({
+            "episodes": cfg.run.episodes,
+            "slots": slots,
+            "slots_per_s_no_recording": rate,
+            "vehicle_lanes": crate::core::lanes::Path::best().name(),
+        });
+        outln!(
+            "{}",
+            serde_json::to_string_pretty(&v).context("cannot encode")?
+        )?;
+    } else {
+        outln!(
+            "{} episodes, {slots} decision slots (median of {repeat} runs)",
+            cfg.run.episodes
+        )?;
+        outln!("without recording: {rate:>12.0} slots/s")?;
     }
     Ok(())
 }

@@ -206,7 +206,7 @@ pub enum Command {
     /// Measure decision slots per second (without and with recording, replay, game) and the
     /// network's speed (gradient step on every instruction set, acting, DQN training).
     #[command(
-        after_help = "Examples:\n  uwhunt bench\n  uwhunt bench --episodes 50 --json\n  uwhunt bench --nn                  # only the network: gradient step, every path, acting, training\n  UWHUNT_ISA=sse2 uwhunt bench --nn  # force one instruction set (same bits, another speed)"
+        after_help = "Examples:\n  uwhunt bench\n  uwhunt bench --episodes 50 --json\n  uwhunt bench --nn                  # only the network: gradient step, every path, acting, training\n  uwhunt bench --bare --json         # only the simulator without recording (seconds, for a peer beside it)\n  UWHUNT_ISA=sse2 uwhunt bench --nn  # force one instruction set (same bits, another speed)"
     )]
     Bench(bench::BenchArgs),
 }

@@ -349,3 +349,33 @@ fn bench_refuses_a_dqn_team_without_a_model() {
     );
     assert!(!stderr(&o).contains("panicked"));
 }
+
+/// `bench --bare --json` gives the simulator's figure alone (what tools/bench_python.py
+/// --vector pairs each vector case with), and the slots it counted are the episodes' own:
+/// the same count `bench --json`'s fuller run reports. `--bare` with `--nn` is a usage error.
+#[test]
+fn bench_bare_gives_only_the_simulators_figure() {
+    let dir = crate::scratch("cli-bench-bare");
+    let args = ["--episodes", "2", "--repeat", "1", "--json"];
+    let o = uwhunt(&[&["bench", "--bare"][..], &args[..]].concat(), &dir);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let bare: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    let keys: Vec<&String> = bare.as_object().unwrap().keys().collect();
+    assert_eq!(
+        keys,
+        [
+            "episodes",
+            "slots",
+            "slots_per_s_no_recording",
+            "vehicle_lanes"
+        ]
+    );
+    assert!(bare["slots_per_s_no_recording"].as_f64().unwrap() > 0.0);
+    let o = uwhunt(&[&["bench"][..], &args[..]].concat(), &dir);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let full: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    assert_eq!(bare["slots"], full["slots"]);
+    assert!(bare["slots"].as_u64().unwrap() > 0);
+    let o = uwhunt(&["bench", "--bare", "--nn"], &dir);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+}
