@@ -39,9 +39,10 @@ pub const WORLDS_PER_DEFAULT_THREAD: usize = 32;
 /// thread and at least `from` worlds per thread, into chunks of `len` worlds that the threads
 /// take as they finish (block.rs's `on_workers`), so no thread waits for a slower one at the
 /// end of a step; otherwise one contiguous block per thread, which stays on its thread.
-/// - `from` is 128: so many worlds (about 9 KB each) overflow a core's 1 MB L2, so a block's
-///   worlds come back from L3 at every step whichever core steps them, and moving a chunk to
-///   the other core costs nothing a block did not already pay. Fewer stay on their core, whose
+/// - `from` is 128: so many worlds (about 9 KB each) overflow a core's L2 (1 MB on the Zen 5
+///   machine it was measured on, 512 KB on Zen 3), so a block's worlds come back from L3 at
+///   every step whichever core steps them, and moving a chunk to the other core costs nothing
+///   a block did not already pay. Fewer stay on their core, whose
 ///   caches hold them (64 worlds: 32 per thread in L2).
 /// - `len` is 32 worlds (about 0.2 ms of work): the wait at the end is at most about one
 ///   chunk, a twentieth of a step at 1024 worlds on two threads, and a chunk's first two
