@@ -45,6 +45,15 @@ fn timed(f: impl FnOnce() -> Result<()>) -> Result<f64> {
     Ok(t.elapsed().as_secs_f64())
 }
 
+/// `v`, pretty-printed on stdout.
+fn print_json(v: &serde_json::Value) -> Result<()> {
+    outln!(
+        "{}",
+        serde_json::to_string_pretty(v).context("cannot encode")?
+    )?;
+    Ok(())
+}
+
 /// The median of a non-empty list.
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
@@ -80,10 +89,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
         if let (Some(o), serde_json::Value::Object(n)) = (v.as_object_mut(), nn.json()) {
             o.extend(n);
         }
-        outln!(
-            "{}",
-            serde_json::to_string_pretty(&v).context("cannot encode")?
-        )?;
+        print_json(&v)?;
     } else {
         if let Some(s) = &sim {
             s.print(&cfg, repeat)?;
@@ -117,10 +123,7 @@ fn bare_only(cfg: &crate::config::Config, repeat: u32, json: bool) -> Result<()>
             "slots_per_s_no_recording": rate,
             "vehicle_lanes": crate::core::lanes::Path::best().name(),
         });
-        outln!(
-            "{}",
-            serde_json::to_string_pretty(&v).context("cannot encode")?
-        )?;
+        print_json(&v)?;
     } else {
         outln!(
             "{} episodes, {slots} decision slots (median of {repeat} runs)",
