@@ -351,13 +351,23 @@ fn bench_refuses_a_dqn_team_without_a_model() {
 }
 
 /// `bench --bare --json` gives the simulator's figure alone (what tools/bench_python.py
-/// --vector pairs each vector case with), and the slots it counted are the episodes' own:
-/// the same count `bench --json`'s fuller run reports. `--bare` with `--nn` is a usage error.
+/// --vector pairs each vector case with), and the slots it counted are the episodes' own: as
+/// many as a recording of the same episodes has `/sim/step` messages. (Not beside a whole
+/// `bench`: its network figures take minutes in a debug build.) `--bare` with `--nn` is a
+/// usage error.
 #[test]
 fn bench_bare_gives_only_the_simulators_figure() {
     let dir = crate::scratch("cli-bench-bare");
-    let args = ["--episodes", "2", "--repeat", "1", "--json"];
-    let o = uwhunt(&[&["bench", "--bare"][..], &args[..]].concat(), &dir);
+    let bench = [
+        "bench",
+        "--bare",
+        "--episodes",
+        "2",
+        "--repeat",
+        "1",
+        "--json",
+    ];
+    let o = uwhunt(&bench, &dir);
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     let bare: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
     let keys: Vec<&String> = bare.as_object().unwrap().keys().collect();
@@ -371,10 +381,18 @@ fn bench_bare_gives_only_the_simulators_figure() {
         ]
     );
     assert!(bare["slots_per_s_no_recording"].as_f64().unwrap() > 0.0);
-    let o = uwhunt(&[&["bench"][..], &args[..]].concat(), &dir);
+    let o = uwhunt(&["record", "--episodes", "2", "-o", "r.mcap"], &dir);
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
-    let full: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
-    assert_eq!(bare["slots"], full["slots"]);
+    let o = uwhunt(&["info", "r.mcap", "--json"], &dir);
+    let info: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    let steps = info["channels"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|c| c["topic"] == "/sim/step")
+        .expect("a /sim/step channel")["messages"]
+        .clone();
+    assert_eq!(bare["slots"], steps);
     assert!(bare["slots"].as_u64().unwrap() > 0);
     let o = uwhunt(&["bench", "--bare", "--nn"], &dir);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
