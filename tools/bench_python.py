@@ -12,10 +12,9 @@ CPU at the same numbers of worlds and torch threads (when `vmas` and torch are i
 tools/requirements-rl.txt; skipped otherwise), and
 the native simulator (`uwhunt bench --bare`, no recording, its scripted pursuit against flee;
 UWHUNT_BIN or uwhunt on PATH), the Python environments with random actions drawn in advance, in
-alternating rounds; medians. Each vector case is
-paired with the native simulator run right after it (about half a second each), and its share
-per thread is the median of the pairs' ratios, with a 95 % percentile-bootstrap interval of that
-median; a one-thread case and its partner run pinned to the same CPU, the CPUs in turn from
+alternating rounds; medians. Each vector case is paired with the native simulator run right
+after it (about half a second each), and its share per thread is the median of the pairs'
+ratios, with a 95 % percentile-bootstrap interval of that median; a one-thread case and its partner run pinned to the same CPU, the CPUs in turn from
 pair to pair (--no-pin: unpinned); a two-thread case is paired with two `uwhunt bench --bare`
 processes started together (what two independent simulators get of the machine's two cores,
 each: the ceiling of a two-thread figure's share per thread, under 100 % on a shared 2-core VM).
@@ -113,8 +112,6 @@ def native_rates(copies):
 def pinned(cpu):
     """Pins the calling thread (and so the children it starts) to `cpu`, or to every CPU the
     process began with when `cpu` is None. A one-thread vector case steps on the calling thread."""
-    import os
-
     os.sched_setaffinity(0, ALL_CPUS if cpu is None else {cpu})
 
 
@@ -166,12 +163,13 @@ def vector_main(args):
         for k, f in cases.items():
             # A one-thread vector case and its native partner run on the same CPU, the CPUs
             # taken in turn from pair to pair (--no-pin: wherever the kernel puts them).
-            one = k in shares and have_native and not two_threads(k)
+            paired = k in shares and have_native
+            one = paired and not two_threads(k)
             pinned(ALL_CPUS[ones % len(ALL_CPUS)] if one and args.pin else None)
             try:
                 v = f()
                 runs[k].append(v)
-                if k in shares and have_native:
+                if paired:
                     if two_threads(k):
                         each = float(np.mean(native_rates(2)))
                         pair.append(each)
@@ -184,14 +182,15 @@ def vector_main(args):
             finally:
                 pinned(None)
     med = {k: float(np.median(v)) for k, v in runs.items()}
+    summary = {k: median_interval(v) for k, v in shares.items() if v}
     nat = float(np.median(native)) if native else None
     two = float(np.median(pair)) if pair else None
     print("| environment | world-steps/s | per thread, of the native simulator beside it (median of pairs [95 % bootstrap]) | of VMAS at the same worlds and threads |")
     print("|---|---|---|---|")
     for k, v in med.items():
         share = ""
-        if shares.get(k):
-            mid, ci = median_interval(shares[k])
+        if k in summary:
+            mid, ci = summary[k]
             share = f"{mid * 100:.0f} %" + (f" [{ci[0] * 100:.0f}, {ci[1] * 100:.0f}]" if ci else "")
             if two_threads(k):
                 share += " of two processes' each"
@@ -207,8 +206,8 @@ def vector_main(args):
                 "world_steps_per_s": med,
                 "native_slots_per_s": nat,
                 "native_two_processes_slots_per_s_each": two,
-                "per_thread_share_of_native": {k: float(np.median(v)) for k, v in shares.items() if v},
-                "per_thread_share_interval_95": {k: median_interval(v)[1] for k, v in shares.items() if v},
+                "per_thread_share_of_native": {k: mid for k, (mid, _) in summary.items()},
+                "per_thread_share_interval_95": {k: ci for k, (_, ci) in summary.items()},
                 "per_thread_share_runs": shares,
                 "pinned": args.pin,
                 "runs": runs,

@@ -99,19 +99,28 @@ pub fn run(args: BenchArgs) -> Result<()> {
     Ok(())
 }
 
-/// `--bare`: a warm-up run, then `repeat` timed runs without recording; the median's slots/s.
-fn bare_only(cfg: &crate::config::Config, repeat: u32, json: bool) -> Result<()> {
+/// The config's world with scripted teams only (a dqn team needs a model, which bench does not
+/// take), after a warm-up run, which also counts the slots.
+fn warmed_world(cfg: &crate::config::Config) -> Result<(crate::policies::World, u64)> {
     let sim =
         crate::policies::World::new(cfg, None).context("uwhunt bench runs scripted policies")?;
-    let run = || {
-        sim.run(&mut NullSink, |_| {})
-            .expect("NullSink never fails")
-    };
-    let slots = run().total_slots;
+    let slots = bare_run(&sim).total_slots;
+    Ok((sim, slots))
+}
+
+/// One run of every episode without recording.
+fn bare_run(sim: &crate::policies::World) -> crate::msg::RunEnd {
+    sim.run(&mut NullSink, |_| {})
+        .expect("NullSink never fails")
+}
+
+/// `--bare`: a warm-up run, then `repeat` timed runs without recording; the median's slots/s.
+fn bare_only(cfg: &crate::config::Config, repeat: u32, json: bool) -> Result<()> {
+    let (sim, slots) = warmed_world(cfg)?;
     let mut bare_s = Vec::new();
     for _ in 0..repeat {
         bare_s.push(timed(|| {
-            run();
+            bare_run(&sim);
             Ok(())
         })?);
     }
@@ -157,14 +166,7 @@ struct SimFigures {
 }
 
 fn sim_figures(cfg: &crate::config::Config, repeat: u32) -> Result<SimFigures> {
-    // Scripted teams only: a dqn team needs a model, which bench does not take.
-    let sim =
-        crate::policies::World::new(cfg, None).context("uwhunt bench runs scripted policies")?;
-    // A warm-up run, which also counts the slots.
-    let slots = sim
-        .run(&mut NullSink, |_| {})
-        .expect("NullSink never fails")
-        .total_slots;
+    let (sim, slots) = warmed_world(cfg)?;
     // Bare and recorded runs alternate, and each pair gives one overhead ratio, so slow spells
     // of a shared machine hit both sides of a pair; the medians are reported.
     let (mut bare_s, mut rec_s, mut ratios) = (Vec::new(), Vec::new(), Vec::new());
@@ -172,8 +174,7 @@ fn sim_figures(cfg: &crate::config::Config, repeat: u32) -> Result<SimFigures> {
     let mut bytes = 0usize;
     for _ in 0..repeat {
         let bare = timed(|| {
-            sim.run(&mut NullSink, |_| {})
-                .expect("NullSink never fails");
+            bare_run(&sim);
             Ok(())
         })?;
         let mut close = 0.0;

@@ -42,8 +42,8 @@ pub const WORLDS_PER_DEFAULT_THREAD: usize = 32;
 /// - `from` is 128: so many worlds (about 9 KB each) overflow a core's L2 (1 MB on the Zen 5
 ///   machine it was measured on, 512 KB on Zen 3), so a block's worlds come back from L3 at
 ///   every step whichever core steps them, and moving a chunk to the other core costs nothing
-///   a block did not already pay. Fewer stay on their core, whose
-///   caches hold them (64 worlds: 32 per thread in L2).
+///   a block did not already pay. Fewer stay on their core, whose caches hold them (64
+///   worlds: 32 per thread in L2).
 /// - `len` is 32 worlds (about 0.2 ms of work): the wait at the end is at most about one
 ///   chunk, a twentieth of a step at 1024 worlds on two threads, and a chunk's first two
 ///   worlds, which the one before cannot ask the cache for (the prefetch stays inside its
