@@ -310,12 +310,28 @@ type VecTuple<'py> = (
     Bound<'py, PyByteArray>,
 );
 
-/// Little-endian bytes of `N`-byte values, written straight into a new `bytearray` (which
-/// numpy wraps without a copy, writable, as a new array of every step).
-fn le_bytes<'py, T: Copy, const N: usize>(
+/// Little-endian bytes of `N`-byte values in a new `bytearray` (which numpy wraps without a
+/// copy, writable, as a new array of every step). On a little-endian machine (every one a wheel
+/// is built for) the values' own memory is their little-endian bytes: one copy, no conversion
+/// and no zero fill (issue 28: converting each value through `to_le` and zeroing the buffer
+/// first took some 5 % of a 1024-world step's time). Elsewhere each value is converted.
+fn le_bytes<'py, T: bytemuck::Pod, const N: usize>(
     py: Python<'py>,
     v: &[T],
-    to_le: fn(T) -> [u8; N],
+    to_le: impl Fn(T) -> [u8; N],
+) -> Bound<'py, PyByteArray> {
+    if cfg!(target_endian = "little") {
+        return PyByteArray::new(py, bytemuck::cast_slice(v));
+    }
+    flag_bytes(py, v, to_le)
+}
+
+/// Values of `N` bytes each converted by `to_le` into a new `bytearray`: the flags (a `bool`
+/// has no bytes of its own to copy) and [`le_bytes`] on a big-endian machine.
+fn flag_bytes<'py, T: Copy, const N: usize>(
+    py: Python<'py>,
+    v: &[T],
+    to_le: impl Fn(T) -> [u8; N],
 ) -> Bound<'py, PyByteArray> {
     let fill = |buf: &mut [u8]| {
         for (out, &x) in buf.chunks_exact_mut(N).zip(v) {
@@ -341,8 +357,8 @@ fn vec_tuple<'py>(py: Python<'py>, s: &crate::experiment::vector::VecStep) -> Ve
     (
         le_bytes(py, &s.observations, f32::to_le_bytes),
         le_bytes(py, &s.rewards, f64::to_le_bytes),
-        le_bytes(py, &s.terminated, flag),
-        le_bytes(py, &s.truncated, flag),
+        flag_bytes(py, &s.terminated, flag),
+        flag_bytes(py, &s.truncated, flag),
         s.outcomes.iter().map(|o| o.map(|o| o.as_str())).collect(),
         le_bytes(py, &s.uuv_rewards, f64::to_le_bytes),
         le_bytes(py, &s.states, f32::to_le_bytes),
