@@ -314,7 +314,8 @@ type VecTuple<'py> = (
 /// copy, writable, as a new array of every step). On a little-endian machine (every one a wheel
 /// is built for) the values' own memory is their little-endian bytes: one copy, no conversion
 /// and no zero fill (issue 28: converting each value through `to_le` and zeroing the buffer
-/// first took some 5 % of a 1024-world step's time). Elsewhere each value is converted.
+/// first took 863 of a 1024-world vector's 41 686 instructions per world-step, counted by
+/// cachegrind). Elsewhere each value is converted.
 fn le_bytes<'py, T: bytemuck::Pod, const N: usize>(
     py: Python<'py>,
     v: &[T],
