@@ -324,12 +324,12 @@ fn le_bytes<'py, T: bytemuck::Pod, const N: usize>(
     if cfg!(target_endian = "little") {
         return PyByteArray::new(py, bytemuck::cast_slice(v));
     }
-    flag_bytes(py, v, to_le)
+    converted_bytes(py, v, to_le)
 }
 
 /// Values of `N` bytes each converted by `to_le` into a new `bytearray`: the flags (a `bool`
 /// has no bytes of its own to copy) and [`le_bytes`] on a big-endian machine.
-fn flag_bytes<'py, T: Copy, const N: usize>(
+fn converted_bytes<'py, T: Copy, const N: usize>(
     py: Python<'py>,
     v: &[T],
     to_le: impl Fn(T) -> [u8; N],
@@ -358,8 +358,8 @@ fn vec_tuple<'py>(py: Python<'py>, s: &crate::experiment::vector::VecStep) -> Ve
     (
         le_bytes(py, &s.observations, f32::to_le_bytes),
         le_bytes(py, &s.rewards, f64::to_le_bytes),
-        flag_bytes(py, &s.terminated, flag),
-        flag_bytes(py, &s.truncated, flag),
+        converted_bytes(py, &s.terminated, flag),
+        converted_bytes(py, &s.truncated, flag),
         s.outcomes.iter().map(|o| o.map(|o| o.as_str())).collect(),
         le_bytes(py, &s.uuv_rewards, f64::to_le_bytes),
         le_bytes(py, &s.states, f32::to_le_bytes),

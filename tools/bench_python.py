@@ -14,8 +14,9 @@ the native simulator (`uwhunt bench --bare`, no recording, its scripted pursuit 
 UWHUNT_BIN or uwhunt on PATH), the Python environments with random actions drawn in advance, in
 alternating rounds; medians. Each vector case is paired with the native simulator run right
 after it (about half a second each), and its share per thread is the median of the pairs'
-ratios, with a 95 % percentile-bootstrap interval of that median; a one-thread case and its partner run pinned to the same CPU, the CPUs in turn from
-pair to pair (--no-pin: unpinned); a two-thread case is paired with two `uwhunt bench --bare`
+ratios, with a 95 % percentile-bootstrap interval of that median; a one-thread case and its
+partner run pinned to the same CPU, the CPUs in turn from pair to pair (--no-pin: unpinned);
+a two-thread case is paired with two `uwhunt bench --bare`
 processes started together (what two independent simulators get of the machine's two cores,
 each: the ceiling of a two-thread figure's share per thread, under 100 % on a shared 2-core VM).
 """
