@@ -23,6 +23,7 @@ FOXGLOVE = {
 TOPICS = {
     "/tf": "foxglove.FrameTransforms",
     "/scene": "foxglove.SceneUpdate",
+    "/scene/circles": "foxglove.SceneUpdate",
     "/log": "foxglove.Log",
     "/plots/step": "uwhunt.StepPlot",
     "/plots/episode": "uwhunt.EpisodePlot",

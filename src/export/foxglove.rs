@@ -4,7 +4,8 @@
 //! | channel | schema | what |
 //! |---|---|---|
 //! | `/tf` | `foxglove.FrameTransforms` | world to each vehicle's frame (`uuv{i}`, `target`), every slot |
-//! | `/scene` | `foxglove.SceneUpdate` | the vehicles (spheres with labels), the R1/R2 circles around the target, the paths so far (segments of 32 slots); every episode's start deletes the last one's |
+//! | `/scene` | `foxglove.SceneUpdate` | the vehicles (spheres with labels) and the paths so far (segments of 8 slots), every slot; every episode's start deletes the last one's |
+//! | `/scene/circles` | `foxglove.SceneUpdate` | the R1/R2 circles, once per episode, in the target's frame and locked to it (`frame_locked`), so they follow the target's `/tf` |
 //! | `/scene/packets` | `foxglove.SceneUpdate` | each decode (green) or loss (red) as a line from sender to receiver, with a lifetime of one decision slot |
 //! | `/log` | `foxglove.Log` | episode outcomes, packet losses, trained episodes |
 //! | `/plots/step` | `uwhunt.StepPlot` | per slot: delta (Eq. 7), each UUV's belief age of the target, the running payoff terms, the reward |
@@ -67,7 +68,7 @@ const SCHEMAS: [(&str, &str); 7] = [
 ];
 
 /// (topic, schema) of every channel, in registration order.
-const CHANNELS: [(&str, &str); 8] = [
+const CHANNELS: [(&str, &str); 9] = [
     ("/tf", "foxglove.FrameTransforms"),
     ("/scene", "foxglove.SceneUpdate"),
     ("/scene/packets", "foxglove.SceneUpdate"),
@@ -76,7 +77,17 @@ const CHANNELS: [(&str, &str); 8] = [
     ("/plots/packet", "uwhunt.PacketPlot"),
     ("/plots/episode", "uwhunt.EpisodePlot"),
     ("/plots/train", "uwhunt.TrainPlot"),
+    ("/scene/circles", "foxglove.SceneUpdate"),
 ];
+
+/// Slots per path segment: each slot sends its segment so far again, so a short one keeps a
+/// slot's scene small (at 32 slots, as the Rerun export's, the paths were most of a slot's
+/// numbers once the circles went to their own topic); an episode of 300 slots has about 38
+/// segments per vehicle.
+const PATH_SEGMENT_SLOTS: usize = 8;
+
+/// The target's frame (its `/tf` child frame, [`name`] of the target).
+const TARGET_FRAME: &str = "target";
 
 /// What a Foxglove export wrote.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -224,19 +235,6 @@ impl<W: Write + Send + 'static> Fox<W> {
             entities.push(e);
             entities.push(self.path(t_ns, i, (v.x_m, v.y_m)));
         }
-        let t = vs[m];
-        for (id, offsets, color) in [
-            ("r1", &self.r1, [120, 120, 120]),
-            ("r2", &self.r2, TARGET_COLOR),
-        ] {
-            // The same numbers as t + r (cos a, sin a) computed anew.
-            let pts: Vec<(f64, f64)> = (offsets.iter())
-                .map(|(dx, dy)| (t.x_m + dx, t.y_m + dy))
-                .collect();
-            let mut e = entity(t_ns, format!("circle/{id}"), 0);
-            e.lines.push(line(2, &pts, color, 0.3));
-            entities.push(e);
-        }
         let deletions = if start {
             vec![Deletion {
                 id: "",
@@ -250,7 +248,37 @@ impl<W: Write + Send + 'static> Fox<W> {
             deletions,
             entities,
         };
-        self.send_json("/scene", t_ns, &update)
+        self.send_json("/scene", t_ns, &update)?;
+        if start {
+            self.circles(t_ns)?;
+        }
+        Ok(())
+    }
+
+    /// The R1 and R2 circles at an episode's start: their points are offsets in the target's
+    /// frame and the entities are locked to it, so Foxglove moves them with the target's `/tf`
+    /// and they are sent once an episode, not every slot (they were half the numbers of a
+    /// slot's scene). The target's heading turns the frame, and with it the 64 points along
+    /// their circle, which leaves the drawn circle where it was. A topic of their own keeps them
+    /// on screen after a seek: the 3D panel shows each topic's latest message.
+    fn circles(&mut self, t_ns: u64) -> Result<(), ExportError> {
+        debug_assert_eq!(name(self.m, self.m), TARGET_FRAME);
+        let mut entities = Vec::new();
+        for (id, offsets, color) in [
+            ("r1", &self.r1, [120, 120, 120]),
+            ("r2", &self.r2, TARGET_COLOR),
+        ] {
+            let mut e = entity(t_ns, format!("circle/{id}"), 0);
+            e.frame_id = TARGET_FRAME;
+            e.frame_locked = true;
+            e.lines.push(line(2, offsets, color, 0.3));
+            entities.push(e);
+        }
+        let update = SceneUpdate {
+            deletions: Vec::new(),
+            entities,
+        };
+        self.send_json("/scene/circles", t_ns, &update)
     }
 
     /// Node `i`'s current path segment with the point `p` added.
@@ -392,7 +420,7 @@ pub fn export_foxglove(
         r2: circle_offsets(cfg.scenario.attack_radius_m),
         slot_ns: (cfg.time.slot_s * 1e9) as u64,
         positions: vec![(0.0, 0.0); m + 1],
-        segments: super::segments::Segments::new(m + 1),
+        segments: super::segments::Segments::with_slots(m + 1, PATH_SEGMENT_SLOTS),
         captures: super::CaptureWindow::default(),
         out: out.to_path_buf(),
     };

@@ -53,6 +53,38 @@ fn a_foxglove_export_is_json_with_foxglove_schemas_and_the_same_bytes() {
         .map(|(_, _, v)| v)
         .collect();
     assert_eq!(scenes[0]["deletions"][0]["type"], 1);
+    // The circles: once an episode on a topic of their own, their points offsets in the
+    // target's frame, locked to it; never in a slot's scene.
+    let circles: Vec<&serde_json::Value> = msgs
+        .iter()
+        .filter(|(t, _, _)| t == "/scene/circles")
+        .map(|(_, _, v)| v)
+        .collect();
+    let episodes = msgs.iter().filter(|(t, _, _)| t == "/plots/episode");
+    assert_eq!(
+        circles.len(),
+        episodes.count(),
+        "one circles message an episode"
+    );
+    let r1 = &circles[0]["entities"][0];
+    assert_eq!(r1["id"], "circle/r1");
+    assert_eq!(
+        (&r1["frame_id"], &r1["frame_locked"]),
+        (&"target".into(), &true.into())
+    );
+    let first = &r1["lines"][0]["points"][0];
+    let radius = first["x"]
+        .as_f64()
+        .unwrap()
+        .hypot(first["y"].as_f64().unwrap());
+    assert!(
+        (radius - 80.0).abs() < 1e-9,
+        "R1 (80 m) about the frame's origin: {radius}"
+    );
+    assert!(
+        scenes.iter().all(|s| !s.to_string().contains("circle/")),
+        "no circle in /scene"
+    );
     let packet = msgs
         .iter()
         .find(|(t, _, _)| t == "/scene/packets")
