@@ -30,11 +30,11 @@ use serde_json::{Value, json};
 use super::ExportError;
 use super::fox_writer::{FoxWriter, SendError};
 use crate::msg::{
-    Channel, EpisodeEnd, EpisodeStart, Outcome, Packet, PacketEvent, SimStep, TrainEpisode,
-    VehicleMsg,
+    Channel, EpisodeEnd, EpisodeStart, Message, Outcome, Packet, PacketEvent, SimStep,
+    TrainEpisode, VehicleMsg,
 };
 use crate::record::mcapw::McapWriter;
-use crate::record::{AtomicFile, RawMessage, Recording};
+use crate::record::{AtomicFile, Recording};
 
 const SCHEMAS: [(&str, &str); 7] = [
     (
@@ -443,44 +443,38 @@ pub fn export_foxglove(
 }
 
 /// Writes the wanted episodes' messages; returns the episodes and trained episodes written.
-fn write_all<R: std::io::Read, W: Write + Send + 'static>(
+fn write_all<R: std::io::Read + Send + 'static, W: Write + Send + 'static>(
     recording: Recording<R>,
     fox: &mut Fox<W>,
     wanted: impl Fn(u32) -> bool,
     on_episode: &mut impl FnMut(u32),
 ) -> Result<(u32, u32), ExportError> {
     let (mut done, mut trained, mut in_episode) = (0u32, 0u32, false);
-    for (index, m) in recording.enumerate() {
+    // Read and decoded ahead on a thread of their own ([`super::decoded`]), in order.
+    for item in super::decoded::decoded(recording)? {
         crate::record::stop::check()?;
-        let RawMessage {
-            channel,
-            log_time_ns: t,
-            data,
-        } = m?;
-        let index = index as u64;
-        match channel {
-            Channel::EpisodeStart => {
-                let s: EpisodeStart = super::decode(index, channel, &data)?;
+        let item = item?;
+        let t = item.log_time_ns;
+        // What is drawn: no sub-steps here (a message not drawn is skipped undecoded).
+        if item.channel == Channel::SubStep || !super::decoded::drawn(item.channel, in_episode) {
+            continue;
+        }
+        match item.message? {
+            Message::EpisodeStart(s) => {
                 in_episode = wanted(s.episode);
                 if in_episode {
                     fox.episode_start(t, &s)?;
                 }
             }
-            Channel::SimStep if in_episode => {
-                fox.step(t, &super::decode(index, channel, &data)?)?
-            }
-            Channel::Packet if in_episode => {
-                fox.packet(t, &super::decode(index, channel, &data)?)?
-            }
-            Channel::EpisodeEnd if in_episode => {
-                let e: EpisodeEnd = super::decode(index, channel, &data)?;
+            Message::SimStep(s) => fox.step(t, &s)?,
+            Message::Packet(p) => fox.packet(t, &p)?,
+            Message::EpisodeEnd(e) => {
                 fox.episode_end(t, &e)?;
                 done += 1;
                 on_episode(e.episode);
                 in_episode = false;
             }
-            Channel::TrainEpisode => {
-                let e: TrainEpisode = super::decode(index, channel, &data)?;
+            Message::TrainEpisode(e) => {
                 let rate = fox.captures.push(e.outcome == Outcome::Capture);
                 if wanted(e.episode) {
                     fox.trained(t, &e, rate)?;

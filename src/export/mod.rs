@@ -4,6 +4,7 @@
 
 #[cfg(feature = "rerun")]
 mod columns;
+mod decoded;
 #[cfg(feature = "rerun")]
 pub mod diff;
 mod fox_scene;
@@ -148,7 +149,8 @@ fn check_drawable<R: std::io::Read>(recording: &Recording<R>) -> Result<(), Expo
     Ok(())
 }
 
-/// Decodes message `index` on `ch`.
+/// Decodes message `index` on `ch` (the Rerun exports' readers of one kind of message).
+#[cfg(feature = "rerun")]
 pub(crate) fn decode<T: serde::de::DeserializeOwned>(
     index: u64,
     ch: Channel,

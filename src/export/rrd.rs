@@ -38,13 +38,13 @@ use std::path::Path;
 use rerun::TextDocument;
 use rerun::blueprint::BlueprintActivation;
 
+use super::ExportError;
 use super::run::RunView;
-use super::{ExportError, decode};
 use super::{
     layout::{blueprint, training_blueprint},
     train,
 };
-use crate::msg::{Channel, EpisodeEnd, EpisodeStart, RunEnd, SubStep};
+use crate::msg::Message;
 use crate::record::{AtomicFile, Recording};
 
 /// What an export wrote.
@@ -208,7 +208,7 @@ fn open_stream(
 
 /// Logs the wanted episodes' messages (and the run's summary) into the stream; returns the
 /// number of messages logged and of episodes exported.
-pub(super) fn log_messages<R: std::io::Read>(
+pub(super) fn log_messages<R: std::io::Read + Send + 'static>(
     recording: Recording<R>,
     st: &mut State,
     wanted: impl Fn(u32) -> bool,
@@ -216,48 +216,40 @@ pub(super) fn log_messages<R: std::io::Read>(
 ) -> Result<(u64, u32), ExportError> {
     let (mut messages, mut exported_episodes) = (0u64, 0u32);
     let mut in_episode = false;
-    for (index, m) in recording.enumerate() {
+    // Read and decoded ahead on a thread of their own ([`super::decoded`]), in order.
+    for item in super::decoded::decoded(recording)? {
         crate::record::stop::check()?;
-        let m = m?;
-        let index = index as u64;
-        match m.channel {
-            Channel::EpisodeStart => {
-                let s: EpisodeStart = decode(index, m.channel, &m.data)?;
+        let item = item?;
+        let t = item.log_time_ns;
+        if !super::decoded::drawn(item.channel, in_episode) {
+            continue;
+        }
+        match item.message? {
+            Message::EpisodeStart(s) => {
                 in_episode = wanted(s.episode);
                 if !in_episode {
                     continue;
                 }
-                st.view
-                    .episode_start(m.log_time_ns, s.episode, &s.vehicles)?;
+                st.view.episode_start(t, s.episode, &s.vehicles)?;
             }
-            Channel::SimStep if in_episode => st
-                .view
-                .step(m.log_time_ns, &decode(index, m.channel, &m.data)?)?,
-            Channel::SubStep if in_episode => {
-                let s: SubStep = decode(index, m.channel, &m.data)?;
-                st.view.substep(&s.vehicles)?;
-            }
-            Channel::Packet if in_episode => st
-                .view
-                .packet(m.log_time_ns, &decode(index, m.channel, &m.data)?)?,
-            Channel::EpisodeEnd if in_episode => {
-                let e: EpisodeEnd = decode(index, m.channel, &m.data)?;
-                st.view.episode_end(m.log_time_ns, &e)?;
+            Message::SimStep(s) => st.view.step(t, &s)?,
+            Message::SubStep(s) => st.view.substep(&s.vehicles)?,
+            Message::Packet(p) => st.view.packet(t, &p)?,
+            Message::EpisodeEnd(e) => {
+                st.view.episode_end(t, &e)?;
                 exported_episodes += 1;
                 on_episode(e.episode);
                 in_episode = false;
             }
-            Channel::TrainEpisode => {
-                let e: crate::msg::TrainEpisode = decode(index, m.channel, &m.data)?;
+            Message::TrainEpisode(e) => {
                 let rate = st.captures.push(e.outcome == crate::msg::Outcome::Capture);
                 let Some(curves) = st.curves.as_mut().filter(|_| wanted(e.episode)) else {
                     continue;
                 };
-                curves.episode(&st.view.rec, m.log_time_ns, &e, rate)?;
+                curves.episode(&st.view.rec, t, &e, rate)?;
                 st.trained += 1;
             }
-            Channel::RunEnd => {
-                let r: RunEnd = decode(index, m.channel, &m.data)?;
+            Message::RunEnd(r) => {
                 st.view.run_summary(format!(
                     "{} episodes: capture {}, escape {}, collision {}, timeout {}; capture rate {:.3}; {} slots",
                     r.episodes, r.captures, r.escapes, r.collisions, r.timeouts, r.capture_rate, r.total_slots

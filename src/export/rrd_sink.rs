@@ -56,7 +56,10 @@ pub(crate) fn sink(
         encoder.do_not_emit_footer();
     }
     let outcome: Arc<Mutex<Outcome>> = Arc::new(Mutex::new(None));
-    let (tx, rx) = sync_channel(1024);
+    // Chunks the logging may be ahead of the encoder by. With the recording decoded on a thread
+    // of its own, the logging outruns this thread, and at 1024 the queue held some 3 MB more at
+    // 1000 episodes than at 100 (a 1.20x peak); at 64 it is 1.16x, as fast.
+    let (tx, rx) = sync_channel(64);
     let slot = Arc::clone(&outcome);
     let thread = std::thread::Builder::new()
         .name("uwhunt-rrd-writer".into())
