@@ -2,13 +2,16 @@
 //! draws them (issue 30): reading, zstd and msgpack were a fifth to a quarter of an export's
 //! main thread, which is the one every export waits on, while the second core had the writer's
 //! compression only. The messages arrive in the recording's order, so nothing an export writes
-//! depends on the thread; memory stays bounded by the batches in flight
-//! ([`BATCH_MESSAGES`] times [`BATCHES_IN_FLIGHT`] decoded messages), whatever the file's size.
+//! depends on the thread; memory stays bounded by the batches alive at once (the
+//! [`BATCHES_IN_FLIGHT`] queued, the one being filled and the one being drawn, each of
+//! [`BATCH_MESSAGES`] decoded messages), whatever the file's size.
 //!
 //! A message that does not decode comes as its error, which the exporter raises only where it
 //! would have decoded the message itself (a step outside the episodes asked for is skipped, as
 //! before). A read error ends the stream after it. The thread stops when the exporter drops
-//! the stream (an error, a stop request), at its next batch.
+//! the stream (an error, a stop request), at its next batch. A panic on the thread is raised
+//! again on the exporter's when the stream ends, so a truncated stream is never taken for the
+//! file's end.
 
 use std::sync::mpsc::{Receiver, sync_channel};
 use std::thread::JoinHandle;
@@ -25,8 +28,11 @@ const BATCHES_IN_FLIGHT: usize = 4;
 /// One message of the recording: its channel, log time and value (or why it does not decode,
 /// the error naming its index among the recording's messages).
 pub(crate) struct Item {
+    /// The message's channel.
     pub channel: Channel,
+    /// Its log time (the simulated clock).
     pub log_time_ns: u64,
+    /// Its value, or why it does not decode ([`ExportError::Decode`]).
     pub message: Result<Message, ExportError>,
 }
 
@@ -85,13 +91,7 @@ pub(crate) fn decoded<R: std::io::Read + Send + 'static>(
             }
             let _ = tx.send(batch);
         })
-        .map_err(|e| {
-            ExportError::Io(crate::record::IoError {
-                what: "cannot start the decoding thread for",
-                path: "the recording".into(),
-                error: e,
-            })
-        })?;
+        .map_err(ExportError::Thread)?;
     Ok(Decoded {
         rx: Some(rx),
         batch: Vec::new().into_iter(),
@@ -107,8 +107,18 @@ impl Iterator for Decoded {
             if let Some(item) = self.batch.next() {
                 return Some(item);
             }
-            // The thread sends each batch whole and hangs up after its last.
-            self.batch = self.rx.as_ref()?.recv().ok()?.into_iter();
+            // The thread sends each batch whole and hangs up after its last; a thread that
+            // hung up without finishing panicked, and its panic goes on here.
+            match self.rx.as_ref()?.recv() {
+                Ok(batch) => self.batch = batch.into_iter(),
+                Err(_) => {
+                    self.rx = None;
+                    if let Some(Err(panic)) = self.thread.take().map(JoinHandle::join) {
+                        std::panic::resume_unwind(panic);
+                    }
+                    return None;
+                }
+            }
         }
     }
 }

@@ -84,7 +84,7 @@ pub fn rgba([r, g, b]: [u8; 3]) -> Rgba {
     }
 }
 
-/// A line primitive (type 0 strip, 2 loop, 1 list).
+/// A line primitive (`type` 0 strip, 1 loop, 2 list: `foxglove.LineType`).
 #[derive(Serialize)]
 pub struct Line {
     pub color: Rgba,

@@ -4,7 +4,7 @@
 //! | channel | schema | what |
 //! |---|---|---|
 //! | `/tf` | `foxglove.FrameTransforms` | world to each vehicle's frame (`uuv{i}`, `target`), every slot |
-//! | `/scene` | `foxglove.SceneUpdate` | the vehicles (spheres with labels) and the paths so far (segments of 8 slots), every slot; every episode's start deletes the last one's |
+//! | `/scene` | `foxglove.SceneUpdate` | the vehicles (spheres with labels) and the paths so far (segments of 32 slots), every slot; every episode's start deletes the last one's |
 //! | `/scene/circles` | `foxglove.SceneUpdate` | the R1/R2 circles, once per episode, in the target's frame and locked to it (`frame_locked`), so they follow the target's `/tf` |
 //! | `/scene/packets` | `foxglove.SceneUpdate` | each decode (green) or loss (red) as a line from sender to receiver, with a lifetime of one decision slot |
 //! | `/log` | `foxglove.Log` | episode outcomes, packet losses, trained episodes |
@@ -79,12 +79,6 @@ const CHANNELS: [(&str, &str); 9] = [
     ("/plots/train", "uwhunt.TrainPlot"),
     ("/scene/circles", "foxglove.SceneUpdate"),
 ];
-
-/// Slots per path segment: each slot sends its segment so far again, so a short one keeps a
-/// slot's scene small (at 32 slots, as the Rerun export's, the paths were most of a slot's
-/// numbers once the circles went to their own topic); an episode of 300 slots has about 38
-/// segments per vehicle.
-const PATH_SEGMENT_SLOTS: usize = 8;
 
 /// The target's frame (its `/tf` child frame, [`name`] of the target).
 const TARGET_FRAME: &str = "target";
@@ -271,7 +265,8 @@ impl<W: Write + Send + 'static> Fox<W> {
             let mut e = entity(t_ns, format!("circle/{id}"), 0);
             e.frame_id = TARGET_FRAME;
             e.frame_locked = true;
-            e.lines.push(line(2, offsets, color, 0.3));
+            // A closed polygon (LINE_LOOP): before, type 2 (LINE_LIST) drew 32 dashes.
+            e.lines.push(line(1, offsets, color, 0.3));
             entities.push(e);
         }
         let update = SceneUpdate {
@@ -420,7 +415,7 @@ pub fn export_foxglove(
         r2: circle_offsets(cfg.scenario.attack_radius_m),
         slot_ns: (cfg.time.slot_s * 1e9) as u64,
         positions: vec![(0.0, 0.0); m + 1],
-        segments: super::segments::Segments::with_slots(m + 1, PATH_SEGMENT_SLOTS),
+        segments: super::segments::Segments::new(m + 1),
         captures: super::CaptureWindow::default(),
         out: out.to_path_buf(),
     };
@@ -454,22 +449,24 @@ fn write_all<R: std::io::Read + Send + 'static, W: Write + Send + 'static>(
     for item in super::decoded::decoded(recording)? {
         crate::record::stop::check()?;
         let item = item?;
-        let t = item.log_time_ns;
-        // What is drawn: no sub-steps here (a message not drawn is skipped undecoded).
-        if item.channel == Channel::SubStep || !super::decoded::drawn(item.channel, in_episode) {
+        let t_ns = item.log_time_ns;
+        // What is drawn: no sub-steps and no run end here (a message not drawn is skipped,
+        // whether or not it decoded).
+        let not_here = matches!(item.channel, Channel::SubStep | Channel::RunEnd);
+        if not_here || !super::decoded::drawn(item.channel, in_episode) {
             continue;
         }
         match item.message? {
             Message::EpisodeStart(s) => {
                 in_episode = wanted(s.episode);
                 if in_episode {
-                    fox.episode_start(t, &s)?;
+                    fox.episode_start(t_ns, &s)?;
                 }
             }
-            Message::SimStep(s) => fox.step(t, &s)?,
-            Message::Packet(p) => fox.packet(t, &p)?,
+            Message::SimStep(s) => fox.step(t_ns, &s)?,
+            Message::Packet(p) => fox.packet(t_ns, &p)?,
             Message::EpisodeEnd(e) => {
-                fox.episode_end(t, &e)?;
+                fox.episode_end(t_ns, &e)?;
                 done += 1;
                 on_episode(e.episode);
                 in_episode = false;
@@ -477,7 +474,7 @@ fn write_all<R: std::io::Read + Send + 'static, W: Write + Send + 'static>(
             Message::TrainEpisode(e) => {
                 let rate = fox.captures.push(e.outcome == Outcome::Capture);
                 if wanted(e.episode) {
-                    fox.trained(t, &e, rate)?;
+                    fox.trained(t_ns, &e, rate)?;
                     trained += 1;
                 }
             }

@@ -194,6 +194,9 @@ pub enum ExportError {
     NothingToDraw,
     #[error(transparent)]
     Io(#[from] crate::record::IoError),
+    /// The thread that reads the recording ahead ([`decoded`]) could not start.
+    #[error("cannot start the thread that reads the recording: {0}")]
+    Thread(std::io::Error),
     /// A signal stopped the export; nothing was written under the output's name.
     #[error(transparent)]
     Interrupted(#[from] crate::record::stop::Interrupted),

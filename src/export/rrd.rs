@@ -220,7 +220,7 @@ pub(super) fn log_messages<R: std::io::Read + Send + 'static>(
     for item in super::decoded::decoded(recording)? {
         crate::record::stop::check()?;
         let item = item?;
-        let t = item.log_time_ns;
+        let t_ns = item.log_time_ns;
         if !super::decoded::drawn(item.channel, in_episode) {
             continue;
         }
@@ -230,13 +230,13 @@ pub(super) fn log_messages<R: std::io::Read + Send + 'static>(
                 if !in_episode {
                     continue;
                 }
-                st.view.episode_start(t, s.episode, &s.vehicles)?;
+                st.view.episode_start(t_ns, s.episode, &s.vehicles)?;
             }
-            Message::SimStep(s) => st.view.step(t, &s)?,
+            Message::SimStep(s) => st.view.step(t_ns, &s)?,
             Message::SubStep(s) => st.view.substep(&s.vehicles)?,
-            Message::Packet(p) => st.view.packet(t, &p)?,
+            Message::Packet(p) => st.view.packet(t_ns, &p)?,
             Message::EpisodeEnd(e) => {
-                st.view.episode_end(t, &e)?;
+                st.view.episode_end(t_ns, &e)?;
                 exported_episodes += 1;
                 on_episode(e.episode);
                 in_episode = false;
@@ -246,7 +246,7 @@ pub(super) fn log_messages<R: std::io::Read + Send + 'static>(
                 let Some(curves) = st.curves.as_mut().filter(|_| wanted(e.episode)) else {
                     continue;
                 };
-                curves.episode(&st.view.rec, t, &e, rate)?;
+                curves.episode(&st.view.rec, t_ns, &e, rate)?;
                 st.trained += 1;
             }
             Message::RunEnd(r) => {

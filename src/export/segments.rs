@@ -1,28 +1,20 @@
-//! Each node's path so far, in segments of a few slots: one entity per segment, so that a
-//! viewer redraws a short line each slot rather than the whole path. Shared by the Rerun
-//! ([`PATH_SEGMENT_SLOTS`]) and the Foxglove exports (`Segments::with_slots`).
+//! Each node's path so far, in segments of [`PATH_SEGMENT_SLOTS`] slots: one entity per
+//! segment, so that a viewer redraws a short line each slot rather than the whole path. Shared
+//! by the Rerun and the Foxglove exports.
 
-/// Slots per path segment entity of the Rerun export.
+/// Slots per path segment entity.
 pub const PATH_SEGMENT_SLOTS: usize = 32;
 
 /// Every node's current segment and its index in the episode.
 #[derive(Debug, Clone)]
 pub struct Segments<P> {
     per_node: Vec<(usize, Vec<P>)>,
-    slots: usize,
 }
 
 impl<P: Copy> Segments<P> {
-    /// Segments of [`PATH_SEGMENT_SLOTS`] slots.
     pub fn new(nodes: usize) -> Self {
-        Self::with_slots(nodes, PATH_SEGMENT_SLOTS)
-    }
-
-    /// Segments of `slots` slots (at least 1).
-    pub fn with_slots(nodes: usize, slots: usize) -> Self {
         Segments {
             per_node: (0..nodes).map(|_| (0, Vec::new())).collect(),
-            slots: slots.max(1),
         }
     }
 
@@ -34,10 +26,11 @@ impl<P: Copy> Segments<P> {
     }
 
     /// Adds `p` to `node`'s path; returns the current segment's index and points. A full
-    /// segment (`slots` steps) starts the next from its last point, so the segments join.
+    /// segment (`PATH_SEGMENT_SLOTS` steps) starts the next from its last point, so the
+    /// segments join.
     pub fn push(&mut self, node: usize, p: P) -> (usize, &[P]) {
         let (k, seg) = &mut self.per_node[node];
-        if seg.len() > self.slots
+        if seg.len() > PATH_SEGMENT_SLOTS
             && let Some(&last) = seg.last()
         {
             *k += 1;
@@ -65,17 +58,5 @@ mod tests {
         assert_eq!(s.push(0, 7), (0, &[7][..]), "each node its own");
         s.clear();
         assert_eq!(s.push(1, 5), (0, &[5][..]));
-        let mut short = Segments::with_slots(1, 2);
-        let got: Vec<(usize, Vec<i32>)> = (0..5)
-            .map(|i| {
-                let (k, seg) = short.push(0, i);
-                (k, seg.to_vec())
-            })
-            .collect();
-        assert_eq!(got[2], (0, vec![0, 1, 2]), "two steps: three points");
-        assert_eq!(
-            (got[3].clone(), got[4].clone()),
-            ((1, vec![2, 3]), (1, vec![2, 3, 4]))
-        );
     }
 }

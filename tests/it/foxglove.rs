@@ -72,6 +72,7 @@ fn a_foxglove_export_is_json_with_foxglove_schemas_and_the_same_bytes() {
         (&r1["frame_id"], &r1["frame_locked"]),
         (&"target".into(), &true.into())
     );
+    assert_eq!(r1["lines"][0]["type"], 1, "a closed loop (LINE_LOOP)");
     let first = &r1["lines"][0]["points"][0];
     let radius = first["x"]
         .as_f64()
