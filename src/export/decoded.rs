@@ -6,9 +6,10 @@
 //! [`BATCHES_IN_FLIGHT`] queued, the one being filled and the one being drawn, each of
 //! [`BATCH_MESSAGES`] decoded messages), whatever the file's size.
 //!
-//! A message that does not decode comes as its error, which the exporter raises only where it
-//! would have decoded the message itself (a step outside the episodes asked for is skipped, as
-//! before). A read error ends the stream after it. The thread stops when the exporter drops
+//! Only the channels the exporter draws are decoded and sent (the rest, a run's start or a
+//! game's decisions, are left on the thread undecoded). A message that does not decode comes as
+//! its error, which the exporter raises only where it would have decoded the message itself (a
+//! step outside the episodes asked for is skipped, as before). A read error ends the stream after it. The thread stops when the exporter drops
 //! the stream (an error, a stop request), at its next batch. A panic on the thread is raised
 //! again on the exporter's when the stream ends, so a truncated stream is never taken for the
 //! file's end.
@@ -36,15 +37,14 @@ pub(crate) struct Item {
     pub message: Result<Message, ExportError>,
 }
 
-/// Whether an exporter draws a message on `channel`: the episodes' starts, trained episodes and
-/// the run's end always; a step, sub-step, packet or episode's end inside an episode it draws
-/// (`in_episode`); nothing else. A message it does not draw is skipped, even one that does not
-/// decode.
+/// Whether an exporter draws a message on one of the channels it asked for ([`decoded`]): a
+/// step, sub-step, packet or episode's end only inside an episode it draws (`in_episode`); the
+/// others (episodes' starts, trained episodes, the run's end) always. A message it does not draw
+/// is skipped, even one that does not decode.
 pub(crate) fn drawn(channel: Channel, in_episode: bool) -> bool {
     match channel {
-        Channel::EpisodeStart | Channel::TrainEpisode | Channel::RunEnd => true,
         Channel::SimStep | Channel::SubStep | Channel::Packet | Channel::EpisodeEnd => in_episode,
-        _ => false,
+        _ => true,
     }
 }
 
@@ -55,9 +55,11 @@ pub(crate) struct Decoded {
     thread: Option<JoinHandle<()>>,
 }
 
-/// Reads and decodes `recording` on a thread of its own; the messages come in order.
+/// Reads `recording` on a thread of its own and decodes its messages on the channels `draws`;
+/// they come in order (a read error too, last).
 pub(crate) fn decoded<R: std::io::Read + Send + 'static>(
     recording: Recording<R>,
+    draws: &'static [Channel],
 ) -> Result<Decoded, ExportError> {
     let (tx, rx) = sync_channel(BATCHES_IN_FLIGHT);
     let thread = std::thread::Builder::new()
@@ -65,6 +67,9 @@ pub(crate) fn decoded<R: std::io::Read + Send + 'static>(
         .spawn(move || {
             let mut batch = Vec::with_capacity(BATCH_MESSAGES);
             for (index, m) in recording.enumerate() {
+                if m.as_ref().is_ok_and(|m| !draws.contains(&m.channel)) {
+                    continue;
+                }
                 let end = m.is_err();
                 batch.push(m.map_err(ExportError::from).map(|m| {
                     let index = index as u64;
@@ -137,6 +142,8 @@ impl Drop for Decoded {
 mod tests {
     use super::*;
 
+    const ALL: [Channel; crate::msg::NUM_CHANNELS] = crate::msg::ALL_CHANNELS;
+
     #[test]
     fn the_decoded_stream_is_the_recording_in_order() {
         let golden = concat!(
@@ -152,18 +159,20 @@ mod tests {
                 (m.channel, m.log_time_ns, v)
             })
             .collect();
-        let threaded: Vec<(Channel, u64, Message)> =
-            decoded(Recording::open(std::io::Cursor::new(bytes.clone())).unwrap())
-                .unwrap()
-                .map(|it| {
-                    let it = it.unwrap();
-                    (it.channel, it.log_time_ns, it.message.unwrap())
-                })
-                .collect();
+        let threaded: Vec<(Channel, u64, Message)> = decoded(
+            Recording::open(std::io::Cursor::new(bytes.clone())).unwrap(),
+            &ALL,
+        )
+        .unwrap()
+        .map(|it| {
+            let it = it.unwrap();
+            (it.channel, it.log_time_ns, it.message.unwrap())
+        })
+        .collect();
         assert!(direct.len() > 2 * BATCH_MESSAGES, "more than one batch");
         assert_eq!(threaded, direct);
         // Dropped half-way: the thread stops and is joined.
-        let mut d = decoded(Recording::open(std::io::Cursor::new(bytes)).unwrap()).unwrap();
+        let mut d = decoded(Recording::open(std::io::Cursor::new(bytes)).unwrap(), &ALL).unwrap();
         assert!(d.next().is_some());
         drop(d);
     }
@@ -176,7 +185,7 @@ mod tests {
         );
         let mut bytes = std::fs::read(golden).unwrap();
         bytes.truncate(bytes.len() / 2);
-        let items: Vec<_> = decoded(Recording::open(std::io::Cursor::new(bytes)).unwrap())
+        let items: Vec<_> = decoded(Recording::open(std::io::Cursor::new(bytes)).unwrap(), &ALL)
             .unwrap()
             .collect();
         let (last, intact) = items.split_last().unwrap();

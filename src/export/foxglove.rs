@@ -80,9 +80,6 @@ const CHANNELS: [(&str, &str); 9] = [
     ("/scene/circles", "foxglove.SceneUpdate"),
 ];
 
-/// The target's frame (its `/tf` child frame, [`name`] of the target).
-const TARGET_FRAME: &str = "target";
-
 /// What a Foxglove export wrote.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct FoxgloveExported {
@@ -256,14 +253,13 @@ impl<W: Write + Send + 'static> Fox<W> {
     /// their circle, which leaves the drawn circle where it was. A topic of their own keeps them
     /// on screen after a seek: the 3D panel shows each topic's latest message.
     fn circles(&mut self, t_ns: u64) -> Result<(), ExportError> {
-        debug_assert_eq!(name(self.m, self.m), TARGET_FRAME);
         let mut entities = Vec::new();
         for (id, offsets, color) in [
             ("r1", &self.r1, [120, 120, 120]),
             ("r2", &self.r2, TARGET_COLOR),
         ] {
             let mut e = entity(t_ns, format!("circle/{id}"), 0);
-            e.frame_id = TARGET_FRAME;
+            e.frame_id = super::TARGET_NAME;
             e.frame_locked = true;
             // A closed polygon (LINE_LOOP): before, type 2 (LINE_LIST) drew 32 dashes.
             e.lines.push(line(1, offsets, color, 0.3));
@@ -445,15 +441,20 @@ fn write_all<R: std::io::Read + Send + 'static, W: Write + Send + 'static>(
     on_episode: &mut impl FnMut(u32),
 ) -> Result<(u32, u32), ExportError> {
     let (mut done, mut trained, mut in_episode) = (0u32, 0u32, false);
-    // Read and decoded ahead on a thread of their own ([`super::decoded`]), in order.
-    for item in super::decoded::decoded(recording)? {
+    // Read and decoded ahead on a thread of their own ([`super::decoded`]), in order; no
+    // sub-steps and no run end here.
+    const DRAWS: [Channel; 5] = [
+        Channel::EpisodeStart,
+        Channel::SimStep,
+        Channel::Packet,
+        Channel::EpisodeEnd,
+        Channel::TrainEpisode,
+    ];
+    for item in super::decoded::decoded(recording, &DRAWS)? {
         crate::record::stop::check()?;
         let item = item?;
         let t_ns = item.log_time_ns;
-        // What is drawn: no sub-steps and no run end here (a message not drawn is skipped,
-        // whether or not it decoded).
-        let not_here = matches!(item.channel, Channel::SubStep | Channel::RunEnd);
-        if not_here || !super::decoded::drawn(item.channel, in_episode) {
+        if !super::decoded::drawn(item.channel, in_episode) {
             continue;
         }
         match item.message? {

@@ -71,12 +71,15 @@ pub(crate) fn node_rgb(node: usize, m: usize) -> [u8; 3] {
     }
 }
 
+/// The target's name (its [`flat_name`], and its frame in the Foxglove export's `/tf`).
+pub(crate) const TARGET_NAME: &str = "target";
+
 /// A node's name in a series or an entity's last part: `uuv{i}` or `target`.
 pub fn flat_name(node: usize, m: usize) -> String {
     if node < m {
         format!("uuv{node}")
     } else {
-        "target".to_string()
+        TARGET_NAME.to_string()
     }
 }
 

@@ -44,7 +44,7 @@ use super::{
     layout::{blueprint, training_blueprint},
     train,
 };
-use crate::msg::Message;
+use crate::msg::{Channel, Message};
 use crate::record::{AtomicFile, Recording};
 
 /// What an export wrote.
@@ -217,7 +217,16 @@ pub(super) fn log_messages<R: std::io::Read + Send + 'static>(
     let (mut messages, mut exported_episodes) = (0u64, 0u32);
     let mut in_episode = false;
     // Read and decoded ahead on a thread of their own ([`super::decoded`]), in order.
-    for item in super::decoded::decoded(recording)? {
+    const DRAWS: [Channel; 7] = [
+        Channel::EpisodeStart,
+        Channel::SimStep,
+        Channel::SubStep,
+        Channel::Packet,
+        Channel::EpisodeEnd,
+        Channel::TrainEpisode,
+        Channel::RunEnd,
+    ];
+    for item in super::decoded::decoded(recording, &DRAWS)? {
         crate::record::stop::check()?;
         let item = item?;
         let t_ns = item.log_time_ns;
